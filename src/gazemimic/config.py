@@ -1,0 +1,192 @@
+"""The typed view of `params.yaml`: every stage reads its settings from one `Params` object.
+
+Each section is a pydantic model that refuses unknown keys, so a typo in params.yaml is a clear
+error naming the key instead of a silently ignored setting.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from gazemimic.errors import GazemimicError
+
+DEFAULT_PARAMS = Path("params.yaml")
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# --- ingest -----------------------------------------------------------------------------------
+
+ColumnRef = str | int
+
+
+class FormatColumns(_Section):
+    """Canonical field -> source column (a header name, or a 0-based index when there is no header)."""
+
+    time: ColumnRef
+    yaw: ColumnRef | None = None
+    pitch: ColumnRef | None = None
+    roll: ColumnRef | None = None
+    qx: ColumnRef | None = None
+    qy: ColumnRef | None = None
+    qz: ColumnRef | None = None
+    qw: ColumnRef | None = None
+    tracked: ColumnRef | None = None
+
+    @model_validator(mode="after")
+    def _orientation_mapped(self) -> FormatColumns:
+        quat = [self.qx, self.qy, self.qz, self.qw]
+        if self.yaw is None and any(q is None for q in quat):
+            raise ValueError("map either 'yaw' or all of 'qx', 'qy', 'qz', 'qw'")
+        return self
+
+    @property
+    def uses_quaternion(self) -> bool:
+        return self.yaw is None
+
+    def mapped(self) -> dict[str, ColumnRef]:
+        """The fields that name a source column, in a fixed order."""
+        return {k: v for k, v in self.model_dump().items() if v is not None}
+
+
+class FormatProfile(_Section):
+    """How one lab's head-tracking logs are laid out (see the README, 'Format profiles')."""
+
+    delimiter: Literal["auto", ",", ";", "\t", " "] = "auto"
+    header: bool = True
+    skip_rows: int = Field(0, ge=0)
+    columns: FormatColumns
+    time_unit: Literal["s", "ms", "us", "ns", "dotnet_ticks"] = "s"
+    angle_unit: Literal["deg", "rad"] = "deg"
+    time_origin: Literal["first_sample", "file"] = "first_sample"
+    yaw_offset_deg: float = 0.0
+
+    @model_validator(mode="after")
+    def _indices_without_header(self) -> FormatProfile:
+        refs = self.columns.mapped()
+        if not self.header:
+            named = [k for k, v in refs.items() if not isinstance(v, int)]
+            if named:
+                raise ValueError(f"header is false, so columns must be 0-based indices (not names) for: {', '.join(named)}")
+        return self
+
+
+class IngestParams(_Section):
+    max_bad_fraction: float = Field(0.25, ge=0.0, le=1.0)
+    # Either the profile itself or the path of a profile YAML file (e.g. data/formats/my_lab.yaml).
+    format: FormatProfile | str
+
+    def profile(self) -> FormatProfile:
+        if isinstance(self.format, FormatProfile):
+            return self.format
+        return load_format_profile(Path(self.format))
+
+
+# --- data, simulate, frames, labels ------------------------------------------------------------
+
+
+class DataParams(_Section):
+    scenarios_dir: str = "data/scenarios"
+    raw_dir: str = "data/raw/sim"
+    interim_dir: str = "data/interim"
+    processed_dir: str = "data/processed"
+
+
+class SimulateParams(_Section):
+    participants: int = Field(41, ge=1, le=999)
+    seed: int = 7
+    damaged_files: bool = True
+
+
+class FramesParams(_Section):
+    max_gap_s: float = Field(0.5, gt=0)
+    min_coverage: float = Field(0.8, ge=0, le=1)
+    window: int = Field(30, ge=1)
+
+
+class LabelSpec(_Section):
+    edges: list[float]
+
+    @model_validator(mode="after")
+    def _increasing(self) -> LabelSpec:
+        e = self.edges
+        if len(e) < 3 or any(b <= a for a, b in zip(e, e[1:])):
+            raise ValueError("edges must be at least 3 strictly increasing angles in degrees")
+        return self
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.edges) - 1
+
+    @property
+    def centres(self) -> list[float]:
+        return [(a + b) / 2 for a, b in zip(self.edges, self.edges[1:])]
+
+
+class Params(_Section):
+    seed: int = 7
+    scenarios: list[str]
+    data: DataParams = DataParams()
+    simulate: SimulateParams = SimulateParams()
+    ingest: IngestParams
+    frames: FramesParams = FramesParams()
+    labels: dict[str, LabelSpec]
+
+    def label_spec(self, scenario: str) -> LabelSpec:
+        try:
+            return self.labels[scenario]
+        except KeyError:
+            raise GazemimicError(f"params.yaml: labels.{scenario}: no class edges for scenario '{scenario}'") from None
+
+
+# --- loading ------------------------------------------------------------------------------------
+
+
+def validation_message(source: object, exc: ValidationError) -> str:
+    """One line per pydantic error, each naming the file and the dotted field."""
+    lines = []
+    for err in exc.errors():
+        field = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        lines.append(f"{source}: {field}: {err['msg']}")
+    return "; ".join(lines)
+
+
+def read_yaml(path: Path) -> Any:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise GazemimicError(f"{path}: file not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise GazemimicError(f"{path}: cannot read: {exc}") from None
+    try:
+        return yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        row = f":{mark.line + 1}" if mark is not None else ""
+        raise GazemimicError(f"{path}{row}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+
+
+def load_params(path: Path | str = DEFAULT_PARAMS) -> Params:
+    path = Path(path)
+    raw = read_yaml(path)
+    if not isinstance(raw, dict):
+        raise GazemimicError(f"{path}: expected a mapping of sections at the top level")
+    try:
+        return Params.model_validate(raw)
+    except ValidationError as exc:
+        raise GazemimicError(validation_message(path, exc)) from None
+
+
+def load_format_profile(path: Path | str) -> FormatProfile:
+    path = Path(path)
+    raw = read_yaml(path)
+    try:
+        return FormatProfile.model_validate(raw)
+    except ValidationError as exc:
+        raise GazemimicError(validation_message(path, exc)) from None

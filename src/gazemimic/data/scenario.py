@@ -1,0 +1,174 @@
+"""Scenario files: the entities, timed events and feature columns of one study scenario.
+
+A scenario is data (data/scenarios/*.yaml). This module reads and validates it; `scene` turns it into
+per-step state. Every check here names the file, the event and the reason, because a scenario author
+should be able to fix a file from one line of output.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from gazemimic.config import read_yaml, validation_message
+from gazemimic.errors import GazemimicError
+
+N_FEATURES = 24
+
+# Human stimuli a person can show (Table I). Objects declare their own stimuli in the scenario file.
+PERSON_STIMULI = ("stand", "enter", "exit", "walk", "speak", "wave", "arms_crossed", "point", "converse")
+
+# The person action code of the predecessor code; the `action` feature is code / max code in [0, 1].
+ACTION_CODES = {"idle": 0, "walking": 1, "waving": 2, "arms_crossed": 3, "conversation": 4, "entering": 5, "pointing": 6}
+MAX_ACTION_CODE = max(ACTION_CODES.values())
+
+FeatureKind = Literal["present", "azimuth", "near", "action", "talking", "pointed_at", "moving", "stimulus"]
+PERSON_FEATURE_KINDS = ("present", "azimuth", "near", "action", "talking", "pointed_at", "moving")
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+
+class Entity(_Model):
+    id: str
+    kind: Literal["person", "object"]
+    label: str = ""
+    azimuth_deg: float = Field(ge=-180, le=180)
+    distance_m: float = Field(gt=0)
+    present: bool = True  # persons only: present at t = 0
+    # objects only: stimulus name -> modalities, e.g. {news: [visual, sound]}
+    stimuli: dict[str, list[Literal["visual", "sound"]]] = {}
+
+    @model_validator(mode="after")
+    def _kind_fields(self) -> Entity:
+        if self.kind == "person" and self.stimuli:
+            raise ValueError("persons take the human stimuli of events; 'stimuli' is for objects")
+        if self.kind == "object" and not self.stimuli:
+            raise ValueError("an object must declare its stimuli, e.g. {ring: [sound]}")
+        return self
+
+
+class Event(_Model):
+    t: float = Field(ge=0, description="onset, seconds from the scenario start")
+    entity: str
+    stimulus: str
+    duration_s: float = Field(0.5, gt=0)
+    to_deg: float | None = Field(None, ge=-180, le=180)  # enter / walk / exit: where the person ends up
+    from_deg: float | None = Field(None, ge=-180, le=180)  # enter: where the person appears
+    to_distance_m: float | None = Field(None, gt=0)  # walk straight ahead / away
+    target: str | None = None  # point: the entity pointed at
+    with_: list[str] = Field(default_factory=list, alias="with")  # converse: the other speakers
+    turn_s: float = Field(1.5, gt=0)  # converse: length of one speaking turn
+
+    @property
+    def end(self) -> float:
+        return self.t + self.duration_s
+
+
+class Feature(_Model):
+    name: str
+    entity: str
+    kind: FeatureKind
+    stimuli: list[str] = []  # kind 'stimulus': on while any of these stimuli of the entity is on
+    doc: str = ""
+
+
+class Scenario(_Model):
+    name: str
+    description: str = ""
+    duration_s: float = Field(gt=0)
+    step_s: float = Field(0.1, gt=0)
+    near_m: float = Field(2.5, gt=0, description="closer than this counts as near")
+    entities: list[Entity]
+    events: list[Event]
+    features: list[Feature]
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.duration_s / self.step_s))
+
+    @property
+    def feature_names(self) -> list[str]:
+        return [f.name for f in self.features]
+
+    def entity(self, entity_id: str) -> Entity:
+        return self._entities_by_id()[entity_id]
+
+    def _entities_by_id(self) -> dict[str, Entity]:
+        return {e.id: e for e in self.entities}
+
+
+def _event_problem(ev: Event, entities: dict[str, Entity], duration_s: float) -> str | None:
+    ent = entities.get(ev.entity)
+    if ent is None:
+        return f"unknown entity '{ev.entity}'"
+    if ev.end > duration_s + 1e-9:
+        return f"ends at {ev.end:g} s, beyond the scenario's duration_s {duration_s:g}"
+    if ent.kind == "person":
+        if ev.stimulus not in PERSON_STIMULI:
+            return f"unknown human stimulus '{ev.stimulus}' (one of: {', '.join(PERSON_STIMULI)})"
+        if ev.stimulus == "point":
+            if ev.target is None:
+                return "a 'point' event needs a target"
+            if ev.target not in entities:
+                return f"unknown target entity '{ev.target}'"
+            if ev.target == ev.entity:
+                return "a person cannot point at itself"
+        if ev.stimulus == "converse":
+            if not ev.with_:
+                return "a 'converse' event needs 'with' (the other speakers)"
+            for other in ev.with_:
+                if entities.get(other) is None or entities[other].kind != "person":
+                    return f"'with' names '{other}', which is not a person of this scenario"
+    elif ev.stimulus not in ent.stimuli:
+        return f"object '{ent.id}' has no stimulus '{ev.stimulus}' (it declares: {', '.join(ent.stimuli)})"
+    return None
+
+
+def check_scenario(sc: Scenario, source: object) -> None:
+    """Cross-field checks pydantic cannot express; raise one located GazemimicError."""
+    entities: dict[str, Entity] = {}
+    for i, ent in enumerate(sc.entities):
+        if ent.id in entities:
+            raise GazemimicError(f"{source}: entities[{i}]: duplicate entity id '{ent.id}'")
+        entities[ent.id] = ent
+    for i, ev in enumerate(sc.events):
+        problem = _event_problem(ev, entities, sc.duration_s)
+        if problem:
+            raise GazemimicError(f"{source}: events[{i}] (t={ev.t:g} s, entity '{ev.entity}', {ev.stimulus}): {problem}")
+    if len(sc.features) != N_FEATURES:
+        raise GazemimicError(f"{source}: features: {len(sc.features)} feature columns, the models take exactly {N_FEATURES}")
+    seen: set[str] = set()
+    for i, feat in enumerate(sc.features):
+        where = f"{source}: features[{i}] ({feat.name})"
+        if feat.name in seen or feat.name in ("step", "time_s"):
+            raise GazemimicError(f"{where}: duplicate or reserved column name")
+        seen.add(feat.name)
+        ent = entities.get(feat.entity)
+        if ent is None:
+            raise GazemimicError(f"{where}: unknown entity '{feat.entity}'")
+        if feat.kind == "stimulus":
+            unknown = [s for s in feat.stimuli if s not in ent.stimuli] if ent.kind == "object" else feat.stimuli
+            if not feat.stimuli or unknown:
+                raise GazemimicError(f"{where}: a 'stimulus' feature needs stimuli declared by object '{ent.id}', got {feat.stimuli}")
+        elif ent.kind != "person" and feat.kind != "pointed_at":
+            raise GazemimicError(f"{where}: kind '{feat.kind}' applies to persons; objects take 'stimulus' or 'pointed_at'")
+    steps = sc.duration_s / sc.step_s
+    if abs(steps - round(steps)) > 1e-6:
+        raise GazemimicError(f"{source}: duration_s {sc.duration_s:g} is not a whole number of steps of {sc.step_s:g} s")
+
+
+def load_scenario(path: Path | str) -> Scenario:
+    path = Path(path)
+    raw = read_yaml(path)
+    if not isinstance(raw, dict):
+        raise GazemimicError(f"{path}: a scenario file is a mapping (name, duration_s, entities, events, features)")
+    try:
+        sc = Scenario.model_validate(raw)
+    except ValidationError as exc:
+        raise GazemimicError(validation_message(path, exc)) from None
+    check_scenario(sc, path)
+    return sc
