@@ -52,7 +52,7 @@ events:
   - {t: 16.0, entity: c1, stimulus: speak, duration_s: 3.0}
   - {t: 18.0, entity: tv, stimulus: static, duration_s: 2.0}
   - {t: 20.3, entity: c2, stimulus: converse, duration_s: 4.5, with: [c1], turn_s: 1.5}
-  - {t: 25.5, entity: c3, stimulus: point, duration_s: 2.5, target: c2}
+  - {t: 25.5, entity: c3, stimulus: point, duration_s: 2.5, target: c1}
   - {t: 27.5, entity: table, stimulus: ring, duration_s: 2.5}
   - {t: 30.5, entity: c1, stimulus: walk, duration_s: 3.0, to_deg: -65.0}
   - {t: 31.0, entity: ball, stimulus: fall, duration_s: 2.0}
@@ -67,7 +67,7 @@ events:
   - {t: 58.0, entity: corridor, stimulus: footsteps, duration_s: 2.0}
   - {t: 60.5, entity: c1, stimulus: stand, duration_s: 4.0}
   - {t: 61.5, entity: door, stimulus: close, duration_s: 1.5}
-  - {t: 65.5, entity: c2, stimulus: point, duration_s: 2.5, target: c3}
+  - {t: 65.5, entity: c2, stimulus: point, duration_s: 2.5, target: c1}
   - {t: 70.3, entity: c3, stimulus: converse, duration_s: 4.5, with: [c1], turn_s: 1.5}
   - {t: 71.0, entity: tv, stimulus: news, duration_s: 3.0}
   - {t: 75.5, entity: c1, stimulus: speak, duration_s: 3.5}
@@ -110,7 +110,7 @@ events:
   - {t: 178.0, entity: door, stimulus: bell, duration_s: 1.5}
   - {t: 180.3, entity: c1, stimulus: converse, duration_s: 4.5, with: [c2], turn_s: 1.5}
   - {t: 181.5, entity: table, stimulus: alarm, duration_s: 3.0}
-  - {t: 185.5, entity: c2, stimulus: point, duration_s: 2.5, target: c3}
+  - {t: 185.5, entity: c2, stimulus: point, duration_s: 2.5, target: c1}
   - {t: 190.5, entity: c3, stimulus: walk, duration_s: 3.0, to_deg: 20.0}
   - {t: 191.0, entity: corridor, stimulus: footsteps, duration_s: 2.5}
   - {t: 195.5, entity: c1, stimulus: wave, duration_s: 3.0}
@@ -124,7 +124,7 @@ events:
   - {t: 215.5, entity: c2, stimulus: walk, duration_s: 3.0, to_distance_m: 1.5}
   - {t: 220.5, entity: c3, stimulus: stand, duration_s: 4.0}
   - {t: 221.5, entity: tv, stimulus: static, duration_s: 3.0}
-  - {t: 225.5, entity: c1, stimulus: point, duration_s: 2.5, target: c3}
+  - {t: 225.5, entity: c1, stimulus: point, duration_s: 2.5, target: c2}
   - {t: 227.5, entity: table, stimulus: ring, duration_s: 2.5}
   - {t: 230.3, entity: c2, stimulus: converse, duration_s: 4.5, with: [c1], turn_s: 1.5}
   - {t: 235.5, entity: c3, stimulus: speak, duration_s: 3.5}

@@ -1,0 +1,241 @@
+"""Frames: head-tracking samples resampled to the scenario's 0.1 s grid, labelled, joined with the scene.
+
+Yaw is interpolated on the circle (179 and -179 meet at 180, never at 0). Steps inside a gap of the
+log longer than `frames.max_gap_s` stay missing (yaw NaN, label -1) rather than being invented, and a
+window that touches a missing step is never used for training.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gazemimic.config import LabelSpec, Params
+from gazemimic.data.angles import wrap180
+from gazemimic.data.scenario import Scenario, load_scenario
+from gazemimic.data.scene import SceneState, feature_matrix, scene_state
+from gazemimic.errors import GazemimicError
+
+log = logging.getLogger("gazemimic.frames")
+
+MISSING = -1  # label of a missing step
+
+
+# --- numerics -----------------------------------------------------------------------------------------
+
+
+def resample_circular(time_s: np.ndarray, yaw_deg: np.ndarray, grid_s: np.ndarray, max_gap_s: float) -> np.ndarray:
+    """Yaw at each grid time, interpolated along the shorter arc; NaN inside long gaps and off the ends."""
+    out = np.full(len(grid_s), np.nan)
+    if len(time_s) == 0:
+        return out
+    unwrapped = np.unwrap(np.asarray(yaw_deg, dtype=np.float64), period=360.0)
+    values = np.interp(grid_s, time_s, unwrapped)
+    # neighbours: the last sample at or before each grid time and the first at or after it (the same
+    # sample when one falls exactly on the grid)
+    right = np.searchsorted(time_s, grid_s, side="left")
+    left = np.searchsorted(time_s, grid_s, side="right") - 1
+    inside = (left >= 0) & (right < len(time_s))
+    gap = np.full(len(grid_s), np.inf)
+    gap[inside] = time_s[right[inside]] - time_s[left[inside]]
+    ok = gap <= max_gap_s
+    out[ok] = wrap180(values[ok])
+    return out
+
+
+def label_yaw(yaw_deg: np.ndarray, spec: LabelSpec) -> np.ndarray:
+    """Class index per yaw; beyond the outer edges falls in the outer classes; NaN -> MISSING."""
+    inner = np.asarray(spec.edges[1:-1], dtype=np.float64)
+    labels = np.searchsorted(inner, np.nan_to_num(yaw_deg), side="right").astype(np.int8)
+    labels[np.isnan(yaw_deg)] = MISSING
+    return labels
+
+
+def consensus_shares(labels: np.ndarray, n_classes: int) -> np.ndarray:
+    """Per step (column), the share of participants (rows) in the modal class; NaN where nobody is valid."""
+    counts = np.stack([(labels == c).sum(axis=0) for c in range(n_classes)])
+    valid = counts.sum(axis=0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(valid > 0, counts.max(axis=0) / valid, np.nan)
+
+
+def circular_mean_sd(yaw_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per column: circular mean and circular SD in degrees, ignoring NaN."""
+    rad = np.deg2rad(yaw_deg)
+    s, c = np.nanmean(np.sin(rad), axis=0), np.nanmean(np.cos(rad), axis=0)
+    r = np.clip(np.hypot(s, c), 1e-12, 1.0)
+    return np.rad2deg(np.arctan2(s, c)), np.rad2deg(np.sqrt(-2.0 * np.log(r)))
+
+
+# --- windows (used by training) ------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class WindowIndex:
+    """Windows of `window` steps: window i covers steps end_step[i]-window+1 .. end_step[i]."""
+
+    participant: np.ndarray  # str
+    end_step: np.ndarray  # int
+    label: np.ndarray  # int, the class at the window's last step
+
+
+def window_index(participant: np.ndarray, step: np.ndarray, label: np.ndarray, window: int) -> WindowIndex:
+    """Every window ending at a step, skipping those that touch a missing step (frames rows per participant)."""
+    parts, ends, labels = [], [], []
+    for pid in np.unique(participant):
+        rows = participant == pid
+        steps, labs = step[rows], label[rows]
+        order = np.argsort(steps)
+        steps, labs = steps[order], labs[order]
+        n = int(steps.max()) + 1
+        dense = np.full(n, MISSING, dtype=np.int16)
+        dense[steps] = labs
+        bad = np.concatenate([[0], np.cumsum(dense == MISSING)])
+        end = np.arange(window - 1, n)
+        clean = bad[end + 1] - bad[end + 1 - window] == 0
+        end = end[clean]
+        parts.append(np.full(len(end), pid, dtype=object))
+        ends.append(end)
+        labels.append(dense[end])
+    if not parts:
+        return WindowIndex(np.array([], dtype=object), np.array([], dtype=np.int64), np.array([], dtype=np.int64))
+    return WindowIndex(np.concatenate(parts), np.concatenate(ends).astype(np.int64), np.concatenate(labels).astype(np.int64))
+
+
+def window_features(scene: np.ndarray, end_step: np.ndarray, window: int) -> np.ndarray:
+    """(N, window, F) windows of the scene matrix ending at each step."""
+    offsets = np.arange(-window + 1, 1)
+    return scene[np.asarray(end_step)[:, None] + offsets[None, :]]
+
+
+def windows(frames, scenario: Scenario, window: int = 30) -> tuple[np.ndarray, np.ndarray, WindowIndex]:
+    """(X (N, window, 24), y (N,), index) for a frames table (pandas) of one scenario."""
+    idx = window_index(frames["participant"].to_numpy(), frames["step"].to_numpy(), frames["label"].to_numpy(), window)
+    scene = feature_matrix(scene_state(scenario))
+    return window_features(scene, idx.end_step, window), idx.label, idx
+
+
+# --- the stage ---------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ParticipantFrames:
+    participant: str
+    yaw_deg: np.ndarray
+    coverage: float
+
+
+def build_frames(samples, sc: Scenario, spec: LabelSpec, max_gap_s: float, min_coverage: float):
+    """Resample and label every participant; returns (kept, excluded {participant: reason})."""
+    grid = np.arange(sc.n_steps) * sc.step_s
+    kept: list[ParticipantFrames] = []
+    excluded: dict[str, str] = {}
+    for pid, group in samples.groupby("participant", sort=True):
+        g = group[group["tracked"]].sort_values("time_s")
+        yaw = resample_circular(g["time_s"].to_numpy(), g["yaw_deg"].to_numpy(), grid, max_gap_s)
+        coverage = float(np.mean(~np.isnan(yaw)))
+        if coverage < min_coverage:
+            excluded[str(pid)] = f"covers {coverage:.1%} of the scenario's steps, below frames.min_coverage {min_coverage:.0%}"
+            continue
+        kept.append(ParticipantFrames(str(pid), yaw, coverage))
+    return kept, excluded
+
+
+def _plot_mean_sd(path: Path, state: SceneState, yaw: np.ndarray, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    mean, sd = circular_mean_sd(yaw)
+    t = state.time_s
+    fig, ax = plt.subplots(figsize=(12, 4), dpi=110)
+    ax.fill_between(t, mean - sd, mean + sd, color="0.8", label="±1 SD")
+    ax.plot(t, mean, color="tab:blue", lw=1.2, label="mean yaw")
+    sc = state.scenario
+    for ev in sc.events:
+        person = sc.entity(ev.entity).kind == "person"
+        ax.axvline(ev.t, color="tab:green" if person else "tab:red", lw=0.6, alpha=0.6)
+    ax.plot([], [], color="tab:green", lw=0.8, label="human stimulus onset")
+    ax.plot([], [], color="tab:red", lw=0.8, label="non-human stimulus onset")
+    ax.set(xlabel="time (s)", ylabel="head yaw (deg, + = right)", title=title, xlim=(0, sc.duration_s))
+    ax.legend(loc="upper right", fontsize=8, ncols=4)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _plot_classes(path: Path, counts: np.ndarray, spec: LabelSpec, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [f"{c}\n[{a:g}, {b:g})" for c, (a, b) in enumerate(zip(spec.edges, spec.edges[1:]))]
+    fig, ax = plt.subplots(figsize=(7, 3.5), dpi=110)
+    ax.bar(names, counts, color="tab:blue")
+    ax.set(xlabel="gaze class (yaw range, deg)", ylabel="labelled steps", title=title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def run_frames(scenario_path: Path, samples_path: Path, output: Path, params: Params) -> dict:
+    import pandas as pd
+
+    sc = load_scenario(scenario_path)
+    spec = params.label_spec(sc.name)
+    try:
+        samples = pd.read_parquet(samples_path)
+    except (OSError, ValueError) as exc:
+        raise GazemimicError(f"{samples_path}: cannot read samples: {exc}") from None
+    kept, excluded = build_frames(samples, sc, spec, params.frames.max_gap_s, params.frames.min_coverage)
+    for pid, reason in excluded.items():
+        log.warning("%s: excluded: %s", pid, reason)
+    if not kept:
+        raise GazemimicError(f"{samples_path}: no participant covers enough of {sc.name} (excluded: {excluded})")
+    state = scene_state(sc)
+    scene = feature_matrix(state)
+    yaw = np.stack([p.yaw_deg for p in kept])
+    labels = label_yaw(yaw, spec)
+    n_t = sc.n_steps
+    table = {
+        "participant": np.repeat([p.participant for p in kept], n_t),
+        "step": np.tile(np.arange(n_t, dtype=np.int32), len(kept)),
+        "time_s": np.tile(state.time_s, len(kept)),
+        "yaw_deg": yaw.ravel(),
+        "label": labels.ravel(),
+    }
+    for j, name in enumerate(sc.feature_names):
+        table[name] = np.tile(scene[:, j], len(kept))
+    output.mkdir(parents=True, exist_ok=True)
+    frames = pd.DataFrame(table)
+    frames.to_parquet(output / "frames.parquet", index=False)
+
+    counts = np.bincount(labels[labels >= 0].ravel(), minlength=spec.n_classes)
+    ceiling = float(np.nanmean(consensus_shares(labels, spec.n_classes)))
+    n_windows = len(window_index(table["participant"], table["step"], table["label"], params.frames.window).end_step)
+    summary = {
+        "scenario": sc.name,
+        "steps": n_t,
+        "participants_kept": [p.participant for p in kept],
+        "participants_excluded": excluded,
+        "coverage": {p.participant: round(p.coverage, 4) for p in kept},
+        "class_edges_deg": spec.edges,
+        "class_counts": counts.tolist(),
+        "missing_steps": int((labels == MISSING).sum()),
+        "windows": n_windows,
+        "consensus_ceiling": round(ceiling, 4),
+    }
+    (output / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _plot_mean_sd(output / "yaw_mean_sd.png", state, yaw, f"{sc.name}: head yaw of {len(kept)} participants")
+    _plot_classes(output / "class_distribution.png", counts, spec, f"{sc.name}: class distribution before augmentation")
+    log.info(
+        "%s: %d participants kept, %d excluded, %d windows, class counts %s, consensus ceiling %.3f",
+        sc.name, len(kept), len(excluded), n_windows, counts.tolist(), ceiling,
+    )
+    return summary

@@ -1,0 +1,76 @@
+"""Shared fixtures: the repository, its params, and studies simulated once per test session."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+from gazemimic.config import Params, load_params
+
+REPO = Path(__file__).resolve().parents[1]
+SCENARIOS = ("scenario1", "scenario2")
+
+
+@pytest.fixture(scope="session")
+def repo() -> Path:
+    return REPO
+
+
+@pytest.fixture(scope="session")
+def params() -> Params:
+    return load_params(REPO / "params.yaml")
+
+
+@pytest.fixture(scope="session")
+def venv_env() -> dict[str, str]:
+    """Environment whose PATH finds this interpreter's `gazemimic` and `dvc` first."""
+    import sys
+
+    env = dict(os.environ)
+    env["PATH"] = f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}"
+    return env
+
+
+def _run_study(root: Path, participants: int, params: Params) -> Path:
+    from gazemimic.data.frames import run_frames
+    from gazemimic.data.ingest import run_ingest
+    from gazemimic.data.simulate import run_simulate
+
+    for name in SCENARIOS:
+        scenario = REPO / "data" / "scenarios" / f"{name}.yaml"
+        raw, interim, processed = root / "raw" / name, root / "interim" / name, root / "processed" / name
+        run_simulate(scenario, raw, participants=participants, seed=params.simulate.seed)
+        run_ingest(raw, interim, params.ingest.profile(), max_bad_fraction=params.ingest.max_bad_fraction)
+        run_frames(scenario, interim / "samples.parquet", processed, params)
+    return root
+
+
+@pytest.fixture(scope="session")
+def default_study(tmp_path_factory, params) -> Path:
+    """The embedded default: 41 simulated participants of both scenarios, simulated, ingested, framed."""
+    return _run_study(tmp_path_factory.mktemp("default_study"), params.simulate.participants, params)
+
+
+@pytest.fixture(scope="session")
+def small_study(tmp_path_factory, params) -> Path:
+    """A 10-participant study (damaged files included) for fast end-to-end checks."""
+    return _run_study(tmp_path_factory.mktemp("small_study"), 10, params)
+
+
+@pytest.fixture
+def repo_copy(tmp_path) -> Path:
+    """A throwaway git + DVC copy of the pipeline definition, for running `dvc repro` for real."""
+    dst = tmp_path / "repo"
+    dst.mkdir()
+    for item in ("dvc.yaml", "params.yaml", ".dvcignore", "data/scenarios", "data/formats", "src"):
+        src = REPO / item
+        if src.is_dir():
+            shutil.copytree(src, dst / item, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
+        elif src.exists():
+            (dst / item).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dst / item)
+    shutil.copytree(REPO / ".dvc", dst / ".dvc", ignore=shutil.ignore_patterns("cache", "tmp", "config.local"))
+    return dst
