@@ -35,8 +35,8 @@ step_s: 0.1
 near_m: 2.5
 entities:
   - {id: c1, kind: person, label: character 1 (left), azimuth_deg: -40.0, distance_m: 2.0}
-  - {id: c2, kind: person, label: character 2 (centre), azimuth_deg: 0.0, distance_m: 3.5}
-  - {id: c3, kind: person, label: character 3 (right), azimuth_deg: 35.0, distance_m: 2.8}
+  - {id: c2, kind: person, label: character 2 (centre), azimuth_deg: 18.0, distance_m: 3.5}
+  - {id: c3, kind: person, label: character 3 (right), azimuth_deg: 42.0, distance_m: 2.8}
   - {id: tv, kind: object, label: television, azimuth_deg: -72.0, distance_m: 4.0, stimuli: {news: [visual, sound], static: [visual, sound]}}
   - {id: door, kind: object, label: door, azimuth_deg: 75.0, distance_m: 4.5, stimuli: {open: [visual, sound], close: [visual, sound], bell: [sound]}}
   - {id: corridor, kind: object, label: footsteps in the corridor, azimuth_deg: 85.0, distance_m: 6.0, stimuli: {footsteps: [sound]}}
@@ -45,7 +45,7 @@ entities:
 events:
   - {t: 0.5, entity: c1, stimulus: speak, duration_s: 3.5}
   - {t: 1.5, entity: tv, stimulus: news, duration_s: 3.0}
-  - {t: 5.5, entity: c2, stimulus: walk, duration_s: 3.0, to_deg: 25.0}
+  - {t: 5.5, entity: c2, stimulus: walk, duration_s: 3.0, to_deg: 45.0}
   - {t: 10.5, entity: c3, stimulus: wave, duration_s: 3.0}
   - {t: 11.0, entity: door, stimulus: open, duration_s: 1.5}
   - {t: 15.3, entity: c1, stimulus: arms_crossed, duration_s: 4.5}
@@ -54,13 +54,13 @@ events:
   - {t: 20.3, entity: c2, stimulus: converse, duration_s: 4.5, with: [c1], turn_s: 1.5}
   - {t: 25.5, entity: c3, stimulus: point, duration_s: 2.5, target: c1}
   - {t: 27.5, entity: table, stimulus: ring, duration_s: 2.5}
-  - {t: 30.5, entity: c1, stimulus: walk, duration_s: 3.0, to_deg: -65.0}
+  - {t: 30.5, entity: c1, stimulus: walk, duration_s: 3.0, to_deg: -45.0}
   - {t: 31.0, entity: ball, stimulus: fall, duration_s: 2.0}
   - {t: 35.5, entity: c2, stimulus: wave, duration_s: 3.0}
   - {t: 35.5, entity: c2, stimulus: speak, duration_s: 3.0}
   - {t: 40.5, entity: c3, stimulus: exit, duration_s: 3.0, to_deg: 100.0}
   - {t: 41.5, entity: door, stimulus: bell, duration_s: 1.5}
-  - {t: 45.3, entity: c3, stimulus: enter, duration_s: 3.0, from_deg: 100.0, to_deg: 20.0}
+  - {t: 45.3, entity: c3, stimulus: enter, duration_s: 3.0, from_deg: 100.0, to_deg: 18.0}
   - {t: 47.5, entity: table, stimulus: alarm, duration_s: 2.5}
   - {t: 50.3, entity: c2, stimulus: arms_crossed, duration_s: 4.5}
   - {t: 55.5, entity: c3, stimulus: walk, duration_s: 3.0, to_distance_m: 1.5}
@@ -73,7 +73,7 @@ events:
   - {t: 75.5, entity: c1, stimulus: speak, duration_s: 3.5}
   - {t: 78.0, entity: door, stimulus: open, duration_s: 1.5}
   - {t: 80.5, entity: c2, stimulus: speak, duration_s: 3.5}
-  - {t: 85.5, entity: c3, stimulus: walk, duration_s: 3.0, to_deg: 45.0}
+  - {t: 85.5, entity: c3, stimulus: walk, duration_s: 3.0, to_deg: -18.0}
   - {t: 87.5, entity: tv, stimulus: static, duration_s: 2.5}
   - {t: 90.5, entity: c1, stimulus: wave, duration_s: 3.0}
   - {t: 91.0, entity: table, stimulus: ring, duration_s: 3.0}
@@ -83,13 +83,13 @@ events:
   - {t: 101.5, entity: ball, stimulus: fall, duration_s: 2.0}
   - {t: 105.5, entity: c1, stimulus: point, duration_s: 2.5, target: c3}
   - {t: 107.5, entity: door, stimulus: bell, duration_s: 1.5}
-  - {t: 110.5, entity: c2, stimulus: walk, duration_s: 3.0, to_deg: 0.0}
+  - {t: 110.5, entity: c2, stimulus: walk, duration_s: 3.0, to_deg: 18.0}
   - {t: 115.5, entity: c3, stimulus: wave, duration_s: 3.0}
   - {t: 115.5, entity: c3, stimulus: speak, duration_s: 3.0}
   - {t: 118.0, entity: table, stimulus: alarm, duration_s: 2.0}
   - {t: 120.5, entity: c1, stimulus: exit, duration_s: 3.0, to_deg: -100.0}
   - {t: 121.5, entity: corridor, stimulus: footsteps, duration_s: 2.5}
-  - {t: 125.3, entity: c1, stimulus: enter, duration_s: 3.0, from_deg: -100.0, to_deg: -20.0}
+  - {t: 125.3, entity: c1, stimulus: enter, duration_s: 3.0, from_deg: -100.0, to_deg: -45.0}
   - {t: 130.3, entity: c3, stimulus: arms_crossed, duration_s: 4.5}
   - {t: 131.0, entity: door, stimulus: close, duration_s: 1.5}
   - {t: 135.5, entity: c1, stimulus: walk, duration_s: 3.0, to_distance_m: 3.5}
@@ -102,7 +102,7 @@ events:
   - {t: 155.5, entity: c2, stimulus: speak, duration_s: 3.5}
   - {t: 160.5, entity: c3, stimulus: speak, duration_s: 3.5}
   - {t: 161.5, entity: table, stimulus: ring, duration_s: 3.0}
-  - {t: 165.5, entity: c1, stimulus: walk, duration_s: 3.0, to_deg: 5.0}
+  - {t: 165.5, entity: c1, stimulus: walk, duration_s: 3.0, to_deg: 45.0}
   - {t: 167.5, entity: ball, stimulus: fall, duration_s: 2.0}
   - {t: 170.5, entity: c2, stimulus: wave, duration_s: 3.0}
   - {t: 175.3, entity: c3, stimulus: arms_crossed, duration_s: 4.5}
@@ -111,13 +111,13 @@ events:
   - {t: 180.3, entity: c1, stimulus: converse, duration_s: 4.5, with: [c2], turn_s: 1.5}
   - {t: 181.5, entity: table, stimulus: alarm, duration_s: 3.0}
   - {t: 185.5, entity: c2, stimulus: point, duration_s: 2.5, target: c1}
-  - {t: 190.5, entity: c3, stimulus: walk, duration_s: 3.0, to_deg: 20.0}
+  - {t: 190.5, entity: c3, stimulus: walk, duration_s: 3.0, to_deg: -45.0}
   - {t: 191.0, entity: corridor, stimulus: footsteps, duration_s: 2.5}
   - {t: 195.5, entity: c1, stimulus: wave, duration_s: 3.0}
   - {t: 195.5, entity: c1, stimulus: speak, duration_s: 3.0}
   - {t: 198.0, entity: door, stimulus: close, duration_s: 1.5}
-  - {t: 200.5, entity: c2, stimulus: exit, duration_s: 3.0, to_deg: -100.0}
-  - {t: 205.3, entity: c2, stimulus: enter, duration_s: 3.0, from_deg: -100.0, to_deg: -20.0}
+  - {t: 200.5, entity: c2, stimulus: exit, duration_s: 3.0, to_deg: 100.0}
+  - {t: 205.3, entity: c2, stimulus: enter, duration_s: 3.0, from_deg: 100.0, to_deg: 18.0}
   - {t: 207.5, entity: tv, stimulus: news, duration_s: 2.5}
   - {t: 210.3, entity: c1, stimulus: arms_crossed, duration_s: 4.5}
   - {t: 211.0, entity: door, stimulus: open, duration_s: 1.5}

@@ -63,6 +63,18 @@ def _cmd_frames(args: argparse.Namespace) -> None:
     run_frames(Path(args.scenario), Path(args.samples), Path(args.output), _params(args))
 
 
+def _cmd_model_info(args: argparse.Namespace) -> None:
+    import json
+
+    from gazemimic.models import build_model, trainable_params
+
+    n = trainable_params(build_model(args.model, args.classes))
+    if args.json:
+        print(json.dumps({"model": args.model, "classes": args.classes, "trainable_params": n}))
+    else:
+        print(f"{args.model} with {args.classes} classes: {n:,} trainable parameters")
+
+
 # --- parser ----------------------------------------------------------------------------------------
 
 
@@ -97,6 +109,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True, help="scenario YAML")
     p.add_argument("--samples", required=True, help="samples.parquet from ingest")
     p.add_argument("--output", required=True, help="output folder (frames.parquet, summary.json, plots)")
+
+    p = add("model-info", _cmd_model_info, "print a model's trainable parameter count")
+    p.add_argument("--model", required=True, choices=["lstm", "transformer"])
+    p.add_argument("--classes", required=True, type=int)
+    p.add_argument("--json", action="store_true", help="print one JSON object")
 
     return parser
 

@@ -64,12 +64,12 @@ def draw_traits(rng: np.random.Generator, index: int) -> Traits:
         sex=str(rng.choice(["female", "male"])),
         refresh_rate_hz=int(rng.choice([72, 90, 120], p=[0.8, 0.12, 0.08])),
         latency_s=float(rng.uniform(0.15, 0.5)),
-        prefers_people=float(rng.beta(2.0, 2.0)),
-        temperature=float(rng.uniform(0.18, 0.34)),
+        prefers_people=float(rng.beta(3.0, 3.0)),
+        temperature=float(rng.uniform(0.15, 0.28)),
         hysteresis=float(rng.uniform(0.15, 0.45)),
         eye_range_deg=float(rng.uniform(10.0, 18.0)),
-        eyes_only_p=float(rng.uniform(0.4, 0.8)),
-        head_gain=float(rng.uniform(0.72, 0.95)),
+        eyes_only_p=float(rng.uniform(0.3, 0.7)),
+        head_gain=float(rng.uniform(0.78, 0.95)),
         rest_deg=float(rng.normal(0.0, 6.0)),
         heading_offset_deg=float(rng.normal(0.0, 2.5)),
         boredom=float(rng.uniform(0.0, 1.0)),
@@ -158,7 +158,7 @@ def attend(state: SceneState, sal: Salience, tr: Traits, rng: np.random.Generato
         lost = current != REST and utility[current] < 0.05
         onset_now = bool(sal.is_onset[:, seen].any()) and t >= lag
         # a slow background re-evaluation: people re-decide now and then even when nothing changes
-        if current == REST or lost or onset_now or rng.random() < 0.35 * step or t == glance_until:
+        if current == REST or lost or onset_now or rng.random() < 0.15 * step or t == glance_until:
             if rng.random() < (0.01 + 0.05 * tr.boredom * progress):
                 glance_until = t + int(rng.integers(6, 16))
                 glance_deg = float(np.clip(rng.normal(tr.rest_deg, 35.0), -85.0, 85.0))
@@ -205,12 +205,19 @@ def plan_head(gaze: np.ndarray, tr: Traits, step_s: float, rng: np.random.Genera
     """Head movements that follow the gaze: a new turn when the gaze leaves the eyes' comfortable range."""
     t0, dur, start, end = [0.0], [1.0], [tr.rest_deg], [tr.rest_deg]
     goal = tr.rest_deg
+    last_gaze = tr.rest_deg
     for t in range(len(gaze)):
+        new_target = abs(gaze[t] - last_gaze) > 2.0
+        last_gaze = gaze[t]
         shift = gaze[t] - goal
         if abs(shift) < 2.0:
             continue
-        if abs(shift) < tr.eye_range_deg and (abs(shift) < 5.0 or rng.random() < tr.eyes_only_p):
-            continue  # the eyes alone reach it; the head stays
+        if new_target:
+            # the eyes alone often reach a near target; decided once per gaze shift
+            if abs(shift) < tr.eye_range_deg and (abs(shift) < 5.0 or rng.random() < tr.eyes_only_p):
+                continue
+        elif abs(shift) < tr.eye_range_deg:
+            continue  # a moving target: the head follows only when the eyes run out of range
         when = t * step_s + rng.uniform(0.0, step_s)
         # a new turn starts from wherever the previous one has got to by now
         here = start[-1] + (end[-1] - start[-1]) * float(_min_jerk(np.array((when - t0[-1]) / dur[-1])))

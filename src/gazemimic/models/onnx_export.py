@@ -1,0 +1,89 @@
+"""Export a window classifier to ONNX with a dynamic batch axis, and check it against torch.
+
+Generic on purpose: the export stage wraps the logits model with its softmax and passes that in.
+Two exporters are offered because they fail differently: the legacy TorchScript exporter turns
+nn.LSTM into one ONNX ``LSTM`` op, while the dynamo exporter (``torch.export`` + onnxscript) is
+PyTorch's supported path going forward. See tests/models/test_onnx_export.py for which one each model
+passes with.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+import torch
+from torch import nn
+
+Exporter = Literal["dynamo", "legacy"]
+
+INPUT_NAME = "x"
+# Per-exporter default opsets: 17 is the legacy exporter's well-trodden target; the dynamo exporter
+# implements nothing below 18 and would otherwise build 18 and down-convert. onnxruntime 1.31 runs both.
+DEFAULT_OPSET: dict[str, int] = {"legacy": 17, "dynamo": 18}
+
+
+def export_onnx(
+    model: nn.Module,
+    path: str | Path,
+    *,
+    exporter: Exporter,
+    output_name: str = "proba",
+    window: int = 30,
+    n_features: int = 24,
+    opset_version: int | None = None,
+) -> Path:
+    """Write `model` (eval mode, x (B, window, n_features) -> (B, C)) to `path` with batch dynamic.
+
+    `opset_version` defaults per exporter (see ``DEFAULT_OPSET``). A model in training mode is
+    refused rather than switched: the caller owns the module's state, and an export with dropout
+    active would be silently wrong.
+    """
+    if model.training:
+        raise ValueError("export_onnx needs a model in eval mode; call model.eval() first")
+    if exporter not in DEFAULT_OPSET:
+        raise ValueError(f"unknown exporter {exporter!r}; expected 'dynamo' or 'legacy'")
+    opset = DEFAULT_OPSET[exporter] if opset_version is None else opset_version
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # Batch 2, not 1: torch.export specialises a dimension whose example size is 0 or 1.
+    example = torch.zeros(2, window, n_features)
+    with torch.no_grad():
+        if exporter == "legacy":
+            torch.onnx.export(
+                model,
+                (example,),
+                str(path),
+                dynamo=False,
+                opset_version=opset,
+                input_names=[INPUT_NAME],
+                output_names=[output_name],
+                dynamic_axes={INPUT_NAME: {0: "batch"}, output_name: {0: "batch"}},
+            )
+        else:
+            program = torch.onnx.export(
+                model,
+                (example,),
+                dynamo=True,
+                verbose=False,
+                opset_version=opset,
+                input_names=[INPUT_NAME],
+                output_names=[output_name],
+                dynamic_shapes={INPUT_NAME: {0: torch.export.Dim("batch")}},
+            )
+            program.save(str(path))
+    return path
+
+
+def onnx_max_abs_diff(model: nn.Module, path: str | Path, x: torch.Tensor) -> float:
+    """Largest |onnxruntime(path)(x) - model(x)| (model in eval mode); the parity figure for exports."""
+    import onnxruntime as ort  # the runtime extra; imported here so torch-only users never need it
+
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    (got,) = session.run(None, {INPUT_NAME: x.numpy().astype(np.float32)})
+    with torch.no_grad():
+        want = model(x).numpy()
+    if got.shape != want.shape:
+        raise AssertionError(f"ONNX output shape {got.shape} != torch output shape {want.shape}")
+    return float(np.max(np.abs(got - want)))
