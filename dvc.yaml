@@ -42,6 +42,7 @@ stages:
         - src/gazemimic/data/scenario.py
       params:
         - frames
+        - windows.length
         - labels.${item}
       outs:
         - ${data.processed_dir}/${item}/frames.parquet
@@ -50,3 +51,115 @@ stages:
       plots:
         - ${data.processed_dir}/${item}/yaw_mean_sd.png
         - ${data.processed_dir}/${item}/class_distribution.png
+
+  augment:
+    foreach: ${scenarios}
+    do:
+      cmd: >-
+        gazemimic augment --scenario ${data.scenarios_dir}/${item}.yaml
+        --frames ${data.processed_dir}/${item}/frames.parquet --output ${data.processed_dir}/${item}/augment
+      deps:
+        - ${data.scenarios_dir}/${item}.yaml
+        - ${data.processed_dir}/${item}/frames.parquet
+        - src/gazemimic/training/augment.py
+      params:
+        - windows
+        - augment
+        - labels.${item}
+      outs:
+        - ${data.processed_dir}/${item}/augment/augmented.npz
+      metrics:
+        - ${data.processed_dir}/${item}/augment/augment_counts.json
+      plots:
+        - ${data.processed_dir}/${item}/augment/augment_classes.png
+
+  train:
+    matrix:
+      scenario: ${scenarios}
+      model: [lstm, transformer]
+    cmd: >-
+      gazemimic train --scenario ${data.scenarios_dir}/${item.scenario}.yaml --model ${item.model}
+      --frames ${data.processed_dir}/${item.scenario}/frames.parquet
+      --augmented ${data.processed_dir}/${item.scenario}/augment/augmented.npz
+      --out models/${item.scenario}/${item.model}
+    deps:
+      - ${data.scenarios_dir}/${item.scenario}.yaml
+      - ${data.processed_dir}/${item.scenario}/frames.parquet
+      - ${data.processed_dir}/${item.scenario}/augment/augmented.npz
+      - src/gazemimic/training
+      - src/gazemimic/models
+    params:
+      - windows
+      - augment
+      - cv
+      - train
+      - mlflow
+      - labels.${item.scenario}
+    outs:
+      - models/${item.scenario}/${item.model}/model.ckpt
+      - models/${item.scenario}/${item.model}/predictions.parquet
+      - models/${item.scenario}/${item.model}/train.json
+
+  evaluate:
+    cmd: gazemimic evaluate --models models --processed ${data.processed_dir} --reports reports
+    deps:
+      - models/scenario1/lstm/predictions.parquet
+      - models/scenario1/transformer/predictions.parquet
+      - models/scenario2/lstm/predictions.parquet
+      - models/scenario2/transformer/predictions.parquet
+      - models/scenario1/lstm/train.json
+      - models/scenario1/transformer/train.json
+      - models/scenario2/lstm/train.json
+      - models/scenario2/transformer/train.json
+      - data/scenarios
+      - src/gazemimic/evaluation
+    params:
+      - scenarios
+      - windows.length
+      - cv.protocols
+      - cv.default
+      - labels
+    outs:
+      - reports/results.md
+    metrics:
+      - models/scenario1/lstm/metrics.json
+      - models/scenario1/transformer/metrics.json
+      - models/scenario2/lstm/metrics.json
+      - models/scenario2/transformer/metrics.json
+    plots:
+      - models/scenario1/lstm/folds.csv:
+          x: fold
+          y: test_top1
+          template: linear
+      - models/scenario1/transformer/folds.csv:
+          x: fold
+          y: test_top1
+          template: linear
+      - models/scenario2/lstm/folds.csv:
+          x: fold
+          y: test_top1
+          template: linear
+      - models/scenario2/transformer/folds.csv:
+          x: fold
+          y: test_top1
+          template: linear
+      - models/scenario1/lstm/confusion.csv:
+          x: actual
+          y: predicted
+          template: confusion
+      - models/scenario1/transformer/confusion.csv:
+          x: actual
+          y: predicted
+          template: confusion
+      - models/scenario2/lstm/confusion.csv:
+          x: actual
+          y: predicted
+          template: confusion
+      - models/scenario2/transformer/confusion.csv:
+          x: actual
+          y: predicted
+          template: confusion
+      - models/scenario1/lstm/confusion_time_block.png
+      - models/scenario1/transformer/confusion_time_block.png
+      - models/scenario2/lstm/confusion_time_block.png
+      - models/scenario2/transformer/confusion_time_block.png

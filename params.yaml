@@ -38,7 +38,13 @@ ingest:
 frames:
   max_gap_s: 0.5            # a longer gap in a log leaves its steps missing, never interpolated
   min_coverage: 0.8         # participants covering less of the scenario are excluded
-  window: 30                # 3 s of 0.1 s steps, as in the paper
+
+windows:
+  length: 30                # 3 s of 0.1 s steps, as in the paper
+  # Use every stride-th end step. Inputs are scene-only, so windows ending at neighbouring steps are
+  # nearly identical; stride 10 (one window a second per participant) keeps every situation and
+  # every participant while cutting training time tenfold (the paper profile uses 1).
+  stride: 10
 
 labels:
   # Class edges in degrees (signed, 0 = ahead, + = right). Yaw beyond the outer edges falls in the
@@ -47,3 +53,49 @@ labels:
     edges: [-90, -60, -30, 0, 30, 60, 90]
   scenario2:
     edges: [-90, -64, -38, -13, 13, 38, 64, 90]
+
+augment:
+  # Class balancing, as the paper did. Every original window of a class that is rarer than the
+  # largest class gets jittered copies: the stimulus sequence shifted by up to max_shift steps
+  # (the label kept) plus Gaussian feature noise. `pool_factor` makes more copies than global
+  # balancing needs, so that each CV fold can balance its own training part from the copies of its
+  # own training windows only.
+  max_shift: 3
+  noise_std: 0.05
+  pool_factor: 1.6
+  tolerance: 0.05           # balanced = every class within 5% of the largest after augmentation
+  seed: 7
+
+# --- training -------------------------------------------------------------------------------------
+# The default profile is sized so that `make repro` (both scenarios, both models, three protocols,
+# final fits) finishes in well under 60 minutes on a 2-core CPU, where the LSTM trains at ~3,500 and
+# the Transformer at ~700 windows/s: stride 10, 4 folds, at most 12 epochs with patience 3, batch
+# 128. The paper profile (every window, 10 folds, 100 epochs, patience 10, Keras's batch 32) is one
+# command on a GPU machine:
+#   dvc exp run -S windows.stride=1 -S cv.k=10 -S train.max_epochs=100 -S train.patience=10 \
+#               -S train.batch_size=32 -S train.accelerator=auto
+cv:
+  protocols: [time_block, participant, window]   # all are run and reported
+  default: time_block       # the paper's protocol (as read from the predecessor code); used for the final fit
+  k: 4
+  val_fraction: 0.15        # validation carved from the training part (time block / participants / windows)
+  seed: 7
+
+train:
+  max_epochs: 12
+  patience: 3               # EarlyStopping on validation top-1 accuracy; best weights restored
+  batch_size: 128
+  lr: 0.001                 # Adam, as in the paper
+  seed: 7
+  # passed straight to lightning.Trainer: a lab that outgrows one machine sets devices/strategy (ddp)
+  # /num_nodes; folds also run side by side with `dvc exp run --queue`.
+  accelerator: cpu
+  devices: 1
+  strategy: auto
+  num_nodes: 1
+  threads: 0                # torch intra-op threads on CPU (0 = torch's default)
+  progress_bar: true
+
+mlflow:
+  # MLFLOW_TRACKING_URI if set, else the embedded sqlite:///mlflow.db at the repo root
+  experiment_prefix: gazemimic-

@@ -63,6 +63,24 @@ def _cmd_frames(args: argparse.Namespace) -> None:
     run_frames(Path(args.scenario), Path(args.samples), Path(args.output), _params(args))
 
 
+def _cmd_augment(args: argparse.Namespace) -> None:
+    from gazemimic.training.augment import run_augment
+
+    run_augment(Path(args.scenario), Path(args.frames), Path(args.output), _params(args))
+
+
+def _cmd_train(args: argparse.Namespace) -> None:
+    from gazemimic.training.train import run_train
+
+    run_train(Path(args.scenario), Path(args.frames), Path(args.augmented), Path(args.out), _params(args), args.model)
+
+
+def _cmd_evaluate(args: argparse.Namespace) -> None:
+    from gazemimic.evaluation.evaluate import run_evaluate
+
+    run_evaluate(Path(args.models), Path(args.processed), Path(args.reports), _params(args))
+
+
 def _cmd_model_info(args: argparse.Namespace) -> None:
     import json
 
@@ -109,6 +127,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True, help="scenario YAML")
     p.add_argument("--samples", required=True, help="samples.parquet from ingest")
     p.add_argument("--output", required=True, help="output folder (frames.parquet, summary.json, plots)")
+
+    p = add("augment", _cmd_augment, "write the class-balancing pool of augmented windows")
+    p.add_argument("--scenario", required=True, help="scenario YAML")
+    p.add_argument("--frames", required=True, help="frames.parquet")
+    p.add_argument("--output", required=True, help="output folder (augmented.npz, augment_counts.json, plot)")
+
+    p = add("train", _cmd_train, "cross-validate one model under every protocol, then fit the final model")
+    p.add_argument("--scenario", required=True, help="scenario YAML")
+    p.add_argument("--model", required=True, choices=["lstm", "transformer"])
+    p.add_argument("--frames", required=True, help="frames.parquet")
+    p.add_argument("--augmented", required=True, help="augmented.npz from the augment stage")
+    p.add_argument("--out", required=True, help="output folder, e.g. models/scenario1/lstm")
+
+    p = add("evaluate", _cmd_evaluate, "score every model beside baselines and the consensus ceiling")
+    p.add_argument("--models", default="models", help="folder with <scenario>/<model>/predictions.parquet")
+    p.add_argument("--processed", default="data/processed", help="folder with <scenario>/frames.parquet")
+    p.add_argument("--reports", default="reports", help="output folder for results.md")
 
     p = add("model-info", _cmd_model_info, "print a model's trainable parameter count")
     p.add_argument("--model", required=True, choices=["lstm", "transformer"])

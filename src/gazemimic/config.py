@@ -107,7 +107,19 @@ class SimulateParams(_Section):
 class FramesParams(_Section):
     max_gap_s: float = Field(0.5, gt=0)
     min_coverage: float = Field(0.8, ge=0, le=1)
-    window: int = Field(30, ge=1)
+
+
+class WindowParams(_Section):
+    length: int = Field(30, ge=1)
+    stride: int = Field(1, ge=1)
+
+
+class AugmentParams(_Section):
+    max_shift: int = Field(3, ge=0)
+    noise_std: float = Field(0.05, ge=0)
+    pool_factor: float = Field(1.6, ge=1.0)
+    tolerance: float = Field(0.05, ge=0, le=1)
+    seed: int = 7
 
 
 class LabelSpec(_Section):
@@ -129,6 +141,39 @@ class LabelSpec(_Section):
         return [(a + b) / 2 for a, b in zip(self.edges, self.edges[1:])]
 
 
+class CVParams(_Section):
+    protocols: list[Literal["time_block", "participant", "window"]] = ["time_block", "participant", "window"]
+    default: Literal["time_block", "participant", "window"] = "time_block"
+    k: int = Field(4, ge=2)
+    val_fraction: float = Field(0.15, gt=0, lt=0.5)
+    seed: int = 7
+
+    @model_validator(mode="after")
+    def _default_is_run(self) -> CVParams:
+        if self.default not in self.protocols:
+            raise ValueError(f"cv.default '{self.default}' must be one of cv.protocols {self.protocols}")
+        return self
+
+
+class TrainParams(_Section):
+    max_epochs: int = Field(100, ge=1)
+    patience: int = Field(10, ge=1)
+    batch_size: int = Field(32, ge=1)
+    lr: float = Field(1e-3, gt=0)
+    seed: int = 7
+    # passed straight to lightning.Trainer
+    accelerator: str = "cpu"
+    devices: int | str | list[int] = 1
+    strategy: str = "auto"
+    num_nodes: int = Field(1, ge=1)
+    threads: int = Field(0, ge=0, description="torch intra-op threads on CPU; 0 = torch's default")
+    progress_bar: bool = True
+
+
+class MlflowParams(_Section):
+    experiment_prefix: str = "gazemimic-"
+
+
 class Params(_Section):
     seed: int = 7
     scenarios: list[str]
@@ -136,6 +181,11 @@ class Params(_Section):
     simulate: SimulateParams = SimulateParams()
     ingest: IngestParams
     frames: FramesParams = FramesParams()
+    windows: WindowParams = WindowParams()
+    augment: AugmentParams = AugmentParams()
+    cv: CVParams = CVParams()
+    train: TrainParams = TrainParams()
+    mlflow: MlflowParams = MlflowParams()
     labels: dict[str, LabelSpec]
 
     def label_spec(self, scenario: str) -> LabelSpec:

@@ -83,8 +83,12 @@ class WindowIndex:
     label: np.ndarray  # int, the class at the window's last step
 
 
-def window_index(participant: np.ndarray, step: np.ndarray, label: np.ndarray, window: int) -> WindowIndex:
-    """Every window ending at a step, skipping those that touch a missing step (frames rows per participant)."""
+def window_index(participant: np.ndarray, step: np.ndarray, label: np.ndarray, window: int, stride: int = 1) -> WindowIndex:
+    """Windows ending at every `stride`-th step, skipping those that touch a missing step.
+
+    End steps are window-1, window-1+stride, ... for every participant alike, so windows of different
+    participants line up step for step (the per-step baselines and the ceiling rely on it).
+    """
     parts, ends, labels = [], [], []
     for pid in np.unique(participant):
         rows = participant == pid
@@ -95,7 +99,7 @@ def window_index(participant: np.ndarray, step: np.ndarray, label: np.ndarray, w
         dense = np.full(n, MISSING, dtype=np.int16)
         dense[steps] = labs
         bad = np.concatenate([[0], np.cumsum(dense == MISSING)])
-        end = np.arange(window - 1, n)
+        end = np.arange(window - 1, n, stride)
         clean = bad[end + 1] - bad[end + 1 - window] == 0
         end = end[clean]
         parts.append(np.full(len(end), pid, dtype=object))
@@ -106,15 +110,20 @@ def window_index(participant: np.ndarray, step: np.ndarray, label: np.ndarray, w
     return WindowIndex(np.concatenate(parts), np.concatenate(ends).astype(np.int64), np.concatenate(labels).astype(np.int64))
 
 
+def frames_window_index(frames, window: int, stride: int = 1) -> WindowIndex:
+    """`window_index` over a frames table (pandas)."""
+    return window_index(frames["participant"].to_numpy(), frames["step"].to_numpy(), frames["label"].to_numpy(), window, stride)
+
+
 def window_features(scene: np.ndarray, end_step: np.ndarray, window: int) -> np.ndarray:
     """(N, window, F) windows of the scene matrix ending at each step."""
     offsets = np.arange(-window + 1, 1)
     return scene[np.asarray(end_step)[:, None] + offsets[None, :]]
 
 
-def windows(frames, scenario: Scenario, window: int = 30) -> tuple[np.ndarray, np.ndarray, WindowIndex]:
+def windows(frames, scenario: Scenario, window: int = 30, stride: int = 1) -> tuple[np.ndarray, np.ndarray, WindowIndex]:
     """(X (N, window, 24), y (N,), index) for a frames table (pandas) of one scenario."""
-    idx = window_index(frames["participant"].to_numpy(), frames["step"].to_numpy(), frames["label"].to_numpy(), window)
+    idx = frames_window_index(frames, window, stride)
     scene = feature_matrix(scene_state(scenario))
     return window_features(scene, idx.end_step, window), idx.label, idx
 
@@ -218,7 +227,7 @@ def run_frames(scenario_path: Path, samples_path: Path, output: Path, params: Pa
 
     counts = np.bincount(labels[labels >= 0].ravel(), minlength=spec.n_classes)
     ceiling = float(np.nanmean(consensus_shares(labels, spec.n_classes)))
-    n_windows = len(window_index(table["participant"], table["step"], table["label"], params.frames.window).end_step)
+    n_windows = len(window_index(table["participant"], table["step"], table["label"], params.windows.length).end_step)
     summary = {
         "scenario": sc.name,
         "steps": n_t,

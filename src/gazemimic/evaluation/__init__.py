@@ -1,0 +1,1 @@
+"""Evaluation: accuracy metrics and the reference predictors every model is compared against."""

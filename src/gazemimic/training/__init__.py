@@ -1,0 +1,1 @@
+"""Training: cross-validation splits, class-balancing augmentation and the Lightning fold loop."""

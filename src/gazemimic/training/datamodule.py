@@ -1,0 +1,68 @@
+"""Fold data for Lightning: arrays in memory, a scaler fitted on the fold's training part only."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import lightning as L
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, TensorDataset
+
+
+@dataclass(frozen=True)
+class Scaler:
+    """Per-feature standardisation. Fitted on training windows only: fitting on everything leaks."""
+
+    mean: np.ndarray  # (F,)
+    std: np.ndarray  # (F,)
+
+    @classmethod
+    def fit(cls, X: np.ndarray) -> Scaler:
+        flat = X.reshape(-1, X.shape[-1]).astype(np.float64)
+        std = flat.std(axis=0)
+        # a feature constant over the training part carries no information there; do not divide by ~0
+        return cls(flat.mean(axis=0).astype(np.float32), np.where(std < 1e-6, 1.0, std).astype(np.float32))
+
+    def transform(self, X: np.ndarray) -> np.ndarray:
+        return ((X - self.mean) / self.std).astype(np.float32)
+
+    def to_dict(self) -> dict:
+        return {"mean": self.mean.tolist(), "std": self.std.tolist()}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Scaler:
+        return cls(np.asarray(d["mean"], np.float32), np.asarray(d["std"], np.float32))
+
+
+@dataclass(frozen=True)
+class FoldArrays:
+    """Raw (unscaled) windows of one fold; augmented windows are already part of `X_train`."""
+
+    X_train: np.ndarray
+    y_train: np.ndarray
+    X_val: np.ndarray
+    y_val: np.ndarray
+
+
+class FoldDataModule(L.LightningDataModule):
+    def __init__(self, arrays: FoldArrays, *, batch_size: int, seed: int) -> None:
+        super().__init__()
+        self.arrays = arrays
+        self.batch_size = batch_size
+        self.seed = seed
+        self.scaler = Scaler.fit(arrays.X_train)
+
+    def _dataset(self, X: np.ndarray, y: np.ndarray) -> TensorDataset:
+        return TensorDataset(torch.from_numpy(self.scaler.transform(X)), torch.from_numpy(y.astype(np.int64)))
+
+    def setup(self, stage: str | None = None) -> None:
+        self.train_set = self._dataset(self.arrays.X_train, self.arrays.y_train)
+        self.val_set = self._dataset(self.arrays.X_val, self.arrays.y_val)
+
+    def train_dataloader(self) -> DataLoader:
+        generator = torch.Generator().manual_seed(self.seed)
+        return DataLoader(self.train_set, batch_size=self.batch_size, shuffle=True, generator=generator)
+
+    def val_dataloader(self) -> DataLoader:
+        return DataLoader(self.val_set, batch_size=max(self.batch_size, 1024))

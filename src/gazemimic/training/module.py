@@ -1,0 +1,85 @@
+"""The LightningModule that trains either of the paper's networks on gaze classes."""
+
+from __future__ import annotations
+
+import copy
+
+import lightning as L
+import torch
+from torch import nn
+
+from gazemimic.models import build_model
+
+
+class GazeClassifier(L.LightningModule):
+    """Cross-entropy on logits, plus the Keras-style L1/L2 kernel penalty where the network has one."""
+
+    def __init__(self, model: str, n_classes: int, *, lr: float = 1e-3, window: int = 30, n_features: int = 24) -> None:
+        super().__init__()
+        self.save_hyperparameters()
+        self.net = build_model(model, n_classes, n_features=n_features, window=window)
+        self.loss = nn.CrossEntropyLoss()
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+    def _step(self, batch, stage: str) -> torch.Tensor:
+        x, y = batch
+        logits = self(x)
+        loss = self.loss(logits, y)
+        if stage == "train" and hasattr(self.net, "regularization_loss"):
+            loss = loss + self.net.regularization_loss()
+        acc = (logits.argmax(dim=1) == y).float().mean()
+        self.log(f"{stage}_loss", loss, on_step=False, on_epoch=True, batch_size=len(y), prog_bar=stage == "val")
+        self.log(f"{stage}_acc", acc, on_step=False, on_epoch=True, batch_size=len(y), prog_bar=True)
+        return loss
+
+    def training_step(self, batch, batch_idx: int) -> torch.Tensor:
+        return self._step(batch, "train")
+
+    def validation_step(self, batch, batch_idx: int) -> None:
+        self._step(batch, "val")
+
+    def configure_optimizers(self):
+        return torch.optim.Adam(self.parameters(), lr=self.hparams.lr)
+
+
+class RestoreBest(L.Callback):
+    """Keep the weights of the best validation epoch in memory and put them back when fitting ends
+    (Keras's restore_best_weights), without writing a checkpoint per epoch."""
+
+    def __init__(self, monitor: str = "val_acc") -> None:
+        self.monitor = monitor
+        self.best_score: float | None = None
+        self.best_epoch: int | None = None
+        self._state: dict | None = None
+
+    def on_validation_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if trainer.sanity_checking:
+            return
+        score = trainer.callback_metrics.get(self.monitor)
+        if score is None:
+            return
+        score = float(score)
+        if self.best_score is None or score > self.best_score:
+            self.best_score, self.best_epoch = score, trainer.current_epoch
+            self._state = copy.deepcopy(pl_module.state_dict())
+
+    def on_fit_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
+        if self._state is not None:
+            pl_module.load_state_dict(self._state)
+
+
+@torch.no_grad()
+def predict_proba(module: nn.Module, X_scaled, batch_size: int = 4096):
+    """Softmax probabilities for scaled windows (numpy in, numpy out), in eval mode."""
+    import numpy as np
+
+    was_training = module.training
+    module.eval()
+    out = []
+    for start in range(0, len(X_scaled), batch_size):
+        xb = torch.from_numpy(np.ascontiguousarray(X_scaled[start : start + batch_size]))
+        out.append(torch.softmax(module(xb), dim=1).numpy())
+    module.train(was_training)
+    return np.concatenate(out) if out else np.zeros((0, 0), np.float32)

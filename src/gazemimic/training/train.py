@@ -1,0 +1,288 @@
+"""The `train` stage: k-fold cross-validation under every protocol, then one final fit.
+
+For one (scenario, model): each protocol's folds are fit with Lightning (validation carved from the
+training part, early stopping on validation top-1, best weights restored) and predict their own test
+windows and training windows; `evaluate` turns those predictions into scores. MLflow gets a parent run
+per protocol with a child run per fold (Lightning logs its epoch curves into that child run, so there
+is one run per fold, not two). The final model is fit on all windows and saved with its scaler.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from gazemimic.config import Params
+from gazemimic.errors import GazemimicError
+
+log = logging.getLogger("gazemimic.train")
+
+
+@dataclass(frozen=True)
+class TrainingData:
+    """Original windows of one scenario plus the augmentation pool, aligned by window key."""
+
+    X: np.ndarray  # (N, window, F) raw scene features
+    label: np.ndarray
+    participant: np.ndarray
+    end_step: np.ndarray
+    pool_X: np.ndarray
+    pool_label: np.ndarray
+    pool_source: np.ndarray  # index into the original windows
+    pool_end_step: np.ndarray  # the (jittered) end step each copy was cut at
+    situation_changes: np.ndarray
+    n_steps: int
+
+
+def load_training_data(scenario, frames_path: Path, augmented_path: Path, params: Params) -> TrainingData:
+    import pandas as pd
+
+    from gazemimic.data.frames import frames_window_index, window_features
+    from gazemimic.data.scene import feature_matrix, scene_state
+    from gazemimic.training.augment import AugmentedPool, window_keys
+    from gazemimic.training.splits import situation_changes
+
+    for path in (frames_path, augmented_path):
+        if not path.exists():
+            raise GazemimicError(f"{path}: not found (run the frames and augment stages first: dvc repro augment)")
+    frames = pd.read_parquet(frames_path, columns=["participant", "step", "label"])
+    win = params.windows
+    idx = frames_window_index(frames, win.length, win.stride)
+    scene = feature_matrix(scene_state(scenario))
+    pool = AugmentedPool.load(augmented_path)
+    position = {k: i for i, k in enumerate(window_keys(idx))}
+    try:
+        source = np.array([position[k] for k in pool.source_key], dtype=np.int64)
+    except KeyError as exc:
+        raise GazemimicError(f"{augmented_path}: augmented window from {exc.args[0]}, which is not an original window "
+                             "of these frames (stale augment output: run dvc repro augment)") from None
+    return TrainingData(window_features(scene, idx.end_step, win.length), idx.label, idx.participant, idx.end_step,
+                        pool.X, pool.label, source, idx.end_step[source] + pool.shift, situation_changes(scenario),
+                        scenario.n_steps)
+
+
+def fold_arrays(data: TrainingData, fold, n_classes: int, seed: int, *, protocol: str, window: int):
+    """Training part = the fold's original training windows + a balancing draw of augmented copies of them.
+
+    Under time_block a jittered copy of a window at the edge of the purge gap could reach into held-out
+    steps (inputs are scene-only, so steps are shared across participants): such copies are left out.
+    """
+    from gazemimic.training.augment import balance
+    from gazemimic.training.datamodule import FoldArrays
+    from gazemimic.training.splits import augmented_membership, clear_of_held_out
+
+    allowed = augmented_membership(fold, data.pool_source)
+    if protocol == "time_block":
+        allowed &= clear_of_held_out(fold, data.end_step, data.pool_end_step, window=window)
+    allowed = np.flatnonzero(allowed)
+    picked = allowed[balance(data.label[fold.train], data.pool_label[allowed], n_classes, seed)]
+    X_train = np.concatenate([data.X[fold.train], data.pool_X[picked]])
+    y_train = np.concatenate([data.label[fold.train], data.pool_label[picked]])
+    return FoldArrays(X_train, y_train, data.X[fold.val], data.label[fold.val]), len(picked)
+
+
+def _quiet_lightning() -> None:
+    for name in ("lightning.pytorch.utilities.rank_zero", "lightning.pytorch.accelerators.cuda", "lightning.fabric"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+
+
+def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: int, logger=None):
+    """One Lightning fit; returns (module with the best validation weights, scaler, info)."""
+    import lightning as L
+    import torch
+    from lightning.pytorch.callbacks import EarlyStopping
+
+    from gazemimic.training.datamodule import FoldDataModule
+    from gazemimic.training.module import GazeClassifier, RestoreBest
+
+    tp = params.train
+    _quiet_lightning()
+    if tp.threads:
+        torch.set_num_threads(tp.threads)
+    L.seed_everything(seed, workers=True, verbose=False)
+    dm = FoldDataModule(arrays, batch_size=tp.batch_size, seed=seed)
+    module = GazeClassifier(model_name, n_classes, lr=tp.lr, window=arrays.X_train.shape[1], n_features=arrays.X_train.shape[2])
+    best = RestoreBest("val_acc")
+    trainer = L.Trainer(
+        max_epochs=tp.max_epochs,
+        accelerator=tp.accelerator,
+        devices=tp.devices,
+        strategy=tp.strategy,
+        num_nodes=tp.num_nodes,
+        callbacks=[best, EarlyStopping(monitor="val_acc", mode="max", patience=tp.patience)],
+        logger=logger if logger is not None else False,
+        enable_checkpointing=False,
+        enable_model_summary=False,
+        enable_progress_bar=tp.progress_bar,
+        num_sanity_val_steps=0,
+        deterministic=True,
+        log_every_n_steps=10,
+    )
+    started = time.perf_counter()
+    trainer.fit(module, datamodule=dm)
+    seconds = time.perf_counter() - started
+    info = {
+        "epochs": int(trainer.current_epoch),
+        "best_epoch": best.best_epoch,
+        "best_val_acc": best.best_score,
+        "seconds": round(seconds, 2),
+        "train_windows": int(len(arrays.y_train)),
+        "val_windows": int(len(arrays.y_val)),
+        "samples_per_s": round(len(arrays.y_train) * max(trainer.current_epoch, 1) / seconds, 1),
+    }
+    return module.cpu(), dm.scaler, info
+
+
+def _prediction_rows(protocol, fold_index, split, idx, data: TrainingData, proba) -> dict:
+    return {
+        "protocol": np.full(len(idx), protocol, dtype=object),
+        "fold": np.full(len(idx), fold_index, dtype=np.int16),
+        "split": np.full(len(idx), split, dtype=object),
+        "window": idx.astype(np.int64),
+        "participant": data.participant[idx],
+        "end_step": data.end_step[idx],
+        "label": data.label[idx].astype(np.int16),
+        "proba": proba,
+    }
+
+
+def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_dir: Path, params: Params, model_name: str) -> dict:
+    import pandas as pd
+    from lightning.pytorch.loggers import MLFlowLogger
+    from tqdm import tqdm
+
+    from gazemimic.data.scenario import load_scenario
+    from gazemimic.training import tracking
+    from gazemimic.training.module import predict_proba
+    from gazemimic.training.splits import final_split, make_folds
+
+    sc = load_scenario(scenario_path)
+    spec = params.label_spec(sc.name)
+    data = load_training_data(sc, frames_path, augmented_path, params)
+    n_classes = spec.n_classes
+    cv = params.cv
+    split_kw = dict(window=params.windows.length, val_fraction=cv.val_fraction,
+                    situation_changes=data.situation_changes, n_steps=data.n_steps)
+    uri = tracking.tracking_uri()
+    client = tracking.client(uri)
+    exp_id = tracking.experiment_id(client, f"{params.mlflow.experiment_prefix}{sc.name}")
+    provenance = {
+        "git_commit": tracking.git_commit(),
+        "data.frames_md5": tracking.file_md5(frames_path),
+        "data.augmented_md5": tracking.file_md5(augmented_path),
+        "scenario": sc.name,
+        "model": model_name,
+    }
+    section_params = {}
+    for section in ("windows", "augment", "cv", "train"):
+        section_params.update(tracking.flatten(section, getattr(params, section).model_dump()))
+    section_params["labels.edges"] = str(spec.edges)
+
+    rows: list[dict] = []
+    runs: dict[str, dict] = {}
+    log.info("%s/%s: %d windows (%d augmented in the pool), protocols %s, %d folds, tracking %s",
+             sc.name, model_name, len(data.label), len(data.pool_label), cv.protocols, cv.k, uri)
+    for protocol in cv.protocols:
+        folds = make_folds(protocol, data.participant, data.end_step, data.label, k=cv.k, seed=cv.seed, **split_kw)
+        parent = client.create_run(exp_id, run_name=f"{model_name}-{protocol}",
+                                   tags={"model": model_name, "protocol": protocol, "scenario": sc.name, "kind": "cv"})
+        tracking.log_params(client, parent.info.run_id, {**section_params, **provenance, "protocol": protocol})
+        runs[protocol] = {"parent": parent.info.run_id, "folds": []}
+        for fold in tqdm(folds, desc=f"{sc.name}/{model_name} {protocol}", unit="fold", leave=True):
+            child = client.create_run(exp_id, run_name=f"{model_name}-{protocol}-fold{fold.index}",
+                                      tags={"mlflow.parentRunId": parent.info.run_id, "model": model_name,
+                                            "protocol": protocol, "fold": str(fold.index), "kind": "fold"})
+            arrays, n_aug = fold_arrays(data, fold, n_classes, seed=cv.seed + fold.index, protocol=protocol,
+                                        window=params.windows.length)
+            logger = MLFlowLogger(tracking_uri=uri, run_id=child.info.run_id)
+            module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=params.train.seed + fold.index, logger=logger)
+            client.set_terminated(child.info.run_id, "FINISHED")
+            for split, idx in (("test", fold.test), ("train", fold.train)):
+                proba = predict_proba(module, scaler.transform(data.X[idx]))
+                rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba))
+            test_acc = float(np.mean(rows[-2]["proba"].argmax(axis=1) == data.label[fold.test]))
+            info.update(fold=fold.index, run_id=child.info.run_id, augmented=n_aug, test_windows=int(len(fold.test)),
+                        test_top1=round(test_acc, 4))
+            runs[protocol]["folds"].append(info)
+            tqdm.write(f"{sc.name}/{model_name} {protocol} fold {fold.index}: test top-1 {test_acc:.3f}, "
+                       f"best val top-1 {info['best_val_acc']:.3f} at epoch {info['best_epoch']}, "
+                       f"{info['epochs']} epochs, {info['seconds']:.0f} s")
+        client.set_terminated(parent.info.run_id, "FINISHED")
+
+    # the final model: all windows, validation carved per the default protocol
+    fold = final_split(cv.default, data.participant, data.end_step, data.label, seed=cv.seed, **split_kw)
+    final = client.create_run(exp_id, run_name=f"{model_name}-final",
+                              tags={"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final"})
+    tracking.log_params(client, final.info.run_id, {**section_params, **provenance, "protocol": cv.default})
+    arrays, n_aug = fold_arrays(data, fold, n_classes, seed=cv.seed, protocol=cv.default, window=params.windows.length)
+    module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=params.train.seed,
+                                   logger=MLFlowLogger(tracking_uri=uri, run_id=final.info.run_id))
+    client.set_terminated(final.info.run_id, "FINISHED")
+    info.update(run_id=final.info.run_id, augmented=n_aug)
+    runs["final"] = info
+    log.info("%s/%s final fit: best val top-1 %.3f at epoch %s", sc.name, model_name, info["best_val_acc"], info["best_epoch"])
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    save_checkpoint(out_dir / "model.ckpt", module, scaler, sc, spec, params, model_name, info, provenance)
+    write_predictions(out_dir / "predictions.parquet", rows, n_classes)
+    summary = {"scenario": sc.name, "model": model_name, "tracking_uri": uri, "experiment_id": exp_id,
+               "provenance": provenance, "runs": runs}
+    (out_dir / "train.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
+def write_predictions(path: Path, rows: list[dict], n_classes: int) -> None:
+    import pandas as pd
+
+    frames = []
+    for r in rows:
+        cols = {k: v for k, v in r.items() if k != "proba"}
+        for c in range(n_classes):
+            cols[f"p{c}"] = r["proba"][:, c].astype(np.float32)
+        frames.append(pd.DataFrame(cols))
+    pd.concat(frames, ignore_index=True).to_parquet(path, index=False)
+
+
+def save_checkpoint(path: Path, module, scaler, sc, spec, params: Params, model_name: str, info: dict, provenance: dict) -> None:
+    import torch
+
+    torch.save(
+        {
+            "format": "gazemimic-checkpoint/1",
+            "model": model_name,
+            "n_classes": spec.n_classes,
+            "state_dict": module.net.state_dict(),
+            "scaler": scaler.to_dict(),
+            "class_edges_deg": spec.edges,
+            "class_centres_deg": spec.centres,
+            "feature_names": sc.feature_names,
+            "window": params.windows.length,
+            "step_s": sc.step_s,
+            "scenario": sc.name,
+            "params": {s: getattr(params, s).model_dump() for s in ("windows", "augment", "cv", "train")},
+            "fit": info,
+            "provenance": provenance,
+        },
+        path,
+    )
+
+
+def load_checkpoint(path: Path):
+    """(network in eval mode, checkpoint dict)."""
+    import torch
+
+    from gazemimic.models import build_model
+
+    if not path.exists():
+        raise GazemimicError(f"{path}: checkpoint not found (run the train stage first)")
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    if ckpt.get("format") != "gazemimic-checkpoint/1":
+        raise GazemimicError(f"{path}: not a gazemimic checkpoint")
+    net = build_model(ckpt["model"], ckpt["n_classes"], n_features=len(ckpt["feature_names"]), window=ckpt["window"])
+    net.load_state_dict(ckpt["state_dict"])
+    return net.eval(), ckpt
