@@ -101,7 +101,7 @@ stages:
       - models/${item.scenario}/${item.model}/train.json
 
   evaluate:
-    cmd: gazemimic evaluate --models models --processed ${data.processed_dir} --reports reports
+    cmd: gazemimic evaluate --models models --reports reports
     deps:
       - models/scenario1/lstm/predictions.parquet
       - models/scenario1/transformer/predictions.parquet

@@ -42,9 +42,9 @@ frames:
 windows:
   length: 30                # 3 s of 0.1 s steps, as in the paper
   # Use every stride-th end step. Inputs are scene-only, so windows ending at neighbouring steps are
-  # nearly identical; stride 10 (one window a second per participant) keeps every situation and
-  # every participant while cutting training time tenfold (the paper profile uses 1).
-  stride: 10
+  # nearly identical; stride 15 (one window per 1.5 s per participant) keeps every participant and
+  # every situation of a few seconds while cutting training time fifteenfold (the paper profile: 1).
+  stride: 15
 
 labels:
   # Class edges in degrees (signed, 0 = ahead, + = right). Yaw beyond the outer edges falls in the
@@ -62,15 +62,15 @@ augment:
   # own training windows only.
   max_shift: 3
   noise_std: 0.05
-  pool_factor: 1.6
+  pool_factor: 2.0
   tolerance: 0.05           # balanced = every class within 5% of the largest after augmentation
   seed: 7
 
 # --- training -------------------------------------------------------------------------------------
 # The default profile is sized so that `make repro` (both scenarios, both models, three protocols,
-# final fits) finishes in well under 60 minutes on a 2-core CPU, where the LSTM trains at ~3,500 and
-# the Transformer at ~700 windows/s: stride 10, 4 folds, at most 12 epochs with patience 3, batch
-# 128. The paper profile (every window, 10 folds, 100 epochs, patience 10, Keras's batch 32) is one
+# final fits) finishes in under 60 minutes on a 2-core CPU, where the LSTM trains at ~3,000 and the
+# Transformer at ~700 windows/s: stride 15, 4 folds (13 fits per scenario and model), at most 10
+# epochs with patience 3, batch 128. The paper profile (every window, 10 folds, 100 epochs, patience 10, Keras's batch 32) is one
 # command on a GPU machine:
 #   dvc exp run -S windows.stride=1 -S cv.k=10 -S train.max_epochs=100 -S train.patience=10 \
 #               -S train.batch_size=32 -S train.accelerator=auto
@@ -82,7 +82,7 @@ cv:
   seed: 7
 
 train:
-  max_epochs: 12
+  max_epochs: 10
   patience: 3               # EarlyStopping on validation top-1 accuracy; best weights restored
   batch_size: 128
   lr: 0.001                 # Adam, as in the paper

@@ -74,3 +74,44 @@ def repo_copy(tmp_path) -> Path:
             shutil.copy2(src, dst / item)
     shutil.copytree(REPO / ".dvc", dst / ".dvc", ignore=shutil.ignore_patterns("cache", "tmp", "config.local"))
     return dst
+
+
+def tiny_training_params(params: Params, **train) -> Params:
+    """The smoke profile the tests train with: few windows, 2 folds, 2 epochs, no progress bars."""
+    return params.model_copy(update={
+        "windows": params.windows.model_copy(update={"stride": 30}),
+        "cv": params.cv.model_copy(update={"k": 2}),
+        "train": params.train.model_copy(update={"max_epochs": 2, "patience": 1, "batch_size": 64,
+                                                 "progress_bar": False, **train}),
+    })
+
+
+@pytest.fixture(scope="session")
+def tiny_params(params) -> Params:
+    return tiny_training_params(params)
+
+
+@pytest.fixture(scope="session")
+def trained_tiny(tmp_path_factory, small_study, tiny_params) -> dict:
+    """Both models trained on both scenarios of the small study with the smoke profile, tracked in sqlite."""
+    from gazemimic.training.augment import run_augment
+    from gazemimic.training.train import run_train
+
+    root = tmp_path_factory.mktemp("trained")
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    old = os.environ.get("MLFLOW_TRACKING_URI")
+    os.environ["MLFLOW_TRACKING_URI"] = uri
+    try:
+        for name in SCENARIOS:
+            scenario = REPO / "data" / "scenarios" / f"{name}.yaml"
+            frames = small_study / "processed" / name / "frames.parquet"
+            aug = root / "augment" / name
+            run_augment(scenario, frames, aug, tiny_params)
+            for model in ("lstm", "transformer"):
+                run_train(scenario, frames, aug / "augmented.npz", root / "models" / name / model, tiny_params, model)
+    finally:
+        if old is None:
+            os.environ.pop("MLFLOW_TRACKING_URI", None)
+        else:
+            os.environ["MLFLOW_TRACKING_URI"] = old
+    return {"root": root, "uri": uri, "models": root / "models", "params": tiny_params}

@@ -78,7 +78,7 @@ def _cmd_train(args: argparse.Namespace) -> None:
 def _cmd_evaluate(args: argparse.Namespace) -> None:
     from gazemimic.evaluation.evaluate import run_evaluate
 
-    run_evaluate(Path(args.models), Path(args.processed), Path(args.reports), _params(args))
+    run_evaluate(Path(args.models), Path(args.reports), _params(args))
 
 
 def _cmd_model_info(args: argparse.Namespace) -> None:
@@ -142,7 +142,6 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("evaluate", _cmd_evaluate, "score every model beside baselines and the consensus ceiling")
     p.add_argument("--models", default="models", help="folder with <scenario>/<model>/predictions.parquet")
-    p.add_argument("--processed", default="data/processed", help="folder with <scenario>/frames.parquet")
     p.add_argument("--reports", default="reports", help="output folder for results.md")
 
     p = add("model-info", _cmd_model_info, "print a model's trainable parameter count")

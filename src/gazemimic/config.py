@@ -117,7 +117,7 @@ class WindowParams(_Section):
 class AugmentParams(_Section):
     max_shift: int = Field(3, ge=0)
     noise_std: float = Field(0.05, ge=0)
-    pool_factor: float = Field(1.6, ge=1.0)
+    pool_factor: float = Field(2.0, ge=1.0)
     tolerance: float = Field(0.05, ge=0, le=1)
     seed: int = 7
 

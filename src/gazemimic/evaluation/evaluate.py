@@ -188,7 +188,7 @@ def _log_to_mlflow(model_dir: Path, result: dict, fold_pngs: dict[str, Path], re
         client.log_artifact(parent, str(results_md))
 
 
-def run_evaluate(models_dir: Path, processed_dir: Path, reports_dir: Path, params: Params) -> dict:
+def run_evaluate(models_dir: Path, reports_dir: Path, params: Params, models: tuple[str, ...] = MODELS) -> dict:
     import pandas as pd
 
     from gazemimic.data.scenario import load_scenario
@@ -200,7 +200,7 @@ def run_evaluate(models_dir: Path, processed_dir: Path, reports_dir: Path, param
         spec = params.label_spec(scenario)
         state = scene_state(sc)
         all_results[scenario] = {}
-        for model in MODELS:
+        for model in models:
             model_dir = models_dir / scenario / model
             result, fold_rows, confusions = evaluate_model(model_dir, state, spec, params)
             all_results[scenario][model] = result

@@ -59,16 +59,17 @@ def make_pool(
     pool_factor: float,
     seed: int,
 ) -> AugmentedPool:
-    """Copies of every window of each class rarer than the largest, `pool_factor` times what global balance needs."""
+    """Copies of every window, about `pool_factor` times as many as balancing the whole data set needs."""
     rng = np.random.default_rng(seed)
     counts = np.bincount(idx.label, minlength=n_classes)
     target = counts.max()
     keys = window_keys(idx)
     parts: list[tuple[np.ndarray, np.ndarray]] = []
     for c in range(n_classes):
-        if counts[c] == 0 or counts[c] == target:
+        if counts[c] == 0:
             continue
-        per_source = int(np.ceil(pool_factor * (target / counts[c] - 1.0)))
+        # even the largest class gets copies: in some fold's training part another class is larger
+        per_source = max(1, int(np.ceil(pool_factor * target / counts[c])) - 1)
         sources = np.repeat(np.flatnonzero(idx.label == c), per_source)
         parts.append((sources, _nonzero_shifts(rng, len(sources), max_shift)))
     if not parts:
@@ -91,9 +92,15 @@ def balance(train_labels: np.ndarray, pool_labels: np.ndarray, n_classes: int, s
     chosen = []
     for c in range(n_classes):
         candidates = np.flatnonzero(pool_labels == c)
-        need = min(int(target - counts[c]), len(candidates))
-        if need > 0:
-            chosen.append(rng.choice(candidates, size=need, replace=False))
+        need = int(target - counts[c])
+        if need <= 0 or len(candidates) == 0:
+            continue
+        # distinct copies first; a fold whose training part is far rarer in a class than the whole data
+        # set (a time block that holds most of it) repeats some copies rather than stay unbalanced
+        take = rng.choice(candidates, size=min(need, len(candidates)), replace=False)
+        if need > len(candidates):
+            take = np.concatenate([take, rng.choice(candidates, size=need - len(candidates), replace=True)])
+        chosen.append(take)
     return np.sort(np.concatenate(chosen)) if chosen else np.zeros(0, dtype=np.int64)
 
 

@@ -121,7 +121,7 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
         enable_progress_bar=tp.progress_bar,
         num_sanity_val_steps=0,
         deterministic=True,
-        log_every_n_steps=10,
+        log_every_n_steps=1,
     )
     started = time.perf_counter()
     trainer.fit(module, datamodule=dm)

@@ -1,0 +1,81 @@
+"""Training: cross-validation under every protocol, the final checkpoint, MLflow runs nested by fold."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from gazemimic.training.train import load_checkpoint
+
+
+@pytest.mark.parametrize("scenario", ["scenario1", "scenario2"])
+@pytest.mark.parametrize("model", ["lstm", "transformer"])
+def test_every_original_window_is_tested_once_per_protocol(trained_tiny, scenario, model):
+    preds = pd.read_parquet(trained_tiny["models"] / scenario / model / "predictions.parquet")
+    n_classes = 6 if scenario == "scenario1" else 7
+    proba = preds[[f"p{c}" for c in range(n_classes)]].to_numpy()
+    np.testing.assert_allclose(proba.sum(axis=1), 1.0, atol=1e-5)
+    tested = preds[preds["split"] == "test"]
+    windows = None
+    for protocol, group in tested.groupby("protocol"):
+        counts = group["window"].value_counts()
+        assert (counts == 1).all(), protocol
+        windows = set(group["window"]) if windows is None else windows
+        assert set(group["window"]) == windows  # the same original windows under every protocol
+    assert set(tested["protocol"]) == {"time_block", "participant", "window"}
+    # a fold never trains on what it tests
+    for (protocol, fold), group in preds.groupby(["protocol", "fold"]):
+        assert not set(group.loc[group["split"] == "train", "window"]) & set(group.loc[group["split"] == "test", "window"])
+
+
+def test_final_checkpoint_is_self_describing(trained_tiny, repo):
+    net, ckpt = load_checkpoint(trained_tiny["models"] / "scenario2" / "lstm" / "model.ckpt")
+    assert ckpt["model"] == "lstm" and ckpt["n_classes"] == 7 and ckpt["window"] == 30
+    assert len(ckpt["feature_names"]) == 24 and len(ckpt["scaler"]["mean"]) == 24
+    assert ckpt["class_edges_deg"] == [-90, -64, -38, -13, 13, 38, 64, 90]
+    assert ckpt["provenance"]["data.frames_md5"]
+    import torch
+
+    out = net(torch.zeros(3, 30, 24))
+    assert out.shape == (3, 7)
+
+
+def test_mlflow_runs_are_nested_by_fold_without_duplicates(trained_tiny):
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=trained_tiny["uri"])
+    exp = client.get_experiment_by_name("gazemimic-scenario1")
+    runs = client.search_runs([exp.experiment_id], max_results=1000)
+    k = trained_tiny["params"].cv.k
+    # per model: a parent per protocol, k children each, one final run — nothing else
+    assert len(runs) == 2 * (3 + 3 * k + 1)
+    parents = {r.info.run_id: r for r in runs if r.data.tags.get("kind") == "cv"}
+    children = [r for r in runs if r.data.tags.get("kind") == "fold"]
+    assert len(parents) == 6 and len(children) == 6 * k
+    for child in children:
+        parent = parents[child.data.tags["mlflow.parentRunId"]]
+        assert parent.data.tags["protocol"] == child.data.tags["protocol"]
+        history = client.get_metric_history(child.info.run_id, "val_acc")
+        assert len(history) >= 1  # Lightning's per-epoch curve went into the fold's own run
+        assert "train_loss" in child.data.metrics
+    some_parent = next(iter(parents.values()))
+    assert some_parent.data.params["cv.k"] == str(k)
+    assert some_parent.data.params["git_commit"]
+    summary = json.loads((trained_tiny["models"] / "scenario1" / "lstm" / "train.json").read_text())
+    assert summary["runs"]["final"]["run_id"] in {r.info.run_id for r in runs}
+
+
+def test_same_seed_same_metrics(trained_tiny, small_study, repo, tmp_path, monkeypatch):
+    from gazemimic.training.train import run_train
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'again.db'}")
+    scenario = repo / "data/scenarios/scenario2.yaml"
+    frames = small_study / "processed/scenario2/frames.parquet"
+    aug = trained_tiny["root"] / "augment" / "scenario2" / "augmented.npz"
+    run_train(scenario, frames, aug, tmp_path / "again", trained_tiny["params"], "lstm")
+    first = pd.read_parquet(trained_tiny["models"] / "scenario2" / "lstm" / "predictions.parquet")
+    again = pd.read_parquet(tmp_path / "again" / "predictions.parquet")
+    pd.testing.assert_frame_equal(first, again)
