@@ -1,0 +1,103 @@
+"""The model card: what an exported ONNX model needs to be used without its training code.
+
+`model.json` lies beside `model.onnx` (and is copied into the ONNX file's metadata_props, without the
+file's own hash, which it cannot contain). The runtime reads only this card and the ONNX file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gazemimic.errors import GazemimicError
+
+CARD_FORMAT = "gazemimic-model-card/1"
+METADATA_KEY = "gazemimic_model_card"  # key of the card in the ONNX metadata_props
+
+
+@dataclass(frozen=True)
+class ModelCard:
+    scenario: str
+    model: str  # "lstm" | "transformer"
+    feature_names: list[str]  # the model input's 24 columns, in order, as the scene matrix names them
+    window: int  # steps per input window (30)
+    step_s: float  # seconds per step (0.1)
+    class_edges_deg: list[float]
+    class_centres_deg: list[float]  # the yaw each class stands for (viewer's frame, + = right)
+    input_name: str = "x"
+    output_name: str = "proba"
+    opset: int = 17
+    exporter: str = "legacy"
+    onnx_sha256: str = ""  # sha256 of model.onnx (empty inside the ONNX metadata copy)
+    training_data: dict[str, str] = field(default_factory=dict)  # DVC content hashes of the data it learned from
+    params: dict[str, Any] = field(default_factory=dict)
+    cv_results: dict[str, Any] = field(default_factory=dict)  # per protocol: test/ceiling scores
+    package_version: str = ""
+    git_commit: str = ""
+    format: str = CARD_FORMAT
+
+    @property
+    def n_classes(self) -> int:
+        return len(self.class_centres_deg)
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=2, sort_keys=False) + "\n"
+
+    def without_hash(self) -> ModelCard:
+        from dataclasses import replace
+
+        return replace(self, onnx_sha256="")
+
+    @classmethod
+    def from_dict(cls, data: dict, source: object = "model card") -> ModelCard:
+        if not isinstance(data, dict) or data.get("format") != CARD_FORMAT:
+            raise GazemimicError(f"{source}: not a gazemimic model card (format {CARD_FORMAT} expected)")
+        known = set(cls.__dataclass_fields__)
+        try:
+            card = cls(**{k: v for k, v in data.items() if k in known})
+        except TypeError as exc:
+            raise GazemimicError(f"{source}: incomplete model card: {exc}") from None
+        if len(card.class_edges_deg) != card.n_classes + 1:
+            raise GazemimicError(f"{source}: class_edges_deg must have one more entry than class_centres_deg")
+        return card
+
+    @classmethod
+    def load(cls, path: Path) -> ModelCard:
+        try:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise GazemimicError(f"{path}: model card not found") from None
+        except (OSError, ValueError) as exc:
+            raise GazemimicError(f"{path}: unreadable model card: {exc}") from None
+        return cls.from_dict(data, path)
+
+
+def sha256_file(path: Path) -> str:
+    h = hashlib.sha256()
+    with Path(path).open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def card_path_for(onnx_path: Path) -> Path:
+    return Path(onnx_path).with_name("model.json") if Path(onnx_path).name == "model.onnx" else Path(onnx_path).with_suffix(".json")
+
+
+def verified_card(onnx_path: Path, card_path: Path | None = None) -> ModelCard:
+    """The card of an ONNX file, after checking the file's sha256 against it (a tampered or
+    mismatched model is refused with one line saying so)."""
+    onnx_path = Path(onnx_path)
+    card = ModelCard.load(card_path or card_path_for(onnx_path))
+    if not onnx_path.exists():
+        raise GazemimicError(f"{onnx_path}: model file not found")
+    actual = sha256_file(onnx_path)
+    if actual != card.onnx_sha256:
+        raise GazemimicError(
+            f"{onnx_path}: sha256 {actual[:12]}… does not match its model card ({card.onnx_sha256[:12] or 'none'}…): "
+            "the file was changed or belongs to another card; refusing to load it"
+        )
+    return card
