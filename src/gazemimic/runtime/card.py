@@ -27,6 +27,9 @@ class ModelCard:
     step_s: float  # seconds per step (0.1)
     class_edges_deg: list[float]
     class_centres_deg: list[float]  # the yaw each class stands for (viewer's frame, + = right)
+    # the scenario file's content (entities, events, features, near_m): the runtime rebuilds the 24
+    # features from perception exactly as the scene matrix defines them (gazemimic.data.scene)
+    scenario_spec: dict[str, Any] = field(default_factory=dict)
     input_name: str = "x"
     output_name: str = "proba"
     opset: int = 17
@@ -42,6 +45,12 @@ class ModelCard:
     @property
     def n_classes(self) -> int:
         return len(self.class_centres_deg)
+
+    def scenario(self):
+        """The scenario this model was trained on, as a validated `Scenario`."""
+        from gazemimic.data.scenario import Scenario
+
+        return Scenario.model_validate(self.scenario_spec)
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2, sort_keys=False) + "\n"
