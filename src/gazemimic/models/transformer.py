@@ -18,6 +18,8 @@ import math
 import torch
 from torch import nn
 
+from gazemimic.models.lstm import keras_dense_init_
+
 LAYER_NORM_EPS = 1e-6
 
 
@@ -26,12 +28,6 @@ def _glorot_uniform_(tensor: torch.Tensor, fan_in: int, fan_out: int) -> None:
     limit = math.sqrt(6.0 / (fan_in + fan_out))
     with torch.no_grad():
         tensor.uniform_(-limit, limit)
-
-
-def _keras_dense_init_(layer: nn.Linear) -> None:
-    """Keras's Dense defaults: glorot-uniform kernel, zero bias."""
-    nn.init.xavier_uniform_(layer.weight)
-    nn.init.zeros_(layer.bias)
 
 
 class KerasMultiHeadSelfAttention(nn.Module):
@@ -87,8 +83,8 @@ class EncoderBlock(nn.Module):
         self.ff_out = nn.Linear(ff_units, d_model)
         self.norm2 = nn.LayerNorm(d_model, eps=LAYER_NORM_EPS)
         nn.init.uniform_(self.position, -0.05, 0.05)
-        _keras_dense_init_(self.ff_in)
-        _keras_dense_init_(self.ff_out)
+        keras_dense_init_(self.ff_in)
+        keras_dense_init_(self.ff_out)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         x = x + self.position  # (T, D) broadcasts over the batch; T must equal the window
@@ -118,7 +114,7 @@ class TransformerClassifier(nn.Module):
             )
         )
         self.head = nn.Linear(n_features, n_classes)
-        _keras_dense_init_(self.head)
+        keras_dense_init_(self.head)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.head(self.blocks(x).amax(dim=1))
