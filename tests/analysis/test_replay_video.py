@@ -1,0 +1,209 @@
+"""`gazemimic replay-video`: robot gaze from the ONNX model over the scene, human gaze from frames, GIF + strip."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gazemimic.analysis import replay_video as rv
+from gazemimic.cli import main
+from gazemimic.data.scenario import load_scenario
+from gazemimic.data.scene import feature_matrix, scene_state
+from gazemimic.errors import GazemimicError
+
+REPO = Path(__file__).resolve().parents[2]
+SCENARIO = REPO / "data" / "scenarios" / "scenario2.yaml"
+EDGES = [-90.0, -64.0, -38.0, -13.0, 13.0, 38.0, 64.0, 90.0]
+CENTRES = [(a + b) / 2 for a, b in zip(EDGES, EDGES[1:])]
+
+# the exporters warn about themselves; the checks below are the real ones
+pytestmark = pytest.mark.filterwarnings("ignore")
+
+
+def make_model(folder: Path, scenario: Path = SCENARIO, seed: int = 0) -> Path:
+    """A tiny softmax classifier (a Linear on the window's last step) exported with its card."""
+    torch = pytest.importorskip("torch")
+    from torch import nn
+
+    from gazemimic.models.onnx_export import export_onnx
+    from gazemimic.runtime.card import ModelCard, sha256_file
+
+    class Tiny(nn.Module):
+        def __init__(self) -> None:
+            super().__init__()
+            self.lin = nn.Linear(24, len(CENTRES))
+
+        def forward(self, x):
+            return torch.softmax(self.lin(x[:, -1, :]) * 4.0, dim=-1)
+
+    torch.manual_seed(seed)
+    path = export_onnx(Tiny().eval(), folder / "model.onnx", exporter="legacy")
+    sc = load_scenario(scenario)
+    card = ModelCard(scenario=sc.name, model="lstm", feature_names=sc.feature_names, window=30, step_s=0.1,
+                     class_edges_deg=EDGES, class_centres_deg=CENTRES,
+                     scenario_spec=sc.model_dump(mode="json", by_alias=True), onnx_sha256=sha256_file(path))
+    (folder / "model.json").write_text(card.to_json())
+    return path
+
+
+def make_frames(path: Path, n_steps: int = 1200, participants: int = 4, seed: int = 0) -> Path:
+    import pandas as pd
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(n_steps) * 0.1
+    rows = []
+    for p in range(participants):
+        yaw = 40 * np.sin(t / 6 + p * 0.3) + rng.normal(0, 8, n_steps)
+        yaw[rng.random(n_steps) < 0.05] = np.nan
+        label = np.where(np.isnan(yaw), -1, np.searchsorted(EDGES[1:-1], np.nan_to_num(yaw)))
+        rows.append(pd.DataFrame({"participant": f"P{p + 1:02d}", "step": np.arange(n_steps, dtype=np.int32),
+                                  "time_s": t, "yaw_deg": yaw, "label": label.astype(np.int8)}))
+    pd.concat(rows).to_parquet(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def model(tmp_path_factory) -> Path:
+    return make_model(tmp_path_factory.mktemp("model"))
+
+
+@pytest.fixture(scope="module")
+def frames(tmp_path_factory) -> Path:
+    return make_frames(tmp_path_factory.mktemp("frames") / "frames.parquet")
+
+
+def test_rate_limit():
+    target = np.array([0, 60, 60, 60, 60, 60, -30, -30, -30, -30])
+    head = rv.rate_limit(target, 25.0)
+    assert np.all(np.abs(np.diff(np.concatenate([[0.0], head]))) <= 25.0 + 1e-9)
+    assert head[:6].tolist() == [0, 25, 50, 60, 60, 60]
+    assert head[-1] == -30
+
+
+def test_scene_windows_end_at_each_step():
+    scene = feature_matrix(scene_state(load_scenario(SCENARIO)))
+    x = rv.scene_windows(scene, 30)
+    assert x.shape == (len(scene) - 29, 30, 24) and x.dtype == np.float32
+    np.testing.assert_array_equal(x[0], scene[:30])
+    np.testing.assert_array_equal(x[71], scene[71:101])  # x[i] ends at step i + 29
+
+
+def test_robot_gaze_looks_ahead_then_follows_class_centres(model):
+    from gazemimic.runtime.card import verified_card
+
+    card = verified_card(model)
+    scene = feature_matrix(scene_state(load_scenario(SCENARIO)))
+    target, head = rv.robot_gaze(model, card, scene, max_speed_deg_s=120.0)
+    assert len(target) == len(scene) == len(head)
+    assert np.all(target[:29] == 0.0) and np.all(head[:29] == 0.0)
+    assert set(np.unique(target[29:])) <= set(CENTRES)
+    assert len(np.unique(target[29:])) > 1  # the scene changes, and so does the class
+    assert np.max(np.abs(np.diff(head))) <= 12.0 + 1e-9  # 120 deg/s at 0.1 s steps
+
+
+def test_human_gaze_is_the_circular_mean_ignoring_nan(tmp_path):
+    import pandas as pd
+
+    path = tmp_path / "frames.parquet"
+    pd.DataFrame({"participant": ["A", "B", "C", "A", "B"], "step": [0, 0, 0, 1, 1],
+                  "time_s": [0.0, 0.0, 0.0, 0.1, 0.1], "yaw_deg": [170.0, -170.0, np.nan, np.nan, np.nan],
+                  "label": [0, 0, -1, -1, -1]}).to_parquet(path)
+    mean, sd, n = rv.human_gaze(path, 3)
+    assert abs(abs(mean[0]) - 180.0) < 1e-6  # 170 and -170 meet at 180, not at 0
+    assert n.tolist() == [2, 0, 0]
+    assert np.isnan(mean[1]) and np.isnan(sd[2])
+    with pytest.raises(GazemimicError, match="another scenario"):
+        rv.human_gaze(path, 0)
+
+
+def test_moments_are_six_onsets_plus_one_second_spread_over_the_scenario():
+    sc = load_scenario(SCENARIO)
+    moments = rv.choose_moments(sc, first_step=29)
+    steps = [s for s, _ in moments]
+    assert len(steps) == 6 == len(set(steps)) and steps == sorted(steps)
+    onsets = {int(round((ev.t + 1.0) / sc.step_s)) for ev in sc.events}
+    assert set(steps) <= onsets and min(steps) >= 29
+    assert steps[0] < sc.n_steps / 4 and steps[-1] > 3 * sc.n_steps / 4
+    assert all(caption for _, caption in moments)
+
+
+def test_gif_and_strip(tmp_path, model, frames):
+    from PIL import Image
+
+    out = tmp_path / "reports" / "replay.gif"
+    assert rv.run_replay_video(SCENARIO, model, frames, out, every=250) == out
+    with Image.open(out) as im:
+        assert im.format == "GIF"
+        assert im.n_frames == len(range(0, 1200, 250))
+        assert im.size == (512, 384)
+    strip = tmp_path / "reports" / "replay_strip.png"
+    with Image.open(strip) as im:
+        assert im.format == "PNG"
+        steps = im.text["gazemimic_steps"].split(",")
+    assert len(steps) == 6
+
+
+def test_cli_gif(tmp_path, model, frames):
+    out = tmp_path / "r.gif"
+    rc = main(["replay-video", "--scenario", str(SCENARIO), "--model", str(model), "--frames", str(frames),
+               "--out", str(out), "--every", "600"])
+    assert rc == 0 and out.exists() and (tmp_path / "r_strip.png").exists()
+
+
+def _one_line_error(capsys, argv) -> str:
+    rc = main(argv)
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
+    return err
+
+
+def test_mp4_without_ffmpeg_is_one_line(tmp_path, model, frames, capsys, monkeypatch):
+    monkeypatch.setattr(rv, "_ffmpeg_path", lambda: None)
+    err = _one_line_error(capsys, ["replay-video", "--scenario", str(SCENARIO), "--model", str(model),
+                                   "--frames", str(frames), "--out", str(tmp_path / "r.mp4")])
+    assert "ffmpeg" in err and ".gif" in err
+    assert not (tmp_path / "r.mp4").exists()
+
+
+def test_bad_inputs_are_one_line(tmp_path, model, frames, capsys):
+    base = ["replay-video", "--scenario", str(SCENARIO), "--model", str(model), "--frames", str(frames)]
+    assert ".gif or .mp4" in _one_line_error(capsys, [*base, "--out", str(tmp_path / "r.avi")])
+    assert "nope.parquet" in _one_line_error(capsys, ["replay-video", "--scenario", str(SCENARIO), "--model", str(model),
+                                                      "--frames", str(tmp_path / "nope.parquet"),
+                                                      "--out", str(tmp_path / "r.gif")])
+    other = load_scenario(REPO / "data" / "scenarios" / "scenario1.yaml")
+    assert "scenario2" in _one_line_error(capsys, ["replay-video", "--scenario", str(REPO / "data" / "scenarios" / "scenario1.yaml"),
+                                                   "--model", str(model), "--frames", str(frames),
+                                                   "--out", str(tmp_path / "r.gif")]) and other.name == "scenario1"
+    tampered = tmp_path / "tampered"
+    tampered.mkdir()
+    (tampered / "model.onnx").write_bytes(model.read_bytes() + b"\0")
+    (tampered / "model.json").write_text((model.parent / "model.json").read_text())
+    assert "sha256" in _one_line_error(capsys, [*base[:3], "--model", str(tampered / "model.onnx"), *base[5:],
+                                                "--out", str(tmp_path / "r.gif")])
+
+
+def test_mp4_pipes_raw_frames_into_ffmpeg(tmp_path, model, frames, monkeypatch):
+    """No ffmpeg here: a stand-in records its arguments and the bytes it was fed."""
+    import json
+    import stat
+    import sys
+
+    fake = tmp_path / "ffmpeg"
+    fake.write_text(f"#!{sys.executable}\n"
+                    "import json, sys\n"
+                    "data = sys.stdin.buffer.read()\n"
+                    "open(sys.argv[-1], 'w').write(json.dumps({'args': sys.argv[1:], 'bytes': len(data)}))\n")
+    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setattr(rv, "_ffmpeg_path", lambda: str(fake))
+    out = tmp_path / "replay.mp4"
+    rv.run_replay_video(SCENARIO, model, frames, out, every=400)
+    record = json.loads(out.read_text())
+    n_frames = len(range(0, 1200, 400))
+    assert record["bytes"] == n_frames * 512 * 384 * 3
+    args = record["args"]
+    assert args[args.index("-s") + 1] == "512x384" and args[args.index("-pix_fmt") + 1] == "rgb24"
+    assert args[args.index("-r") + 1] == "0.025"  # real time: one frame per 400 steps of 0.1 s
+    assert (tmp_path / "replay_strip.png").exists()
