@@ -93,6 +93,93 @@ def _cmd_model_info(args: argparse.Namespace) -> None:
         print(f"{args.model} with {args.classes} classes: {n:,} trainable parameters")
 
 
+def _cmd_survey(args: argparse.Namespace) -> None:
+    from gazemimic.analysis.survey import run_survey
+
+    run_survey(Path(args.csv), Path(args.out))
+
+
+def _cmd_replay_video(args: argparse.Namespace) -> None:
+    from gazemimic.analysis.replay_video import run_replay_video
+
+    run_replay_video(Path(args.scenario), Path(args.model), Path(args.frames), Path(args.out), every=args.every,
+                     max_speed_deg_s=args.max_speed)
+
+
+def _cmd_kinect_bridge(args: argparse.Namespace) -> None:
+    from gazemimic.runtime.kinect_bridge import send_loop
+
+    send_loop(args.send, "kinect", hz=args.hz)
+
+
+def _cmd_export(args: argparse.Namespace) -> None:
+    from gazemimic.export.stage import run_export
+
+    result = run_export(Path(args.checkpoint), Path(args.frames) if args.frames else None, Path(args.out), _params(args),
+                        exporter=args.exporter)
+    print(f"{result['onnx']}: {result['exporter']} exporter, opset {result['opset']}, max |delta proba| "
+          f"{result['max_abs_diff']:.2e}, {result['top1_mismatches']} top-1 changes, sha256 {result['onnx_sha256'][:12]}")
+
+
+def _cmd_model_card(args: argparse.Namespace) -> None:
+    from gazemimic.export.model_card import render
+
+    print(render(Path(args.onnx)), end="")
+
+
+def _cmd_register(args: argparse.Namespace) -> None:
+    from gazemimic.export.registry import run_register
+
+    run_register(Path(args.models), _params(args))
+
+
+def _cmd_pull_model(args: argparse.Namespace) -> None:
+    from gazemimic.export.registry import pull_model
+    from gazemimic.runtime.card import ModelCard
+
+    path = pull_model(args.scenario, args.alias, Path(args.out))
+    card = ModelCard.load(path.with_name("model.json"))
+    print(f"{path}: {card.scenario}/{card.model}, sha256 {card.onnx_sha256[:12]} verified")
+
+
+def _cmd_robot(args: argparse.Namespace) -> int:
+    from gazemimic.runtime.app import run_robot  # numpy, onnxruntime, qi: never the training stack
+
+    return run_robot(args)
+
+
+def _cmd_package(args: argparse.Namespace) -> None:
+    from gazemimic.packaging.stage import run_package
+
+    run_package(_params(args), Path(args.out), scenario=args.scenario, model=args.model, models_dir=Path(args.models),
+                base_image=args.base_image, base_dir=Path(args.base_dir), tag_prefix=args.tag_prefix)
+
+
+def _cmd_base_image(args: argparse.Namespace) -> None:
+    from gazemimic.packaging.base_image import LOCAL_BASE, make_base_image
+    from gazemimic.packaging.builders import find_builder
+
+    make_base_image(find_builder(), Path(args.out), ref=args.ref or LOCAL_BASE, mirror=args.mirror, rebuild=args.rebuild)
+
+
+# `gazemimic robot` flags that default to an environment variable when it is set (the runtime image's
+# ENTRYPOINT ["gazemimic", "robot"] then runs with no arguments; flags given still win).
+ROBOT_ENV_DEFAULTS = {"--model": "MODEL", "--perception": "PERCEPTION", "--robot": "NAO_URL", "--bind": "BIND",
+                      "--status-file": "STATUS_FILE"}
+
+
+def _robot_env_defaults(robot: argparse.ArgumentParser) -> None:
+    import os
+
+    for action in robot._actions:
+        var = next((ROBOT_ENV_DEFAULTS[f] for f in action.option_strings if f in ROBOT_ENV_DEFAULTS), None)
+        if var is None:
+            continue
+        action.help = f"{action.help or ''} [env {var}]"
+        if os.environ.get(var):
+            action.default, action.required = os.environ[var], False
+
+
 # --- parser ----------------------------------------------------------------------------------------
 
 
@@ -148,6 +235,75 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", required=True, choices=["lstm", "transformer"])
     p.add_argument("--classes", required=True, type=int)
     p.add_argument("--json", action="store_true", help="print one JSON object")
+
+    p = add("survey", _cmd_survey, "questionnaire table: Likert answers -> mean, SD, median, Cronbach's alpha, chart")
+    p.add_argument("csv", help="responses CSV: one row per respondent, columns S1, S2, ... (answers 1-5)")
+    p.add_argument("--out", required=True, help="output Markdown, e.g. reports/survey.md (the chart goes beside it, .png)")
+
+    p = add("replay-video", _cmd_replay_video, "top-down replay of a scenario: stimuli, human gaze mean ± SD, robot gaze")
+    p.add_argument("--scenario", required=True, help="scenario YAML")
+    p.add_argument("--model", required=True, help="model.onnx (its model.json card beside it)")
+    p.add_argument("--frames", required=True, help="frames.parquet of the human participants")
+    p.add_argument("--out", required=True, help="output .gif or .mp4 (.mp4 needs ffmpeg); a 6-panel _strip.png goes beside it")
+    p.add_argument("--every", type=int, default=2, help="render every k-th step (default: %(default)s)")
+    p.add_argument("--max-speed", type=float, default=120.0, help="robot head speed limit, deg/s (default: %(default)s)")
+
+    p = add("kinect-bridge", _cmd_kinect_bridge, "send Kinect v2 bodies and audio beam to the robot PC (Windows, pykinect2)")
+    p.add_argument("--send", required=True, metavar="URL", help="where to send, e.g. udp://ROBOT_PC:5005")
+    p.add_argument("--hz", type=float, default=30.0, help="messages per second (default: %(default)s)")
+
+    p = add("export", _cmd_export, "export a checkpoint to ONNX (raw features in, probabilities out) with a parity check and a model card")
+    p.add_argument("--checkpoint", required=True, help="model.ckpt from the train stage")
+    p.add_argument("--frames", help="frames.parquet the model was trained on: parity also on the final fit's held-out windows")
+    p.add_argument("--out", required=True, help="output folder (model.onnx, model.json, parity.json)")
+    p.add_argument("--exporter", choices=["legacy", "dynamo"], help="override the model's default ONNX exporter")
+
+    p = add("model-card", _cmd_model_card, "print an exported model's card as markdown")
+    p.add_argument("onnx", help="model.onnx (its model.json beside it is read and its sha256 checked)")
+
+    p = add("register", _cmd_register, "register exported models in MLflow and move the champion/challenger aliases")
+    p.add_argument("--models", default="models", help="folder with <scenario>/<model>/model.onnx (default: %(default)s)")
+
+    p = add("pull-model", _cmd_pull_model, "fetch a registered model (ONNX + card) by alias, verifying its sha256")
+    p.add_argument("--scenario", required=True, help="scenario name, e.g. scenario2")
+    p.add_argument("--alias", default="champion", help="registry alias (default: %(default)s)")
+    p.add_argument("--out", required=True, help="output folder for model.onnx and model.json")
+
+    p = add("robot", _cmd_robot, "run the gaze model on a robot: perception -> ONNX -> NAO head yaw, every step")
+    p.add_argument("--model", required=True, help="model.onnx with its model.json card beside it (sha256 checked)")
+    p.add_argument("--perception", required=True,
+                   help="replay:SCENARIO.yaml (the scenario's timeline) or udp://127.0.0.1:5005 (Kinect bridge, schema v1)")
+    p.add_argument("--robot", required=True, help="sim (in process) or nao://HOST[:PORT] (a NAO over libqi, port 9559)")
+    p.add_argument("--hz", type=float, help="decisions per second (default: params runtime.hz, 10)")
+    p.add_argument("--duration", type=float, help="stop after this many seconds of loop time (default: the replay's "
+                   "length, or until SIGTERM / Ctrl-C)")
+    p.add_argument("--top-k", type=int, default=1, help="k > 1: of the k most probable classes, turn to the one "
+                   "nearest the head's heading (default: %(default)s, the most probable)")
+    p.add_argument("--log", help="JSON lines, one per step: features, probabilities, class, yaw, latencies")
+    p.add_argument("--max-speed", type=float, help="head speed limit, deg/s (default: params runtime.max_speed_deg_s)")
+    p.add_argument("--bind", help="address the UDP listener binds (default: 127.0.0.1)")
+    p.add_argument("--status-file", help="JSON status of the last step, for a HEALTHCHECK "
+                   "(python -m gazemimic.runtime.health PATH)")
+    p.add_argument("--speed", type=float, default=1.0, help="replay only: run this many times faster than real time")
+
+    p = add("package", _cmd_package, "build the robot runtime image (docker, podman or buildah) with one exported model")
+    p.add_argument("--scenario", help="scenario whose model goes in (default: params package.scenario)")
+    p.add_argument("--model", help="champion (the registry's, models/registry.json) or a model folder, e.g. lstm "
+                   "(default: params package.model)")
+    p.add_argument("--out", required=True, help="output folder: <scenario>.oci.tar, image.json, build.log")
+    p.add_argument("--models", default="models", help="folder with registry.json and <scenario>/<model>/ (default: %(default)s)")
+    p.add_argument("--base-image", help="base image (default: params package.base_image; auto: python:3.11-slim "
+                   "when a registry answers, else the local Debian base)")
+    p.add_argument("--base-dir", default="build/base", help="where the local base's tarball is kept (default: %(default)s)")
+    p.add_argument("--tag-prefix", help="image name (default: params package.tag_prefix)")
+
+    p = add("base-image", _cmd_base_image, "make the local Debian base image (debootstrap bookworm, python3) and import it")
+    p.add_argument("--out", required=True, help="folder for its root filesystem tarball and base-image.json")
+    p.add_argument("--ref", help="image name (default: localhost/gazemimic-base:bookworm)")
+    p.add_argument("--mirror", help="Debian mirror (default: this machine's apt mirror, else deb.debian.org)")
+    p.add_argument("--rebuild", action="store_true", help="debootstrap again even when the image or tarball exists")
+
+    _robot_env_defaults(sub.choices["robot"])
 
     return parser
 

@@ -174,6 +174,61 @@ class MlflowParams(_Section):
     experiment_prefix: str = "gazemimic-"
 
 
+class RegistryParams(_Section):
+    # a key of models/<s>/<m>/metrics.json (dotted for nested ones, e.g. protocols.participant.test_top1);
+    # higher is better; {mean, sd} entries compare by their mean
+    promote_metric: str = "test_top1"
+    min_gain: float = Field(0.01, ge=0)
+
+
+class RuntimeParams(_Section):
+    """`gazemimic robot`: loop rate, head limits and smoothing, fault handling, and the perception rules'
+    thresholds (the paper's "kinematic energy" cut-offs). The runtime reads only this section."""
+
+    hz: float = Field(10.0, gt=0, le=100)  # decisions per second; the model card's step_s should match
+    max_yaw_deg: float = Field(119.5, gt=0, le=119.5)  # |head yaw| limit; NAO's HeadYaw range is +-119.5 deg
+    max_speed_deg_s: float = Field(120.0, gt=0)  # rate limit of the commanded yaw
+    min_move_s: float = Field(0.3, gt=0)  # shortest minimum-jerk approach to a new target
+    deadband_deg: float = Field(2.0, ge=0)  # a new target closer than this to the current one is ignored
+    top_k_min_ratio: float = Field(0.5, gt=0, le=1)  # --top-k: candidates need >= this share of the best probability
+    silence_timeout_s: float = Field(1.0, gt=0)  # perception silent longer than this: hold the head ...
+    silence_hold_s: float = Field(1.0, ge=0)  # ... this long, then ease back ahead
+    # perception rules (gazemimic.runtime.rules)
+    slot_hysteresis_deg: float = Field(8.0, ge=0)  # two people swap person slots only once this far out of order
+    moving_speed_m_s: float = Field(0.2, gt=0)  # hip (spine_base) speed that counts as moving
+    moving_window_s: float = Field(0.4, gt=0)
+    waving_window_s: float = Field(1.2, gt=0)
+    waving_min_amplitude_m: float = Field(0.08, gt=0)  # lateral hand travel above the shoulder
+    waving_min_reversals: int = Field(2, ge=1)
+    pointing_elbow_deg: float = Field(150.0, gt=90, le=180)  # elbow at least this straight
+    pointing_min_raise_deg: float = Field(40.0, gt=0, lt=180)  # arm at least this far from hanging down
+    pointing_target_max_deg: float = Field(30.0, gt=0)  # pointed-at entity within this angle of the arm
+    speaking_confidence: float = Field(0.5, ge=0, le=1)  # audio beam confidence that counts as sound
+    speaking_max_deg: float = Field(15.0, gt=0)  # a beam this close to a body is that person speaking
+    speaking_hold_s: float = Field(0.3, ge=0)
+    sound_min_separation_deg: float = Field(25.0, gt=0)  # a beam this far from every body is a non-human sound
+    sound_object_max_deg: float = Field(45.0, gt=0)  # ... attributed to the nearest sounding object within this
+    object_event_hold_s: float = Field(0.5, ge=0)  # an object event (or sound) stays on this long
+    entering_edge_deg: float = Field(25.0, ge=0)  # a body first tracked beyond this azimuth is entering
+    entering_s: float = Field(3.0, gt=0)
+    conversation_window_s: float = Field(2.5, gt=0)  # two people speaking within this are in conversation
+    # robot connection
+    reconnect_initial_s: float = Field(0.25, gt=0)
+    reconnect_max_s: float = Field(5.0, gt=0)
+    udp_max_per_step: int = Field(512, ge=1)  # datagrams read per step at most (a flood cannot stall the loop)
+
+
+class PackageParams(_Section):
+    """`gazemimic package`: the robot runtime image (Dockerfile) with one exported model."""
+
+    # auto: python:3.11-slim when its registry answers, else the local Debian base (gazemimic base-image)
+    base_image: str = Field("auto", min_length=1)
+    scenario: str = "scenario2"
+    # champion: the registry's (models/registry.json); or a folder name under models/<scenario>/
+    model: str = Field("champion", pattern=r"^[A-Za-z0-9_.-]+$")
+    tag_prefix: str = Field("gazemimic-runtime", pattern=r"^[a-z0-9]+([._/:-][a-z0-9]+)*$")  # <prefix>:<version>-<scenario>
+
+
 class Params(_Section):
     seed: int = 7
     scenarios: list[str]
@@ -186,7 +241,10 @@ class Params(_Section):
     cv: CVParams = CVParams()
     train: TrainParams = TrainParams()
     mlflow: MlflowParams = MlflowParams()
+    registry: RegistryParams = RegistryParams()
     labels: dict[str, LabelSpec]
+    runtime: RuntimeParams = RuntimeParams()
+    package: PackageParams = PackageParams()
 
     def label_spec(self, scenario: str) -> LabelSpec:
         try:

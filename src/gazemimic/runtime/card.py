@@ -46,7 +46,9 @@ class ModelCard:
     def n_classes(self) -> int:
         return len(self.class_centres_deg)
 
-    def scenario(self):
+    # Not named `scenario`: a method of that name would replace the `scenario` field's default (the
+    # dataclass then refuses the fields after it, and the module does not import).
+    def scenario_definition(self):
         """The scenario this model was trained on, as a validated `Scenario`."""
         from gazemimic.data.scenario import Scenario
 

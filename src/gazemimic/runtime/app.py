@@ -1,0 +1,136 @@
+"""`gazemimic robot`: wire a verified model, a perception source and a robot target into the loop.
+
+Imports numpy, onnxruntime, qi (for nao:// only), pydantic/pyyaml and the standard library — never
+torch, Lightning, MLflow or pandas (tests/runtime/test_imports.py checks it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import signal
+import threading
+from pathlib import Path
+
+from pydantic import ValidationError
+
+from gazemimic.config import RuntimeParams, read_yaml, validation_message
+from gazemimic.data.scenario import Scenario, check_scenario
+from gazemimic.errors import GazemimicError
+from gazemimic.runtime.card import ModelCard, verified_card
+from gazemimic.runtime.loop import Decider, LoopSummary, RobotLoop
+from gazemimic.runtime.perception import open_perception
+from gazemimic.runtime.robots import NaoRobot, SimRobot, parse_nao_url
+
+log = logging.getLogger("gazemimic.robot")
+
+
+def load_runtime_params(path: Path | str | None) -> RuntimeParams:
+    """The `runtime:` section of params.yaml when the file exists, else the defaults (the runtime
+    container ships no params.yaml). Other sections are not read, so they need not validate here."""
+    if path is None or not Path(path).exists():
+        log.debug("no %s: runtime defaults", path)
+        return RuntimeParams()
+    raw = read_yaml(Path(path))
+    section = (raw or {}).get("runtime") if isinstance(raw, dict) else None
+    try:
+        return RuntimeParams.model_validate(section or {})
+    except ValidationError as exc:
+        raise GazemimicError(validation_message(f"{path}: runtime", exc)) from None
+
+
+def card_scenario(card: ModelCard) -> Scenario:
+    if not card.scenario_spec:
+        raise GazemimicError(f"model card of scenario '{card.scenario}' carries no scenario_spec: re-export the model")
+    try:
+        sc = Scenario.model_validate(card.scenario_spec)
+    except ValidationError as exc:
+        raise GazemimicError(validation_message("model card scenario_spec", exc)) from None
+    check_scenario(sc, "model card scenario_spec")
+    if sc.feature_names != list(card.feature_names):
+        raise GazemimicError("model card: feature_names differ from its scenario's features")
+    return sc
+
+
+def open_robot(spec: str, params: RuntimeParams, max_speed_deg_s: float | None = None):
+    if spec == "sim":
+        return SimRobot(params.max_yaw_deg)
+    if spec.startswith("nao://"):
+        host, port = parse_nao_url(spec)
+        try:
+            return NaoRobot(host, port, params, max_speed_deg_s=max_speed_deg_s)
+        except ImportError:
+            raise GazemimicError("nao:// needs libqi's Python bindings: pip install 'gazemimic[runtime]'") from None
+    raise GazemimicError(f"--robot {spec}: expected sim or nao://HOST:PORT")
+
+
+def build_loop(model: Path, perception: str, robot: str, params: RuntimeParams, *, hz: float | None = None,
+               duration_s: float | None = None, top_k: int = 1, log_path: Path | None = None,
+               max_speed_deg_s: float | None = None, bind: str | None = None, status_path: Path | None = None,
+               speed: float = 1.0, stop: threading.Event | None = None, keep_timings: bool = False) -> RobotLoop:
+    card = verified_card(Path(model))  # sha256 checked before onnxruntime sees the file
+    sc = card_scenario(card)
+    hz = hz or params.hz
+    if abs(hz * card.step_s - 1.0) > 1e-6:
+        log.warning("--hz %g differs from the model's %g Hz (step_s %g): the window then spans %.1f s, not %.1f s",
+                    hz, 1 / card.step_s, card.step_s, card.window / hz, card.window * card.step_s)
+    decider = Decider(Path(model), card, top_k=top_k, top_k_min_ratio=params.top_k_min_ratio)
+    source = open_perception(perception, sc, card.feature_names, params, bind)
+    if speed != 1.0 and source.name != "replay":
+        source.close()
+        raise GazemimicError("--speed applies to replay: perception only (live perception runs in real time)")
+    try:
+        target = open_robot(robot, params, max_speed_deg_s)
+    except GazemimicError:
+        source.close()
+        raise
+    return RobotLoop(card, decider, source, target, params, step_s=1.0 / hz, speed=speed, duration_s=duration_s,
+                     max_speed_deg_s=max_speed_deg_s, log_path=log_path, status_path=status_path, stop=stop,
+                     keep_timings=keep_timings)
+
+
+def run_loop(loop: RobotLoop) -> LoopSummary:
+    """Run until the duration, the end of a replay, Ctrl-C or SIGTERM; the robot is always closed
+    (head ahead, stiffness released, autonomous life restored)."""
+    previous = {}
+
+    def on_signal(signum, _frame):
+        log.info("%s: stopping", signal.Signals(signum).name)
+        loop.summary.stopped_by = signal.Signals(signum).name
+        loop.stop.set()
+
+    if threading.current_thread() is threading.main_thread():
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            previous[sig] = signal.signal(sig, on_signal)
+    try:
+        loop.robot.start()
+        summary = loop.run()
+        if loop.stop.is_set() and summary.stopped_by in ("", "stop"):
+            summary.stopped_by = "stop"
+    finally:
+        try:
+            loop.robot.close()
+        finally:
+            loop.perception.close()
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
+    return summary
+
+
+def run_robot(args: argparse.Namespace) -> int:
+    params = load_runtime_params(getattr(args, "params", None))
+    if args.max_speed is not None:
+        if args.max_speed <= 0:
+            raise GazemimicError("--max-speed must be positive")
+        params = params.model_copy(update={"max_speed_deg_s": float(args.max_speed)})
+    loop = build_loop(Path(args.model), args.perception, args.robot, params, hz=args.hz, duration_s=args.duration,
+                      top_k=args.top_k, log_path=Path(args.log) if args.log else None,
+                      max_speed_deg_s=args.max_speed, bind=args.bind,
+                      status_path=Path(args.status_file) if args.status_file else None, speed=args.speed)
+    log.info("robot loop: %s -> %s at %g Hz (x%g), model %s", args.perception, args.robot, 1 / loop.step_s,
+             loop.speed, args.model)
+    summary = run_loop(loop)
+    stats = loop.robot.stats()
+    log.info("robot loop done: %d steps (%d skipped, max %.1f ms late), %d decisions, stopped by %s; robot %s",
+             summary.steps, summary.skipped, summary.max_late_ms, summary.decisions, summary.stopped_by, stats)
+    return 0

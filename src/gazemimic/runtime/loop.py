@@ -1,0 +1,283 @@
+"""The decision loop: every step, perception -> 24 features -> 30-step window -> ONNX -> class ->
+target yaw -> smoothing -> robot; one JSON line per step in the log.
+
+Clock: step k is due at start + k * step_s / speed (absolute deadlines, so the loop does not drift;
+`speed` > 1 replays faster than real time, for tests). Loop time t = k * step_s is what the
+perception, the smoothing and the log see. A step that starts late is still run (catch-up) unless
+the loop is more than `MAX_CATCHUP_S` of wall time behind, in which case the missed steps are skipped
+and counted (`skipped` in the log and the status file).
+
+Decisions:
+* fewer than `window` steps of perception so far: the head rests ahead (0 deg);
+* a full window: the model's class -> its centre (`card.class_centres_deg`); with `top_k` > 1, of
+  the k most probable classes that have at least `top_k_min_ratio` of the best class's probability,
+  the one whose centre is nearest to where the head is heading is taken (fewer needless head turns);
+* perception silent for more than `silence_timeout_s`: the window is emptied (it would describe a
+  scene no longer seen), the head holds its target for `silence_hold_s`, then eases back ahead.
+"""
+
+from __future__ import annotations
+
+import gc
+import json
+import logging
+import math
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gazemimic.config import RuntimeParams
+from gazemimic.errors import GazemimicError
+from gazemimic.runtime.card import ModelCard
+from gazemimic.runtime.features import RingBuffer
+from gazemimic.runtime.smoothing import HeadSmoother, viewer_to_robot_rad
+
+log = logging.getLogger("gazemimic.loop")
+
+MAX_CATCHUP_S = 0.5
+STATUS_INTERVAL_S = 0.25
+
+
+class Decider:
+    """The ONNX model: one (1, window, n_features) window -> class probabilities -> a class."""
+
+    def __init__(self, onnx_path: Path, card: ModelCard, *, top_k: int = 1, top_k_min_ratio: float = 0.5):
+        import onnxruntime as ort
+
+        opts = ort.SessionOptions()
+        opts.intra_op_num_threads = 1  # one window at 10 Hz: threads would only spin
+        opts.inter_op_num_threads = 1
+        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+        opts.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(onnx_path), opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own types
+            raise GazemimicError(f"{onnx_path}: onnxruntime cannot load the model: {exc}") from None
+        inputs = {i.name: i for i in self.session.get_inputs()}
+        outputs = [o.name for o in self.session.get_outputs()]
+        if card.input_name not in inputs or card.output_name not in outputs:
+            raise GazemimicError(f"{onnx_path}: expected input '{card.input_name}' and output '{card.output_name}', "
+                                 f"the model has {list(inputs)} -> {outputs}")
+        shape = inputs[card.input_name].shape
+        fixed_ok = lambda dim, want: not isinstance(dim, int) or dim == want  # noqa: E731 - symbolic dims pass
+        if len(shape) != 3 or not fixed_ok(shape[1], card.window) or not fixed_ok(shape[2], len(card.feature_names)):
+            raise GazemimicError(f"{onnx_path}: input shape {shape}, the card says (batch, {card.window}, {len(card.feature_names)})")
+        self.input_name, self.output_name = card.input_name, card.output_name
+        self.centres = np.asarray(card.class_centres_deg, dtype=np.float64)
+        if top_k < 1:
+            raise GazemimicError("--top-k must be at least 1")
+        self.top_k = min(top_k, len(self.centres))
+        self.min_ratio = top_k_min_ratio
+        warm = np.zeros((1, card.window, len(card.feature_names)), dtype=np.float32)
+        for _ in range(3):  # onnxruntime allocates on its first runs: not in the first real decision
+            out = self.proba(warm)
+        if out.shape != (len(self.centres),):
+            raise GazemimicError(f"{onnx_path}: {out.shape[0]} outputs per window, the card has {len(self.centres)} classes")
+
+    def proba(self, batch: np.ndarray) -> np.ndarray:
+        (out,) = self.session.run([self.output_name], {self.input_name: batch})
+        return out[0]
+
+    def choose(self, proba: np.ndarray, heading_deg: float) -> int:
+        best = int(np.argmax(proba))
+        if self.top_k <= 1:
+            return best
+        order = np.argsort(-proba)[: self.top_k]
+        candidates = [int(c) for c in order if proba[c] >= self.min_ratio * proba[best]]
+        return min(candidates, key=lambda c: (abs(self.centres[c] - heading_deg), -proba[c]))
+
+
+class StatusWriter:
+    """The last step, as a small JSON file replaced atomically (for a container HEALTHCHECK:
+    `python -m gazemimic.runtime.health PATH`)."""
+
+    def __init__(self, path: Path | None):
+        self.path = Path(path) if path else None
+        self._last = -math.inf
+        if self.path:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+
+    def due(self) -> bool:
+        return self.path is not None and time.monotonic() - self._last >= STATUS_INTERVAL_S
+
+    def write(self, status: dict) -> None:
+        if not self.path:
+            return
+        self._last = time.monotonic()
+        tmp = self.path.with_name(self.path.name + f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(status), encoding="utf-8")
+        os.replace(tmp, self.path)
+
+
+@dataclass
+class LoopSummary:
+    steps: int = 0
+    skipped: int = 0
+    decisions: int = 0
+    max_late_ms: float = 0.0
+    wall_s: float = 0.0
+    stopped_by: str = ""
+    latency_ms: dict = field(default_factory=dict)
+
+
+def _r(x: float | None, nd: int = 4):
+    return None if x is None or not math.isfinite(x) else round(float(x), nd)
+
+
+class RobotLoop:
+    def __init__(self, card: ModelCard, decider: Decider, perception, robot, params: RuntimeParams | None = None, *,
+                 step_s: float | None = None, speed: float = 1.0, duration_s: float | None = None,
+                 max_speed_deg_s: float | None = None, log_path: Path | None = None, status_path: Path | None = None,
+                 stop: threading.Event | None = None, keep_timings: bool = False):
+        self.card = card
+        self.p = params or RuntimeParams()
+        self.decider = decider
+        self.perception = perception
+        self.robot = robot
+        self.step_s = float(step_s or card.step_s)
+        if speed <= 0:
+            raise GazemimicError("--speed must be positive")
+        self.speed = float(speed)
+        self.duration_s = duration_s
+        self.smoother = HeadSmoother(max_speed_deg_s or self.p.max_speed_deg_s, self.p.max_yaw_deg,
+                                     min_move_s=self.p.min_move_s, deadband_deg=self.p.deadband_deg)
+        self.ring = RingBuffer(card.window, len(card.feature_names))
+        self.log_path = Path(log_path) if log_path else None
+        self.status = StatusWriter(status_path)
+        self.stop = stop or threading.Event()
+        self.summary = LoopSummary()
+        self._target = 0.0
+        self._silent = False
+        self.keep_timings = keep_timings
+        self.timings: list[tuple] = []  # (lateness s, decision s, ONNX s) per step, when keep_timings
+
+    # --- one step ---
+
+    def _step(self, k: int, t: float, late_s: float, out) -> None:
+        p = self.p
+        t0 = time.perf_counter()
+        resync = self.robot.take_resync()
+        if resync is not None:
+            self.smoother.reset(resync)
+            self._target = self.smoother.yaw
+        self.perception.poll(t)
+        t1 = time.perf_counter()
+        feats = self.perception.features()
+        t2 = time.perf_counter()
+        last = self.perception.last_update
+        age = math.inf if last is None else t - last
+        proba = None
+        cls = None
+        if age > p.silence_timeout_s or feats is None:
+            if not self._silent and last is not None:
+                log.warning("perception silent for %.1f s: holding the head, then easing back ahead", age)
+            self._silent = True
+            self.ring.clear()
+            if last is not None and age <= p.silence_timeout_s + p.silence_hold_s:
+                state = "hold"
+            else:
+                state = "ease" if last is not None else "waiting"
+                self._target = 0.0
+        else:
+            if self._silent and last is not None:
+                log.info("perception back after silence; refilling the window")
+            self._silent = False
+            self.ring.push(feats)
+            if self.ring.full:
+                proba = self.decider.proba(self.ring.batch())
+                cls = self.decider.choose(proba, self.smoother.goal)
+                self._target = float(self.decider.centres[cls])
+                state = "model"
+                self.summary.decisions += 1
+            else:
+                state = "filling"
+                self._target = 0.0
+        t3 = time.perf_counter()
+        yaw = self.smoother.step(self._target, self.step_s)
+        self.robot.command(yaw, t, self.step_s / self.speed)
+        t4 = time.perf_counter()
+        decision_s = t4 - t1
+        if self.keep_timings:
+            self.timings.append((late_s, decision_s, t3 - t2))
+        if out is not None:
+            rec = {
+                "step": k, "t": round(t, 3), "wall": round(time.time(), 4), "late_ms": round(late_s * 1e3, 3),
+                "state": state,
+                "features": [round(float(v), 4) for v in feats] if feats is not None else None,
+                "proba": [round(float(v), 5) for v in proba] if proba is not None else None,
+                "class": cls, "target_deg": round(self._target, 3), "yaw_deg": round(yaw, 4),
+                "head_yaw_rad": round(viewer_to_robot_rad(yaw), 6),
+                "perception_age_s": _r(age, 3), "robot_connected": bool(getattr(self.robot, "connected", True)),
+                "skipped": self.summary.skipped,
+                "latency_ms": {"perception": round((t1 - t0) * 1e3, 4), "features": round((t2 - t1) * 1e3, 4),
+                               "onnx": round((t3 - t2) * 1e3, 4) if proba is not None else None,
+                               "command": round((t4 - t3) * 1e3, 4), "decision": round(decision_s * 1e3, 4)},
+            }
+            out.write(json.dumps(rec) + "\n")
+        if self.status.due():
+            self.status.write(self._status(k, t, state, age))
+
+    def _status(self, k: int, t: float, state: str, age: float, stopped: bool = False) -> dict:
+        stats = {}
+        if hasattr(self.perception, "stats"):
+            stats = self.perception.stats()
+        return {"pid": os.getpid(), "step": k, "t": round(t, 3), "wall_time": time.time(), "state": state,
+                "stopped": stopped, "skipped": self.summary.skipped, "perception_age_s": _r(age, 3),
+                "robot": self.robot.name, "robot_connected": bool(getattr(self.robot, "connected", True)),
+                "perception": stats}
+
+    # --- the clock ---
+
+    def run(self) -> LoopSummary:
+        period = self.step_s / self.speed
+        duration = self.duration_s
+        if getattr(self.perception, "duration_s", None) is not None:  # a replay ends with its scenario
+            duration = min(duration or math.inf, self.perception.duration_s)
+        n_max = None if duration is None else int(round(duration / self.step_s))
+        out = self.log_path.open("w", encoding="utf-8", buffering=1) if self.log_path else None
+        # Everything loaded so far (modules, the scenario, the model) lives as long as the loop: out of
+        # the collector's way, so that a full collection cannot pause a step.
+        gc.collect()
+        gc.freeze()
+        start = time.monotonic()
+        k = 0
+        t = 0.0
+        self.summary.stopped_by = "stop"
+        try:
+            while not self.stop.is_set():
+                if n_max is not None and k >= n_max:
+                    self.summary.stopped_by = "end of replay" if duration != self.duration_s else "duration"
+                    break
+                due = start + k * period
+                now = time.monotonic()
+                if now < due:
+                    if self.stop.wait(due - now):
+                        break
+                    now = time.monotonic()
+                late = now - due
+                if late > MAX_CATCHUP_S:
+                    skip = int(late // period)
+                    log.warning("loop %.0f ms behind: skipping %d step(s)", late * 1e3, skip)
+                    k += skip
+                    self.summary.skipped += skip
+                    continue
+                t = k * self.step_s
+                self._step(k, t, late, out)
+                self.summary.steps += 1
+                self.summary.max_late_ms = max(self.summary.max_late_ms, late * 1e3)
+                k += 1
+                if getattr(self.perception, "finished", False):
+                    self.summary.stopped_by = "perception finished"
+                    break
+        finally:
+            gc.unfreeze()
+            self.summary.wall_s = time.monotonic() - start
+            if out is not None:
+                out.close()
+            self.status.write(self._status(k, t, "stopped", math.nan, stopped=True))
+        return self.summary

@@ -1,0 +1,192 @@
+"""Perception sources: what the robot perceives at each step, as the model's 24 scene features.
+
+* `replay:PATH` (`ReplaySource`): a scenario's own timeline as the robot would perceive it; the
+  features are exactly the rows of the scene matrix (`gazemimic.data.scene`).
+* `udp://HOST:PORT` (`UdpSource`): Kinect bridge messages (schema v1, docs/kinect_messages.md), one
+  datagram per sensor frame, turned into features by `rules` + `features`.
+
+The loop calls `poll(t)` once per step (t = loop time in seconds), then reads `features()` and
+`last_update` (the loop time of the last perception, for the silence timeout). A source never blocks.
+"""
+
+from __future__ import annotations
+
+import logging
+import socket
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from gazemimic.config import RuntimeParams
+from gazemimic.data.scenario import Scenario, load_scenario
+from gazemimic.data.scene import feature_matrix, scene_state
+from gazemimic.errors import GazemimicError
+from gazemimic.runtime.features import FeatureBuilder
+from gazemimic.runtime.messages import MAX_MESSAGE_BYTES, MessageError, parse_message
+from gazemimic.runtime.rules import RulesEngine
+
+log = logging.getLogger("gazemimic.perception")
+
+INVALID_LOG_INTERVAL_S = 5.0
+DRAIN_BUDGET_S = 0.02  # wall time one step may spend reading datagrams
+LOOPBACK = ("127.0.0.1", "localhost", "::1")
+
+
+def _check_features(sc: Scenario, feature_names: list[str], source: str) -> None:
+    ours, theirs = list(sc.feature_names), list(feature_names)
+    if ours != theirs:
+        i = next((i for i, (a, b) in enumerate(zip(ours, theirs)) if a != b), min(len(ours), len(theirs)))
+        raise GazemimicError(
+            f"{source}: the scenario's feature columns differ from the model card's at column {i} "
+            f"({ours[i] if i < len(ours) else 'none'} vs {theirs[i] if i < len(theirs) else 'none'})"
+        )
+
+
+class ReplaySource:
+    name = "replay"
+
+    def __init__(self, scenario: Scenario | str | Path, feature_names: list[str] | None = None):
+        self.sc = scenario if isinstance(scenario, Scenario) else load_scenario(Path(scenario))
+        if feature_names is not None:
+            _check_features(self.sc, feature_names, f"replay:{scenario if not isinstance(scenario, Scenario) else self.sc.name}")
+        self.state = scene_state(self.sc)
+        self.matrix = feature_matrix(self.state)
+        self.step_s = self.sc.step_s
+        self.last_update: float | None = None
+        self._k = 0
+
+    @property
+    def duration_s(self) -> float:
+        return self.sc.duration_s
+
+    def poll(self, t: float) -> None:
+        self._k = int(round(t / self.step_s))
+        if self._k < len(self.matrix):
+            self.last_update = t
+
+    def features(self) -> np.ndarray | None:
+        return self.matrix[self._k] if 0 <= self._k < len(self.matrix) else None
+
+    @property
+    def finished(self) -> bool:
+        return self._k >= len(self.matrix)
+
+    def stats(self) -> dict:
+        return {"step": self._k}
+
+    def close(self) -> None:
+        pass
+
+
+class UdpSource:
+    name = "udp"
+    finished = False
+
+    def __init__(self, host: str, port: int, scenario: Scenario, params: RuntimeParams | None = None,
+                 *, max_bytes: int = MAX_MESSAGE_BYTES):
+        self.p = params or RuntimeParams()
+        self.rules = RulesEngine(scenario, self.p)
+        self.builder = FeatureBuilder(scenario)
+        self.max_bytes = max_bytes
+        family = socket.AF_INET6 if ":" in host else socket.AF_INET
+        self.sock = socket.socket(family, socket.SOCK_DGRAM)
+        try:
+            self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+            self.sock.bind((host, port))
+        except OSError as exc:
+            self.sock.close()
+            raise GazemimicError(f"udp://{host}:{port}: cannot listen: {exc}") from None
+        self.sock.setblocking(False)
+        self.address = self.sock.getsockname()
+        self.last_update: float | None = None
+        self.valid = 0
+        self.invalid = 0
+        self.reasons: Counter = Counter()
+        self._features: np.ndarray | None = None
+        self._dirty = False
+        self._invalid_since_log = 0
+        self._last_log = -1e9
+        self._last_reason = ""
+
+    def _drop(self, reason: str) -> None:
+        self.invalid += 1
+        self._invalid_since_log += 1
+        key = reason.split(":")[0][:40]
+        self.reasons[key] += 1
+        self._last_reason = reason
+        now = time.monotonic()
+        if now - self._last_log >= INVALID_LOG_INTERVAL_S:
+            log.warning("dropped %d invalid Kinect message(s) (%d in all); last: %s",
+                        self._invalid_since_log, self.invalid, reason)
+            self._last_log, self._invalid_since_log = now, 0
+
+    def poll(self, t: float) -> None:
+        deadline = time.perf_counter() + DRAIN_BUDGET_S
+        for _ in range(self.p.udp_max_per_step):
+            try:
+                data = self.sock.recv(self.max_bytes + 1)
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError as exc:  # e.g. ICMP errors surfacing on the socket
+                self._drop(f"socket: {exc}")
+                continue
+            if len(data) > self.max_bytes:
+                self._drop(f"size: over {self.max_bytes} bytes")
+            else:
+                try:
+                    frame = parse_message(data)
+                except MessageError as exc:
+                    self._drop(str(exc))
+                else:
+                    if self.rules.update(frame):
+                        self.valid += 1
+                        self.last_update = t
+                        self._dirty = True
+            if time.perf_counter() > deadline:
+                break
+
+    def features(self) -> np.ndarray | None:
+        if self._dirty:
+            step = self.rules.step()
+            self._features = None if step is None else self.builder.build(step)
+            self._dirty = False
+        return self._features
+
+    def stats(self) -> dict:
+        return {"valid": self.valid, "invalid": self.invalid, "reasons": dict(self.reasons),
+                **{f"rules_{k}": v for k, v in self.rules.counts.items()}}
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def parse_udp_url(spec: str, bind: str | None) -> tuple[str, int]:
+    rest = spec[len("udp://"):]
+    host, sep, port = rest.rpartition(":")
+    if not sep:
+        host, port = "", rest
+    host = host.strip("[]")
+    try:
+        port_n = int(port)
+    except ValueError:
+        raise GazemimicError(f"--perception {spec}: expected udp://HOST:PORT, e.g. udp://127.0.0.1:5005") from None
+    if not 0 <= port_n < 65536:
+        raise GazemimicError(f"--perception {spec}: port out of range")
+    if bind:
+        return bind, port_n
+    if host and host not in LOOPBACK:
+        raise GazemimicError(f"--perception {spec}: the listener binds loopback only unless --bind names the "
+                             f"address to listen on (e.g. --bind {host} or --bind 0.0.0.0)")
+    return host if host in ("::1",) else "127.0.0.1", port_n
+
+
+def open_perception(spec: str, scenario: Scenario, feature_names: list[str], params: RuntimeParams,
+                    bind: str | None = None):
+    if spec.startswith("replay:"):
+        return ReplaySource(spec[len("replay:"):], feature_names)
+    if spec.startswith("udp://"):
+        host, port = parse_udp_url(spec, bind)
+        return UdpSource(host, port, scenario, params)
+    raise GazemimicError(f"--perception {spec}: expected replay:SCENARIO.yaml or udp://HOST:PORT")

@@ -1,0 +1,164 @@
+"""The loop in process: resting before a full window, model decisions, silence (hold, then ease back
+ahead), --top-k, the model's sha256 check, the params section, the status file and its health check."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+
+import numpy as np
+import pytest
+
+from gazemimic.cli import main
+from gazemimic.config import RuntimeParams
+from gazemimic.errors import GazemimicError
+from gazemimic.runtime import health
+from gazemimic.runtime.app import build_loop, load_runtime_params, run_loop
+from gazemimic.runtime.card import verified_card
+from gazemimic.runtime.loop import Decider
+from rt_helpers import SCENARIO2, read_log
+
+DOOR_OPEN = 16  # scenario 2's door_open column
+
+
+class FakePerception:
+    """Door open (column 16) from t = 0, silent in [silent_from, back_at)."""
+
+    name = "fake"
+    finished = False
+
+    def __init__(self, silent_from=1e9, back_at=1e9):
+        self.silent_from, self.back_at = silent_from, back_at
+        self.last_update = None
+        self.row = np.zeros(24, dtype=np.float32)
+        self.row[DOOR_OPEN] = 1.0
+
+    def poll(self, t):
+        if not self.silent_from <= t < self.back_at:
+            self.last_update = t
+
+    def features(self):
+        return self.row if self.last_update is not None else None
+
+    def close(self):
+        pass
+
+
+def loop_with(model, tmp_path, perception, duration_s, **kw):
+    loop = build_loop(model, f"replay:{SCENARIO2}", "sim", RuntimeParams(), duration_s=duration_s, speed=200,
+                      log_path=tmp_path / "run.jsonl", status_path=tmp_path / "status.json", **kw)
+    loop.perception = perception
+    return loop
+
+
+def test_rest_then_decide_then_hold_then_ease_back_ahead(salience_model, tmp_path):
+    p = RuntimeParams()
+    loop = loop_with(salience_model, tmp_path, FakePerception(silent_from=5.0, back_at=9.0), 12.0)
+    summary = run_loop(loop)
+    recs = read_log(tmp_path / "run.jsonl")
+    assert summary.steps == len(recs) == 120
+    states = [r["state"] for r in recs]
+    assert states[:29] == ["filling"] * 29 and all(r["yaw_deg"] == 0.0 for r in recs[:29])
+    assert recs[29]["state"] == "model" and recs[29]["class"] == 6 and recs[29]["target_deg"] == 77.0
+    assert recs[49]["yaw_deg"] == pytest.approx(77.0)
+    # silent from 5.0: age > silence_timeout_s after 6.0 s -> hold until timeout + hold, then ease
+    hold = [r for r in recs if r["state"] == "hold"]
+    ease = [r for r in recs if r["state"] == "ease"]
+    assert hold and ease
+    assert hold[0]["t"] == pytest.approx(5.0 + p.silence_timeout_s, abs=0.11)
+    assert all(r["yaw_deg"] == pytest.approx(77.0) for r in hold)
+    assert ease[0]["t"] == pytest.approx(5.0 + p.silence_timeout_s + p.silence_hold_s, abs=0.11)
+    assert all(r["target_deg"] == 0.0 for r in ease)
+    assert ease[-1]["yaw_deg"] == pytest.approx(0.0, abs=1e-6), "back ahead before perception returns at 9 s"
+    # perception back at 9.0: the window refills before the model decides again
+    after = [r for r in recs if r["t"] >= 9.0]
+    assert [r["state"] for r in after[:29]] == ["filling"] * 29 and after[29]["state"] == "model"
+    yaws = [r["yaw_deg"] for r in recs]
+    assert max(abs(b - a) for a, b in zip(yaws, yaws[1:])) <= p.max_speed_deg_s * 0.1 + 1e-6
+    rec = recs[40]
+    assert set(rec) >= {"step", "t", "wall", "state", "features", "proba", "class", "target_deg", "yaw_deg",
+                        "head_yaw_rad", "perception_age_s", "robot_connected", "skipped", "latency_ms"}
+    assert set(rec["latency_ms"]) == {"perception", "features", "onnx", "command", "decision"}
+    assert len(rec["features"]) == 24 and len(rec["proba"]) == 7 and abs(sum(rec["proba"]) - 1) < 1e-3
+    assert loop.robot.trajectory[40][1] == pytest.approx(rec["head_yaw_rad"], abs=1e-6)
+
+
+def test_top_k_turns_to_the_likely_class_nearest_the_heading(salience_model):
+    card = verified_card(salience_model)
+    d1 = Decider(salience_model, card, top_k=1)
+    d3 = Decider(salience_model, card, top_k=3, top_k_min_ratio=0.5)
+    proba = np.array([0.05, 0.35, 0.05, 0.25, 0.05, 0.2, 0.05])  # centres -77 -51 -25.5 0 25.5 51 77
+    assert d1.choose(proba, 40.0) == 1
+    assert d3.choose(proba, 40.0) == 5, "class 5 (51 deg) is likely enough and nearest the head at 40 deg"
+    assert d3.choose(proba, -10.0) == 3
+    assert d3.choose(np.array([0.02, 0.8, 0.02, 0.1, 0.02, 0.02, 0.02]), 40.0) == 1, "too unlikely: not taken"
+
+
+def test_a_model_that_does_not_match_its_card_is_refused(salience_model, tmp_path):
+    copy = tmp_path / "m"
+    shutil.copytree(salience_model.parent, copy)
+    data = bytearray((copy / "model.onnx").read_bytes())
+    data[-1] ^= 0xFF
+    (copy / "model.onnx").write_bytes(bytes(data))
+    with pytest.raises(GazemimicError, match="does not match its model card"):
+        build_loop(copy / "model.onnx", f"replay:{SCENARIO2}", "sim", RuntimeParams())
+    assert main(["robot", "--model", str(copy / "model.onnx"), "--perception", f"replay:{SCENARIO2}", "--robot", "sim"]) == 2
+
+
+@pytest.mark.parametrize("perception, robot, message", [
+    ("kinect", "sim", "expected replay:"),
+    ("udp://10.0.0.5:5005", "sim", "--bind"),
+    ("replay:" + str(SCENARIO2), "pepper://x", "expected sim or nao://"),
+    ("replay:" + str(SCENARIO2), "nao://host:port", "port must be a number"),
+])
+def test_bad_targets_are_one_line_errors(salience_model, perception, robot, message, capsys):
+    assert main(["robot", "--model", str(salience_model), "--perception", perception, "--robot", robot]) == 2
+    assert message in capsys.readouterr().err
+
+
+def test_cli_replay_with_sim_and_status(salience_model, tmp_path):
+    status = tmp_path / "status.json"
+    rc = main(["--params", str(tmp_path / "absent.yaml"), "robot", "--model", str(salience_model),
+               "--perception", f"replay:{SCENARIO2}", "--robot", "sim", "--duration", "4", "--speed", "40",
+               "--top-k", "2", "--max-speed", "90", "--log", str(tmp_path / "run.jsonl"), "--status-file", str(status)])
+    assert rc == 0
+    recs = read_log(tmp_path / "run.jsonl")
+    assert len(recs) == 40
+    yaws = [r["yaw_deg"] for r in recs]
+    assert max(abs(b - a) for a, b in zip(yaws, yaws[1:])) <= 9.0 + 1e-6
+    final = json.loads(status.read_text())
+    assert final["stopped"] is True and final["step"] == 40
+    assert health.main([str(status)]) == 1, "a stopped loop is unhealthy"
+
+
+def test_health_check(tmp_path, capsys):
+    status = tmp_path / "status.json"
+    assert health.main([str(status)]) == 1
+    status.write_text(json.dumps({"step": 5, "wall_time": time.time(), "stopped": False, "state": "model",
+                                  "robot": "nao", "robot_connected": False}))
+    assert health.main([str(status)]) == 0
+    assert health.main([str(status), "--require-robot"]) == 1
+    status.write_text(json.dumps({"step": 5, "wall_time": time.time() - 10, "stopped": False}))
+    assert health.main([str(status), "--max-age", "3"]) == 1
+    assert "ago" in capsys.readouterr().out
+
+
+def test_runtime_params(tmp_path):
+    assert load_runtime_params(tmp_path / "absent.yaml") == RuntimeParams()
+    f = tmp_path / "params.yaml"
+    f.write_text("seed: 1\nruntime:\n  max_speed_deg_s: 60\n  silence_timeout_s: 2\n")
+    p = load_runtime_params(f)
+    assert p.max_speed_deg_s == 60 and p.silence_timeout_s == 2 and p.hz == 10
+    f.write_text("runtime:\n  max_sped_deg_s: 60\n")
+    with pytest.raises(GazemimicError, match="runtime: max_sped_deg_s"):
+        load_runtime_params(f)
+    f.write_text("runtime:\n  max_yaw_deg: 150\n")
+    with pytest.raises(GazemimicError, match="max_yaw_deg"):
+        load_runtime_params(f)
+
+
+def test_the_repository_params_yaml_has_a_valid_runtime_section():
+    from rt_helpers import REPO
+
+    assert load_runtime_params(REPO / "params.yaml").max_yaw_deg == 119.5
