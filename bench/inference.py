@@ -1,0 +1,157 @@
+"""Inference latency: one window (batch 1) -> class probabilities, onnxruntime vs torch eager.
+
+Both models in one run, each on one thread (onnxruntime `intra_op_num_threads = 1`, torch
+`set_num_threads(1)` + `no_grad`), each call timed on its own over >= 2,000 calls after a warm-up,
+cycling through the scenario's real scene windows. Both sides do the same work: a raw float32 numpy
+window in, the scaler-folded softmax graph, a numpy probability row out. Prints p50/p99 per side and
+the eager/ONNX ratio; targets: ONNX p99 < 1 ms and ONNX >= 5x faster than eager at p50.
+
+Uses models/<scenario>/<model>/model.ckpt + model.onnx when the pipeline has written them, else
+exports freshly initialised networks (random weights, a non-trivial scaler) with each model's default
+exporter. Latency does not depend on the weights.
+
+    .venv/bin/python bench/inference.py [--calls 3000] [--scenario scenario2] [--models models] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _model(name: str, scenario: str, models_dir: Path, tmp: Path):
+    """(ProbaModel in eval mode, onnx path, exporter, source) for one model."""
+    import torch
+
+    from gazemimic.export import onnx_model
+    from gazemimic.runtime.card import ModelCard
+    from gazemimic.training.datamodule import Scaler
+
+    ckpt_path, onnx_path = models_dir / scenario / name / "model.ckpt", models_dir / scenario / name / "model.onnx"
+    if ckpt_path.exists() and onnx_path.exists():
+        from gazemimic.training.train import load_checkpoint
+
+        net, ckpt = load_checkpoint(ckpt_path)
+        scaler = Scaler.from_dict(ckpt["scaler"])
+        exporter = ModelCard.load(onnx_path.with_name("model.json")).exporter
+        source = f"trained ({onnx_path})"
+    else:
+        from gazemimic.models import build_model
+
+        torch.manual_seed(0)
+        net = build_model(name, 7).eval()
+        rng = np.random.default_rng(0)
+        scaler = Scaler(rng.uniform(-0.5, 0.5, 24).astype(np.float32), rng.uniform(0.5, 2.0, 24).astype(np.float32))
+        exporter = onnx_model.DEFAULT_EXPORTER[name]
+        onnx_path = onnx_model.export_proba_model(net, scaler, tmp / f"{name}.onnx", exporter=exporter, window=30, n_features=24)
+        source = "random weights, exported now"
+    return onnx_model.ProbaModel(net, scaler.mean, scaler.std).eval(), onnx_path, exporter, source
+
+
+def _windows(scenario: str) -> np.ndarray:
+    from gazemimic.data.scenario import load_scenario
+    from gazemimic.data.scene import feature_matrix, scene_state
+    from gazemimic.export.onnx_model import scene_windows
+
+    sc = load_scenario(ROOT / "data" / "scenarios" / f"{scenario}.yaml")
+    return scene_windows(feature_matrix(scene_state(sc)), 30)
+
+
+def _time(fn, windows: np.ndarray, calls: int, warmup: int) -> np.ndarray:
+    n = len(windows)
+    for i in range(warmup):
+        fn(windows[i % n : i % n + 1])
+    out = np.empty(calls)
+    clock = time.perf_counter_ns
+    for i in range(calls):
+        x = windows[i % n : i % n + 1]
+        t0 = clock()
+        fn(x)
+        out[i] = clock() - t0
+    return out / 1e3  # microseconds
+
+
+def run(calls: int, warmup: int, scenario: str, models_dir: Path) -> list[dict]:
+    import onnxruntime as ort
+    import torch
+
+    torch.set_num_threads(1)
+    windows = np.ascontiguousarray(_windows(scenario), dtype=np.float32)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="gazemimic-bench-") as tmp:
+        for name in ("lstm", "transformer"):
+            model, path, exporter, source = _model(name, scenario, models_dir, Path(tmp))
+            options = ort.SessionOptions()
+            options.intra_op_num_threads = 1
+            options.inter_op_num_threads = 1
+            sess = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+            def onnx_decide(x, sess=sess):
+                (p,) = sess.run(["proba"], {"x": x})
+                return int(p[0].argmax())
+
+            def eager_decide(x, model=model):
+                with torch.no_grad():
+                    p = model(torch.from_numpy(x)).numpy()
+                return int(p[0].argmax())
+
+            # the two sides agree before they are timed
+            probe = windows[:64]
+            with torch.no_grad():
+                diff = float(np.max(np.abs(sess.run(["proba"], {"x": probe})[0] - model(torch.from_numpy(probe)).numpy())))
+            onnx_us = _time(onnx_decide, windows, calls, warmup)
+            eager_us = _time(eager_decide, windows, calls, warmup)
+            row = {
+                "model": name, "exporter": exporter, "source": source, "calls": calls, "max_abs_diff": diff,
+                "onnx_p50_us": float(np.percentile(onnx_us, 50)), "onnx_p99_us": float(np.percentile(onnx_us, 99)),
+                "eager_p50_us": float(np.percentile(eager_us, 50)), "eager_p99_us": float(np.percentile(eager_us, 99)),
+            }
+            row["ratio_p50"] = row["eager_p50_us"] / row["onnx_p50_us"]
+            row["ratio_p99"] = row["eager_p99_us"] / row["onnx_p99_us"]
+            row["onnx_p99_under_1ms"] = row["onnx_p99_us"] < 1000
+            row["ratio_p50_at_least_5x"] = row["ratio_p50"] >= 5
+            rows.append(row)
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--calls", type=int, default=3000, help="timed calls per model and side (>= 2000)")
+    ap.add_argument("--warmup", type=int, default=200)
+    ap.add_argument("--scenario", default="scenario2")
+    ap.add_argument("--models", default=str(ROOT / "models"), help="folder with <scenario>/<model>/model.ckpt + model.onnx")
+    ap.add_argument("--json", help="also write the figures to this file")
+    args = ap.parse_args(argv)
+    if args.calls < 2000:
+        ap.error("--calls must be at least 2000")
+    import onnxruntime
+    import torch
+
+    rows = run(args.calls, args.warmup, args.scenario, Path(args.models))
+    load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
+    print(f"single-window decision latency, {args.calls} calls each, 1 thread; torch {torch.__version__}, "
+          f"onnxruntime {onnxruntime.__version__}, {os.cpu_count()} CPUs, load average {load[0]:.2f}")
+    print(f"{'model':<12} {'exporter':<8} {'ONNX p50':>10} {'ONNX p99':>10} {'eager p50':>10} {'eager p99':>10} "
+          f"{'p50 x':>7} {'p99 x':>7}  targets (p99 < 1 ms, p50 >= 5x)")
+    for r in rows:
+        print(f"{r['model']:<12} {r['exporter']:<8} {r['onnx_p50_us']:>8.0f}us {r['onnx_p99_us']:>8.0f}us "
+              f"{r['eager_p50_us']:>8.0f}us {r['eager_p99_us']:>8.0f}us {r['ratio_p50']:>6.1f}x {r['ratio_p99']:>6.1f}x  "
+              f"{'ok' if r['onnx_p99_under_1ms'] else 'MISSED'} / {'ok' if r['ratio_p50_at_least_5x'] else 'MISSED'}"
+              f"   ({r['source']}, max |delta| {r['max_abs_diff']:.1e})")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"load_average": load, "rows": rows}, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(ROOT / "src"))
+    sys.exit(main())

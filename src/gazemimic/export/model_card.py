@@ -1,0 +1,167 @@
+"""`gazemimic model-card model.onnx`: the model card as a readable markdown page.
+
+Reads `model.json` beside the file (after checking the file's sha256 against it) or, when there is
+none, the copy embedded in the ONNX metadata_props (read with onnxruntime, so this works in the
+runtime image without torch or onnx; that copy carries no hash, which the page says).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from gazemimic.errors import GazemimicError
+from gazemimic.runtime.card import METADATA_KEY, ModelCard, card_path_for, verified_card
+
+PROTOCOL_TITLES = {
+    "time_block": "time blocks (held-out stretches of the scenario, purged)",
+    "participant": "participants (held-out people)",
+    "window": "random windows (optimistic: neighbouring windows leak)",
+}
+
+
+def embedded_card(onnx_path: Path) -> ModelCard:
+    """The card copy inside the ONNX metadata_props (onnx_sha256 is empty there)."""
+    import onnxruntime as ort
+
+    onnx_path = Path(onnx_path)
+    if not onnx_path.exists():
+        raise GazemimicError(f"{onnx_path}: model file not found")
+    try:
+        sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own exception types for unreadable files
+        raise GazemimicError(f"{onnx_path}: not a loadable ONNX model: {str(exc).splitlines()[0][:300]}") from None
+    raw = sess.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
+    if raw is None:
+        raise GazemimicError(f"{onnx_path}: no model.json beside it and no '{METADATA_KEY}' in its metadata: not a gazemimic export")
+    try:
+        data = json.loads(raw)
+    except ValueError as exc:
+        raise GazemimicError(f"{onnx_path}: unreadable embedded model card: {exc}") from None
+    return ModelCard.from_dict(data, f"{onnx_path} (embedded card)")
+
+
+def load_card(onnx_path: Path) -> tuple[ModelCard, str]:
+    """(card, where it came from): model.json beside the file (sha256 verified), else the embedded copy."""
+    onnx_path = Path(onnx_path)
+    beside = card_path_for(onnx_path)
+    if beside.exists():
+        return verified_card(onnx_path, beside), f"{beside.name} (sha256 of {onnx_path.name} verified)"
+    return embedded_card(onnx_path), "the card embedded in the ONNX metadata (no model.json beside it: sha256 not verified)"
+
+
+def _num(value, digits: int = 3) -> str:
+    if isinstance(value, dict):
+        mean, sd = value.get("mean"), value.get("sd")
+        if mean is None:
+            return "–"
+        return f"{mean:.{digits}f} ± {sd:.{digits}f}" if sd is not None else f"{mean:.{digits}f}"
+    if value is None:
+        return "–"
+    return f"{value:.{digits}f}" if isinstance(value, float) else str(value)
+
+
+def _mean(value):
+    return value.get("mean") if isinstance(value, dict) else value
+
+
+def card_markdown(card: ModelCard, source: str = "", parity: dict | None = None) -> str:
+    n = card.n_classes
+    default = (card.params.get("cv") or {}).get("default", "time_block")
+    edges = card.class_edges_deg
+    lines = [
+        f"# gazemimic model card: {card.scenario} / {card.model}",
+        "",
+        f"A {'bidirectional LSTM' if card.model == 'lstm' else 'Transformer encoder'} that predicts where a person "
+        f"in scenario `{card.scenario}` is likely to turn their head, as one of {n} yaw classes, from the scene alone "
+        f"(who is present where, who speaks, moves, points; which objects ring or show something) over the last "
+        f"{card.window} steps of {card.step_s:g} s. A robot uses it to look where people would look.",
+        "",
+        f"Card read from {source}." if source else "",
+        "",
+        "## Interface",
+        "",
+        "| | |",
+        "|---|---|",
+        f"| input | `{card.input_name}`: float32 (batch, {card.window}, {len(card.feature_names)}), the scene matrix's raw "
+        "feature columns in the order below (the training scaler is folded into the graph: do not standardise) |",
+        f"| output | `{card.output_name}`: float32 (batch, {n}), class probabilities (softmax applied) |",
+        f"| ONNX | opset {card.opset}, {card.exporter} exporter, batch axis dynamic |",
+        f"| sha256 | `{card.onnx_sha256 or '(not recorded in this copy)'}` |",
+        f"| package | gazemimic {card.package_version or '?'}, trained at commit `{card.git_commit or '?'}` |",
+        "| training data | " + (", ".join(f"{k} `{v}`" for k, v in card.training_data.items()) or "–") + " |",
+        "",
+        "Classes (yaw in the viewer's frame, degrees, + = right; yaw beyond the outer edges falls in the outer classes):",
+        "",
+        "| class | from | to | centre |",
+        "|---|---|---|---|",
+        *[f"| {c} | {edges[c]:g} | {edges[c + 1]:g} | {card.class_centres_deg[c]:g} |" for c in range(n)],
+        "",
+        "Feature columns: " + ", ".join(f"`{f}`" for f in card.feature_names) + ".",
+        "",
+        "## Intended use",
+        "",
+        f"- Choosing a socially plausible gaze direction for a robot (NAO) placed in the `{card.scenario}` layout: "
+        "the runtime rebuilds these features from perception exactly as the scene matrix defines them "
+        "(the card carries the scenario file) and turns the head towards the centre of the most likely class.",
+        "- Research on human-like attention to human and non-human stimuli.",
+        "",
+        "Not intended for: predicting one particular person's gaze, judging people, or any safety-relevant decision.",
+        "",
+        "## Limits",
+        "",
+        "- **Scene-only model.** The input is the scene, not the person: every participant sees the same input at the "
+        "same step, so the model can at best predict the population's most common head direction. People disagree; the "
+        "consensus ceiling (the modal class share of the held-out participants at each step) bounds what any "
+        "scene-only model can reach.",
+        f"- **One scenario.** The 24 columns are tied to `{card.scenario}`'s entities and their places; another room or "
+        "layout needs a new scenario file and a new model.",
+        f"- Yaw is quantised into {n} classes; pitch is not modelled. Trained on the study's participants "
+        "(simulated unless the lab pointed the pipeline at its own logs: see training data).",
+    ]
+    if card.cv_results:
+        ceiling = card.cv_results.get(default, {})
+        if ceiling:
+            lines.append(f"- Under the default protocol (`{default}`) the model reaches top-1 {_num(ceiling.get('test_top1'))} "
+                         f"against a consensus ceiling of {_num(ceiling.get('ceiling_top1'))} "
+                         f"({_num(_mean(ceiling.get('top1_of_ceiling')), 2)} of the ceiling).")
+        lines += [
+            "",
+            "## Cross-validated results",
+            "",
+            "Mean ± SD over folds; the default protocol is marked *.",
+            "",
+            "| protocol | folds | top-1 | top-2 | top-3 | ceiling top-1 | of ceiling |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for protocol, r in card.cv_results.items():
+            mark = " *" if protocol == default else ""
+            lines.append(f"| {PROTOCOL_TITLES.get(protocol, protocol)}{mark} | {r.get('folds', '–')} | {_num(r.get('test_top1'))} | "
+                         f"{_num(r.get('test_top2'))} | {_num(r.get('test_top3'))} | {_num(r.get('ceiling_top1'))} | "
+                         f"{_num(_mean(r.get('top1_of_ceiling')), 2)} |")
+    else:
+        lines.append("- No cross-validated results in this card (the evaluate stage had not run when it was exported).")
+    if parity:
+        lines += ["", "## Export parity", "",
+                  f"onnxruntime vs PyTorch: max |Δ proba| {parity.get('max_abs_diff', float('nan')):.2e} "
+                  f"(limit {parity.get('atol', 1e-5):g}), {parity.get('top1_mismatches', '?')} top-1 changes, over "
+                  + ", ".join(f"{s['windows']} {name}" for name, s in parity.get("sets", {}).items()) + " windows."]
+    if card.params:
+        lines += ["", "## Training parameters", "", "```json", json.dumps(card.params, indent=2, sort_keys=True), "```"]
+    return "\n".join(line for line in lines) + "\n"
+
+
+def render(onnx_path: Path) -> str:
+    """The markdown page of an exported model (parity figures included when parity.json lies beside it)."""
+    onnx_path = Path(onnx_path)
+    card, source = load_card(onnx_path)
+    parity = None
+    parity_path = onnx_path.with_name("parity.json")
+    if parity_path.exists():
+        try:
+            parity = json.loads(parity_path.read_text())
+        except ValueError:
+            parity = None
+        if parity and parity.get("onnx_sha256") not in (None, card.onnx_sha256):
+            parity = None  # figures of another export
+    return card_markdown(card, source, parity)

@@ -1,0 +1,220 @@
+"""The deployable graph: raw scene features in, class probabilities out, and its parity with torch.
+
+`ProbaModel` folds the training scaler and the softmax around a logits network, so the runtime feeds
+the scene matrix's 24 columns as they are. `parity` compares onnxruntime with the training-time path
+(numpy scaling, then the torch network, then softmax) at batch 1 and at a large batch, so the check
+covers the scaler folding and the dynamic batch axis as well as the exporter.
+"""
+
+from __future__ import annotations
+
+import logging
+import tempfile
+import warnings
+from collections.abc import Mapping
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from gazemimic.models.onnx_export import DEFAULT_OPSET, INPUT_NAME, Exporter, export_onnx
+
+OUTPUT_NAME = "proba"
+# One exporter per model (both pass parity for both models with torch 2.13 / onnxruntime 1.31):
+# - lstm: the legacy (TorchScript) exporter writes nn.LSTM as one ONNX LSTM op and exports in ~1 s;
+#   dynamo's LSTM path is the one with known pitfalls (and takes ~10 s) for the same runtime speed.
+# - transformer: dynamo, torch's default and supported path; matmul/softmax/LayerNorm only, ~3 s.
+DEFAULT_EXPORTER: dict[str, Exporter] = {"lstm": "legacy", "transformer": "dynamo"}
+OTHER_EXPORTER: dict[str, Exporter] = {"legacy": "dynamo", "dynamo": "legacy"}
+
+PARITY_ATOL = 1e-5  # max |onnxruntime - torch| over every probability of every window
+TOP1_MARGIN = 1e-5  # windows whose torch top-2 margin exceeds this must keep their top-1 class
+N_RANDOM = 1000
+BATCH = 512  # the large batch of the parity check; batch 1 is checked too
+N_SINGLE = 64  # windows of each set also run one by one (batch 1)
+
+
+class ProbaModel(nn.Module):
+    """proba = softmax(net((x - mean) / std)) for raw windows x (B, T, F)."""
+
+    def __init__(self, net: nn.Module, mean, std) -> None:
+        super().__init__()
+        self.net = net
+        self.register_buffer("mean", torch.as_tensor(np.asarray(mean, np.float32)).reshape(1, 1, -1))
+        self.register_buffer("std", torch.as_tensor(np.asarray(std, np.float32)).reshape(1, 1, -1))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.softmax(self.net((x - self.mean) / self.std), dim=-1)
+
+
+@contextmanager
+def _quiet_exporters():
+    """Both exporters warn about themselves (deprecation, tracer, missing torchvision ops)."""
+    logger = logging.getLogger("torch.onnx")
+    level = logger.level
+    logger.setLevel(logging.ERROR)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            yield
+    finally:
+        logger.setLevel(level)
+
+
+def export_proba_model(net: nn.Module, scaler, path: Path, *, exporter: Exporter, window: int, n_features: int) -> Path:
+    """Write the scaler-folded softmax graph of `net` (eval mode) to `path`: input `x`, output `proba`."""
+    model = ProbaModel(net, scaler.mean, scaler.std).eval()
+    with _quiet_exporters():
+        return export_onnx(model, path, exporter=exporter, output_name=OUTPUT_NAME, window=window, n_features=n_features)
+
+
+def embed_metadata(path: Path, props: Mapping[str, str], doc_string: str = "") -> None:
+    """Add metadata_props to an ONNX file in place, then run onnx.checker on the result."""
+    import onnx
+
+    proto = onnx.load(str(path))
+    kept = [p for p in proto.metadata_props if p.key not in props]
+    del proto.metadata_props[:]
+    proto.metadata_props.extend(kept)
+    for key, value in props.items():
+        proto.metadata_props.add(key=key, value=value)
+    if doc_string:
+        proto.doc_string = doc_string
+    onnx.checker.check_model(proto, full_check=True)
+    Path(path).write_bytes(proto.SerializeToString())
+
+
+def check_graph(path: Path, *, window: int, n_features: int) -> dict:
+    """onnx.checker plus the interface the runtime relies on; returns {opset, input, output}."""
+    import onnx
+
+    onnx.checker.check_model(str(path), full_check=True)
+    proto = onnx.load(str(path))
+    opset = max(o.version for o in proto.opset_import if o.domain in ("", "ai.onnx"))
+    inputs = [i for i in proto.graph.input if i.name not in {t.name for t in proto.graph.initializer}]
+    if [i.name for i in inputs] != [INPUT_NAME] or [o.name for o in proto.graph.output] != [OUTPUT_NAME]:
+        raise ValueError(f"{path}: graph takes {[i.name for i in inputs]} and gives {[o.name for o in proto.graph.output]}, "
+                         f"expected [{INPUT_NAME!r}] -> [{OUTPUT_NAME!r}]")
+    dims = inputs[0].type.tensor_type.shape.dim
+    shape = [d.dim_param or d.dim_value for d in dims]
+    if len(shape) != 3 or not dims[0].dim_param or shape[1:] != [window, n_features]:
+        raise ValueError(f"{path}: input shape {shape}, expected [batch, {window}, {n_features}] with a dynamic batch")
+    if opset < 17:
+        raise ValueError(f"{path}: opset {opset} < 17")
+    return {"opset": opset, "input_shape": shape, "output_batch": proto.graph.output[0].type.tensor_type.shape.dim[0].dim_param}
+
+
+@torch.no_grad()
+def reference_proba(net: nn.Module, scaler, X: np.ndarray, batch_size: int = 4096) -> np.ndarray:
+    """The training-time path: numpy scaling, the torch network (eval mode), softmax."""
+    out = []
+    for start in range(0, len(X), batch_size):
+        xb = torch.from_numpy(scaler.transform(X[start : start + batch_size]))
+        out.append(torch.softmax(net(xb), dim=-1).numpy())
+    return np.concatenate(out)
+
+
+def session(path: Path, threads: int = 0):
+    import onnxruntime as ort
+
+    options = ort.SessionOptions()
+    if threads:
+        options.intra_op_num_threads = threads
+        options.inter_op_num_threads = 1
+    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
+
+
+def onnx_proba(sess, X: np.ndarray, batch_size: int) -> np.ndarray:
+    out = []
+    for start in range(0, len(X), batch_size):
+        (p,) = sess.run([OUTPUT_NAME], {INPUT_NAME: np.ascontiguousarray(X[start : start + batch_size], np.float32)})
+        out.append(p)
+    return np.concatenate(out)
+
+
+def random_windows(scaler, n: int, window: int, seed: int = 0) -> np.ndarray:
+    """Raw windows whose scaled values are standard normal: inputs the model never saw, in its range."""
+    rng = np.random.default_rng(seed)
+    z = rng.standard_normal((n, window, len(scaler.mean))).astype(np.float32)
+    return (z * scaler.std + scaler.mean).astype(np.float32)
+
+
+def scene_windows(scene: np.ndarray, window: int, stride: int = 1) -> np.ndarray:
+    """The windows of a scene matrix (n_steps, F) ending at every `stride`-th step from window - 1.
+
+    Inputs are scene-only and every participant's windows end at these same steps (see
+    `gazemimic.data.frames.window_index`), so at the training stride these are all the distinct
+    inputs of the training data, held-out windows included."""
+    from gazemimic.data.frames import window_features
+
+    return window_features(scene, np.arange(window - 1, len(scene), stride), window).astype(np.float32)
+
+
+def set_parity(got_batched: np.ndarray, got_single: np.ndarray, want: np.ndarray, *, atol: float = PARITY_ATOL,
+               margin: float = TOP1_MARGIN) -> dict:
+    """Parity figures of one window set: onnxruntime at a large batch and at batch 1 vs torch."""
+    diff = float(np.max(np.abs(got_batched - want))) if len(want) else 0.0
+    diff_single = float(np.max(np.abs(got_single - want[: len(got_single)]))) if len(got_single) else 0.0
+    top2 = np.sort(want, axis=1)[:, -2:] if len(want) else np.zeros((0, 2))
+    decided = (top2[:, 1] - top2[:, 0]) > margin
+    mismatched = decided & (got_batched.argmax(axis=1) != want.argmax(axis=1))
+    if len(got_single):
+        mismatched[: len(got_single)] |= decided[: len(got_single)] & (got_single.argmax(axis=1) != want[: len(got_single)].argmax(axis=1))
+    max_diff = max(diff, diff_single)
+    return {
+        "windows": int(len(want)),
+        "batch_sizes": [1, BATCH],
+        "single_windows": int(len(got_single)),
+        "max_abs_diff": max_diff,
+        "max_abs_diff_batch1": diff_single,
+        "top1_checked": int(decided.sum()),
+        "top1_mismatches": int(mismatched.sum()),
+        "passed": bool(max_diff <= atol and not mismatched.any()),
+    }
+
+
+def parity(path: Path, net: nn.Module, scaler, sets: Mapping[str, np.ndarray]) -> dict:
+    """onnxruntime(path)(raw X) vs the torch training-time path for each named window set."""
+    sess = session(path)
+    out: dict = {"atol": PARITY_ATOL, "top1_margin": TOP1_MARGIN, "sets": {}}
+    for name, X in sets.items():
+        want = reference_proba(net, scaler, X)
+        got = onnx_proba(sess, X, BATCH)
+        single = onnx_proba(sess, X[:N_SINGLE], 1)
+        out["sets"][name] = set_parity(got, single, want)
+    out["max_abs_diff"] = max((s["max_abs_diff"] for s in out["sets"].values()), default=0.0)
+    out["top1_mismatches"] = sum(s["top1_mismatches"] for s in out["sets"].values())
+    out["passed"] = all(s["passed"] for s in out["sets"].values())
+    return out
+
+
+def export_with_parity(net: nn.Module, scaler, path: Path, sets: Mapping[str, np.ndarray], *, exporters: list[Exporter],
+                       window: int, n_features: int, metadata=None) -> tuple[str, dict, list[dict]]:
+    """Export with the first of `exporters` whose graph passes parity; write it to `path`.
+
+    `metadata(exporter, opset) -> (props, doc_string)` gives the metadata_props embedded before the
+    checks, so the checked file is the file written. Returns (exporter, its parity, every attempt);
+    when none passes, nothing is written to `path` and the exporter is "" with the last parity.
+    """
+    attempts: list[dict] = []
+    with tempfile.TemporaryDirectory(prefix="gazemimic-export-") as tmp:
+        for exporter in exporters:
+            candidate = Path(tmp) / f"{exporter}.onnx"
+            try:
+                export_proba_model(net, scaler, candidate, exporter=exporter, window=window, n_features=n_features)
+                if metadata is not None:
+                    props, doc = metadata(exporter, DEFAULT_OPSET[exporter])
+                    embed_metadata(candidate, props, doc)
+                graph = check_graph(candidate, window=window, n_features=n_features)
+            except Exception as exc:  # an exporter that cannot export this model is one failed attempt
+                attempts.append({"exporter": exporter, "error": f"{type(exc).__name__}: {exc}"[:2000], "passed": False})
+                continue
+            result = parity(candidate, net, scaler, sets)
+            attempts.append({"exporter": exporter, **graph, **result})
+            if result["passed"]:
+                Path(path).parent.mkdir(parents=True, exist_ok=True)
+                Path(path).write_bytes(candidate.read_bytes())
+                return exporter, attempts[-1], attempts
+    return "", attempts[-1] if attempts else {}, attempts

@@ -1,0 +1,393 @@
+"""The `register` and `pull-model` stages: the MLflow model registry with champion/challenger aliases.
+
+`run_register` logs every exported model (models/<scenario>/<model>/model.onnx + model.json) with
+`mlflow.onnx.log_model` as a new version of the registered model `gazemimic-<scenario>`, then moves
+the aliases:
+
+- the best new version (by `registry.promote_metric` from metrics.json, higher is better) takes
+  `challenger`;
+- it also takes `champion` when there is no champion yet, or when it beats the champion's recorded
+  value of the same metric by at least `registry.min_gain`. Otherwise the champion stays.
+
+Every decision is printed and written to models/registry.json. A model already registered (same
+ONNX sha256) is not registered twice: its existing version takes part in the decision instead.
+
+`pull_model` fetches the version an alias points at (ONNX + card) and refuses it unless the file's
+sha256 matches both its card and the registry's tag.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from contextlib import contextmanager
+from pathlib import Path
+from urllib.parse import urlsplit, urlunsplit
+
+from gazemimic.config import Params
+from gazemimic.errors import GazemimicError
+
+log = logging.getLogger("gazemimic.registry")
+
+REGISTERED_MODEL_PREFIX = "gazemimic-"
+MODEL_ARTIFACT = "model"  # the logged model's name inside its run
+CARD_IN_MODEL = "extra_files/model.json"  # where mlflow puts the card inside the logged model
+EPS = 1e-12  # float slack for the min_gain comparison (0.61 - 0.60 >= 0.01)
+
+
+@contextmanager
+def _no_progress_bars():
+    """MLflow draws a progress bar per artifact download (on stderr): not for one-line CLI output.
+    A user's own MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR wins."""
+    key = "MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR"
+    if key in os.environ:
+        yield
+        return
+    os.environ[key] = "false"
+    try:
+        yield
+    finally:
+        os.environ.pop(key, None)
+
+
+@contextmanager
+def _using(uri: str):
+    """Point MLflow's process-wide tracking and registry URIs (which `mlflow.onnx.log_model` reads) at
+    `uri`, and put back what was there before, so that a later MLFLOW_TRACKING_URI still counts."""
+    import mlflow
+    from mlflow.tracking._model_registry import utils as registry_utils
+    from mlflow.tracking._tracking_service import utils as tracking_utils
+
+    old_tracking = getattr(tracking_utils, "_tracking_uri", None)
+    old_registry = getattr(registry_utils, "_registry_uri", None)
+    # the setters also write (and unset) these environment variables
+    old_env = {k: os.environ.get(k) for k in ("MLFLOW_TRACKING_URI", "MLFLOW_REGISTRY_URI")}
+    mlflow.set_tracking_uri(uri)
+    mlflow.set_registry_uri(uri)
+    try:
+        yield
+    finally:
+        mlflow.set_tracking_uri(old_tracking)
+        registry_utils._registry_uri = old_registry
+        for key, value in old_env.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def _client(uri: str):
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(tracking_uri=uri, registry_uri=uri)  # the registry lives in the tracking store
+
+
+def registered_model_name(scenario: str) -> str:
+    return f"{REGISTERED_MODEL_PREFIX}{scenario}"
+
+
+def safe_uri(uri: str) -> str:
+    """The tracking URI without credentials (user:password@host), for logs and registry.json."""
+    parts = urlsplit(uri)
+    if parts.username or parts.password:
+        host = parts.hostname or ""
+        netloc = f"{host}:{parts.port}" if parts.port else host
+        return urlunsplit(parts._replace(netloc=netloc))
+    return uri
+
+
+def metric_value(metrics: dict, key: str) -> float | None:
+    """metrics.json[key] (dotted for nested keys; a {mean, sd} entry gives its mean) or None."""
+    value: object = metrics
+    for part in key.split("."):
+        if not isinstance(value, dict) or part not in value:
+            return None
+        value = value[part]
+    if isinstance(value, dict):
+        value = value.get("mean")
+    try:
+        number = float(value)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return None
+    return None if number != number else number
+
+
+def _tag_value(value) -> str:
+    return "" if value is None else (f"{value:.6g}" if isinstance(value, float) else str(value))
+
+
+def _signature(card):
+    import numpy as np
+    from mlflow.models import ModelSignature
+    from mlflow.types import Schema, TensorSpec
+
+    return ModelSignature(
+        inputs=Schema([TensorSpec(np.dtype(np.float32), (-1, card.window, len(card.feature_names)), card.input_name)]),
+        outputs=Schema([TensorSpec(np.dtype(np.float32), (-1, card.n_classes), card.output_name)]),
+    )
+
+
+def _input_example(card) -> dict:
+    """The scenario's first window of raw scene features, batch 1."""
+    import numpy as np
+
+    from gazemimic.data.scene import feature_matrix, scene_state
+
+    scene = feature_matrix(scene_state(card.scenario_definition()))
+    return {card.input_name: np.ascontiguousarray(scene[None, : card.window], dtype=np.float32)}
+
+
+def _scores(metrics: dict) -> dict[str, str]:
+    """Version tags with the protocol scores: <protocol>.test_top1, <protocol>.ceiling_top1, ..."""
+    tags = {}
+    for protocol, r in (metrics.get("protocols") or {}).items():
+        for key in ("test_top1", "test_top3", "ceiling_top1", "top1_of_ceiling"):
+            value = metric_value(r, key)
+            if value is not None:
+                tags[f"{protocol}.{key}"] = _tag_value(value)
+    return tags
+
+
+def _versions(client, name: str) -> list:
+    from mlflow.exceptions import MlflowException
+
+    try:
+        return list(client.search_model_versions(f"name='{name}'"))
+    except MlflowException:
+        return []
+
+
+def _alias_version(client, name: str, alias: str):
+    from mlflow.exceptions import MlflowException
+
+    try:
+        return client.get_model_version_by_alias(name, alias)
+    except MlflowException:
+        return None
+
+
+def _register_one(client, exp_id: str, name: str, model_dir: Path, params: Params, existing: list) -> dict:
+    import mlflow
+    import onnx
+
+    from gazemimic.runtime.card import sha256_file, verified_card
+
+    onnx_path, card_path = model_dir / "model.onnx", model_dir / "model.json"
+    card = verified_card(onnx_path, card_path)  # a local file that does not match its card is not registered
+    if (card.scenario, card.model) != (model_dir.parent.name, model_dir.name):
+        raise GazemimicError(f"{onnx_path}: its card is for {card.scenario}/{card.model}, not {model_dir.parent.name}/{model_dir.name}")
+    metrics_path = model_dir / "metrics.json"
+    try:
+        metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
+    except ValueError as exc:
+        raise GazemimicError(f"{metrics_path}: unreadable metrics: {exc}") from None
+    key = params.registry.promote_metric
+    value = metric_value(metrics, key)
+    card_sha = sha256_file(card_path)
+    entry = {"model": card.model, "onnx": str(onnx_path), "onnx_sha256": card.onnx_sha256, "card_sha256": card_sha,
+             "promote_metric": key, "value": value, "exporter": card.exporter}
+    for mv in existing:
+        if mv.tags.get("onnx_sha256") == card.onnx_sha256:
+            entry.update(version=str(mv.version), run_id=mv.run_id, new=False)
+            return entry
+
+    proto = onnx.load(str(onnx_path))
+    if hashlib.sha256(proto.SerializeToString()).hexdigest() != card.onnx_sha256:
+        # mlflow re-serialises the model; a file it would not reproduce byte for byte could never be pulled
+        raise GazemimicError(f"{onnx_path}: its protobuf does not re-serialise to the same bytes; re-export it with gazemimic export")
+    tags = {"model": card.model, "scenario": card.scenario, "exporter": card.exporter, "opset": str(card.opset),
+            "onnx_sha256": card.onnx_sha256, "card_sha256": card_sha, "git_commit": card.git_commit,
+            "promote_metric": key, f"promote.{key}": _tag_value(value), **_scores(metrics)}
+    with mlflow.start_run(experiment_id=exp_id, run_name=f"{card.model}-register",
+                          tags={"model": card.model, "scenario": card.scenario, "kind": "register"}) as run:
+        mlflow.log_params({"model": card.model, "exporter": card.exporter, "opset": card.opset,
+                           "onnx_sha256": card.onnx_sha256, "promote_metric": key})
+        if value is not None:
+            mlflow.log_metric(key, value)
+        info = mlflow.onnx.log_model(
+            proto,
+            name=MODEL_ARTIFACT,
+            signature=_signature(card),
+            input_example=_input_example(card),
+            onnx_execution_providers=["CPUExecutionProvider"],
+            # stated, not inferred: inference loads the model in a subprocess (seconds) to find onnx + onnxruntime
+            pip_requirements=mlflow.onnx.get_default_pip_requirements(),
+            save_as_external_data=False,  # one file, byte for byte the exported one (its sha256 is in the card)
+            extra_files=[str(card_path)],
+            metadata={"onnx_sha256": card.onnx_sha256, "card_sha256": card_sha},
+        )
+        mlflow.log_artifact(str(card_path))  # model.json beside the logged model in the run's artifacts
+        if (model_dir / "parity.json").exists():
+            mlflow.log_artifact(str(model_dir / "parity.json"))
+        # registered here rather than through log_model(registered_model_name=...): the version gets
+        # its tags in the same request that creates it, so no version is ever visible untagged
+        mv = mlflow.register_model(info.model_uri, name, tags=tags)
+    entry.update(version=str(mv.version), run_id=run.info.run_id, new=True)
+    return entry
+
+
+def _decide(client, name: str, entries: list[dict], params: Params, say: Callable[[str], None]) -> dict:
+    """Move `challenger` and maybe `champion` of `name`; returns {aliases_before, aliases, decisions}."""
+    key, min_gain = params.registry.promote_metric, params.registry.min_gain
+    decisions: list[str] = []
+
+    def note(text: str) -> None:
+        decisions.append(text)
+        say(f"{name}: {text}")
+
+    before = {a: getattr(_alias_version(client, name, a), "version", None) for a in ("champion", "challenger")}
+    before = {a: (str(v) if v is not None else None) for a, v in before.items()}
+    candidates = [e for e in entries if e["value"] is not None]
+    for e in entries:
+        if e["value"] is None:
+            note(f"version {e['version']} ({e['model']}) has no '{key}' in its metrics.json: not a candidate")
+    if not candidates:
+        note("no candidate among the new versions: aliases unchanged")
+        return {"aliases_before": before, "aliases": before, "decisions": decisions}
+    best = max(candidates, key=lambda e: e["value"])  # ties: the first (models in MODEL_NAMES order)
+    others = ", ".join(f"v{e['version']} {e['model']} {e['value']:.4f}" for e in candidates if e is not best)
+    client.set_registered_model_alias(name, "challenger", best["version"])
+    note(f"challenger -> version {best['version']} ({best['model']}, {key} {best['value']:.4f})"
+         + (f"; best of the new versions (others: {others})" if others else ""))
+
+    champion = _alias_version(client, name, "champion")
+    if champion is None:
+        client.set_registered_model_alias(name, "champion", best["version"])
+        note(f"champion -> version {best['version']}: there was no champion")
+    elif str(champion.version) == best["version"]:
+        note(f"champion stays version {champion.version}: it is the best new version itself")
+    else:
+        raw = champion.tags.get(f"promote.{key}", "")
+        try:
+            current = float(raw)
+        except ValueError:
+            current = None
+        if current is None:
+            note(f"champion stays version {champion.version}: it has no recorded '{key}' to compare with")
+        elif best["value"] - current >= min_gain - EPS:
+            client.set_registered_model_alias(name, "champion", best["version"])
+            note(f"champion -> version {best['version']}: {key} {best['value']:.4f} beats version {champion.version}'s "
+                 f"{current:.4f} by {best['value'] - current:+.4f} (min_gain {min_gain:g})")
+        else:
+            note(f"champion stays version {champion.version} ({key} {current:.4f}): version {best['version']}'s "
+                 f"{best['value']:.4f} is {best['value'] - current:+.4f}, short of min_gain {min_gain:g}")
+    after = {a: getattr(_alias_version(client, name, a), "version", None) for a in ("champion", "challenger")}
+    return {"aliases_before": before, "aliases": {a: (str(v) if v is not None else None) for a, v in after.items()},
+            "decisions": decisions}
+
+
+def run_register(models_dir: Path, params: Params, *, echo: Callable[[str], None] = print) -> dict:
+    """Register models_dir/<scenario>/<model>/model.onnx for every scenario of params; write
+    models_dir/registry.json. Returns its content."""
+    with _no_progress_bars():
+        return _run_register(Path(models_dir), params, echo)
+
+
+def _run_register(models_dir: Path, params: Params, echo: Callable[[str], None]) -> dict:
+    from gazemimic.training import tracking
+
+    uri = tracking.tracking_uri()
+    with _using(uri):
+        return _register_all(models_dir, params, echo, uri, _client(uri))
+
+
+def _register_all(models_dir: Path, params: Params, echo: Callable[[str], None], uri: str, client) -> dict:
+    from gazemimic.models import MODEL_NAMES
+    from gazemimic.training import tracking
+
+    out: dict = {"tracking_uri": safe_uri(uri), "promote_metric": params.registry.promote_metric,
+                 "min_gain": params.registry.min_gain, "scenarios": {}}
+    found = 0
+    for scenario in params.scenarios:
+        dirs = [models_dir / scenario / m for m in MODEL_NAMES if (models_dir / scenario / m / "model.onnx").exists()]
+        missing = [m for m in MODEL_NAMES if not (models_dir / scenario / m / "model.onnx").exists()]
+        if not dirs:
+            echo(f"{scenario}: no exported model under {models_dir / scenario} (run gazemimic export): skipped")
+            continue
+        found += len(dirs)
+        name = registered_model_name(scenario)
+        exp_id = tracking.experiment_id(client, f"{params.mlflow.experiment_prefix}{scenario}")
+        existing = _versions(client, name)
+        entries = []
+        for model_dir in dirs:
+            entry = _register_one(client, exp_id, name, model_dir, params, existing)
+            entries.append(entry)
+            echo(f"{name}: {'registered' if entry['new'] else 'already registered'} {entry['model']} as version "
+                 f"{entry['version']} ({entry['promote_metric']} {_tag_value(entry['value']) or 'n/a'}, "
+                 f"sha256 {entry['onnx_sha256'][:12]})")
+        decision = _decide(client, name, entries, params, echo)
+        out["scenarios"][scenario] = {"registered_model": name, "versions": entries, "missing_models": missing, **decision}
+    if not found:
+        raise GazemimicError(f"{models_dir}: no exported models (model.onnx) for scenarios {params.scenarios}: run gazemimic export first")
+    models_dir.mkdir(parents=True, exist_ok=True)
+    (models_dir / "registry.json").write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
+def pull_model(scenario: str, alias: str, out_dir: Path) -> Path:
+    """Fetch `gazemimic-<scenario>@<alias>` (model.onnx + model.json) into out_dir; returns the ONNX path.
+
+    The download is checked before anything is written to out_dir: the file's sha256 must match its
+    card and the registry's `onnx_sha256` tag, else GazemimicError (one line) and out_dir is untouched.
+    """
+    with _no_progress_bars():
+        return _pull_model(scenario, alias, Path(out_dir))
+
+
+def _pull_model(scenario: str, alias: str, out_dir: Path) -> Path:
+    import mlflow
+    from mlflow.exceptions import MlflowException
+
+    from gazemimic.runtime.card import verified_card
+    from gazemimic.training import tracking
+
+    uri = tracking.tracking_uri()
+    client = _client(uri)
+    name = registered_model_name(scenario)
+    try:
+        mv = client.get_model_version_by_alias(name, alias)
+    except MlflowException as exc:
+        first = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
+        raise GazemimicError(f"{name}@{alias}: no such registered model version at {safe_uri(uri)} ({first})") from None
+    where = f"{name}@{alias} (version {mv.version})"
+    out_dir = Path(out_dir)
+    with tempfile.TemporaryDirectory(prefix="gazemimic-pull-") as tmp:
+        try:
+            local = Path(mlflow.artifacts.download_artifacts(artifact_uri=client.get_model_version_download_uri(name, mv.version),
+                                                             dst_path=tmp, tracking_uri=uri))
+        except (MlflowException, OSError) as exc:
+            raise GazemimicError(f"{where}: download failed: {str(exc).strip().splitlines()[0][:300]}") from None
+        onnx_path, card_path = local / "model.onnx", local / CARD_IN_MODEL
+        if not card_path.exists():  # a version logged without the card inside: the run's model.json
+            try:
+                card_path = Path(mlflow.artifacts.download_artifacts(run_id=mv.run_id, artifact_path="model.json",
+                                                                     dst_path=str(Path(tmp) / "run"), tracking_uri=uri))
+            except (MlflowException, OSError):
+                raise GazemimicError(f"{where}: no model card (model.json) in the registered model or its run") from None
+        if not onnx_path.exists():
+            raise GazemimicError(f"{where}: the registered model has no model.onnx")
+        try:
+            card = verified_card(onnx_path, card_path)
+        except GazemimicError as exc:
+            text = str(exc).replace(str(onnx_path), "model.onnx").replace(str(card_path), "model.json")
+            raise GazemimicError(f"{where}: {text}") from None
+        tagged = mv.tags.get("onnx_sha256")
+        if tagged and tagged != card.onnx_sha256:
+            raise GazemimicError(f"{where}: the card's sha256 {card.onnx_sha256[:12]}… is not the registered {tagged[:12]}…: "
+                                 "the model and its card were replaced; refusing it")
+        out_dir.mkdir(parents=True, exist_ok=True)
+        provenance = {"registered_model": name, "alias": alias, "version": str(mv.version), "run_id": mv.run_id,
+                      "tracking_uri": safe_uri(uri), "model": card.model, "onnx_sha256": card.onnx_sha256}
+        for src, dst in ((onnx_path, out_dir / "model.onnx"), (card_path, out_dir / "model.json")):
+            part = dst.with_name(f".{dst.name}.part")
+            shutil.copyfile(src, part)
+            os.replace(part, dst)
+        (out_dir / "pulled.json").write_text(json.dumps(provenance, indent=2) + "\n")
+    final = out_dir / "model.onnx"
+    verified_card(final)  # what lies in out_dir now is what was checked
+    return final

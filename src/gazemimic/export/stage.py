@@ -1,0 +1,178 @@
+"""The `export` stage: a trained checkpoint -> model.onnx + model.json (its card) + parity.json.
+
+Parity is measured on three sets of raw windows: the final fit's own held-out windows (its
+validation part, rebuilt from the frames file given with the checkpoint's params exactly as `train`
+carved it), the scene windows at the training stride (inputs are scene-only and all participants'
+windows end at the same steps, so these are all the distinct inputs of the training data; without a
+frames file they stand in for the held-out set) and 1,000 random windows (scaled values standard
+normal). Each set runs at batch 1 and batch 512. The stage fails when any set fails.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from gazemimic.config import Params
+from gazemimic.errors import GazemimicError
+
+log = logging.getLogger("gazemimic.export")
+
+
+def held_out_windows(ckpt: dict, sc, frames_path: Path) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(X raw, labels, info) of the final fit's validation part, rebuilt like `gazemimic.training.train`."""
+    import pandas as pd
+
+    from gazemimic.data.frames import frames_window_index, window_features
+    from gazemimic.data.scene import feature_matrix, scene_state
+    from gazemimic.training.splits import final_split
+
+    if not frames_path.exists():
+        raise GazemimicError(f"{frames_path}: not found (run the frames stage first)")
+    p = ckpt["params"]
+    window, stride = int(p["windows"]["length"]), int(p["windows"]["stride"])
+    frames = pd.read_parquet(frames_path, columns=["participant", "step", "label"])
+    idx = frames_window_index(frames, window, stride)
+    if len(idx.label) == 0:
+        raise GazemimicError(f"{frames_path}: no complete windows of {window} steps")
+    fold = final_split(p["cv"]["default"], idx.participant, idx.end_step, idx.label, seed=int(p["cv"]["seed"]),
+                       window=window, val_fraction=float(p["cv"]["val_fraction"]), n_steps=sc.n_steps)
+    scene = feature_matrix(scene_state(sc))
+    from gazemimic.training.tracking import file_md5
+
+    md5 = file_md5(frames_path)
+    trained_on = ckpt.get("provenance", {}).get("data.frames_md5", "")
+    if trained_on and md5 != trained_on:
+        log.warning("%s is not the frames file the model was trained on (md5 %s, trained on %s): its final "
+                    "validation windows are rebuilt from this file", frames_path, md5, trained_on)
+    info = {"frames": str(frames_path), "frames_md5": md5, "same_frames_as_training": md5 == trained_on,
+            "protocol": p["cv"]["default"], "windows_in_frames": int(len(idx.label))}
+    fitted = ckpt.get("fit", {}).get("val_windows")
+    if fitted is not None:  # the final fit recorded how many validation windows it had: the rebuild must agree
+        info["matches_final_fit"] = int(fitted) == len(fold.val)
+        if md5 == trained_on and not info["matches_final_fit"]:
+            log.warning("%s: rebuilt %d held-out windows, but the final fit validated on %d", frames_path, len(fold.val), fitted)
+    return window_features(scene, idx.end_step[fold.val], window).astype(np.float32), idx.label[fold.val], info
+
+
+def _cv_results(model_dir: Path) -> dict:
+    path = model_dir / "metrics.json"
+    if not path.exists():
+        return {}
+    try:
+        return json.loads(path.read_text()).get("protocols", {}) or {}
+    except ValueError as exc:
+        raise GazemimicError(f"{path}: unreadable metrics: {exc}") from None
+
+
+def build_card(ckpt: dict, sc, *, exporter: str, opset: int, cv_results: dict):
+    from gazemimic import __version__
+    from gazemimic.runtime.card import ModelCard
+
+    prov = ckpt.get("provenance", {})
+    return ModelCard(
+        scenario=ckpt["scenario"],
+        model=ckpt["model"],
+        feature_names=list(ckpt["feature_names"]),
+        window=int(ckpt["window"]),
+        step_s=float(ckpt["step_s"]),
+        class_edges_deg=[float(e) for e in ckpt["class_edges_deg"]],
+        class_centres_deg=[float(c) for c in ckpt["class_centres_deg"]],
+        scenario_spec=sc.model_dump(mode="json", by_alias=True),
+        input_name="x",
+        output_name="proba",
+        opset=opset,
+        exporter=exporter,
+        onnx_sha256="",
+        training_data={k.removeprefix("data."): v for k, v in prov.items() if k.startswith("data.")},
+        params={**ckpt.get("params", {}), "labels": {"edges": [float(e) for e in ckpt["class_edges_deg"]]}},
+        cv_results=cv_results,
+        package_version=__version__,
+        git_commit=str(prov.get("git_commit", "")),
+    )
+
+
+def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Params, *, exporter: str | None = None) -> dict:
+    """Export `checkpoint` to out_dir/model.onnx with its card (model.json) and parity.json.
+
+    `exporter` overrides the model's default (`onnx_model.DEFAULT_EXPORTER`); the other exporter is
+    tried only when the default one fails parity. Raises GazemimicError when parity fails.
+    """
+    from gazemimic.data.scenario import load_scenario
+    from gazemimic.data.scene import feature_matrix, scene_state
+    from gazemimic.export import onnx_model
+    from gazemimic.runtime.card import METADATA_KEY, sha256_file
+    from gazemimic.training.datamodule import Scaler
+    from gazemimic.training.train import load_checkpoint
+
+    checkpoint, out_dir = Path(checkpoint), Path(out_dir)
+    net, ckpt = load_checkpoint(checkpoint)
+    scenario_path = Path(params.data.scenarios_dir) / f"{ckpt['scenario']}.yaml"
+    sc = load_scenario(scenario_path)
+    if sc.feature_names != list(ckpt["feature_names"]):
+        raise GazemimicError(f"{scenario_path}: feature columns differ from those {checkpoint} was trained on "
+                             "(the scenario file changed after training: rerun train)")
+    if float(sc.step_s) != float(ckpt["step_s"]):
+        raise GazemimicError(f"{scenario_path}: step_s {sc.step_s} differs from the checkpoint's {ckpt['step_s']}")
+    scaler = Scaler.from_dict(ckpt["scaler"])
+    window, n_features = int(ckpt["window"]), len(ckpt["feature_names"])
+
+    sets: dict[str, np.ndarray] = {}
+    held_info: dict = {}
+    labels = None
+    if frames is not None:
+        sets["held_out"], labels, held_info = held_out_windows(ckpt, sc, Path(frames))
+    stride = int(ckpt["params"]["windows"]["stride"])
+    sets["scene"] = onnx_model.scene_windows(feature_matrix(scene_state(sc)), window, stride)
+    sets["random"] = onnx_model.random_windows(scaler, onnx_model.N_RANDOM, window, seed=int(ckpt["params"]["train"]["seed"]))
+
+    first = exporter or onnx_model.DEFAULT_EXPORTER[ckpt["model"]]
+    if first not in onnx_model.OTHER_EXPORTER:
+        raise GazemimicError(f"unknown exporter {first!r}; expected 'legacy' or 'dynamo'")
+    exporters = [first, onnx_model.OTHER_EXPORTER[first]]
+    cv_results = _cv_results(checkpoint.parent)
+
+    def metadata(exp: str, opset: int):
+        card = build_card(ckpt, sc, exporter=exp, opset=opset, cv_results=cv_results)
+        return {METADATA_KEY: card.without_hash().to_json()}, f"gazemimic {card.scenario} {card.model}: raw scene windows -> class probabilities"
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    onnx_path, card_path, parity_path = out_dir / "model.onnx", out_dir / "model.json", out_dir / "parity.json"
+    for stale in (onnx_path, card_path):
+        stale.unlink(missing_ok=True)  # a failed export must not leave the previous model beside its new parity.json
+    used, result, attempts = onnx_model.export_with_parity(net, scaler, onnx_path, sets, exporters=exporters,
+                                                          window=window, n_features=n_features, metadata=metadata)
+    report = {
+        "checkpoint": str(checkpoint), "scenario": ckpt["scenario"], "model": ckpt["model"],
+        "exporter": used or None, "default_exporter": first, "passed": bool(used),
+        "opset": result.get("opset"), "atol": onnx_model.PARITY_ATOL, "top1_margin": onnx_model.TOP1_MARGIN,
+        "max_abs_diff": result.get("max_abs_diff"), "top1_mismatches": result.get("top1_mismatches"),
+        "sets": result.get("sets", {}), "held_out": held_info, "scene_stride": stride, "attempts": attempts,
+    }
+    if used and labels is not None and len(labels):
+        proba = onnx_model.onnx_proba(onnx_model.session(onnx_path), sets["held_out"], onnx_model.BATCH)
+        report["held_out"]["onnx_top1_accuracy"] = round(float(np.mean(proba.argmax(axis=1) == labels)), 4)
+    if not used:
+        parity_path.write_text(json.dumps(report, indent=2) + "\n")
+        why = "; ".join(
+            a.get("error") or f"{a['exporter']}: max |delta proba| {a['max_abs_diff']:.2e} (limit {onnx_model.PARITY_ATOL:g}), "
+            f"{a['top1_mismatches']} top-1 changes" for a in attempts)
+        raise GazemimicError(f"{checkpoint}: ONNX export failed parity with every exporter ({why}); see {parity_path}")
+
+    sha = sha256_file(onnx_path)
+    card = build_card(ckpt, sc, exporter=used, opset=int(result["opset"]), cv_results=cv_results)
+    from dataclasses import replace
+
+    card = replace(card, onnx_sha256=sha)
+    card_path.write_text(card.to_json())
+    report["onnx_sha256"] = sha
+    parity_path.write_text(json.dumps(report, indent=2) + "\n")
+    log.info("%s/%s: exported with %s (opset %s), max |delta proba| %.2e over %s windows, %d top-1 changes -> %s",
+             card.scenario, card.model, used, card.opset, report["max_abs_diff"],
+             " + ".join(f"{s['windows']} {n}" for n, s in report["sets"].items()), report["top1_mismatches"], onnx_path)
+    return {"onnx": str(onnx_path), "card": str(card_path), "parity": str(parity_path), "exporter": used,
+            "opset": card.opset, "onnx_sha256": sha, "max_abs_diff": report["max_abs_diff"],
+            "top1_mismatches": report["top1_mismatches"], "sets": {n: s["windows"] for n, s in report["sets"].items()}}

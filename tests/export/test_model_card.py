@@ -1,0 +1,123 @@
+"""The model card of an export: model.json beside model.onnx, its copy in the ONNX metadata, the
+markdown page of `gazemimic model-card`, and the sha256 that ties the card to its file."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gazemimic.cli import main
+from gazemimic.errors import GazemimicError
+from gazemimic.export.model_card import embedded_card, render
+from gazemimic.runtime.card import ModelCard, sha256_file, verified_card
+
+pytestmark = pytest.mark.filterwarnings("ignore")
+
+METRICS = {
+    "scenario": "scenario2", "model": "lstm", "default_protocol": "time_block", "test_top1": 0.4123,
+    "protocols": {
+        "time_block": {"folds": 4, "test_top1": {"mean": 0.4123, "sd": 0.03}, "test_top2": {"mean": 0.61, "sd": 0.02},
+                       "test_top3": {"mean": 0.75, "sd": 0.02}, "ceiling_top1": {"mean": 0.5871, "sd": 0.04},
+                       "top1_of_ceiling": {"mean": 0.70, "sd": 0.05}},
+        "participant": {"folds": 4, "test_top1": {"mean": 0.45, "sd": 0.02}, "ceiling_top1": {"mean": 0.60, "sd": 0.01},
+                        "top1_of_ceiling": {"mean": 0.75, "sd": 0.03}},
+    },
+}
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, params, repo) -> Path:
+    """An lstm export for scenario2 (7 classes) whose model folder holds an evaluate metrics.json."""
+    import torch
+
+    from gazemimic.data.scenario import load_scenario
+    from gazemimic.export.stage import run_export
+    from gazemimic.models import build_model
+    from gazemimic.training.datamodule import Scaler
+    from gazemimic.training.train import save_checkpoint
+
+    root = tmp_path_factory.mktemp("card")
+    params = params.model_copy(update={"data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")})})
+    sc = load_scenario(repo / "data/scenarios/scenario2.yaml")
+    spec = params.label_spec("scenario2")
+    torch.manual_seed(0)
+    holder = type("Module", (), {})()
+    holder.net = build_model("lstm", spec.n_classes)
+    rng = np.random.default_rng(0)
+    scaler = Scaler(rng.uniform(-1, 1, 24).astype(np.float32), rng.uniform(0.5, 2, 24).astype(np.float32))
+    model_dir = root / "models/scenario2/lstm"
+    model_dir.mkdir(parents=True)
+    save_checkpoint(model_dir / "model.ckpt", holder, scaler, sc, spec, params, "lstm", {"best_epoch": 3},
+                    {"git_commit": "c0ffee", "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32})
+    (model_dir / "metrics.json").write_text(json.dumps(METRICS))
+    run_export(model_dir / "model.ckpt", None, model_dir, params)
+    return model_dir / "model.onnx"
+
+
+def test_card_round_trips_and_its_sha256_matches(exported, repo):
+    from gazemimic.data.scenario import load_scenario
+
+    card = ModelCard.load(exported.with_name("model.json"))
+    assert card.onnx_sha256 == sha256_file(exported)
+    assert verified_card(exported) == card
+    assert ModelCard.from_dict(json.loads(card.to_json())) == card
+    assert ModelCard.from_dict(asdict(card)) == card
+    assert embedded_card(exported) == card.without_hash() and embedded_card(exported).onnx_sha256 == ""
+    # what the runtime needs, from the card alone
+    sc = load_scenario(repo / "data/scenarios/scenario2.yaml")
+    assert card.scenario == "scenario2" and card.model == "lstm" and card.n_classes == 7
+    assert card.feature_names == sc.feature_names and card.window == 30 and card.step_s == sc.step_s
+    assert card.scenario_spec == sc.model_dump(mode="json", by_alias=True)
+    assert card.scenario_definition() == sc
+    assert card.class_edges_deg == [-90, -64, -38, -13, 13, 38, 64, 90] and len(card.class_centres_deg) == 7
+    assert (card.input_name, card.output_name, card.exporter, card.opset) == ("x", "proba", "legacy", 17)
+    assert card.training_data == {"frames_md5": "1" * 32, "augmented_md5": "2" * 32}
+    assert card.cv_results == METRICS["protocols"]
+    assert card.git_commit == "c0ffee" and card.package_version
+    assert set(card.params) >= {"windows", "augment", "cv", "train"}
+
+
+def test_a_card_of_another_file_is_refused(exported, tmp_path):
+    other = tmp_path / "model.onnx"
+    shutil.copy(exported, other)
+    card = ModelCard.load(exported.with_name("model.json"))
+    (tmp_path / "model.json").write_text(replace(card, onnx_sha256="0" * 64).to_json())
+    with pytest.raises(GazemimicError, match="does not match its model card"):
+        verified_card(other)
+
+
+def test_model_card_page(exported, capsys):
+    assert main(["model-card", str(exported)]) == 0
+    page = capsys.readouterr().out
+    assert page == render(exported)
+    assert page.startswith("# gazemimic model card: scenario2 / lstm")
+    for text in ("## Intended use", "## Limits", "Scene-only model", "consensus ceiling", "## Cross-validated results",
+                 "## Export parity", "sha256 of model.onnx verified", ModelCard.load(exported.with_name("model.json")).onnx_sha256,
+                 "float32 (batch, 30, 24)", "`proba`: float32 (batch, 7)", "legacy exporter"):
+        assert text in page, text
+    # the default protocol's score against its ceiling
+    assert "top-1 0.412 ± 0.030 against a consensus ceiling of 0.587 ± 0.040" in page
+    assert "| 6 | 64 | 90 | 77 |" in page  # the last class row: from, to, centre
+
+
+def test_model_card_from_the_embedded_copy_and_a_tampered_file(exported, tmp_path, capsys):
+    alone = tmp_path / "alone" / "model.onnx"
+    alone.parent.mkdir()
+    shutil.copy(exported, alone)
+    assert main(["model-card", str(alone)]) == 0
+    page = capsys.readouterr().out
+    assert "sha256 not verified" in page and "(not recorded in this copy)" in page
+
+    tampered = tmp_path / "tampered"
+    shutil.copytree(exported.parent, tampered)
+    data = bytearray((tampered / "model.onnx").read_bytes())
+    data[-1] ^= 0xFF
+    (tampered / "model.onnx").write_bytes(bytes(data))
+    assert main(["model-card", str(tampered / "model.onnx")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "does not match its model card" in err and "refusing" in err
