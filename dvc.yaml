@@ -163,3 +163,43 @@ stages:
       - models/scenario1/transformer/confusion_time_block.png
       - models/scenario2/lstm/confusion_time_block.png
       - models/scenario2/transformer/confusion_time_block.png
+
+  export:
+    matrix:
+      scenario: ${scenarios}
+      model: [lstm, transformer]
+    cmd: >-
+      gazemimic export --checkpoint models/${item.scenario}/${item.model}/model.ckpt
+      --frames ${data.processed_dir}/${item.scenario}/frames.parquet --out models/${item.scenario}/${item.model}
+    deps:
+      - models/${item.scenario}/${item.model}/model.ckpt
+      - models/${item.scenario}/${item.model}/metrics.json
+      - ${data.processed_dir}/${item.scenario}/frames.parquet
+      - ${data.scenarios_dir}/${item.scenario}.yaml
+      - src/gazemimic/export
+      - src/gazemimic/models/onnx_export.py
+      - src/gazemimic/runtime/card.py
+    outs:
+      - models/${item.scenario}/${item.model}/model.onnx
+      - models/${item.scenario}/${item.model}/model.json
+    metrics:
+      - models/${item.scenario}/${item.model}/parity.json
+
+  register:
+    cmd: gazemimic register --models models
+    deps:
+      - models/scenario1/lstm/model.onnx
+      - models/scenario1/transformer/model.onnx
+      - models/scenario2/lstm/model.onnx
+      - models/scenario2/transformer/model.onnx
+      - models/scenario1/lstm/model.json
+      - models/scenario1/transformer/model.json
+      - models/scenario2/lstm/model.json
+      - models/scenario2/transformer/model.json
+      - src/gazemimic/export/registry.py
+    params:
+      - scenarios
+      - registry
+      - mlflow.experiment_prefix
+    outs:
+      - models/registry.json
