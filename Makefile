@@ -4,7 +4,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: repro test venv bench clean-venv
+.PHONY: repro test venv bench clean-venv builder
+# what the package stage (the runtime image) needs where no docker daemon answers
+BUILDER_TOOLS := buildah podman runc debootstrap
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -14,7 +16,21 @@ $(STAMP): pyproject.toml constraints.txt
 
 venv: $(STAMP)
 
-repro: $(STAMP)
+# The package stage builds an image: docker (its daemon answering), podman or buildah. None working:
+# installed here when this is root with apt, else a clear message and no hour of training first.
+builder: $(STAMP)
+	@if $(BIN)/python -m gazemimic.packaging.builders; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	  echo "make: installing an image builder: apt-get install -y $(BUILDER_TOOLS)"; \
+	  apt-get install -y $(BUILDER_TOOLS) || { apt-get update && apt-get install -y $(BUILDER_TOOLS); }; \
+	  $(BIN)/python -m gazemimic.packaging.builders; \
+	else \
+	  echo "make repro: the package stage needs an image builder: start the docker daemon, or install podman or buildah" \
+	       "(Debian/Ubuntu: sudo apt-get install -y $(BUILDER_TOOLS))" >&2; \
+	  exit 1; \
+	fi
+
+repro: $(STAMP) builder
 	@test -d .dvc || $(BIN)/dvc init
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/dvc repro
 

@@ -203,3 +203,20 @@ stages:
       - mlflow.experiment_prefix
     outs:
       - models/registry.json
+
+  package:
+    cmd: gazemimic package --out models/image
+    deps:
+      - Dockerfile
+      - .dockerignore
+      - pyproject.toml
+      - constraints.txt
+      - README.md
+      - src/gazemimic
+      - models/registry.json
+    params:
+      - package
+    outs:
+      - models/image/${package.scenario}.oci.tar
+    metrics:
+      - models/image/image.json

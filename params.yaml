@@ -1,122 +1,151 @@
+# gazemimic pipeline parameters. Every stage reads only its own sections (see dvc.yaml `params:`).
 seed: 7
-scenarios:
-- scenario1
-- scenario2
+scenarios: [scenario1, scenario2]
+
 data:
   scenarios_dir: data/scenarios
+  # One sub-folder per scenario with one log per participant. The default is the simulated study that
+  # the `simulate` stage writes; a lab points this at its own logs (and `dvc add`s that folder).
   raw_dir: data/raw/sim
   interim_dir: data/interim
   processed_dir: data/processed
+
 simulate:
-  participants: 9
+  participants: 41          # as in the paper's study
   seed: 7
-  damaged_files: true
+  damaged_files: true       # each study carries a deterministic handful of damaged logs
+
 ingest:
+  # More than this share of quarantined files fails the stage (a sign the profile is wrong).
   max_bad_fraction: 0.25
+  # The format profile of the logs in data.raw_dir: a mapping like this one, or the path of a
+  # profile file such as data/formats/quest2_center_eye.yaml.
   format:
     delimiter: auto
     header: true
     skip_rows: 0
     columns:
       time: time_s
-      yaw: yaw_deg
-      pitch: pitch_deg
-      roll: roll_deg
+      yaw: yaw_deg          # Unity eulerAngles.y
+      pitch: pitch_deg      # eulerAngles.x
+      roll: roll_deg        # eulerAngles.z
       tracked: tracked
     time_unit: s
     angle_unit: deg
     time_origin: first_sample
     yaw_offset_deg: 0
+
 frames:
-  max_gap_s: 0.5
-  min_coverage: 0.8
+  max_gap_s: 0.5            # a longer gap in a log leaves its steps missing, never interpolated
+  min_coverage: 0.8         # participants covering less of the scenario are excluded
+
 windows:
-  length: 30
-  stride: 30
+  length: 30                # 3 s of 0.1 s steps, as in the paper
+  # Use every stride-th end step. Inputs are scene-only, so windows ending at neighbouring steps are
+  # nearly identical; stride 15 (one window per 1.5 s per participant) keeps every participant and
+  # every situation of a few seconds while cutting training time fifteenfold (the paper profile: 1).
+  stride: 15
+
 labels:
+  # Class edges in degrees (signed, 0 = ahead, + = right). Yaw beyond the outer edges falls in the
+  # outer classes. The paper gives the class counts (6 and 7) but not the edges: these are ours.
   scenario1:
-    edges:
-    - -90
-    - -60
-    - -30
-    - 0
-    - 30
-    - 60
-    - 90
+    edges: [-90, -60, -30, 0, 30, 60, 90]
   scenario2:
-    edges:
-    - -90
-    - -64
-    - -38
-    - -13
-    - 13
-    - 38
-    - 64
-    - 90
+    edges: [-90, -64, -38, -13, 13, 38, 64, 90]
+
 augment:
+  # Class balancing, as the paper did. Every original window of a class that is rarer than the
+  # largest class gets jittered copies: the stimulus sequence shifted by up to max_shift steps
+  # (the label kept) plus Gaussian feature noise. `pool_factor` makes more copies than global
+  # balancing needs, so that each CV fold can balance its own training part from the copies of its
+  # own training windows only.
   max_shift: 3
   noise_std: 0.05
   pool_factor: 2.0
-  tolerance: 0.05
+  tolerance: 0.05           # balanced = every class within 5% of the largest after augmentation
   seed: 7
+
+# --- training -------------------------------------------------------------------------------------
+# The default profile is sized so that `make repro` (both scenarios, both models, three protocols,
+# final fits) finishes in under 60 minutes on a 2-core CPU, where the LSTM trains at ~3,000 and the
+# Transformer at ~700 windows/s: stride 15, 4 folds (13 fits per scenario and model), at most 10
+# epochs with patience 3, batch 128. The paper profile (every window, 10 folds, 100 epochs, patience 10, Keras's batch 32) is one
+# command on a GPU machine:
+#   dvc exp run -S windows.stride=1 -S cv.k=10 -S train.max_epochs=100 -S train.patience=10 \
+#               -S train.batch_size=32 -S train.accelerator=auto
 cv:
-  protocols:
-  - time_block
-  - participant
-  - window
-  default: time_block
-  k: 2
-  val_fraction: 0.15
+  protocols: [time_block, participant, window]   # all are run and reported
+  default: time_block       # the paper's protocol (as read from the predecessor code); used for the final fit
+  k: 4
+  val_fraction: 0.15        # validation carved from the training part (time block / participants / windows)
   seed: 7
+
 train:
-  max_epochs: 1
-  patience: 1
-  batch_size: 64
-  lr: 0.001
+  max_epochs: 10
+  patience: 3               # EarlyStopping on validation top-1 accuracy; best weights restored
+  batch_size: 128
+  lr: 0.001                 # Adam, as in the paper
   seed: 7
+  # passed straight to lightning.Trainer: a lab that outgrows one machine sets devices/strategy (ddp)
+  # /num_nodes; folds also run side by side with `dvc exp run --queue`.
   accelerator: cpu
   devices: 1
   strategy: auto
   num_nodes: 1
-  threads: 0
-  progress_bar: false
+  threads: 0                # torch intra-op threads on CPU (0 = torch's default)
+  progress_bar: true
+
 mlflow:
+  # MLFLOW_TRACKING_URI if set, else the embedded sqlite:///mlflow.db at the repo root
   experiment_prefix: gazemimic-
+
 registry:
-  promote_metric: test_top1
+  # `gazemimic register`: the best new version of each scenario's registered model (gazemimic-<scenario>)
+  # takes the alias `challenger`; it takes `champion` only if it beats the current champion by min_gain.
+  promote_metric: test_top1   # a key of models/<s>/<m>/metrics.json (dotted for nested); higher is better
   min_gain: 0.01
+
 runtime:
-  hz: 10
-  max_yaw_deg: 119.5
-  max_speed_deg_s: 120
-  min_move_s: 0.3
-  deadband_deg: 2.0
-  top_k_min_ratio: 0.5
-  silence_timeout_s: 1.0
-  silence_hold_s: 1.0
-  slot_hysteresis_deg: 8.0
-  moving_speed_m_s: 0.2
+  # `gazemimic robot` (the NAO/Kinect loop); the runtime reads only this section and falls back to
+  # these defaults when no params.yaml is present (the runtime container has none).
+  hz: 10                    # decisions per second (the model card's 0.1 s step)
+  max_yaw_deg: 119.5        # |HeadYaw| limit in degrees (NAO's own range is +-119.5)
+  max_speed_deg_s: 120      # rate limit of the commanded head yaw
+  min_move_s: 0.3           # shortest minimum-jerk approach to a new target
+  deadband_deg: 2.0         # target changes smaller than this are ignored
+  top_k_min_ratio: 0.5      # --top-k > 1: a candidate class needs >= this share of the best probability
+  silence_timeout_s: 1.0    # perception silent longer than this: hold the head ...
+  silence_hold_s: 1.0       # ... this long, then ease back ahead
+  # Perception rules (Kinect bodies and audio beam -> scene features); the paper's kinematic-energy cut-offs.
+  slot_hysteresis_deg: 8.0  # two people swap person slots only once this far out of left-to-right order
+  moving_speed_m_s: 0.2     # hip speed that counts as moving, over moving_window_s
   moving_window_s: 0.4
-  waving_window_s: 1.2
+  waving_window_s: 1.2      # hand above the shoulder, lateral travel >= amplitude, >= reversals direction changes
   waving_min_amplitude_m: 0.08
   waving_min_reversals: 2
-  pointing_elbow_deg: 150
-  pointing_min_raise_deg: 40
-  pointing_target_max_deg: 30
-  speaking_confidence: 0.5
-  speaking_max_deg: 15
+  pointing_elbow_deg: 150   # pointing: elbow at least this straight ...
+  pointing_min_raise_deg: 40  # ... and the arm at least this far from hanging down
+  pointing_target_max_deg: 30  # the pointed-at entity lies within this angle of the arm's direction
+  speaking_confidence: 0.5  # audio beam confidence that counts as a sound
+  speaking_max_deg: 15      # a beam within this of a body is that person speaking
   speaking_hold_s: 0.3
-  sound_min_separation_deg: 25
-  sound_object_max_deg: 45
-  object_event_hold_s: 0.5
-  entering_edge_deg: 25
+  sound_min_separation_deg: 25  # a beam this far from every body is a non-human sound ...
+  sound_object_max_deg: 45  # ... of the sounding scenario object nearest in azimuth (within this)
+  object_event_hold_s: 0.5  # an object event (or attributed sound) stays on this long
+  entering_edge_deg: 25     # a body first tracked beyond this azimuth is entering, for entering_s
   entering_s: 3.0
-  conversation_window_s: 2.5
-  reconnect_initial_s: 0.25
+  conversation_window_s: 2.5  # two present people who both spoke within this are in conversation
+  reconnect_initial_s: 0.25 # NAO reconnect backoff: doubles from this up to reconnect_max_s
   reconnect_max_s: 5.0
-  udp_max_per_step: 512
+  udp_max_per_step: 512     # Kinect datagrams read per step at most
+
 package:
+  # `gazemimic package` (the dvc stage `package`): the robot runtime image, built with docker (when its
+  # daemon answers), else podman, else buildah, tagged <tag_prefix>:<version>-<scenario>.
+  # base_image: auto = python:3.11-slim when its registry answers, else the local Debian bookworm base
+  # (gazemimic base-image, made once and reused); or any image, e.g. localhost/gazemimic-base:bookworm.
   base_image: auto
   scenario: scenario2
-  model: champion
+  model: champion           # champion (the registry's, models/registry.json) | lstm | transformer
   tag_prefix: gazemimic-runtime

@@ -16,6 +16,8 @@ def test_train_and_evaluate_against_a_tracking_server(mlflow_server, small_study
     params = tiny_params.model_copy(update={
         "scenarios": ["scenario2"],
         "cv": tiny_params.cv.model_copy(update={"protocols": ["time_block", "participant"]}),
+        # the server is shared by the session's tests: an experiment of our own keeps the count exact
+        "mlflow": tiny_params.mlflow.model_copy(update={"experiment_prefix": "gazemimic-servertest-"}),
     })
     scenario = repo / "data/scenarios/scenario2.yaml"
     frames = small_study / "processed/scenario2/frames.parquet"
@@ -25,7 +27,7 @@ def test_train_and_evaluate_against_a_tracking_server(mlflow_server, small_study
     run_evaluate(tmp_path / "models", tmp_path / "reports", params, models=("lstm",))
 
     client = MlflowClient(tracking_uri=mlflow_server)
-    exp = client.get_experiment_by_name("gazemimic-scenario2")
+    exp = client.get_experiment_by_name("gazemimic-servertest-scenario2")
     runs = client.search_runs([exp.experiment_id], max_results=100)
     assert len(runs) == 2 + 2 * params.cv.k + 1
     train = json.loads((tmp_path / "models/scenario2/lstm/train.json").read_text())

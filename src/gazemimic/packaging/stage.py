@@ -1,0 +1,343 @@
+"""The `package` stage: the robot runtime image with one exported model.
+
+    gazemimic package --scenario scenario2 --model lstm --out models/image
+
+1. the model: `package.model: champion` (the default) takes the version the registry's `champion`
+   alias points at (models/registry.json, written by `gazemimic register`): the local
+   models/<scenario>/<model>/ when its sha256 is the champion's, else `pull-model` from MLflow; `lstm`
+   or `transformer` take models/<scenario>/<model>/ as they are. Without registry.json but with
+   MLFLOW_TRACKING_URI set (CI), the champion is pulled from that registry. The card's sha256 is checked.
+2. the builder: docker (daemon answering), else podman, else buildah (`builders.find_builder`).
+3. the base: `package.base_image` (`base_image.resolve_base_image`; auto = python:3.11-slim when a
+   registry answers, else the local Debian base, made once).
+4. a build context of its own (Dockerfile, .dockerignore, pyproject.toml, README.md, constraints.txt,
+   src/, model/): nothing else of the working tree goes in.
+5. build, tagged `<package.tag_prefix>:<version>-<scenario>`, with the host's CA bundle and pip index
+   settings as build secrets (`pip_build_settings`), never as layers or build args;
+6. `<out>/<scenario>.oci.tar` (OCI image layout) and `<out>/image.json` (tag, digest, size, builder,
+   base image, model, sha256s, git commit); the builder's output goes to `<out>/build.log`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+from gazemimic.config import Params
+from gazemimic.errors import GazemimicError
+from gazemimic.packaging.base_image import resolve_base_image
+from gazemimic.packaging.builders import (
+    Builder,
+    BuildSpec,
+    Runner,
+    check,
+    find_builder,
+    last_line,
+    oci_archive_info,
+    run,
+    stream,
+)
+
+log = logging.getLogger("gazemimic.package")
+
+CONTEXT_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "README.md", "constraints.txt")
+MAX_IMAGE_MB = 400
+PROXY_VARS = ("HTTP_PROXY", "HTTPS_PROXY", "NO_PROXY", "http_proxy", "https_proxy", "no_proxy")
+# pip settings that say how to reach an index; everything else (constraints, local paths) stays home
+PIP_NETWORK_KEYS = ("index-url", "extra-index-url", "find-links", "trusted-host", "proxy", "timeout", "retries")
+PIP_SECTIONS = ("global", "install", "wheel", "download", ":env:")
+CA_ENV_VARS = ("PIP_CERT", "REQUESTS_CA_BUNDLE", "SSL_CERT_FILE", "CURL_CA_BUNDLE")
+LOCAL_CA_DIR = Path("/usr/local/share/ca-certificates")
+SYSTEM_BUNDLE = Path("/etc/ssl/certs/ca-certificates.crt")
+SECRET_CA, SECRET_PIP = "ca_bundle", "pip_conf"
+
+
+# --- the model ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class ModelChoice:
+    onnx: Path
+    card: object  # gazemimic.runtime.card.ModelCard
+    source: str  # for image.json: where it came from
+    registry_version: str | None = None
+
+
+def _verified(onnx: Path, scenario: str, source: str, version: str | None = None) -> ModelChoice:
+    from gazemimic.runtime.card import verified_card
+
+    card = verified_card(onnx)
+    if card.scenario != scenario:
+        raise GazemimicError(f"{onnx}: its card is of scenario '{card.scenario}', not '{scenario}'")
+    return ModelChoice(onnx, card, source, version)
+
+
+def champion_entry(registry: dict, scenario: str, where: object = "models/registry.json") -> dict:
+    """{version, model?, onnx?, onnx_sha256?} of the scenario's champion in registry.json."""
+    sc = (registry.get("scenarios") or {}).get(scenario)
+    if not sc:
+        raise GazemimicError(f"{where}: no scenario '{scenario}' registered (run gazemimic register)")
+    version = (sc.get("aliases") or {}).get("champion")
+    if not version:
+        raise GazemimicError(f"{where}: scenario '{scenario}' has no champion yet")
+    for entry in sc.get("versions") or []:
+        if str(entry.get("version")) == str(version):
+            return {**entry, "version": str(version), "registered_model": sc.get("registered_model", "")}
+    return {"version": str(version), "registered_model": sc.get("registered_model", "")}
+
+
+def select_model(models_dir: Path, scenario: str, model: str, work_dir: Path,
+                 pull: Callable[[str, str, Path], Path] | None = None) -> ModelChoice:
+    """The model to package; its card's sha256 is checked (GazemimicError, one line, otherwise)."""
+    models_dir = Path(models_dir)
+    if model != "champion":
+        onnx = models_dir / scenario / model / "model.onnx"
+        if not onnx.exists():
+            raise GazemimicError(f"{onnx}: not found (run gazemimic export for {scenario}/{model})")
+        return _verified(onnx, scenario, str(onnx.parent))
+    reg_path = models_dir / "registry.json"
+    if not reg_path.exists() and os.environ.get("MLFLOW_TRACKING_URI"):  # e.g. CI: the registry itself
+        if pull is None:
+            from gazemimic.export.registry import pull_model as pull
+        onnx = pull(scenario, "champion", Path(work_dir) / "champion")
+        return _verified(onnx, scenario, "champion (pulled from the MLflow registry)")
+    if not reg_path.exists():
+        raise GazemimicError(f"{reg_path}: not found: run gazemimic register first, or set package.model (or --model) "
+                             f"to lstm or transformer to package {models_dir / scenario}/<model>/")
+    try:
+        registry = json.loads(reg_path.read_text(encoding="utf-8"))
+    except ValueError as exc:
+        raise GazemimicError(f"{reg_path}: unreadable: {exc}") from None
+    entry = champion_entry(registry, scenario, reg_path)
+    version = entry["version"]
+    local = Path(entry["onnx"]) if entry.get("onnx") else None
+    if local is not None and not local.is_absolute() and not local.exists():
+        local = models_dir.parent / local
+    if local is not None and local.exists() and entry.get("onnx_sha256"):
+        from gazemimic.runtime.card import sha256_file
+
+        if sha256_file(local) == entry["onnx_sha256"]:
+            return _verified(local, scenario, f"champion v{version} ({local.parent})", version)
+    if pull is None:
+        from gazemimic.export.registry import pull_model as pull
+    onnx = pull(scenario, "champion", Path(work_dir) / "champion")
+    return _verified(onnx, scenario, f"champion v{version} (pulled from the MLflow registry)", version)
+
+
+# --- pip and CA settings for the build -------------------------------------------------------------------
+
+
+def parse_pip_config(text: str) -> dict[str, str]:
+    """`pip config list` output -> {key: value}; environment entries win over files, as in pip."""
+    ranked: dict[str, tuple[int, str]] = {}
+    for line in text.splitlines():
+        m = re.match(r"^(.+?)\.([A-Za-z0-9_-]+)='(.*)'$", line.strip())
+        if not m:
+            continue
+        section, key, value = m.groups()
+        if section not in PIP_SECTIONS:
+            continue
+        key = "timeout" if key == "default-timeout" else key
+        rank = 2 if section == ":env:" else 1
+        if key not in ranked or rank >= ranked[key][0]:
+            ranked[key] = (rank, value)
+    return {k: v for k, (_, v) in ranked.items()}
+
+
+def _remote(value: str) -> list[str]:
+    return [v for v in value.split() if v.startswith(("http://", "https://"))]
+
+
+def pip_conf_for_build(settings: Mapping[str, str]) -> tuple[str, list[str]]:
+    """(pip.conf text, the keys kept) with only the network settings that make sense in a build:
+    index URLs and find-links over http(s), trusted hosts, proxy, timeout, retries. Local paths
+    (file:// indexes, constraint files, the host's cert path) are left out; the CA bundle goes in as
+    its own secret."""
+    lines, kept = [], []
+    for key in PIP_NETWORK_KEYS:
+        if key not in settings:
+            continue
+        value = settings[key]
+        if key in ("index-url", "extra-index-url", "find-links"):
+            urls = _remote(value)
+            if not urls:
+                continue
+            value = " ".join(urls) if key != "index-url" else urls[0]
+        lines.append(f"{key} = {value}")
+        kept.append(key)
+    return ("[global]\n" + "\n".join(lines) + "\n") if lines else "", kept
+
+
+def host_ca_bundle(settings: Mapping[str, str], env: Mapping[str, str] | None = None,
+                   local_ca_dir: Path = LOCAL_CA_DIR, system_bundle: Path = SYSTEM_BUNDLE) -> Path | None:
+    """The CA bundle pip uses here when it is not the default one: pip's `cert`, else the usual
+    environment variables, else the system bundle when extra CAs were added to it (update-ca-certificates
+    from /usr/local/share/ca-certificates). None: nothing extra to trust."""
+    env = os.environ if env is None else env
+    for candidate in (settings.get("cert"), *(env.get(v) for v in CA_ENV_VARS)):
+        if candidate and Path(candidate).is_file():
+            return Path(candidate)
+    if local_ca_dir.is_dir() and any(local_ca_dir.rglob("*.crt")) and system_bundle.is_file():
+        return system_bundle
+    return None
+
+
+def pip_build_settings(python: str = sys.executable, runner: Runner = run) -> dict[str, str]:
+    rc, out, _ = runner([python, "-m", "pip", "config", "list"], 60)
+    return parse_pip_config(out) if rc == 0 else {}
+
+
+# --- the build -------------------------------------------------------------------------------------
+
+
+def source_root(explicit: Path | None = None) -> Path:
+    """Where Dockerfile, pyproject.toml and src/ are: explicit, the working directory, or the source
+    tree this package was installed from (editable install)."""
+    for candidate in (explicit, Path.cwd(), Path(__file__).resolve().parents[3]):
+        if candidate is not None and (Path(candidate) / "Dockerfile").is_file() and (Path(candidate) / "src" / "gazemimic").is_dir():
+            return Path(candidate)
+    raise GazemimicError("no Dockerfile with src/gazemimic beside it here or in the source tree: run from the repository root")
+
+
+def stage_context(root: Path, model: Path, dest: Path) -> Path:
+    """A build context of its own: the files the Dockerfile copies, and the model as model/."""
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in CONTEXT_FILES:
+        src = root / name
+        if not src.is_file():
+            if name == ".dockerignore":
+                continue
+            raise GazemimicError(f"{src}: not found (the Dockerfile needs it)")
+        shutil.copy2(src, dest / name)
+    shutil.copytree(root / "src", dest / "src", ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info"))
+    (dest / "model").mkdir()
+    shutil.copy2(model, dest / "model" / "model.onnx")
+    shutil.copy2(model.with_name("model.json"), dest / "model" / "model.json")
+    return dest
+
+
+def image_tag(prefix: str, version: str, scenario: str) -> str:
+    tag = re.sub(r"[^A-Za-z0-9_.-]", "-", f"{version}-{scenario}")[:128]
+    return f"{prefix}:{tag}"
+
+
+def git_commit(root: Path) -> str:
+    try:
+        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired):
+        return ""
+    return out.stdout.strip() if out.returncode == 0 else ""
+
+
+def build_args(*, base_image: str, card, version: str, commit: str, env: Mapping[str, str] | None = None,
+               builder: Builder | None = None) -> dict[str, str]:
+    args = {"BASE_IMAGE": base_image, "MODEL_DIR": "model", "MODEL_SHA256": card.onnx_sha256, "SCENARIO": card.scenario,
+            "MODEL_NAME": card.model, "VERSION": version, "GIT_COMMIT": commit}
+    env = os.environ if env is None else env
+    if builder is not None and builder.name == "docker":  # podman/buildah pass the host's proxy variables themselves
+        args.update({v: env[v] for v in PROXY_VARS if env.get(v)})
+    return args
+
+
+def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, model: str | None = None,
+                models_dir: Path = Path("models"), base_image: str | None = None, base_dir: Path = Path("build/base"),
+                tag_prefix: str | None = None, source: Path | None = None, builder: Builder | None = None,
+                runner: Runner = run, echo: Callable[[str], None] = print) -> dict:
+    """Build, save and describe the runtime image; returns image.json's content."""
+    from gazemimic import __version__
+
+    pkg = params.package
+    scenario = scenario or pkg.scenario
+    model = model or pkg.model
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    root = source_root(source)
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="gazemimic-package-") as tmp:
+        tmp = Path(tmp)
+        choice = select_model(models_dir, scenario, model, tmp)
+        card = choice.card
+        echo(f"package: {scenario}/{card.model} from {choice.source}, sha256 {card.onnx_sha256[:12]}")
+        builder = builder or find_builder(runner=runner)
+        echo(f"package: builder {builder.name}")
+        base, how = resolve_base_image(base_image or pkg.base_image, builder, Path(base_dir), runner=runner, echo=echo)
+        echo(f"package: base image {base} ({how})")
+
+        context = stage_context(root, choice.onnx, tmp / "context")
+        settings = pip_build_settings(runner=runner)
+        conf_text, pip_keys = pip_conf_for_build(settings)
+        ca = host_ca_bundle(settings)
+        secrets_dir = tmp / "secrets"
+        secrets_dir.mkdir(mode=0o700)
+        pip_conf = secrets_dir / "pip.conf"
+        pip_conf.write_text(conf_text)
+        empty = secrets_dir / "empty"
+        empty.write_text("")
+        commit = git_commit(root)
+        tag = image_tag(tag_prefix or pkg.tag_prefix, __version__, scenario)
+        spec = BuildSpec(context=context, tag=tag,
+                         build_args=build_args(base_image=base, card=card, version=__version__, commit=commit, builder=builder),
+                         secrets={SECRET_CA: ca or empty, SECRET_PIP: pip_conf},
+                         network=os.environ.get("GAZEMIMIC_BUILD_NETWORK") or None)
+        echo(f"package: building {tag} (CA bundle {'secret from ' + str(ca) if ca else 'none extra'}; pip settings "
+             f"{', '.join(pip_keys) if pip_keys else 'pip defaults'}); output in {out_dir / 'build.log'}")
+        t_build = time.monotonic()
+        rc = stream(builder.build_cmd(spec), out_dir / "build.log", builder.build_env())
+        if rc != 0:
+            tail = last_line((out_dir / "build.log").read_text(errors="replace"))
+            raise GazemimicError(f"{builder.name} build of {tag} failed (rc {rc}: {tail}); full log: {out_dir / 'build.log'}")
+        build_s = time.monotonic() - t_build
+
+    archive = out_dir / f"{scenario}.oci.tar"
+    part = archive.with_name(archive.name + ".part")
+    part.unlink(missing_ok=True)
+    check(builder.save_cmd(tag, part), f"{builder.name} save of {tag}", timeout=900, runner=runner)
+    os.replace(part, archive)
+    inspected = builder.parse_inspect(check(builder.inspect_cmd(tag), f"{builder.name} inspect of {tag}", timeout=120,
+                                            runner=runner))
+    layout = oci_archive_info(archive)
+    size = inspected.get("size")
+    if size is None:
+        size = layout.get("layer_bytes")
+    info = {
+        "tag": tag,
+        "digest": layout.get("manifest_digest", ""),  # of the OCI manifest in the archive
+        "image_id": inspected.get("id", ""),
+        "size_bytes": size,
+        "size_mb": round(size / 1e6, 1) if size else None,
+        "archive": str(archive),
+        "archive_bytes": archive.stat().st_size,
+        "builder": builder.name,
+        "base_image": base,
+        "base_image_choice": how,
+        "scenario": scenario,
+        "model": card.model,
+        "model_source": choice.source,
+        "registry_version": choice.registry_version,
+        "model_sha256": card.onnx_sha256,
+        "version": __version__,
+        "git_commit": commit,
+        "user": inspected.get("user", ""),
+        "healthcheck": inspected.get("healthcheck"),
+        "labels": inspected.get("labels", {}),
+        "ca_bundle_secret": str(ca) if ca else None,
+        "pip_settings_passed": pip_keys,
+        "build_seconds": round(build_s, 1),
+        "total_seconds": round(time.monotonic() - t0, 1),
+    }
+    (out_dir / "image.json").write_text(json.dumps(info, indent=2) + "\n")
+    echo(f"package: {tag} {info['size_mb']} MB ({builder.name}), digest {info['digest'][:19]}…, archive {archive} "
+         f"({info['archive_bytes'] / 1e6:.0f} MB) in {info['total_seconds']:.0f} s")
+    if size and size / 1e6 > MAX_IMAGE_MB:
+        log.warning("image %s is %.0f MB, over the %d MB target", tag, size / 1e6, MAX_IMAGE_MB)
+    return info
