@@ -160,3 +160,14 @@ def mlflow_server(tmp_path_factory, venv_env):
     except subprocess.TimeoutExpired:
         proc.kill()
     log.close()
+
+
+@pytest.fixture
+def torch_one_thread():
+    """Run a test with one torch intra-op thread, restoring the previous setting afterwards."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(before)

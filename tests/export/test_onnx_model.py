@@ -26,12 +26,8 @@ SCENARIO_CLASSES = {"scenario1": 6, "scenario2": 7}
 SCENARIO_STEPS = {"scenario1": 2400, "scenario2": 1200}
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+# small models on 2 shared cores: one thread is faster and keeps the numbers stable
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 @pytest.fixture(scope="module")

@@ -16,12 +16,8 @@ from gazemimic.models import MODEL_NAMES, BiLSTMClassifier, TransformerClassifie
 WINDOW, FEATURES = 30, 24
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
+# small models on 2 shared cores: one thread is faster and keeps the numbers stable
+pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 def _x(batch: int, seed: int = 0) -> torch.Tensor:
