@@ -16,7 +16,7 @@
 # Run (the defaults come from the environment variables below; flags after the image name win):
 #
 #   docker run --rm -e NAO_URL=nao://192.168.1.12:9559 -p 5005:5005/udp IMAGE
-#   docker run --rm --network none IMAGE --perception replay:/opt/gazemimic/model/scenario.yaml --duration 5
+#   docker run --rm --network none IMAGE --perception replay: --duration 5     # the card's own scenario
 
 ARG BASE_IMAGE=python:3.11-slim
 

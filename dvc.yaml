@@ -185,6 +185,50 @@ stages:
     metrics:
       - models/${item.scenario}/${item.model}/parity.json
 
+  # what the runtime does with each exported model on its own scenario's replay (in sample: the final
+  # fit saw this timeline), beside what each human participant did
+  responses:
+    matrix:
+      scenario: ${scenarios}
+      model: [lstm, transformer]
+    cmd: >-
+      gazemimic responses --model models/${item.scenario}/${item.model}/model.onnx
+      --scenario ${data.scenarios_dir}/${item.scenario}.yaml
+      --frames ${data.processed_dir}/${item.scenario}/frames.parquet
+      --out models/${item.scenario}/${item.model}/responses.json
+    deps:
+      - models/${item.scenario}/${item.model}/model.onnx
+      - models/${item.scenario}/${item.model}/model.json
+      - ${data.scenarios_dir}/${item.scenario}.yaml
+      - ${data.processed_dir}/${item.scenario}/frames.parquet
+      - src/gazemimic/analysis/responses.py
+      - src/gazemimic/runtime
+    params:
+      - runtime
+    outs:
+      - models/${item.scenario}/${item.model}/responses_events.json
+    metrics:
+      - models/${item.scenario}/${item.model}/responses.json
+
+  # the paper's Figs. 10/13: a top-down replay of each scenario with the LSTM's gaze and the humans'
+  replay:
+    foreach: ${scenarios}
+    do:
+      cmd: >-
+        gazemimic replay-video --scenario ${data.scenarios_dir}/${item}.yaml
+        --model models/${item}/lstm/model.onnx --frames ${data.processed_dir}/${item}/frames.parquet
+        --out reports/${item}/replay.gif
+      deps:
+        - models/${item}/lstm/model.onnx
+        - models/${item}/lstm/model.json
+        - ${data.scenarios_dir}/${item}.yaml
+        - ${data.processed_dir}/${item}/frames.parquet
+        - src/gazemimic/analysis/replay_video.py
+      outs:
+        - reports/${item}/replay.gif
+      plots:
+        - reports/${item}/replay_strip.png
+
   register:
     cmd: gazemimic register --models models
     deps:

@@ -106,6 +106,16 @@ def _cmd_replay_video(args: argparse.Namespace) -> None:
                      max_speed_deg_s=args.max_speed)
 
 
+def _cmd_responses(args: argparse.Namespace) -> None:
+    from gazemimic.analysis.responses import run_responses
+
+    def path(value):
+        return Path(value) if value else None
+
+    run_responses(Path(args.scenario), log_path=path(args.log), model=path(args.model), frames=path(args.frames),
+                  out=path(args.out), params_path=path(args.params), within_s=args.within, tol_deg=args.tolerance)
+
+
 def _cmd_kinect_bridge(args: argparse.Namespace) -> None:
     from gazemimic.runtime.kinect_bridge import send_loop
 
@@ -248,6 +258,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--every", type=int, default=2, help="render every k-th step (default: %(default)s)")
     p.add_argument("--max-speed", type=float, default=120.0, help="robot head speed limit, deg/s (default: %(default)s)")
 
+    p = add("responses", _cmd_responses, "does the head turn toward door openings and speakers, and how soon?")
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--log", help="the JSON lines of `gazemimic robot --log` on a replay")
+    source.add_argument("--model", help="model.onnx: replay the scenario through the runtime loop offline (sim robot)")
+    p.add_argument("--scenario", required=True, help="the replayed scenario YAML")
+    p.add_argument("--frames", help="frames.parquet: the human participants' shares beside the robot's")
+    p.add_argument("--out", help="write the events and shares as JSON here")
+    p.add_argument("--within", type=float, default=1.5, help="seconds allowed after the onset (default: %(default)s)")
+    p.add_argument("--tolerance", type=float, default=25.0, help="deg between head and stimulus (default: %(default)s)")
+
     p = add("kinect-bridge", _cmd_kinect_bridge, "send Kinect v2 bodies and audio beam to the robot PC (Windows, pykinect2)")
     p.add_argument("--send", required=True, metavar="URL", help="where to send, e.g. udp://ROBOT_PC:5005")
     p.add_argument("--hz", type=float, default=30.0, help="messages per second (default: %(default)s)")
@@ -272,7 +292,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("robot", _cmd_robot, "run the gaze model on a robot: perception -> ONNX -> NAO head yaw, every step")
     p.add_argument("--model", required=True, help="model.onnx with its model.json card beside it (sha256 checked)")
     p.add_argument("--perception", required=True,
-                   help="replay:SCENARIO.yaml (the scenario's timeline) or udp://127.0.0.1:5005 (Kinect bridge, schema v1)")
+                   help="replay: (the model card's scenario), replay:SCENARIO.yaml (that scenario's timeline) or "
+                        "udp://127.0.0.1:5005 (Kinect bridge, schema v1)")
     p.add_argument("--robot", required=True, help="sim (in process) or nao://HOST[:PORT] (a NAO over libqi, port 9559)")
     p.add_argument("--hz", type=float, help="decisions per second (default: params runtime.hz, 10)")
     p.add_argument("--duration", type=float, help="stop after this many seconds of loop time (default: the replay's "

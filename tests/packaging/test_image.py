@@ -65,7 +65,8 @@ def test_replay_on_the_sim_robot_without_network(packaged, tmp_path):
     out = tmp_path / "out"
     out.mkdir()
     os.chmod(out, 0o777)  # the image's user (10001) writes the log
-    argv = packaged["_runner"].run_cmd(packaged["tag"], ["--perception", REPLAY, "--robot", "sim", "--duration", "5",
+    # bare `replay:` is the scenario the model card carries; the other tests name the file it is written to
+    argv = packaged["_runner"].run_cmd(packaged["tag"], ["--perception", "replay:", "--robot", "sim", "--duration", "5",
                                                         "--log", "/out/run.jsonl"],
                                        network="none", volumes=[f"{out}:/out"])
     t0 = time.monotonic()

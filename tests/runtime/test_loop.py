@@ -162,3 +162,31 @@ def test_the_repository_params_yaml_has_a_valid_runtime_section():
     from rt_helpers import REPO
 
     assert load_runtime_params(REPO / "params.yaml").max_yaw_deg == 119.5
+
+
+def test_bare_replay_replays_the_scenario_the_card_carries(salience_model, tmp_path):
+    """`replay:` needs no scenario file (the runtime image ships none): it steps through the card's own
+    scenario, feature for feature the same as replaying the YAML it was trained on."""
+    logs = {}
+    for name, spec in (("bare", "replay:"), ("file", f"replay:{SCENARIO2}")):
+        logs[name] = tmp_path / f"{name}.jsonl"
+        assert main(["--params", str(tmp_path / "absent.yaml"), "robot", "--model", str(salience_model),
+                     "--perception", spec, "--robot", "sim", "--duration", "5", "--speed", "40",
+                     "--log", str(logs[name])]) == 0
+    bare, file = read_log(logs["bare"]), read_log(logs["file"])
+    assert len(bare) == len(file) == 50
+    assert [r["features"] for r in bare] == [r["features"] for r in file]
+    assert [r["yaw_deg"] for r in bare] == [r["yaw_deg"] for r in file]
+
+
+def test_unpaced_replay_scores_the_same_as_real_time(salience_model, tmp_path):
+    """`gazemimic responses --model` replays without the clock; its records are those of a paced run."""
+    from gazemimic.analysis.responses import robot_records
+
+    log = tmp_path / "paced.jsonl"
+    assert main(["--params", str(tmp_path / "absent.yaml"), "robot", "--model", str(salience_model),
+                 "--perception", f"replay:{SCENARIO2}", "--robot", "sim", "--speed", "40", "--log", str(log)]) == 0
+    paced = [{"step": r["step"], "yaw_deg": r["yaw_deg"]} for r in read_log(log)]
+    unpaced = robot_records(salience_model, SCENARIO2)
+    assert len(unpaced) == 1200
+    assert unpaced == paced

@@ -13,7 +13,7 @@ import pytest
 from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import scene_state
-from response import response_events, share
+from gazemimic.analysis.responses import response_events, share
 from rt_helpers import SCENARIO2, read_log, robot_cmd, start_robot, wait_for
 
 DEFAULTS = RuntimeParams()

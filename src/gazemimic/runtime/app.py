@@ -89,7 +89,7 @@ def build_loop(model: Path, perception: str, robot: str, params: RuntimeParams, 
                      keep_timings=keep_timings)
 
 
-def run_loop(loop: RobotLoop) -> LoopSummary:
+def run_loop(loop: RobotLoop, paced: bool = True) -> LoopSummary:
     """Run until the duration, the end of a replay, Ctrl-C or SIGTERM; the robot is always closed
     (head ahead, stiffness released, autonomous life restored)."""
     previous = {}
@@ -104,7 +104,7 @@ def run_loop(loop: RobotLoop) -> LoopSummary:
             previous[sig] = signal.signal(sig, on_signal)
     try:
         loop.robot.start()
-        summary = loop.run()
+        summary = loop.run(paced=paced)
         if loop.stop.is_set() and summary.stopped_by in ("", "stop"):
             summary.stopped_by = "stop"
     finally:

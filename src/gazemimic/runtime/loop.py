@@ -233,7 +233,9 @@ class RobotLoop:
 
     # --- the clock ---
 
-    def run(self) -> LoopSummary:
+    def run(self, paced: bool = True) -> LoopSummary:
+        """Step until the end. `paced=False` steps through loop time as fast as the model answers, with
+        no step ever skipped: for scoring a replay offline (`gazemimic responses --model`)."""
         period = self.step_s / self.speed
         duration = self.duration_s
         if getattr(self.perception, "duration_s", None) is not None:  # a replay ends with its scenario
@@ -255,7 +257,9 @@ class RobotLoop:
                     break
                 due = start + k * period
                 now = time.monotonic()
-                if now < due:
+                if not paced:
+                    due = now
+                elif now < due:
                     if self.stop.wait(due - now):
                         break
                     now = time.monotonic()

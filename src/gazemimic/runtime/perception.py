@@ -1,7 +1,8 @@
 """Perception sources: what the robot perceives at each step, as the model's 24 scene features.
 
 * `replay:PATH` (`ReplaySource`): a scenario's own timeline as the robot would perceive it; the
-  features are exactly the rows of the scene matrix (`gazemimic.data.scene`).
+  features are exactly the rows of the scene matrix (`gazemimic.data.scene`). A bare `replay:` (or
+  `replay`) replays the scenario the model card carries, so the container needs no scenario file.
 * `udp://HOST:PORT` (`UdpSource`): Kinect bridge messages (schema v1, docs/kinect_messages.md), one
   datagram per sensor frame, turned into features by `rules` + `features`.
 
@@ -184,9 +185,11 @@ def parse_udp_url(spec: str, bind: str | None) -> tuple[str, int]:
 
 def open_perception(spec: str, scenario: Scenario, feature_names: list[str], params: RuntimeParams,
                     bind: str | None = None):
+    if spec in ("replay", "replay:"):
+        return ReplaySource(scenario, feature_names)
     if spec.startswith("replay:"):
         return ReplaySource(spec[len("replay:"):], feature_names)
     if spec.startswith("udp://"):
         host, port = parse_udp_url(spec, bind)
         return UdpSource(host, port, scenario, params)
-    raise GazemimicError(f"--perception {spec}: expected replay:SCENARIO.yaml or udp://HOST:PORT")
+    raise GazemimicError(f"--perception {spec}: expected replay:, replay:SCENARIO.yaml or udp://HOST:PORT")

@@ -1,0 +1,175 @@
+"""Stimulus-response shares of a runtime log: does the head turn toward a stimulus soon after it starts?
+
+`gazemimic responses --log run.jsonl` reads the JSON lines `gazemimic robot --log` writes while it
+replays a scenario (`--perception replay:`), and for every door opening and every speech onset finds
+the delay until the commanded yaw came within `tol_deg` of the stimulus' azimuth (None if not within
+`within_s`). The tolerance is 25 deg because a class centre lies up to 13 deg from any azimuth in its
+26-deg class, and the smoothed head is still travelling.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from gazemimic.data.scenario import Scenario, load_scenario
+from gazemimic.data.scene import SceneState, scene_state
+from gazemimic.errors import GazemimicError
+
+log = logging.getLogger("gazemimic.responses")
+
+TOLERANCE_DEG = 25.0  # class bins are 26 deg wide: a class centre lies within 13 deg of any azimuth in it
+WITHIN_S = 1.5
+
+
+def _first_response(yaw_by_step: dict[int, float], onset_s: float, azimuth_at, step_s: float,
+                    within_s: float, tol_deg: float) -> float | None:
+    k0 = int(round(onset_s / step_s))
+    for k in range(k0, k0 + int(round(within_s / step_s)) + 1):
+        if k in yaw_by_step and abs(yaw_by_step[k] - azimuth_at(k)) <= tol_deg:
+            return round((k - k0) * step_s, 3)
+    return None
+
+
+def response_events(records: list[dict], state: SceneState, *, within_s: float = WITHIN_S,
+                    tol_deg: float = TOLERANCE_DEG) -> dict[str, list[dict]]:
+    """For every door opening and every speech onset (a person's talking switching on, speak events and
+    conversation turns alike): the delay until the commanded yaw came within `tol_deg` of the stimulus'
+    azimuth, or None if it did not within `within_s`."""
+    sc = state.scenario
+    step_s = sc.step_s
+    yaw = {int(r["step"]): float(r["yaw_deg"]) for r in records}
+    last = state.n_steps - 1
+    door = state.index("door") if "door" in state.entity_ids else None
+    out: dict[str, list[dict]] = {"door_open": [], "speech_onset": []}
+    if door is not None:
+        for ev in sc.events:
+            if ev.entity == "door" and ev.stimulus == "open":
+                delay = _first_response(yaw, ev.t, lambda k: state.azimuth_deg[door, min(k, last)], step_s, within_s, tol_deg)
+                out["door_open"].append({"t": ev.t, "delay_s": delay})
+    for i, ent in enumerate(sc.entities):
+        if ent.kind != "person":
+            continue
+        talk = state.talking[i]
+        onsets = list(np.flatnonzero(talk[1:] & ~talk[:-1]) + 1) + ([0] if talk[0] else [])
+        for k in sorted(onsets):
+            delay = _first_response(yaw, k * step_s, lambda kk, i=i: state.azimuth_deg[i, min(kk, last)], step_s,
+                                    within_s, tol_deg)
+            out["speech_onset"].append({"t": round(float(k * step_s), 3), "entity": ent.id, "delay_s": delay})
+    return out
+
+
+def share(events: list[dict]) -> float:
+    return sum(e["delay_s"] is not None for e in events) / len(events) if events else float("nan")
+
+
+def read_run_log(path: Path) -> list[dict]:
+    """The records of a `gazemimic robot --log` file; a bad line is one error naming the file and line."""
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise GazemimicError(f"{path}: no such run log") from None
+    records = []
+    for n, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            rec = json.loads(line)
+            records.append({"step": int(rec["step"]), "yaw_deg": float(rec["yaw_deg"])})
+        except (ValueError, TypeError) as exc:
+            raise GazemimicError(f"{path}: line {n}: not a run-log record ({exc})") from None
+        except KeyError as exc:
+            raise GazemimicError(f"{path}: line {n}: field {exc.args[0]!r} missing") from None
+    if not records:
+        raise GazemimicError(f"{path}: the run log holds no steps")
+    return records
+
+
+def summarise(events: dict[str, list[dict]], within_s: float = WITHIN_S) -> dict:
+    out = {}
+    for kind, evs in events.items():
+        delays = [e["delay_s"] for e in evs if e["delay_s"] is not None]
+        out[kind] = {"events": len(evs), "responded": len(delays), "share": round(share(evs), 4) if evs else None,
+                     "median_delay_s": float(np.median(delays)) if delays else None, "within_s": within_s}
+    return out
+
+
+def robot_records(model: Path, scenario: Path, params_path: Path | None = None) -> list[dict]:
+    """Replay `scenario` through the runtime loop (the code a robot runs) with `model` on the sim robot,
+    unpaced: every step, no wall clock, so the same model gives the same records."""
+    import tempfile
+
+    from gazemimic.runtime.app import build_loop, load_runtime_params, run_loop
+
+    params = load_runtime_params(params_path)
+    with tempfile.TemporaryDirectory(prefix="gazemimic-responses-") as tmp:
+        run_log = Path(tmp) / "run.jsonl"
+        loop = build_loop(model, f"replay:{scenario}", "sim", params, log_path=run_log)
+        summary = run_loop(loop, paced=False)
+        log.info("%s on %s: %d steps, %d decisions", model, scenario, summary.steps, summary.decisions)
+        return read_run_log(run_log)
+
+
+def human_shares(frames: Path, state: SceneState, within_s: float, tol_deg: float) -> dict:
+    """The same shares for every human participant of the frames table (their own yaw, not a class
+    centre), then mean and SD over participants: the reference a robot's shares are read against."""
+    import pandas as pd
+
+    if not frames.exists():
+        raise GazemimicError(f"{frames}: frames file not found (run the frames stage first)")
+    table = pd.read_parquet(frames, columns=["participant", "step", "yaw_deg"]).dropna(subset=["yaw_deg"])
+    per: dict[str, list[float]] = {}
+    for _, rows in table.groupby("participant", sort=True):
+        records = [{"step": int(k), "yaw_deg": float(y)} for k, y in zip(rows["step"], rows["yaw_deg"])]
+        for kind, evs in response_events(records, state, within_s=within_s, tol_deg=tol_deg).items():
+            if evs:
+                per.setdefault(kind, []).append(share(evs))
+    return {kind: {"participants": len(v), "share_mean": round(float(np.mean(v)), 4),
+                   "share_sd": round(float(np.std(v, ddof=1)), 4) if len(v) > 1 else 0.0}
+            for kind, v in per.items()}
+
+
+def run_responses(scenario: Path, *, log_path: Path | None = None, model: Path | None = None,
+                  frames: Path | None = None, out: Path | None = None, params_path: Path | None = None,
+                  within_s: float = WITHIN_S, tol_deg: float = TOLERANCE_DEG) -> dict:
+    """Score a run log (`log_path`) or a model replayed offline (`model`) against `scenario`'s door
+    openings and speech onsets; with `frames`, the human participants' shares beside them."""
+    if (log_path is None) == (model is None):
+        raise GazemimicError("responses: give either --log (a robot run log) or --model (replayed offline)")
+    state = scene_state(load_scenario(scenario))
+    if model is not None:
+        records, source = robot_records(model, scenario, params_path), str(model)
+    else:
+        records, source = read_run_log(log_path), str(log_path)
+    last = max(r["step"] for r in records)
+    if last < state.n_steps - 1:
+        log.warning("%s: the log covers steps 0-%d of %d; events after it count as missed", source, last,
+                    state.n_steps)
+    events = response_events(records, state, within_s=within_s, tol_deg=tol_deg)
+    summary = summarise(events, within_s)
+    humans = human_shares(frames, state, within_s, tol_deg) if frames is not None else {}
+    for kind, s in summary.items():
+        if not s["events"]:
+            print(f"{kind}: no such events in {state.scenario.name}")
+            continue
+        delay = f", median delay {s['median_delay_s']:.1f} s" if s["median_delay_s"] is not None else ""
+        line = (f"{kind}: turned toward it within {within_s:g} s in {s['responded']} of {s['events']} "
+                f"({s['share']:.0%}){delay}")
+        if kind in humans:
+            h = humans[kind]
+            line += f"; humans {h['share_mean']:.0%} ± {h['share_sd']:.0%} (n={h['participants']})"
+        print(line)
+    result = {"source": source, "scenario": state.scenario.name, "tolerance_deg": tol_deg, "summary": summary,
+              "humans": humans}
+    if out is not None:  # figures only (a DVC metrics file); every event with its delay beside it
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
+        events_path(out).write_text(json.dumps(events, indent=1) + "\n", encoding="utf-8")
+    return result
+
+
+def events_path(out: Path) -> Path:
+    return out.with_name(f"{out.stem}_events.json")

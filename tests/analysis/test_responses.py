@@ -1,0 +1,110 @@
+"""`gazemimic responses`: how often, and how soon, a robot run turned toward door openings and speakers."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gazemimic.analysis.responses import read_run_log, response_events, run_responses, share
+from gazemimic.cli import main
+from gazemimic.data.scenario import load_scenario
+from gazemimic.data.scene import scene_state
+from gazemimic.errors import GazemimicError
+
+SCENARIO2 = Path(__file__).resolve().parents[2] / "data" / "scenarios" / "scenario2.yaml"
+
+
+@pytest.fixture(scope="module")
+def state():
+    return scene_state(load_scenario(SCENARIO2))
+
+
+def _write(path: Path, yaws: list[float]) -> Path:
+    path.write_text("".join(json.dumps({"step": k, "yaw_deg": y, "state": "model"}) + "\n"
+                            for k, y in enumerate(yaws)), encoding="utf-8")
+    return path
+
+
+def test_a_head_that_looks_at_the_door_a_second_late_answers_every_opening(state):
+    door = state.index("door")
+    openings = [ev.t for ev in state.scenario.events if ev.entity == "door" and ev.stimulus == "open"]
+    yaws = [0.0] * state.n_steps
+    for t in openings:
+        k = int(round((t + 1.0) / state.scenario.step_s))
+        for kk in range(k, min(k + 5, state.n_steps)):
+            yaws[kk] = float(state.azimuth_deg[door, kk])
+    events = response_events([{"step": k, "yaw_deg": y} for k, y in enumerate(yaws)], state)
+    assert len(events["door_open"]) == len(openings) > 0
+    assert share(events["door_open"]) == 1.0
+    assert all(e["delay_s"] == pytest.approx(1.0) for e in events["door_open"])
+
+
+def test_a_head_that_never_moves_answers_no_door_opening(state):
+    events = response_events([{"step": k, "yaw_deg": 0.0} for k in range(state.n_steps)], state)
+    # the door is at 72 deg, far outside the 25-deg tolerance of a head held ahead
+    assert share(events["door_open"]) == 0.0
+
+
+def test_late_turns_do_not_count(state):
+    door = state.index("door")
+    t = next(ev.t for ev in state.scenario.events if ev.entity == "door" and ev.stimulus == "open")
+    yaws = [0.0] * state.n_steps
+    k = int(round((t + 2.0) / state.scenario.step_s))
+    yaws[k] = float(state.azimuth_deg[door, k])
+    events = response_events([{"step": kk, "yaw_deg": y} for kk, y in enumerate(yaws)], state)
+    assert events["door_open"][0]["delay_s"] is None
+    assert response_events([{"step": kk, "yaw_deg": y} for kk, y in enumerate(yaws)], state,
+                           within_s=2.5)["door_open"][0]["delay_s"] == pytest.approx(2.0)
+
+
+def test_cli_prints_shares_and_writes_the_events(state, tmp_path, capsys):
+    log = _write(tmp_path / "run.jsonl", [0.0] * state.n_steps)
+    out = tmp_path / "shares.json"
+    assert main(["responses", "--log", str(log), "--scenario", str(SCENARIO2), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "door_open: turned toward it within 1.5 s in 0 of 5 (0%)" in printed
+    saved = json.loads(out.read_text())
+    assert saved["summary"]["door_open"] == {"events": 5, "responded": 0, "share": 0.0, "median_delay_s": None,
+                                             "within_s": 1.5}
+    events = json.loads((tmp_path / "shares_events.json").read_text())
+    assert len(events["speech_onset"]) == saved["summary"]["speech_onset"]["events"] > 0
+
+
+def test_a_bad_log_line_is_one_line_naming_file_and_line(tmp_path, capsys):
+    log = tmp_path / "run.jsonl"
+    log.write_text('{"step": 0, "yaw_deg": 0.0}\n{"step": 1}\n', encoding="utf-8")
+    with pytest.raises(GazemimicError, match=r"run.jsonl: line 2: field 'yaw_deg' missing"):
+        read_run_log(log)
+    assert main(["responses", "--log", str(log), "--scenario", str(SCENARIO2)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "line 2" in err[0] and "Traceback" not in err[0]
+
+
+def test_a_short_log_counts_later_events_as_missed(state, tmp_path):
+    log = _write(tmp_path / "run.jsonl", [0.0] * 50)
+    summary = run_responses(SCENARIO2, log_path=log)["summary"]
+    assert summary["door_open"]["responded"] == 0 and summary["door_open"]["events"] == 5
+
+
+def test_human_participants_are_scored_one_by_one(state, tmp_path):
+    pd = pytest.importorskip("pandas")
+    door = state.index("door")
+    n = state.n_steps
+    rows = []
+    for pid, yaw in (("P01", state.azimuth_deg[door]), ("P02", np.zeros(n)), ("P03", state.azimuth_deg[door])):
+        rows += [{"participant": pid, "step": k, "yaw_deg": float(yaw[k])} for k in range(n)]
+    rows.append({"participant": "P02", "step": n - 1, "yaw_deg": float("nan")})  # a missing step is skipped
+    frames = tmp_path / "frames.parquet"
+    pd.DataFrame(rows).to_parquet(frames)
+    log = _write(tmp_path / "run.jsonl", [0.0] * n)
+    result = run_responses(SCENARIO2, log_path=log, frames=frames)
+    assert result["humans"]["door_open"] == {"participants": 3, "share_mean": pytest.approx(2 / 3, abs=1e-4),
+                                             "share_sd": pytest.approx(float(np.std([1, 0, 1], ddof=1)), abs=1e-4)}
+
+
+def test_log_or_model_not_both(tmp_path):
+    with pytest.raises(GazemimicError, match="either --log"):
+        run_responses(SCENARIO2)
