@@ -75,7 +75,8 @@ LABEL org.opencontainers.image.title="gazemimic-runtime" \
       org.opencontainers.image.base.name="${BASE_IMAGE}" \
       io.gazemimic.scenario="${SCENARIO}" \
       io.gazemimic.model="${MODEL_NAME}" \
-      io.gazemimic.model.sha256="${MODEL_SHA256}"
+      io.gazemimic.model.sha256="${MODEL_SHA256}" \
+      io.gazemimic.healthcheck="python -m gazemimic.runtime.health /tmp/gazemimic/status.json"
 # A fixed non-root user, written directly so that it needs no useradd in the base.
 RUN set -eu; \
     echo 'gazemimic:x:10001:10001:gazemimic runtime:/home/gazemimic:/usr/sbin/nologin' >> /etc/passwd; \
@@ -96,6 +97,8 @@ USER 10001:10001
 WORKDIR /home/gazemimic
 EXPOSE 5005/udp
 # Healthy while the loop has written a step within 3 s (gazemimic.runtime.health, standard library only).
+# The OCI image config has no HEALTHCHECK field, so the OCI archive loses it: the label above carries
+# the command for `--health-cmd` after `podman load` / `docker load` of the archive.
 HEALTHCHECK --interval=10s --timeout=5s --start-period=20s --retries=3 \
     CMD python -m gazemimic.runtime.health "$STATUS_FILE"
 ENTRYPOINT ["gazemimic", "robot"]

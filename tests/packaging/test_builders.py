@@ -168,7 +168,7 @@ def _blob(tar, data: bytes) -> str:
 def test_oci_archive_info(tmp_path):
     path = tmp_path / "a.oci.tar"
     with tarfile.open(path, "w") as tar:
-        config = _blob(tar, b"{}")
+        config = _blob(tar, json.dumps({"config": {"Labels": {"a": "b"}, "Healthcheck": {"Test": ["CMD", "x"]}}}).encode())
         manifest = json.dumps({"schemaVersion": 2, "config": {"digest": config, "size": 2},
                                "layers": [{"digest": "sha256:1", "size": 100}, {"digest": "sha256:2", "size": 23}]}).encode()
         mdigest = _blob(tar, manifest)
@@ -180,6 +180,7 @@ def test_oci_archive_info(tmp_path):
     got = oci_archive_info(path)
     assert got["oci"] and got["manifest_digest"] == mdigest and got["config_digest"] == config
     assert got["layers"] == 2 and got["layer_bytes"] == 123
+    assert got["labels"] == {"a": "b"} and got["healthcheck"] == ["CMD", "x"]
     legacy = tmp_path / "legacy.tar"
     with tarfile.open(legacy, "w") as tar:
         info = tarfile.TarInfo("manifest.json")

@@ -4,12 +4,13 @@ NAOqi over loopback, and checked for its user, its contents and its HEALTHCHECK.
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import subprocess
+import tarfile
 import time
 import uuid
-
 from pathlib import Path
 
 import pytest
@@ -56,6 +57,14 @@ def test_image_json_archive_labels_and_size(packaged):
     assert labels["org.opencontainers.image.revision"] == info["git_commit"]
     assert labels["org.opencontainers.image.base.name"] == info["base_image"]
     assert info["healthcheck"] and "gazemimic.runtime.health" in " ".join(info["healthcheck"])
+    # what travels in the archive: the labels, and the health command as a label where the OCI config
+    # cannot carry the HEALTHCHECK itself
+    assert layout["labels"]["io.gazemimic.model.sha256"] == info["model_sha256"]
+    assert layout["labels"]["org.opencontainers.image.revision"] == info["git_commit"]
+    assert info["health_cmd_label"] == layout["labels"]["io.gazemimic.healthcheck"]
+    assert info["archive_healthcheck"] == layout["healthcheck"]
+    if not layout["healthcheck"]:
+        assert any("--health-cmd" in line for line in info["_lines"]), "the stage says how to get the health check back"
     assert info["user"] and not info["user"].startswith(("0", "root"))
     print(f"\nimage {info['tag']}: {info['size_mb']} MB, archive {info['archive_bytes'] / 1e6:.0f} MB, "
           f"package {info['_seconds']:.0f} s ({info['builder']}, base {info['base_image']})")
@@ -181,3 +190,49 @@ def test_dockerignore_lets_only_the_allow_list_into_a_repo_root_context(packaged
         assert got == sorted(keep + [".dockerignore"]) or got == sorted(keep), got
     finally:
         run(image_builder.remove_cmd(tag), 120)
+
+
+def _retagged_archive(archive: Path, out: Path, ref: str) -> Path:
+    """A copy of an OCI archive whose index names `ref`, so loading it leaves the built tag alone."""
+    with tarfile.open(archive) as src, tarfile.open(out, "w") as dst:
+        for member in src.getmembers():
+            data = src.extractfile(member) if member.isfile() else None
+            if member.name.lstrip("./") == "index.json" and data is not None:
+                index = json.loads(data.read())
+                for m in index["manifests"]:
+                    m.setdefault("annotations", {})["org.opencontainers.image.ref.name"] = ref
+                raw = json.dumps(index).encode()
+                member.size = len(raw)
+                data = io.BytesIO(raw)
+            dst.addfile(member, data)
+    return out
+
+
+def test_the_archive_loads_and_its_label_restores_the_health_check(packaged, tmp_path):
+    """What a deployer does with models/image/<scenario>.oci.tar: load it, run it with the health
+    command from its label, and ask for the health status."""
+    runner = packaged["_runner"]
+    if runner.name != "podman":
+        pytest.skip(f"loading and health-checking the archive is checked with podman (runner: {runner.name})")
+    ref = f"localhost/gazemimic-archive-test-{uuid.uuid4().hex[:8]}:1"
+    archive = _retagged_archive(packaged["_out"] / "scenario2.oci.tar", tmp_path / "copy.oci.tar", ref)
+    base = runner.base()
+    loaded = _run([*base, "load", "--input", str(archive)], timeout=300)
+    assert loaded.returncode == 0, loaded.stderr[-2000:]
+    name = f"gazemimic-archive-{uuid.uuid4().hex[:8]}"
+    try:
+        health_cmd = packaged["health_cmd_label"]
+        argv = runner.run_cmd(ref, ["--perception", "replay:", "--duration", "60"], name=name, network="none",
+                              detach=True, remove=False, extra=["--health-cmd", health_cmd, "--health-interval", "disable"])
+        started = _run(argv, timeout=60)
+        assert started.returncode == 0, started.stderr[-2000:]
+        deadline = time.monotonic() + 30
+        while True:
+            hc = _run(runner.healthcheck_cmd(name), timeout=60)
+            if hc.returncode == 0 or time.monotonic() > deadline:
+                break
+            time.sleep(1)
+        assert hc.returncode == 0, hc.stdout + hc.stderr
+    finally:
+        _run(runner.stop_cmd(name), 60)
+        _run([*base, "rmi", "--force", ref], 120)

@@ -361,7 +361,7 @@ def stream(argv: Sequence[str], log_path: Path, env_extra: Mapping[str, str] | N
 
 
 def oci_archive_info(archive: Path) -> dict:
-    """{manifest_digest, config_digest, layers, layer_bytes, oci} of an OCI image-layout tarball
+    """{manifest_digest, config_digest, layers, layer_bytes, labels, healthcheck, oci} of an OCI image-layout tarball
     (podman save --format oci-archive, buildah push oci-archive:, docker save >= 25)."""
     with tarfile.open(archive) as tar:
         names = set(tar.getnames())
@@ -386,9 +386,15 @@ def oci_archive_info(archive: Path) -> dict:
                 continue
             break
         layers = blob.get("layers", [])
+        config_digest = blob.get("config", {}).get("digest", "")
+        try:
+            config = json.loads(read("blobs/" + config_digest.replace(":", "/"))).get("config") or {}
+        except (KeyError, ValueError):
+            config = {}
         return {"oci": True, "manifest_digest": desc["digest"], "manifest_media_type": desc.get("mediaType", ""),
-                "config_digest": blob.get("config", {}).get("digest", ""), "layers": len(layers),
-                "layer_bytes": sum(int(layer.get("size", 0)) for layer in layers)}
+                "config_digest": config_digest, "layers": len(layers),
+                "layer_bytes": sum(int(layer.get("size", 0)) for layer in layers),
+                "labels": config.get("Labels") or {}, "healthcheck": (config.get("Healthcheck") or {}).get("Test")}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -52,6 +52,7 @@ log = logging.getLogger("gazemimic.package")
 
 CONTEXT_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "README.md", "constraints.txt")
 MAX_IMAGE_MB = 400
+HEALTH_LABEL = "io.gazemimic.healthcheck"  # the Dockerfile's label holding the HEALTHCHECK command
 PROXY_VARS = ("HTTP_PROXY", "HTTPS_PROXY", "NO_PROXY", "http_proxy", "https_proxy", "no_proxy")
 # pip settings that say how to reach an index; everything else (constraints, local paths) stays home
 PIP_NETWORK_KEYS = ("index-url", "extra-index-url", "find-links", "trusted-host", "proxy", "timeout", "retries")
@@ -329,6 +330,9 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         "git_commit": commit,
         "user": inspected.get("user", ""),
         "healthcheck": inspected.get("healthcheck"),
+        # podman and buildah write the archive's config as OCI, which has no HEALTHCHECK field
+        "archive_healthcheck": layout.get("healthcheck"),
+        "health_cmd_label": layout.get("labels", {}).get(HEALTH_LABEL),
         "labels": inspected.get("labels", {}),
         "ca_bundle_secret": str(ca) if ca else None,
         "pip_settings_passed": pip_keys,
@@ -338,6 +342,9 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
     (out_dir / "image.json").write_text(json.dumps(info, indent=2) + "\n")
     echo(f"package: {tag} {info['size_mb']} MB ({builder.name}), digest {info['digest'][:19]}…, archive {archive} "
          f"({info['archive_bytes'] / 1e6:.0f} MB) in {info['total_seconds']:.0f} s")
+    if info["healthcheck"] and not info["archive_healthcheck"]:
+        echo(f"package: the OCI archive keeps no HEALTHCHECK (OCI configs have no such field); after loading it, "
+             f"run with --health-cmd '{info['health_cmd_label']}' (its {HEALTH_LABEL} label)")
     if size and size / 1e6 > MAX_IMAGE_MB:
         log.warning("image %s is %.0f MB, over the %d MB target", tag, size / 1e6, MAX_IMAGE_MB)
     return info
