@@ -43,3 +43,19 @@ def test_data_stages_reproduce_and_a_second_run_does_nothing(repo_copy, venv_env
     (repo_copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
     third = _run(["dvc", "repro", "frames"], repo_copy, venv_env)
     assert "Running stage 'frames@scenario1'" in third and "Running stage 'ingest@scenario1'" not in third
+
+
+def test_bytecode_caches_do_not_change_a_code_dependency(repo_copy, venv_env):
+    """A clone has no __pycache__ where the machine that wrote dvc.lock had one: it must not make the
+    stages that depend on src/ look changed."""
+    _run(["git", "init", "-q"], repo_copy, venv_env)
+    stage = ["dvc", "stage", "add", "-n", "code", "-d", "src/gazemimic/runtime", "-o", "out.txt",
+             "python -c \"open('out.txt', 'w').write('x')\""]
+    _run(stage, repo_copy, venv_env)
+    _run(["dvc", "repro", "code"], repo_copy, venv_env)
+    cache = repo_copy / "src" / "gazemimic" / "runtime" / "__pycache__"
+    cache.mkdir(exist_ok=True)
+    (cache / "loop.cpython-311.pyc").write_bytes(b"\x00bytecode")
+    assert "up to date" in _run(["dvc", "status", "code"], repo_copy, venv_env)
+    (repo_copy / "src" / "gazemimic" / "runtime" / "loop.py").write_text("# changed\n", encoding="utf-8")
+    assert "modified" in _run(["dvc", "status", "code"], repo_copy, venv_env)
