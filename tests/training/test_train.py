@@ -68,7 +68,7 @@ def test_mlflow_runs_are_nested_by_fold_without_duplicates(trained_tiny):
     assert summary["runs"]["final"]["run_id"] in {r.info.run_id for r in runs}
 
 
-def test_same_seed_same_metrics(trained_tiny, small_study, repo, tmp_path, monkeypatch):
+def test_same_seed_same_metrics(trained_tiny, small_study, repo, tmp_path, monkeypatch, capsys):
     from gazemimic.training.train import run_train
 
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'again.db'}")
@@ -79,3 +79,7 @@ def test_same_seed_same_metrics(trained_tiny, small_study, repo, tmp_path, monke
     first = pd.read_parquet(trained_tiny["models"] / "scenario2" / "lstm" / "predictions.parquet")
     again = pd.read_parquet(tmp_path / "again" / "predictions.parquet")
     pd.testing.assert_frame_equal(first, again)
+    # one line per fold with its scores, on stderr beside the progress bars (stdout is block-buffered
+    # under dvc repro, so lines there would arrive only at the end)
+    err = capsys.readouterr().err
+    assert "scenario2/lstm time_block fold 0: test top-1 " in err and "best val top-1" in err

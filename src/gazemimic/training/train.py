@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import logging
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -211,7 +212,7 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
             runs[protocol]["folds"].append(info)
             tqdm.write(f"{sc.name}/{model_name} {protocol} fold {fold.index}: test top-1 {test_acc:.3f}, "
                        f"best val top-1 {info['best_val_acc']:.3f} at epoch {info['best_epoch']}, "
-                       f"{info['epochs']} epochs, {info['seconds']:.0f} s")
+                       f"{info['epochs']} epochs, {info['seconds']:.0f} s", file=sys.stderr)  # beside the bars, unbuffered
         client.set_terminated(parent.info.run_id, "FINISHED")
 
     # the final model: all windows, validation carved per the default protocol
