@@ -22,6 +22,8 @@ ARG BASE_IMAGE=python:3.11-slim
 
 # --- build: the gazemimic wheel and a venv with its runtime dependencies ---------------------------
 FROM ${BASE_IMAGE} AS build
+# marks this stage's images, so that `gazemimic package` can prune them once the runtime image is saved
+LABEL io.gazemimic.build-stage="true"
 ARG MODEL_DIR=model
 ARG MODEL_SHA256=
 ENV PIP_NO_CACHE_DIR=1 \

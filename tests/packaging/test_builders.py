@@ -193,3 +193,20 @@ def test_last_line():
     assert last_line("a\n\nError: b  \n\n") == "Error: b"
     assert last_line("") == "no output"
     assert len(last_line("x" * 500)) == 200
+
+
+def test_pruning_touches_only_our_dangling_images():
+    from gazemimic.packaging.stage import prune_dangling
+
+    p = Builder("podman", storage_driver="overlay")
+    assert p.prune_cmds() == [
+        ["podman", "--storage-driver", "overlay", "image", "prune", "--force", "--filter", "label=io.gazemimic.build-stage"],
+        ["podman", "--storage-driver", "overlay", "image", "prune", "--force", "--filter",
+         "label=org.opencontainers.image.title=gazemimic-runtime"]]
+    assert Builder("docker").prune_cmds()[0][:4] == ["docker", "image", "prune", "--force"]
+    assert Builder("buildah").prune_cmds() == [], "buildah cannot filter what it prunes: it prunes nothing"
+    runner = FakeRunner({"podman --storage-driver overlay image prune --force --filter label=io.gazemimic.build-stage":
+                         (0, "4f1c2d3e4f5a6b7c\n" + "a" * 64 + "\n", ""),
+                         "podman --storage-driver overlay image prune --force --filter label=org":
+                         (125, "", "Error: image is in use by a container")})
+    assert prune_dangling(p, runner) == 2, "a failed prune only warns"

@@ -65,6 +65,12 @@ def test_image_json_archive_labels_and_size(packaged):
     assert info["archive_healthcheck"] == layout["healthcheck"]
     if not layout["healthcheck"]:
         assert any("--health-cmd" in line for line in info["_lines"]), "the stage says how to get the health check back"
+    runner = packaged["_runner"]
+    if info["builder"] in ("podman", "docker"):  # the build stage's image does not pile up build after build
+        assert info["pruned_dangling_images"] >= 1
+        left = _run([*runner.base(), "images", "--quiet", "--filter", "dangling=true",
+                     "--filter", "label=io.gazemimic.build-stage"])
+        assert left.returncode == 0 and left.stdout.strip() == "", left.stdout + left.stderr
     assert info["user"] and not info["user"].startswith(("0", "root"))
     print(f"\nimage {info['tag']}: {info['size_mb']} MB, archive {info['archive_bytes'] / 1e6:.0f} MB, "
           f"package {info['_seconds']:.0f} s ({info['builder']}, base {info['base_image']})")

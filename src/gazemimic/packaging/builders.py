@@ -168,6 +168,15 @@ class Builder:
             return [*self.base(), "rmi", "--force", ref]
         return [*self.base(), "image", "rm", "--force", ref]
 
+    def prune_cmds(self) -> list[list[str]]:
+        """Remove the dangling images our builds leave: the build stage's (label io.gazemimic.build-stage)
+        and the runtime images a rebuild untagged. Only ours: docker and podman filter by label;
+        buildah's `rmi --prune` cannot, so nothing is pruned there."""
+        if self.name == "buildah":
+            return []
+        return [[*self.base(), "image", "prune", "--force", "--filter", f"label={label}"]
+                for label in ("io.gazemimic.build-stage", "org.opencontainers.image.title=gazemimic-runtime")]
+
     def import_cmds(self, tarball: Path, ref: str, changes: Sequence[str] = (),
                     work: str = "gazemimic-base-import") -> list[list[str]]:
         """Commands that make image `ref` from a root filesystem tarball; `changes` are Dockerfile

@@ -250,6 +250,19 @@ def build_args(*, base_image: str, card, version: str, commit: str, env: Mapping
     return args
 
 
+def prune_dangling(builder: Builder, runner: Runner = run) -> int:
+    """Best effort: how many dangling images of our builds were removed (a failure only warns, the
+    image is built and saved by then)."""
+    removed = 0
+    for argv in builder.prune_cmds():
+        rc, out, err = runner(argv, 300)
+        if rc != 0:
+            log.warning("could not prune old gazemimic images (%s): %s", " ".join(argv), last_line(err or out))
+            continue
+        removed += sum(1 for line in out.splitlines() if re.fullmatch(r"(sha256:)?[0-9a-f]{12,64}", line.strip()))
+    return removed
+
+
 def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, model: str | None = None,
                 models_dir: Path = Path("models"), base_image: str | None = None, base_dir: Path = Path("build/base"),
                 tag_prefix: str | None = None, source: Path | None = None, builder: Builder | None = None,
@@ -307,6 +320,7 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
     inspected = builder.parse_inspect(check(builder.inspect_cmd(tag), f"{builder.name} inspect of {tag}", timeout=120,
                                             runner=runner))
     layout = oci_archive_info(archive)
+    pruned = prune_dangling(builder, runner)
     size = inspected.get("size")
     if size is None:
         size = layout.get("layer_bytes")
@@ -336,6 +350,7 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         "labels": inspected.get("labels", {}),
         "ca_bundle_secret": str(ca) if ca else None,
         "pip_settings_passed": pip_keys,
+        "pruned_dangling_images": pruned,
         "build_seconds": round(build_s, 1),
         "total_seconds": round(time.monotonic() - t0, 1),
     }
