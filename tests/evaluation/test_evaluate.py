@@ -43,3 +43,22 @@ def test_evaluate_writes_results_metrics_and_plots(trained_tiny, tmp_path, monke
     assert "test_top1_mean" in client.get_run(parent).data.metrics
     artifacts = {a.path for a in client.list_artifacts(parent)}
     assert {"results.md", "confusion_participant.png"} <= artifacts
+
+
+def test_models_pulled_without_their_runs_still_evaluate(trained_tiny, tmp_path, caplog):
+    """A fresh clone gets the models by `dvc pull`, but its own mlflow.db has none of their runs: the
+    stage's outputs are written all the same, with one warning per model, and no traceback."""
+    import shutil
+
+    models = tmp_path / "models"
+    shutil.copytree(trained_tiny["models"], models)
+    for train_json in models.glob("*/*/train.json"):
+        train = json.loads(train_json.read_text())
+        train["tracking_uri"] = f"sqlite:///{tmp_path / 'fresh.db'}"
+        train_json.write_text(json.dumps(train))
+    with caplog.at_level("WARNING", logger="gazemimic.evaluate"):
+        run_evaluate(models, tmp_path / "reports", trained_tiny["params"])
+    assert (tmp_path / "reports" / "results.md").exists()
+    assert all((models / s / m / "metrics.json").exists() for s in ("scenario1", "scenario2") for m in ("lstm", "transformer"))
+    missing = [r for r in caplog.records if "training runs are not in" in r.getMessage()]
+    assert len(missing) == 4

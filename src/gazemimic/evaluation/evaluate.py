@@ -170,8 +170,22 @@ def results_markdown(all_results: dict, params: Params) -> str:
 def _log_to_mlflow(model_dir: Path, result: dict, fold_pngs: dict[str, Path], results_md: Path) -> None:
     from gazemimic.training import tracking
 
+    from mlflow.exceptions import MlflowException
+
     train = json.loads((model_dir / "train.json").read_text())
     client = tracking.client(train["tracking_uri"])
+    first_parent = next((r["parent"] for p, r in train["runs"].items() if p != "final" and p in result["protocols"]), None)
+    if first_parent is None:
+        return
+    try:
+        client.get_run(first_parent)
+    except MlflowException as exc:
+        if getattr(exc, "error_code", "") != "RESOURCE_DOES_NOT_EXIST":
+            raise GazemimicError(f"{model_dir}: MLflow at {train['tracking_uri']}: {str(exc).splitlines()[0]}") from None
+        # e.g. a fresh clone whose models came by `dvc pull` while the runs live in another machine's mlflow.db
+        log.warning("%s: its training runs are not in %s (trained against another tracking store): the scores "
+                    "are in metrics.json but not logged to MLflow", model_dir, train["tracking_uri"])
+        return
     for protocol, runs in train["runs"].items():
         if protocol == "final" or protocol not in result["protocols"]:
             continue
