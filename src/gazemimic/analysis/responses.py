@@ -3,8 +3,8 @@
 `gazemimic responses --log run.jsonl` reads the JSON lines `gazemimic robot --log` writes while it
 replays a scenario (`--perception replay:`), and for every door opening and every speech onset finds
 the delay until the commanded yaw came within `tol_deg` of the stimulus' azimuth (None if not within
-`within_s`). The tolerance is 25 deg because a class centre lies up to 13 deg from any azimuth in its
-26-deg class, and the smoothed head is still travelling.
+`within_s`). The tolerance is 25 deg because a class centre lies up to 13-15 deg from any azimuth in
+its 26- or 30-deg class (scenario 2, scenario 1), and the smoothed head may still be travelling.
 """
 
 from __future__ import annotations
@@ -15,13 +15,13 @@ from pathlib import Path
 
 import numpy as np
 
-from gazemimic.data.scenario import Scenario, load_scenario
+from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import SceneState, scene_state
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.responses")
 
-TOLERANCE_DEG = 25.0  # class bins are 26 deg wide: a class centre lies within 13 deg of any azimuth in it
+TOLERANCE_DEG = 25.0  # see the module docstring
 WITHIN_S = 1.5
 
 

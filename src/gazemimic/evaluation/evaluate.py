@@ -168,9 +168,9 @@ def results_markdown(all_results: dict, params: Params) -> str:
 
 
 def _log_to_mlflow(model_dir: Path, result: dict, fold_pngs: dict[str, Path], results_md: Path) -> None:
-    from gazemimic.training import tracking
-
     from mlflow.exceptions import MlflowException
+
+    from gazemimic.training import tracking
 
     train = json.loads((model_dir / "train.json").read_text())
     client = tracking.client(train["tracking_uri"])
