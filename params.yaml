@@ -74,6 +74,10 @@ augment:
 # command on a GPU machine:
 #   dvc exp run -S windows.stride=1 -S cv.k=10 -S train.max_epochs=100 -S train.patience=10 \
 #               -S train.batch_size=32 -S train.accelerator=auto
+# What the default gives up, measured on scenario2 / LSTM / time_block over the same 10 folds:
+# test top-1 27.4 +- 15.8% (default training settings, 2 min) against 36.2 +- 17.1% (paper profile,
+# 129 min on one CPU thread); with the default's 4 folds, 19.5 +- 5.3%. Both stay below the
+# stimulus heuristic (~40-46%) on unseen time blocks; the ceiling there is 76%.
 cv:
   protocols: [time_block, participant, window]   # all are run and reported
   default: time_block       # the paper's protocol (as read from the predecessor code); used for the final fit
