@@ -94,11 +94,9 @@ def robot_gaze(model_path: Path, card, scene: np.ndarray, max_speed_deg_s: float
     return target, rate_limit(target, max_speed_deg_s * card.step_s)
 
 
-def human_gaze(frames_path: Path, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per step: circular mean and SD of the participants' yaw (deg, NaN ignored) and how many are valid."""
+def participant_yaw(frames_path: Path, n_steps: int) -> np.ndarray:
+    """Yaw in deg of a frames table as participants (sorted by id) x steps, NaN where a step is missing."""
     import pandas as pd
-
-    from gazemimic.data.frames import circular_mean_sd
 
     if not frames_path.exists():
         raise GazemimicError(f"{frames_path}: frames file not found (run the frames stage first)")
@@ -117,6 +115,14 @@ def human_gaze(frames_path: Path, n_steps: int) -> tuple[np.ndarray, np.ndarray,
     pid, rows = np.unique(frames["participant"].astype(str).to_numpy(), return_inverse=True)
     yaw = np.full((len(pid), n_steps), np.nan)
     yaw[rows, frames["step"].to_numpy().astype(np.int64)] = frames["yaw_deg"].to_numpy(dtype=np.float64)
+    return yaw
+
+
+def human_gaze(frames_path: Path, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per step: circular mean and SD of the participants' yaw (deg, NaN ignored) and how many are valid."""
+    from gazemimic.data.frames import circular_mean_sd
+
+    yaw = participant_yaw(frames_path, n_steps)
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN steps: mean of empty slice
         mean, sd = circular_mean_sd(yaw)

@@ -116,14 +116,12 @@ def robot_records(model: Path, scenario: Path, params_path: Path | None = None) 
 def human_shares(frames: Path, state: SceneState, within_s: float, tol_deg: float) -> dict:
     """The same shares for every human participant of the frames table (their own yaw, not a class
     centre), then mean and SD over participants: the reference a robot's shares are read against."""
-    import pandas as pd
+    from gazemimic.analysis.replay_video import participant_yaw
 
-    if not frames.exists():
-        raise GazemimicError(f"{frames}: frames file not found (run the frames stage first)")
-    table = pd.read_parquet(frames, columns=["participant", "step", "yaw_deg"]).dropna(subset=["yaw_deg"])
+    yaw = participant_yaw(frames, state.n_steps)
     per: dict[str, list[float]] = {}
-    for _, rows in table.groupby("participant", sort=True):
-        records = [{"step": int(k), "yaw_deg": float(y)} for k, y in zip(rows["step"], rows["yaw_deg"])]
+    for row in yaw:
+        records = [{"step": int(k), "yaw_deg": float(row[k])} for k in np.flatnonzero(~np.isnan(row))]
         for kind, evs in response_events(records, state, within_s=within_s, tol_deg=tol_deg).items():
             if evs:
                 per.setdefault(kind, []).append(share(evs))

@@ -22,7 +22,6 @@ import logging
 import os
 import re
 import shutil
-import subprocess
 import time
 import urllib.error
 import urllib.request
@@ -30,7 +29,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from gazemimic.errors import GazemimicError
-from gazemimic.packaging.builders import Builder, Runner, check, image_exists, last_line, run
+from gazemimic.packaging.builders import Builder, Runner, check, image_exists, last_line, run, stream
 
 log = logging.getLogger("gazemimic.package")
 
@@ -144,8 +143,7 @@ def make_rootfs(rootfs: Path, mirror: str, echo: Callable[[str], None]) -> None:
     argv = debootstrap_cmd(rootfs, mirror)
     echo(f"base image: {' '.join(argv)}")
     log_path = rootfs.with_name("debootstrap.log")
-    with log_path.open("w") as fh:
-        rc = subprocess.call(argv, stdout=fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    rc = stream(argv, log_path)
     if rc != 0:
         raise GazemimicError(f"debootstrap of {SUITE} from {mirror} failed (rc {rc}: "
                              f"{last_line(log_path.read_text(errors='replace'))}); full log: {log_path}")
@@ -201,7 +199,7 @@ def resolve_base_image(setting: str, builder: Builder, base_dir: Path, *, runner
         return LOCAL_BASE, f"auto: no registry ({why}); local Debian base"
     if is_local_ref(setting):
         if not image_exists(builder, setting, runner):
-            if setting != LOCAL_BASE and not setting.startswith("localhost/gazemimic-base:"):
+            if not setting.startswith("localhost/gazemimic-base:"):  # LOCAL_BASE or another tag of it
                 raise GazemimicError(f"package.base_image {setting}: not in {builder.name}'s store, and a localhost/ "
                                      "image is never pulled")
             make_base_image(builder, base_dir, ref=setting, runner=runner, echo=echo)

@@ -125,11 +125,9 @@ class Builder:
         dockerfile = spec.dockerfile or Path(spec.context) / "Dockerfile"
         if self.name == "docker":
             argv = [*self.base(), "build"]
-        elif self.name == "podman":
-            argv = [*self.base(), "build", "--format", "docker", *self._ulimit_args()]
         else:
             argv = [*self.base(), "build", "--format", "docker", *self._ulimit_args()]
-            if self.runtime:
+            if self.name == "buildah" and self.runtime:  # podman takes it as a global option (base)
                 argv += ["--runtime", self.runtime]
         argv += ["--file", str(dockerfile), "--tag", spec.tag]
         if spec.network:

@@ -106,10 +106,10 @@ def select_model(models_dir: Path, scenario: str, model: str, work_dir: Path,
         if not onnx.exists():
             raise GazemimicError(f"{onnx}: not found (run gazemimic export for {scenario}/{model})")
         return _verified(onnx, scenario, str(onnx.parent))
+    if pull is None:
+        from gazemimic.export.registry import pull_model as pull  # imports MLflow only when it is called
     reg_path = models_dir / "registry.json"
     if not reg_path.exists() and os.environ.get("MLFLOW_TRACKING_URI"):  # e.g. CI: the registry itself
-        if pull is None:
-            from gazemimic.export.registry import pull_model as pull
         onnx = pull(scenario, "champion", Path(work_dir) / "champion")
         return _verified(onnx, scenario, "champion (pulled from the MLflow registry)")
     if not reg_path.exists():
@@ -129,8 +129,6 @@ def select_model(models_dir: Path, scenario: str, model: str, work_dir: Path,
 
         if sha256_file(local) == entry["onnx_sha256"]:
             return _verified(local, scenario, f"champion v{version} ({local.parent})", version)
-    if pull is None:
-        from gazemimic.export.registry import pull_model as pull
     onnx = pull(scenario, "champion", Path(work_dir) / "champion")
     return _verified(onnx, scenario, f"champion v{version} (pulled from the MLflow registry)", version)
 
