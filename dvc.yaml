@@ -76,7 +76,7 @@ stages:
   train:
     matrix:
       scenario: ${scenarios}
-      model: [lstm, transformer]
+      model: ${models}
     cmd: >-
       gazemimic train --scenario ${data.scenarios_dir}/${item.scenario}.yaml --model ${item.model}
       --frames ${data.processed_dir}/${item.scenario}/frames.parquet
@@ -100,77 +100,70 @@ stages:
       - models/${item.scenario}/${item.model}/predictions.parquet
       - models/${item.scenario}/${item.model}/train.json
 
+  # one model's fold predictions scored beside the baselines and the consensus ceiling (and logged into
+  # its training runs); its scores also go to reports/scores/<scenario>-<model>.json for `results`
   evaluate:
-    cmd: gazemimic evaluate --models models --reports reports
+    matrix:
+      scenario: ${scenarios}
+      model: ${models}
+    cmd: >-
+      gazemimic evaluate --scenario ${item.scenario} --model ${item.model} --models models --reports reports
     deps:
-      - models/scenario1/lstm/predictions.parquet
-      - models/scenario1/transformer/predictions.parquet
-      - models/scenario2/lstm/predictions.parquet
-      - models/scenario2/transformer/predictions.parquet
-      - models/scenario1/lstm/train.json
-      - models/scenario1/transformer/train.json
-      - models/scenario2/lstm/train.json
-      - models/scenario2/transformer/train.json
-      - data/scenarios
-      - src/gazemimic/evaluation
+      - models/${item.scenario}/${item.model}/predictions.parquet
+      - models/${item.scenario}/${item.model}/train.json
+      - ${data.scenarios_dir}/${item.scenario}.yaml
+      - src/gazemimic/evaluation/evaluate.py
+      - src/gazemimic/evaluation/baselines.py
+      - src/gazemimic/evaluation/metrics.py
+      - src/gazemimic/evaluation/report.py
     params:
-      - scenarios
       - windows.length
       - cv.protocols
       - cv.default
-      - labels
+      - labels.${item.scenario}
+    outs:
+      - reports/scores/${item.scenario}-${item.model}.json
+    metrics:
+      - models/${item.scenario}/${item.model}/metrics.json
+    plots:
+      - models/${item.scenario}/${item.model}/folds.csv:
+          x: fold
+          y: test_top1
+          template: linear
+      - models/${item.scenario}/${item.model}/confusion.csv:
+          x: actual
+          y: predicted
+          template: confusion
+      - models/${item.scenario}/${item.model}/confusion_${cv.default}.png
+
+  # the paper-layout table of every scenario and model of params, from the evaluate stages' handoffs
+  # (DVC cannot list params-driven paths in deps: the folder holds exactly those files)
+  results:
+    cmd: gazemimic report --reports reports
+    deps:
+      - reports/scores
+      - src/gazemimic/evaluation/report.py
+    params:
+      - scenarios
+      - models
+      - cv.protocols
+      - cv.k
+      - windows.stride
+      - train.max_epochs
+      - train.patience
+      - train.batch_size
+      - train.pointer
     outs:
       - reports/results.md
-    metrics:
-      - models/scenario1/lstm/metrics.json
-      - models/scenario1/transformer/metrics.json
-      - models/scenario2/lstm/metrics.json
-      - models/scenario2/transformer/metrics.json
-    plots:
-      - models/scenario1/lstm/folds.csv:
-          x: fold
-          y: test_top1
-          template: linear
-      - models/scenario1/transformer/folds.csv:
-          x: fold
-          y: test_top1
-          template: linear
-      - models/scenario2/lstm/folds.csv:
-          x: fold
-          y: test_top1
-          template: linear
-      - models/scenario2/transformer/folds.csv:
-          x: fold
-          y: test_top1
-          template: linear
-      - models/scenario1/lstm/confusion.csv:
-          x: actual
-          y: predicted
-          template: confusion
-      - models/scenario1/transformer/confusion.csv:
-          x: actual
-          y: predicted
-          template: confusion
-      - models/scenario2/lstm/confusion.csv:
-          x: actual
-          y: predicted
-          template: confusion
-      - models/scenario2/transformer/confusion.csv:
-          x: actual
-          y: predicted
-          template: confusion
-      - models/scenario1/lstm/confusion_time_block.png
-      - models/scenario1/transformer/confusion_time_block.png
-      - models/scenario2/lstm/confusion_time_block.png
-      - models/scenario2/transformer/confusion_time_block.png
 
   export:
     matrix:
       scenario: ${scenarios}
-      model: [lstm, transformer]
+      model: ${models}
     cmd: >-
       gazemimic export --checkpoint models/${item.scenario}/${item.model}/model.ckpt
       --frames ${data.processed_dir}/${item.scenario}/frames.parquet --out models/${item.scenario}/${item.model}
+      --manifest models/exports/${item.scenario}-${item.model}.json
     deps:
       - models/${item.scenario}/${item.model}/model.ckpt
       - models/${item.scenario}/${item.model}/metrics.json
@@ -182,6 +175,8 @@ stages:
     outs:
       - models/${item.scenario}/${item.model}/model.onnx
       - models/${item.scenario}/${item.model}/model.json
+      # {scenario, model, onnx, card, onnx_sha256, card_sha256}: the handoff `register` reads
+      - models/exports/${item.scenario}-${item.model}.json
     metrics:
       - models/${item.scenario}/${item.model}/parity.json
 
@@ -190,7 +185,7 @@ stages:
   responses:
     matrix:
       scenario: ${scenarios}
-      model: [lstm, transformer]
+      model: ${models}
     cmd: >-
       gazemimic responses --model models/${item.scenario}/${item.model}/model.onnx
       --scenario ${data.scenarios_dir}/${item.scenario}.yaml
@@ -229,20 +224,58 @@ stages:
       plots:
         - reports/${item}/replay_strip.png
 
-  register:
-    cmd: gazemimic register --models models
+  # the pointer trained on one study, re-targeted to another study's room (its scenario file alone, no
+  # retraining) and scored on that study's frames beside its heuristic and ceiling; <s>-<s> is the
+  # in-sample check that re-targeting to its own room is its own model
+  transfer:
+    matrix:
+      model: ${transfer.models}
+      from: ${scenarios}
+      to: ${scenarios}
+    cmd: >-
+      gazemimic transfer --model models/${item.from}/${item.model}/model.ckpt
+      --scenario ${data.scenarios_dir}/${item.to}.yaml --frames ${data.processed_dir}/${item.to}/frames.parquet
+      --out models/transfer/${item.from}-${item.to}
     deps:
-      - models/scenario1/lstm/model.onnx
-      - models/scenario1/transformer/model.onnx
-      - models/scenario2/lstm/model.onnx
-      - models/scenario2/transformer/model.onnx
-      - models/scenario1/lstm/model.json
-      - models/scenario1/transformer/model.json
-      - models/scenario2/lstm/model.json
-      - models/scenario2/transformer/model.json
+      - models/${item.from}/${item.model}/model.ckpt
+      - ${data.scenarios_dir}/${item.to}.yaml
+      - ${data.processed_dir}/${item.to}/frames.parquet
+      - src/gazemimic/evaluation/transfer.py
+      - src/gazemimic/export/retarget.py
+      - src/gazemimic/export/stage.py
+      - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/models/pointer.py
+    params:
+      - windows
+      - labels.${item.to}
+    outs:
+      - models/transfer/${item.from}-${item.to}
+
+  # the table of every direction (one stage while transfer.models is [pointer], none when it is [])
+  transfer-report:
+    foreach: ${transfer.models}
+    do:
+      cmd: gazemimic transfer-report --dir models/transfer --report reports/transfer.md --metrics models/transfer.json
+      deps:
+        - models/transfer
+        - src/gazemimic/evaluation/transfer.py
+      params:
+        - scenarios
+      outs:
+        - reports/transfer.md
+      metrics:
+        - models/transfer.json
+
+  # every exported model of params (through the export stages' manifests, each checked against its
+  # files) as a version of gazemimic-<scenario>; champion/challenger moved on registry.promote_metric
+  register:
+    cmd: gazemimic register --models models --manifests models/exports
+    deps:
+      - models/exports
       - src/gazemimic/export/registry.py
     params:
       - scenarios
+      - models
       - registry
       - mlflow.experiment_prefix
     outs:

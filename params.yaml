@@ -1,6 +1,13 @@
 # gazemimic pipeline parameters. Every stage reads only its own sections (see dvc.yaml `params:`).
 seed: 7
 scenarios: [scenario1, scenario2]
+# the paper's two networks (its reproduction) and our entity pointer (the one meant to generalise);
+# this list drives the train/export/responses matrices and what evaluate and register read
+models: [lstm, transformer, pointer]
+transfer:
+  # the pointer re-targeted to each other study's room and scored there (stages transfer@...);
+  # [] when `models` has no pointer
+  models: [pointer]
 
 data:
   scenarios_dir: data/scenarios
@@ -99,6 +106,16 @@ train:
   num_nodes: 1
   threads: 0                # torch intra-op threads on CPU (0 = torch's default)
   progress_bar: true
+  # The entity pointer trains on soft targets: one row per distinct window end step of the training
+  # part (every step, not every stride-th, clear of the held-out windows under time_block), with the
+  # training participants' class distribution at that step as its target. It has ~6k parameters and
+  # one to two dozen rows per batch of the LSTM's, so it takes more, cheaper epochs.
+  pointer:
+    max_epochs: 100
+    patience: 20
+    batch_size: 128
+    lr: 0.003
+    hidden: 32
 
 mlflow:
   # MLFLOW_TRACKING_URI if set, else the embedded sqlite:///mlflow.db at the repo root

@@ -1,6 +1,6 @@
 """Inference latency: one window (batch 1) -> class probabilities, onnxruntime vs torch eager.
 
-Both models in one run, each on one thread (onnxruntime `intra_op_num_threads = 1`, torch
+The three models in one run, each on one thread (onnxruntime `intra_op_num_threads = 1`, torch
 `set_num_threads(1)` + `no_grad`), each call timed on its own over >= 2,000 calls after a warm-up,
 cycling through the scenario's real scene windows. Both sides do the same work: a raw float32 numpy
 window in, the scaler-folded softmax graph, a numpy probability row out. Prints p50/p99 per side and
@@ -8,7 +8,9 @@ the eager/ONNX ratio; targets: ONNX p99 < 1 ms and ONNX >= 5x faster than eager 
 
 Uses models/<scenario>/<model>/model.ckpt + model.onnx when the pipeline has written them, else
 exports freshly initialised networks (random weights, a non-trivial scaler) with each model's default
-exporter. Latency does not depend on the weights.
+exporter. Latency does not depend on the weights. The pointer's decision fetches both its outputs
+(proba and attention, as the robot loop does); a fresh one gets a memory of the scene's every window,
+the size a trained one carries.
 
     .venv/bin/python bench/inference.py [--calls 3000] [--scenario scenario2] [--models models] [--json out.json]
 """
@@ -48,22 +50,34 @@ def _model(name: str, scenario: str, models_dir: Path, tmp: Path):
         from gazemimic.models import build_model
 
         torch.manual_seed(0)
-        net = build_model(name, 7).eval()
         rng = np.random.default_rng(0)
-        scaler = Scaler(rng.uniform(-0.5, 0.5, 24).astype(np.float32), rng.uniform(0.5, 2.0, 24).astype(np.float32))
+        if name == "pointer":
+            from gazemimic.config import load_params
+            from gazemimic.data.scenario import load_scenario
+            from gazemimic.models import PointerLayout
+
+            sc = load_scenario(ROOT / "data" / "scenarios" / f"{scenario}.yaml")
+            layout = PointerLayout.from_scenario(sc, load_params(ROOT / "params.yaml").label_spec(scenario).edges)
+            net = build_model(name, layout.n_classes, layout=layout).eval()
+            every = torch.from_numpy(_windows(scenario, stride=1))
+            net.build_memory(every, torch.full((len(every), layout.n_classes), 1.0 / layout.n_classes))
+            scaler = Scaler.identity(24)  # the pointer reads raw features
+        else:
+            net = build_model(name, 7).eval()
+            scaler = Scaler(rng.uniform(-0.5, 0.5, 24).astype(np.float32), rng.uniform(0.5, 2.0, 24).astype(np.float32))
         exporter = onnx_model.DEFAULT_EXPORTER[name]
         onnx_path = onnx_model.export_proba_model(net, scaler, tmp / f"{name}.onnx", exporter=exporter, window=30, n_features=24)
         source = "random weights, exported now"
     return onnx_model.ProbaModel(net, scaler.mean, scaler.std).eval(), onnx_path, exporter, source
 
 
-def _windows(scenario: str) -> np.ndarray:
+def _windows(scenario: str, stride: int = 1) -> np.ndarray:
     from gazemimic.data.scenario import load_scenario
     from gazemimic.data.scene import feature_matrix, scene_state
     from gazemimic.export.onnx_model import scene_windows
 
     sc = load_scenario(ROOT / "data" / "scenarios" / f"{scenario}.yaml")
-    return scene_windows(feature_matrix(scene_state(sc)), 30)
+    return scene_windows(feature_matrix(scene_state(sc)), 30, stride)
 
 
 def _time(fn, windows: np.ndarray, calls: int, warmup: int) -> np.ndarray:
@@ -88,26 +102,32 @@ def run(calls: int, warmup: int, scenario: str, models_dir: Path) -> list[dict]:
     windows = np.ascontiguousarray(_windows(scenario), dtype=np.float32)
     rows = []
     with tempfile.TemporaryDirectory(prefix="gazemimic-bench-") as tmp:
-        for name in ("lstm", "transformer"):
+        for name in ("lstm", "transformer", "pointer"):
             model, path, exporter, source = _model(name, scenario, models_dir, Path(tmp))
             options = ort.SessionOptions()
             options.intra_op_num_threads = 1
             options.inter_op_num_threads = 1
             sess = ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
-            def onnx_decide(x, sess=sess):
-                (p,) = sess.run(["proba"], {"x": x})
+            outputs = [o.name for o in sess.get_outputs()]  # the pointer: proba and attention
+
+            def onnx_decide(x, sess=sess, outputs=outputs):
+                p = sess.run(outputs, {"x": x})[0]
                 return int(p[0].argmax())
 
-            def eager_decide(x, model=model):
+            def eager(x, model=model):
+                out = model(torch.from_numpy(x))
+                return (out[0] if isinstance(out, tuple) else out).numpy()
+
+            def eager_decide(x, eager=eager):
                 with torch.no_grad():
-                    p = model(torch.from_numpy(x)).numpy()
+                    p = eager(x)
                 return int(p[0].argmax())
 
             # the two sides agree before they are timed
             probe = windows[:64]
             with torch.no_grad():
-                diff = float(np.max(np.abs(sess.run(["proba"], {"x": probe})[0] - model(torch.from_numpy(probe)).numpy())))
+                diff = float(np.max(np.abs(sess.run(["proba"], {"x": probe})[0] - eager(probe))))
             onnx_us = _time(onnx_decide, windows, calls, warmup)
             eager_us = _time(eager_decide, windows, calls, warmup)
             row = {

@@ -82,7 +82,9 @@ def tiny_training_params(params: Params, **train) -> Params:
         "windows": params.windows.model_copy(update={"stride": 30}),
         "cv": params.cv.model_copy(update={"k": 2}),
         "train": params.train.model_copy(update={"max_epochs": 2, "patience": 1, "batch_size": 64,
-                                                 "progress_bar": False, **train}),
+                                                 "progress_bar": False,
+                                                 "pointer": params.train.pointer.model_copy(update={"max_epochs": 8, "patience": 4}),
+                                                 **train}),
     })
 
 
@@ -93,7 +95,7 @@ def tiny_params(params) -> Params:
 
 @pytest.fixture(scope="session")
 def trained_tiny(tmp_path_factory, small_study, tiny_params) -> dict:
-    """Both models trained on both scenarios of the small study with the smoke profile, tracked in sqlite."""
+    """Every model trained on both scenarios of the small study with the smoke profile, tracked in sqlite."""
     from gazemimic.training.augment import run_augment
     from gazemimic.training.train import run_train
 
@@ -107,7 +109,7 @@ def trained_tiny(tmp_path_factory, small_study, tiny_params) -> dict:
             frames = small_study / "processed" / name / "frames.parquet"
             aug = root / "augment" / name
             run_augment(scenario, frames, aug, tiny_params)
-            for model in ("lstm", "transformer"):
+            for model in ("lstm", "transformer", "pointer"):
                 run_train(scenario, frames, aug / "augmented.npz", root / "models" / name / model, tiny_params, model)
     finally:
         if old is None:

@@ -127,7 +127,7 @@ def test_retrain_steps_run_locally_with_a_folder_remote(repo_copy, venv_env, tmp
     assert "DVC_REMOTE_URL" not in (repo_copy / ".dvc" / "config").read_text()
     assert any(p.is_file() for p in remote.rglob("*")), "dvc push put nothing on the remote"
     lock = yaml.safe_load((repo_copy / "dvc.lock").read_text())
-    assert {"simulate@scenario1", "train@scenario2-lstm", "evaluate"} <= set(lock["stages"])
+    assert {"simulate@scenario1", "train@scenario2-lstm", "train@scenario2-pointer", "evaluate@scenario2-lstm", "results"} <= set(lock["stages"])
     text = summary.read_text()
     assert "## Retraining: metrics against `main`" in text and "| Path" in text
     assert "metrics.json" in text and "## Plots against `main`" in text

@@ -18,6 +18,7 @@ from gazemimic.errors import GazemimicError
 log = logging.getLogger("gazemimic")
 
 Handler = Callable[[argparse.Namespace], int | None]
+MODEL_CHOICES = ("lstm", "transformer", "pointer")  # gazemimic.config.ModelChoice (no torch import here)
 
 
 def _params(args: argparse.Namespace):
@@ -76,21 +77,68 @@ def _cmd_train(args: argparse.Namespace) -> None:
 
 
 def _cmd_evaluate(args: argparse.Namespace) -> None:
-    from gazemimic.evaluation.evaluate import run_evaluate
+    from gazemimic.evaluation.evaluate import evaluate_one, run_evaluate
 
-    run_evaluate(Path(args.models), Path(args.reports), _params(args))
+    if (args.scenario is None) != (args.model is None):
+        raise GazemimicError("--scenario and --model go together (one model), or neither (every scenario and model of params)")
+    if args.scenario is None:
+        run_evaluate(Path(args.models), Path(args.reports), _params(args))
+    else:
+        evaluate_one(Path(args.models), Path(args.reports), _params(args), args.scenario, args.model)
+
+
+def _cmd_report(args: argparse.Namespace) -> None:
+    from gazemimic.evaluation.report import run_report
+
+    print(run_report(Path(args.reports), _params(args)))
+
+
+def _cmd_retarget(args: argparse.Namespace) -> None:
+    from gazemimic.export.retarget import run_retarget
+
+    result = run_retarget(Path(args.model), Path(args.scenario), Path(args.out), _params(args), exporter=args.exporter)
+    print(f"{result['onnx']}: trained on {result['trained_on']}, targeted to {result['targeted_to']}, max |delta proba| "
+          f"{result['max_abs_diff']:.2e}, sha256 {result['onnx_sha256'][:12]}")
+
+
+def _cmd_transfer(args: argparse.Namespace) -> None:
+    from gazemimic.evaluation.transfer import run_transfer
+
+    run_transfer(Path(args.model), Path(args.scenario), Path(args.frames), Path(args.out), _params(args))
+
+
+def _cmd_transfer_report(args: argparse.Namespace) -> None:
+    from gazemimic.evaluation.transfer import run_transfer_report
+
+    run_transfer_report(Path(args.dir), Path(args.report), Path(args.metrics), _params(args))
 
 
 def _cmd_model_info(args: argparse.Namespace) -> None:
     import json
 
-    from gazemimic.models import build_model, trainable_params
+    from gazemimic.models import LAYOUT_MODELS, PointerLayout, build_model, trainable_params
 
-    n = trainable_params(build_model(args.model, args.classes))
+    layout, classes = None, args.classes
+    if args.model in LAYOUT_MODELS:
+        if not args.scenario:
+            raise GazemimicError(f"model-info --model {args.model}: --scenario is required (the model is laid out on "
+                                 "the scenario's entities)")
+        from gazemimic.config import load_params
+        from gazemimic.data.scenario import load_scenario
+
+        sc = load_scenario(args.scenario)
+        edges = load_params(args.params).label_spec(sc.name).edges
+        layout = PointerLayout.from_scenario(sc, edges)
+        if classes is not None and classes != layout.n_classes:
+            raise GazemimicError(f"--classes {classes}: params.yaml's labels.{sc.name} give {layout.n_classes} classes")
+        classes = layout.n_classes
+    elif classes is None:
+        raise GazemimicError(f"model-info --model {args.model}: --classes is required")
+    n = trainable_params(build_model(args.model, classes, layout=layout))
     if args.json:
-        print(json.dumps({"model": args.model, "classes": args.classes, "trainable_params": n}))
+        print(json.dumps({"model": args.model, "classes": classes, "trainable_params": n}))
     else:
-        print(f"{args.model} with {args.classes} classes: {n:,} trainable parameters")
+        print(f"{args.model} with {classes} classes: {n:,} trainable parameters")
 
 
 def _cmd_survey(args: argparse.Namespace) -> None:
@@ -126,7 +174,7 @@ def _cmd_export(args: argparse.Namespace) -> None:
     from gazemimic.export.stage import run_export
 
     result = run_export(Path(args.checkpoint), Path(args.frames) if args.frames else None, Path(args.out), _params(args),
-                        exporter=args.exporter)
+                        exporter=args.exporter, manifest=Path(args.manifest) if args.manifest else None)
     print(f"{result['onnx']}: {result['exporter']} exporter, opset {result['opset']}, max |delta proba| "
           f"{result['max_abs_diff']:.2e}, {result['top1_mismatches']} top-1 changes, sha256 {result['onnx_sha256'][:12]}")
 
@@ -140,7 +188,7 @@ def _cmd_model_card(args: argparse.Namespace) -> None:
 def _cmd_register(args: argparse.Namespace) -> None:
     from gazemimic.export.registry import run_register
 
-    run_register(Path(args.models), _params(args))
+    run_register(Path(args.models), _params(args), manifests=Path(args.manifests) if args.manifests else None)
 
 
 def _cmd_pull_model(args: argparse.Namespace) -> None:
@@ -232,18 +280,28 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("train", _cmd_train, "cross-validate one model under every protocol, then fit the final model")
     p.add_argument("--scenario", required=True, help="scenario YAML")
-    p.add_argument("--model", required=True, choices=["lstm", "transformer"])
+    p.add_argument("--model", required=True, choices=list(MODEL_CHOICES))
     p.add_argument("--frames", required=True, help="frames.parquet")
     p.add_argument("--augmented", required=True, help="augmented.npz from the augment stage")
     p.add_argument("--out", required=True, help="output folder, e.g. models/scenario1/lstm")
 
     p = add("evaluate", _cmd_evaluate, "score every model beside baselines and the consensus ceiling")
     p.add_argument("--models", default="models", help="folder with <scenario>/<model>/predictions.parquet")
-    p.add_argument("--reports", default="reports", help="output folder for results.md")
+    p.add_argument("--reports", default="reports", help="output folder for scores/<scenario>-<model>.json and results.md")
+    p.add_argument("--scenario", help="with --model: score this one model (scenario name, e.g. scenario2) and write "
+                   "its scores file but not results.md (the dvc stage evaluate@<scenario>-<model>); default: every "
+                   "scenario and model of params, then results.md")
+    p.add_argument("--model", choices=list(MODEL_CHOICES), help="with --scenario: the model to score")
+
+    p = add("report", _cmd_report, "write results.md for every scenario and model of params from their scores files")
+    p.add_argument("--reports", default="reports", help="folder with scores/<scenario>-<model>.json (from gazemimic "
+                   "evaluate); results.md goes here (default: %(default)s)")
 
     p = add("model-info", _cmd_model_info, "print a model's trainable parameter count")
-    p.add_argument("--model", required=True, choices=["lstm", "transformer"])
-    p.add_argument("--classes", required=True, type=int)
+    p.add_argument("--model", required=True, choices=list(MODEL_CHOICES))
+    p.add_argument("--classes", type=int, choices=range(2, 65), metavar="N",
+                   help="number of gaze classes (the LSTM and Transformer; 2..64)")
+    p.add_argument("--scenario", help="scenario YAML (required for the pointer: its layout; classes from params.yaml)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
     p = add("survey", _cmd_survey, "questionnaire table: Likert answers -> mean, SD, median, Cronbach's alpha, chart")
@@ -277,12 +335,34 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", help="frames.parquet the model was trained on: parity also on the final fit's held-out windows")
     p.add_argument("--out", required=True, help="output folder (model.onnx, model.json, parity.json)")
     p.add_argument("--exporter", choices=["legacy", "dynamo"], help="override the model's default ONNX exporter")
+    p.add_argument("--manifest", help="also write this JSON handoff for `register` (paths and sha256s of what was written)")
+
+    p = add("retarget", _cmd_retarget, "lay a trained pointer out on another room's scenario file (no retraining): ONNX + card")
+    p.add_argument("--model", required=True, help="the pointer's model.ckpt (from the train stage)")
+    p.add_argument("--scenario", required=True, help="the room's scenario YAML (its class edges come from params.yaml labels)")
+    p.add_argument("--out", required=True, help="output folder (model.onnx, model.json, parity.json)")
+    p.add_argument("--exporter", choices=["legacy", "dynamo"], help="override the default ONNX exporter")
+
+    p = add("transfer", _cmd_transfer, "re-target a trained pointer to another study's room and score it on that study")
+    p.add_argument("--model", required=True, help="the pointer's model.ckpt, trained on the source study")
+    p.add_argument("--scenario", required=True, help="the target study's scenario YAML")
+    p.add_argument("--frames", required=True, help="the target study's frames.parquet")
+    p.add_argument("--out", required=True, help="output folder (the re-targeted model.onnx, model.json, transfer.json)")
+
+    p = add("transfer-report", _cmd_transfer_report, "gather the transfer directions into a table and DVC metrics")
+    p.add_argument("--dir", default="models/transfer", help="folder of <from>-<to>/transfer.json (default: %(default)s)")
+    p.add_argument("--report", default="reports/transfer.md", help="Markdown table (default: %(default)s)")
+    p.add_argument("--metrics", default="models/transfer.json", help="DVC metrics file (default: %(default)s)")
 
     p = add("model-card", _cmd_model_card, "print an exported model's card as markdown")
     p.add_argument("onnx", help="model.onnx (its model.json beside it is read and its sha256 checked)")
 
     p = add("register", _cmd_register, "register exported models in MLflow and move the champion/challenger aliases")
     p.add_argument("--models", default="models", help="folder with <scenario>/<model>/model.onnx (default: %(default)s)")
+    p.add_argument("--manifests", help="folder of export manifests <scenario>-<model>.json (gazemimic export --manifest; "
+                   "the dvc stage: models/exports): register exactly the scenarios x models of params, each refused "
+                   "unless its model.onnx and model.json match their manifest; default: every model of params.models "
+                   "exported under --models")
 
     p = add("pull-model", _cmd_pull_model, "fetch a registered model (ONNX + card) by alias, verifying its sha256")
     p.add_argument("--scenario", required=True, help="scenario name, e.g. scenario2")

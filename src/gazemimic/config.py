@@ -155,6 +155,16 @@ class CVParams(_Section):
         return self
 
 
+class PointerTrainParams(_Section):
+    """The entity pointer's own fit settings (it trains on one soft-target row per distinct step)."""
+
+    max_epochs: int = Field(100, ge=1)
+    patience: int = Field(20, ge=1)
+    batch_size: int = Field(128, ge=1)
+    lr: float = Field(3e-3, gt=0, allow_inf_nan=False)
+    hidden: int = Field(32, ge=1, le=1024)
+
+
 class TrainParams(_Section):
     max_epochs: int = Field(100, ge=1)
     patience: int = Field(10, ge=1)
@@ -168,6 +178,7 @@ class TrainParams(_Section):
     num_nodes: int = Field(1, ge=1)
     threads: int = Field(0, ge=0, description="torch intra-op threads on CPU; 0 = torch's default")
     progress_bar: bool = True
+    pointer: PointerTrainParams = PointerTrainParams()
 
 
 class MlflowParams(_Section):
@@ -229,9 +240,22 @@ class PackageParams(_Section):
     tag_prefix: str = Field("gazemimic-runtime", pattern=r"^[a-z0-9]+([._/:-][a-z0-9]+)*$")  # <prefix>:<version>-<scenario>
 
 
+ModelChoice = Literal["lstm", "transformer", "pointer"]
+
+
+class TransferParams(_Section):
+    """`transfer`: the models that are re-targeted to the other studies' rooms and scored there (only the
+    pointer can be: the paper's networks read anonymous columns); [] when the pointer is not trained."""
+
+    models: list[Literal["pointer"]] = Field(["pointer"], max_length=1)
+
+
 class Params(_Section):
     seed: int = 7
-    scenarios: list[str]
+    scenarios: list[str] = Field(min_length=1)
+    # the models every per-model stage (train, export, responses) runs for, and evaluate/register read
+    models: list[ModelChoice] = Field(["lstm", "transformer", "pointer"], min_length=1)
+    transfer: TransferParams = TransferParams()
     data: DataParams = DataParams()
     simulate: SimulateParams = SimulateParams()
     ingest: IngestParams
@@ -245,6 +269,17 @@ class Params(_Section):
     labels: dict[str, LabelSpec]
     runtime: RuntimeParams = RuntimeParams()
     package: PackageParams = PackageParams()
+
+    @model_validator(mode="after")
+    def _distinct_lists(self) -> Params:
+        for name in ("scenarios", "models"):
+            values = getattr(self, name)
+            if len(set(values)) != len(values):
+                raise ValueError(f"{name} lists an entry twice: {values}")
+        untrained = [m for m in self.transfer.models if m not in self.models]
+        if untrained:
+            raise ValueError(f"transfer.models {untrained} must also be in models {self.models} (set transfer.models: [])")
+        return self
 
     def label_spec(self, scenario: str) -> LabelSpec:
         try:

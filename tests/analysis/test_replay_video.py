@@ -207,3 +207,100 @@ def test_mp4_pipes_raw_frames_into_ffmpeg(tmp_path, model, frames, monkeypatch):
     assert args[args.index("-s") + 1] == "512x384" and args[args.index("-pix_fmt") + 1] == "rgb24"
     assert args[args.index("-r") + 1] == "0.025"  # real time: one frame per 400 steps of 0.1 s
     assert (tmp_path / "replay_strip.png").exists()
+
+
+# --- a model with attention (the pointer) ---------------------------------------------------------------------
+
+
+def _texts(artists) -> list[str]:
+    return [a.get_text() for a in artists if hasattr(a, "get_text")]
+
+
+def _replay(model_path: Path, frames: Path) -> rv.Replay:
+    """The Replay run_replay_video draws, built the same way (for looking at single steps)."""
+    from gazemimic.runtime.card import verified_card
+
+    card = verified_card(model_path)
+    state = scene_state(load_scenario(SCENARIO))
+    gaze = rv.robot_outputs(model_path, card, feature_matrix(state), 120.0)
+    attended, attended_p = (None, None)
+    if gaze.attention is not None:
+        attended, attended_p = rv.attended_per_step(gaze.attention, gaze.attention_names)
+    mean, sd, n = rv.human_gaze(frames, state.n_steps)
+    return rv.Replay(state, gaze.target_deg, gaze.head_deg, mean, sd, n, list(card.class_edges_deg), 5.0, {},
+                     attended, attended_p)
+
+
+def test_robot_outputs_of_a_pointer_carry_its_attention(pointer_model, model):
+    from gazemimic.runtime.card import verified_card
+
+    card = verified_card(pointer_model)
+    scene = feature_matrix(scene_state(load_scenario(SCENARIO)))
+    g = rv.robot_outputs(pointer_model, card, scene, 120.0)
+    assert g.attention.shape == (len(scene), len(card.attention_names)) and g.attention_names == card.attention_names
+    assert np.isnan(g.attention[:29]).all() and np.isfinite(g.attention[29:]).all()
+    np.testing.assert_allclose(g.attention[29:].sum(axis=1), 1.0, atol=1e-5)
+    target, head = rv.robot_gaze(pointer_model, card, scene, 120.0)  # the two-value form is unchanged
+    np.testing.assert_array_equal(target, g.target_deg)
+    np.testing.assert_array_equal(head, g.head_deg)
+    who, p = rv.attended_per_step(g.attention, g.attention_names)
+    assert who[:29] == [None] * 29 and set(who[29:]) <= set(card.attention_names)
+    assert np.isnan(p[:29]).all() and ((p[29:] > 0) & (p[29:] <= 1)).all()
+    plain = rv.robot_outputs(model, verified_card(model), scene, 120.0)  # the lstm-like model: no attention
+    assert plain.attention is None and plain.attention_names is None
+
+
+def test_attended_per_step_marks_non_finite_rows():
+    att = np.array([[np.nan, np.nan, np.nan], [0.1, 0.7, 0.2], [0.1, np.inf, 0.2], [0.0, 0.4, 0.6]])
+    who, p = rv.attended_per_step(att, ["w1", "door", "ahead"])
+    assert who == [None, "door", "?", "ahead"]
+    assert np.isnan(p[[0, 2]]).all() and p[1] == pytest.approx(0.7) and p[3] == pytest.approx(0.6)
+
+
+def test_a_pointer_frame_labels_what_the_robot_attends_to(pointer_model, model, frames):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    rp = _replay(pointer_model, frames)
+    fig, ax = plt.subplots()
+    try:
+        rv.setup_axes(ax, rp)
+        assert "robot's model attends to" in [t.get_text() for t in ax.get_legend().get_texts()]
+        step = 400
+        who = rp.attended[step]
+        artists = rv.draw_step(ax, rp, step)
+        st = rp.state
+        name = "ahead" if who == "ahead" else rv._short_label(st.scenario.entity(who))
+        label = f"{name} {rp.attended_p[step]:.0%}"
+        assert label in _texts(artists)  # beside the robot's gaze ray
+        assert any(f"attends: {label}" in t for t in _texts(artists))  # in the corner text
+        rings = [a for a in artists if isinstance(a, Circle) and not a.get_fill() and a.get_linestyle() == "--"]
+        assert len(rings) == (0 if who == "ahead" else 1)  # the dashed ring on the attended entity
+        if who != "ahead":
+            i = st.index(who)
+            assert rings[0].center == pytest.approx(rv._xy(st.distance_m[i, step], st.azimuth_deg[i, step]))
+        for artist in artists:
+            artist.remove()
+        assert not any("attends" in t for t in _texts(rv.draw_step(ax, rp, 10)))  # before the first window
+        plain = _replay(model, frames)  # a model without attention: nothing of the sort
+        rv.setup_axes(ax, plain)
+        assert "robot's model attends to" not in [t.get_text() for t in ax.get_legend().get_texts()]
+        artists = rv.draw_step(ax, plain, step)
+        assert not any("attends" in t for t in _texts(artists))
+        assert not [a for a in artists if isinstance(a, Circle) and not a.get_fill()]
+    finally:
+        plt.close(fig)
+
+
+def test_pointer_gif_and_strip(tmp_path, pointer_model, frames):
+    from PIL import Image
+
+    out = tmp_path / "replay.gif"
+    assert rv.run_replay_video(SCENARIO, pointer_model, frames, out, every=300) == out
+    with Image.open(out) as im:
+        assert im.format == "GIF" and im.n_frames == len(range(0, 1200, 300)) and im.size == (512, 384)
+    with Image.open(tmp_path / "replay_strip.png") as im:
+        assert im.format == "PNG" and len(im.text["gazemimic_steps"].split(",")) == 6

@@ -108,3 +108,50 @@ def test_human_participants_are_scored_one_by_one(state, tmp_path):
 def test_log_or_model_not_both(tmp_path):
     with pytest.raises(GazemimicError, match="either --log"):
         run_responses(SCENARIO2)
+
+
+def test_a_log_with_attention_says_when_the_model_attended_to_the_stimulus(state):
+    door = state.index("door")
+    t = next(ev.t for ev in state.scenario.events if ev.entity == "door" and ev.stimulus == "open")
+    k0 = int(round(t / state.scenario.step_s))
+    records = []
+    for k in range(state.n_steps):
+        attended = "door" if k0 + 5 <= k < k0 + 30 else ("unknown" if k == k0 + 2 else "w1")
+        records.append({"step": k, "yaw_deg": float(state.azimuth_deg[door, k]) if k >= k0 + 8 else 0.0,
+                        "attended": attended})
+    first = response_events(records, state)["door_open"][0]
+    assert first["delay_s"] == pytest.approx(0.8)
+    assert first["attention_delay_s"] == pytest.approx(0.5)
+    assert first["attended"] == "door"  # 11 of the 16 steps within 1.5 s
+    # records without the field (the paper's models, the humans) give the rows as before
+    plain = response_events([{"step": r["step"], "yaw_deg": r["yaw_deg"]} for r in records], state)
+    assert set(plain["door_open"][0]) == {"t", "delay_s"}
+    assert set(plain["speech_onset"][0]) == {"t", "entity", "delay_s"}
+
+
+def test_read_run_log_keeps_the_attended_entity(tmp_path):
+    log = tmp_path / "run.jsonl"
+    log.write_text('{"step": 0, "yaw_deg": 0.0, "attended": null}\n{"step": 1, "yaw_deg": 1.0, "attended": "door"}\n'
+                   '{"step": 2, "yaw_deg": 2.0}\n', encoding="utf-8")
+    assert read_run_log(log) == [{"step": 0, "yaw_deg": 0.0, "attended": None},
+                                 {"step": 1, "yaw_deg": 1.0, "attended": "door"}, {"step": 2, "yaw_deg": 2.0}]
+
+
+def test_responses_of_a_pointer_replayed_offline(pointer_model, tmp_path, capsys):
+    from gazemimic.runtime.card import verified_card
+
+    names = set(verified_card(pointer_model).attention_names)
+    out = tmp_path / "shares.json"
+    assert main(["responses", "--model", str(pointer_model), "--scenario", str(SCENARIO2), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "door_open: turned toward it within 1.5 s in" in printed and "the model attended to it in" in printed
+    summary = json.loads(out.read_text())["summary"]
+    for kind in ("door_open", "speech_onset"):
+        s = summary[kind]
+        assert s["events"] > 0 and 0 <= s["attention_responded"] <= s["events"]
+        assert s["attention_share"] == pytest.approx(s["attention_responded"] / s["events"], abs=1e-4)
+    events = json.loads((tmp_path / "shares_events.json").read_text())
+    assert len(events["door_open"]) == 5
+    for row in events["door_open"] + events["speech_onset"]:
+        assert {"delay_s", "attention_delay_s", "attended"} <= set(row)
+        assert row["attended"] is None or row["attended"] in names

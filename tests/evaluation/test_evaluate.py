@@ -1,24 +1,53 @@
-"""The evaluate stage: tables, DVC metrics and plots, and metrics logged back into the MLflow runs."""
+"""The evaluate stages: tables, DVC metrics and plots, and metrics logged back into the MLflow runs.
+
+`gazemimic evaluate` in one go (every scenario and model of params) and the DVC form, one
+`evaluate --scenario S --model M` per model and then `gazemimic report` over reports/scores, must
+give the same results.md."""
 
 from __future__ import annotations
 
 import json
+import shutil
+from pathlib import Path
 
 import pandas as pd
+import pytest
+import yaml
 
-from gazemimic.evaluation.evaluate import run_evaluate
+from gazemimic.cli import main
+from gazemimic.errors import GazemimicError
+from gazemimic.evaluation.evaluate import evaluate_one, run_evaluate
+from gazemimic.evaluation.report import run_report, scores_path
+
+NAMES = {"lstm": "LSTM", "transformer": "Transformer", "pointer": "Pointer"}
+
+
+def _trained(trained_tiny) -> list[str]:
+    """The models the session's trained_tiny fixture trained, in params.models order."""
+    return [m for m in trained_tiny["params"].models if (trained_tiny["models"] / "scenario1" / m / "predictions.parquet").exists()]
+
+
+def _params_file(tmp_path: Path, repo: Path, **top) -> Path:
+    raw = yaml.safe_load((repo / "params.yaml").read_text())
+    raw["data"]["scenarios_dir"] = str(repo / "data/scenarios")
+    raw.update(top)
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    return path
 
 
 def test_evaluate_writes_results_metrics_and_plots(trained_tiny, tmp_path, monkeypatch):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", trained_tiny["uri"])
-    params = trained_tiny["params"]
+    models = _trained(trained_tiny)
+    assert {"lstm", "transformer"} <= set(models)
+    params = trained_tiny["params"].model_copy(update={"models": models})
     results = run_evaluate(trained_tiny["models"], tmp_path / "reports", params)
     md = (tmp_path / "reports" / "results.md").read_text()
     assert "## scenario1" in md and "## scenario2" in md
-    for model in ("LSTM", "Transformer"):
-        assert md.count(f"| {model} |") == 2 * 3  # 3 protocols, both scenarios
+    for model in models:
+        assert md.count(f"| {NAMES[model]} |") == 2 * 3  # 3 protocols, both scenarios
     for scenario in ("scenario1", "scenario2"):
-        for model in ("lstm", "transformer"):
+        for model in models:
             folder = trained_tiny["models"] / scenario / model
             metrics = json.loads((folder / "metrics.json").read_text())
             assert 0 <= metrics["test_top1"] <= metrics["test_top2"] <= metrics["test_top3"] <= 1
@@ -31,7 +60,13 @@ def test_evaluate_writes_results_metrics_and_plots(trained_tiny, tmp_path, monke
             conf = pd.read_csv(folder / "confusion.csv")
             assert list(conf.columns) == ["actual", "predicted"]
             assert (folder / "confusion_time_block.png").stat().st_size > 5_000
+            # the handoff of the `results` stage: the same summaries as metrics.json
+            scores = json.loads(scores_path(tmp_path / "reports", scenario, model).read_text())
+            assert (scores["scenario"], scores["model"]) == (scenario, model)
+            assert scores["protocols"] == metrics["protocols"] and scores["mlflow"]["logged"] is True
     assert set(results) == {"scenario1", "scenario2"}
+    assert sorted(p.name for p in (tmp_path / "reports" / "scores").iterdir()) == sorted(
+        f"{s}-{m}.json" for s in ("scenario1", "scenario2") for m in models)
 
     from mlflow.tracking import MlflowClient
 
@@ -45,20 +80,97 @@ def test_evaluate_writes_results_metrics_and_plots(trained_tiny, tmp_path, monke
     assert {"results.md", "confusion_participant.png"} <= artifacts
 
 
+def test_per_model_evaluate_then_report_is_the_one_go_table(trained_tiny, tmp_path, monkeypatch):
+    """The DVC form (evaluate@<scenario>-<model> stages, then `results`) writes the same results.md as the
+    one-go form, for the scenarios and models of params in params order, and logs it into the runs."""
+    import mlflow
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", trained_tiny["uri"])
+    models = shutil.copytree(trained_tiny["models"] / "scenario2", tmp_path / "models" / "scenario2")
+    # not the default order: the tables follow params
+    params = trained_tiny["params"].model_copy(update={"scenarios": ["scenario2"], "models": ["transformer", "lstm"]})
+
+    per_model = tmp_path / "per_model"
+    for model in params.models:
+        evaluate_one(models.parent, per_model, params, "scenario2", model)
+        assert scores_path(per_model, "scenario2", model).is_file()
+    assert not (per_model / "results.md").exists()  # one model's stage does not write the table
+    md = run_report(per_model, params)
+    assert (per_model / "results.md").read_text() == md
+    assert "## scenario1" not in md
+    rows = [line for line in md.splitlines() if line.startswith("| LSTM |") or line.startswith("| Transformer |")]
+    assert [r.split("|")[1].strip() for r in rows] == ["Transformer"] * 3 + ["LSTM"] * 3
+    assert "Pointer" not in md
+
+    run_evaluate(models.parent, tmp_path / "one_go", params)
+    assert (tmp_path / "one_go" / "results.md").read_text() == md
+
+    # the table went into the parent runs of the models' training (this content: params order above)
+    train = json.loads((models / "lstm" / "train.json").read_text())
+    got = mlflow.artifacts.download_artifacts(run_id=train["runs"]["time_block"]["parent"], artifact_path="results.md",
+                                              dst_path=str(tmp_path / "dl"), tracking_uri=trained_tiny["uri"])
+    assert Path(got).read_text() == md
+
+
+def test_report_refuses_a_missing_or_stale_scores_file(trained_tiny, tmp_path, repo, capsys, monkeypatch):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", trained_tiny["uri"])
+    models = shutil.copytree(trained_tiny["models"] / "scenario2" / "lstm", tmp_path / "models" / "scenario2" / "lstm")
+    params_path = _params_file(tmp_path, repo, scenarios=["scenario2"], models=["lstm", "transformer"])
+    reports = tmp_path / "reports"
+
+    # the per-model CLI form: that model's scores file, no results.md
+    assert main(["--params", str(params_path), "evaluate", "--scenario", "scenario2", "--model", "lstm",
+                 "--models", str(models.parent.parent), "--reports", str(reports)]) == 0
+    assert scores_path(reports, "scenario2", "lstm").is_file() and not (reports / "results.md").exists()
+    assert (models / "metrics.json").is_file()
+
+    def one_line_error(argv) -> str:
+        capsys.readouterr()
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+        return err
+
+    # transformer is in params but was never evaluated
+    err = one_line_error(["--params", str(params_path), "report", "--reports", str(reports)])
+    assert "scenario2-transformer.json: not found" in err and "dvc repro evaluate@scenario2-transformer" in err
+    assert not (reports / "results.md").exists()
+
+    # a scores file from before cv.protocols grew
+    params_path = _params_file(tmp_path, repo, scenarios=["scenario2"], models=["lstm"])
+    handoff = scores_path(reports, "scenario2", "lstm")
+    scores = json.loads(handoff.read_text())
+    del scores["protocols"]["window"]
+    handoff.write_text(json.dumps(scores))
+    err = one_line_error(["--params", str(params_path), "report", "--reports", str(reports)])
+    assert "no scores for protocol 'window'" in err and "evaluate@scenario2-lstm" in err
+
+    # another model's file under this name
+    scores["protocols"] = json.loads((models / "metrics.json").read_text())["protocols"]
+    scores["model"] = "transformer"
+    handoff.write_text(json.dumps(scores))
+    with pytest.raises(GazemimicError, match="scenario2/transformer, not scenario2/lstm"):
+        run_report(reports, trained_tiny["params"].model_copy(update={"scenarios": ["scenario2"], "models": ["lstm"]}))
+
+    err = one_line_error(["--params", str(params_path), "evaluate", "--scenario", "scenario2", "--models", str(tmp_path)])
+    assert "--scenario and --model go together" in err
+
+
 def test_models_pulled_without_their_runs_still_evaluate(trained_tiny, tmp_path, caplog):
     """A fresh clone gets the models by `dvc pull`, but its own mlflow.db has none of their runs: the
     stage's outputs are written all the same, with one warning per model, and no traceback."""
-    import shutil
-
     models = tmp_path / "models"
     shutil.copytree(trained_tiny["models"], models)
     for train_json in models.glob("*/*/train.json"):
         train = json.loads(train_json.read_text())
         train["tracking_uri"] = f"sqlite:///{tmp_path / 'fresh.db'}"
         train_json.write_text(json.dumps(train))
+    names = _trained(trained_tiny)
+    params = trained_tiny["params"].model_copy(update={"models": names})
     with caplog.at_level("WARNING", logger="gazemimic.evaluate"):
-        run_evaluate(models, tmp_path / "reports", trained_tiny["params"])
+        run_evaluate(models, tmp_path / "reports", params)
     assert (tmp_path / "reports" / "results.md").exists()
-    assert all((models / s / m / "metrics.json").exists() for s in ("scenario1", "scenario2") for m in ("lstm", "transformer"))
+    assert all((models / s / m / "metrics.json").exists() for s in ("scenario1", "scenario2") for m in names)
     missing = [r for r in caplog.records if "training runs are not in" in r.getMessage()]
-    assert len(missing) == 4
+    assert len(missing) == 2 * len(names)
+    assert not json.loads(scores_path(tmp_path / "reports", "scenario2", "lstm").read_text())["mlflow"]["logged"]

@@ -198,3 +198,149 @@ def test_promotion_and_pull_against_a_server(mlflow_server, tmp_path, monkeypatc
     assert main(["pull-model", "--scenario", "scenario2", "--alias", "challenger", "--out", str(tmp_path / "pulled")]) == 0
     assert "verified" in capsys.readouterr().out
     assert sha256_file(tmp_path / "pulled/model.onnx") == sha(variants, "lstm2")
+
+
+# --- the export manifests (dvc stage `register --manifests models/exports`) -------------------------------
+
+
+def write_manifest(manifests: Path, scenario: str, model: str, model_dir: Path, *, base: Path | None = None) -> Path:
+    """models/exports/<scenario>-<model>.json as `gazemimic export --manifest` writes it (paths relative to
+    `base`, the directory the stage runs in, when given)."""
+    import os
+
+    onnx, card = model_dir / "model.onnx", model_dir / "model.json"
+
+    def name(p: Path) -> str:
+        return os.path.relpath(p, base) if base is not None else str(p)
+
+    path = manifests / f"{scenario}-{model}.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"scenario": scenario, "model": model, "onnx": name(onnx), "card": name(card),
+                                "onnx_sha256": sha256_file(onnx), "card_sha256": sha256_file(card)}, indent=2))
+    return path
+
+
+def test_manifest_check_refuses_stale_missing_and_foreign_exports(tmp_path, variants, monkeypatch):
+    from gazemimic.export.registry import checked_export
+
+    models = build_round(tmp_path / "models", {"lstm": ("lstm0", 0.5), "transformer": ("tr1", 0.4)}, variants)
+    manifests = tmp_path / "models" / "exports"
+    for model in ("lstm", "transformer"):
+        write_manifest(manifests, "scenario2", model, models / "scenario2" / model)
+    export = checked_export(manifests, "scenario2", "lstm")
+    assert (export.scenario, export.model) == ("scenario2", "lstm")
+    assert (export.onnx, export.card) == (models / "scenario2/lstm/model.onnx", models / "scenario2/lstm/model.json")
+
+    # re-exported by hand after the stage ran: a valid model and card, but not the files the manifest recorded
+    for name in ("model.onnx", "model.json"):
+        shutil.copy(variants["lstm1"] / name, models / "scenario2/lstm" / name)
+    with pytest.raises(GazemimicError) as err:
+        checked_export(manifests, "scenario2", "lstm")
+    text = str(err.value)
+    assert len(text.splitlines()) == 1 and text.startswith(f"{models / 'scenario2/lstm/model.onnx'}: stale: sha256 ")
+    assert "run dvc repro export@scenario2-lstm" in text
+    shutil.copy(variants["lstm0"] / "model.onnx", models / "scenario2/lstm/model.onnx")  # only the card differs now
+    with pytest.raises(GazemimicError, match=r"lstm/model.json: stale: .*export@scenario2-lstm"):
+        checked_export(manifests, "scenario2", "lstm")
+
+    with pytest.raises(GazemimicError, match=r"scenario2-pointer.json: no export manifest for scenario2/pointer "
+                                             r"\(run dvc repro export@scenario2-pointer\)"):
+        checked_export(manifests, "scenario2", "pointer")
+    foreign = json.loads((manifests / "scenario2-transformer.json").read_text())
+    (manifests / "scenario2-lstm.json").write_text(json.dumps(foreign))
+    with pytest.raises(GazemimicError, match="the manifest of scenario2/transformer, not scenario2/lstm"):
+        checked_export(manifests, "scenario2", "lstm")
+    del foreign["card_sha256"]
+    (manifests / "scenario2-transformer.json").write_text(json.dumps(foreign))
+    with pytest.raises(GazemimicError, match=r"not an export manifest \(no card_sha256; run dvc repro export@scenario2-transformer\)"):
+        checked_export(manifests, "scenario2", "transformer")
+    (manifests / "scenario2-transformer.json").write_text("{not json")
+    with pytest.raises(GazemimicError, match="unreadable export manifest"):
+        checked_export(manifests, "scenario2", "transformer")
+
+    # paths as the dvc stage writes them: relative to the repository root, where the stage runs
+    write_manifest(manifests, "scenario2", "transformer", models / "scenario2" / "transformer", base=tmp_path)
+    assert json.loads((manifests / "scenario2-transformer.json").read_text())["onnx"] == "models/scenario2/transformer/model.onnx"
+    monkeypatch.chdir(tmp_path)
+    assert checked_export(manifests, "scenario2", "transformer").onnx == Path("models/scenario2/transformer/model.onnx")
+    monkeypatch.chdir(models)
+    with pytest.raises(GazemimicError, match="model.onnx: not found, named by its export manifest"):
+        checked_export(manifests, "scenario2", "transformer")
+
+
+def test_the_export_stage_manifest_passes_the_check(tmp_path, variants):
+    """The manifest `gazemimic export --manifest` writes is what register reads."""
+    from gazemimic.export import stage
+    from gazemimic.export.registry import checked_export
+
+    if not hasattr(stage, "write_manifest"):
+        pytest.skip("gazemimic export has no --manifest yet")
+    d = build_round(tmp_path / "models", {"lstm": ("lstm0", 0.5)}, variants) / "scenario2" / "lstm"
+    stage.write_manifest(tmp_path / "exports" / "scenario2-lstm.json", ModelCard.load(d / "model.json"), d / "model.onnx",
+                         d / "model.json")
+    assert checked_export(tmp_path / "exports", "scenario2", "lstm").onnx == d / "model.onnx"
+
+
+def test_register_with_manifests_takes_params_models_and_refuses_a_stale_one_first(tmp_path, monkeypatch, variants,
+                                                                                   reg_params, capsys, repo):
+    from mlflow.tracking import MlflowClient
+
+    from gazemimic.export.registry import run_register
+
+    monkeypatch.chdir(tmp_path)
+    uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    client = MlflowClient(tracking_uri=uri, registry_uri=uri)
+    models = build_round(tmp_path / "models", {"lstm": ("lstm0", 0.50), "transformer": ("tr1", 0.55)}, variants)
+    manifests = models / "exports"
+    for model in ("lstm", "transformer"):
+        write_manifest(manifests, "scenario2", model, models / "scenario2" / model)
+    raw = yaml.safe_load((repo / "params.yaml").read_text())
+    raw.update(scenarios=["scenario2"], models=["lstm", "transformer"])
+    raw["data"]["scenarios_dir"] = str(repo / "data/scenarios")
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(raw))
+
+    # the transformer's files were replaced after its export stage (its card still matches its ONNX):
+    # refused in one line, before anything at all is registered (the lstm is fine)
+    for name in ("model.onnx", "model.json"):
+        shutil.copy(variants["lstm2"] / name, models / "scenario2/transformer" / name)
+    capsys.readouterr()
+    argv = ["--params", str(tmp_path / "params.yaml"), "register", "--models", str(models), "--manifests", str(manifests)]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert err.startswith(f"gazemimic register: error: {models / 'scenario2/transformer/model.onnx'}: stale: ")
+    assert err.endswith("run dvc repro export@scenario2-transformer)")
+    assert client.search_registered_models() == [] and not (models / "registry.json").exists()
+
+    # re-exported: both registered, in params order; the champion is the best of all the scenario's models
+    for name in ("model.onnx", "model.json"):
+        shutil.copy(variants["tr1"] / name, models / "scenario2/transformer" / name)
+    write_manifest(manifests, "scenario2", "transformer", models / "scenario2" / "transformer")
+    params = reg_params.model_copy(update={"models": ["lstm", "transformer"]})
+    out = run_register(models, params, manifests=manifests)["scenarios"]["scenario2"]
+    assert [(v["model"], v["version"]) for v in out["versions"]] == [("lstm", "1"), ("transformer", "2")]
+    assert out["aliases"] == {"champion": "2", "challenger": "2"} and out["missing_models"] == []
+    assert json.loads((models / "registry.json").read_text())["scenarios"]["scenario2"]["aliases"] == out["aliases"]
+
+    # params lists one model: only its manifest is read, whatever else lies in the folder
+    (manifests / "scenario2-transformer.json").write_text("{stale")
+    out = run_register(models, reg_params.model_copy(update={"models": ["lstm"]}), manifests=manifests)["scenarios"]["scenario2"]
+    assert [(v["model"], v["new"]) for v in out["versions"]] == [("lstm", False)]
+    # a model of params without a manifest is an error, not a silent skip
+    with pytest.raises(GazemimicError, match=r"scenario2-pointer.json: no export manifest .*export@scenario2-pointer"):
+        run_register(models, reg_params.model_copy(update={"models": ["lstm", "pointer"]}), manifests=manifests)
+
+
+def test_register_without_manifests_takes_the_exported_models_of_params(tmp_path, monkeypatch, variants, reg_params):
+    from gazemimic.export.registry import run_register
+
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    models = build_round(tmp_path / "models", {"lstm": ("lstm0", 0.50), "transformer": ("tr1", 0.55)}, variants)
+    # a model of params that was never exported is listed as missing; one not in params is left alone
+    out = run_register(models, reg_params.model_copy(update={"models": ["transformer", "pointer"]}))["scenarios"]["scenario2"]
+    assert [v["model"] for v in out["versions"]] == ["transformer"] and out["missing_models"] == ["pointer"]
+    out = run_register(models, reg_params.model_copy(update={"models": ["lstm", "transformer", "pointer"]}))["scenarios"]["scenario2"]
+    assert [v["model"] for v in out["versions"]] == ["lstm", "transformer"] and out["missing_models"] == ["pointer"]
+    assert out["aliases"]["challenger"] == out["versions"][1]["version"]  # the transformer: the best of the models

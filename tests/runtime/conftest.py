@@ -1,5 +1,5 @@
-"""Runtime test fixtures: the hand-made salience model, a stand-in NAOqi in its own process (real
-libqi on loopback). Helpers live in rt_helpers.py."""
+"""Runtime test fixtures: the hand-made salience model, a small pointer model (two outputs), a
+stand-in NAOqi in its own process (real libqi on loopback). Helpers live in rt_helpers.py."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 
 HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))  # rt_helpers, kinect_synth, salience_model, naoqi_standin
+    sys.path.insert(0, str(HERE))  # rt_helpers, kinect_synth, salience_model, pointer_model, naoqi_standin
 
 from rt_helpers import StandIn, free_port  # noqa: E402
 
@@ -21,6 +21,15 @@ def salience_model(tmp_path_factory) -> Path:
     import salience_model as sm
 
     return sm.build(tmp_path_factory.mktemp("salience_model"))
+
+
+@pytest.fixture(scope="session")
+def pointer_model(tmp_path_factory) -> Path:
+    """tests/runtime/pointer_model.py: an untrained pointer with its `attention` output and card."""
+    pytest.importorskip("torch")
+    import pointer_model as pm
+
+    return pm.build(tmp_path_factory.mktemp("pointer_model"))
 
 
 @pytest.fixture

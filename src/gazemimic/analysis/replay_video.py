@@ -10,6 +10,11 @@ The robot's gaze is computed here, self-contained (the robot runtime is not impo
 the class becomes its centre angle, and a rate limit (120 deg/s by default) makes it move like a
 head. Before the first full window (step window-1) the robot looks ahead (0 deg).
 
+A model that also says what it attends to (the pointer: its card names an `attention_output`) gets
+its attended entity marked: a dashed red ring around that entity (the "ahead" mark boxed in red when
+it attends to nothing in particular), and its name and probability beside the robot's gaze ray ("?"
+when the attention is not finite). Models without attention are drawn as before.
+
 Also writes `<out stem>_strip.png` beside the video: 6 panels at stimulus onsets + 1 s spread over the
 scenario, for the README. The strip's PNG text chunk `gazemimic_steps` lists the panels' steps.
 
@@ -70,8 +75,23 @@ def scene_windows(scene: np.ndarray, window: int) -> np.ndarray:
     return np.ascontiguousarray(view, dtype=np.float32)
 
 
+@dataclass
+class RobotGaze:
+    target_deg: np.ndarray  # per step: the class centre the model chose (ahead before the first window)
+    head_deg: np.ndarray  # per step: the rate-limited head
+    attention: np.ndarray | None = None  # (steps, E + 1) of a model with attention, NaN before the first window
+    attention_names: list[str] | None = None  # its columns: the entities, then "ahead"
+
+
 def robot_gaze(model_path: Path, card, scene: np.ndarray, max_speed_deg_s: float) -> tuple[np.ndarray, np.ndarray]:
     """(target, head) in degrees per step: the model's class centre, then rate-limited."""
+    g = robot_outputs(model_path, card, scene, max_speed_deg_s)
+    return g.target_deg, g.head_deg
+
+
+def robot_outputs(model_path: Path, card, scene: np.ndarray, max_speed_deg_s: float) -> RobotGaze:
+    """The robot's gaze over `scene` and, for a model with attention, what it attends to per step
+    (both outputs of one session run per batch)."""
     import onnxruntime as ort
 
     opts = ort.SessionOptions()
@@ -81,17 +101,51 @@ def robot_gaze(model_path: Path, card, scene: np.ndarray, max_speed_deg_s: float
         session = ort.InferenceSession(str(model_path), opts, providers=["CPUExecutionProvider"])
     except Exception as exc:  # onnxruntime raises its own exception types for bad files
         raise GazemimicError(f"{model_path}: onnxruntime cannot load the model: {exc}") from None
+    att_name = getattr(card, "attention_output", "") or None
+    names = list(getattr(card, "attention_names", []) or [])
+    outputs = [card.output_name] + ([att_name] if att_name else [])
+    if att_name and att_name not in [o.name for o in session.get_outputs()]:
+        raise GazemimicError(f"{model_path}: its card names the attention output '{att_name}', the model has "
+                             f"{[o.name for o in session.get_outputs()]}")
     x = scene_windows(scene, card.window)
     classes = np.zeros(0, dtype=np.int64)
+    attention = None
+    if att_name:
+        attention = np.full((len(scene), len(names)), np.nan)
     if len(x):
-        proba = np.concatenate([session.run([card.output_name], {card.input_name: x[i:i + 512]})[0]
-                                for i in range(0, len(x), 512)])
+        runs = [session.run(outputs, {card.input_name: x[i:i + 512]}) for i in range(0, len(x), 512)]
+        proba = np.concatenate([r[0] for r in runs])
         if proba.ndim != 2 or proba.shape[1] != card.n_classes:
             raise GazemimicError(f"{model_path}: output of shape {proba.shape}, its card has {card.n_classes} classes")
         classes = proba.argmax(axis=1)
+        if att_name:
+            att = np.concatenate([r[1] for r in runs])
+            if att.shape != (len(x), len(names)):
+                raise GazemimicError(f"{model_path}: attention of shape {att.shape}, its card names {len(names)} "
+                                     "entities (attention_names)")
+            attention[card.window - 1:] = att
     target = np.full(len(scene), LOOK_AHEAD_DEG)
     target[card.window - 1:] = np.asarray(card.class_centres_deg, dtype=np.float64)[classes]
-    return target, rate_limit(target, max_speed_deg_s * card.step_s)
+    return RobotGaze(target, rate_limit(target, max_speed_deg_s * card.step_s), attention,
+                     names if att_name else None)
+
+
+def attended_per_step(attention: np.ndarray, names: list[str]) -> tuple[list[str | None], np.ndarray]:
+    """Per step: the attended name (argmax; None before the first window, i.e. an all-NaN row; "?"
+    for a row that is partly non-finite) and its probability (NaN where there is none)."""
+    who: list[str | None] = []
+    prob = np.full(len(attention), np.nan)
+    for k, row in enumerate(np.asarray(attention, dtype=np.float64)):
+        finite = np.isfinite(row)
+        if not finite.any():
+            who.append(None)
+        elif not finite.all():
+            who.append("?")
+        else:
+            i = int(np.argmax(row))
+            who.append(names[i])
+            prob[k] = float(row[i])
+    return who, prob
 
 
 def participant_yaw(frames_path: Path, n_steps: int) -> np.ndarray:
@@ -178,11 +232,19 @@ class Replay:
     class_edges_deg: list[float]
     radius_m: float
     action_names: dict[int, str]
+    # a model with attention: per step the attended entity id ("ahead", "?", None before the first
+    # window) and its probability; None for a model without attention
+    attended: list[str | None] | None = None
+    attended_p: np.ndarray | None = None
 
 
 def _xy(distance_m: float, azimuth_deg: float) -> tuple[float, float]:
     a = np.deg2rad(azimuth_deg)
     return float(distance_m * np.sin(a)), float(distance_m * np.cos(a))
+
+
+def _short_label(ent) -> str:
+    return ent.label if ent.label and len(ent.label) <= 18 else ent.id
 
 
 def _mpl_angle(azimuth_deg: float) -> float:
@@ -214,7 +276,7 @@ def setup_axes(ax, rp: Replay, *, legend: bool = True) -> None:
     for i, ent_id in enumerate(st.entity_ids):  # objects do not move: their labels are background
         if not st.is_person[i]:
             ent = st.scenario.entity(ent_id)
-            label = ent.label if ent.label and len(ent.label) <= 18 else ent_id
+            label = _short_label(ent)
             x, y = _xy(st.distance_m[i, 0], st.azimuth_deg[i, 0])
             ax.text(x, y + OBJECT_ACTIVE_SIZE * 0.75 + 0.04, label, ha="center", va="bottom", fontsize=6,
                     color="#666666", fontstyle="italic", zorder=5)
@@ -222,6 +284,9 @@ def setup_axes(ax, rp: Replay, *, legend: bool = True) -> None:
         handles = [Patch(color=HUMAN_COLOUR, alpha=0.35, label="humans: mean ± 1 SD"),
                    Line2D([], [], color=ROBOT_COLOUR, linewidth=2.4, label="robot (commanded)"),
                    Patch(color=ACTIVE_COLOUR, label="active stimulus")]
+        if rp.attended is not None:
+            handles.append(Line2D([], [], linestyle="none", marker="o", markersize=8, markerfacecolor="none",
+                                  markeredgecolor=ROBOT_COLOUR, markeredgewidth=1.2, label="robot's model attends to"))
         ax.legend(handles=handles, loc="lower left", fontsize=6, frameon=False, borderaxespad=0.1)
 
 
@@ -294,12 +359,52 @@ def draw_step(ax, rp: Replay, step: int, *, caption: str = "") -> list:
     rx, ry = _xy(r * 0.8, rp.robot_deg[step])
     add(FancyArrowPatch((0, 0), (rx, ry), arrowstyle="-|>", mutation_scale=14, linewidth=2.4,
                         color=ROBOT_COLOUR, zorder=6))
+    attends = ""
+    if rp.attended is not None and rp.attended[step] is not None:
+        attends = _draw_attention(ax, rp, step, add, text)
     head = f"t = {time_s:.1f} s  ({caption})" if caption else f"{sc.name}   t = {time_s:5.1f} s"
     text(0.5, 1.0, head, transform=ax.transAxes, ha="center", va="bottom", fontsize=8 if caption else 9)
     text(1.0, 0.0, f"humans n={n}: {'–' if np.isnan(mean) else f'{mean:+.0f}° ± {min(sd, 180):.0f}°'}\n"
-                   f"robot: {rp.robot_deg[step]:+.0f}°", transform=ax.transAxes, ha="right", va="bottom",
+                   f"robot: {rp.robot_deg[step]:+.0f}°{attends}", transform=ax.transAxes, ha="right", va="bottom",
          fontsize=6, color="#444444")
     return artists
+
+
+def _draw_attention(ax, rp: Replay, step: int, add, text) -> str:
+    """The attended entity of `step`: a dashed ring around it (when it is drawn and present; "ahead" is
+    boxed instead), its name and probability beside the robot's gaze ray; returns the corner text's
+    addition."""
+    from matplotlib.patches import Circle
+
+    st = rp.state
+    r = rp.radius_m
+    who, p = rp.attended[step], float(rp.attended_p[step]) if rp.attended_p is not None else float("nan")
+    share = "" if np.isnan(p) else f" {p:.0%}"
+    if who == "?":
+        name = "?"
+    elif who == "ahead":
+        name = "ahead"  # the "ahead" mark at the top, boxed in red (a ring there would leave the axes)
+        text(0, r * 1.0, "ahead", ha="center", va="bottom", fontsize=6, color=ROBOT_COLOUR, fontweight="bold", zorder=8,
+             bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "edgecolor": ROBOT_COLOUR, "linestyle": "--"})
+    elif who in st.entity_ids:
+        i = st.index(who)
+        name = _short_label(st.scenario.entity(who))
+        if st.present[i, step]:
+            x, y = _xy(st.distance_m[i, step], st.azimuth_deg[i, step])
+            size = 0.38 if st.is_person[i] else OBJECT_ACTIVE_SIZE + 0.12
+            add(Circle((x, y), size, fill=False, edgecolor=ROBOT_COLOUR, linewidth=1.3, linestyle="--", zorder=6))
+    else:  # an entity of the model's scenario the drawn scenario file lacks
+        name = str(who)
+    # the label rides along the ray, beside it on the outer side (clear of the entities at its tip)
+    yaw = float(rp.robot_deg[step])
+    a = np.deg2rad(yaw)
+    side = 1.0 if yaw >= 0 else -1.0
+    bx, by = _xy(r * 0.55, yaw)
+    tx, ty = bx + side * 0.16 * np.cos(a), by - side * 0.16 * np.sin(a)
+    text(tx, ty, f"{name}{share}", ha="left" if side > 0 else "right", va="top" if abs(yaw) > 20 else "center",
+         fontsize=6.5, color=ROBOT_COLOUR, fontweight="bold", zorder=8,
+         bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.75})
+    return f"\nattends: {name}{share}"
 
 
 def render_frames(fig, ax, rp: Replay, steps: list[int]):
@@ -392,8 +497,9 @@ def write_strip(rp: Replay, out: Path, moments: list[tuple[int, str]]) -> Path:
         draw_step(ax, rp, step, caption=caption or "evenly spaced")
     for ax in axes[len(moments):]:
         ax.axis("off")
+    attends = "; dashed ring and red label: what the robot's model attends to" if rp.attended is not None else ""
     fig.suptitle(f"{rp.state.scenario.name}: human gaze (green, mean ± 1 SD) and robot gaze (red), "
-                 f"{MOMENT_DELAY_S:g} s after stimulus onsets", fontsize=10)
+                 f"{MOMENT_DELAY_S:g} s after stimulus onsets{attends}", fontsize=10)
     fig.tight_layout()
     fig.savefig(out, dpi=110, metadata={"gazemimic_steps": ",".join(str(s) for s, _ in moments)})
     plt.close(fig)
@@ -429,12 +535,16 @@ def run_replay_video(scenario: Path, model: Path, frames: Path, out: Path, every
                     "card's scenario, the drawing follows %s", scenario, scenario)
 
     state = scene_state(sc)
-    target, head = robot_gaze(model, card, feature_matrix(scene_state(trained_on)), max_speed_deg_s)
+    gaze = robot_outputs(model, card, feature_matrix(scene_state(trained_on)), max_speed_deg_s)
+    target, head = gaze.target_deg, gaze.head_deg
     n = min(state.n_steps, len(head))
     mean, sd, count = human_gaze(frames, state.n_steps)
     radius = max(3.0, float(np.max(state.distance_m[state.present])) * 1.12 if state.present.any() else 3.0)
+    attended, attended_p = None, None
+    if gaze.attention is not None:
+        attended, attended_p = attended_per_step(gaze.attention[:n], gaze.attention_names)
     rp = Replay(state, target[:n], head[:n], mean, sd, count, list(card.class_edges_deg), radius,
-                {code: name.replace("_", " ") for name, code in ACTION_CODES.items()})
+                {code: name.replace("_", " ") for name, code in ACTION_CODES.items()}, attended, attended_p)
 
     import matplotlib
 

@@ -5,6 +5,12 @@ replays a scenario (`--perception replay:`), and for every door opening and ever
 the delay until the commanded yaw came within `tol_deg` of the stimulus' azimuth (None if not within
 `within_s`). The tolerance is 25 deg because a class centre lies up to 13-15 deg from any azimuth in
 its 26- or 30-deg class (scenario 2, scenario 1), and the smoothed head may still be travelling.
+
+A log of a model with attention (the pointer's `attended` field) adds to every event the delay until
+the model attended to the stimulus' entity (`attention_delay_s`, None if not within `within_s`) and
+the entity it attended to most over that time (`attended`); the summary then adds
+`attention_responded` and `attention_share` per kind. Logs without attention give the same rows and
+summary as before.
 """
 
 from __future__ import annotations
@@ -34,14 +40,28 @@ def _first_response(yaw_by_step: dict[int, float], onset_s: float, azimuth_at, s
     return None
 
 
+def _attention_fields(attended: dict[int, str | None], entity: str, onset_s: float, step_s: float,
+                      within_s: float) -> dict:
+    """The model's attention after a stimulus onset: the delay until it attended to `entity` (None if
+    not within `within_s`), and the entity it attended to most over those steps (None if none)."""
+    k0 = int(round(onset_s / step_s))
+    steps = range(k0, k0 + int(round(within_s / step_s)) + 1)
+    delay = next((round((k - k0) * step_s, 3) for k in steps if attended.get(k) == entity), None)
+    names = [attended[k] for k in steps if attended.get(k) not in (None, "unknown")]
+    most = max(dict.fromkeys(names), key=names.count) if names else None  # ties: the earliest
+    return {"attention_delay_s": delay, "attended": most}
+
+
 def response_events(records: list[dict], state: SceneState, *, within_s: float = WITHIN_S,
                     tol_deg: float = TOLERANCE_DEG) -> dict[str, list[dict]]:
     """For every door opening and every speech onset (a person's talking switching on, speak events and
     conversation turns alike): the delay until the commanded yaw came within `tol_deg` of the stimulus'
-    azimuth, or None if it did not within `within_s`."""
+    azimuth, or None if it did not within `within_s`. Records with an `attended` field (a model with
+    attention) also give each event `attention_delay_s` and `attended` (see the module docstring)."""
     sc = state.scenario
     step_s = sc.step_s
     yaw = {int(r["step"]): float(r["yaw_deg"]) for r in records}
+    attended = {int(r["step"]): r.get("attended") for r in records} if any("attended" in r for r in records) else None
     last = state.n_steps - 1
     door = state.index("door") if "door" in state.entity_ids else None
     out: dict[str, list[dict]] = {"door_open": [], "speech_onset": []}
@@ -49,7 +69,10 @@ def response_events(records: list[dict], state: SceneState, *, within_s: float =
         for ev in sc.events:
             if ev.entity == "door" and ev.stimulus == "open":
                 delay = _first_response(yaw, ev.t, lambda k: state.azimuth_deg[door, min(k, last)], step_s, within_s, tol_deg)
-                out["door_open"].append({"t": ev.t, "delay_s": delay})
+                row = {"t": ev.t, "delay_s": delay}
+                if attended is not None:
+                    row.update(_attention_fields(attended, "door", ev.t, step_s, within_s))
+                out["door_open"].append(row)
     for i, ent in enumerate(sc.entities):
         if ent.kind != "person":
             continue
@@ -58,7 +81,10 @@ def response_events(records: list[dict], state: SceneState, *, within_s: float =
         for k in sorted(onsets):
             delay = _first_response(yaw, k * step_s, lambda kk, i=i: state.azimuth_deg[i, min(kk, last)], step_s,
                                     within_s, tol_deg)
-            out["speech_onset"].append({"t": round(float(k * step_s), 3), "entity": ent.id, "delay_s": delay})
+            row = {"t": round(float(k * step_s), 3), "entity": ent.id, "delay_s": delay}
+            if attended is not None:
+                row.update(_attention_fields(attended, ent.id, k * step_s, step_s, within_s))
+            out["speech_onset"].append(row)
     return out
 
 
@@ -78,7 +104,10 @@ def read_run_log(path: Path) -> list[dict]:
             continue
         try:
             rec = json.loads(line)
-            records.append({"step": int(rec["step"]), "yaw_deg": float(rec["yaw_deg"])})
+            record = {"step": int(rec["step"]), "yaw_deg": float(rec["yaw_deg"])}
+            if "attended" in rec:  # a model with attention (the pointer)
+                record["attended"] = None if rec["attended"] is None else str(rec["attended"])
+            records.append(record)
         except (ValueError, TypeError) as exc:
             raise GazemimicError(f"{path}: line {n}: not a run-log record ({exc})") from None
         except KeyError as exc:
@@ -94,6 +123,9 @@ def summarise(events: dict[str, list[dict]], within_s: float = WITHIN_S) -> dict
         delays = [e["delay_s"] for e in evs if e["delay_s"] is not None]
         out[kind] = {"events": len(evs), "responded": len(delays), "share": round(share(evs), 4) if evs else None,
                      "median_delay_s": float(np.median(delays)) if delays else None, "within_s": within_s}
+        if evs and "attention_delay_s" in evs[0]:  # a model with attention: did it attend to the stimulus?
+            attended = sum(e["attention_delay_s"] is not None for e in evs)
+            out[kind].update({"attention_responded": attended, "attention_share": round(attended / len(evs), 4)})
     return out
 
 
@@ -159,6 +191,8 @@ def run_responses(scenario: Path, *, log_path: Path | None = None, model: Path |
         if kind in humans:
             h = humans[kind]
             line += f"; humans {h['share_mean']:.0%} ± {h['share_sd']:.0%} (n={h['participants']})"
+        if "attention_share" in s:
+            line += f"; the model attended to it in {s['attention_responded']} of {s['events']} ({s['attention_share']:.0%})"
         print(line)
     result = {"source": source, "scenario": state.scenario.name, "tolerance_deg": tol_deg, "summary": summary,
               "humans": humans}

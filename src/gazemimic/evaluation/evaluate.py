@@ -1,8 +1,14 @@
-"""The `evaluate` stage: every model's fold predictions scored beside baselines and the ceiling.
+"""The `evaluate` stage: each model's fold predictions scored beside baselines and the ceiling.
 
 Scores are computed in the same folds as the model: the majority class and the per-step lookup come
 from each fold's training windows, the stimulus heuristic from the scene alone, and the consensus
 ceiling from the fold's own test participants (no scene-only model can beat it).
+
+`evaluate_one` (the dvc stage `evaluate@<scenario>-<model>`) scores one model: its metrics.json,
+folds.csv, confusion.csv and confusion plots, the fold and summary metrics logged into its MLflow
+training runs, and its scores in reports/scores/<scenario>-<model>.json, which the `results` stage
+(`gazemimic.evaluation.report`) turns into reports/results.md. `run_evaluate` does all of it for every
+scenario and model of params in one go.
 """
 
 from __future__ import annotations
@@ -15,16 +21,12 @@ import numpy as np
 
 from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
+from gazemimic.evaluation.report import PROTOCOL_TITLES, _fmt, results_markdown, run_report, runs_reachable, scores_path
 
 log = logging.getLogger("gazemimic.evaluate")
 
 TOPK = (1, 2, 3)
-MODELS = ("lstm", "transformer")
-PROTOCOL_TITLES = {
-    "time_block": "time block (the paper's; unseen situations)",
-    "participant": "participant (unseen people)",
-    "window": "window (random windows; inflated)",
-}
+__all__ = ["PROTOCOL_TITLES", "evaluate_model", "evaluate_one", "fold_metrics", "results_markdown", "run_evaluate", "summarise"]
 
 
 def _scores(split, n_classes: int) -> np.ndarray:
@@ -125,125 +127,104 @@ def evaluate_model(model_dir: Path, state, spec, params: Params) -> dict:
     return result, fold_rows, confusions
 
 
-def _fmt(entry: dict | None, pct: bool = True) -> str:
-    if not entry or entry.get("mean") is None:
-        return "n/a"
-    m, s = entry["mean"], entry["sd"]
-    return f"{100 * m:.1f} ± {100 * s:.1f}" if pct else f"{m:.2f} ± {s:.2f}"
-
-
-def results_markdown(all_results: dict, params: Params) -> str:
-    lines = [
-        "# Results",
-        "",
-        "Top-k accuracy (%) of the paper's models, mean ± SD over folds, in the layout of the paper's",
-        "Tables III/IV. Beside each test score, in the same folds: the majority class of the training part,",
-        "the per-step lookup (the training participants' modal class at that step; n/a under `time_block`,",
-        "where test steps are never seen in training), a stimulus heuristic like NAO's ALBasicAwareness, and",
-        "the consensus ceiling (modal class share of the test participants at each step, the best any",
-        "scene-only model can do). `of ceiling` = model top-1 / ceiling top-1.",
-        "",
-        f"Profile: window stride {params.windows.stride}, {params.cv.k} folds, at most {params.train.max_epochs} epochs "
-        f"(patience {params.train.patience}), batch {params.train.batch_size}. The paper used 10 folds and 100 epochs "
-        "on every window; see params.yaml for the paper profile.",
-    ]
-    for scenario, models in all_results.items():
-        lines += ["", f"## {scenario}", "",
-                  "| Neural network | Protocol | Train/Test | Top 1 | Top 2 | Top 3 | Majority top 1 | Lookup top 1 | Heuristic top 1 | Ceiling top 1 | Ceiling top 3 | of ceiling |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-        for model, res in models.items():
-            for protocol in params.cv.protocols:
-                r = res["protocols"][protocol]
-                name = "LSTM" if model == "lstm" else "Transformer"
-                lines.append(f"| {name} | {protocol} | Train | {_fmt(r['train_top1'])} | {_fmt(r['train_top2'])} | {_fmt(r['train_top3'])} | | | | | | |")
-                lines.append(
-                    f"| | | Test | {_fmt(r['test_top1'])} | {_fmt(r['test_top2'])} | {_fmt(r['test_top3'])} | "
-                    f"{_fmt(r['majority_top1'])} | {_fmt(r['lookup_top1'])} | {_fmt(r['heuristic_top1'])} | "
-                    f"{_fmt(r['ceiling_top1'])} | {_fmt(r['ceiling_top3'])} | {_fmt(r['top1_of_ceiling'], pct=False)} |"
-                )
-    lines += ["", "Protocols: " + "; ".join(f"`{p}` = {PROTOCOL_TITLES[p]}" for p in params.cv.protocols) + ".",
-              "The paper reports (test top-1): scenario 1 LSTM 67.64%, Transformer 70.40%; scenario 2 LSTM 72.04%, "
-              "Transformer 71.59% — on its private recordings, under its own folds.", ""]
-    return "\n".join(lines)
-
-
-def _log_to_mlflow(model_dir: Path, result: dict, fold_pngs: dict[str, Path], results_md: Path) -> None:
-    from mlflow.exceptions import MlflowException
-
+def _log_to_mlflow(model_dir: Path, result: dict, fold_pngs: dict[str, Path]) -> dict:
+    """Fold metrics into the fold runs, summaries and confusion plots into the parent runs of the model's
+    training; returns the handoff's `mlflow` entry (where results.md goes later: `report.run_report`)."""
+    from gazemimic.export.registry import safe_uri
     from gazemimic.training import tracking
 
-    train = json.loads((model_dir / "train.json").read_text())
-    client = tracking.client(train["tracking_uri"])
-    first_parent = next((r["parent"] for p, r in train["runs"].items() if p != "final" and p in result["protocols"]), None)
-    if first_parent is None:
-        return
+    train_path = model_dir / "train.json"
     try:
-        client.get_run(first_parent)
-    except MlflowException as exc:
-        if getattr(exc, "error_code", "") != "RESOURCE_DOES_NOT_EXIST":
-            raise GazemimicError(f"{model_dir}: MLflow at {train['tracking_uri']}: {str(exc).splitlines()[0]}") from None
-        # e.g. a fresh clone whose models came by `dvc pull` while the runs live in another machine's mlflow.db
-        log.warning("%s: its training runs are not in %s (trained against another tracking store): the scores "
-                    "are in metrics.json but not logged to MLflow", model_dir, train["tracking_uri"])
-        return
-    for protocol, runs in train["runs"].items():
-        if protocol == "final" or protocol not in result["protocols"]:
-            continue
+        train = json.loads(train_path.read_text())
+        uri, train_runs = train["tracking_uri"], train["runs"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise GazemimicError(f"{train_path}: unreadable ({exc!r}): rerun the train stage") from None
+    runs = {p: r for p, r in train_runs.items() if p != "final" and p in result["protocols"]}
+    # no credentials in the handoff (reports/ is shared, e.g. as a CI artifact): `report` takes them
+    # from its own MLFLOW_TRACKING_URI when that names the same store
+    info = {"tracking_uri": safe_uri(uri), "parents": {p: r["parent"] for p, r in runs.items()}, "logged": False}
+    if not runs:
+        return info
+    client = tracking.client(uri)
+    if not runs_reachable(client, info["tracking_uri"], next(iter(info["parents"].values())), str(model_dir)):
+        return info
+    for protocol, protocol_runs in runs.items():
         summary = result["protocols"][protocol]
-        for fold_info, fold_metrics_ in zip(runs["folds"], summary["per_fold"]):
+        for fold_info, fold_metrics_ in zip(protocol_runs["folds"], summary["per_fold"]):
             tracking.log_metrics(client, fold_info["run_id"], fold_metrics_)
-        parent = runs["parent"]
+        parent = protocol_runs["parent"]
         flat = {}
         for key, entry in summary.items():
             if isinstance(entry, dict) and entry.get("mean") is not None:
                 flat[f"{key}_mean"], flat[f"{key}_sd"] = entry["mean"], entry["sd"]
         tracking.log_metrics(client, parent, flat)
         client.log_artifact(parent, str(fold_pngs[protocol]))
-        client.log_artifact(parent, str(results_md))
+    info["logged"] = True
+    return info
 
 
-def run_evaluate(models_dir: Path, reports_dir: Path, params: Params, models: tuple[str, ...] = MODELS) -> dict:
+def evaluate_one(models_dir: Path, reports_dir: Path, params: Params, scenario: str, model: str, *,
+                 state=None, spec=None) -> dict:
+    """Score models_dir/<scenario>/<model>: metrics.json, folds.csv, confusion.csv, confusion_<protocol>.png
+    beside its predictions, the scores logged into its MLflow runs, and reports/scores/<scenario>-<model>.json
+    (the handoff of the `results` stage). Returns the evaluation result."""
     import pandas as pd
 
     from gazemimic.data.scenario import load_scenario
     from gazemimic.data.scene import scene_state
 
+    if spec is None:
+        spec = params.label_spec(scenario)
+    if state is None:
+        scenario_file = Path(params.data.scenarios_dir) / f"{scenario}.yaml"
+        if not scenario_file.exists():
+            raise GazemimicError(f"{scenario_file}: not found (scenario '{scenario}' in params data.scenarios_dir)")
+        state = scene_state(load_scenario(scenario_file))
+    model_dir = Path(models_dir) / scenario / model
+    result, fold_rows, confusions = evaluate_model(model_dir, state, spec, params)
+    if not (model_dir / "train.json").exists():
+        raise GazemimicError(f"{model_dir / 'train.json'}: not found (run the train stage first)")
+    default = result["protocols"][params.cv.default]
+    summaries = {p: {k: v for k, v in r.items() if k != "per_fold"} for p, r in result["protocols"].items()}
+    metrics = {
+        "scenario": scenario, "model": model, "default_protocol": params.cv.default,
+        "test_top1": default["test_top1"]["mean"], "test_top2": default["test_top2"]["mean"],
+        "test_top3": default["test_top3"]["mean"], "ceiling_top1": default["ceiling_top1"]["mean"],
+        "top1_of_ceiling": default["top1_of_ceiling"]["mean"],
+        "protocols": summaries,
+    }
+    (model_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    pd.DataFrame(fold_rows).to_csv(model_dir / "folds.csv", index=False)
+    preds = pd.read_parquet(model_dir / "predictions.parquet", columns=["protocol", "split", "label", *[f"p{c}" for c in range(spec.n_classes)]])
+    test = preds[(preds["protocol"] == params.cv.default) & (preds["split"] == "test")]
+    pd.DataFrame({"actual": test["label"].to_numpy(), "predicted": _scores(test, spec.n_classes).argmax(axis=1)}).to_csv(
+        model_dir / "confusion.csv", index=False)
+    pngs = {}
+    for protocol, conf in confusions.items():
+        pngs[protocol] = model_dir / f"confusion_{protocol}.png"
+        _plot_confusion(pngs[protocol], conf, f"{scenario} {model}: {protocol} (test, all folds)")
+    log.info("%s/%s %s: test top-1 %s, ceiling %s", scenario, model, params.cv.default,
+             _fmt(default["test_top1"]), _fmt(default["ceiling_top1"]))
+    mlflow_info = _log_to_mlflow(model_dir, result, pngs)
+    handoff = scores_path(reports_dir, scenario, model)
+    handoff.parent.mkdir(parents=True, exist_ok=True)
+    handoff.write_text(json.dumps({"scenario": scenario, "model": model, "default_protocol": params.cv.default,
+                                   "protocols": summaries, "mlflow": mlflow_info}, indent=2) + "\n")
+    return result
+
+
+def run_evaluate(models_dir: Path, reports_dir: Path, params: Params, models: tuple[str, ...] | list[str] | None = None) -> dict:
+    """Every scenario of params x every model (default params.models): `evaluate_one` each, then
+    reports/results.md (`report.run_report`). Returns {scenario: {model: result}}."""
+    from gazemimic.data.scenario import load_scenario
+    from gazemimic.data.scene import scene_state
+
+    models = list(params.models if models is None else models)
     all_results: dict = {}
     for scenario in params.scenarios:
-        sc = load_scenario(Path(params.data.scenarios_dir) / f"{scenario}.yaml")
+        state = scene_state(load_scenario(Path(params.data.scenarios_dir) / f"{scenario}.yaml"))
         spec = params.label_spec(scenario)
-        state = scene_state(sc)
-        all_results[scenario] = {}
-        for model in models:
-            model_dir = models_dir / scenario / model
-            result, fold_rows, confusions = evaluate_model(model_dir, state, spec, params)
-            all_results[scenario][model] = result
-            default = result["protocols"][params.cv.default]
-            metrics = {
-                "scenario": scenario, "model": model, "default_protocol": params.cv.default,
-                "test_top1": default["test_top1"]["mean"], "test_top2": default["test_top2"]["mean"],
-                "test_top3": default["test_top3"]["mean"], "ceiling_top1": default["ceiling_top1"]["mean"],
-                "top1_of_ceiling": default["top1_of_ceiling"]["mean"],
-                "protocols": {p: {k: v for k, v in r.items() if k != "per_fold"} for p, r in result["protocols"].items()},
-            }
-            (model_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-            pd.DataFrame(fold_rows).to_csv(model_dir / "folds.csv", index=False)
-            preds = pd.read_parquet(model_dir / "predictions.parquet", columns=["protocol", "split", "label", *[f"p{c}" for c in range(spec.n_classes)]])
-            test = preds[(preds["protocol"] == params.cv.default) & (preds["split"] == "test")]
-            pd.DataFrame({"actual": test["label"].to_numpy(), "predicted": _scores(test, spec.n_classes).argmax(axis=1)}).to_csv(
-                model_dir / "confusion.csv", index=False)
-            pngs = {}
-            for protocol, conf in confusions.items():
-                pngs[protocol] = model_dir / f"confusion_{protocol}.png"
-                _plot_confusion(pngs[protocol], conf, f"{scenario} {model}: {protocol} (test, all folds)")
-            log.info("%s/%s %s: test top-1 %s, ceiling %s", scenario, model, params.cv.default,
-                     _fmt(default["test_top1"]), _fmt(default["ceiling_top1"]))
-            result["_pngs"] = pngs
-    reports_dir.mkdir(parents=True, exist_ok=True)
-    md = results_markdown(all_results, params)
-    (reports_dir / "results.md").write_text(md)
-    for scenario, models in all_results.items():
-        for model, result in models.items():
-            _log_to_mlflow(models_dir / scenario / model, result, result.pop("_pngs"), reports_dir / "results.md")
-    print(md)
+        all_results[scenario] = {m: evaluate_one(models_dir, reports_dir, params, scenario, m, state=state, spec=spec)
+                                 for m in models}
+    print(run_report(reports_dir, params, models))
     return all_results

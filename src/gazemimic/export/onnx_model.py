@@ -22,11 +22,13 @@ from torch import nn
 from gazemimic.models.onnx_export import DEFAULT_OPSET, INPUT_NAME, Exporter, export_onnx
 
 OUTPUT_NAME = "proba"
+ATTENTION_NAME = "attention"  # the pointer's second output: (batch, E + 1) over its entities and "ahead"
 # One exporter per model (both pass parity for both models with torch 2.13 / onnxruntime 1.31):
 # - lstm: the legacy (TorchScript) exporter writes nn.LSTM as one ONNX LSTM op and exports in ~1 s;
 #   dynamo's LSTM path is the one with known pitfalls (and takes ~10 s) for the same runtime speed.
 # - transformer: dynamo, torch's default and supported path; matmul/softmax/LayerNorm only, ~3 s.
-DEFAULT_EXPORTER: dict[str, Exporter] = {"lstm": "legacy", "transformer": "dynamo"}
+# - pointer: legacy; matmul/einsum/erf only, no control flow, exports in well under a second.
+DEFAULT_EXPORTER: dict[str, Exporter] = {"lstm": "legacy", "transformer": "dynamo", "pointer": "legacy"}
 OTHER_EXPORTER: dict[str, Exporter] = {"legacy": "dynamo", "dynamo": "legacy"}
 
 PARITY_ATOL = 1e-5  # max |onnxruntime - torch| over every probability of every window
@@ -36,8 +38,14 @@ BATCH = 512  # the large batch of the parity check; batch 1 is checked too
 N_SINGLE = 64  # windows of each set also run one by one (batch 1)
 
 
+def has_attention(net: nn.Module) -> bool:
+    """Whether `net` also says what it attends to (the pointer)."""
+    return callable(getattr(net, "proba_and_attention", None))
+
+
 class ProbaModel(nn.Module):
-    """proba = softmax(net((x - mean) / std)) for raw windows x (B, T, F)."""
+    """proba = softmax(net((x - mean) / std)) for raw windows x (B, T, F); with the pointer also its
+    attention (one scoring pass: proba is the softmax of the same log-probabilities training sees)."""
 
     def __init__(self, net: nn.Module, mean, std) -> None:
         super().__init__()
@@ -45,8 +53,12 @@ class ProbaModel(nn.Module):
         self.register_buffer("mean", torch.as_tensor(np.asarray(mean, np.float32)).reshape(1, 1, -1))
         self.register_buffer("std", torch.as_tensor(np.asarray(std, np.float32)).reshape(1, 1, -1))
 
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return torch.softmax(self.net((x - self.mean) / self.std), dim=-1)
+    def forward(self, x: torch.Tensor):
+        z = (x - self.mean) / self.std
+        if has_attention(self.net):
+            logits, attention = self.net.logits_and_attention(z)
+            return torch.softmax(logits, dim=-1), attention
+        return torch.softmax(self.net(z), dim=-1)
 
 
 @contextmanager
@@ -66,8 +78,10 @@ def _quiet_exporters():
 def export_proba_model(net: nn.Module, scaler, path: Path, *, exporter: Exporter, window: int, n_features: int) -> Path:
     """Write the scaler-folded softmax graph of `net` (eval mode) to `path`: input `x`, output `proba`."""
     model = ProbaModel(net, scaler.mean, scaler.std).eval()
+    extra = (ATTENTION_NAME,) if has_attention(net) else ()
     with _quiet_exporters():
-        return export_onnx(model, path, exporter=exporter, output_name=OUTPUT_NAME, window=window, n_features=n_features)
+        return export_onnx(model, path, exporter=exporter, output_name=OUTPUT_NAME, extra_outputs=extra, window=window,
+                           n_features=n_features)
 
 
 def embed_metadata(path: Path, props: Mapping[str, str], doc_string: str = "") -> None:
@@ -86,17 +100,20 @@ def embed_metadata(path: Path, props: Mapping[str, str], doc_string: str = "") -
     Path(path).write_bytes(proto.SerializeToString())
 
 
-def check_graph(path: Path, *, window: int, n_features: int) -> dict:
-    """onnx.checker plus the interface the runtime relies on; returns {opset, input, output}."""
+def check_graph(path: Path, *, window: int, n_features: int, attention: bool = False) -> dict:
+    """onnx.checker plus the interface the runtime relies on; returns {opset, input, output}.
+
+    `attention`: the graph must also give the pointer's `attention` output, second."""
     import onnx
 
     onnx.checker.check_model(str(path), full_check=True)
     proto = onnx.load(str(path))
     opset = max(o.version for o in proto.opset_import if o.domain in ("", "ai.onnx"))
     inputs = [i for i in proto.graph.input if i.name not in {t.name for t in proto.graph.initializer}]
-    if [i.name for i in inputs] != [INPUT_NAME] or [o.name for o in proto.graph.output] != [OUTPUT_NAME]:
+    outputs = [OUTPUT_NAME, ATTENTION_NAME] if attention else [OUTPUT_NAME]
+    if [i.name for i in inputs] != [INPUT_NAME] or [o.name for o in proto.graph.output] != outputs:
         raise ValueError(f"{path}: graph takes {[i.name for i in inputs]} and gives {[o.name for o in proto.graph.output]}, "
-                         f"expected [{INPUT_NAME!r}] -> [{OUTPUT_NAME!r}]")
+                         f"expected [{INPUT_NAME!r}] -> {outputs}")
     dims = inputs[0].type.tensor_type.shape.dim
     shape = [d.dim_param or d.dim_value for d in dims]
     if len(shape) != 3 or not dims[0].dim_param or shape[1:] != [window, n_features]:
@@ -116,6 +133,14 @@ def reference_proba(net: nn.Module, scaler, X: np.ndarray, batch_size: int = 409
     return np.concatenate(out)
 
 
+@torch.no_grad()
+def reference_attention(net: nn.Module, scaler, X: np.ndarray, batch_size: int = 4096) -> np.ndarray:
+    """The pointer's attention on the training-time path (numpy scaling, then the torch network)."""
+    out = [net.attention(torch.from_numpy(scaler.transform(X[s : s + batch_size]))).numpy()
+           for s in range(0, len(X), batch_size)]
+    return np.concatenate(out)
+
+
 def session(path: Path, threads: int = 0):
     import onnxruntime as ort
 
@@ -126,10 +151,10 @@ def session(path: Path, threads: int = 0):
     return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
 
-def onnx_proba(sess, X: np.ndarray, batch_size: int) -> np.ndarray:
+def onnx_proba(sess, X: np.ndarray, batch_size: int, output: str = OUTPUT_NAME) -> np.ndarray:
     out = []
     for start in range(0, len(X), batch_size):
-        (p,) = sess.run([OUTPUT_NAME], {INPUT_NAME: np.ascontiguousarray(X[start : start + batch_size], np.float32)})
+        (p,) = sess.run([output], {INPUT_NAME: np.ascontiguousarray(X[start : start + batch_size], np.float32)})
         out.append(p)
     return np.concatenate(out)
 
@@ -184,6 +209,10 @@ def parity(path: Path, net: nn.Module, scaler, sets: Mapping[str, np.ndarray]) -
         got = onnx_proba(sess, X, BATCH)
         single = onnx_proba(sess, X[:N_SINGLE], 1)
         out["sets"][name] = set_parity(got, single, want)
+        if has_attention(net):  # what the robot says it attends to must match too
+            att = float(np.max(np.abs(onnx_proba(sess, X, BATCH, ATTENTION_NAME) - reference_attention(net, scaler, X))))
+            out["sets"][name]["attention_max_abs_diff"] = att
+            out["sets"][name]["passed"] = out["sets"][name]["passed"] and att <= PARITY_ATOL
     out["max_abs_diff"] = max((s["max_abs_diff"] for s in out["sets"].values()), default=0.0)
     out["top1_mismatches"] = sum(s["top1_mismatches"] for s in out["sets"].values())
     out["passed"] = all(s["passed"] for s in out["sets"].values())
@@ -207,7 +236,7 @@ def export_with_parity(net: nn.Module, scaler, path: Path, sets: Mapping[str, np
                 if metadata is not None:
                     props, doc = metadata(exporter, DEFAULT_OPSET[exporter])
                     embed_metadata(candidate, props, doc)
-                graph = check_graph(candidate, window=window, n_features=n_features)
+                graph = check_graph(candidate, window=window, n_features=n_features, attention=has_attention(net))
             except Exception as exc:  # an exporter that cannot export this model is one failed attempt
                 attempts.append({"exporter": exporter, "error": f"{type(exc).__name__}: {exc}"[:2000], "passed": False})
                 continue

@@ -1,8 +1,8 @@
 """The `register` and `pull-model` stages: the MLflow model registry with champion/challenger aliases.
 
-`run_register` logs every exported model (models/<scenario>/<model>/model.onnx + model.json) with
-`mlflow.onnx.log_model` as a new version of the registered model `gazemimic-<scenario>`, then moves
-the aliases:
+`run_register` logs the exported model (models/<scenario>/<model>/model.onnx + model.json) of every
+scenario and model of params (`scenarios`, `models`) with `mlflow.onnx.log_model` as a new version of
+the registered model `gazemimic-<scenario>`, then moves the aliases:
 
 - the best new version (by `registry.promote_metric` from metrics.json, higher is better) takes
   `challenger`;
@@ -11,6 +11,13 @@ the aliases:
 
 Every decision is printed and written to models/registry.json. A model already registered (same
 ONNX sha256) is not registered twice: its existing version takes part in the decision instead.
+
+With `manifests` (the dvc stage: models/exports, written by `gazemimic export --manifest`), the
+models are exactly those of params, each named by its manifest <scenario>-<model>.json
+({scenario, model, onnx, card, onnx_sha256, card_sha256}); before anything is registered every
+model.onnx and model.json is checked against its manifest, and a missing or stale one is refused in
+one line naming the file and the stage to rerun. Without it, every model of params.models that has a
+model.onnx under models_dir is registered (the others are listed as missing).
 
 `pull_model` fetches the version an alias points at (ONNX + card) and refuses it unless the file's
 sha256 matches both its card and the registry's tag.
@@ -26,6 +33,7 @@ import shutil
 import tempfile
 from collections.abc import Callable
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import urlsplit, urlunsplit
 
@@ -171,16 +179,16 @@ def _alias_version(client, name: str, alias: str):
         return None
 
 
-def _register_one(client, exp_id: str, name: str, model_dir: Path, params: Params, existing: list) -> dict:
+def _register_one(client, exp_id: str, name: str, export: Export, params: Params, existing: list) -> dict:
     import mlflow
     import onnx
 
     from gazemimic.runtime.card import sha256_file, verified_card
 
-    onnx_path, card_path = model_dir / "model.onnx", model_dir / "model.json"
+    onnx_path, card_path, model_dir = export.onnx, export.card, export.onnx.parent
     card = verified_card(onnx_path, card_path)  # a local file that does not match its card is not registered
-    if (card.scenario, card.model) != (model_dir.parent.name, model_dir.name):
-        raise GazemimicError(f"{onnx_path}: its card is for {card.scenario}/{card.model}, not {model_dir.parent.name}/{model_dir.name}")
+    if (card.scenario, card.model) != (export.scenario, export.model):
+        raise GazemimicError(f"{onnx_path}: its card is for {card.scenario}/{card.model}, not {export.scenario}/{export.model}")
     metrics_path = model_dir / "metrics.json"
     try:
         metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
@@ -249,7 +257,7 @@ def _decide(client, name: str, entries: list[dict], params: Params, say: Callabl
     if not candidates:
         note("no candidate among the new versions: aliases unchanged")
         return {"aliases_before": before, "aliases": before, "decisions": decisions}
-    best = max(candidates, key=lambda e: e["value"])  # ties: the first (models in MODEL_NAMES order)
+    best = max(candidates, key=lambda e: e["value"])  # ties: the first (models in params.models order)
     others = ", ".join(f"v{e['version']} {e['model']} {e['value']:.4f}" for e in candidates if e is not best)
     client.set_registered_model_alias(name, "challenger", best["version"])
     note(f"challenger -> version {best['version']} ({best['model']}, {key} {best['value']:.4f})"
@@ -281,41 +289,108 @@ def _decide(client, name: str, entries: list[dict], params: Params, say: Callabl
             "decisions": decisions}
 
 
-def run_register(models_dir: Path, params: Params, *, echo: Callable[[str], None] = print) -> dict:
-    """Register models_dir/<scenario>/<model>/model.onnx for every scenario of params; write
-    models_dir/registry.json. Returns its content."""
+@dataclass(frozen=True)
+class Export:
+    """One exported model to register: its scenario, model name, ONNX file and card."""
+
+    scenario: str
+    model: str
+    onnx: Path
+    card: Path
+
+
+MANIFEST_KEYS = ("scenario", "model", "onnx", "card", "onnx_sha256", "card_sha256")
+
+
+def manifest_path(manifests_dir: Path, scenario: str, model: str) -> Path:
+    """<manifests_dir>/<scenario>-<model>.json, as the dvc stage export@<scenario>-<model> writes it."""
+    return Path(manifests_dir) / f"{scenario}-{model}.json"
+
+
+def checked_export(manifests_dir: Path, scenario: str, model: str) -> Export:
+    """The export that <manifests_dir>/<scenario>-<model>.json names, once its model.onnx and model.json
+    are the files it recorded (sha256); else GazemimicError in one line naming the file and the rerun.
+    Relative paths in the manifest are relative to the working directory (the repository root, where
+    dvc runs the stages), as `gazemimic export --manifest` writes them."""
+    from gazemimic.runtime.card import sha256_file
+
+    path = manifest_path(manifests_dir, scenario, model)
+    rerun = f"run dvc repro export@{scenario}-{model}"
+    if not path.exists():
+        raise GazemimicError(f"{path}: no export manifest for {scenario}/{model} ({rerun})")
+    try:
+        manifest = json.loads(path.read_text())
+    except ValueError as exc:
+        raise GazemimicError(f"{path}: unreadable export manifest ({exc}; {rerun})") from None
+    lacking = [k for k in MANIFEST_KEYS if not (isinstance(manifest, dict) and isinstance(manifest.get(k), str) and manifest[k])]
+    if lacking:
+        raise GazemimicError(f"{path}: not an export manifest (no {', '.join(lacking)}; {rerun})")
+    if (manifest["scenario"], manifest["model"]) != (scenario, model):
+        raise GazemimicError(f"{path}: the manifest of {manifest['scenario']}/{manifest['model']}, not {scenario}/{model} ({rerun})")
+    files = {"onnx": Path(manifest["onnx"]), "card": Path(manifest["card"])}
+    for key, file in files.items():
+        if not file.exists():
+            raise GazemimicError(f"{file}: not found, named by its export manifest {path} ({rerun})")
+        actual, recorded = sha256_file(file), manifest[f"{key}_sha256"]
+        if actual != recorded:
+            raise GazemimicError(f"{file}: stale: sha256 {actual[:12]}… is not the {recorded[:12]}… of its export "
+                                 f"manifest {path} (changed after the export: {rerun})")
+    return Export(scenario, model, files["onnx"], files["card"])
+
+
+def run_register(models_dir: Path, params: Params, *, manifests: Path | None = None,
+                 echo: Callable[[str], None] = print) -> dict:
+    """Register the exported model of every scenario of params x model of params.models; write
+    models_dir/registry.json. Returns its content.
+
+    manifests: the folder of export manifests (see the module doc): every model must have one that
+    matches its files, checked before anything is registered. None: the models found under
+    models_dir/<scenario>/<model>/model.onnx."""
     with _no_progress_bars():
-        return _run_register(Path(models_dir), params, echo)
+        return _run_register(Path(models_dir), params, echo, Path(manifests) if manifests is not None else None)
 
 
-def _run_register(models_dir: Path, params: Params, echo: Callable[[str], None]) -> dict:
+def _exports(models_dir: Path, params: Params, manifests: Path | None) -> dict[str, tuple[list[Export], list[str]]]:
+    """{scenario: (exports to register in params.models order, models without an export)}."""
+    out = {}
+    for scenario in params.scenarios:
+        if manifests is not None:
+            out[scenario] = ([checked_export(manifests, scenario, m) for m in params.models], [])
+            continue
+        found = [Export(scenario, m, models_dir / scenario / m / "model.onnx", models_dir / scenario / m / "model.json")
+                 for m in params.models]
+        out[scenario] = ([e for e in found if e.onnx.exists()], [e.model for e in found if not e.onnx.exists()])
+    return out
+
+
+def _run_register(models_dir: Path, params: Params, echo: Callable[[str], None], manifests: Path | None) -> dict:
     from gazemimic.training import tracking
 
+    exports = _exports(models_dir, params, manifests)  # stale exports are refused before MLflow is touched
     uri = tracking.tracking_uri()
     with _using(uri):
-        return _register_all(models_dir, params, echo, uri, _client(uri))
+        return _register_all(models_dir, params, echo, uri, _client(uri), exports)
 
 
-def _register_all(models_dir: Path, params: Params, echo: Callable[[str], None], uri: str, client) -> dict:
-    from gazemimic.models import MODEL_NAMES
+def _register_all(models_dir: Path, params: Params, echo: Callable[[str], None], uri: str, client,
+                  exports: dict[str, tuple[list[Export], list[str]]]) -> dict:
     from gazemimic.training import tracking
 
     out: dict = {"tracking_uri": safe_uri(uri), "promote_metric": params.registry.promote_metric,
                  "min_gain": params.registry.min_gain, "scenarios": {}}
     found = 0
     for scenario in params.scenarios:
-        dirs = [models_dir / scenario / m for m in MODEL_NAMES if (models_dir / scenario / m / "model.onnx").exists()]
-        missing = [m for m in MODEL_NAMES if not (models_dir / scenario / m / "model.onnx").exists()]
-        if not dirs:
+        todo, missing = exports[scenario]
+        if not todo:
             echo(f"{scenario}: no exported model under {models_dir / scenario} (run gazemimic export): skipped")
             continue
-        found += len(dirs)
+        found += len(todo)
         name = registered_model_name(scenario)
         exp_id = tracking.experiment_id(client, f"{params.mlflow.experiment_prefix}{scenario}")
         existing = _versions(client, name)
         entries = []
-        for model_dir in dirs:
-            entry = _register_one(client, exp_id, name, model_dir, params, existing)
+        for export in todo:
+            entry = _register_one(client, exp_id, name, export, params, existing)
             entries.append(entry)
             echo(f"{name}: {'registered' if entry['new'] else 'already registered'} {entry['model']} as version "
                  f"{entry['version']} ({entry['promote_metric']} {_tag_value(entry['value']) or 'n/a'}, "

@@ -73,6 +73,7 @@ def build_card(ckpt: dict, sc, *, exporter: str, opset: int, cv_results: dict):
     from gazemimic.runtime.card import ModelCard
 
     prov = ckpt.get("provenance", {})
+    layout = ckpt.get("layout")
     return ModelCard(
         scenario=ckpt["scenario"],
         model=ckpt["model"],
@@ -92,20 +93,23 @@ def build_card(ckpt: dict, sc, *, exporter: str, opset: int, cv_results: dict):
         cv_results=cv_results,
         package_version=__version__,
         git_commit=str(prov.get("git_commit", "")),
+        attention_output="attention" if layout else "",
+        attention_names=list(layout["attention"]) if layout else [],
+        layout=layout or {},
+        trained_on=str(ckpt.get("trained_on") or ckpt["scenario"]),
+        targeted_to=sc.name,
     )
 
 
-def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Params, *, exporter: str | None = None) -> dict:
+def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Params, *, exporter: str | None = None,
+               manifest: Path | None = None) -> dict:
     """Export `checkpoint` to out_dir/model.onnx with its card (model.json) and parity.json.
 
     `exporter` overrides the model's default (`onnx_model.DEFAULT_EXPORTER`); the other exporter is
-    tried only when the default one fails parity. Raises GazemimicError when parity fails.
+    tried only when the default one fails parity. Raises GazemimicError when parity fails. `manifest`
+    (the DVC stage's handoff to `register`) gets the paths and sha256s of what was written.
     """
     from gazemimic.data.scenario import load_scenario
-    from gazemimic.data.scene import feature_matrix, scene_state
-    from gazemimic.export import onnx_model
-    from gazemimic.runtime.card import METADATA_KEY, sha256_file
-    from gazemimic.training.datamodule import Scaler
     from gazemimic.training.train import load_checkpoint
 
     checkpoint, out_dir = Path(checkpoint), Path(out_dir)
@@ -117,6 +121,19 @@ def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Par
                              "(the scenario file changed after training: rerun train)")
     if float(sc.step_s) != float(ckpt["step_s"]):
         raise GazemimicError(f"{scenario_path}: step_s {sc.step_s} differs from the checkpoint's {ckpt['step_s']}")
+    return export_network(net, ckpt, sc, out_dir, frames=frames, exporter=exporter, manifest=manifest,
+                          cv_results=_cv_results(checkpoint.parent), source=str(checkpoint))
+
+
+def export_network(net, ckpt: dict, sc, out_dir: Path, *, frames: Path | None = None, exporter: str | None = None,
+                   manifest: Path | None = None, cv_results: dict | None = None, source: str = "") -> dict:
+    """The export proper, for a network and its checkpoint dict (a trained one, or one re-targeted)."""
+    from gazemimic.data.scene import feature_matrix, scene_state
+    from gazemimic.export import onnx_model
+    from gazemimic.runtime.card import METADATA_KEY, sha256_file
+    from gazemimic.training.datamodule import Scaler
+
+    cv_results = cv_results or {}
     scaler = Scaler.from_dict(ckpt["scaler"])
     window, n_features = int(ckpt["window"]), len(ckpt["feature_names"])
 
@@ -133,7 +150,6 @@ def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Par
     if first not in onnx_model.OTHER_EXPORTER:
         raise GazemimicError(f"unknown exporter {first!r}; expected 'legacy' or 'dynamo'")
     exporters = [first, onnx_model.OTHER_EXPORTER[first]]
-    cv_results = _cv_results(checkpoint.parent)
 
     def metadata(exp: str, opset: int):
         card = build_card(ckpt, sc, exporter=exp, opset=opset, cv_results=cv_results)
@@ -146,7 +162,7 @@ def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Par
     used, result, attempts = onnx_model.export_with_parity(net, scaler, onnx_path, sets, exporters=exporters,
                                                           window=window, n_features=n_features, metadata=metadata)
     report = {
-        "checkpoint": str(checkpoint), "scenario": ckpt["scenario"], "model": ckpt["model"],
+        "checkpoint": source, "scenario": ckpt["scenario"], "model": ckpt["model"],
         "exporter": used or None, "default_exporter": first, "passed": bool(used),
         "opset": result.get("opset"), "atol": onnx_model.PARITY_ATOL, "top1_margin": onnx_model.TOP1_MARGIN,
         "max_abs_diff": result.get("max_abs_diff"), "top1_mismatches": result.get("top1_mismatches"),
@@ -160,7 +176,7 @@ def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Par
         why = "; ".join(
             a.get("error") or f"{a['exporter']}: max |delta proba| {a['max_abs_diff']:.2e} (limit {onnx_model.PARITY_ATOL:g}), "
             f"{a['top1_mismatches']} top-1 changes" for a in attempts)
-        raise GazemimicError(f"{checkpoint}: ONNX export failed parity with every exporter ({why}); see {parity_path}")
+        raise GazemimicError(f"{source}: ONNX export failed parity with every exporter ({why}); see {parity_path}")
 
     sha = sha256_file(onnx_path)
     card = build_card(ckpt, sc, exporter=used, opset=int(result["opset"]), cv_results=cv_results)
@@ -170,9 +186,20 @@ def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Par
     card_path.write_text(card.to_json())
     report["onnx_sha256"] = sha
     parity_path.write_text(json.dumps(report, indent=2) + "\n")
+    if manifest is not None:
+        write_manifest(Path(manifest), card, onnx_path, card_path)
     log.info("%s/%s: exported with %s (opset %s), max |delta proba| %.2e over %s windows, %d top-1 changes -> %s",
              card.scenario, card.model, used, card.opset, report["max_abs_diff"],
              " + ".join(f"{s['windows']} {n}" for n, s in report["sets"].items()), report["top1_mismatches"], onnx_path)
     return {"onnx": str(onnx_path), "card": str(card_path), "parity": str(parity_path), "exporter": used,
             "opset": card.opset, "onnx_sha256": sha, "max_abs_diff": report["max_abs_diff"],
             "top1_mismatches": report["top1_mismatches"], "sets": {n: s["windows"] for n, s in report["sets"].items()}}
+
+
+def write_manifest(path: Path, card, onnx_path: Path, card_path: Path) -> None:
+    """The export's handoff to `register`: which files, with which content (register refuses stale ones)."""
+    from gazemimic.runtime.card import sha256_file
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"scenario": card.scenario, "model": card.model, "onnx": str(onnx_path), "card": str(card_path),
+                                "onnx_sha256": sha256_file(onnx_path), "card_sha256": sha256_file(card_path)}, indent=2) + "\n")

@@ -30,11 +30,14 @@ def export_onnx(
     *,
     exporter: Exporter,
     output_name: str = "proba",
+    extra_outputs: tuple[str, ...] = (),
     window: int = 30,
     n_features: int = 24,
     opset_version: int | None = None,
 ) -> Path:
     """Write `model` (eval mode, x (B, window, n_features) -> (B, C)) to `path` with batch dynamic.
+
+    A model that returns a tuple names its further outputs in `extra_outputs` (batch-first too).
 
     `opset_version` defaults per exporter (see ``DEFAULT_OPSET``). A model in training mode is
     refused rather than switched: the caller owns the module's state, and an export with dropout
@@ -49,6 +52,7 @@ def export_onnx(
     path.parent.mkdir(parents=True, exist_ok=True)
     # Batch 2, not 1: torch.export specialises a dimension whose example size is 0 or 1.
     example = torch.zeros(2, window, n_features)
+    outputs = [output_name, *extra_outputs]
     with torch.no_grad():
         if exporter == "legacy":
             torch.onnx.export(
@@ -58,8 +62,8 @@ def export_onnx(
                 dynamo=False,
                 opset_version=opset,
                 input_names=[INPUT_NAME],
-                output_names=[output_name],
-                dynamic_axes={INPUT_NAME: {0: "batch"}, output_name: {0: "batch"}},
+                output_names=outputs,
+                dynamic_axes={INPUT_NAME: {0: "batch"}, **{name: {0: "batch"} for name in outputs}},
             )
         else:
             program = torch.onnx.export(
@@ -69,7 +73,7 @@ def export_onnx(
                 verbose=False,
                 opset_version=opset,
                 input_names=[INPUT_NAME],
-                output_names=[output_name],
+                output_names=outputs,
                 dynamic_shapes={INPUT_NAME: {0: torch.export.Dim("batch")}},
             )
             program.save(str(path))

@@ -21,7 +21,7 @@ METADATA_KEY = "gazemimic_model_card"  # key of the card in the ONNX metadata_pr
 @dataclass(frozen=True)
 class ModelCard:
     scenario: str
-    model: str  # "lstm" | "transformer"
+    model: str  # "lstm" | "transformer" | "pointer"
     feature_names: list[str]  # the model input's 24 columns, in order, as the scene matrix names them
     window: int  # steps per input window (30)
     step_s: float  # seconds per step (0.1)
@@ -40,6 +40,15 @@ class ModelCard:
     cv_results: dict[str, Any] = field(default_factory=dict)  # per protocol: test/ceiling scores
     package_version: str = ""
     git_commit: str = ""
+    # the pointer: its second ONNX output, the names of its columns (the entities, then "ahead"), and
+    # the layout it reads (entities, directions, modalities); empty for the paper's networks
+    attention_output: str = ""
+    attention_names: list[str] = field(default_factory=list)
+    layout: dict[str, Any] = field(default_factory=dict)
+    # the study whose participants trained it, and the room (scenario) it is laid out for; they differ
+    # for a model re-targeted with `gazemimic retarget`
+    trained_on: str = ""
+    targeted_to: str = ""
     format: str = CARD_FORMAT
 
     @property

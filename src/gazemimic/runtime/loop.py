@@ -14,6 +14,11 @@ Decisions:
   the one whose centre is nearest to where the head is heading is taken (fewer needless head turns);
 * perception silent for more than `silence_timeout_s`: the window is emptied (it would describe a
   scene no longer seen), the head holds its target for `silence_hold_s`, then eases back ahead.
+
+A model whose card names an `attention_output` (the pointer) also says what it attends to: both
+outputs come from the same session run, and the log records the attended entity (argmax, a name of
+`card.attention_names`, "unknown" when the attention is not finite) and its probability. The head
+follows `proba` only; the attention is never read for a decision.
 """
 
 from __future__ import annotations
@@ -63,6 +68,16 @@ class Decider:
         if card.input_name not in inputs or card.output_name not in outputs:
             raise GazemimicError(f"{onnx_path}: expected input '{card.input_name}' and output '{card.output_name}', "
                                  f"the model has {list(inputs)} -> {outputs}")
+        # the pointer's second output: what it attends to (entities, then "ahead"); "" for the others
+        self.attention_name = card.attention_output or None
+        self.attention_names = list(card.attention_names)
+        if self.attention_name is not None:
+            if self.attention_name not in outputs:
+                raise GazemimicError(f"{onnx_path}: its card names the attention output '{self.attention_name}', "
+                                     f"the model has {outputs}")
+            if not self.attention_names:
+                raise GazemimicError(f"{onnx_path}: its card names an attention output but no attention_names")
+        self._outputs = [card.output_name] + ([self.attention_name] if self.attention_name else [])
         shape = inputs[card.input_name].shape
         fixed_ok = lambda dim, want: not isinstance(dim, int) or dim == want  # noqa: E731 - symbolic dims pass
         if len(shape) != 3 or not fixed_ok(shape[1], card.window) or not fixed_ok(shape[2], len(card.feature_names)):
@@ -75,13 +90,29 @@ class Decider:
         self.min_ratio = top_k_min_ratio
         warm = np.zeros((1, card.window, len(card.feature_names)), dtype=np.float32)
         for _ in range(3):  # onnxruntime allocates on its first runs: not in the first real decision
-            out = self.proba(warm)
+            out, att = self.infer(warm)
         if out.shape != (len(self.centres),):
             raise GazemimicError(f"{onnx_path}: {out.shape[0]} outputs per window, the card has {len(self.centres)} classes")
+        if att is not None and att.shape != (len(self.attention_names),):
+            raise GazemimicError(f"{onnx_path}: attention of shape {att.shape} per window, its card names "
+                                 f"{len(self.attention_names)} entities (attention_names)")
+
+    @property
+    def has_attention(self) -> bool:
+        return self.attention_name is not None
+
+    def infer(self, batch: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(class probabilities, attention or None) of one window: one session run for both outputs."""
+        outs = self.session.run(self._outputs, {self.input_name: batch})
+        return outs[0][0], (outs[1][0] if len(outs) > 1 else None)
 
     def proba(self, batch: np.ndarray) -> np.ndarray:
-        (out,) = self.session.run([self.output_name], {self.input_name: batch})
-        return out[0]
+        return self.infer(batch)[0]
+
+    def attended(self, attention: np.ndarray | None) -> tuple[str | None, float | None]:
+        """(name, probability) of the most attended entity; ("unknown", None) for an attention that is
+        not finite or not a probability; (None, None) without one."""
+        return attended_entity(attention, self.attention_names)
 
     def choose(self, proba: np.ndarray, heading_deg: float) -> int:
         best = int(np.argmax(proba))
@@ -90,6 +121,24 @@ class Decider:
         order = np.argsort(-proba)[: self.top_k]
         candidates = [int(c) for c in order if proba[c] >= self.min_ratio * proba[best]]
         return min(candidates, key=lambda c: (abs(self.centres[c] - heading_deg), -proba[c]))
+
+
+UNKNOWN = "unknown"  # the attended entity of a non-finite attention
+
+
+def attended_entity(attention: np.ndarray | None, names: list[str]) -> tuple[str | None, float | None]:
+    """The argmax of an attention vector as (its name in `names`, its probability); ("unknown", None)
+    when the vector is not finite, not in [0, 1] or not as long as `names`; (None, None) for None."""
+    if attention is None:
+        return None, None
+    a = np.asarray(attention, dtype=np.float64).ravel()
+    if a.size == 0 or a.size != len(names) or not np.all(np.isfinite(a)):
+        return UNKNOWN, None
+    i = int(np.argmax(a))
+    p = float(a[i])
+    if not 0.0 <= p <= 1.0 + 1e-6:
+        return UNKNOWN, None
+    return names[i], min(p, 1.0)
 
 
 class StatusWriter:
@@ -172,6 +221,7 @@ class RobotLoop:
         last = self.perception.last_update
         age = math.inf if last is None else t - last
         proba = None
+        attention = None
         cls = None
         if age > p.silence_timeout_s or feats is None:
             if not self._silent and last is not None:
@@ -189,7 +239,7 @@ class RobotLoop:
             self._silent = False
             self.ring.push(feats)
             if self.ring.full:
-                proba = self.decider.proba(self.ring.batch())
+                proba, attention = self.decider.infer(self.ring.batch())
                 cls = self.decider.choose(proba, self.smoother.goal)
                 self._target = float(self.decider.centres[cls])
                 state = "model"
@@ -218,6 +268,10 @@ class RobotLoop:
                                "onnx": round((t3 - t2) * 1e3, 4) if proba is not None else None,
                                "command": round((t4 - t3) * 1e3, 4), "decision": round(decision_s * 1e3, 4)},
             }
+            if self.decider.has_attention:  # the pointer: what it attends to (null before a decision)
+                name, p_att = self.decider.attended(attention) if proba is not None else (None, None)
+                rec["attended"] = name
+                rec["attention_p"] = None if p_att is None else round(p_att, 5)
             out.write(json.dumps(rec) + "\n")
         if self.status.due():
             self.status.write(self._status(k, t, state, age))

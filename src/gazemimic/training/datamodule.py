@@ -18,6 +18,11 @@ class Scaler:
     std: np.ndarray  # (F,)
 
     @classmethod
+    def identity(cls, n_features: int) -> Scaler:
+        """No scaling: for models that read the raw features' meaning (the pointer's 0/1 cues)."""
+        return cls(np.zeros(n_features, np.float32), np.ones(n_features, np.float32))
+
+    @classmethod
     def fit(cls, X: np.ndarray) -> Scaler:
         flat = X.reshape(-1, X.shape[-1]).astype(np.float64)
         std = flat.std(axis=0)
@@ -37,7 +42,9 @@ class Scaler:
 
 @dataclass(frozen=True)
 class FoldArrays:
-    """Raw (unscaled) windows of one fold; augmented windows are already part of `X_train`."""
+    """Raw (unscaled) windows of one fold; augmented windows are already part of `X_train`.
+
+    `y_train` holds class indices (N,) or class distributions (N, C) (soft targets); `y_val` indices."""
 
     X_train: np.ndarray
     y_train: np.ndarray
@@ -46,15 +53,16 @@ class FoldArrays:
 
 
 class FoldDataModule(L.LightningDataModule):
-    def __init__(self, arrays: FoldArrays, *, batch_size: int, seed: int) -> None:
+    def __init__(self, arrays: FoldArrays, *, batch_size: int, seed: int, scale: bool = True) -> None:
         super().__init__()
         self.arrays = arrays
         self.batch_size = batch_size
         self.seed = seed
-        self.scaler = Scaler.fit(arrays.X_train)
+        self.scaler = Scaler.fit(arrays.X_train) if scale else Scaler.identity(arrays.X_train.shape[-1])
 
     def _dataset(self, X: np.ndarray, y: np.ndarray) -> TensorDataset:
-        return TensorDataset(torch.from_numpy(self.scaler.transform(X)), torch.from_numpy(y.astype(np.int64)))
+        target = y.astype(np.float32) if y.ndim == 2 else y.astype(np.int64)
+        return TensorDataset(torch.from_numpy(self.scaler.transform(X)), torch.from_numpy(target))
 
     def setup(self, stage: str | None = None) -> None:
         self.train_set = self._dataset(self.arrays.X_train, self.arrays.y_train)

@@ -1,4 +1,8 @@
-"""The LightningModule that trains either of the paper's networks on gaze classes."""
+"""The LightningModule that trains any of the models on gaze classes.
+
+Targets are class indices (B,) or, for the pointer's soft targets, class distributions (B, C); the
+cross-entropy takes either, and accuracy compares with the target's top class.
+"""
 
 from __future__ import annotations
 
@@ -14,10 +18,11 @@ from gazemimic.models import build_model
 class GazeClassifier(L.LightningModule):
     """Cross-entropy on logits, plus the Keras-style L1/L2 kernel penalty where the network has one."""
 
-    def __init__(self, model: str, n_classes: int, *, lr: float = 1e-3, window: int = 30, n_features: int = 24) -> None:
+    def __init__(self, model: str, n_classes: int, *, lr: float = 1e-3, window: int = 30, n_features: int = 24,
+                 layout: dict | None = None, hidden: int = 32) -> None:
         super().__init__()
         self.save_hyperparameters()
-        self.net = build_model(model, n_classes, n_features=n_features, window=window)
+        self.net = build_model(model, n_classes, n_features=n_features, window=window, layout=layout, hidden=hidden)
         self.loss = nn.CrossEntropyLoss()
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -29,7 +34,8 @@ class GazeClassifier(L.LightningModule):
         loss = self.loss(logits, y)
         if stage == "train" and hasattr(self.net, "regularization_loss"):
             loss = loss + self.net.regularization_loss()
-        acc = (logits.argmax(dim=1) == y).float().mean()
+        target = y.argmax(dim=1) if y.ndim == 2 else y
+        acc = (logits.argmax(dim=1) == target).float().mean()
         self.log(f"{stage}_loss", loss, on_step=False, on_epoch=True, batch_size=len(y), prog_bar=stage == "val")
         self.log(f"{stage}_acc", acc, on_step=False, on_epoch=True, batch_size=len(y), prog_bar=True)
         return loss

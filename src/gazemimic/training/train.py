@@ -38,6 +38,11 @@ class TrainingData:
     pool_end_step: np.ndarray  # the (jittered) end step each copy was cut at
     situation_changes: np.ndarray
     n_steps: int
+    scene: np.ndarray  # (n_steps, F) the scene matrix
+    # every window at stride 1 (the pointer's soft targets are read at every step)
+    dense_participant: np.ndarray
+    dense_end_step: np.ndarray
+    dense_label: np.ndarray
 
 
 def load_training_data(scenario, frames_path: Path, augmented_path: Path, params: Params) -> TrainingData:
@@ -62,9 +67,10 @@ def load_training_data(scenario, frames_path: Path, augmented_path: Path, params
     except KeyError as exc:
         raise GazemimicError(f"{augmented_path}: augmented window from {exc.args[0]}, which is not an original window "
                              "of these frames (stale augment output: run dvc repro augment)") from None
+    dense = frames_window_index(frames, win.length, 1)
     return TrainingData(window_features(scene, idx.end_step, win.length), idx.label, idx.participant, idx.end_step,
                         pool.X, pool.label, source, idx.end_step[source] + pool.shift, situation_changes(scenario),
-                        scenario.n_steps)
+                        scenario.n_steps, scene, dense.participant, dense.end_step, dense.label)
 
 
 def fold_arrays(data: TrainingData, fold, n_classes: int, seed: int, *, protocol: str, window: int):
@@ -87,12 +93,48 @@ def fold_arrays(data: TrainingData, fold, n_classes: int, seed: int, *, protocol
     return FoldArrays(X_train, y_train, data.X[fold.val], data.label[fold.val]), len(picked)
 
 
+def soft_targets(end_step: np.ndarray, label: np.ndarray, n_classes: int) -> tuple[np.ndarray, np.ndarray]:
+    """(distinct end steps, (S, C) class distribution of the windows ending at each)."""
+    steps, inverse = np.unique(np.asarray(end_step, dtype=np.int64), return_inverse=True)
+    counts = np.zeros((len(steps), n_classes))
+    np.add.at(counts, (inverse, np.asarray(label, dtype=np.int64)), 1.0)
+    return steps, counts / counts.sum(axis=1, keepdims=True)
+
+
+def pointer_fold_arrays(data: TrainingData, fold, n_classes: int, *, protocol: str, window: int):
+    """The pointer's training part: one row per distinct input, the training participants' class
+    distribution as its target (the same cross-entropy as one row per window, up to the weights of
+    steps where some participants are missing, at a fraction of the cost).
+
+    Inputs are scene-only, so the distinct inputs are the window end steps. Under ``time_block`` and
+    ``participant`` every step (stride 1) of the training part is used: under ``time_block`` the steps
+    whose windows overlap no validation or test window (the purge the other models get), under
+    ``participant`` every step, labelled by the training participants only. Under ``window`` the
+    held-out windows are single (participant, step) pairs whose neighbouring steps carry nearly the
+    same label, so only the fold's own training windows are used. No class balancing: the target is
+    the participants' own distribution, class prior included (see the README's Training section).
+    """
+    from gazemimic.data.frames import window_features
+    from gazemimic.training.datamodule import FoldArrays
+    from gazemimic.training.splits import clear_of_held_out
+
+    if protocol == "window":
+        steps, target = soft_targets(data.end_step[fold.train], data.label[fold.train], n_classes)
+    else:
+        keep = np.isin(data.dense_participant, np.unique(data.participant[fold.train]))
+        if protocol == "time_block":
+            keep &= clear_of_held_out(fold, data.end_step, data.dense_end_step, window=window)
+        steps, target = soft_targets(data.dense_end_step[keep], data.dense_label[keep], n_classes)
+    X = window_features(data.scene, steps, window).astype(np.float32)
+    return FoldArrays(X, target.astype(np.float32), data.X[fold.val], data.label[fold.val]), 0
+
+
 def _quiet_lightning() -> None:
     for name in ("lightning.pytorch.utilities.rank_zero", "lightning.pytorch.accelerators.cuda", "lightning.fabric"):
         logging.getLogger(name).setLevel(logging.WARNING)
 
 
-def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: int, logger=None):
+def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: int, logger=None, layout: dict | None = None):
     """One Lightning fit; returns (module with the best validation weights, scaler, info)."""
     import lightning as L
     import torch
@@ -101,21 +143,27 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
     from gazemimic.training.datamodule import FoldDataModule
     from gazemimic.training.module import GazeClassifier, RestoreBest
 
+    from gazemimic.models import LAYOUT_MODELS
+
     tp = params.train
     _quiet_lightning()
     if tp.threads:
         torch.set_num_threads(tp.threads)
     L.seed_everything(seed, workers=True, verbose=False)
-    dm = FoldDataModule(arrays, batch_size=tp.batch_size, seed=seed)
-    module = GazeClassifier(model_name, n_classes, lr=tp.lr, window=arrays.X_train.shape[1], n_features=arrays.X_train.shape[2])
+    pointer = model_name in LAYOUT_MODELS
+    # the pointer has its own fit settings; the paper's networks keep the shared ones
+    fit = tp.pointer if pointer else tp
+    dm = FoldDataModule(arrays, batch_size=fit.batch_size, seed=seed, scale=not pointer)
+    module = GazeClassifier(model_name, n_classes, lr=fit.lr, window=arrays.X_train.shape[1], n_features=arrays.X_train.shape[2],
+                            layout=layout, hidden=tp.pointer.hidden)
     best = RestoreBest("val_acc")
     trainer = L.Trainer(
-        max_epochs=tp.max_epochs,
+        max_epochs=fit.max_epochs,
         accelerator=tp.accelerator,
         devices=tp.devices,
         strategy=tp.strategy,
         num_nodes=tp.num_nodes,
-        callbacks=[best, EarlyStopping(monitor="val_acc", mode="max", patience=tp.patience)],
+        callbacks=[best, EarlyStopping(monitor="val_acc", mode="max", patience=fit.patience)],
         logger=logger if logger is not None else False,
         enable_checkpointing=False,
         enable_model_summary=False,
@@ -126,6 +174,8 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
     )
     started = time.perf_counter()
     trainer.fit(module, datamodule=dm)
+    if pointer:  # after the best weights are back: the memory holds what these weights get wrong where seen
+        module.net.build_memory(torch.from_numpy(dm.scaler.transform(arrays.X_train)), torch.from_numpy(arrays.y_train))
     seconds = time.perf_counter() - started
     info = {
         "epochs": int(trainer.current_epoch),
@@ -136,6 +186,8 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
         "val_windows": int(len(arrays.y_val)),
         "samples_per_s": round(len(arrays.y_train) * max(trainer.current_epoch, 1) / seconds, 1),
     }
+    if pointer:
+        info["memory_windows"] = int(module.net.memory_x.shape[0])
     return module.cpu(), dm.scaler, info
 
 
@@ -184,6 +236,15 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
         section_params.update(tracking.flatten(section, getattr(params, section).model_dump()))
     section_params["labels.edges"] = str(spec.edges)
 
+    from gazemimic.models import LAYOUT_MODELS, PointerLayout
+
+    layout = PointerLayout.from_scenario(sc, spec.edges).to_dict() if model_name in LAYOUT_MODELS else None
+
+    def training_part(fold, *, seed: int, protocol: str):
+        if layout is not None:
+            return pointer_fold_arrays(data, fold, n_classes, protocol=protocol, window=params.windows.length)
+        return fold_arrays(data, fold, n_classes, seed=seed, protocol=protocol, window=params.windows.length)
+
     rows: list[dict] = []
     runs: dict[str, dict] = {}
     log.info("%s/%s: %d windows (%d augmented in the pool), protocols %s, %d folds, tracking %s",
@@ -198,10 +259,10 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
             child = client.create_run(exp_id, run_name=f"{model_name}-{protocol}-fold{fold.index}",
                                       tags={"mlflow.parentRunId": parent.info.run_id, "model": model_name,
                                             "protocol": protocol, "fold": str(fold.index), "kind": "fold"})
-            arrays, n_aug = fold_arrays(data, fold, n_classes, seed=cv.seed + fold.index, protocol=protocol,
-                                        window=params.windows.length)
+            arrays, n_aug = training_part(fold, seed=cv.seed + fold.index, protocol=protocol)
             logger = MLFlowLogger(tracking_uri=uri, run_id=child.info.run_id)
-            module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=params.train.seed + fold.index, logger=logger)
+            module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=params.train.seed + fold.index,
+                                           logger=logger, layout=layout)
             client.set_terminated(child.info.run_id, "FINISHED")
             for split, idx in (("test", fold.test), ("train", fold.train)):
                 proba = predict_proba(module, scaler.transform(data.X[idx]))
@@ -220,16 +281,16 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
     final = client.create_run(exp_id, run_name=f"{model_name}-final",
                               tags={"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final"})
     tracking.log_params(client, final.info.run_id, {**section_params, **provenance, "protocol": cv.default})
-    arrays, n_aug = fold_arrays(data, fold, n_classes, seed=cv.seed, protocol=cv.default, window=params.windows.length)
+    arrays, n_aug = training_part(fold, seed=cv.seed, protocol=cv.default)
     module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=params.train.seed,
-                                   logger=MLFlowLogger(tracking_uri=uri, run_id=final.info.run_id))
+                                   logger=MLFlowLogger(tracking_uri=uri, run_id=final.info.run_id), layout=layout)
     client.set_terminated(final.info.run_id, "FINISHED")
     info.update(run_id=final.info.run_id, augmented=n_aug)
     runs["final"] = info
     log.info("%s/%s final fit: best val top-1 %.3f at epoch %s", sc.name, model_name, info["best_val_acc"], info["best_epoch"])
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    save_checkpoint(out_dir / "model.ckpt", module, scaler, sc, spec, params, model_name, info, provenance)
+    save_checkpoint(out_dir / "model.ckpt", module, scaler, sc, spec, params, model_name, info, provenance, layout=layout)
     write_predictions(out_dir / "predictions.parquet", rows, n_classes)
     summary = {"scenario": sc.name, "model": model_name, "tracking_uri": uri, "experiment_id": exp_id,
                "provenance": provenance, "runs": runs}
@@ -249,7 +310,8 @@ def write_predictions(path: Path, rows: list[dict], n_classes: int) -> None:
     pd.concat(frames, ignore_index=True).to_parquet(path, index=False)
 
 
-def save_checkpoint(path: Path, module, scaler, sc, spec, params: Params, model_name: str, info: dict, provenance: dict) -> None:
+def save_checkpoint(path: Path, module, scaler, sc, spec, params: Params, model_name: str, info: dict, provenance: dict,
+                    *, layout: dict | None = None) -> None:
     import torch
 
     torch.save(
@@ -268,6 +330,8 @@ def save_checkpoint(path: Path, module, scaler, sc, spec, params: Params, model_
             "params": {s: getattr(params, s).model_dump() for s in ("windows", "augment", "cv", "train")},
             "fit": info,
             "provenance": provenance,
+            "layout": layout,  # the pointer's entity layout (None for the paper's networks)
+            "hidden": params.train.pointer.hidden,
         },
         path,
     )
@@ -284,6 +348,7 @@ def load_checkpoint(path: Path):
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     if ckpt.get("format") != "gazemimic-checkpoint/1":
         raise GazemimicError(f"{path}: not a gazemimic checkpoint")
-    net = build_model(ckpt["model"], ckpt["n_classes"], n_features=len(ckpt["feature_names"]), window=ckpt["window"])
+    net = build_model(ckpt["model"], ckpt["n_classes"], n_features=len(ckpt["feature_names"]), window=ckpt["window"],
+                      layout=ckpt.get("layout"), hidden=int(ckpt.get("hidden") or 32))
     net.load_state_dict(ckpt["state_dict"])
     return net.eval(), ckpt

@@ -1,0 +1,93 @@
+"""Re-targeting a trained pointer to a room (scenario file) without retraining, and the transfer score."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from gazemimic.data.scenario import load_scenario
+from gazemimic.data.scene import feature_matrix, scene_state
+from gazemimic.errors import GazemimicError
+from gazemimic.export import onnx_model
+from gazemimic.runtime.card import ModelCard
+
+from tests.conftest import REPO
+
+
+def _outputs(onnx_path, X):
+    sess = onnx_model.session(onnx_path)
+    return sess.run(["proba", "attention"], {"x": X})
+
+
+def _scene_windows(name: str) -> np.ndarray:
+    sc = load_scenario(REPO / "data" / "scenarios" / f"{name}.yaml")
+    return onnx_model.scene_windows(feature_matrix(scene_state(sc)), 30, 7)
+
+
+def _params_here(trained_tiny):
+    return trained_tiny["params"].model_copy(update={"data": trained_tiny["params"].data.model_copy(
+        update={"scenarios_dir": str(REPO / "data" / "scenarios")})})
+
+
+def test_retarget_to_its_own_room_is_its_own_export(trained_tiny, tmp_path):
+    from gazemimic.export.retarget import run_retarget
+    from gazemimic.export.stage import run_export
+
+    params = _params_here(trained_tiny)
+    ckpt = trained_tiny["models"] / "scenario2" / "pointer" / "model.ckpt"
+    own = run_export(ckpt, None, tmp_path / "own", params)
+    again = run_retarget(ckpt, REPO / "data" / "scenarios" / "scenario2.yaml", tmp_path / "again", params)
+    X = _scene_windows("scenario2")
+    for a, b in zip(_outputs(own["onnx"], X), _outputs(again["onnx"], X)):
+        np.testing.assert_allclose(b, a, atol=1e-6)
+    card = ModelCard.load(tmp_path / "again" / "model.json")
+    assert (card.trained_on, card.targeted_to, card.attention_output) == ("scenario2", "scenario2", "attention")
+
+
+def test_retarget_to_another_room_lays_the_model_out_on_its_entities(trained_tiny, tmp_path):
+    from gazemimic.export.retarget import run_retarget
+
+    params = _params_here(trained_tiny)
+    ckpt = trained_tiny["models"] / "scenario2" / "pointer" / "model.ckpt"
+    result = run_retarget(ckpt, REPO / "data" / "scenarios" / "scenario1.yaml", tmp_path / "s1", params)
+    card = ModelCard.load(tmp_path / "s1" / "model.json")
+    sc1 = load_scenario(REPO / "data" / "scenarios" / "scenario1.yaml")
+    assert card.trained_on == "scenario2" and card.targeted_to == card.scenario == "scenario1"
+    assert card.feature_names == sc1.feature_names
+    assert card.attention_names == [e.id for e in sc1.entities] + ["ahead"]
+    assert card.class_edges_deg == params.label_spec("scenario1").edges
+    proba, attention = _outputs(result["onnx"], _scene_windows("scenario1"))
+    assert proba.shape[1] == 6 and attention.shape[1] == len(sc1.entities) + 1
+    np.testing.assert_allclose(proba.sum(axis=1), 1.0, atol=1e-5)
+    assert json.loads((tmp_path / "s1" / "parity.json").read_text())["passed"]
+
+
+def test_only_a_pointer_can_be_retargeted(trained_tiny, tmp_path):
+    from gazemimic.export.retarget import run_retarget
+
+    with pytest.raises(GazemimicError, match="pointer"):
+        run_retarget(trained_tiny["models"] / "scenario2" / "lstm" / "model.ckpt",
+                     REPO / "data" / "scenarios" / "scenario1.yaml", tmp_path / "x", _params_here(trained_tiny))
+
+
+def test_transfer_scores_the_retargeted_model_on_the_other_study(trained_tiny, small_study, tmp_path):
+    from gazemimic.evaluation.transfer import run_transfer, run_transfer_report
+
+    params = _params_here(trained_tiny)
+    for source, target in (("scenario2", "scenario1"), ("scenario1", "scenario2"),
+                           ("scenario1", "scenario1"), ("scenario2", "scenario2")):
+        summary = run_transfer(trained_tiny["models"] / source / "pointer" / "model.ckpt",
+                               REPO / "data" / "scenarios" / f"{target}.yaml",
+                               small_study / "processed" / target / "frames.parquet",
+                               tmp_path / "transfer" / f"{source}-{target}", params)
+        assert summary["trained_on"] == source and summary["targeted_to"] == target
+        assert summary["in_sample"] == (source == target)
+        assert 0 <= summary["test_top1"] <= summary["test_top3"] <= 1 and summary["ceiling_top1"] > 0
+    metrics = run_transfer_report(tmp_path / "transfer", tmp_path / "transfer.md", tmp_path / "transfer.json", params)
+    assert set(metrics) == {"scenario1-scenario2", "scenario2-scenario1", "scenario1-scenario1", "scenario2-scenario2"}
+    md = (tmp_path / "transfer.md").read_text()
+    assert "| scenario2 | scenario1 |" in md and "(in sample)" in md
+    with pytest.raises(GazemimicError, match="transfer results not found"):
+        run_transfer_report(tmp_path / "nothing", tmp_path / "t.md", tmp_path / "t.json", params)

@@ -1,0 +1,164 @@
+"""A model with attention (the pointer): its second output is fetched in the same session run as
+`proba`, the run log names the attended entity and its probability each step, a non-finite attention
+is logged as "unknown" and never reaches the head; models without attention log as before."""
+
+from __future__ import annotations
+
+import json
+import math
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from gazemimic.config import RuntimeParams
+from gazemimic.errors import GazemimicError
+from gazemimic.runtime.app import build_loop, run_loop
+from gazemimic.runtime.card import ModelCard, card_path_for, verified_card
+from gazemimic.runtime.loop import UNKNOWN, Decider, attended_entity
+from rt_helpers import SCENARIO2, read_log
+from test_imports import CODE, HEAVY
+
+ATTENTION_KEYS = {"attended", "attention_p"}
+
+
+def _strict(line: str) -> dict:
+    """A JSON line that must not hold NaN or Infinity (json.loads accepts them by default)."""
+    def bad(token):
+        raise ValueError(f"non-standard JSON constant {token}")
+
+    return json.loads(line, parse_constant=bad)
+
+
+class RunCounter:
+    """A stand-in for the decider's session: counts run() calls, optionally spoils the attention."""
+
+    def __init__(self, session, spoil=None):
+        self.session, self.spoil, self.calls = session, spoil, []
+
+    def run(self, names, feeds):
+        self.calls.append(list(names))
+        outs = self.session.run(names, feeds)
+        if self.spoil is not None and len(outs) > 1:
+            outs[1] = self.spoil(outs[1])
+        return outs
+
+    def __getattr__(self, name):
+        return getattr(self.session, name)
+
+
+def _run(model, tmp_path, duration_s=4.0, spoil=None):
+    log_path = tmp_path / "run.jsonl"
+    loop = build_loop(model, f"replay:{SCENARIO2}", "sim", RuntimeParams(), duration_s=duration_s, speed=200,
+                      log_path=log_path)
+    counter = RunCounter(loop.decider.session, spoil)
+    loop.decider.session = counter
+    summary = run_loop(loop)
+    lines = log_path.read_text(encoding="utf-8").splitlines()
+    return summary, [_strict(line) for line in lines], counter
+
+
+def test_robot_cli_logs_the_attended_entity_each_step(pointer_model, tmp_path):
+    card = verified_card(pointer_model)
+    names = card.attention_names
+    assert card.attention_output == "attention" and names[-1] == "ahead"
+    log_path = tmp_path / "run.jsonl"
+    proc = subprocess.run([sys.executable, "-m", "gazemimic.cli", "robot", "--model", str(pointer_model),
+                           "--perception", "replay:", "--robot", "sim", "--duration", "3", "--speed", "5",
+                           "--log", str(log_path)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    recs = [_strict(line) for line in log_path.read_text(encoding="utf-8").splitlines()]
+    assert len(recs) == 30
+    decided = [r for r in recs if r["state"] == "model"]
+    assert decided, "a 3 s replay has at least one full window"
+    for r in recs:
+        assert ATTENTION_KEYS <= set(r)
+        if r["state"] == "model":
+            assert r["attended"] in names
+            assert 0.0 <= r["attention_p"] <= 1.0
+            assert r["attention_p"] >= 1.0 / len(names) - 1e-5  # the argmax of a distribution
+        else:
+            assert r["attended"] is None and r["attention_p"] is None
+
+
+def test_both_outputs_come_from_one_session_run(pointer_model, tmp_path):
+    summary, recs, counter = _run(pointer_model, tmp_path)
+    assert summary.decisions == sum(r["state"] == "model" for r in recs) > 0
+    assert len(counter.calls) == summary.decisions  # one run per decision, no second run for the attention
+    assert all(names == ["proba", "attention"] for names in counter.calls)
+    base = {"step", "t", "wall", "late_ms", "state", "features", "proba", "class", "target_deg", "yaw_deg",
+            "head_yaw_rad", "perception_age_s", "robot_connected", "skipped", "latency_ms"}
+    assert all(set(r) == base | ATTENTION_KEYS for r in recs)
+
+
+def test_a_model_without_attention_logs_as_before(salience_model, tmp_path):
+    summary, recs, counter = _run(salience_model, tmp_path)
+    assert summary.decisions > 0 and recs
+    assert not any(ATTENTION_KEYS & set(r) for r in recs)
+    assert all(names == ["proba"] for names in counter.calls)
+
+
+@pytest.mark.parametrize("spoil", [lambda a: np.full_like(a, np.nan),
+                                   lambda a: np.where(np.arange(a.shape[-1]) == 0, np.inf, a).astype(a.dtype)],
+                         ids=["nan", "inf"])
+def test_non_finite_attention_is_unknown_and_never_reaches_the_head(pointer_model, tmp_path, spoil):
+    (tmp_path / "clean").mkdir()
+    _, clean, _ = _run(pointer_model, tmp_path / "clean")
+    summary, recs, _ = _run(pointer_model, tmp_path, spoil=spoil)
+    assert summary.steps == len(recs) == len(clean) == 40
+    decided = [r for r in recs if r["state"] == "model"]
+    assert decided and all(r["attended"] == UNKNOWN and r["attention_p"] is None for r in decided)
+    # the head follows proba alone: the same classes and yaw as with a sound attention
+    assert [r["class"] for r in recs] == [r["class"] for r in clean]
+    assert [r["yaw_deg"] for r in recs] == [r["yaw_deg"] for r in clean]
+    assert all(math.isfinite(r["yaw_deg"]) for r in recs)
+
+
+def test_attended_entity():
+    names = ["w1", "door", "ahead"]
+    assert attended_entity(None, names) == (None, None)
+    assert attended_entity(np.array([0.2, 0.7, 0.1], np.float32), names) == ("door", pytest.approx(0.7))
+    assert attended_entity(np.array([0.2, np.nan, 0.1]), names) == (UNKNOWN, None)
+    assert attended_entity(np.array([np.inf, 0.0, 0.0]), names) == (UNKNOWN, None)
+    assert attended_entity(np.array([0.5, 0.5]), names) == (UNKNOWN, None)  # not one per name
+    assert attended_entity(np.array([3.0, 0.1, 0.1]), names) == (UNKNOWN, None)  # not a probability
+    assert attended_entity(np.array([0.1, 0.3, 0.6]), names) == ("ahead", pytest.approx(0.6))
+
+
+def _recarded(model, tmp_path, **changes):
+    """A copy of `model` whose card differs in `changes` (the ONNX file, and so its sha256, unchanged)."""
+    from dataclasses import replace
+
+    tmp_path.mkdir(parents=True, exist_ok=True)
+    onnx = shutil.copy(model, tmp_path / "model.onnx")
+    card = replace(ModelCard.load(card_path_for(model)), **changes)
+    card_path_for(onnx).write_text(card.to_json(), encoding="utf-8")
+    return onnx
+
+
+def test_a_card_that_does_not_match_the_attention_output_is_refused(pointer_model, salience_model, tmp_path):
+    names = verified_card(pointer_model).attention_names
+    bad = _recarded(salience_model, tmp_path / "a", attention_output="attention", attention_names=names)
+    with pytest.raises(GazemimicError, match="attention output 'attention'"):
+        Decider(bad, verified_card(bad))
+    short = _recarded(pointer_model, tmp_path / "b", attention_names=names[:-1])
+    with pytest.raises(GazemimicError, match="attention of shape"):
+        Decider(short, verified_card(short))
+    nameless = _recarded(pointer_model, tmp_path / "c", attention_names=[])
+    with pytest.raises(GazemimicError, match="no attention_names"):
+        Decider(nameless, verified_card(nameless))
+    # a pointer carded without attention is run like the paper's models: proba only
+    plain = _recarded(pointer_model, tmp_path / "d", attention_output="", attention_names=[])
+    d = Decider(plain, verified_card(plain))
+    assert not d.has_attention and d.infer(np.zeros((1, 30, 24), np.float32))[1] is None
+
+
+def test_the_pointer_path_never_imports_the_training_stack(pointer_model, tmp_path):
+    proc = subprocess.run([sys.executable, "-c", f"HEAVY = {HEAVY!r}\n" + CODE, str(pointer_model), str(SCENARIO2)],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["rcs"] == [0, 0]
+    assert result["loaded"] == [], f"the runtime imported {result['loaded']}"

@@ -1,0 +1,244 @@
+"""dvc.yaml follows params.yaml's `scenarios` and `models`.
+
+In a throwaway copy of the pipeline definition with other lists in params.yaml, every stage's deps
+are made by a stage or exist, nothing names a scenario or model that params does not list, and the
+aggregating stages (`results`, `register`) hang off exactly the per-model stages of params through
+their folders of handoff files. Then the whole graph is run for real with a stand-in `gazemimic`
+that writes each stage's outputs, to see DVC rerun the aggregating stages when, and only when, a
+handoff changes.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+from itertools import product
+from pathlib import Path, PurePosixPath
+
+import pytest
+import yaml
+
+from gazemimic.cli import build_parser
+from gazemimic.evaluation.report import scores_path
+from gazemimic.export.registry import manifest_path
+
+REPO = Path(__file__).resolve().parents[1]
+ALL_SCENARIOS = ("scenario1", "scenario2")
+ALL_MODELS = ("lstm", "transformer", "pointer")
+PER_MODEL = ("train", "evaluate", "export", "responses")
+# files at the repository root that a stage depends on (package)
+ROOT_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "constraints.txt", "README.md")
+
+
+def _pipeline_copy(root: Path, scenarios: list[str], models: list[str] | None, *, with_src: bool = False) -> Path:
+    """dvc.yaml, params.yaml (with these lists) and data/scenarios in a fresh git + DVC repo."""
+    from dvc.repo import Repo
+
+    root.mkdir(parents=True)
+    for name in ("dvc.yaml", ".dvcignore"):
+        shutil.copy2(REPO / name, root / name)
+    shutil.copytree(REPO / "data" / "scenarios", root / "data" / "scenarios")
+    if with_src:
+        shutil.copytree(REPO / "src", root / "src", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc"))
+        for name in ROOT_FILES:
+            (root / name).write_text(f"stand-in {name}\n")
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    raw["scenarios"] = scenarios
+    if models is not None:
+        raw["models"] = models
+    (root / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    subprocess.run(["git", "init", "-q"], cwd=root, check=True, timeout=60)
+    Repo.init(str(root)).close()
+    return root
+
+
+def _load(root: Path):
+    """{name: stage} and {name: names of the stages it depends on}, through DVC's own index."""
+    from dvc.repo import Repo
+
+    with Repo(str(root)) as repo:
+        stages = {s.name: s for s in repo.index.stages}  # one dvc.yaml: names are unique
+        graph = repo.index.graph
+        upstream = {s.name: {u.name for u in graph.successors(s)} for s in graph.nodes}
+    return stages, upstream
+
+
+def _paths(stage) -> tuple[list[str], list[str]]:
+    deps = [d.def_path for d in stage.deps if d.def_path != "params.yaml"]
+    return deps, [o.def_path for o in stage.outs]
+
+
+def _overlap(a: str, b: str) -> bool:
+    pa, pb = PurePosixPath(a), PurePosixPath(b)
+    return pa == pb or pa in pb.parents or pb in pa.parents
+
+
+def _mentions(path: str, name: str) -> bool:
+    """Whether a path names a scenario or model: as a folder or file (models/<s>/<m>/, <s>.yaml) or in a
+    <scenario>-<model>.json handoff."""
+    for part in PurePosixPath(path).parts:
+        stem = part.removesuffix(".json").removesuffix(".yaml").removesuffix(".oci.tar")
+        if stem == name or stem.startswith(f"{name}-") or stem.endswith(f"-{name}"):
+            return True
+    return False
+
+
+CASES = [
+    (["scenario2"], None),  # the repository's models list
+    (["scenario2"], ["lstm"]),
+    (["scenario1", "scenario2"], ["lstm", "transformer"]),
+]
+
+
+@pytest.mark.parametrize(("scenarios", "models"), CASES, ids=["scenario2-all-models", "scenario2-lstm", "both-two-models"])
+def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models):
+    root = _pipeline_copy(tmp_path / "repo", scenarios, models)
+    if models is None:
+        models = yaml.safe_load((REPO / "params.yaml").read_text())["models"]
+    stages, upstream = _load(root)
+    pairs = list(product(scenarios, models))
+
+    # the per-model stages: exactly one per listed (scenario, model), none for anything else
+    for kind in PER_MODEL:
+        assert {n for n in stages if n.startswith(f"{kind}@")} == {f"{kind}@{s}-{m}" for s, m in pairs}, kind
+    assert {n for n in stages if n.startswith("replay@")} == {f"replay@{s}" for s in scenarios}
+    assert {"results", "register", "package"} <= set(stages)
+
+    # nothing depends on or writes a scenario or model that params does not list
+    unlisted = [n for n in ALL_SCENARIOS if n not in scenarios] + [n for n in ALL_MODELS if n not in models]
+    for name, stage in stages.items():
+        deps, outs = _paths(stage)
+        for path in deps + outs:
+            assert not any(_mentions(path, n) for n in unlisted), f"{name}: {path}"
+
+    # every dep is made by a stage, or is a source file that exists (so `dvc repro` can run)
+    all_outs = [o for stage in stages.values() for o in _paths(stage)[1]]
+    for name, stage in stages.items():
+        for dep in _paths(stage)[0]:
+            made = any(_overlap(dep, out) for out in all_outs)
+            source = (root / dep).exists() or ((dep.startswith("src/") or dep in ROOT_FILES) and (REPO / dep).exists())
+            assert made or source, f"{name}: {dep} is neither a stage's output nor a source file"
+
+    for s, m in pairs:
+        assert {f"train@{s}-{m}"} <= upstream[f"evaluate@{s}-{m}"]
+        assert {f"train@{s}-{m}", f"evaluate@{s}-{m}"} <= upstream[f"export@{s}-{m}"]  # the card carries the CV scores
+        assert f"export@{s}-{m}" in upstream[f"responses@{s}-{m}"]
+    # the aggregating stages hang off exactly the per-model stages of params, through their folders
+    assert upstream["results"] == {f"evaluate@{s}-{m}" for s, m in pairs}
+    assert upstream["register"] == {f"export@{s}-{m}" for s, m in pairs}
+    assert upstream["package"] == {"register"}
+    assert "reports/scores" in _paths(stages["results"])[0]
+    assert "models/exports" in _paths(stages["register"])[0]
+    under_scores = {o for o in all_outs if _overlap(o, "reports/scores")}
+    under_exports = {o for o in all_outs if _overlap(o, "models/exports")}
+    assert under_scores == {scores_path(Path("reports"), s, m).as_posix() for s, m in pairs}
+    assert under_exports == {manifest_path(Path("models/exports"), s, m).as_posix() for s, m in pairs}
+    for s in scenarios:
+        if "lstm" in models:
+            assert f"export@{s}-lstm" in upstream[f"replay@{s}"]
+
+
+def test_stage_commands_match_the_cli_and_the_handoff_paths(tmp_path):
+    """What each aggregating stage reads is where the per-model commands write it."""
+    root = _pipeline_copy(tmp_path / "repo", ["scenario2"], ["lstm", "transformer"])
+    stages, _ = _load(root)
+    parser = build_parser()
+
+    def parse(name: str):
+        argv = shlex.split(stages[name].cmd)
+        assert argv[0] == "gazemimic", name
+        return parser.parse_args(argv[1:])
+
+    for m in ("lstm", "transformer"):
+        args = parse(f"evaluate@scenario2-{m}")
+        assert (args.command, args.scenario, args.model) == ("evaluate", "scenario2", m)
+        assert scores_path(Path(args.reports), "scenario2", m).as_posix() in _paths(stages[f"evaluate@scenario2-{m}"])[1]
+        assert f"{args.models}/scenario2/{m}/predictions.parquet" in _paths(stages[f"evaluate@scenario2-{m}"])[0]
+        args = parse(f"export@scenario2-{m}")
+        assert args.command == "export" and args.out == f"models/scenario2/{m}"
+        assert args.manifest == manifest_path(Path("models/exports"), "scenario2", m).as_posix()
+        assert args.manifest in _paths(stages[f"export@scenario2-{m}"])[1]
+    args = parse("results")
+    assert args.command == "report" and (Path(args.reports) / "scores").as_posix() in _paths(stages["results"])[0]
+    assert f"{args.reports}/results.md" in _paths(stages["results"])[1]
+    args = parse("register")
+    assert args.command == "register" and args.manifests in _paths(stages["register"])[0]
+    assert f"{args.models}/registry.json" in _paths(stages["register"])[1]
+    params = {p for d in stages["register"].deps if d.def_path == "params.yaml" for p in d.params}
+    assert {"scenarios", "models", "registry"} <= params
+    params = {p for d in stages["results"].deps if d.def_path == "params.yaml" for p in d.params}
+    assert {"scenarios", "models", "cv.protocols"} <= params
+
+
+SHIM = '''\
+import json, os, sys
+from pathlib import Path
+
+stage = os.environ["DVC_STAGE"]
+plan = json.loads(Path(os.environ["FAKE_PLAN"]).read_text())[stage]
+tag = os.environ.get("FAKE_ROUND", "0")
+for d in plan["dirs"]:
+    Path(d).mkdir(parents=True, exist_ok=True)
+for f in plan["files"]:
+    Path(f).parent.mkdir(parents=True, exist_ok=True)
+    Path(f).write_text(f"{stage} {tag}\\n")
+with open(os.environ["FAKE_LOG"], "a") as log:
+    log.write(stage + "\\n")
+'''
+
+
+def test_dvc_repro_reruns_the_aggregates_only_when_a_handoff_changes(tmp_path):
+    """`dvc repro` for real, every command a stand-in that writes its stage's outputs."""
+    root = _pipeline_copy(tmp_path / "repo", ["scenario2"], ["lstm", "transformer"], with_src=True)
+    stages, _ = _load(root)
+    plan = {}
+    all_deps = [d for stage in stages.values() for d in _paths(stage)[0]]
+    for name, stage in stages.items():
+        files, dirs = [], []
+        for out in _paths(stage)[1]:
+            if PurePosixPath(out).suffix:  # a file
+                files.append(out)
+            else:  # a folder: the files other stages read from it, or one
+                inside = [d for d in all_deps if PurePosixPath(out) in PurePosixPath(d).parents]
+                dirs.append(out)
+                files += inside or [f"{out}/P01.csv"]
+        plan[name] = {"files": files, "dirs": dirs}
+    (tmp_path / "plan.json").write_text(json.dumps(plan))
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    shim = bin_dir / "gazemimic"
+    shim.write_text(f"#!{sys.executable}\n{SHIM}")
+    shim.chmod(0o755)
+    log = tmp_path / "ran.log"
+    env = dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+               FAKE_PLAN=str(tmp_path / "plan.json"), FAKE_LOG=str(log), DVC_NO_ANALYTICS="1")
+    env.pop("FAKE_ROUND", None)
+
+    def repro(*args: str, round_: str | None = None) -> list[str]:
+        before = log.read_text().splitlines() if log.exists() else []
+        run_env = dict(env, **({"FAKE_ROUND": round_} if round_ else {}))
+        out = subprocess.run(["dvc", "repro", *args], cwd=root, env=run_env, capture_output=True, text=True, timeout=600)
+        assert out.returncode == 0, f"dvc repro {' '.join(args)}:\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}"
+        return (log.read_text().splitlines() if log.exists() else [])[len(before):]
+
+    ran = repro()
+    assert sorted(ran) == sorted(stages)  # every stage, once
+    assert ran.index("results") > max(ran.index(f"evaluate@scenario2-{m}") for m in ("lstm", "transformer"))
+    assert ran.index("register") > max(ran.index(f"export@scenario2-{m}") for m in ("lstm", "transformer"))
+    assert ran.index("package") > ran.index("register")
+    assert repro() == []  # nothing changed: nothing runs (the handoff folders hash the same)
+
+    # one model's scores change: `results` reruns; its export reruns (metrics.json) but writes the same
+    # files, so its manifest and `register` stay
+    assert repro("-f", "-s", "evaluate@scenario2-lstm", round_="1") == ["evaluate@scenario2-lstm"]
+    assert sorted(repro()) == ["export@scenario2-lstm", "results"]
+
+    # one export changes: `register` reruns (and the model's responses), `results` does not; the stand-in
+    # writes the same registry.json, so `package` stays
+    assert repro("-f", "-s", "export@scenario2-transformer", round_="1") == ["export@scenario2-transformer"]
+    assert sorted(repro()) == ["register", "responses@scenario2-transformer"]
+    assert repro() == []
