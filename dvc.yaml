@@ -205,17 +205,18 @@ stages:
     metrics:
       - models/${item.scenario}/${item.model}/responses.json
 
-  # the paper's Figs. 10/13: a top-down replay of each scenario with the LSTM's gaze and the humans'
+  # the paper's Figs. 10/13: a top-down replay of each scenario with a model's gaze (replay.model; the
+  # pointer's also says what it attends to) and the humans'
   replay:
     foreach: ${scenarios}
     do:
       cmd: >-
         gazemimic replay-video --scenario ${data.scenarios_dir}/${item}.yaml
-        --model models/${item}/lstm/model.onnx --frames ${data.processed_dir}/${item}/frames.parquet
+        --model models/${item}/${replay.model}/model.onnx --frames ${data.processed_dir}/${item}/frames.parquet
         --out reports/${item}/replay.gif
       deps:
-        - models/${item}/lstm/model.onnx
-        - models/${item}/lstm/model.json
+        - models/${item}/${replay.model}/model.onnx
+        - models/${item}/${replay.model}/model.json
         - ${data.scenarios_dir}/${item}.yaml
         - ${data.processed_dir}/${item}/frames.parquet
         - src/gazemimic/analysis/replay_video.py

@@ -8,6 +8,8 @@ transfer:
   # the pointer re-targeted to each other study's room and scored there (stages transfer@...);
   # [] when `models` has no pointer
   models: [pointer]
+replay:
+  model: pointer            # whose gaze the replay video draws (and, for the pointer, what it attends to)
 
 data:
   scenarios_dir: data/scenarios
@@ -106,10 +108,10 @@ train:
   num_nodes: 1
   threads: 0                # torch intra-op threads on CPU (0 = torch's default)
   progress_bar: true
-  # The entity pointer trains on soft targets: one row per distinct window end step of the training
-  # part (every step, not every stride-th, clear of the held-out windows under time_block), with the
-  # training participants' class distribution at that step as its target. It has ~6k parameters and
-  # one to two dozen rows per batch of the LSTM's, so it takes more, cheaper epochs.
+  # The entity pointer's own fit settings: it trains on soft targets, one row per distinct window end
+  # step of the training part (every step, not every stride-th; clear of the held-out windows under
+  # time_block) with the training participants' class distribution there as its target: ~2,000 rows
+  # and ~8k parameters, so more and cheaper epochs than the paper's networks (about 4 s a fold here).
   pointer:
     max_epochs: 100
     patience: 20

@@ -76,6 +76,12 @@ def repo_copy(tmp_path) -> Path:
     return dst
 
 
+def with_models(raw: dict, models: list[str]) -> dict:
+    """A raw params mapping with `models` and the settings that must name one of them (replay, transfer)."""
+    return {**raw, "models": models, "replay": {"model": "pointer" if "pointer" in models else models[0]},
+            "transfer": {"models": [m for m in models if m == "pointer"]}}
+
+
 def tiny_training_params(params: Params, **train) -> Params:
     """The smoke profile the tests train with: few windows, 2 folds, 2 epochs, no progress bars."""
     return params.model_copy(update={

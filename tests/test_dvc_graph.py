@@ -26,6 +26,8 @@ from gazemimic.cli import build_parser
 from gazemimic.evaluation.report import scores_path
 from gazemimic.export.registry import manifest_path
 
+from tests.conftest import with_models
+
 REPO = Path(__file__).resolve().parents[1]
 ALL_SCENARIOS = ("scenario1", "scenario2")
 ALL_MODELS = ("lstm", "transformer", "pointer")
@@ -48,8 +50,11 @@ def _pipeline_copy(root: Path, scenarios: list[str], models: list[str] | None, *
             (root / name).write_text(f"stand-in {name}\n")
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
     raw["scenarios"] = scenarios
-    if models is not None:
-        raw["models"] = models
+    if models is not None:  # with what a lab sets beside them (the params check refuses a mismatch)
+        raw = with_models(raw, models)
+    from gazemimic.config import Params
+
+    Params.model_validate(raw)
     (root / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     subprocess.run(["git", "init", "-q"], cwd=root, check=True, timeout=60)
     Repo.init(str(root)).close()
@@ -137,9 +142,13 @@ def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models):
     under_exports = {o for o in all_outs if _overlap(o, "models/exports")}
     assert under_scores == {scores_path(Path("reports"), s, m).as_posix() for s, m in pairs}
     assert under_exports == {manifest_path(Path("models/exports"), s, m).as_posix() for s, m in pairs}
+    replay_model = yaml.safe_load((root / "params.yaml").read_text())["replay"]["model"]
     for s in scenarios:
-        if "lstm" in models:
-            assert f"export@{s}-lstm" in upstream[f"replay@{s}"]
+        assert f"export@{s}-{replay_model}" in upstream[f"replay@{s}"]
+    # the pointer's transfer stages: every ordered pair of scenarios, only when the pointer is trained
+    transfers = {n for n in stages if n.startswith("transfer@")}
+    assert transfers == ({f"transfer@pointer-{a}-{b}" for a, b in product(scenarios, scenarios)} if "pointer" in models else set())
+    assert ("transfer-report@pointer" in stages) == ("pointer" in models)
 
 
 def test_stage_commands_match_the_cli_and_the_handoff_paths(tmp_path):

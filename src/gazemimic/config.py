@@ -243,6 +243,12 @@ class PackageParams(_Section):
 ModelChoice = Literal["lstm", "transformer", "pointer"]
 
 
+class ReplayParams(_Section):
+    """`replay`: the model whose gaze the replay video draws beside the humans' (one of `models`)."""
+
+    model: ModelChoice = "pointer"
+
+
 class TransferParams(_Section):
     """`transfer`: the models that are re-targeted to the other studies' rooms and scored there (only the
     pointer can be: the paper's networks read anonymous columns); [] when the pointer is not trained."""
@@ -256,6 +262,7 @@ class Params(_Section):
     # the models every per-model stage (train, export, responses) runs for, and evaluate/register read
     models: list[ModelChoice] = Field(["lstm", "transformer", "pointer"], min_length=1)
     transfer: TransferParams = TransferParams()
+    replay: ReplayParams = ReplayParams()
     data: DataParams = DataParams()
     simulate: SimulateParams = SimulateParams()
     ingest: IngestParams
@@ -276,6 +283,8 @@ class Params(_Section):
             values = getattr(self, name)
             if len(set(values)) != len(values):
                 raise ValueError(f"{name} lists an entry twice: {values}")
+        if self.replay.model not in self.models:
+            raise ValueError(f"replay.model '{self.replay.model}' must be one of models {self.models}")
         untrained = [m for m in self.transfer.models if m not in self.models]
         if untrained:
             raise ValueError(f"transfer.models {untrained} must also be in models {self.models} (set transfer.models: [])")

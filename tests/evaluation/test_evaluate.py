@@ -19,6 +19,8 @@ from gazemimic.errors import GazemimicError
 from gazemimic.evaluation.evaluate import evaluate_one, run_evaluate
 from gazemimic.evaluation.report import run_report, scores_path
 
+from tests.conftest import with_models
+
 NAMES = {"lstm": "LSTM", "transformer": "Transformer", "pointer": "Pointer"}
 
 
@@ -30,6 +32,8 @@ def _trained(trained_tiny) -> list[str]:
 def _params_file(tmp_path: Path, repo: Path, **top) -> Path:
     raw = yaml.safe_load((repo / "params.yaml").read_text())
     raw["data"]["scenarios_dir"] = str(repo / "data/scenarios")
+    if "models" in top:
+        raw = with_models(raw, top.pop("models"))
     raw.update(top)
     path = tmp_path / "params.yaml"
     path.write_text(yaml.safe_dump(raw, sort_keys=False))

@@ -25,6 +25,8 @@ from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import ModelCard, sha256_file
 
+from tests.conftest import with_models
+
 pytestmark = pytest.mark.filterwarnings("ignore")
 
 NAME = "gazemimic-scenario2"
@@ -296,7 +298,7 @@ def test_register_with_manifests_takes_params_models_and_refuses_a_stale_one_fir
     for model in ("lstm", "transformer"):
         write_manifest(manifests, "scenario2", model, models / "scenario2" / model)
     raw = yaml.safe_load((repo / "params.yaml").read_text())
-    raw.update(scenarios=["scenario2"], models=["lstm", "transformer"])
+    raw = with_models({**raw, "scenarios": ["scenario2"]}, ["lstm", "transformer"])
     raw["data"]["scenarios_dir"] = str(repo / "data/scenarios")
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(raw))
 

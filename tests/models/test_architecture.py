@@ -17,6 +17,8 @@ WINDOW, FEATURES = 30, 24
 
 
 # small models on 2 shared cores: one thread is faster and keeps the numbers stable
+from tests.conftest import REPO
+
 pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
@@ -24,9 +26,20 @@ def _x(batch: int, seed: int = 0) -> torch.Tensor:
     return torch.randn(batch, WINDOW, FEATURES, generator=torch.Generator().manual_seed(seed))
 
 
+def _layout(n_classes: int):
+    """The pointer's layout: scenario 1 has 6 classes, scenario 2 has 7 (the repository's class edges)."""
+    from gazemimic.config import load_params
+    from gazemimic.data.scenario import load_scenario
+    from gazemimic.models import PointerLayout
+
+    name = {6: "scenario1", 7: "scenario2"}[n_classes]
+    edges = load_params(REPO / "params.yaml").label_spec(name).edges
+    return PointerLayout.from_scenario(load_scenario(REPO / "data" / "scenarios" / f"{name}.yaml"), edges)
+
+
 def _seeded(name: str, n_classes: int = 6, seed: int = 0) -> nn.Module:
     torch.manual_seed(seed)
-    return build_model(name, n_classes)
+    return build_model(name, n_classes, layout=_layout(n_classes) if name == "pointer" else None)
 
 
 def _bias_hh(model: BiLSTMClassifier) -> dict[str, torch.Tensor]:
@@ -66,7 +79,7 @@ def test_seeded_build_and_eval_are_deterministic(name: str) -> None:
     with torch.no_grad():
         assert torch.equal(a(x), a(x))
         assert torch.equal(a(x), b(x))
-    first = next(iter(a.state_dict()))
+    first = next(k for k, v in a.named_parameters() if v.dim() > 1)  # a randomly initialised weight matrix
     assert not torch.equal(_seeded(name, seed=1).state_dict()[first], a.state_dict()[first])
 
 

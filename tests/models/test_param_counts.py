@@ -17,7 +17,7 @@ def test_trainable_params_match_the_paper(name: str, n_classes: int, expected: i
 
 
 def test_model_names() -> None:
-    assert MODEL_NAMES == ("lstm", "transformer")
+    assert MODEL_NAMES == ("lstm", "transformer", "pointer")
 
 
 def test_model_info_cli_prints_json(capsys) -> None:

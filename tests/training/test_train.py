@@ -12,7 +12,7 @@ from gazemimic.training.train import load_checkpoint
 
 
 @pytest.mark.parametrize("scenario", ["scenario1", "scenario2"])
-@pytest.mark.parametrize("model", ["lstm", "transformer"])
+@pytest.mark.parametrize("model", ["lstm", "transformer", "pointer"])
 def test_every_original_window_is_tested_once_per_protocol(trained_tiny, scenario, model):
     preds = pd.read_parquet(trained_tiny["models"] / scenario / model / "predictions.parquet")
     n_classes = 6 if scenario == "scenario1" else 7
@@ -51,10 +51,11 @@ def test_mlflow_runs_are_nested_by_fold_without_duplicates(trained_tiny):
     runs = client.search_runs([exp.experiment_id], max_results=1000)
     k = trained_tiny["params"].cv.k
     # per model: a parent per protocol, k children each, one final run — nothing else
-    assert len(runs) == 2 * (3 + 3 * k + 1)
+    n_models = 3  # the smoke training fixture trains all three
+    assert len(runs) == n_models * (3 + 3 * k + 1)
     parents = {r.info.run_id: r for r in runs if r.data.tags.get("kind") == "cv"}
     children = [r for r in runs if r.data.tags.get("kind") == "fold"]
-    assert len(parents) == 6 and len(children) == 6 * k
+    assert len(parents) == 3 * n_models and len(children) == 3 * n_models * k
     for child in children:
         parent = parents[child.data.tags["mlflow.parentRunId"]]
         assert parent.data.tags["protocol"] == child.data.tags["protocol"]

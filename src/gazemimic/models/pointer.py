@@ -6,10 +6,11 @@ in. The pointer reads the same raw window (batch, 30, 24) but through the scenar
 column names its entity and kind, so the model sees entities, each with a direction and a history of
 cues. One scorer network, shared by every entity, turns an entity's cue history into a salience
 score; a softmax over the present entities plus a learned "ahead / none" option gives the attention;
-the attended direction, with a learned head gain (heads under-shoot, the eyes do the rest) and
-spread, is integrated over the class edges into class probabilities:
+the attended direction (a person's as a learned mix of where it is now and was 0.5 s and 1 s ago:
+heads lag behind a walker), with a learned head gain per kind, person or object (heads under-shoot,
+the eyes do the rest) and spread, is integrated over the class edges into class probabilities:
 
-    p(class k) = sum_e a_e * [Phi((b_k+1 - g*az_e) / s) - Phi((b_k - g*az_e) / s)]
+    p(class k) = sum_e a_e * [Phi((b_k+1 - g_e*az_e) / s_e) - Phi((b_k - g_e*az_e) / s_e)]
 
 with the outer classes open-ended, as labelling puts yaw beyond the outer edges there.
 
@@ -18,7 +19,7 @@ can be re-targeted to another room): person cues talking, walking, waving, arms 
 conversation, entering/exiting, pointing (decoded from the action code), moving, near, pointed at;
 object cues "a visual stimulus on" and "a sound stimulus on" (modalities from the scenario file);
 presence. A cue a scenario lacks is absent (zero), not an error. Over the 30-step window each
-channel becomes: on now, share of the window on, and onset and offset recencies at two time scales.
+channel becomes: on now, share of the window on, and onset and offset recencies at three time scales.
 Plus static inputs (person/object, eccentricity |az|/90) and a small per-entity bias (the residual:
 who this is, weight-decayed so that it cannot override the cues of an unseen situation; it is zero
 for an entity of another room).
@@ -122,8 +123,8 @@ class PointerLayout:
 
 
 def _selection(layout: PointerLayout, n_features: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(F, Q, E) weights from columns to on/off channels; (Q, E) action code per channel (0: none);
-    (F, E) weights from columns to person azimuth."""
+    """(F, Q, E) weights from columns to on/off channels, (F, E) from columns to each person's action
+    code, (F, E) from columns to each person's azimuth (zero where a scenario has no such column)."""
     q_index = {c: i for i, c in enumerate(CHANNELS)}
     sel = torch.zeros(n_features, len(CHANNELS), layout.n_entities)
     action_col = torch.zeros(n_features, layout.n_entities)
@@ -168,10 +169,9 @@ class EntityPointer(nn.Module):
         self.register_buffer("decay", torch.stack([torch.exp(-lags / tau) for tau in TAUS_S]))  # (S, T)
         edges = torch.tensor(layout.class_edges_deg[1:-1], dtype=torch.float32)
         self.register_buffer("inner_edges", edges)
-        n_in = N_SCORER_IN
-        self.scorer = nn.Sequential(nn.Linear(n_in, hidden), nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(),
+        self.scorer = nn.Sequential(nn.Linear(N_SCORER_IN, hidden), nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(),
                                     nn.Linear(hidden, 1))
-        self.ahead = nn.Sequential(nn.Linear(n_in, hidden), nn.SiLU(), nn.Linear(hidden, 1))
+        self.ahead = nn.Sequential(nn.Linear(N_SCORER_IN, hidden), nn.SiLU(), nn.Linear(hidden, 1))
         self.entity_bias = nn.Parameter(torch.zeros(layout.n_entities), requires_grad=entity_bias)
         self.log_gain = nn.Parameter(torch.full((2,), math.log(0.85)))  # objects, persons
         self.log_spread = nn.Parameter(torch.tensor(math.log(12.0)))  # degrees
@@ -228,7 +228,7 @@ class EntityPointer(nn.Module):
                           present.unsqueeze(2)], dim=2)  # (B, T, Q, E)
         cues = cues.permute(0, 3, 1, 2)  # (B, E, T, Q)
         # where a person was over the last second: heads lag behind a person who moves
-        lagged = x[:, [T - 1 - lag for lag in AZIMUTH_LAGS], :] @ self.azimuth_col  # (B, L, E)
+        lagged = x[:, [max(T - 1 - lag, 0) for lag in AZIMUTH_LAGS], :] @ self.azimuth_col  # (B, L, E)
         mix = torch.softmax(self.lag_logits, dim=0).reshape(1, -1, 1)
         az = (lagged * mix).sum(dim=1) * 90.0 * self.is_person + self.object_az
         return cues, az, present[:, -1, :]

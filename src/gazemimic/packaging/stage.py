@@ -4,8 +4,8 @@
 
 1. the model: `package.model: champion` (the default) takes the version the registry's `champion`
    alias points at (models/registry.json, written by `gazemimic register`): the local
-   models/<scenario>/<model>/ when its sha256 is the champion's, else `pull-model` from MLflow; `lstm`
-   or `transformer` take models/<scenario>/<model>/ as they are. Without registry.json but with
+   models/<scenario>/<model>/ when its sha256 is the champion's, else `pull-model` from MLflow; a model
+   name (`lstm`, `transformer`, `pointer`) takes models/<scenario>/<model>/ as it is. Without registry.json but with
    MLFLOW_TRACKING_URI set (CI), the champion is pulled from that registry. The card's sha256 is checked.
 2. the builder: docker (daemon answering), else podman, else buildah (`builders.find_builder`).
 3. the base: `package.base_image` (`base_image.resolve_base_image`; auto = python:3.11-slim when a
@@ -114,7 +114,7 @@ def select_model(models_dir: Path, scenario: str, model: str, work_dir: Path,
         return _verified(onnx, scenario, "champion (pulled from the MLflow registry)")
     if not reg_path.exists():
         raise GazemimicError(f"{reg_path}: not found: run gazemimic register first, or set package.model (or --model) "
-                             f"to lstm or transformer to package {models_dir / scenario}/<model>/")
+                             f"to a model name (lstm, transformer, pointer) to package {models_dir / scenario}/<model>/")
     try:
         registry = json.loads(reg_path.read_text(encoding="utf-8"))
     except ValueError as exc:
