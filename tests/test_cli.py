@@ -64,3 +64,45 @@ def test_light_modules_do_not_import_the_training_stack(module):
     code = f"import sys, {module}; bad = [m for m in ('torch', 'lightning', 'mlflow') if m in sys.modules]; print(bad); sys.exit(bool(bad))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert out.returncode == 0, out.stdout + out.stderr
+
+
+# every numeric option: (argv before the option, option); each must refuse NaN, inf and out-of-range values
+NUMERIC_OPTIONS = [
+    (["robot", "--model", "m.onnx", "--perception", "replay:", "--robot", "sim"], opt)
+    for opt in ("--hz", "--duration", "--max-speed", "--speed", "--top-k")
+] + [
+    (["replay-video", "--scenario", "s.yaml", "--model", "m.onnx", "--frames", "f.parquet", "--out", "o.gif"], "--max-speed"),
+    (["replay-video", "--scenario", "s.yaml", "--model", "m.onnx", "--frames", "f.parquet", "--out", "o.gif"], "--every"),
+    (["responses", "--model", "m.onnx", "--scenario", "s.yaml"], "--within"),
+    (["responses", "--model", "m.onnx", "--scenario", "s.yaml"], "--tolerance"),
+    (["kinect-bridge", "--send", "udp://127.0.0.1:5005"], "--hz"),
+    (["simulate", "--scenario", "s.yaml", "--out", "o"], "--participants"),
+    (["simulate", "--scenario", "s.yaml", "--out", "o"], "--seed"),
+]
+
+
+@pytest.mark.parametrize(("argv", "option"), NUMERIC_OPTIONS, ids=[f"{a[0]}{o}" for a, o in NUMERIC_OPTIONS])
+@pytest.mark.parametrize("value", ["nan", "inf", "-inf", "-1", "1e400", "abc"])
+def test_numeric_options_refuse_non_finite_and_out_of_range_values(argv, option, value, capsys):
+    # refused while parsing, so before any model is loaded or any head moves (the files named do not exist);
+    # --opt=VALUE, as argparse would take "-inf" after a bare --opt for an option
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args([*argv, f"{option}={value}"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]
+    assert f"argument {option}:" in err and repr(value) in err and "Traceback" not in err
+
+
+def test_robot_with_a_nan_speed_limit_moves_nothing(tmp_path, capsys):
+    log = tmp_path / "run.jsonl"
+    with pytest.raises(SystemExit) as exc:
+        main(["robot", "--model", str(tmp_path / "m.onnx"), "--perception", "replay:", "--robot", "sim",
+              "--max-speed", "nan", "--log", str(log)])
+    assert exc.value.code == 2 and not log.exists()
+    assert "--max-speed: 'nan' is not a number in (0, 1000]" in capsys.readouterr().err
+
+
+def test_numeric_options_take_their_in_range_values():
+    args = build_parser().parse_args(["robot", "--model", "m.onnx", "--perception", "replay:", "--robot", "sim",
+                                      "--hz", "10", "--duration", "2.5", "--max-speed", "120", "--speed", "4", "--top-k", "2"])
+    assert (args.hz, args.duration, args.max_speed, args.speed, args.top_k) == (10.0, 2.5, 120.0, 4.0, 2)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -19,6 +20,31 @@ log = logging.getLogger("gazemimic")
 
 Handler = Callable[[argparse.Namespace], int | None]
 MODEL_CHOICES = ("lstm", "transformer", "pointer")  # gazemimic.config.ModelChoice (no torch import here)
+
+
+def number(kind: type, *, low: float | None = None, high: float | None = None, low_open: bool = False):
+    """An argparse type: an int or a finite float within [low, high] ((low, high] with `low_open`).
+
+    NaN and inf are refused here, before any handler runs: a NaN speed limit once pinned the head
+    (every comparison with NaN is false, so a `<= 0` check let it through)."""
+    what = "an integer" if kind is int else "a number"
+    bounds = f"{'(' if low_open else '['}{'-inf' if low is None else format(low, 'g')}, {'inf' if high is None else format(high, 'g')}]"
+
+    def parse(text: str):
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+        if not math.isfinite(value) or (low is not None and (value < low or (low_open and value == low))) or (
+                high is not None and value > high):
+            raise argparse.ArgumentTypeError(f"{text!r} is not {what} in {bounds}")
+        return value
+
+    parse.__name__ = kind.__name__  # argparse names the type in its messages
+    return parse
+
+
+POSITIVE = {"low": 0.0, "low_open": True}
 
 
 def _params(args: argparse.Namespace):
@@ -259,8 +285,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("simulate", _cmd_simulate, "write a simulated Quest 2 study: one raw log per participant")
     p.add_argument("--scenario", required=True, help="scenario YAML")
-    p.add_argument("--participants", type=int, help="number of participants (default: params simulate.participants)")
-    p.add_argument("--seed", type=int, help="random seed (default: params simulate.seed)")
+    p.add_argument("--participants", type=number(int, low=1, high=999), help="number of participants (default: params simulate.participants)")
+    p.add_argument("--seed", type=number(int, low=0, high=2**32 - 1), help="random seed (default: params simulate.seed)")
     p.add_argument("--out", required=True, help="output folder for P01.csv ..., P01.json ..., truth.parquet")
 
     p = add("ingest", _cmd_ingest, "validate raw head-tracking logs into samples.parquet")
@@ -313,8 +339,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--model", required=True, help="model.onnx (its model.json card beside it)")
     p.add_argument("--frames", required=True, help="frames.parquet of the human participants")
     p.add_argument("--out", required=True, help="output .gif or .mp4 (.mp4 needs ffmpeg); a 6-panel _strip.png goes beside it")
-    p.add_argument("--every", type=int, default=2, help="render every k-th step (default: %(default)s)")
-    p.add_argument("--max-speed", type=float, default=120.0, help="robot head speed limit, deg/s (default: %(default)s)")
+    p.add_argument("--every", type=number(int, low=1, high=1000), default=2, help="render every k-th step (default: %(default)s)")
+    p.add_argument("--max-speed", type=number(float, high=1000.0, **POSITIVE), default=120.0, help="robot head speed limit, deg/s (default: %(default)s)")
 
     p = add("responses", _cmd_responses, "does the head turn toward door openings and speakers, and how soon?")
     source = p.add_mutually_exclusive_group(required=True)
@@ -323,12 +349,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True, help="the replayed scenario YAML")
     p.add_argument("--frames", help="frames.parquet: the human participants' shares beside the robot's")
     p.add_argument("--out", help="write the events and shares as JSON here")
-    p.add_argument("--within", type=float, default=1.5, help="seconds allowed after the onset (default: %(default)s)")
-    p.add_argument("--tolerance", type=float, default=25.0, help="deg between head and stimulus (default: %(default)s)")
+    p.add_argument("--within", type=number(float, high=60.0, **POSITIVE), default=1.5, help="seconds allowed after the onset (default: %(default)s)")
+    p.add_argument("--tolerance", type=number(float, high=180.0, **POSITIVE), default=25.0, help="deg between head and stimulus (default: %(default)s)")
 
     p = add("kinect-bridge", _cmd_kinect_bridge, "send Kinect v2 bodies and audio beam to the robot PC (Windows, pykinect2)")
     p.add_argument("--send", required=True, metavar="URL", help="where to send, e.g. udp://ROBOT_PC:5005")
-    p.add_argument("--hz", type=float, default=30.0, help="messages per second (default: %(default)s)")
+    p.add_argument("--hz", type=number(float, high=1000.0, **POSITIVE), default=30.0, help="messages per second (default: %(default)s)")
 
     p = add("export", _cmd_export, "export a checkpoint to ONNX (raw features in, probabilities out) with a parity check and a model card")
     p.add_argument("--checkpoint", required=True, help="model.ckpt from the train stage")
@@ -375,17 +401,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replay: (the model card's scenario), replay:SCENARIO.yaml (that scenario's timeline) or "
                         "udp://127.0.0.1:5005 (Kinect bridge, schema v1)")
     p.add_argument("--robot", required=True, help="sim (in process) or nao://HOST[:PORT] (a NAO over libqi, port 9559)")
-    p.add_argument("--hz", type=float, help="decisions per second (default: params runtime.hz, 10)")
-    p.add_argument("--duration", type=float, help="stop after this many seconds of loop time (default: the replay's "
+    p.add_argument("--hz", type=number(float, high=100.0, **POSITIVE), help="decisions per second (default: params runtime.hz, 10)")
+    p.add_argument("--duration", type=number(float, high=1e7, **POSITIVE), help="stop after this many seconds of loop time (default: the replay's "
                    "length, or until SIGTERM / Ctrl-C)")
-    p.add_argument("--top-k", type=int, default=1, help="k > 1: of the k most probable classes, turn to the one "
+    p.add_argument("--top-k", type=number(int, low=1, high=64), default=1, help="k > 1: of the k most probable classes, turn to the one "
                    "nearest the head's heading (default: %(default)s, the most probable)")
     p.add_argument("--log", help="JSON lines, one per step: features, probabilities, class, yaw, latencies")
-    p.add_argument("--max-speed", type=float, help="head speed limit, deg/s (default: params runtime.max_speed_deg_s)")
+    p.add_argument("--max-speed", type=number(float, high=1000.0, **POSITIVE), help="head speed limit, deg/s (default: params runtime.max_speed_deg_s)")
     p.add_argument("--bind", help="address the UDP listener binds (default: 127.0.0.1)")
     p.add_argument("--status-file", help="JSON status of the last step, for a HEALTHCHECK "
                    "(python -m gazemimic.runtime.health PATH)")
-    p.add_argument("--speed", type=float, default=1.0, help="replay only: run this many times faster than real time")
+    p.add_argument("--speed", type=number(float, high=1000.0, **POSITIVE), default=1.0, help="replay only: run this many times faster than real time")
 
     p = add("package", _cmd_package, "build the robot runtime image (docker, podman or buildah) with one exported model")
     p.add_argument("--scenario", help="scenario whose model goes in (default: params package.scenario)")
