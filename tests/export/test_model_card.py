@@ -121,3 +121,18 @@ def test_model_card_from_the_embedded_copy_and_a_tampered_file(exported, tmp_pat
     assert main(["model-card", str(tampered / "model.onnx")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "does not match its model card" in err and "refusing" in err
+
+
+def test_a_sha256_mismatch_names_both_full_digests(exported, tmp_path):
+    from gazemimic.runtime.card import sha256_file
+
+    other = tmp_path / "model.onnx"
+    shutil.copy(exported, other)
+    actual = sha256_file(other)
+    # a digest that differs from the file's only in its last hex digit: short prefixes would look identical
+    near = actual[:-1] + ("0" if actual[-1] != "0" else "1")
+    card = ModelCard.load(exported.with_name("model.json"))
+    (tmp_path / "model.json").write_text(replace(card, onnx_sha256=near).to_json())
+    with pytest.raises(GazemimicError) as exc:
+        verified_card(other)
+    assert actual in str(exc.value) and near in str(exc.value)

@@ -333,7 +333,7 @@ def checked_export(manifests_dir: Path, scenario: str, model: str) -> Export:
             raise GazemimicError(f"{file}: not found, named by its export manifest {path} ({rerun})")
         actual, recorded = sha256_file(file), manifest[f"{key}_sha256"]
         if actual != recorded:
-            raise GazemimicError(f"{file}: stale: sha256 {actual[:12]}… is not the {recorded[:12]}… of its export "
+            raise GazemimicError(f"{file}: stale: sha256 {actual} is not the {recorded} of its export "
                                  f"manifest {path} (changed after the export: {rerun})")
     return Export(scenario, model, files["onnx"], files["card"])
 
@@ -453,7 +453,7 @@ def _pull_model(scenario: str, alias: str, out_dir: Path) -> Path:
             raise GazemimicError(f"{where}: {text}") from None
         tagged = mv.tags.get("onnx_sha256")
         if tagged and tagged != card.onnx_sha256:
-            raise GazemimicError(f"{where}: the card's sha256 {card.onnx_sha256[:12]}… is not the registered {tagged[:12]}…: "
+            raise GazemimicError(f"{where}: the card's sha256 {card.onnx_sha256} is not the registered {tagged}: "
                                  "the model and its card were replaced; refusing it")
         out_dir.mkdir(parents=True, exist_ok=True)
         provenance = {"registered_model": name, "alias": alias, "version": str(mv.version), "run_id": mv.run_id,

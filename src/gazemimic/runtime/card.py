@@ -117,7 +117,8 @@ def verified_card(onnx_path: Path, card_path: Path | None = None) -> ModelCard:
     actual = sha256_file(onnx_path)
     if actual != card.onnx_sha256:
         raise GazemimicError(
-            f"{onnx_path}: sha256 {actual[:12]}… does not match its model card ({card.onnx_sha256[:12] or 'none'}…): "
+            # full digests: two that differ in their last digit look alike when cut short
+            f"{onnx_path}: sha256 {actual} does not match its model card's {card.onnx_sha256 or 'none'}: "
             "the file was changed or belongs to another card; refusing to load it"
         )
     return card
