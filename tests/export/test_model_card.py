@@ -136,3 +136,33 @@ def test_a_sha256_mismatch_names_both_full_digests(exported, tmp_path):
     with pytest.raises(GazemimicError) as exc:
         verified_card(other)
     assert actual in str(exc.value) and near in str(exc.value)
+
+
+@pytest.mark.parametrize(("field", "value", "says"), [
+    ("class_centres_deg", "centre 1000", "class_centres_deg.0"),
+    ("class_centres_deg", "centre nan", "class_centres_deg.0"),
+    ("class_edges_deg", "edges unsorted", "class_edges_deg must increase strictly"),
+    ("window", True, "window"),
+    ("step_s", float("inf"), "step_s"),
+    ("step_s", 0, "step_s"),
+    ("feature_names", [], "feature_names"),
+    ("onnx_sha256", "abc", "onnx_sha256"),
+])
+def test_a_card_with_a_bad_value_is_refused_in_one_line_naming_the_field(exported, tmp_path, field, value, says):
+    import json
+
+    data = json.loads(exported.with_name("model.json").read_text())
+    if value == "centre 1000":
+        data[field] = [1000.0, *data[field][1:]]
+    elif value == "centre nan":
+        data[field] = [float("nan"), *data[field][1:]]
+    elif value == "edges unsorted":
+        data[field] = list(reversed(data[field]))
+    else:
+        data[field] = value
+    path = tmp_path / "model.json"
+    path.write_text(json.dumps(data))  # json writes NaN/Infinity as a lab's tool might
+    with pytest.raises(GazemimicError) as exc:
+        ModelCard.load(path)
+    text = str(exc.value)
+    assert text.startswith(f"{path}: ") and says in text and len(text.splitlines()) == 1, text

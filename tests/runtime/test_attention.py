@@ -147,8 +147,8 @@ def test_a_card_that_does_not_match_the_attention_output_is_refused(pointer_mode
     with pytest.raises(GazemimicError, match="attention of shape"):
         Decider(short, verified_card(short))
     nameless = _recarded(pointer_model, tmp_path / "c", attention_names=[])
-    with pytest.raises(GazemimicError, match="no attention_names"):
-        Decider(nameless, verified_card(nameless))
+    with pytest.raises(GazemimicError, match="attention_output and attention_names go together"):
+        verified_card(nameless)  # the card check refuses it before the Decider sees it
     # a pointer carded without attention is run like the paper's models: proba only
     plain = _recarded(pointer_model, tmp_path / "d", attention_output="", attention_names=[])
     d = Decider(plain, verified_card(plain))

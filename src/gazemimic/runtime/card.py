@@ -10,12 +10,61 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from gazemimic.errors import GazemimicError
 
 CARD_FORMAT = "gazemimic-model-card/1"
 METADATA_KEY = "gazemimic_model_card"  # key of the card in the ONNX metadata_props
+
+Angle = Annotated[float, Field(ge=-180.0, le=180.0, allow_inf_nan=False)]
+Name = Annotated[str, Field(min_length=1, max_length=256)]
+
+
+class CardCheck(BaseModel):
+    """What the runtime relies on in a card, checked before it is used: a card is input like any file
+    (a class centre of 1000 deg or NaN must be refused here, not clamped somewhere later)."""
+
+    model_config = ConfigDict(extra="ignore")
+
+    scenario: Name
+    model: Name
+    feature_names: list[Name] = Field(min_length=1, max_length=4096)
+    window: int = Field(ge=1, le=10_000)
+    step_s: float = Field(gt=0.0, le=10.0, allow_inf_nan=False)
+    class_edges_deg: list[Angle] = Field(min_length=3, max_length=65)
+    class_centres_deg: list[Angle] = Field(min_length=2, max_length=64)
+    input_name: Name
+    output_name: Name
+    opset: int = Field(ge=1, le=1000)
+    onnx_sha256: str = Field(pattern=r"^([0-9a-f]{64})?$")
+    attention_output: str = Field("", max_length=256)
+    attention_names: list[Name] = Field(default_factory=list, max_length=4096)
+
+    @field_validator("window", "step_s", "class_edges_deg", "class_centres_deg", "opset", mode="before")
+    @classmethod
+    def _numbers_are_numbers(cls, value):
+        # JSON true would otherwise pass as 1
+        values = value if isinstance(value, list) else [value]
+        if any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in values):
+            raise ValueError("must be a number (or a list of numbers), not a boolean or a string")
+        return value
+
+    @model_validator(mode="after")
+    def _consistent(self) -> CardCheck:
+        e, c = self.class_edges_deg, self.class_centres_deg
+        if any(b <= a for a, b in zip(e, e[1:])):
+            raise ValueError("class_edges_deg must increase strictly")
+        if len(e) != len(c) + 1:
+            raise ValueError(f"class_edges_deg has {len(e)} entries, class_centres_deg {len(c)}: edges must be one more")
+        outside = [k for k, centre in enumerate(c) if not e[k] <= centre <= e[k + 1]]
+        if outside:
+            raise ValueError(f"class_centres_deg[{outside[0]}] = {c[outside[0]]:g} lies outside its class's edges")
+        if bool(self.attention_output) != bool(self.attention_names):
+            raise ValueError("attention_output and attention_names go together")
+        return self
 
 
 @dataclass(frozen=True)
@@ -75,6 +124,12 @@ class ModelCard:
     def from_dict(cls, data: dict, source: object = "model card") -> ModelCard:
         if not isinstance(data, dict) or data.get("format") != CARD_FORMAT:
             raise GazemimicError(f"{source}: not a gazemimic model card (format {CARD_FORMAT} expected)")
+        try:
+            CardCheck.model_validate(data)
+        except ValidationError as exc:
+            from gazemimic.config import validation_message
+
+            raise GazemimicError(validation_message(source, exc)) from None
         known = set(cls.__dataclass_fields__)
         try:
             card = cls(**{k: v for k, v in data.items() if k in known})
