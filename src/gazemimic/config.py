@@ -324,6 +324,19 @@ def read_yaml(path: Path) -> Any:
         raise GazemimicError(f"{path}{row}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
 
 
+def read_json(path: Path, *, what: str, missing: str, hint: str) -> Any:
+    """The content of a JSON file another stage wrote, or one GazemimicError naming the file, what is wrong
+    and `hint` (the rerun that makes it)."""
+    import json
+
+    if not path.exists():
+        raise GazemimicError(f"{path}: {missing} ({hint})")
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        raise GazemimicError(f"{path}: unreadable {what} ({exc}; {hint})") from None
+
+
 def load_params(path: Path | str = DEFAULT_PARAMS) -> Params:
     path = Path(path)
     raw = read_yaml(path)

@@ -91,3 +91,16 @@ def test_transfer_scores_the_retargeted_model_on_the_other_study(trained_tiny, s
     assert "| scenario2 | scenario1 |" in md and "(in sample)" in md
     with pytest.raises(GazemimicError, match="transfer results not found"):
         run_transfer_report(tmp_path / "nothing", tmp_path / "t.md", tmp_path / "t.json", params)
+
+
+def test_a_corrupt_transfer_result_is_one_line(trained_tiny, tmp_path):
+    from gazemimic.evaluation.transfer import run_transfer_report
+
+    params = _params_here(trained_tiny).model_copy(update={"scenarios": ["scenario2"]})
+    bad = tmp_path / "transfer" / "scenario2-scenario2" / "transfer.json"
+    bad.parent.mkdir(parents=True)
+    bad.write_text("{ truncated")
+    with pytest.raises(GazemimicError) as exc:
+        run_transfer_report(tmp_path / "transfer", tmp_path / "t.md", tmp_path / "t.json", params)
+    text = str(exc.value)
+    assert text.startswith(f"{bad}: unreadable transfer result") and len(text.splitlines()) == 1

@@ -9,11 +9,10 @@ table also goes to MLflow: results.md is logged into every parent run (per proto
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 
-from gazemimic.config import Params
+from gazemimic.config import Params, read_json
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.evaluate")
@@ -94,12 +93,7 @@ def load_scores(reports_dir: Path, params: Params, models: tuple[str, ...] | lis
         for model in models:
             path = scores_path(reports_dir, scenario, model)
             rerun = f"run dvc repro evaluate@{scenario}-{model}"
-            if not path.exists():
-                raise GazemimicError(f"{path}: not found ({rerun})")
-            try:
-                scores = json.loads(path.read_text())
-            except ValueError as exc:
-                raise GazemimicError(f"{path}: unreadable scores ({exc}; {rerun})") from None
+            scores = read_json(path, what="scores", missing="not found", hint=rerun)
             if not isinstance(scores, dict) or not isinstance(scores.get("protocols"), dict):
                 raise GazemimicError(f"{path}: not a scores file of gazemimic evaluate ({rerun})")
             if (scores.get("scenario"), scores.get("model")) != (scenario, model):

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gazemimic.config import Params
+from gazemimic.config import Params, read_json
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.transfer")
@@ -100,7 +100,7 @@ def run_transfer_report(transfer_dir: Path, report: Path, metrics: Path, params:
             if not path.exists():
                 missing.append(str(path))
                 continue
-            rows.append(json.loads(path.read_text()))
+            rows.append(read_json(path, what="transfer result", missing="not found", hint="run dvc repro transfer"))
     if missing:
         raise GazemimicError(f"transfer results not found: {', '.join(missing)} (run dvc repro transfer)")
     out = {f"{r['trained_on']}-{r['targeted_to']}": {k: r[k] for k in ("test_top1", "test_top2", "test_top3", "heuristic_top1",

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import urlsplit, urlunsplit
 
-from gazemimic.config import Params
+from gazemimic.config import Params, read_json
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.registry")
@@ -316,12 +316,7 @@ def checked_export(manifests_dir: Path, scenario: str, model: str) -> Export:
 
     path = manifest_path(manifests_dir, scenario, model)
     rerun = f"run dvc repro export@{scenario}-{model}"
-    if not path.exists():
-        raise GazemimicError(f"{path}: no export manifest for {scenario}/{model} ({rerun})")
-    try:
-        manifest = json.loads(path.read_text())
-    except ValueError as exc:
-        raise GazemimicError(f"{path}: unreadable export manifest ({exc}; {rerun})") from None
+    manifest = read_json(path, what="export manifest", missing=f"no export manifest for {scenario}/{model}", hint=rerun)
     lacking = [k for k in MANIFEST_KEYS if not (isinstance(manifest, dict) and isinstance(manifest.get(k), str) and manifest[k])]
     if lacking:
         raise GazemimicError(f"{path}: not an export manifest (no {', '.join(lacking)}; {rerun})")

@@ -70,6 +70,7 @@ def _cv_results(model_dir: Path) -> dict:
 
 def build_card(ckpt: dict, sc, *, exporter: str, opset: int, cv_results: dict):
     from gazemimic import __version__
+    from gazemimic.export.onnx_model import ATTENTION_NAME
     from gazemimic.runtime.card import ModelCard
 
     prov = ckpt.get("provenance", {})
@@ -93,7 +94,7 @@ def build_card(ckpt: dict, sc, *, exporter: str, opset: int, cv_results: dict):
         cv_results=cv_results,
         package_version=__version__,
         git_commit=str(prov.get("git_commit", "")),
-        attention_output="attention" if layout else "",
+        attention_output=ATTENTION_NAME if layout else "",
         attention_names=list(layout["attention"]) if layout else [],
         layout=layout or {},
         trained_on=str(ckpt.get("trained_on") or ckpt["scenario"]),
@@ -187,7 +188,7 @@ def export_network(net, ckpt: dict, sc, out_dir: Path, *, frames: Path | None = 
     report["onnx_sha256"] = sha
     parity_path.write_text(json.dumps(report, indent=2) + "\n")
     if manifest is not None:
-        write_manifest(Path(manifest), card, onnx_path, card_path)
+        write_manifest(Path(manifest), card, onnx_path, card_path, onnx_sha256=sha)
     log.info("%s/%s: exported with %s (opset %s), max |delta proba| %.2e over %s windows, %d top-1 changes -> %s",
              card.scenario, card.model, used, card.opset, report["max_abs_diff"],
              " + ".join(f"{s['windows']} {n}" for n, s in report["sets"].items()), report["top1_mismatches"], onnx_path)
@@ -196,10 +197,12 @@ def export_network(net, ckpt: dict, sc, out_dir: Path, *, frames: Path | None = 
             "top1_mismatches": report["top1_mismatches"], "sets": {n: s["windows"] for n, s in report["sets"].items()}}
 
 
-def write_manifest(path: Path, card, onnx_path: Path, card_path: Path) -> None:
-    """The export's handoff to `register`: which files, with which content (register refuses stale ones)."""
+def write_manifest(path: Path, card, onnx_path: Path, card_path: Path, *, onnx_sha256: str | None = None) -> None:
+    """The export's handoff to `register`: which files, with which content (register refuses stale ones).
+    `onnx_sha256`: model.onnx's digest when the caller has just computed it."""
     from gazemimic.runtime.card import sha256_file
 
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"scenario": card.scenario, "model": card.model, "onnx": str(onnx_path), "card": str(card_path),
-                                "onnx_sha256": sha256_file(onnx_path), "card_sha256": sha256_file(card_path)}, indent=2) + "\n")
+                                "onnx_sha256": onnx_sha256 or sha256_file(onnx_path), "card_sha256": sha256_file(card_path)},
+                               indent=2) + "\n")
