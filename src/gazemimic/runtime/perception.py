@@ -15,7 +15,7 @@ from __future__ import annotations
 import logging
 import socket
 import time
-from collections import Counter
+from collections import Counter, deque
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +31,10 @@ from gazemimic.runtime.rules import RulesEngine
 log = logging.getLogger("gazemimic.perception")
 
 INVALID_LOG_INTERVAL_S = 5.0
-DRAIN_BUDGET_S = 0.02  # wall time one step may spend reading datagrams
+DRAIN_BUDGET_S = 0.02  # wall time one step may spend reading and parsing datagrams
+# The queue is emptied every step (a 2 MiB buffer holds ~2,500 tiny datagrams), so that a backlog is
+# never acted on step after step as if it were fresh; the cap keeps a sustained flood from stalling a step.
+DRAIN_MAX = 8192
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 
 
@@ -104,12 +107,15 @@ class UdpSource:
         self.last_update: float | None = None
         self.valid = 0
         self.invalid = 0
+        self.stale = 0  # read but never parsed: newer datagrams had come in by the same step
         self.reasons: Counter = Counter()
         self._features: np.ndarray | None = None
         self._dirty = False
         self._invalid_since_log = 0
         self._last_log = -1e9
         self._last_reason = ""
+        self._stale_since_log = 0
+        self._last_stale_log = -1e9
 
     def _drop(self, reason: str) -> None:
         self.invalid += 1
@@ -124,8 +130,12 @@ class UdpSource:
             self._last_log, self._invalid_since_log = now, 0
 
     def poll(self, t: float) -> None:
-        deadline = time.perf_counter() + DRAIN_BUDGET_S
-        for _ in range(self.p.udp_max_per_step):
+        start = time.perf_counter()
+        # Everything queued is read, but only the newest datagrams are parsed: the step acts on the
+        # newest frame, and a backlog costs one recv per datagram, not a parse and a rules update.
+        newest: deque[bytes] = deque(maxlen=self.p.udp_max_per_step)
+        kept = 0
+        for _ in range(DRAIN_MAX):
             try:
                 data = self.sock.recv(self.max_bytes + 1)
             except (BlockingIOError, InterruptedError):
@@ -136,17 +146,43 @@ class UdpSource:
             if len(data) > self.max_bytes:
                 self._drop(f"size: over {self.max_bytes} bytes")
             else:
-                try:
-                    frame = parse_message(data)
-                except MessageError as exc:
-                    self._drop(str(exc))
-                else:
-                    if self.rules.update(frame):
-                        self.valid += 1
-                        self.last_update = t
-                        self._dirty = True
-            if time.perf_counter() > deadline:
+                newest.append(data)
+                kept += 1
+            if time.perf_counter() > start + DRAIN_BUDGET_S / 2:
                 break
+        stale = kept - len(newest)
+        frames = []
+        # newest first, so that running out of time loses only the oldest; a rules update costs about
+        # what a parse does, so parsing gets half the time left and the updates the other half
+        now = time.perf_counter()
+        parse_deadline = now + max(0.0, start + DRAIN_BUDGET_S - now) / 2
+        while newest:
+            try:
+                frames.append(parse_message(newest.pop()))
+            except MessageError as exc:
+                self._drop(str(exc))
+            if time.perf_counter() > parse_deadline:
+                break
+        self._skip(stale + len(newest))
+        for frame in reversed(frames):  # in arrival order: the rules measure motion over the frames' t
+            if self.rules.update(frame):
+                self.valid += 1
+                # Unless a flood outran the drain, the last step emptied the queue, so this frame came in
+                # since: perception is fresh now, and once the sender stops its age grows from this step.
+                self.last_update = t
+                self._dirty = True
+
+    def _skip(self, n: int) -> None:
+        if n <= 0:
+            return
+        self.stale += n
+        self._stale_since_log += n
+        now = time.monotonic()
+        if now - self._last_stale_log >= INVALID_LOG_INTERVAL_S:
+            log.warning("skipped %d stale Kinect message(s) (%d in all): more were queued in one step than "
+                        "runtime.udp_max_per_step (%d) or %.0f ms allow; acting on the newest",
+                        self._stale_since_log, self.stale, self.p.udp_max_per_step, DRAIN_BUDGET_S * 1e3)
+            self._last_stale_log, self._stale_since_log = now, 0
 
     def features(self) -> np.ndarray | None:
         if self._dirty:
@@ -156,7 +192,7 @@ class UdpSource:
         return self._features
 
     def stats(self) -> dict:
-        return {"valid": self.valid, "invalid": self.invalid, "reasons": dict(self.reasons),
+        return {"valid": self.valid, "invalid": self.invalid, "stale": self.stale, "reasons": dict(self.reasons),
                 **{f"rules_{k}": v for k, v in self.rules.counts.items()}}
 
     def close(self) -> None:
