@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import logging
+import time
 from pathlib import Path
 
 import pytest
 import yaml
 
 from gazemimic.cli import main
-from gazemimic.data.scenario import N_FEATURES, load_scenario
+from gazemimic.data.scenario import MAX_STEPS, N_FEATURES, load_scenario
 from gazemimic.errors import GazemimicError
 
 
@@ -57,8 +59,10 @@ def _write_bad(tmp_path: Path, repo: Path, mutate) -> Path:
         (lambda d: d["features"].pop(), ["features", "23 feature columns", "24"]),
         (lambda d: d["events"].append({"t": 3.0, "entity": "door", "stimulus": "explode"}), ["events[", "no stimulus 'explode'"]),
         (lambda d: d["events"].append({"t": 3.0, "entity": "w1", "stimulus": "point", "target": "moon"}), ["unknown target entity 'moon'"]),
+        (lambda d: d["events"].append({"t": 60.0, "entity": "w1", "stimulus": "converse", "with": ["m1"], "turn_s": 0.01}),
+         ["events[", "turn_s 0.01", "shorter than one step"]),
     ],
-    ids=["unknown-entity", "beyond-duration", "feature-count", "unknown-stimulus", "unknown-point-target"],
+    ids=["unknown-entity", "beyond-duration", "feature-count", "unknown-stimulus", "unknown-point-target", "turn-under-a-step"],
 )
 def test_bad_scenario_is_refused_with_file_event_and_reason(tmp_path, repo, mutate, expected):
     path = _write_bad(tmp_path, repo, mutate)
@@ -85,3 +89,97 @@ def test_not_yaml_names_the_line(tmp_path):
     path.write_text("name: x\nentities: [\n")
     with pytest.raises(GazemimicError, match=r"broken\.yaml:\d+: not valid YAML"):
         load_scenario(path)
+
+
+@pytest.mark.parametrize(
+    ("changes", "expected"),
+    [
+        ({"step_s": 1e-7}, ["step_s", "greater than or equal to 0.001"]),
+        ({"duration_s": 1e9}, ["duration_s 1e+09", "step_s 0.1", "1e+10 steps", f"{MAX_STEPS:,}"]),
+        ({"duration_s": 200_000.0}, ["2e+06 steps"]),
+    ],
+    ids=["step-too-fine", "duration-too-long", "just-over-the-limit"],
+)
+def test_step_count_is_limited_at_load_in_one_line(tmp_path, repo, capsys, changes, expected):
+    """#12 case 11: 1e-7 s steps grew to 11.9 GB, 1e9 s ended in ArrayMemoryError; now one line, before any array."""
+    path = _write_bad(tmp_path, repo, lambda d: d.update(changes))
+    start = time.perf_counter()
+    with pytest.raises(GazemimicError) as err:
+        load_scenario(path)
+    assert time.perf_counter() - start < 2.0
+    message = str(err.value)
+    assert message.startswith(f"{path}: ") and "\n" not in message
+    for part in expected:
+        assert part in message
+    rc = main(["--params", str(repo / "params.yaml"), "scene", str(path), "--out", str(tmp_path / "s.parquet")])
+    err_out = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err_out.splitlines()) == 1 and "Traceback" not in err_out
+    assert not (tmp_path / "s.parquet").exists()
+
+
+def _set_first(key: str, value, section: str):
+    def mutate(doc):
+        doc[section][0][key] = value
+    return mutate
+
+
+@pytest.mark.parametrize(
+    ("mutate", "field"),
+    [
+        (_set_first("azimuth_deg", True, "entities"), "entities.0.azimuth_deg"),
+        (_set_first("distance_m", True, "entities"), "entities.0.distance_m"),
+        (_set_first("present", 1, "entities"), "entities.0.present"),
+        (_set_first("t", True, "events"), "events.0.t"),
+        (_set_first("duration_s", "6", "events"), "events.0.duration_s"),
+        (_set_first("turn_s", True, "events"), "events.0.turn_s"),
+        (_set_first("t", float("inf"), "events"), "events.0.t"),
+        (_set_first("duration_s", float("nan"), "events"), "events.0.duration_s"),
+        (lambda d: d["events"][3].update(to_deg=True), "events.3.to_deg"),
+        (lambda d: d.update(step_s=True), "step_s"),
+        (lambda d: d.update(near_m=float("inf")), "near_m"),
+    ],
+    ids=["azimuth-true", "distance-true", "present-1", "t-true", "duration-string", "turn-true", "t-inf",
+         "duration-nan", "to-deg-true", "step-true", "near-inf"],
+)
+def test_numbers_are_numbers(tmp_path, repo, mutate, field):
+    """#12 case 12: `azimuth_deg: true` was read as 1 deg; a boolean, a string or a non-finite number is refused."""
+    path = _write_bad(tmp_path, repo, mutate)
+    with pytest.raises(GazemimicError, match=rf"^{path}: {field.replace('.', '[.]')}: "):
+        load_scenario(path)
+
+
+def test_integers_stand_for_floats(tmp_path, repo):
+    path = _write_bad(tmp_path, repo, _set_first("azimuth_deg", -30, "entities"))
+    assert load_scenario(path).entities[0].azimuth_deg == -30.0
+
+
+@pytest.mark.parametrize("name", ["scenario1", "scenario2"])
+def test_shipped_scenarios_warn_nothing(repo, caplog, name):
+    with caplog.at_level(logging.WARNING):
+        load_scenario(repo / f"data/scenarios/{name}.yaml")
+    assert caplog.records == []
+
+
+@pytest.mark.parametrize(
+    ("event", "expected"),
+    [
+        ({"t": 60.03, "entity": "door", "stimulus": "open", "duration_s": 0.04}, ["duration_s 0.04", "never on"]),
+        ({"t": 7.5, "entity": "door", "stimulus": "close", "duration_s": 1.0}, ["shows 'close' while events[2] shows 'open'"]),
+        ({"t": 2.0, "entity": "w2", "stimulus": "speak", "duration_s": 2.0}, ["person 'w2' is absent for 20 of its 20 steps"]),
+        ({"t": 0.5, "entity": "w1", "stimulus": "converse", "duration_s": 4.0, "with": ["m2"], "turn_s": 2.0},
+         ["person 'm2' is absent"]),
+    ],
+    ids=["event-between-two-steps", "door-opens-and-closes-at-once", "speech-of-an-absent-person",
+         "conversation-with-an-absent-person"],
+)
+def test_suspicious_event_is_a_warning_naming_the_event(tmp_path, repo, caplog, event, expected):
+    """#12 case 12: valid but lost on the step grid, so it loads, with one WARNING naming file and events[i]."""
+    path = _write_bad(tmp_path, repo, lambda d: d["events"].append(event))
+    n = len(yaml.safe_load(path.read_text())["events"]) - 1
+    with caplog.at_level(logging.WARNING, logger="gazemimic.scenario"):
+        load_scenario(path)
+    assert [r.levelno for r in caplog.records] == [logging.WARNING]
+    message = caplog.records[0].getMessage()
+    assert message.startswith(f"{path}: events[{n}] (t={event['t']:g} s, entity '{event['entity']}'")
+    for part in expected:
+        assert part in message

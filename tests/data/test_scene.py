@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -70,3 +72,21 @@ def test_walking_person_moves_linearly_and_absent_person_reads_zero(repo):
     m = feature_matrix(state)
     assert _col(sc, m, "w2_azimuth")[50] == 0 and _col(sc, m, "w2_present")[50] == 0
     assert _col(sc, m, "w2_azimuth")[110] == pytest.approx(40 / 90)
+
+
+@pytest.mark.parametrize("spelling", ["same", "dot", "symlink"])
+def test_scene_refuses_to_overwrite_its_scenario(tmp_path, repo, capsys, monkeypatch, spelling):
+    """#12 case 12: `gazemimic scene X.yaml --out X.yaml` replaced the scenario with Parquet."""
+    scenario = tmp_path / "X.yaml"
+    shutil.copy(repo / "data/scenarios/scenario2.yaml", scenario)
+    before = scenario.read_bytes()
+    monkeypatch.chdir(tmp_path)
+    out = {"same": "X.yaml", "dot": "./sub/../X.yaml", "symlink": "link.parquet"}[spelling]  # dot: same file, other name
+    (tmp_path / "sub").mkdir()
+    if spelling == "symlink":
+        (tmp_path / out).symlink_to(scenario)
+    rc = main(["--params", str(repo / "params.yaml"), "scene", "X.yaml", "--out", out])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "is the scenario file X.yaml itself" in err
+    assert scenario.read_bytes() == before

@@ -7,15 +7,26 @@ should be able to fix a file from one line of output.
 
 from __future__ import annotations
 
+import logging
+import numbers
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictBool, ValidationError, model_validator
 
 from gazemimic.config import read_yaml, validation_message
 from gazemimic.errors import GazemimicError
 
+log = logging.getLogger("gazemimic.scenario")
+
 N_FEATURES = 24
+
+# Every stage allocates (entities x steps) arrays: a million steps is 28 h at 0.1 s and stays within a few
+# hundred MB; `step_s: 1e-7` once grew past 11 GB before anything was refused.
+MAX_STEPS = 1_000_000
+# Step times are rounded to the microsecond on the grid (scene_state), and the headset samples at most
+# every ~8 ms, so a step under a millisecond only repeats samples.
+MIN_STEP_S = 1e-3
 
 # Human stimuli a person can show (Table I). Objects declare their own stimuli in the scenario file.
 PERSON_STIMULI = ("stand", "enter", "exit", "walk", "speak", "wave", "arms_crossed", "point", "converse")
@@ -28,6 +39,16 @@ FeatureKind = Literal["present", "azimuth", "near", "action", "talking", "pointe
 PERSON_FEATURE_KINDS = ("present", "azimuth", "near", "action", "talking", "pointed_at", "moving")
 
 
+def _number(value: object) -> object:
+    # pydantic's lax mode reads YAML `true` as 1 and "30" as 30.0: an author's slip, not a number
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise ValueError(f"must be a number, not {type(value).__name__} {value!r}")
+    return value
+
+
+Number = Annotated[float, BeforeValidator(_number), Field(allow_inf_nan=False)]
+
+
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 
@@ -36,9 +57,9 @@ class Entity(_Model):
     id: str
     kind: Literal["person", "object"]
     label: str = ""
-    azimuth_deg: float = Field(ge=-180, le=180)
-    distance_m: float = Field(gt=0)
-    present: bool = True  # persons only: present at t = 0
+    azimuth_deg: Number = Field(ge=-180, le=180)
+    distance_m: Number = Field(gt=0)
+    present: StrictBool = True  # persons only: present at t = 0
     # objects only: stimulus name -> modalities, e.g. {news: [visual, sound]}
     stimuli: dict[str, list[Literal["visual", "sound"]]] = {}
 
@@ -52,16 +73,16 @@ class Entity(_Model):
 
 
 class Event(_Model):
-    t: float = Field(ge=0, description="onset, seconds from the scenario start")
+    t: Number = Field(ge=0, description="onset, seconds from the scenario start")
     entity: str
     stimulus: str
-    duration_s: float = Field(0.5, gt=0)
-    to_deg: float | None = Field(None, ge=-180, le=180)  # enter / walk / exit: where the person ends up
-    from_deg: float | None = Field(None, ge=-180, le=180)  # enter: where the person appears
-    to_distance_m: float | None = Field(None, gt=0)  # walk straight ahead / away
+    duration_s: Number = Field(0.5, gt=0)
+    to_deg: Number | None = Field(None, ge=-180, le=180)  # enter / walk / exit: where the person ends up
+    from_deg: Number | None = Field(None, ge=-180, le=180)  # enter: where the person appears
+    to_distance_m: Number | None = Field(None, gt=0)  # walk straight ahead / away
     target: str | None = None  # point: the entity pointed at
     with_: list[str] = Field(default_factory=list, alias="with")  # converse: the other speakers
-    turn_s: float = Field(1.5, gt=0)  # converse: length of one speaking turn
+    turn_s: Number = Field(1.5, gt=0)  # converse: length of one speaking turn
 
     @property
     def end(self) -> float:
@@ -79,9 +100,9 @@ class Feature(_Model):
 class Scenario(_Model):
     name: str
     description: str = ""
-    duration_s: float = Field(gt=0)
-    step_s: float = Field(0.1, gt=0)
-    near_m: float = Field(2.5, gt=0, description="closer than this counts as near")
+    duration_s: Number = Field(gt=0)
+    step_s: Number = Field(0.1, ge=MIN_STEP_S)
+    near_m: Number = Field(2.5, gt=0, description="closer than this counts as near")
     entities: list[Entity]
     events: list[Event]
     features: list[Feature]
@@ -101,12 +122,12 @@ class Scenario(_Model):
         return {e.id: e for e in self.entities}
 
 
-def _event_problem(ev: Event, entities: dict[str, Entity], duration_s: float) -> str | None:
+def _event_problem(ev: Event, entities: dict[str, Entity], sc: Scenario) -> str | None:
     ent = entities.get(ev.entity)
     if ent is None:
         return f"unknown entity '{ev.entity}'"
-    if ev.end > duration_s + 1e-9:
-        return f"ends at {ev.end:g} s, beyond the scenario's duration_s {duration_s:g}"
+    if ev.end > sc.duration_s + 1e-9:
+        return f"ends at {ev.end:g} s, beyond the scenario's duration_s {sc.duration_s:g}"
     if ent.kind == "person":
         if ev.stimulus not in PERSON_STIMULI:
             return f"unknown human stimulus '{ev.stimulus}' (one of: {', '.join(PERSON_STIMULI)})"
@@ -120,6 +141,8 @@ def _event_problem(ev: Event, entities: dict[str, Entity], duration_s: float) ->
         if ev.stimulus == "converse":
             if not ev.with_:
                 return "a 'converse' event needs 'with' (the other speakers)"
+            if ev.turn_s < sc.step_s - 1e-9:
+                return f"turn_s {ev.turn_s:g} is shorter than one step ({sc.step_s:g} s): turns would fall between steps"
             for other in ev.with_:
                 if entities.get(other) is None or entities[other].kind != "person":
                     return f"'with' names '{other}', which is not a person of this scenario"
@@ -130,15 +153,20 @@ def _event_problem(ev: Event, entities: dict[str, Entity], duration_s: float) ->
 
 def check_scenario(sc: Scenario, source: object) -> None:
     """Cross-field checks pydantic cannot express; raise one located GazemimicError."""
+    steps = sc.duration_s / sc.step_s
+    # first, so that no stage allocates its (entities x steps) arrays for a scenario it will refuse
+    if steps > MAX_STEPS:
+        raise GazemimicError(f"{source}: duration_s {sc.duration_s:g} / step_s {sc.step_s:g} = {steps:.4g} steps, "
+                             f"more than the {MAX_STEPS:,} a scenario may have (shorten duration_s or raise step_s)")
     entities: dict[str, Entity] = {}
     for i, ent in enumerate(sc.entities):
         if ent.id in entities:
             raise GazemimicError(f"{source}: entities[{i}]: duplicate entity id '{ent.id}'")
         entities[ent.id] = ent
     for i, ev in enumerate(sc.events):
-        problem = _event_problem(ev, entities, sc.duration_s)
+        problem = _event_problem(ev, entities, sc)
         if problem:
-            raise GazemimicError(f"{source}: events[{i}] (t={ev.t:g} s, entity '{ev.entity}', {ev.stimulus}): {problem}")
+            raise GazemimicError(f"{source}: {_where(i, ev)}: {problem}")
     if len(sc.features) != N_FEATURES:
         raise GazemimicError(f"{source}: features: {len(sc.features)} feature columns, the models take exactly {N_FEATURES}")
     seen: set[str] = set()
@@ -156,9 +184,21 @@ def check_scenario(sc: Scenario, source: object) -> None:
                 raise GazemimicError(f"{where}: a 'stimulus' feature needs stimuli declared by object '{ent.id}', got {feat.stimuli}")
         elif ent.kind != "person" and feat.kind != "pointed_at":
             raise GazemimicError(f"{where}: kind '{feat.kind}' applies to persons; objects take 'stimulus' or 'pointed_at'")
-    steps = sc.duration_s / sc.step_s
     if abs(steps - round(steps)) > 1e-6:
         raise GazemimicError(f"{source}: duration_s {sc.duration_s:g} is not a whole number of steps of {sc.step_s:g} s")
+
+
+def _where(i: int, ev: Event) -> str:
+    return f"events[{i}] (t={ev.t:g} s, entity '{ev.entity}', {ev.stimulus})"
+
+
+def warn_scenario(sc: Scenario, source: object) -> None:
+    """One WARNING per event that is valid but likely a slip (scene.event_warnings says which and why)."""
+    # scene_state is the one interpretation of events (scene imports this module, hence the late import)
+    from gazemimic.data.scene import event_warnings
+
+    for i, why in event_warnings(sc):
+        log.warning("%s: %s: %s", source, _where(i, sc.events[i]), why)
 
 
 def load_scenario(path: Path | str) -> Scenario:
@@ -171,4 +211,5 @@ def load_scenario(path: Path | str) -> Scenario:
     except ValidationError as exc:
         raise GazemimicError(validation_message(path, exc)) from None
     check_scenario(sc, path)
+    warn_scenario(sc, path)
     return sc

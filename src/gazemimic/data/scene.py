@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gazemimic.data.scenario import ACTION_CODES, MAX_ACTION_CODE, Event, Scenario, load_scenario
+from gazemimic.data.scenario import ACTION_CODES, MAX_ACTION_CODE, Entity, Event, Scenario, load_scenario
+from gazemimic.errors import GazemimicError
 
 # When two actions overlap, the code shows the more conspicuous one.
 _ACTION_PRIORITY = ("pointing", "waving", "entering", "walking", "conversation", "arms_crossed")
@@ -54,6 +55,10 @@ class SceneState:
         return out
 
 
+def _times(sc: Scenario) -> np.ndarray:
+    return np.round(np.arange(sc.n_steps) * sc.step_s, 6)
+
+
 def _window(times: np.ndarray, start: float, end: float) -> np.ndarray:
     # Half-open [start, end) on the step grid; the epsilon keeps 0.1-step float sums on the right side.
     return (times >= start - 1e-9) & (times < end - 1e-9)
@@ -85,8 +90,55 @@ def _distances(ev: Event, current: float) -> tuple[float, float]:
     return current, ev.to_distance_m if ev.to_distance_m is not None else current
 
 
+def _presence(times: np.ndarray, ent: Entity, motion: list[Event]) -> np.ndarray:
+    """(n_steps,) bool for a person, from its initial `present` and its motion events (sorted by onset)."""
+    present = np.full(len(times), ent.present, dtype=bool)
+    for ev in motion:
+        if ev.stimulus == "enter":
+            present[times >= ev.t - 1e-9] = True
+        elif ev.stimulus == "exit":
+            present[times >= ev.end - 1e-9] = False
+    return present
+
+
+def _motion_events(sc: Scenario, entity_id: str) -> list[Event]:
+    return [ev for ev in sorted(sc.events, key=lambda e: e.t) if ev.entity == entity_id and ev.stimulus in _MOTION]
+
+
+def event_warnings(sc: Scenario) -> list[tuple[int, str]]:
+    """(index, reason) for each event that is valid but likely a slip, in onset order: one that covers no
+    step, one of a person while that person is absent (absent persons read zero), or an object showing
+    two of its stimuli at once (a door that opens and closes)."""
+    times = _times(sc)
+    present = {e.id: _presence(times, e, _motion_events(sc, e.id)) for e in sc.entities if e.kind == "person"}
+    objects = {e.id for e in sc.entities if e.kind == "object"}
+    on: dict[str, list[tuple[int, Event, np.ndarray]]] = {o: [] for o in objects}  # object events still on
+    out = []
+    for i, ev in sorted(enumerate(sc.events), key=lambda pair: pair[1].t):
+        win = _window(times, ev.t, ev.end)
+        if not win.any():
+            # a motion still moves the person (a jump); anything else is simply never on
+            if ev.stimulus not in _MOTION:
+                out.append((i, f"duration_s {ev.duration_s:g} covers no step of {sc.step_s:g} s: it is never on"))
+            continue
+        for who in (ev.entity, *ev.with_):
+            absent = int(np.count_nonzero(~present[who][win])) if who in present else 0
+            if absent:
+                out.append((i, f"person '{who}' is absent for {absent} of its {int(win.sum())} steps "
+                               "(see its enter/exit events): not shown there"))
+        if ev.entity in objects:
+            still_on = [(j, other, w) for j, other, w in on[ev.entity] if other.end > ev.t + 1e-9]
+            for j, other, w in still_on:
+                if other.stimulus != ev.stimulus and (w & win).any():
+                    out.append((i, f"object '{ev.entity}' shows '{ev.stimulus}' while events[{j}] shows "
+                                   f"'{other.stimulus}'"))
+                    break
+            on[ev.entity] = [*still_on, (i, ev, win)]
+    return out
+
+
 def scene_state(sc: Scenario) -> SceneState:
-    times = np.round(np.arange(sc.n_steps) * sc.step_s, 6)
+    times = _times(sc)
     ids = [e.id for e in sc.entities]
     n_e, n_t = len(ids), len(times)
     by_entity: dict[str, list[Event]] = {i: [] for i in ids}
@@ -118,12 +170,7 @@ def scene_state(sc: Scenario) -> SceneState:
         azimuth[i], moving[i] = _motion_track(times, ent.azimuth_deg, motion, _azimuths)
         distance[i], moving_d = _motion_track(times, ent.distance_m, motion, _distances)
         moving[i] |= moving_d
-        present[i] = ent.present
-        for ev in motion:
-            if ev.stimulus == "enter":
-                present[i, times >= ev.t - 1e-9] = True
-            elif ev.stimulus == "exit":
-                present[i, times >= ev.end - 1e-9] = False
+        present[i] = _presence(times, ent, motion)
         for ev in events:
             win = _window(times, ev.t, ev.end)
             if ev.stimulus in _STIMULUS_ACTION:
@@ -134,11 +181,11 @@ def scene_state(sc: Scenario) -> SceneState:
                 members = [ent.id, *ev.with_]
                 for other in ev.with_:
                     masks[other]["conversation"] |= win
-                n_turns = int(np.ceil(ev.duration_s / ev.turn_s - 1e-9))
-                for turn in range(n_turns):
-                    start = ev.t + turn * ev.turn_s
-                    speaker = ids.index(members[turn % len(members)])
-                    talking[speaker] |= _window(times, start, min(start + ev.turn_s, ev.end))
+                # turn k is [t + k turn_s, t + (k+1) turn_s) with _window's epsilon; one pass, not one per
+                # turn, so a long conversation of short turns stays linear in the steps
+                speaker = np.floor((times - ev.t + 1e-9) / ev.turn_s).astype(np.int64) % len(members)
+                for k, member in enumerate(members):
+                    talking[ids.index(member)] |= win & (speaker == k)
             elif ev.stimulus == "point":
                 pointed[ids.index(ev.target)] |= win
     for i, ent in enumerate(sc.entities):
@@ -193,6 +240,8 @@ def write_scene(scenario_path: Path, out: Path) -> Path:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
+    if out.exists() and scenario_path.exists() and out.samefile(scenario_path):
+        raise GazemimicError(f"{out}: is the scenario file {scenario_path} itself; write the scene to another --out")
     sc = load_scenario(scenario_path)
     out.parent.mkdir(parents=True, exist_ok=True)
     pq.write_table(pa.table(scene_columns(sc)), out)
