@@ -221,7 +221,7 @@ def _cmd_pull_model(args: argparse.Namespace) -> None:
     from gazemimic.export.registry import pull_model
     from gazemimic.runtime.card import ModelCard
 
-    path = pull_model(args.scenario, args.alias, Path(args.out))
+    path = pull_model(args.scenario, args.alias, Path(args.out), timeout=args.timeout)
     card = ModelCard.load(path.with_name("model.json"))
     print(f"{path}: {card.scenario}/{card.model}, sha256 {card.onnx_sha256[:12]} verified")
 
@@ -394,6 +394,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", required=True, help="scenario name, e.g. scenario2")
     p.add_argument("--alias", default="champion", help="registry alias (default: %(default)s)")
     p.add_argument("--out", required=True, help="output folder for model.onnx and model.json")
+    p.add_argument("--timeout", type=number(float, **POSITIVE), default=30.0,
+                   help="seconds to wait for a tracking server, in all; no request is retried (default: %(default)g)")
 
     p = add("robot", _cmd_robot, "run the gaze model on a robot: perception -> ONNX -> NAO head yaw, every step")
     p.add_argument("--model", required=True, help="model.onnx with its model.json card beside it (sha256 checked)")

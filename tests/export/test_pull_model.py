@@ -1,0 +1,151 @@
+"""`gazemimic pull-model` when the registry is not there (#12 case 13): a bounded wait, one line, and
+nothing created. (A pull that succeeds is in test_registry.py, against sqlite and a real server.)"""
+
+from __future__ import annotations
+
+import os
+import socket
+import sqlite3
+import time
+from pathlib import Path
+
+import pytest
+
+from gazemimic.cli import build_parser, main
+
+pytestmark = pytest.mark.filterwarnings("ignore")
+
+
+def pull(capsys, out: Path, *extra: str) -> str:
+    """Run pull-model through the CLI; it must fail in one line (exit 2). Returns that line."""
+    capsys.readouterr()
+    rc = main(["pull-model", "--scenario", "scenario2", "--out", str(out), *extra])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2, err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert err.startswith("gazemimic pull-model: error: "), err
+    return err
+
+
+@pytest.fixture
+def empty_cwd(tmp_path, monkeypatch) -> Path:
+    """An empty working directory, with no MLFLOW_* settings from outside."""
+    for key in list(os.environ):
+        if key.startswith("MLFLOW_"):
+            monkeypatch.delenv(key)
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    return work
+
+
+def test_an_unreachable_server_is_one_line_within_the_timeout(empty_cwd, monkeypatch, capsys):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://127.0.0.1:1")  # nothing listens on port 1: refused
+    start = time.monotonic()
+    err = pull(capsys, empty_cwd / "out", "--timeout", "3")
+    assert time.monotonic() - start < 20, err  # MLflow's own retries went on for minutes
+    assert "http://127.0.0.1:1" in err and "cannot reach" in err, err
+    assert list(empty_cwd.iterdir()) == []
+    # MLflow's HTTP settings were only borrowed for the call
+    assert not [k for k in os.environ if k.startswith("MLFLOW_HTTP_REQUEST")]
+
+
+def test_a_server_that_never_answers_is_given_up_after_the_timeout(empty_cwd, monkeypatch, capsys):
+    # accepts connections (the kernel's backlog) but never says a word
+    with socket.socket() as silent:
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(8)
+        monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{silent.getsockname()[1]}")
+        monkeypatch.setenv("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "5")  # a user's own setting: restored afterwards
+        start = time.monotonic()
+        err = pull(capsys, empty_cwd / "out", "--timeout", "2")
+        elapsed = time.monotonic() - start
+    assert 1.5 < elapsed < 20, (elapsed, err)  # MLflow's default: 120 s per request, retried
+    assert "no answer within 2 s" in err, err
+    assert os.environ["MLFLOW_HTTP_REQUEST_MAX_RETRIES"] == "5" and "MLFLOW_HTTP_REQUEST_TIMEOUT" not in os.environ
+    assert list(empty_cwd.iterdir()) == []
+
+
+@pytest.mark.parametrize("where", ["default", "nested"])
+def test_no_registry_is_one_line_and_creates_nothing(empty_cwd, monkeypatch, capsys, where):
+    if where == "nested":
+        db = empty_cwd / "no" / "such" / "mlflow.db"
+        monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{db}")
+    else:
+        db = Path.cwd() / "mlflow.db"  # the default store, sqlite:///mlflow.db
+    err = pull(capsys, empty_cwd / "out")
+    assert f"no registry at {db}" in err and "gazemimic register" in err and "MLFLOW_TRACKING_URI" in err, err
+    assert list(empty_cwd.iterdir()) == []  # no mlflow.db, no parent folders, no --out, no mlruns
+
+
+def test_a_corrupt_or_foreign_sqlite_file_is_one_line_and_left_as_it_was(empty_cwd, capsys):
+    db = Path.cwd() / "mlflow.db"
+    junk = os.urandom(4096)
+    db.write_bytes(junk)
+    err = pull(capsys, empty_cwd / "out")
+    assert f"{db}: not a readable sqlite store" in err, err
+    assert db.read_bytes() == junk
+
+    db.write_bytes(b"")  # sqlite takes an empty file for an empty database: MLflow would build its tables in it
+    err = pull(capsys, empty_cwd / "out")
+    assert f"{db}: not an MLflow model registry" in err, err
+    assert db.read_bytes() == b""
+
+    db.unlink()
+    with sqlite3.connect(db) as con:
+        con.execute("CREATE TABLE frames (t REAL)")
+    before = db.read_bytes()
+    err = pull(capsys, empty_cwd / "out")
+    assert f"{db}: not an MLflow model registry" in err, err
+    assert db.read_bytes() == before
+    assert sorted(p.name for p in empty_cwd.iterdir()) == ["mlflow.db"]
+
+
+@pytest.mark.parametrize("uri", ["ftp://x/y", "foo:bar", "mlflow.db", "postgresql://h/db"])
+def test_an_unsupported_tracking_uri_is_one_line_naming_the_schemes(empty_cwd, monkeypatch, capsys, uri):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
+    err = pull(capsys, empty_cwd / "out")
+    assert f"MLFLOW_TRACKING_URI {uri}" in err and "sqlite:///" in err and "http://" in err and "https://" in err, err
+    assert list(empty_cwd.iterdir()) == []
+
+
+def test_an_out_that_is_not_a_writable_folder_is_refused_before_the_registry(empty_cwd, monkeypatch, capsys):
+    # a server that would hold the call for the whole --timeout: refused before it is asked anything
+    with socket.socket() as silent:
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(8)
+        monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{silent.getsockname()[1]}")
+        file = empty_cwd / "taken"
+        file.write_text("x")
+        start = time.monotonic()
+        err = pull(capsys, file, "--timeout", "60")
+        assert f"{file}: not a folder" in err, err
+        err = pull(capsys, file / "sub")
+        assert f"{file / 'sub'}: {file} is not a folder" in err, err
+        assert time.monotonic() - start < 20
+    assert file.read_text() == "x"
+
+
+@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root writes into read-only folders")
+def test_an_out_in_a_read_only_folder_is_refused(empty_cwd, capsys):
+    locked = empty_cwd / "locked"
+    locked.mkdir()
+    locked.chmod(0o555)
+    try:
+        err = pull(capsys, locked / "out")
+    finally:
+        locked.chmod(0o755)
+    assert f"{locked / 'out'}: cannot write in {locked}" in err, err
+    assert list(locked.iterdir()) == []
+
+
+@pytest.mark.parametrize("value", ["nan", "inf", "0", "-1", "abc"])
+def test_the_timeout_refuses_non_finite_and_non_positive_values(value, capsys):
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args(["pull-model", "--scenario", "s", "--out", "o", f"--timeout={value}"])
+    assert exc.value.code == 2
+    assert "argument --timeout:" in capsys.readouterr().err
+
+
+def test_the_timeout_defaults_to_30_s():
+    assert build_parser().parse_args(["pull-model", "--scenario", "s", "--out", "o"]).timeout == 30.0
