@@ -27,6 +27,10 @@ simulate:
 ingest:
   # More than this share of quarantined files fails the stage (a sign the profile is wrong).
   max_bad_fraction: 0.25
+  # A file that loses more than this share of its rows is kept but marked degraded (a WARNING).
+  max_drop_fraction: 0.2
+  # Decompressed megabytes one log may have; a bigger one (a gzip bomb, a video) is quarantined unread.
+  max_file_mb: 512
   # The format profile of the logs in data.raw_dir: a mapping like this one, or the path of a
   # profile file such as data/formats/quest2_center_eye.yaml.
   format:
@@ -161,7 +165,7 @@ runtime:
   conversation_window_s: 2.5  # two present people who both spoke within this are in conversation
   reconnect_initial_s: 0.25 # NAO reconnect backoff: doubles from this up to reconnect_max_s
   reconnect_max_s: 5.0
-  udp_max_per_step: 512     # Kinect datagrams read per step at most
+  udp_max_per_step: 512     # Kinect datagrams parsed per step at most (the newest; older ones are skipped as stale)
 
 package:
   # `gazemimic package` (the dvc stage `package`): the robot runtime image, built with docker (when its

@@ -1,19 +1,27 @@
 """Benchmark: the ingest stage against a bare pandas.read_csv of the same simulated study.
 
-    .venv/bin/python bench/ingest.py [--rows 2000000] [--files 40] [--repeat 3]
+    .venv/bin/python bench/ingest.py [--rows 2000000] [--files 40] [--repeat 3] [--memory-rows 1300000]
 
 Writes a study in the default simulated format (header time_s,yaw_deg,pitch_deg,roll_deg,tracked;
 Quest 2 at ~72 Hz; Unity euler angles in [0, 360) with 4 decimals) to a temporary folder, then times
 (best of --repeat) our ingest of the folder, validation and the Parquet write included, and
 pandas.read_csv of every file (parsing only). Prints rows/s for both and the ratio ingest / pandas;
 the target is >= 1.0.
+
+Then memory: one log of --memory-rows rows (~50 MB), clean, with one bad value (the per-column text
+fallback) and gzipped, each ingested in a fresh process after a warm-up ingest of a small file, so the
+figure is what the log itself costs, not the libraries' start-up. Prints the peak RSS increase and its
+ratio to the file's (decompressed) size; the target is < 4x.
 """
 
 from __future__ import annotations
 
 import argparse
+import gzip
 import logging
 import os
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -57,6 +65,59 @@ def write_study(folder: Path, rows: int, files: int, seed: int = 0) -> list[Path
     return paths
 
 
+# VmHWM, not ru_maxrss: a child's ru_maxrss starts at its parent's peak. Writing 5 to clear_refs resets
+# VmHWM to the current RSS (Linux), so the peak after it is the ingest's own.
+_MEASURE = """
+import sys, tempfile
+from pathlib import Path
+from gazemimic.config import load_params
+from gazemimic.data.ingest import run_ingest
+profile = load_params(sys.argv[3]).ingest.profile()
+warm = Path(tempfile.mkdtemp()) / "warm"
+warm.mkdir()
+rows = "".join(f"{i / 72:.5f},{i % 360}.5,1.0,2.0,1\\n" for i in range(5000))
+(warm / "P01.csv").write_text("time_s,yaw_deg,pitch_deg,roll_deg,tracked\\n" + rows + "9.9,abc,1,1,1\\n")
+run_ingest(warm, warm.parent / "out", profile, max_bad_fraction=0.25)  # every code path warm
+def status(key):
+    line = next(x for x in open("/proc/self/status") if x.startswith(key + ":"))
+    return int(line.split()[1]) * 1024
+Path("/proc/self/clear_refs").write_text("5")
+before = status("VmRSS")
+run_ingest(Path(sys.argv[1]), Path(sys.argv[2]), profile, max_bad_fraction=0.25)
+print(status("VmHWM") - before)
+"""
+
+
+def peak_increase(src: Path, out: Path) -> int:
+    """Bytes the ingest of `src` adds to a warmed-up process's peak RSS (a fresh process per call)."""
+    run = subprocess.run([sys.executable, "-c", _MEASURE, str(src), str(out), str(REPO / "params.yaml")],
+                         capture_output=True, text=True, check=True)
+    return int(run.stdout.strip().splitlines()[-1])
+
+
+def memory(tmp: Path, rows: int) -> None:
+    one = tmp / "one"
+    one.mkdir()
+    (log,) = write_study(one, rows, 1)
+    size = log.stat().st_size
+    cases = {"clean": one}
+    lines = log.read_bytes().split(b"\n")
+    lines[len(lines) // 2] = b"1.0,abc,1,1,1"  # one bad value: the yaw column is read again as text
+    bad = tmp / "bad"
+    bad.mkdir()
+    (bad / log.name).write_bytes(b"\n".join(lines))
+    cases["one bad value"] = bad
+    gz = tmp / "gz"
+    gz.mkdir()
+    (gz / (log.name + ".gz")).write_bytes(gzip.compress(log.read_bytes(), compresslevel=1))
+    cases["gzipped"] = gz
+    del lines
+    print(f"memory: one log of {rows:,} rows, {size / 1e6:.1f} MB of CSV")
+    for name, src in cases.items():
+        extra = peak_increase(src, tmp / f"out-{name.replace(' ', '-')}")
+        print(f"  {name:14s} peak RSS +{extra / 1e6:6.1f} MB = {extra / size:.2f}x the file  (target < 4x)")
+
+
 def best_of(repeat: int, fn: Callable[[], object]) -> tuple[float, float]:
     """(wall seconds, CPU seconds of this process) of the fastest of `repeat` runs.
 
@@ -75,6 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rows", type=int, default=2_000_000, help="rows in the whole study (default: %(default)s)")
     ap.add_argument("--files", type=int, default=40, help="participants / files (default: %(default)s)")
     ap.add_argument("--repeat", type=int, default=3, help="best of this many runs (default: %(default)s)")
+    ap.add_argument("--memory-rows", type=int, default=1_300_000, help="rows of the memory case's log (default: %(default)s)")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     profile = load_params(REPO / "params.yaml").ingest.profile()
@@ -99,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"ingest (validate + Parquet): {t_ours:.3f} s ({cpu_ours:.3f} s CPU)  {args.rows / t_ours:,.0f} rows/s")
     print(f"pandas.read_csv (parse only): {t_pandas:.3f} s ({cpu_pandas:.3f} s CPU)  {args.rows / t_pandas:,.0f} rows/s")
     print(f"ratio ingest / pandas (rows/s): {t_pandas / t_ours:.2f}  (target >= 1.0)")
+    with tempfile.TemporaryDirectory(prefix="gazemimic-bench-mem-") as tmp:
+        memory(Path(tmp), args.memory_rows)
     return 0
 
 

@@ -81,7 +81,9 @@ def _cmd_ingest(args: argparse.Namespace) -> int:
 
     params = _params(args)
     profile = load_format_profile(Path(args.format)) if args.format else params.ingest.profile()
-    return run_ingest(Path(args.input), Path(args.output), profile, max_bad_fraction=params.ingest.max_bad_fraction)
+    ing = params.ingest
+    return run_ingest(Path(args.input), Path(args.output), profile, max_bad_fraction=ing.max_bad_fraction,
+                      max_drop_fraction=ing.max_drop_fraction, max_file_mb=ing.max_file_mb)
 
 
 def _cmd_frames(args: argparse.Namespace) -> None:

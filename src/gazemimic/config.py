@@ -7,10 +7,10 @@ error naming the key instead of a silently ignored setting.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
 from gazemimic.errors import GazemimicError
 
@@ -21,9 +21,20 @@ class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+def _not_a_bool(value: Any) -> Any:
+    if isinstance(value, bool):
+        raise ValueError("a number is required, not true/false")
+    return value
+
+
+# A real number: YAML's true/false and .nan/.inf are refused (pydantic would read true as 1).
+FiniteNumber = Annotated[float, Field(allow_inf_nan=False), BeforeValidator(_not_a_bool)]
+
+
 # --- ingest -----------------------------------------------------------------------------------
 
-ColumnRef = str | int
+# A header name, or a 0-based index; strict, so `time: true` is not read as column 1.
+ColumnRef = Annotated[str, Field(strict=True, min_length=1)] | Annotated[int, Field(strict=True, ge=0, le=10_000)]
 
 
 class FormatColumns(_Section):
@@ -58,14 +69,15 @@ class FormatColumns(_Section):
 class FormatProfile(_Section):
     """How one lab's head-tracking logs are laid out (see the README, 'Format profiles')."""
 
-    delimiter: Literal["auto", ",", ";", "\t", " "] = "auto"
-    header: bool = True
-    skip_rows: int = Field(0, ge=0)
+    # Every key is required: a forgotten `time_unit` silently read as seconds would scale every time.
+    delimiter: Literal["auto", ",", ";", "\t", " "]
+    header: Annotated[bool, Field(strict=True)]
+    skip_rows: Annotated[int, Field(strict=True, ge=0, le=10_000)]
     columns: FormatColumns
-    time_unit: Literal["s", "ms", "us", "ns", "dotnet_ticks"] = "s"
-    angle_unit: Literal["deg", "rad"] = "deg"
-    time_origin: Literal["first_sample", "file"] = "first_sample"
-    yaw_offset_deg: float = 0.0
+    time_unit: Literal["s", "ms", "us", "ns", "dotnet_ticks"]
+    angle_unit: Literal["deg", "rad"]
+    time_origin: Literal["first_sample", "file"]
+    yaw_offset_deg: FiniteNumber = Field(ge=-360, le=360)
 
     @model_validator(mode="after")
     def _indices_without_header(self) -> FormatProfile:
@@ -79,6 +91,10 @@ class FormatProfile(_Section):
 
 class IngestParams(_Section):
     max_bad_fraction: float = Field(0.25, ge=0.0, le=1.0)
+    # A file that loses more than this share of its rows is kept but marked `degraded` (a WARNING).
+    max_drop_fraction: float = Field(0.2, ge=0.0, le=1.0)
+    # Decompressed bytes one file may have; more is quarantined unread (a gzip bomb, a wrong folder).
+    max_file_mb: float = Field(512.0, gt=0, le=1_000_000)
     # Either the profile itself or the path of a profile YAML file (e.g. data/formats/my_lab.yaml).
     format: FormatProfile | str
 
@@ -226,7 +242,7 @@ class RuntimeParams(_Section):
     # robot connection
     reconnect_initial_s: float = Field(0.25, gt=0)
     reconnect_max_s: float = Field(5.0, gt=0)
-    udp_max_per_step: int = Field(512, ge=1)  # datagrams read per step at most (a flood cannot stall the loop)
+    udp_max_per_step: int = Field(512, ge=1)  # Kinect datagrams parsed per step at most, the newest; older ones: stale
 
 
 class PackageParams(_Section):

@@ -25,8 +25,16 @@ QUEST2_PROFILE = REPO / "data" / "formats" / "quest2_center_eye.yaml"
 SEMICOLON_PROFILE = REPO / "data" / "formats" / "example_semicolon_ms_rad.yaml"
 HEADER = "time_s,yaw_deg,pitch_deg,roll_deg,tracked"
 
-DEFAULT = FormatProfile(columns=FormatColumns(time="time_s", yaw="yaw_deg", pitch="pitch_deg", roll="roll_deg", tracked="tracked"))
-QUATERNION = FormatProfile(columns=FormatColumns(time="t", qx="qx", qy="qy", qz="qz", qw="qw"))
+
+def make_profile(columns: FormatColumns, **keys: object) -> FormatProfile:
+    """A profile with every required key: the simulated format's values unless given."""
+    base = {"delimiter": "auto", "header": True, "skip_rows": 0, "time_unit": "s", "angle_unit": "deg",
+            "time_origin": "first_sample", "yaw_offset_deg": 0.0}
+    return FormatProfile(columns=columns, **{**base, **keys})
+
+
+DEFAULT = make_profile(FormatColumns(time="time_s", yaw="yaw_deg", pitch="pitch_deg", roll="roll_deg", tracked="tracked"))
+QUATERNION = make_profile(FormatColumns(time="t", qx="qx", qy="qy", qz="qz", qw="qw"))
 
 
 def good_row(i: int, t0: float = 0.0) -> str:
@@ -161,16 +169,19 @@ def test_every_rule_in_one_file_with_crlf(tmp_path: Path) -> None:
         "0.250,7,1,0,1",  # backwards, line 7
         good_row(4),
         "0.500,5,1,0,0",  # tracking lost, line 9
-        *[good_row(i) for i in range(6, 10)],
-        "1.0,3",  # truncated final line, line 14
+        "x" * 70_000,  # overlong, line 10
+        *[good_row(i) for i in range(6, 8)],
+        "1e308,5,1,0,1",  # outlier timestamp, line 13
+        *[good_row(i) for i in range(8, 10)],
+        "1.0,3",  # truncated final line, line 16
     ]
     text = (HEADER + "\r\n" + "\r\n".join(lines)).encode()
     report, samples = ingest(tmp_path, {"P01.csv": text, "P02.csv": good_log(5)})
     p1 = file_entry(report, "P01.csv")
-    assert p1["rows_read"] == 13 and p1["rows_kept"] == 8
+    assert p1["rows_read"] == 15 and p1["rows_kept"] == 8
     assert p1["dropped"] == {rule: 1 for rule in RULES}
     assert [e["rule"] for e in p1["examples"]] == list(RULES)
-    assert rows_of(samples, "P01") == [2, 3, 5, 8, 10, 11, 12, 13]
+    assert rows_of(samples, "P01") == [2, 3, 5, 8, 11, 12, 14, 15]
 
 
 def test_quaternion_norm_off_is_tracking_lost(tmp_path: Path) -> None:
@@ -223,7 +234,7 @@ def test_first_sample_origin_skips_dropped_first_rows_and_offset_wraps(tmp_path:
 
 
 def test_file_time_origin_and_unmapped_pitch_roll_are_zero(tmp_path: Path) -> None:
-    profile = FormatProfile(columns=FormatColumns(time="time_s", yaw="yaw_deg"), time_origin="file")
+    profile = make_profile(FormatColumns(time="time_s", yaw="yaw_deg"), time_origin="file")
     _, s = ingest(tmp_path, {"P01.csv": good_log(4, t0=100.0), "P02.csv": good_log(3)}, profile)
     assert s["time_s"][:4] == pytest.approx([100.0, 100.1, 100.2, 100.3])
     assert set(s["pitch_deg"]) == {0.0} and set(s["roll_deg"]) == {0.0}
@@ -258,7 +269,7 @@ def test_semicolon_ms_rad_profile(tmp_path: Path) -> None:
 
 
 def test_tab_and_space_runs_without_header(tmp_path: Path) -> None:
-    profile = FormatProfile(header=False, columns=FormatColumns(time=0, yaw=2), delimiter="auto")
+    profile = make_profile(FormatColumns(time=0, yaw=2), header=False)
     spaced = "  0.0   99   10.5\n 0.1  99    20.25  \n0.2 99 30\n"
     tabbed = "0.0\t99\t10.5\n0.1\t99\t20.25\n0.2\t99\t30\n"
     _, s = ingest(tmp_path, {"A.txt": spaced, "B.txt": tabbed}, profile)
@@ -268,7 +279,7 @@ def test_tab_and_space_runs_without_header(tmp_path: Path) -> None:
 
 
 def test_dotnet_ticks_keep_100ns_resolution(tmp_path: Path) -> None:
-    profile = FormatProfile(header=False, columns=FormatColumns(time=0, yaw=1), time_unit="dotnet_ticks")
+    profile = make_profile(FormatColumns(time=0, yaw=1), header=False, time_unit="dotnet_ticks")
     base = 638423032246286780
     text = "".join(f"{base + k},{i}\n" for i, k in enumerate([0, 1, 3, 10_000_001]))
     _, s = ingest(tmp_path, {"A.txt": text, "B.txt": text}, profile)
@@ -276,7 +287,7 @@ def test_dotnet_ticks_keep_100ns_resolution(tmp_path: Path) -> None:
 
 
 def test_bad_value_in_integer_time_falls_back_per_row(tmp_path: Path) -> None:
-    profile = FormatProfile(header=False, columns=FormatColumns(time=0, yaw=1), time_unit="ns")
+    profile = make_profile(FormatColumns(time=0, yaw=1), header=False, time_unit="ns")
     text = "1000000000,1\n1000000001.5,2\n1000000002,3\nnope,4\n1000000004,5\n"
     report, s = ingest(tmp_path, {"A.txt": text, "B.txt": "1,1\n2,2\n"}, profile)
     a = file_entry(report, "A.txt")

@@ -99,6 +99,7 @@ def write_log(v: dict) -> tuple[bytes, FormatProfile, np.ndarray]:
         columns=FormatColumns(**mapping),
         time_unit=v["time_unit"],
         angle_unit=v["angle_unit"],
+        time_origin="first_sample",
         yaw_offset_deg=v["yaw_offset_deg"],
     )
     return text.encode(), profile, expected_t

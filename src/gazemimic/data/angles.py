@@ -17,12 +17,14 @@ FloatArray = npt.NDArray[np.float64]
 QUATERNION_NORM_TOLERANCE = 1e-3
 
 
-def wrap180(deg: npt.ArrayLike) -> FloatArray:
+def wrap180(deg: npt.ArrayLike, *, in_place: bool = False) -> FloatArray:
     """Map angles in degrees to (-180, 180]: ((a + 180) mod 360) - 180, with -180 reported as 180.
 
-    NaN stays NaN. Works on scalars and arrays (always returns an ndarray of float64).
+    NaN stays NaN. Works on scalars and arrays (always returns an ndarray of float64). in_place: `deg`
+    is a float64 array the caller no longer needs, wrapped and returned without a copy.
     """
-    out = np.array(deg, dtype=np.float64)  # a copy, so the steps below can work in place (2x faster)
+    # a copy unless allowed, so the steps below can work in place (2x faster)
+    out = deg if in_place and isinstance(deg, np.ndarray) and deg.dtype == np.float64 else np.array(deg, dtype=np.float64)
     out += 180.0
     np.mod(out, 360.0, out=out)
     out -= 180.0

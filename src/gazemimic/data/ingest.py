@@ -10,29 +10,46 @@ cleaned row by row, and the kept rows of all files go to one `samples.parquet`:
 
 When the profile maps no pitch or roll column, those columns are written as 0.0.
 
+Which entries are read. Every entry is looked at without being opened: a symbolic link that resolves
+outside the input folder is quarantined by name, never read or copied; a dangling link, a folder, a
+FIFO or a device named like a log is listed as `skipped` with its reason (and does not count as a
+file); a file whose participant id is not SAFE_PARTICIPANT (1-64 ASCII letters, digits, `_ . -`) is
+quarantined. A file over `ingest.max_file_mb` (decompressed; a .gz is inflated only that far) is
+quarantined unread. Names are shown escaped (`display_name`), so a newline or a byte that is not
+UTF-8 in a name cannot break a log line or the report.
+
 Cleaning rules. Each dropped row is attributed to the FIRST rule it fails, in this fixed order
 (`RULES`), and counted per file in ingest_report.json:
 
-1. truncated_final_line  the last physical line has no newline terminator and has the wrong number of
+1. overlong_line         a line over MAX_LINE_BYTES (64 KiB; a log line is well under 1 KiB).
+2. truncated_final_line  the last physical line has no newline terminator and has the wrong number of
                          fields or a field that does not parse (a logger stopped mid-write).
-2. unparseable           the wrong number of fields, an empty line, or a mapped field that is empty,
+3. unparseable           the wrong number of fields, an empty line, or a mapped field that is empty,
                          not a number (an integer for ns / dotnet_ticks times; 0/1 or true/false for
-                         `tracked`) or not finite.
-3. duplicate_timestamp   the same time as an earlier row (the first one is kept).
-4. backwards_timestamp   a time not after the latest earlier row's (the out-of-order rows are dropped,
+                         `tracked`), not finite, or an angle beyond +-MAX_ABS_ANGLE (1e4).
+4. outlier_timestamp     a glitched time: up to MAX_OUTLIER_RUN rows more than TIME_JUMP_S (1 s) outside
+                         the times of the rows around them, or a last row an hour after the one before.
+5. duplicate_timestamp   the same time as an earlier row (the first one is kept).
+6. backwards_timestamp   a time not after the latest earlier row's (the out-of-order rows are dropped,
                          the rows after them are kept once time passes the latest again).
-5. tracking_lost         `tracked` false, a quaternion whose norm is off 1 by more than 1e-3, or an
+7. tracking_lost         `tracked` false, a quaternion whose norm is off 1 by more than 1e-3, or an
                          orientation repeated bit-for-bit over 0.5 s or more (the first row of such a run
                          is the last real pose and is kept; its held copies are dropped).
 
-Rules 3-5 only look at the rows that passed the rules before them, so for example a frozen run is
+Rules 4-7 only look at the rows that passed the rules before them, so for example a frozen run is
 measured on rows that are already in time order. For every file, rows kept + rows dropped = rows read
 (every physical line after `skip_rows` and the header), checked in code.
+
+A logger restart (time goes back by more than 1 s and goes on from there for RESTART_MIN_ROWS rows)
+quarantines the file: its two parts cannot be placed on one timeline without guessing the gap. A file
+that keeps rows but loses more than `ingest.max_drop_fraction` of them is `degraded`: written, and
+named with its main rule in a WARNING and in the report. A file of euler yaw that all lies within
++-2 pi under `angle_unit: deg` gets a "looks like radians" warning in the report.
 
 A file that cannot be used at all (empty, not text, a column the profile maps is missing, no row
 survives the rules) is quarantined: copied to OUTPUT/quarantine/ with its reason in the report. The
 stage fails, after writing the report, only when no file is usable or more than `max_bad_fraction`
-of the files are quarantined.
+of the files are quarantined. An output folder that cannot be written is refused before any work.
 """
 
 from __future__ import annotations
@@ -41,14 +58,17 @@ import csv
 import gzip
 import json
 import logging
+import math
 import os
 import re
 import shutil
+import stat
+import tempfile
 import zlib
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -66,15 +86,17 @@ from gazemimic.errors import GazemimicError, located
 log = logging.getLogger("gazemimic.ingest")
 
 RULES: tuple[str, ...] = (
+    "overlong_line",
     "truncated_final_line",
     "unparseable",
+    "outlier_timestamp",
     "duplicate_timestamp",
     "backwards_timestamp",
     "tracking_lost",
 )
 # Row codes: 0 = kept, i + 1 = dropped by RULES[i].
 _KEPT = 0
-_TRUNCATED, _UNPARSEABLE, _DUPLICATE, _BACKWARDS, _TRACKING = range(1, len(RULES) + 1)
+_OVERLONG, _TRUNCATED, _UNPARSEABLE, _OUTLIER, _DUPLICATE, _BACKWARDS, _TRACKING = range(1, len(RULES) + 1)
 
 SAMPLES_FILE = "samples.parquet"
 REPORT_FILE = "ingest_report.json"
@@ -83,6 +105,17 @@ INPUT_SUFFIXES: tuple[str, ...] = (".csv.gz", ".csv", ".txt")
 
 EXAMPLES_PER_RULE = 3
 FROZEN_MIN_S = 0.5
+# A log line is well under 1 KiB; a longer one is damage (and would straddle pyarrow's read blocks).
+MAX_LINE_BYTES = 1 << 16
+# |angle| beyond this is no head pose in any unit (Unity writes [0, 360) degrees, or radians).
+MAX_ABS_ANGLE = 1e4
+# A time this far outside the times around it is a glitch or a restart, not clock jitter.
+TIME_JUMP_S = 1.0
+MAX_OUTLIER_RUN = 3  # at most this many glitched rows in a row are dropped as outliers
+LAST_ROW_GAP_S = 3600.0  # a last row this long after the one before it is a glitch, not a pause
+RESTART_MIN_ROWS = 10  # a jump back followed by at least this many rows is a logger restart
+# Participant ids become file names, log lines and Parquet values downstream.
+SAFE_PARTICIPANT = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 
 SAMPLES_SCHEMA = pa.schema(
     [
@@ -121,6 +154,10 @@ class Unusable(Exception):
     """A file that cannot be used at all; the message is the quarantine reason."""
 
 
+class LineTooLong(Exception):
+    """pyarrow met a line longer than its read block: blank the over-long lines and read again."""
+
+
 # --- report ---------------------------------------------------------------------------------------
 
 
@@ -139,12 +176,13 @@ class DropExample:
 class FileReport:
     file: str
     participant: str
-    status: str  # "ok" | "quarantined"
+    status: str  # "ok" | "degraded" (kept, but lost more than max_drop_fraction) | "quarantined" | "skipped"
     reason: str | None
     rows_read: int
     rows_kept: int
     dropped: dict[str, int]
     examples: list[DropExample] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         # The accounting promise of the stage: nothing is dropped without being counted.
@@ -157,6 +195,10 @@ class FileReport:
     def rows_dropped(self) -> int:
         return sum(self.dropped.values())
 
+    @property
+    def usable(self) -> bool:
+        return self.status in ("ok", "degraded")
+
     def to_json(self) -> dict[str, Any]:
         return {
             "file": self.file,
@@ -167,6 +209,7 @@ class FileReport:
             "rows_kept": self.rows_kept,
             "dropped": dict(self.dropped),
             "examples": [e.to_json() for e in self.examples],
+            "warnings": list(self.warnings),
         }
 
 
@@ -174,8 +217,8 @@ def _no_drops() -> dict[str, int]:
     return dict.fromkeys(RULES, 0)
 
 
-def quarantined_report(file: str, participant: str, reason: str) -> FileReport:
-    return FileReport(file, participant, "quarantined", reason, 0, 0, _no_drops())
+def quarantined_report(file: str, participant: str, reason: str, status: str = "quarantined") -> FileReport:
+    return FileReport(file, participant, status, reason, 0, 0, _no_drops())
 
 
 # --- files ------------------------------------------------------------------------------------------
@@ -192,23 +235,90 @@ def participant_id(file_name: str) -> str:
             return name
 
 
-def list_input_files(input_dir: Path) -> list[Path]:
-    """The logs in a folder, sorted by name so the output order does not depend on the file system."""
-    return sorted(p for p in input_dir.iterdir() if p.is_file() and p.name.lower().endswith(INPUT_SUFFIXES))
+def display_name(name: str) -> str:
+    """A file name as one printable UTF-8 line: bytes that are not UTF-8 as \\xNN, control characters
+    escaped. The report, the log and the quarantine copy all use it."""
+    text = os.fsencode(name).decode("utf-8", "backslashreplace")
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in text)
 
 
-def read_source(path: Path) -> bytes:
-    """The file's bytes, decompressed for .gz."""
+@dataclass(frozen=True)
+class InputEntry:
+    """One `*.csv`, `*.txt` or `*.csv.gz` entry of the input folder, and what the stage does with it."""
+
+    path: Path
+    name: str  # display_name(path.name)
+    problem: str | None = None  # why it is not read; None: read it
+    status: str = "quarantined"  # for a problem: "quarantined" (a log that is refused) or "skipped" (not a log)
+    copyable: bool = True  # may be copied into quarantine/ (never a link out of the input folder)
+
+    def report(self) -> FileReport:
+        return quarantined_report(self.name, display_name(participant_id(self.path.name)), self.problem or "", self.status)
+
+
+_NOT_REGULAR = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
+                (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
+
+
+def input_entry(path: Path, root: Path) -> InputEntry:
+    """Decide, without opening it, whether an entry is read: a FIFO would block, a link may lead anywhere."""
+    name = display_name(path.name)
     try:
-        raw = path.read_bytes()
+        st = path.lstat()
+        if stat.S_ISLNK(st.st_mode):
+            target = Path(os.path.realpath(path))
+            if not os.path.lexists(target) or not target.exists():
+                return InputEntry(path, name, "a dangling symbolic link", "skipped", False)
+            if not target.is_relative_to(root):
+                return InputEntry(path, name, f"a symbolic link to {display_name(str(target))}, outside the input "
+                                              "folder: not read", "quarantined", False)
+            st = target.stat()
+    except OSError as exc:
+        return InputEntry(path, name, f"cannot inspect: {exc.strerror or exc}", "skipped", False)
+    kind = next((what for test, what in _NOT_REGULAR if test(st.st_mode)), None)
+    if kind is not None or not stat.S_ISREG(st.st_mode):
+        return InputEntry(path, name, f"{kind or 'not a regular file'}, not a log file", "skipped", False)
+    pid = participant_id(path.name)
+    if not SAFE_PARTICIPANT.fullmatch(pid):
+        return InputEntry(path, name, f"participant id '{display_name(pid)}' is not safe: an id is 1-64 ASCII letters, "
+                                      "digits, '_', '.' or '-', starting with a letter or digit (rename the file)")
+    return InputEntry(path, name)
+
+
+def list_inputs(input_dir: Path) -> list[InputEntry]:
+    """The log entries of a folder, sorted by name so the output order does not depend on the file system."""
+    root = input_dir.resolve()
+    paths = sorted(p for p in input_dir.iterdir() if p.name.lower().endswith(INPUT_SUFFIXES))
+    return [input_entry(p, root) for p in paths]
+
+
+def list_input_files(input_dir: Path) -> list[Path]:
+    """The logs the stage reads."""
+    return [e.path for e in list_inputs(input_dir) if e.problem is None]
+
+
+def _too_big(limit: int) -> Unusable:
+    return Unusable(f"more than {limit / 1e6:g} MB of data (ingest.max_file_mb): not read")
+
+
+def read_source(path: Path, max_bytes: int | None = None) -> bytes:
+    """The file's bytes, decompressed for .gz, refused unread beyond max_bytes (decompressed)."""
+    gz = path.name.lower().endswith(".gz")
+    try:
+        if max_bytes is not None and not gz and path.stat().st_size > max_bytes:
+            raise _too_big(max_bytes)
+        if not gz:
+            return path.read_bytes()
+        with gzip.open(path, "rb") as f:
+            # a bounded read: a 2 MB bomb that inflates to 4 GB never gets its 4 GB
+            data = f.read(max_bytes + 1) if max_bytes is not None else f.read()
+    except (EOFError, zlib.error, gzip.BadGzipFile) as exc:
+        raise Unusable(f"not a valid gzip file: {exc}") from None
     except OSError as exc:
         raise Unusable(f"cannot read: {exc.strerror or exc}") from None
-    if path.name.lower().endswith(".gz"):
-        try:
-            return gzip.decompress(raw)
-        except (OSError, EOFError, zlib.error) as exc:
-            raise Unusable(f"not a valid gzip file: {exc}") from None
-    return raw
+    if max_bytes is not None and len(data) > max_bytes:
+        raise _too_big(max_bytes)
+    return data
 
 
 def looks_binary(head: bytes) -> bool:
@@ -307,7 +417,7 @@ class Layout:
 def find_layout(data: bytes, profile: FormatProfile) -> Layout:
     if data.startswith(_UTF8_BOM):
         data = data[len(_UTF8_BOM) :]  # same line numbers, and the first header name stays clean
-    if not data.strip():
+    if not data or data.isspace():  # not data.strip(): that would copy the whole file
         raise Unusable("empty file")
     if looks_binary(data[:_BINARY_CHECK_BYTES]):
         raise Unusable("not a text file (binary data)")
@@ -384,12 +494,14 @@ class InvalidRow:
 class ParsedField:
     values: np.ndarray  # float64, int64 or bool; the value for a bad row is meaningless
     bad: npt.NDArray[np.bool_]
-    raw: pa.ChunkedArray  # what was read: typed (fast path) or binary text (fallback), for reasons
-    kind: str  # "float" | "int" | "bool"
+    # what was read, typed (fast path) or binary text (fallback), to explain bad rows; None when no row
+    # is bad, so a clean file's parsed columns are freed once they are numpy arrays
+    raw: pa.ChunkedArray | None
+    kind: str  # "float" | "angle" (a float within MAX_ABS_ANGLE) | "int" | "bool"
 
 
 def _arrow_type(kind: str) -> pa.DataType:
-    return {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_()}[kind]
+    return {"float": pa.float64(), "angle": pa.float64(), "int": pa.int64(), "bool": pa.bool_()}[kind]
 
 
 def field_kinds(fields: Sequence[str], profile: FormatProfile) -> dict[str, str]:
@@ -398,7 +510,7 @@ def field_kinds(fields: Sequence[str], profile: FormatProfile) -> dict[str, str]
             return "bool"
         if name == "time" and profile.time_unit in _INTEGER_TIME_UNITS:
             return "int"
-        return "float"
+        return "angle" if name in ("yaw", "pitch", "roll") else "float"
 
     return {name: kind(name) for name in fields}
 
@@ -437,65 +549,115 @@ def read_table(layout: Layout, columns: dict[str, int], types: dict[str, pa.Data
     return table, invalid
 
 
-def _typed_field(raw: pa.ChunkedArray, kind: str) -> ParsedField:
-    if kind == "float":
-        values = raw.to_numpy().astype(np.float64, copy=False)  # nulls come out as NaN
-        return ParsedField(values, ~np.isfinite(values), raw, kind)
+def _numbers(raw: pa.ChunkedArray | pa.Array, kind: str) -> tuple[np.ndarray, npt.NDArray[np.bool_]]:
+    """(values, bad) of a typed column: nulls, non-finite floats and implausible angles are bad."""
+    if kind in ("float", "angle"):
+        values = _float_values(raw)
+        bad = ~np.isfinite(values)
+        if kind == "angle":
+            with np.errstate(invalid="ignore"):
+                bad |= np.abs(values) > MAX_ABS_ANGLE  # 1e308 is no pose; wrapping would make it look like one
+        return values, bad
     missing = pc.is_null(raw).to_numpy(zero_copy_only=False)
     fill: Any = 0 if kind == "int" else False
-    values = pc.fill_null(raw, fill).to_numpy()
-    return ParsedField(values, missing, raw, kind)
+    # writable: the cleaning moves kept rows to the front in place (a zero-copy view of Arrow memory is not)
+    return np.require(pc.fill_null(raw, fill).to_numpy(zero_copy_only=False), requirements="W"), missing
 
 
-def _texts(raw: pa.ChunkedArray) -> list[str | None]:
-    return [None if b is None else b.decode("utf-8", errors="replace").strip() for b in raw.to_pylist()]
+def _float_values(raw: pa.ChunkedArray | pa.Array) -> npt.NDArray[np.float64]:
+    """One float64 copy of a column (nulls as NaN): each block is viewed, not copied, on the way."""
+    chunks = raw.chunks if isinstance(raw, pa.ChunkedArray) else [raw]
+    if len(chunks) == 1:
+        return chunks[0].to_numpy(zero_copy_only=False).astype(np.float64)
+    return np.concatenate([c.to_numpy(zero_copy_only=False) for c in chunks]).astype(np.float64, copy=False)
 
 
-def _text_field(raw: pa.ChunkedArray, kind: str) -> ParsedField:
-    """Convert one column read as text, row by row: only the rows that do not convert become bad.
+def _typed_field(raw: pa.ChunkedArray, kind: str) -> ParsedField:
+    values, bad = _numbers(raw, kind)
+    return ParsedField(values, bad, raw if bad.any() else None, kind)
 
-    The slow path, taken only for a file where pyarrow's typed read failed on some value.
-    """
-    texts = _texts(raw)
-    if kind == "float":
+
+def _text_chunk(chunk: pa.Array, kind: str) -> tuple[np.ndarray, npt.NDArray[np.bool_]]:
+    """Convert one block of a text column row by row: only the rows that do not convert become bad."""
+    texts = [None if b is None else b.decode("utf-8", errors="replace").strip() for b in chunk.to_pylist()]
+    if kind in ("float", "angle"):
         import pandas as pd  # the fallback only; the fast path never needs pandas
 
         values = np.asarray(pd.to_numeric(pd.Series(texts, dtype=object), errors="coerce"), dtype=np.float64)
-        return ParsedField(values, ~np.isfinite(values), raw, kind)
+        return _numbers(pa.array(values), kind)
     if kind == "int":
         ok = np.array([t is not None and _INTEGER_TEXT.fullmatch(t) is not None for t in texts], dtype=bool)
-        values = np.array([int(t) if good else 0 for t, good in zip(texts, ok)], dtype=np.int64)
-        return ParsedField(values, ~ok, raw, kind)
+        return np.array([int(t) if good else 0 for t, good in zip(texts, ok)], dtype=np.int64), ~ok
     lowered = [None if t is None else t.lower() for t in texts]
-    values = np.array([t in _TRUE_TEXT for t in lowered], dtype=bool)
     ok = np.array([t in _TRUE_TEXT or t in _FALSE_TEXT for t in lowered], dtype=bool)
-    return ParsedField(values, ~ok, raw, kind)
+    return np.array([t in _TRUE_TEXT for t in lowered], dtype=bool), ~ok
 
 
-def parse_fields(
-    layout: Layout, columns: dict[str, int], kinds: dict[str, str]
-) -> tuple[dict[str, ParsedField], list[InvalidRow], int]:
-    """Read the mapped columns: typed (fast), or as text when a value does not convert (pyarrow fails the
-    whole file then, so the file is read again as text and converted per row). Returns the fields, the
-    rows with the wrong field count, and the number of table rows."""
-    try:
-        table, invalid = read_table(layout, columns, {n: _arrow_type(k) for n, k in kinds.items()})
-        parsed = {n: _typed_field(table.column(n), k) for n, k in kinds.items()}
-    except pa.ArrowInvalid:
+def _text_field(raw: pa.ChunkedArray, kind: str) -> ParsedField:
+    """Convert one column read as text, block by block: a block that casts is as fast as the typed read,
+    one that does not goes row by row (Python objects for one block, never for the whole file).
+
+    The slow path, taken only for a file where pyarrow's typed read failed on some value.
+    """
+    parts = []
+    for chunk in raw.chunks:
         try:
-            table, invalid = read_table(layout, columns, dict.fromkeys(kinds, pa.binary()))
+            parts.append(_numbers(pc.cast(chunk, _arrow_type(kind)), kind))
+        except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+            parts.append(_text_chunk(chunk, kind))
+    if not parts:
+        parts.append(_numbers(pa.array([], _arrow_type(kind)), kind))
+    values, bad = np.concatenate([v for v, _ in parts]), np.concatenate([b for _, b in parts])
+    return ParsedField(values, bad, raw if bad.any() else None, kind)
+
+
+def read_fields(layout: Layout, columns: dict[str, int], kinds: dict[str, str]
+                ) -> tuple[pa.Table, list[InvalidRow], set[str]]:
+    """Read the mapped columns: typed (fast), or as text where a value does not convert. pyarrow fails the
+    whole read naming the column, so the file is read again with that column as binary text (converted
+    per block later, and per row only in a block that does not convert), the others still typed.
+    Returns the table, the rows with the wrong field count, and the columns read as text."""
+    by_index = {index: name for name, index in columns.items()}
+    as_text: set[str] = set()
+    while True:
+        types = {n: pa.binary() if n in as_text else _arrow_type(k) for n, k in kinds.items()}
+        try:
+            table, invalid = read_table(layout, columns, types)
+            return table, invalid, as_text
         except pa.ArrowInvalid as exc:
-            raise Unusable(f"cannot parse: {exc}") from None
-        parsed = {n: _text_field(table.column(n), k) for n, k in kinds.items()}
-    return parsed, invalid, table.num_rows
+            if "straddl" in str(exc):  # a line longer than pyarrow's read block
+                raise LineTooLong() from None
+            found = _FAILED_COLUMN.search(str(exc))
+            name = by_index.get(int(found.group(1))) if found else None
+            if name is None or name in as_text:
+                if len(as_text) == len(kinds):
+                    raise Unusable(f"cannot parse: {exc}") from None
+                as_text = set(kinds)
+            else:
+                as_text.add(name)
+
+
+_FAILED_COLUMN = re.compile(r"CSV column #(\d+)")
+
+
+def convert_fields(columns: dict[str, pa.ChunkedArray], kinds: dict[str, str], as_text: set[str]) -> dict[str, ParsedField]:
+    """Each column to numpy. Columns are taken out of `columns` one by one, so each one's Arrow memory is
+    released before the next is converted."""
+    parsed = {}
+    for name, kind in kinds.items():
+        column = columns.pop(name)
+        parsed[name] = (_text_field if name in as_text else _typed_field)(column, kind)
+        del column
+    return parsed
 
 
 def describe_bad_value(f: ParsedField, i: int) -> str:
+    assert f.raw is not None, "only a field with bad rows is described"
     value = f.raw[i].as_py()
     if value is None or value == b"":
         return "empty field"
     if not isinstance(value, bytes):
-        return f"non-finite value {value}"
+        return f"non-finite value {value}" if not math.isfinite(value) else _implausible(value)
     text = value.decode("utf-8", errors="replace").strip()
     shown = text if len(text) <= 40 else text[:40] + "..."
     if f.kind == "int":
@@ -503,10 +665,45 @@ def describe_bad_value(f: ParsedField, i: int) -> str:
     if f.kind == "bool":
         return f"not 0/1 or true/false: '{shown}'"
     try:
-        float(text)
+        number = float(text)
     except ValueError:
         return f"not a number: '{shown}'"
-    return f"non-finite value '{shown}'"
+    return f"non-finite value '{shown}'" if not math.isfinite(number) else _implausible(number)
+
+
+def _implausible(value: float) -> str:
+    return f"implausible angle {value:g} (|angle| > {MAX_ABS_ANGLE:g})"
+
+
+def radians_warning(fields: dict[str, ParsedField], rows: np.ndarray | slice, profile: FormatProfile) -> str | None:
+    """Unity writes degrees in [0, 360); a whole file inside +-2 pi that still moves is radians."""
+    if profile.columns.uses_quaternion or profile.angle_unit != "deg":
+        return None
+    yaw = fields["yaw"].values[rows]
+    if yaw.size < 20:
+        return None
+    lo, hi = float(yaw.min()), float(yaw.max())
+    if -2 * math.pi - 1e-9 <= lo and hi <= 2 * math.pi + 1e-9 and hi - lo >= 0.5:
+        return (f"looks like radians: every yaw lies within +-2 pi ({lo:.3g} to {hi:.3g}) with a spread radians "
+                "have, but the profile says angle_unit: deg")
+    return None
+
+
+def degraded_reason(dropped: dict[str, int], rows_read: int, max_drop_fraction: float, time: ParsedField,
+                    kept_time: np.ndarray) -> str | None:
+    """Why a file that keeps rows is still suspect: it lost more than max_drop_fraction of them."""
+    lost = sum(dropped.values())
+    if rows_read == 0 or lost <= max_drop_fraction * rows_read:
+        return None
+    top = max(dropped, key=lambda rule: dropped[rule])
+    reason = (f"lost {lost} of {rows_read} rows ({lost / rows_read:.0%}, more than ingest.max_drop_fraction "
+              f"{max_drop_fraction:g}), most to {top} ({dropped[top]})")
+    if top == "duplicate_timestamp" and time.kind == "float" and kept_time.size:
+        step = float(np.spacing(np.abs(kept_time).max()))
+        if step >= 1e-3:
+            reason += (f": times near {np.abs(kept_time).max():.3g} have a float64 resolution of {step:.3g} "
+                       "(log times from the session start, or an integer unit: ns, dotnet_ticks)")
+    return reason
 
 
 # --- cleaning ----------------------------------------------------------------------------------------------
@@ -547,7 +744,7 @@ def mark_unparseable(
         bad_any |= f.bad
 
     def explain(i: int) -> tuple[int, str | None, str]:
-        if all(f.raw[i].as_py() in (None, b"") for f in fields.values()):
+        if all(f.raw is not None and f.raw[i].as_py() in (None, b"") for f in fields.values()):
             return int(lines[i]), None, "empty line (no values)"
         name = next(n for n, f in fields.items() if f.bad[i])
         return int(lines[i]), labels[name], describe_bad_value(fields[name], i)
@@ -556,19 +753,80 @@ def mark_unparseable(
         line, name, reason = explain(i)
         return line, name, f"no newline at end of file and {reason}"
 
-    bad = np.flatnonzero(bad_any)
+    bad = np.flatnonzero(bad_any & (drops.code == _KEPT))
     if last_line is not None and bad.size and lines[bad[-1]] == last_line:
         drops.mark(bad[-1:], _TRUNCATED, explain_truncated)
         bad = bad[:-1]
     drops.mark(bad, _UNPARSEABLE, explain)
 
 
-def mark_time_order(drops: _Drops, time: np.ndarray, lines: np.ndarray, label: str) -> None:
-    """Rules 3-4 on the rows still kept: a row must be later than every kept row before it."""
+def time_outliers(s: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
+    """Glitched times: runs of up to MAX_OUTLIER_RUN rows more than TIME_JUMP_S outside the interval of
+    the rows on either side of them (themselves in order), and a last row more than LAST_ROW_GAP_S after
+    the one before it. Dropping the glitch keeps the rows after it, which the backwards rule would lose.
+
+    Shortest runs first, each pass on the rows left by the one before, so that the rows after a
+    one-row glitch are never taken for a run behind it."""
+    out = np.zeros(s.size, dtype=bool)
+    for k in range(1, MAX_OUTLIER_RUN + 1):
+        left = np.flatnonzero(~out)
+        v = s[left]
+        n = v.size
+        if n < k + 1:
+            break
+        padded = np.concatenate([[-np.inf], v, [np.inf]])
+        prev, nxt = padded[: n - k + 1], padded[k + 1 :]  # the neighbours of the run starting at row i
+        run = np.lib.stride_tricks.sliding_window_view(v, k)
+        outside = (run > nxt[:, None] + TIME_JUMP_S) | (run < prev[:, None] - TIME_JUMP_S)
+        hit = np.flatnonzero((prev < nxt) & outside.all(axis=1))
+        for j in range(k):
+            out[left[hit + j]] = True
+    left = np.flatnonzero(~out)
+    if left.size >= 2 and s[left[-1]] > s[left[-2]] + LAST_ROW_GAP_S:
+        out[left[-1]] = True
+    return out
+
+
+def find_restart(s: npt.NDArray[np.float64]) -> int | None:
+    """The first row where time goes back by more than TIME_JUMP_S and goes on from there for at least
+    RESTART_MIN_ROWS rows before passing the earlier maximum again (a logger restart), or None."""
+    prev_max = np.maximum.accumulate(s)
+    for i in np.flatnonzero(s[1:] < prev_max[:-1] - TIME_JUMP_S)[:100] + 1:
+        back_again = np.flatnonzero(s[i:] > prev_max[i - 1])
+        if (back_again[0] if back_again.size else s.size - i) >= RESTART_MIN_ROWS:
+            return int(i)
+    return None
+
+
+class Restarted(Unusable):
+    """The log's clock was reset mid-file: two timelines that cannot be joined without guessing the gap."""
+
+
+def mark_time_order(drops: _Drops, time: np.ndarray, unit: str, lines: np.ndarray, label: str) -> None:
+    """Rules 4-6 on the rows still kept: glitched times go alone, then a row must be later than every kept
+    row before it. A logger restart raises Restarted."""
     rows = drops.alive()
     t = _pick(time, rows)
     if t.size < 2 or bool(np.all(t[1:] > t[:-1])):
         return  # the common case: already strictly increasing
+    seconds = t / _SECONDS_DIVISOR[unit]  # float seconds (coarse for ticks) are enough to see a jump of 1 s
+    glitch = time_outliers(seconds)
+    if glitch.any():
+        around = {int(rows[i]): (seconds[max(i - 1, 0)], seconds[i]) for i in np.flatnonzero(glitch)[:EXAMPLES_PER_RULE]}
+
+        def explain_outlier(i: int) -> tuple[int, str | None, str]:
+            before, value = around[i]
+            return int(lines[i]), label, f"time {value:.6g} s is an outlier (the rows around it are near {before:.6g} s)"
+
+        drops.mark(rows[glitch], _OUTLIER, explain_outlier)
+        rows, t, seconds = rows[~glitch], t[~glitch], seconds[~glitch]
+    restart = find_restart(seconds)
+    if restart is not None:
+        raise Restarted(f"logger restart at row {int(lines[rows[restart]])}: time went back from "
+                        f"{seconds[restart - 1]:.6g} s to {seconds[restart]:.6g} s and went on from there; the two "
+                        "parts cannot be placed on one timeline (split the file there, one part per file)")
+    if t.size < 2 or bool(np.all(t[1:] > t[:-1])):
+        return
     prev_max = np.maximum.accumulate(t)[:-1]
     late = np.concatenate([[False], t[1:] <= prev_max])
     _, first, inverse = np.unique(t, return_index=True, return_inverse=True)
@@ -664,14 +922,14 @@ def orientation_degrees(
     applied; unmapped pitch/roll are 0.0."""
     if profile.columns.uses_quaternion:
         yaw, pitch, roll = yaw_pitch_roll_from_quaternion(*(fields[c].values[rows] for c in ("qx", "qy", "qz", "qw")))
-        return wrap180(yaw + profile.yaw_offset_deg), pitch, roll
+        return wrap180(np.add(yaw, profile.yaw_offset_deg, out=yaw), in_place=True), pitch, roll
 
     def degrees(name: str) -> np.ndarray:
         v = fields[name].values[rows]
         return np.degrees(v) if profile.angle_unit == "rad" else v
 
     # yaw is wrapped once, after the offset: wrapping is the costly part of this function
-    yaw = wrap180(degrees("yaw") + profile.yaw_offset_deg)
+    yaw = wrap180(degrees("yaw") + profile.yaw_offset_deg, in_place=True)  # the sum is already a new array
     pitch, roll = (wrap180(degrees(n)) if n in fields else np.zeros(yaw.size) for n in ("pitch", "roll"))
     return yaw, pitch, roll
 
@@ -697,9 +955,8 @@ def samples_table(
 # --- one file ------------------------------------------------------------------------------------------------
 
 
-def physical_lines(layout: Layout, n_table: int, invalid: Sequence[InvalidRow]) -> npt.NDArray[np.int64]:
+def physical_lines(first: int, n_table: int, invalid: Sequence[InvalidRow]) -> npt.NDArray[np.int64]:
     """The physical line of each table row: every data line in order, less those pyarrow set aside."""
-    first = layout.first_data_line
     every_line = np.arange(first, first + n_table + len(invalid), dtype=np.int64)
     if not invalid:
         return every_line
@@ -710,20 +967,54 @@ def physical_lines(layout: Layout, n_table: int, invalid: Sequence[InvalidRow]) 
 
 
 def classify_invalid_rows(
-    invalid: Sequence[InvalidRow], unterminated_last: int | None, n_fields: int
+    invalid: Sequence[InvalidRow], unterminated_last: int | None, n_fields: int, overlong: dict[int, int]
 ) -> tuple[npt.NDArray[np.int8], dict[int, list[DropExample]]]:
-    """Rows with the wrong field count never reach the table, so only rules 1-2 can apply to them."""
-    codes = np.array([_TRUNCATED if r.line == unterminated_last else _UNPARSEABLE for r in invalid], dtype=np.int8)
+    """Rows with the wrong field count never reach the table, so only rules 1-3 can apply to them.
+    `overlong`: physical line -> length of the lines blanked before parsing."""
+
+    def code(r: InvalidRow) -> int:
+        if r.line in overlong or len(r.text) > MAX_LINE_BYTES:
+            return _OVERLONG
+        return _TRUNCATED if r.line == unterminated_last else _UNPARSEABLE
+
+    codes = np.array([code(r) for r in invalid], dtype=np.int8)
     examples: dict[int, list[DropExample]] = {}
-    for r, code in zip(invalid, codes.tolist()):
-        have = examples.setdefault(code, [])
+    for r, c in zip(invalid, codes.tolist()):
+        have = examples.setdefault(c, [])
         if len(have) < EXAMPLES_PER_RULE:
-            shown = r.text if len(r.text) <= 60 else r.text[:60] + "..."
-            prefix = "no newline at end of file and " if code == _TRUNCATED else ""
-            body = f"{r.fields} fields instead of {n_fields}: '{shown}'" if r.text.strip() else "a blank line"
-            reason = prefix + body
-            have.append(DropExample(r.line, RULES[code - 1], None, reason))
+            if c == _OVERLONG:
+                reason = _overlong_reason(overlong.get(r.line, len(r.text)))
+            else:
+                shown = r.text if len(r.text) <= 60 else r.text[:60] + "..."
+                prefix = "no newline at end of file and " if c == _TRUNCATED else ""
+                body = f"{r.fields} fields instead of {n_fields}: '{shown}'" if r.text.strip() else "a blank line"
+                reason = prefix + body
+            have.append(DropExample(r.line, RULES[c - 1], None, reason))
     return codes, examples
+
+
+def _overlong_reason(length: int) -> str:
+    return f"a line of {length} bytes (over {MAX_LINE_BYTES})"
+
+
+def blank_overlong_lines(layout: Layout) -> tuple[Layout, dict[int, int]]:
+    """The layout with every data line over MAX_LINE_BYTES emptied (its newline kept, so line numbers stay),
+    and those lines' numbers -> lengths. An over-long header or skipped line makes the file unusable."""
+    data = layout.data
+    newlines = np.flatnonzero(np.frombuffer(data, dtype=np.uint8) == 10)  # only for the rare damaged file
+    starts = np.concatenate([[0], newlines + 1])
+    ends = np.concatenate([newlines, [len(data)]])
+    long = np.flatnonzero(ends - starts > MAX_LINE_BYTES)
+    if long.size and long[0] + 1 < layout.first_data_line:
+        raise Unusable(f"line {long[0] + 1} ({ends[long[0]] - starts[long[0]]} bytes) is too long for a header or preamble")
+    pieces, pos = [], 0
+    for i in long.tolist():
+        pieces.append(data[pos : starts[i]])
+        pos = int(ends[i])
+    pieces.append(data[pos:])
+    blanked = b"".join(pieces)
+    lengths = {int(i) + 1: int(ends[i] - starts[i]) for i in long}
+    return replace(layout, data=blanked, unterminated=not blanked.endswith(b"\n")), lengths
 
 
 def merge_examples(*by_rule: dict[int, list[DropExample]]) -> list[DropExample]:
@@ -735,35 +1026,89 @@ def merge_examples(*by_rule: dict[int, list[DropExample]]) -> list[DropExample]:
     return out
 
 
-def ingest_bytes(data: bytes, file_name: str, profile: FormatProfile) -> tuple[pa.Table | None, FileReport]:
+@dataclass(frozen=True)
+class ParsedLog:
+    """One log's mapped columns, without its bytes: they are freed before the cleaning starts."""
+
+    fields: dict[str, ParsedField]
+    invalid: list[InvalidRow]
+    n_table: int
+    first_data_line: int
+    n_fields: int
+    unterminated: bool
+    overlong: dict[int, int]  # physical line -> length, for the lines blanked before parsing
+
+
+def parse_log(read: Callable[[], bytes], profile: FormatProfile) -> ParsedLog:
+    """Find the layout and parse the mapped columns; Unusable when the file cannot be used at all.
+
+    `read` gives the bytes, so that the layout holds their only reference and they are freed as soon as
+    pyarrow has read them, before the columns become numpy arrays (peak memory).
+    """
+    layout = find_layout(read(), profile)
+    columns_all = resolve_columns(profile.columns.mapped(), layout)
+    fields_used = used_fields(profile)
+    columns = {name: columns_all[name] for name in fields_used}
+    kinds = field_kinds(fields_used, profile)
+    overlong: dict[int, int] = {}
+    try:
+        table, invalid, as_text = read_fields(layout, columns, kinds)
+    except LineTooLong:
+        layout, overlong = blank_overlong_lines(layout)
+        try:
+            table, invalid, as_text = read_fields(layout, columns, kinds)
+        except LineTooLong:
+            raise Unusable("cannot parse: a line longer than the read block remains") from None
+    layout = replace(layout, data=b"")
+    n_table = table.num_rows
+    arrow_columns = {name: table.column(name) for name in kinds}
+    del table
+    fields = convert_fields(arrow_columns, kinds, as_text)
+    return ParsedLog(fields, invalid, n_table, layout.first_data_line, layout.n_fields, layout.unterminated, overlong)
+
+
+def ingest_bytes(data: bytes, file_name: str, profile: FormatProfile, *,
+                 max_drop_fraction: float | None = None) -> tuple[pa.Table | None, FileReport]:
     """Clean one log's (decompressed) bytes: the kept rows as a samples table, and the file's report.
 
     The table is None when the file is quarantined (its reason is in the report). The table's
-    participant column is dictionary-encoded (SAMPLES_TABLE_SCHEMA).
+    participant column is dictionary-encoded (SAMPLES_TABLE_SCHEMA). A file that loses more than
+    max_drop_fraction of its rows (None: no limit) is kept but `degraded`.
     """
+    try:
+        parsed = parse_log(lambda: data, profile)
+    except Unusable as exc:
+        return None, quarantined_report(file_name, participant_id(file_name), str(exc))
+    return clean_log(parsed, file_name, profile, max_drop_fraction=max_drop_fraction)
+
+
+def clean_log(parsed: ParsedLog, file_name: str, profile: FormatProfile, *,
+              max_drop_fraction: float | None = None) -> tuple[pa.Table | None, FileReport]:
+    """The cleaning rules on a parsed log, then the samples table and the report (see `ingest_bytes`)."""
     participant = participant_id(file_name)
     mapped = profile.columns.mapped()
-    fields_used = used_fields(profile)
-    try:
-        layout = find_layout(data, profile)
-        columns_all = resolve_columns(mapped, layout)
-        columns = {name: columns_all[name] for name in fields_used}
-        fields, invalid, n_table = parse_fields(layout, columns, field_kinds(fields_used, profile))
-    except Unusable as exc:
-        return None, quarantined_report(file_name, participant, str(exc))
-
-    lines = physical_lines(layout, n_table, invalid)
-    rows_read = n_table + len(invalid)
-    last_line = layout.first_data_line + rows_read - 1
-    unterminated_last = last_line if layout.unterminated else None
-    labels = {name: _column_label(name, mapped) for name in fields_used}
-    invalid_codes, invalid_examples = classify_invalid_rows(invalid, unterminated_last, layout.n_fields)
+    fields, invalid, n_table = parsed.fields, parsed.invalid, parsed.n_table
+    lines = physical_lines(parsed.first_data_line, n_table, invalid)
+    # an over-long unterminated last line leaves no row behind once blanked; it was still read
+    last_line = parsed.first_data_line + n_table + len(invalid) - 1
+    vanished = sorted(line for line in parsed.overlong if line > last_line)
+    rows_read = n_table + len(invalid) + len(vanished)
+    unterminated_last = last_line if parsed.unterminated else None
+    labels = {name: _column_label(name, mapped) for name in fields}
+    gone = [InvalidRow(line, 0, "") for line in vanished]
+    invalid_codes, invalid_examples = classify_invalid_rows([*invalid, *gone], unterminated_last, parsed.n_fields, parsed.overlong)
 
     drops = _Drops(np.zeros(n_table, dtype=np.int8))
+    if parsed.overlong:  # a blanked line reads as a row of empty fields: rule 1, not 3
+        blanked = np.flatnonzero(np.isin(lines, list(parsed.overlong)))
+        drops.mark(blanked, _OVERLONG, lambda i: (int(lines[i]), None, _overlong_reason(parsed.overlong[int(lines[i])])))
     last_in_table = unterminated_last if n_table and lines[-1] == unterminated_last else None
     mark_unparseable(drops, fields, lines, last_in_table, labels)
     time = fields["time"].values
-    mark_time_order(drops, time, lines, labels["time"])
+    try:
+        mark_time_order(drops, time, profile.time_unit, lines, labels["time"])
+    except Restarted as exc:
+        return None, quarantined_report(file_name, participant, str(exc))
     euler = [n for n in ("yaw", "pitch", "roll") if n in fields]
     orientation = ("qx", "qy", "qz", "qw") if profile.columns.uses_quaternion else euler
     mark_tracking_lost(drops, fields, time, profile.time_unit, lines, orientation, labels)
@@ -777,21 +1122,29 @@ def ingest_bytes(data: bytes, file_name: str, profile: FormatProfile) -> tuple[p
         reason = f"no usable rows: all {rows_read} rows dropped ({why})"
         return None, FileReport(file_name, participant, "quarantined", reason, rows_read, 0, dropped, examples)
 
-    # a view instead of a copy of every column when nothing was dropped (the common case)
-    rows: np.ndarray | slice = kept if kept.size < n_table else slice(None)
-    seconds = time_seconds(time[rows], profile.time_unit, 0 if profile.time_origin == "first_sample" else None)
+    if kept.size < n_table:  # the kept rows moved to the front of each column, in place: views from here on
+        for f in fields.values():
+            f.values[: kept.size] = f.values[kept]
+        lines = lines[kept]
+    rows = slice(0, kept.size)
+    warnings = [w for w in (radians_warning(fields, rows, profile),) if w]
+    kept_time = time[rows]
+    degraded = None if max_drop_fraction is None else degraded_reason(dropped, rows_read, max_drop_fraction, fields["time"], kept_time)
+    seconds = time_seconds(kept_time, profile.time_unit, 0 if profile.time_origin == "first_sample" else None)
     yaw, pitch, roll = orientation_degrees(fields, rows, profile)
-    table = samples_table(participant, seconds, yaw, pitch, roll, lines[rows])
-    return table, FileReport(file_name, participant, "ok", None, rows_read, int(kept.size), dropped, examples)
+    table = samples_table(participant, seconds, yaw, pitch, roll, lines)
+    status = "degraded" if degraded else "ok"
+    return table, FileReport(file_name, participant, status, degraded, rows_read, int(kept.size), dropped, examples, warnings)
 
 
-def ingest_file(path: Path, profile: FormatProfile) -> tuple[pa.Table | None, FileReport]:
-    """Read and clean one log file (see `ingest_bytes`)."""
+def ingest_file(path: Path, profile: FormatProfile, *, max_drop_fraction: float | None = None,
+                max_bytes: int | None = None) -> tuple[pa.Table | None, FileReport]:
+    """Read and clean one log file (see `ingest_bytes`). The file's bytes live only while it is parsed."""
     try:
-        data = read_source(path)
+        parsed = parse_log(lambda: read_source(path, max_bytes), profile)
     except Unusable as exc:
         return None, quarantined_report(path.name, participant_id(path.name), str(exc))
-    return ingest_bytes(data, path.name, profile)
+    return clean_log(parsed, path.name, profile, max_drop_fraction=max_drop_fraction)
 
 
 # --- the stage ------------------------------------------------------------------------------------------------
@@ -800,9 +1153,9 @@ def ingest_file(path: Path, profile: FormatProfile) -> tuple[pa.Table | None, Fi
 def duplicate_participant(rep: FileReport, owners: dict[str, str]) -> FileReport:
     """Two files for one participant (P01.csv and P01.txt) would merge silently: the first by name wins.
 
-    `owners` (participant -> file) is updated with the files that stay ok.
+    `owners` (participant -> file) is updated with the files that stay usable.
     """
-    if rep.status != "ok":
+    if not rep.usable:
         return rep
     if rep.participant in owners:
         reason = f"duplicate participant id '{rep.participant}' (also {owners[rep.participant]})"
@@ -836,7 +1189,9 @@ def totals(reports: Sequence[FileReport]) -> dict[str, Any]:
     return {
         "files": len(reports),
         "ok": sum(r.status == "ok" for r in reports),
-        "quarantined": sum(r.status != "ok" for r in reports),
+        "degraded": sum(r.status == "degraded" for r in reports),
+        "quarantined": sum(r.status == "quarantined" for r in reports),
+        "skipped": sum(r.status == "skipped" for r in reports),
         "rows_read": sum(r.rows_read for r in reports),
         "rows_kept": sum(r.rows_kept for r in reports),
         "dropped": dropped,
@@ -849,23 +1204,34 @@ def build_report(input_dir: Path, profile: FormatProfile, reports: Sequence[File
         "profile": profile.model_dump(mode="json"),
         "files": [r.to_json() for r in reports],
         "totals": totals(reports),
-        "quarantined": [r.file for r in reports if r.status != "ok"],
+        "quarantined": [r.file for r in reports if r.status == "quarantined"],
+        "degraded": [r.file for r in reports if r.status == "degraded"],
+        "skipped": [r.file for r in reports if r.status == "skipped"],
     }
 
 
 def _log_file(rep: FileReport) -> None:
+    if rep.status == "skipped":
+        log.warning("%s: skipped: %s", rep.file, rep.reason)
+        return
     drops = ", ".join(f"{rule} {n}" for rule, n in rep.dropped.items() if n)
     detail = f" ({drops})" if drops else ""
     log.info("%s: %d rows read, %d kept, %d dropped%s", rep.file, rep.rows_read, rep.rows_kept, rep.rows_dropped, detail)
     if rep.status != "ok":
-        log.warning("%s: quarantined: %s", rep.file, rep.reason)
+        log.warning("%s: %s: %s", rep.file, rep.status, rep.reason)
+    for warning in rep.warnings:
+        log.warning("%s: %s", rep.file, warning)
 
 
 def failure_message(reports: Sequence[FileReport], max_bad_fraction: float) -> str | None:
-    """Why the stage fails, or None when it succeeds."""
-    bad = [r for r in reports if r.status != "ok"]
+    """Why the stage fails, or None when it succeeds. Skipped entries (not logs) do not count."""
     if not reports:
         return "no *.csv, *.txt or *.csv.gz files"
+    skipped = [r for r in reports if r.status == "skipped"]
+    reports = [r for r in reports if r.status != "skipped"]
+    if not reports:
+        return "no usable file, only entries that are not logs: " + "; ".join(f"{r.file}: {r.reason}" for r in skipped)
+    bad = [r for r in reports if not r.usable]
     if len(bad) < len(reports) and len(bad) <= max_bad_fraction * len(reports):
         return None
     if len(bad) == len(reports):
@@ -876,43 +1242,85 @@ def failure_message(reports: Sequence[FileReport], max_bad_fraction: float) -> s
     return f"{why} ({len(bad)} of {len(reports)} quarantined): {listed}"
 
 
-def run_ingest(input_dir: Path, output_dir: Path, profile: FormatProfile, *, max_bad_fraction: float) -> int:
+def prepare_output(output_dir: Path) -> None:
+    """An output folder the stage can write, or one line before any log is read."""
+    if output_dir.exists() and not output_dir.is_dir():
+        raise GazemimicError(located(output_dir, "the output path is a file, not a folder"))
+    try:
+        output_dir.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=output_dir):
+            pass
+    except OSError as exc:
+        raise GazemimicError(located(output_dir, f"cannot write the output folder: {exc.strerror or exc}")) from None
+
+
+def _in_order(pool: ThreadPoolExecutor, fn: Callable[[Any], Any], items: Sequence[Any], ahead: int):
+    """pool.map with at most `ahead` results waiting: finished tables must not pile up in memory while
+    the writer is behind (pool.map would run every file at once)."""
+    pending: deque = deque(pool.submit(fn, item) for item in items[:ahead])
+    for item in items[ahead:]:
+        yield pending.popleft().result()
+        pending.append(pool.submit(fn, item))
+    while pending:
+        yield pending.popleft().result()
+
+
+def quarantine_copies(entries: Sequence[InputEntry], reports: list[FileReport], quarantine: Path) -> None:
+    """Copy each quarantined log (under its display name); one that cannot be copied says why in its report."""
+    shutil.rmtree(quarantine, ignore_errors=True)  # only this run's quarantined files belong there
+    quarantine.mkdir()
+    for entry, rep in zip(entries, reports):
+        if rep.status != "quarantined" or not entry.copyable:
+            continue
+        try:
+            shutil.copyfile(entry.path, quarantine / entry.name)
+        except OSError as exc:
+            rep.reason = f"{rep.reason} (not copied to {QUARANTINE_DIR}/: {exc.strerror or exc})"
+
+
+def run_ingest(input_dir: Path, output_dir: Path, profile: FormatProfile, *, max_bad_fraction: float,
+               max_drop_fraction: float = 1.0, max_file_mb: float | None = None) -> int:
     """The stage: every log in `input_dir` -> output_dir/samples.parquet, ingest_report.json, quarantine/.
 
     Raises GazemimicError (after writing the report) when no file is usable or too many are quarantined;
-    samples.parquet is then not written (and a stale one is removed).
+    samples.parquet is then not written (and a stale one is removed). An output folder that cannot be
+    written is refused before any log is read.
     """
     if not input_dir.is_dir():
         raise GazemimicError(located(input_dir, "input folder not found"))
-    paths = list_input_files(input_dir)
-    output_dir.mkdir(parents=True, exist_ok=True)
+    prepare_output(output_dir)
+    entries = list_inputs(input_dir)
+    readable = [e for e in entries if e.problem is None]
+    max_bytes = None if max_file_mb is None else int(max_file_mb * 1e6)
     samples_path = output_dir / SAMPLES_FILE
     partial = output_dir / (SAMPLES_FILE + ".partial")
-    reports: list[FileReport] = []
+    by_entry: dict[InputEntry, FileReport] = {e: e.report() for e in entries if e.problem is not None}
     owners: dict[str, str] = {}
     writer: pq.ParquetWriter | None = None
-    workers = max(1, min(len(paths), os.cpu_count() or 1, 8))
+    workers = max(1, min(len(readable), os.cpu_count() or 1, 8))
+
+    def one(entry: InputEntry) -> tuple[pa.Table | None, FileReport]:
+        return ingest_file(entry.path, profile, max_drop_fraction=max_drop_fraction, max_bytes=max_bytes)
+
+    for rep in by_entry.values():
+        _log_file(rep)
     try:
         # Files parse in parallel (pyarrow and numpy release the GIL; each file stays single-threaded,
         # see read_table) while this thread writes the finished ones, in name order, as row groups.
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            for table, rep in pool.map(lambda p: ingest_file(p, profile), paths):
+            for entry, (table, rep) in zip(readable, _in_order(pool, one, readable, workers)):
                 rep = duplicate_participant(rep, owners)
-                reports.append(rep)
+                by_entry[entry] = rep
                 _log_file(rep)
-                if rep.status == "ok" and table is not None:
+                if rep.usable and table is not None:
                     writer = writer or pq.ParquetWriter(partial, SAMPLES_TABLE_SCHEMA, **_PARQUET_OPTIONS)
                     writer.write_table(table)
+                del table
         if writer is not None:
             writer.close()
             writer = None
-
-        quarantine = output_dir / QUARANTINE_DIR
-        shutil.rmtree(quarantine, ignore_errors=True)  # only this run's quarantined files belong there
-        quarantine.mkdir()
-        for path, rep in zip(paths, reports):
-            if rep.status != "ok":
-                shutil.copy2(path, quarantine / path.name)
+        reports = [by_entry[e] for e in entries]
+        quarantine_copies(entries, reports, output_dir / QUARANTINE_DIR)
         report_path = output_dir / REPORT_FILE
         report_path.write_text(json.dumps(build_report(input_dir, profile, reports), indent=2) + "\n", encoding="utf-8")
 
@@ -927,6 +1335,7 @@ def run_ingest(input_dir: Path, output_dir: Path, profile: FormatProfile, *, max
         partial.unlink(missing_ok=True)
     t = totals(reports)
     log.info(
-        "%s: %d rows from %d files (%d quarantined) -> %s", input_dir, t["rows_kept"], t["ok"], t["quarantined"], samples_path
+        "%s: %d rows from %d files (%d degraded, %d quarantined, %d skipped) -> %s",
+        input_dir, t["rows_kept"], t["ok"] + t["degraded"], t["degraded"], t["quarantined"], t["skipped"], samples_path,
     )
     return 0
