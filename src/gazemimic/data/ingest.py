@@ -267,7 +267,7 @@ def input_entry(path: Path, root: Path) -> InputEntry:
         st = path.lstat()
         if stat.S_ISLNK(st.st_mode):
             target = Path(os.path.realpath(path))
-            if not os.path.lexists(target) or not target.exists():
+            if not target.exists():
                 return InputEntry(path, name, "a dangling symbolic link", "skipped", False)
             if not target.is_relative_to(root):
                 return InputEntry(path, name, f"a symbolic link to {display_name(str(target))}, outside the input "
@@ -290,11 +290,6 @@ def list_inputs(input_dir: Path) -> list[InputEntry]:
     root = input_dir.resolve()
     paths = sorted(p for p in input_dir.iterdir() if p.name.lower().endswith(INPUT_SUFFIXES))
     return [input_entry(p, root) for p in paths]
-
-
-def list_input_files(input_dir: Path) -> list[Path]:
-    """The logs the stage reads."""
-    return [e.path for e in list_inputs(input_dir) if e.problem is None]
 
 
 def _too_big(limit: int) -> Unusable:
