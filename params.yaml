@@ -48,6 +48,12 @@ ingest:
     time_origin: first_sample
     yaw_offset_deg: 0
 
+# How a run uses this machine and what it prints, never what it computes: no stage tracks this
+# section, so changing it reruns nothing.
+machine:
+  threads: 0                # torch intra-op threads on CPU (0 = torch's default)
+  progress_bar: true
+
 frames:
   max_gap_s: 0.5            # a longer gap in a log leaves its steps missing, never interpolated
   min_coverage: 0.8         # participants covering less of the scenario are excluded
@@ -110,8 +116,7 @@ train:
   devices: 1
   strategy: auto
   num_nodes: 1
-  threads: 0                # torch intra-op threads on CPU (0 = torch's default)
-  progress_bar: true
+  # train.batch_size is the global batch: under ddp each of the world's processes takes its share.
   # The entity pointer's own fit settings: it trains on soft targets, one row per distinct window end
   # step of the training part (every step, not every stride-th; clear of the held-out windows under
   # time_block) with the training participants' class distribution there as its target: ~2,000 rows

@@ -88,9 +88,9 @@ def tiny_training_params(params: Params, **train) -> Params:
         "windows": params.windows.model_copy(update={"stride": 30}),
         "cv": params.cv.model_copy(update={"k": 2}),
         "train": params.train.model_copy(update={"max_epochs": 2, "patience": 1, "batch_size": 64,
-                                                 "progress_bar": False,
                                                  "pointer": params.train.pointer.model_copy(update={"max_epochs": 8, "patience": 4}),
                                                  **train}),
+        "machine": params.machine.model_copy(update={"progress_bar": False}),
     })
 
 

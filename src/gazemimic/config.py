@@ -192,9 +192,15 @@ class TrainParams(_Section):
     devices: int | str | list[int] = 1
     strategy: str = "auto"
     num_nodes: int = Field(1, ge=1)
-    threads: int = Field(0, ge=0, description="torch intra-op threads on CPU; 0 = torch's default")
-    progress_bar: bool = True
     pointer: PointerTrainParams = PointerTrainParams()
+
+
+class MachineParams(_Section):
+    """How a run uses this machine and what it prints, never what it computes: no stage tracks this
+    section, so changing it reruns nothing (DVC would retrain every model for a progress bar)."""
+
+    threads: int = Field(0, ge=0, le=1024, description="torch intra-op threads on CPU; 0 = torch's default")
+    progress_bar: bool = True
 
 
 class MlflowParams(_Section):
@@ -287,6 +293,7 @@ class Params(_Section):
     augment: AugmentParams = AugmentParams()
     cv: CVParams = CVParams()
     train: TrainParams = TrainParams()
+    machine: MachineParams = MachineParams()
     mlflow: MlflowParams = MlflowParams()
     registry: RegistryParams = RegistryParams()
     labels: dict[str, LabelSpec]

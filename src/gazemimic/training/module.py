@@ -36,8 +36,10 @@ class GazeClassifier(L.LightningModule):
             loss = loss + self.net.regularization_loss()
         target = y.argmax(dim=1) if y.ndim == 2 else y
         acc = (logits.argmax(dim=1) == target).float().mean()
-        self.log(f"{stage}_loss", loss, on_step=False, on_epoch=True, batch_size=len(y), prog_bar=stage == "val")
-        self.log(f"{stage}_acc", acc, on_step=False, on_epoch=True, batch_size=len(y), prog_bar=True)
+        # synced across DDP ranks (a no-op in one process), so early stopping and RestoreBest see one
+        # val_acc everywhere and every rank stops and restores alike
+        self.log(f"{stage}_loss", loss, on_step=False, on_epoch=True, batch_size=len(y), prog_bar=stage == "val", sync_dist=True)
+        self.log(f"{stage}_acc", acc, on_step=False, on_epoch=True, batch_size=len(y), prog_bar=True, sync_dist=True)
         return loss
 
     def training_step(self, batch, batch_idx: int) -> torch.Tensor:

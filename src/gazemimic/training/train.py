@@ -4,15 +4,25 @@ For one (scenario, model): each protocol's folds are fit with Lightning (validat
 training part, early stopping on validation top-1, best weights restored) and predict their own test
 windows and training windows; `evaluate` turns those predictions into scores. MLflow gets a parent run
 per protocol with a child run per fold (Lightning logs its epoch curves into that child run, so there
-is one run per fold, not two). The final model is fit on all windows and saved with its scaler.
+is one run per fold, not two). The final model is fit on all windows and saved with its scaler. A run
+is ended FINISHED, or FAILED (KILLED on an interrupt) when its part raises; each carries MLflow's
+`mlflow.source.git.commit` tag.
+
+Under `train.strategy: ddp`, Lightning starts the other ranks as copies of this command: every rank
+walks the same folds in lockstep (each fit is one distributed fit, its epoch metrics synced, so early
+stopping and the best-weights restore decide alike everywhere), and only global rank 0 creates MLflow
+runs and writes files. `train.batch_size` is the global batch, split across the world's processes.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import os
 import sys
 import time
+import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -134,6 +144,51 @@ def _quiet_lightning() -> None:
         logging.getLogger(name).setLevel(logging.WARNING)
 
 
+@contextmanager
+def _dependency_warnings_quiet():
+    """Lightning's own use of a torch API torch deprecated (`isinstance(treespec, LeafSpec)`) warns in
+    every fit: nothing a user of this pipeline can act on. Filtered only where it comes from, only here."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
+        yield
+
+
+def world_rank(num_nodes: int = 1) -> int:
+    """This process's global rank, before the first fit: Lightning's DDP launcher starts the other ranks
+    as copies of this command with RANK, or NODE_RANK/LOCAL_RANK/WORLD_SIZE, in their environment."""
+    env = os.environ
+    if "RANK" in env:
+        return int(env["RANK"])
+    if "LOCAL_RANK" not in env:
+        return 0
+    per_node = int(env.get("WORLD_SIZE", "1")) // max(num_nodes, 1)
+    return int(env.get("NODE_RANK", "0")) * per_node + int(env["LOCAL_RANK"])
+
+
+@contextmanager
+def mlflow_run(client, exp_id: str, name: str, tags: dict[str, str], params: dict[str, str] | None = None):
+    """A run that ends FINISHED, or FAILED (KILLED on an interrupt) when the block raises; yields its id.
+    With client None (a DDP rank other than 0) nothing is created and the id is None."""
+    if client is None:
+        yield None
+        return
+    from gazemimic.training import tracking
+
+    run = client.create_run(exp_id, run_name=name, tags=tags)
+    run_id = run.info.run_id
+    try:
+        if params:
+            tracking.log_params(client, run_id, params)
+        yield run_id
+    except (KeyboardInterrupt, SystemExit):
+        client.set_terminated(run_id, "KILLED")
+        raise
+    except BaseException:
+        client.set_terminated(run_id, "FAILED")
+        raise
+    client.set_terminated(run_id, "FINISHED")
+
+
 def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: int, logger=None, layout: dict | None = None):
     """One Lightning fit; returns (module with the best validation weights, scaler, info)."""
     import lightning as L
@@ -147,13 +202,12 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
 
     tp = params.train
     _quiet_lightning()
-    if tp.threads:
-        torch.set_num_threads(tp.threads)
+    if params.machine.threads:
+        torch.set_num_threads(params.machine.threads)
     L.seed_everything(seed, workers=True, verbose=False)
     pointer = model_name in LAYOUT_MODELS
     # the pointer has its own fit settings; the paper's networks keep the shared ones
     fit = tp.pointer if pointer else tp
-    dm = FoldDataModule(arrays, batch_size=fit.batch_size, seed=seed, scale=not pointer)
     module = GazeClassifier(model_name, n_classes, lr=fit.lr, window=arrays.X_train.shape[1], n_features=arrays.X_train.shape[2],
                             layout=layout, hidden=tp.pointer.hidden)
     best = RestoreBest("val_acc")
@@ -167,13 +221,16 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
         logger=logger if logger is not None else False,
         enable_checkpointing=False,
         enable_model_summary=False,
-        enable_progress_bar=tp.progress_bar,
+        enable_progress_bar=params.machine.progress_bar,
         num_sanity_val_steps=0,
         deterministic=True,
         log_every_n_steps=1,
     )
+    # batch_size is the global batch: each of the world's processes takes its share
+    dm = FoldDataModule(arrays, batch_size=max(1, fit.batch_size // trainer.world_size), seed=seed, scale=not pointer)
     started = time.perf_counter()
-    trainer.fit(module, datamodule=dm)
+    with _dependency_warnings_quiet():
+        trainer.fit(module, datamodule=dm)
     if pointer:  # after the best weights are back: the memory holds what these weights get wrong where seen
         module.net.build_memory(torch.from_numpy(dm.scaler.transform(arrays.X_train)), torch.from_numpy(arrays.y_train))
     seconds = time.perf_counter() - started
@@ -185,6 +242,7 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
         "train_windows": int(len(arrays.y_train)),
         "val_windows": int(len(arrays.y_val)),
         "samples_per_s": round(len(arrays.y_train) * max(trainer.current_epoch, 1) / seconds, 1),
+        "world_size": int(trainer.world_size),
     }
     if pointer:
         info["memory_windows"] = int(module.net.memory_x.shape[0])
@@ -222,10 +280,13 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
     split_kw = dict(window=params.windows.length, val_fraction=cv.val_fraction,
                     situation_changes=data.situation_changes, n_steps=data.n_steps)
     uri = tracking.tracking_uri()
-    client = tracking.client(uri)
-    exp_id = tracking.experiment_id(client, f"{params.mlflow.experiment_prefix}{sc.name}")
+    lead = world_rank(params.train.num_nodes) == 0  # only rank 0 tracks and writes (see the module doc)
+    client = tracking.client(uri) if lead else None
+    exp_id = tracking.experiment_id(client, f"{params.mlflow.experiment_prefix}{sc.name}") if lead else ""
+    commit = tracking.git_commit()
+    source = {"mlflow.source.git.commit": commit.removesuffix("-dirty")}
     provenance = {
-        "git_commit": tracking.git_commit(),
+        "git_commit": commit,
         "data.frames_md5": tracking.file_md5(frames_path),
         "data.augmented_md5": tracking.file_md5(augmented_path),
         "scenario": sc.name,
@@ -247,53 +308,57 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
 
     rows: list[dict] = []
     runs: dict[str, dict] = {}
-    log.info("%s/%s: %d windows (%d augmented in the pool), protocols %s, %d folds, tracking %s",
-             sc.name, model_name, len(data.label), len(data.pool_label), cv.protocols, cv.k, uri)
+    bars = params.machine.progress_bar and lead
+    if lead:
+        log.info("%s/%s: %d windows (%d augmented in the pool), protocols %s, %d folds, tracking %s",
+                 sc.name, model_name, len(data.label), len(data.pool_label), cv.protocols, cv.k, uri)
+
+    def logger_for(run_id: str | None):
+        return MLFlowLogger(tracking_uri=uri, run_id=run_id) if run_id is not None else None
+
     for protocol in cv.protocols:
         folds = make_folds(protocol, data.participant, data.end_step, data.label, k=cv.k, seed=cv.seed, **split_kw)
-        parent = client.create_run(exp_id, run_name=f"{model_name}-{protocol}",
-                                   tags={"model": model_name, "protocol": protocol, "scenario": sc.name, "kind": "cv"})
-        tracking.log_params(client, parent.info.run_id, {**section_params, **provenance, "protocol": protocol})
-        runs[protocol] = {"parent": parent.info.run_id, "folds": []}
-        for fold in tqdm(folds, desc=f"{sc.name}/{model_name} {protocol}", unit="fold", leave=True):
-            child = client.create_run(exp_id, run_name=f"{model_name}-{protocol}-fold{fold.index}",
-                                      tags={"mlflow.parentRunId": parent.info.run_id, "model": model_name,
-                                            "protocol": protocol, "fold": str(fold.index), "kind": "fold"})
-            arrays, n_aug = training_part(fold, seed=cv.seed + fold.index, protocol=protocol)
-            logger = MLFlowLogger(tracking_uri=uri, run_id=child.info.run_id)
-            module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=params.train.seed + fold.index,
-                                           logger=logger, layout=layout)
-            client.set_terminated(child.info.run_id, "FINISHED")
-            for split, idx in (("test", fold.test), ("train", fold.train)):
-                proba = predict_proba(module, scaler.transform(data.X[idx]))
-                rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba))
-            test_acc = float(np.mean(rows[-2]["proba"].argmax(axis=1) == data.label[fold.test]))
-            info.update(fold=fold.index, run_id=child.info.run_id, augmented=n_aug, test_windows=int(len(fold.test)),
-                        test_top1=round(test_acc, 4))
-            runs[protocol]["folds"].append(info)
-            tqdm.write(f"{sc.name}/{model_name} {protocol} fold {fold.index}: test top-1 {test_acc:.3f}, "
-                       f"best val top-1 {info['best_val_acc']:.3f} at epoch {info['best_epoch']}, "
-                       f"{info['epochs']} epochs, {info['seconds']:.0f} s", file=sys.stderr)  # beside the bars, unbuffered
-        client.set_terminated(parent.info.run_id, "FINISHED")
+        with mlflow_run(client, exp_id, f"{model_name}-{protocol}",
+                        {"model": model_name, "protocol": protocol, "scenario": sc.name, "kind": "cv", **source},
+                        {**section_params, **provenance, "protocol": protocol}) as parent:
+            runs[protocol] = {"parent": parent, "folds": []}
+            for fold in tqdm(folds, desc=f"{sc.name}/{model_name} {protocol}", unit="fold", leave=True, disable=not bars):
+                tags = {"mlflow.parentRunId": parent, "model": model_name, "protocol": protocol,
+                        "fold": str(fold.index), "kind": "fold", **source}
+                with mlflow_run(client, exp_id, f"{model_name}-{protocol}-fold{fold.index}", tags) as child:
+                    arrays, n_aug = training_part(fold, seed=cv.seed + fold.index, protocol=protocol)
+                    module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=params.train.seed + fold.index,
+                                                   logger=logger_for(child), layout=layout)
+                for split, idx in (("test", fold.test), ("train", fold.train)):
+                    proba = predict_proba(module, scaler.transform(data.X[idx]))
+                    rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba))
+                test_acc = float(np.mean(rows[-2]["proba"].argmax(axis=1) == data.label[fold.test]))
+                info.update(fold=fold.index, run_id=child, augmented=n_aug, test_windows=int(len(fold.test)),
+                            test_top1=round(test_acc, 4))
+                runs[protocol]["folds"].append(info)
+                if lead:
+                    tqdm.write(f"{sc.name}/{model_name} {protocol} fold {fold.index}: test top-1 {test_acc:.3f}, "
+                               f"best val top-1 {info['best_val_acc']:.3f} at epoch {info['best_epoch']}, "
+                               f"{info['epochs']} epochs, {info['seconds']:.0f} s", file=sys.stderr)  # beside the bars
 
     # the final model: all windows, validation carved per the default protocol
     fold = final_split(cv.default, data.participant, data.end_step, data.label, seed=cv.seed, **split_kw)
-    final = client.create_run(exp_id, run_name=f"{model_name}-final",
-                              tags={"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final"})
-    tracking.log_params(client, final.info.run_id, {**section_params, **provenance, "protocol": cv.default})
-    arrays, n_aug = training_part(fold, seed=cv.seed, protocol=cv.default)
-    module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=params.train.seed,
-                                   logger=MLFlowLogger(tracking_uri=uri, run_id=final.info.run_id), layout=layout)
-    client.set_terminated(final.info.run_id, "FINISHED")
-    info.update(run_id=final.info.run_id, augmented=n_aug)
+    with mlflow_run(client, exp_id, f"{model_name}-final",
+                    {"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final", **source},
+                    {**section_params, **provenance, "protocol": cv.default}) as final:
+        arrays, n_aug = training_part(fold, seed=cv.seed, protocol=cv.default)
+        module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=params.train.seed,
+                                       logger=logger_for(final), layout=layout)
+    info.update(run_id=final, augmented=n_aug)
     runs["final"] = info
+    summary = {"scenario": sc.name, "model": model_name, "tracking_uri": uri, "experiment_id": exp_id,
+               "provenance": provenance, "runs": runs}
+    if not lead:
+        return summary
     log.info("%s/%s final fit: best val top-1 %.3f at epoch %s", sc.name, model_name, info["best_val_acc"], info["best_epoch"])
-
     out_dir.mkdir(parents=True, exist_ok=True)
     save_checkpoint(out_dir / "model.ckpt", module, scaler, sc, spec, params, model_name, info, provenance, layout=layout)
     write_predictions(out_dir / "predictions.parquet", rows, n_classes)
-    summary = {"scenario": sc.name, "model": model_name, "tracking_uri": uri, "experiment_id": exp_id,
-               "provenance": provenance, "runs": runs}
     (out_dir / "train.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
@@ -345,7 +410,10 @@ def load_checkpoint(path: Path):
 
     if not path.exists():
         raise GazemimicError(f"{path}: checkpoint not found (run the train stage first)")
-    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    try:  # plain values only: a checkpoint that needs pickled objects is not one of ours
+        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # noqa: BLE001 - torch raises UnpicklingError, RuntimeError or EOFError here
+        raise GazemimicError(f"{path}: not a readable gazemimic checkpoint ({str(exc).splitlines()[0][:200]})") from None
     if ckpt.get("format") != "gazemimic-checkpoint/1":
         raise GazemimicError(f"{path}: not a gazemimic checkpoint")
     net = build_model(ckpt["model"], ckpt["n_classes"], n_features=len(ckpt["feature_names"]), window=ckpt["window"],
