@@ -84,3 +84,23 @@ def test_same_seed_same_metrics(trained_tiny, small_study, repo, tmp_path, monke
     # under dvc repro, so lines there would arrive only at the end)
     err = capsys.readouterr().err
     assert "scenario2/lstm time_block fold 0: test top-1 " in err and "best val top-1" in err
+
+
+def test_a_fit_prints_no_dependency_deprecation_warnings(params, recwarn):
+    """Lightning's own use of a deprecated torch API (`isinstance(treespec, LeafSpec)`) warned in every
+    train log; it is filtered where it arises, and only there."""
+    import warnings
+
+    from gazemimic.training.datamodule import FoldArrays
+    from gazemimic.training.train import fit_one
+
+    quick = params.model_copy(update={"train": params.train.model_copy(update={"max_epochs": 1}),
+                                      "machine": params.machine.model_copy(update={"progress_bar": False})})
+    rng = np.random.default_rng(0)
+    arrays = FoldArrays(rng.normal(size=(256, 30, 24)).astype(np.float32), rng.integers(0, 7, 256),
+                        rng.normal(size=(64, 30, 24)).astype(np.float32), rng.integers(0, 7, 64))
+    warnings.simplefilter("always")
+    fit_one(arrays, "lstm", 7, quick, seed=1)
+    assert not [w for w in recwarn if "LeafSpec" in str(w.message)]
+    warnings.warn("a warning of our own still shows", UserWarning)  # the filter did not swallow everything
+    assert any("of our own" in str(w.message) for w in recwarn)
