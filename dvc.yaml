@@ -269,8 +269,13 @@ stages:
 
   # every exported model of params (through the export stages' manifests, each checked against its
   # files) as a version of gazemimic-<scenario>; champion/challenger moved on registry.promote_metric
+  # (in a `dvc exp run`, challenger at most: `gazemimic register --promote` moves the champion).
+  # The registry is outside DVC's view (MLFLOW_TRACKING_URI is no dep), so the stage always runs; with
+  # --skip-unchanged it asks nothing of MLflow and leaves registry.json (kept: persist) byte for byte
+  # as it was while that records these exports in this store, so `package` reruns only on a change.
   register:
-    cmd: gazemimic register --models models --manifests models/exports
+    cmd: gazemimic register --models models --manifests models/exports --skip-unchanged
+    always_changed: true
     deps:
       - models/exports
       - src/gazemimic/export/registry.py
@@ -280,7 +285,8 @@ stages:
       - registry
       - mlflow.experiment_prefix
     outs:
-      - models/registry.json
+      - models/registry.json:
+          persist: true
 
   package:
     cmd: gazemimic package --out models/image

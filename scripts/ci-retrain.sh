@@ -62,6 +62,14 @@ output() {
     fi
 }
 
+# `dvc status` clean but for stages that are only "always changed" (register: DVC cannot see the
+# MLflow store it writes to, so it always runs and is a no-op while nothing changed)
+dvc_up_to_date() {
+    dvc status --json "$@" | python3 -c 'import json, sys
+status = json.load(sys.stdin)
+sys.exit(any(v != ["always changed"] for v in status.values()))'
+}
+
 need_remote() {
     if [ -z "${DVC_REMOTE_URL:-}" ]; then
         say "DVC_REMOTE_URL is not set (in GitHub: the DVC_REMOTE_URL secret)"
@@ -124,7 +132,7 @@ step_branch() {
 
     # the lock must describe this workspace, and everything it names must be on the DVC remote: the
     # branch is what the tag job and every `dvc pull` after the merge will follow
-    if ! dvc status --quiet; then
+    if ! dvc_up_to_date; then
         dvc status >&2 || true
         say "branch: the workspace is not what dvc.lock says (above): run repro first; nothing committed"
         exit 1
@@ -240,7 +248,7 @@ step_release() {
         say "release: the DVC remote '$REMOTE_NAME' lacks outputs that dvc.lock of $(git rev-parse --short=8 HEAD) names"
         exit 1
     fi
-    if ! dvc status --quiet "${targets[@]}"; then
+    if ! dvc_up_to_date "${targets[@]}"; then
         dvc status "${targets[@]}" >&2 || true
         say "release: dvc.lock of $(git rev-parse --short=8 HEAD) is not what its code and params produce (above):" \
             "merge the retrain pull request and tag its merge commit"

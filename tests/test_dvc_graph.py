@@ -239,15 +239,17 @@ def test_dvc_repro_reruns_the_aggregates_only_when_a_handoff_changes(tmp_path):
     assert ran.index("results") > max(ran.index(f"evaluate@scenario2-{m}") for m in ("lstm", "transformer"))
     assert ran.index("register") > max(ran.index(f"export@scenario2-{m}") for m in ("lstm", "transformer"))
     assert ran.index("package") > ran.index("register")
-    assert repro() == []  # nothing changed: nothing runs (the handoff folders hash the same)
+    # nothing changed: nothing runs (the handoff folders hash the same) but `register`, which is
+    # always_changed (DVC cannot see the MLflow store it writes to) and a no-op while nothing changed
+    assert repro() == ["register"]
 
     # one model's scores change: `results` reruns; its export reruns (metrics.json) but writes the same
     # files, so its manifest and `register` stay
     assert repro("-f", "-s", "evaluate@scenario2-lstm", round_="1") == ["evaluate@scenario2-lstm"]
-    assert sorted(repro()) == ["export@scenario2-lstm", "results"]
+    assert sorted(repro()) == ["export@scenario2-lstm", "register", "results"]
 
     # one export changes: `register` reruns (and the model's responses), `results` does not; the stand-in
     # writes the same registry.json, so `package` stays
     assert repro("-f", "-s", "export@scenario2-transformer", round_="1") == ["export@scenario2-transformer"]
     assert sorted(repro()) == ["register", "responses@scenario2-transformer"]
-    assert repro() == []
+    assert repro() == ["register"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 
+import pytest
 import yaml
 
 
@@ -59,3 +60,191 @@ def test_bytecode_caches_do_not_change_a_code_dependency(repo_copy, venv_env):
     assert "up to date" in _run(["dvc", "status", "code"], repo_copy, venv_env)
     (repo_copy / "src" / "gazemimic" / "runtime" / "loop.py").write_text("# changed\n", encoding="utf-8")
     assert "modified" in _run(["dvc", "status", "code"], repo_copy, venv_env)
+
+
+# --- experiments and lineage (issue #13 §2 and §5): a tiny project, run for real -------------------------
+
+GIT_ENV = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@example.invalid", "GIT_COMMITTER_NAME": "t",
+           "GIT_COMMITTER_EMAIL": "t@example.invalid"}
+PROJECT_FILES = ("dvc.yaml", "params.yaml", ".dvcignore", ".gitignore", "Dockerfile", ".dockerignore", "pyproject.toml",
+                 "README.md", "constraints.txt")
+NAME = "gazemimic-scenario2"
+
+
+def _store(root):
+    from mlflow.tracking import MlflowClient
+
+    uri = f"sqlite:///{root.resolve() / 'mlflow.db'}"  # the project's own store: no MLFLOW_TRACKING_URI anywhere
+    return MlflowClient(tracking_uri=uri, registry_uri=uri)
+
+
+def _aliases(client) -> dict:
+    return {a: str(client.get_model_version_by_alias(NAME, a).version) for a in ("champion", "challenger")}
+
+
+@pytest.fixture(scope="module")
+def tiny_project(tmp_path_factory, venv_env):
+    """A git + DVC copy of the project (scenario2, lstm, one protocol, 2 folds, 1 epoch) after `dvc repro
+    register` and a commit of its dvc.lock: what a lab has before it tries an experiment."""
+    import os
+    import shutil
+    from pathlib import Path
+
+    from tests.conftest import REPO, with_models
+
+    root = tmp_path_factory.mktemp("tiny_project") / "repo"
+    root.mkdir()
+    for item in PROJECT_FILES:
+        shutil.copy2(REPO / item, root / item)
+    for item in ("data/scenarios", "data/formats", "src"):
+        shutil.copytree(REPO / item, root / item, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc"))
+    shutil.copytree(REPO / ".dvc", root / ".dvc", ignore=shutil.ignore_patterns("cache", "tmp", "config.local"))
+    raw = with_models(yaml.safe_load((root / "params.yaml").read_text()), ["lstm"])
+    raw["scenarios"] = ["scenario2"]
+    raw["simulate"]["participants"] = 9
+    raw["windows"]["stride"] = 30
+    raw["cv"].update(k=2, protocols=[raw["cv"]["default"]])
+    raw["train"].update(max_epochs=1, patience=1, batch_size=64)
+    raw["machine"]["progress_bar"] = False
+    from gazemimic.packaging.base_image import LOCAL_BASE
+
+    # its own image name (never the shipped pipeline's tag), on the base the image tests use
+    raw["package"].update(tag_prefix=f"localhost/gazemimic-lineage-test-{os.getpid()}",
+                          base_image=os.environ.get("GAZEMIMIC_TEST_BASE_IMAGE") or LOCAL_BASE)
+    (root / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    env = {k: v for k, v in venv_env.items()
+           if k not in ("MLFLOW_TRACKING_URI", "DVC_ROOT", "DVC_EXP_NAME", "DVC_EXP_BASELINE_REV")}
+    env.update(GIT_ENV, DVC_NO_ANALYTICS="1")
+    _run(["git", "init", "-q", "-b", "main"], root, env)
+    _run(["git", "add", "-A"], root, env)
+    _run(["git", "commit", "-q", "-m", "baseline"], root, env)
+    _run(["dvc", "repro", "register"], root, env)
+    _run(["git", "add", "-A"], root, env)
+    _run(["git", "commit", "-q", "-m", "dvc repro register"], root, env)
+    return {"root": Path(root), "env": env}
+
+
+def _wait_for_queue(root, env, name: str, timeout: float = 480) -> str:
+    import time
+
+    deadline = time.monotonic() + timeout
+    while True:
+        status = _run(["dvc", "queue", "status"], root, env)
+        rows = [line for line in status.splitlines() if name in line]
+        if rows and any(word in rows[0] for word in ("Success", "Failed")):
+            return rows[0]
+        assert time.monotonic() < deadline, f"the queued experiment did not finish:\n{status}"
+        time.sleep(3)
+
+
+@pytest.mark.slow
+def test_a_queued_experiment_logs_to_the_project_store_and_leaves_the_champion(tiny_project):
+    """`dvc exp run --queue` + `dvc queue start`: the experiment runs in a temporary workspace without the
+    git-ignored mlflow.db; its runs and its version land in the project's store, and only as challenger."""
+    root, env = tiny_project["root"], tiny_project["env"]
+    client = _store(root)
+    before = _aliases(client)
+    versions = len(client.search_model_versions(f"name='{NAME}'"))
+    exp_id = client.get_experiment_by_name("gazemimic-scenario2").experiment_id
+    finals = len(client.search_runs([exp_id], "tags.kind = 'final'"))
+
+    _run(["dvc", "exp", "run", "--queue", "-n", "seed8", "-S", "train.seed=8", "register"], root, env)
+    try:
+        _run(["dvc", "queue", "start", "-j", "1"], root, env)
+        row = _wait_for_queue(root, env, "seed8")
+        logs = _run(["dvc", "queue", "logs", "seed8"], root, env)
+    finally:
+        subprocess.run(["dvc", "queue", "stop"], cwd=root, env=env, capture_output=True, timeout=120)
+    assert "Success" in row, f"{row}\n{logs[-4000:]}"
+
+    # its training runs (a new final fit) and its version are in the project's one store
+    runs = client.search_runs([exp_id], "tags.kind = 'final'", order_by=["attributes.start_time DESC"])
+    assert len(runs) == finals + 1 and runs[0].data.params["train.seed"] == "8"
+    assert len(client.search_model_versions(f"name='{NAME}'")) == versions + 1
+    new = client.get_model_version(NAME, str(versions + 1))
+    assert new.tags["dvc.experiment"] == "seed8" and new.tags["training_run_id"] == runs[0].info.run_id
+    register_run = client.get_run(new.run_id)
+    assert register_run.info.artifact_uri.startswith((root.resolve() / "mlartifacts").as_uri())
+    assert {"model.json"} <= {a.path for a in client.list_artifacts(new.run_id)}
+    # the experiment's workspace is gone, and no store was left in it or beside it
+    assert not list((root / ".dvc" / "tmp").rglob("mlflow.db"))
+    # the champion did not move; the challenger moved only if the experiment beat it
+    after = _aliases(client)
+    assert after["champion"] == before["champion"]
+    assert after["challenger"] in (before["challenger"], new.version)
+    assert "registers as challenger at most" in logs
+    # the main line's registry.json is untouched by the experiment
+    assert json.loads((root / "models/registry.json").read_text())["mode"] == "main"
+
+
+@pytest.mark.slow
+def test_lineage_from_the_image_back_to_the_training_run_commit_and_dvc_lock(tiny_project, tmp_path):
+    """image -> registered version -> training run -> git commit -> dvc.lock, in four steps, as the README
+    shows them. The image is built for real where a builder works; elsewhere its labels are those that
+    `gazemimic package` would give it (the same function)."""
+    import os
+
+    from gazemimic.errors import GazemimicError
+    from gazemimic.packaging.builders import find_builder, run
+    from gazemimic.packaging.stage import image_labels, select_model
+
+    root, env = tiny_project["root"], tiny_project["env"]
+    client = _store(root)
+    try:
+        builder = find_builder()
+    except GazemimicError as exc:
+        if os.environ.get("GAZEMIMIC_IMAGE_TESTS") == "require":
+            pytest.fail(f"GAZEMIMIC_IMAGE_TESTS=require: {exc}")
+        builder = None
+    if builder is not None:
+        _run(["dvc", "repro", "package"], root, env)
+        image = json.loads((root / "models/image/image.json").read_text())
+        try:
+            rc, out, err = run(builder.inspect_cmd(image["tag"]), 120)
+            assert rc == 0, err
+            labels = builder.parse_inspect(out)["labels"]  # from the image itself
+        finally:
+            run(builder.remove_cmd(image["tag"]), 120)
+        assert image["lineage"]["version"] == labels["io.gazemimic.registry.version"]
+        print(f"\nlineage: labels read from the image {image['tag']} ({builder.name})")
+    else:
+        old = os.getcwd()
+        os.chdir(root)
+        try:
+            choice = select_model(root / "models", "scenario2", "champion", tmp_path)
+        finally:
+            os.chdir(old)
+        from gazemimic.packaging.stage import git_commit
+
+        labels = {**image_labels(choice), "org.opencontainers.image.revision": git_commit(root)}
+    head = _run(["git", "rev-parse", "HEAD"], root, env).strip()
+    assert labels["org.opencontainers.image.revision"] == head
+
+    # 1. image -> the registered version (and its run)
+    name, version = labels["io.gazemimic.registry.model"], labels["io.gazemimic.registry.version"]
+    assert name == NAME and version == _aliases(client)["champion"]
+    mv = client.get_model_version(name, version)
+    assert mv.run_id == labels["io.gazemimic.registry.run_id"]
+    assert client.get_run(mv.run_id).data.tags["training_run_id"] == mv.tags["training_run_id"]
+    # 2. version -> the training run (the final fit that made these weights)
+    training = client.get_run(mv.tags["training_run_id"])
+    assert training.info.run_id == labels["io.gazemimic.training.run_id"] and training.data.tags["kind"] == "final"
+    assert training.info.status == "FINISHED"
+    # 3. training run -> the git commit it ran at
+    commit = training.data.tags.get("mlflow.source.git.commit") or training.data.params["git_commit"].removesuffix("-dirty")
+    assert commit == mv.tags["git_commit"].removesuffix("-dirty") == labels["io.gazemimic.training.git_commit"].removesuffix("-dirty")
+    assert _run(["git", "cat-file", "-t", commit], root, env).strip() == "commit"
+    # 4. commit -> dvc.lock: the commit whose dvc.lock recorded this model.onnx (by the md5 DVC keeps)
+    md5 = mv.tags["onnx_md5"]
+    # (as the README says: the first commit listed added it; later ones, e.g. an experiment's, replaced it)
+    found = _run(["git", "log", "--all", "--reverse", "--format=%H", "-S", md5, "--", "dvc.lock"], root, env).split()
+    assert found, f"no commit's dvc.lock records {md5}"
+    lock = yaml.safe_load(_run(["git", "show", f"{found[0]}:dvc.lock"], root, env))
+    outs = {o["path"]: o["md5"] for o in lock["stages"]["export@scenario2-lstm"]["outs"]}
+    assert outs["models/scenario2/lstm/model.onnx"] == md5
+    assert subprocess.run(["git", "merge-base", "--is-ancestor", commit, found[0]], cwd=root, env=env).returncode == 0
+
+    # and `gazemimic model-card` says all of it
+    card = _run(["gazemimic", "model-card", "models/scenario2/lstm/model.onnx"], root, env)
+    for text in (f"`{NAME}` version {version}", training.info.run_id, commit, f"git log --all --reverse -S {md5} -- dvc.lock"):
+        assert text in card, text

@@ -203,7 +203,8 @@ def test_retrain_steps_run_locally_with_a_folder_remote(repo_copy, venv_env, tmp
     assert (fresh / "data" / "processed" / "scenario2" / "frames.parquet").is_file()
     assert (fresh / "models" / "scenario2" / "lstm" / "model.ckpt").is_file()
     status = subprocess.run(["dvc", "status"], cwd=fresh, env=env, capture_output=True, text=True, timeout=300)
-    assert status.returncode == 0 and "up to date" in status.stdout, status.stdout + status.stderr
+    # up to date but `register`, which is always_changed (DVC cannot see the MLflow store it writes to)
+    assert status.returncode == 0 and status.stdout.split() == ["register:", "always", "changed"], status.stdout + status.stderr
 
 
 

@@ -214,9 +214,19 @@ def _cmd_model_card(args: argparse.Namespace) -> None:
 
 
 def _cmd_register(args: argparse.Namespace) -> None:
-    from gazemimic.export.registry import run_register
+    from gazemimic.export.registry import promote, run_register
 
-    run_register(Path(args.models), _params(args), manifests=Path(args.manifests) if args.manifests else None)
+    if args.promote:
+        if args.manifests or args.skip_unchanged:
+            raise GazemimicError("--promote moves the champion alias and registers nothing: leave out --manifests "
+                                 "and --skip-unchanged")
+        promote(_params(args), scenarios=[args.scenario] if args.scenario else None, version=args.version,
+                models_dir=Path(args.models))
+        return
+    if args.version or args.scenario:
+        raise GazemimicError("--version and --scenario go with --promote")
+    run_register(Path(args.models), _params(args), manifests=Path(args.manifests) if args.manifests else None,
+                 skip_unchanged=args.skip_unchanged)
 
 
 def _cmd_pull_model(args: argparse.Namespace) -> None:
@@ -391,6 +401,15 @@ def build_parser() -> argparse.ArgumentParser:
                    "the dvc stage: models/exports): register exactly the scenarios x models of params, each refused "
                    "unless its model.onnx and model.json match their manifest; default: every model of params.models "
                    "exported under --models")
+    p.add_argument("--skip-unchanged", action="store_true",
+                   help="do nothing when --models/registry.json already records these exports registered in this "
+                   "store under the same rule (the dvc stage, which always runs: DVC cannot see MLFLOW_TRACKING_URI)")
+    p.add_argument("--promote", action="store_true",
+                   help="register nothing: make the challenger (or --version) the champion, by hand, and record it "
+                   "in --models/registry.json (the way to promote a DVC experiment's model: experiments register as "
+                   "challenger at most)")
+    p.add_argument("--scenario", help="with --promote: only this scenario (default: every scenario of params)")
+    p.add_argument("--version", help="with --promote: this version instead of the challenger (needs one scenario)")
 
     p = add("pull-model", _cmd_pull_model, "fetch a registered model (ONNX + card) by alias, verifying its sha256")
     p.add_argument("--scenario", required=True, help="scenario name, e.g. scenario2")

@@ -43,7 +43,7 @@ def _train(repo: Path, tmp_path: Path, study: Path, augmented: Path, name: str, 
     cmd = ["gazemimic", "--params", str(_profile(repo, tmp_path, **train)), "train",
            "--scenario", str(repo / "data/scenarios/scenario2.yaml"), "--model", MODEL,
            "--frames", str(study / "processed/scenario2/frames.parquet"), "--augmented", str(augmented), "--out", str(out)]
-    done = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    done = subprocess.run(cmd, env=env, cwd=tmp_path / "work", capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     return out, uri
 
@@ -56,6 +56,12 @@ def test_ddp_on_two_cpu_processes_tracks_and_writes_once(repo, small_study, tiny
     run_augment(repo / "data/scenarios/scenario2.yaml", small_study / "processed/scenario2/frames.parquet",
                 tmp_path / "augment", tiny_params)
     augmented = tmp_path / "augment" / "augmented.npz"
+    work = tmp_path / "work"  # a git repository: the runs' commit tag is its HEAD
+    work.mkdir()
+    git = {"cwd": work, "check": True, "capture_output": True}
+    subprocess.run(["git", "init", "-q"], **git)
+    subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "--allow-empty", "-m", "base"], **git)
+    head = subprocess.run(["git", "rev-parse", "HEAD"], text=True, **git).stdout.strip()
     single, single_uri = _train(repo, tmp_path, small_study, augmented, "single")
     ddp, ddp_uri = _train(repo, tmp_path, small_study, augmented, "ddp", strategy="ddp", devices=2)
 
@@ -66,7 +72,7 @@ def test_ddp_on_two_cpu_processes_tracks_and_writes_once(repo, small_study, tiny
     assert sorted(r.info.run_name for r in runs) == sorted([f"{MODEL}-time_block", f"{MODEL}-time_block-fold0",
                                                             f"{MODEL}-time_block-fold1", f"{MODEL}-final"])
     assert {r.info.status for r in runs} == {"FINISHED"}
-    assert all(r.data.tags["mlflow.source.git.commit"] for r in runs)
+    assert {r.data.tags["mlflow.source.git.commit"] for r in runs} == {head}
     # one set of files, written by rank 0: its run ids are the store's (a rank without runs has None)
     summary = json.loads((ddp / "train.json").read_text())
     ids = {r.info.run_id for r in runs}

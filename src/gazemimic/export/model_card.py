@@ -3,15 +3,22 @@
 Reads `model.json` beside the file (after checking the file's sha256 against it) or, when there is
 none, the copy embedded in the ONNX metadata_props (read with onnxruntime, so this works in the
 runtime image without torch or onnx; that copy carries no hash, which the page says).
+
+Its Lineage section leads back from the file: the registered version it is (from the pull-model
+record `pulled.json` beside it, or the `models/registry.json` two folders up that lists its sha256),
+the MLflow training run that made its weights, the commit that run was at, and the md5 that
+dvc.lock records for it (the first commit `git log --all --reverse -S <md5> -- dvc.lock` lists is the
+pipeline state that produced it; later ones replaced it).
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
 from gazemimic.errors import GazemimicError
-from gazemimic.runtime.card import METADATA_KEY, ModelCard, card_path_for, verified_card
+from gazemimic.runtime.card import METADATA_KEY, ModelCard, card_path_for, sha256_file, verified_card
 
 PROTOCOL_TITLES = {
     "time_block": "time blocks (held-out stretches of the scenario, purged)",
@@ -65,7 +72,60 @@ def _mean(value):
     return value.get("mean") if isinstance(value, dict) else value
 
 
-def card_markdown(card: ModelCard, source: str = "", parity: dict | None = None) -> str:
+def file_md5(path: Path) -> str:
+    """The md5 DVC records for a file output (dvc.lock); hashlib only (this runs in the runtime image)."""
+    h = hashlib.md5()
+    with Path(path).open("rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def registration(onnx_path: Path, onnx_sha256: str) -> dict:
+    """{registered_model, version, run_id, (tracking_uri)} of the registered version this file is, when
+    something beside it says so: pull-model's pulled.json, or models/registry.json two folders up
+    (models/<scenario>/<model>/model.onnx) listing this sha256; else {}."""
+    onnx_path = Path(onnx_path)
+    try:
+        pulled = json.loads(onnx_path.with_name("pulled.json").read_text())
+        if pulled.get("onnx_sha256") in (None, onnx_sha256) and pulled.get("version"):
+            return {k: str(pulled[k]) for k in ("registered_model", "version", "run_id", "tracking_uri") if pulled.get(k)}
+    except (OSError, ValueError, AttributeError):
+        pass
+    try:
+        registry = json.loads((onnx_path.parent.parent.parent / "registry.json").read_text())
+        for sc in (registry.get("scenarios") or {}).values():
+            for v in sc.get("versions") or []:
+                if v.get("onnx_sha256") == onnx_sha256 and v.get("version"):
+                    return {"registered_model": str(sc.get("registered_model", "")), "version": str(v["version"]),
+                            "run_id": str(v.get("run_id") or ""), "tracking_uri": str(registry.get("tracking_uri") or "")}
+    except (OSError, ValueError, AttributeError, TypeError):
+        pass
+    return {}
+
+
+def lineage_lines(card: ModelCard, md5: str = "", registered: dict | None = None) -> list[str]:
+    """The Lineage section: file -> registered version -> training run -> commit -> dvc.lock."""
+    registered = registered or {}
+    run = card.training_run_id
+    lines = ["## Lineage", "", "| | |", "|---|---|"]
+    if registered:
+        where = f" at {registered['tracking_uri']}" if registered.get("tracking_uri") else ""
+        lines.append(f"| registered as | `{registered.get('registered_model', '?')}` version {registered.get('version', '?')}"
+                     f"{where} (its run `{registered.get('run_id') or '?'}`) |")
+    lines += [
+        f"| training run | `{run}` (the MLflow final-fit run that made these weights) |" if run else
+        "| training run | not recorded in this card (exported before cards named it: see train.json runs.final.run_id) |",
+        f"| trained at | git commit `{card.git_commit or '?'}` |",
+    ]
+    if md5:
+        lines.append(f"| dvc.lock | model.onnx md5 `{md5}`: the first commit of `git log --all --reverse -S {md5} -- dvc.lock` "
+                     f"is the one whose dvc.lock recorded it (stage export@{card.scenario}-{card.model}) |")
+    return lines
+
+
+def card_markdown(card: ModelCard, source: str = "", parity: dict | None = None, *, md5: str = "",
+                  registered: dict | None = None) -> str:
     n = card.n_classes
     default = (card.params.get("cv") or {}).get("default", "time_block")
     edges = card.class_edges_deg
@@ -98,6 +158,8 @@ def card_markdown(card: ModelCard, source: str = "", parity: dict | None = None)
         *[f"| {c} | {edges[c]:g} | {edges[c + 1]:g} | {card.class_centres_deg[c]:g} |" for c in range(n)],
         "",
         "Feature columns: " + ", ".join(f"`{f}`" for f in card.feature_names) + ".",
+        "",
+        *lineage_lines(card, md5, registered),
         "",
         "## Intended use",
         "",
@@ -164,4 +226,5 @@ def render(onnx_path: Path) -> str:
             parity = None
         if parity and parity.get("onnx_sha256") not in (None, card.onnx_sha256):
             parity = None  # figures of another export
-    return card_markdown(card, source, parity)
+    return card_markdown(card, source, parity, md5=file_md5(onnx_path),
+                         registered=registration(onnx_path, card.onnx_sha256 or sha256_file(onnx_path)))

@@ -9,8 +9,26 @@ the registered model `gazemimic-<scenario>`, then moves the aliases:
 - it also takes `champion` when there is no champion yet, or when it beats the champion's recorded
   value of the same metric by at least `registry.min_gain`. Otherwise the champion stays.
 
+Inside a DVC experiment (`dvc exp run`, queued, temp or in the workspace: DVC sets DVC_EXP_NAME for
+its stages) the champion never moves: the best new version takes `challenger` only when it beats the
+current challenger (so that after a queue of experiments the challenger is the best of them), and
+`gazemimic register --promote` (`promote`) is the explicit way to make it the champion. Only a
+`dvc repro` (or `gazemimic register` by hand) applies the min_gain rule to the champion.
+
 Every decision is printed and written to models/registry.json. A model already registered (same
 ONNX sha256) is not registered twice: its existing version takes part in the decision instead.
+
+Lineage: each version's run (`<model>-register`) carries the tags `mlflow.source.git.commit` (the
+commit register ran at), `training_run_id` (the final-fit run that made the weights: the card's, else
+train.json's runs.final.run_id), `training.git_commit` (the commit it was trained at) and the sha256s
+and DVC md5 of model.onnx; the version carries the same as tags and says it in its description. The
+md5 is what dvc.lock records for the export stage's model.onnx: the first commit that
+`git log --all --reverse -S <md5> -- dvc.lock` lists is the pipeline state that produced it.
+
+The DVC stage runs with `--skip-unchanged` and `always_changed: true` (the store is outside DVC's view:
+a new MLFLOW_TRACKING_URI changes nothing DVC can see): when models/registry.json already records the
+same exports registered in the same store under the same rule, nothing is asked of MLflow and the file
+is left byte for byte as it is, so `package` does not rerun; any difference registers for real.
 
 With `manifests` (the dvc stage: models/exports, written by `gazemimic export --manifest`), the
 models are exactly those of params, each named by its manifest <scenario>-<model>.json
@@ -54,6 +72,7 @@ CARD_IN_MODEL = "extra_files/model.json"  # where mlflow puts the card inside th
 EPS = 1e-12  # float slack for the min_gain comparison (0.61 - 0.60 >= 0.01)
 PULL_SCHEMES = ("sqlite", "http", "https")  # the embedded store or a server: what tracking.tracking_uri() documents
 REGISTRY_TABLES = {"registered_models", "model_versions", "registered_model_aliases"}
+ALIASES = ("champion", "challenger")
 
 
 @contextmanager
@@ -187,11 +206,42 @@ def _alias_version(client, name: str, alias: str):
         return None
 
 
-def _register_one(client, exp_id: str, name: str, export: Export, params: Params, existing: list) -> dict:
+def training_run_id(card, model_dir: Path) -> str:
+    """The final-fit run that made a model's weights: its card's `training_run_id`, else the
+    train.json beside it (runs.final.run_id, as `gazemimic train` writes it); "" when neither knows."""
+    if getattr(card, "training_run_id", ""):
+        return card.training_run_id
+    try:
+        run_id = json.loads((Path(model_dir) / "train.json").read_text())["runs"]["final"]["run_id"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return ""
+    return run_id if isinstance(run_id, str) else ""
+
+
+def _lineage(card, onnx_path: Path, model_dir: Path) -> dict[str, str]:
+    from gazemimic.training import tracking
+
+    return {"training_run_id": training_run_id(card, model_dir), "training_git_commit": card.git_commit or "",
+            "onnx_md5": tracking.file_md5(onnx_path)}
+
+
+def _description(card, lineage: dict[str, str], experiment: dict | None) -> str:
+    text = (f"gazemimic {card.scenario}/{card.model}: the weights of training run {lineage['training_run_id'] or '(unknown)'} "
+            f"(final fit) at git commit {lineage['training_git_commit'] or '(unknown)'}; model.onnx sha256 "
+            f"{card.onnx_sha256}, md5 {lineage['onnx_md5']} (what dvc.lock records for export@{card.scenario}-{card.model}: "
+            f"the first commit of git log --all --reverse -S {lineage['onnx_md5']} -- dvc.lock)")
+    if experiment:
+        text += f"; registered by DVC experiment {experiment.get('name') or '?'} (baseline {experiment.get('baseline_rev') or '?'})"
+    return text
+
+
+def _register_one(client, exp_id: str, name: str, export: Export, params: Params, existing: list,
+                  experiment: dict | None = None) -> dict:
     import mlflow
     import onnx
 
     from gazemimic.runtime.card import sha256_file, verified_card
+    from gazemimic.training import tracking
 
     onnx_path, card_path, model_dir = export.onnx, export.card, export.onnx.parent
     card = verified_card(onnx_path, card_path)  # a local file that does not match its card is not registered
@@ -205,10 +255,13 @@ def _register_one(client, exp_id: str, name: str, export: Export, params: Params
     key = params.registry.promote_metric
     value = metric_value(metrics, key)
     card_sha = sha256_file(card_path)
+    lineage = _lineage(card, onnx_path, model_dir)
     entry = {"model": card.model, "onnx": str(onnx_path), "onnx_sha256": card.onnx_sha256, "card_sha256": card_sha,
-             "promote_metric": key, "value": value, "exporter": card.exporter}
+             "promote_metric": key, "value": value, "exporter": card.exporter, **lineage}
     for mv in existing:
         if mv.tags.get("onnx_sha256") == card.onnx_sha256:
+            # what the version itself records wins (it was registered from these very files)
+            entry.update({k: mv.tags[k] for k in ("training_run_id", "onnx_md5") if mv.tags.get(k)})
             entry.update(version=str(mv.version), run_id=mv.run_id, new=False)
             return entry
 
@@ -218,9 +271,19 @@ def _register_one(client, exp_id: str, name: str, export: Export, params: Params
         raise GazemimicError(f"{onnx_path}: its protobuf does not re-serialise to the same bytes; re-export it with gazemimic export")
     tags = {"model": card.model, "scenario": card.scenario, "exporter": card.exporter, "opset": str(card.opset),
             "onnx_sha256": card.onnx_sha256, "card_sha256": card_sha, "git_commit": card.git_commit,
+            "training_run_id": lineage["training_run_id"], "onnx_md5": lineage["onnx_md5"],
             "promote_metric": key, f"promote.{key}": _tag_value(value), **_scores(metrics)}
-    with mlflow.start_run(experiment_id=exp_id, run_name=f"{card.model}-register",
-                          tags={"model": card.model, "scenario": card.scenario, "kind": "register"}) as run:
+    here = tracking.git_commit()
+    run_tags = {"model": card.model, "scenario": card.scenario, "kind": "register",
+                "training_run_id": lineage["training_run_id"], "training.git_commit": lineage["training_git_commit"],
+                "git_commit": here, "onnx_sha256": card.onnx_sha256, "card_sha256": card_sha, "onnx_md5": lineage["onnx_md5"]}
+    if tracking.commit_sha(here):  # MLflow's own tag: the commit of the code this run ran (never "-dirty")
+        run_tags["mlflow.source.git.commit"] = tracking.commit_sha(here)
+    if experiment:
+        tags["dvc.experiment"] = run_tags["dvc.experiment"] = experiment.get("name") or "?"
+    tags = {k: v for k, v in tags.items() if v != ""}
+    run_tags = {k: v for k, v in run_tags.items() if v != ""}
+    with mlflow.start_run(experiment_id=exp_id, run_name=f"{card.model}-register", tags=run_tags) as run:
         mlflow.log_params({"model": card.model, "exporter": card.exporter, "opset": card.opset,
                            "onnx_sha256": card.onnx_sha256, "promote_metric": key})
         if value is not None:
@@ -243,12 +306,28 @@ def _register_one(client, exp_id: str, name: str, export: Export, params: Params
         # registered here rather than through log_model(registered_model_name=...): the version gets
         # its tags in the same request that creates it, so no version is ever visible untagged
         mv = mlflow.register_model(info.model_uri, name, tags=tags)
+        client.update_model_version(name, mv.version, description=_description(card, lineage, experiment))
     entry.update(version=str(mv.version), run_id=run.info.run_id, new=True)
     return entry
 
 
-def _decide(client, name: str, entries: list[dict], params: Params, say: Callable[[str], None]) -> dict:
-    """Move `challenger` and maybe `champion` of `name`; returns {aliases_before, aliases, decisions}."""
+def _recorded(mv, key: str) -> float | None:
+    """A version's recorded value of the promote metric (its `promote.<key>` tag), or None."""
+    try:
+        return float(mv.tags.get(f"promote.{key}", ""))
+    except (TypeError, ValueError):
+        return None
+
+
+def _aliases(client, name: str) -> dict[str, str | None]:
+    found = {a: _alias_version(client, name, a) for a in ALIASES}
+    return {a: (str(mv.version) if mv is not None else None) for a, mv in found.items()}
+
+
+def _decide(client, name: str, entries: list[dict], params: Params, say: Callable[[str], None],
+            experiment: dict | None = None) -> dict:
+    """Move `challenger` and maybe `champion` of `name`; returns {aliases_before, aliases, decisions}.
+    `experiment` (a DVC experiment's {name, baseline_rev}): challenger at most, and only past the current one."""
     key, min_gain = params.registry.promote_metric, params.registry.min_gain
     decisions: list[str] = []
 
@@ -256,8 +335,7 @@ def _decide(client, name: str, entries: list[dict], params: Params, say: Callabl
         decisions.append(text)
         say(f"{name}: {text}")
 
-    before = {a: getattr(_alias_version(client, name, a), "version", None) for a in ("champion", "challenger")}
-    before = {a: (str(v) if v is not None else None) for a, v in before.items()}
+    before = _aliases(client, name)
     candidates = [e for e in entries if e["value"] is not None]
     for e in entries:
         if e["value"] is None:
@@ -267,6 +345,9 @@ def _decide(client, name: str, entries: list[dict], params: Params, say: Callabl
         return {"aliases_before": before, "aliases": before, "decisions": decisions}
     best = max(candidates, key=lambda e: e["value"])  # ties: the first (models in params.models order)
     others = ", ".join(f"v{e['version']} {e['model']} {e['value']:.4f}" for e in candidates if e is not best)
+    if experiment is not None:
+        _decide_in_experiment(client, name, best, others, key, experiment, note)
+        return {"aliases_before": before, "aliases": _aliases(client, name), "decisions": decisions}
     client.set_registered_model_alias(name, "challenger", best["version"])
     note(f"challenger -> version {best['version']} ({best['model']}, {key} {best['value']:.4f})"
          + (f"; best of the new versions (others: {others})" if others else ""))
@@ -278,11 +359,7 @@ def _decide(client, name: str, entries: list[dict], params: Params, say: Callabl
     elif str(champion.version) == best["version"]:
         note(f"champion stays version {champion.version}: it is the best new version itself")
     else:
-        raw = champion.tags.get(f"promote.{key}", "")
-        try:
-            current = float(raw)
-        except ValueError:
-            current = None
+        current = _recorded(champion, key)
         if current is None:
             note(f"champion stays version {champion.version}: it has no recorded '{key}' to compare with")
         elif best["value"] - current >= min_gain - EPS:
@@ -292,9 +369,33 @@ def _decide(client, name: str, entries: list[dict], params: Params, say: Callabl
         else:
             note(f"champion stays version {champion.version} ({key} {current:.4f}): version {best['version']}'s "
                  f"{best['value']:.4f} is {best['value'] - current:+.4f}, short of min_gain {min_gain:g}")
-    after = {a: getattr(_alias_version(client, name, a), "version", None) for a in ("champion", "challenger")}
-    return {"aliases_before": before, "aliases": {a: (str(v) if v is not None else None) for a, v in after.items()},
-            "decisions": decisions}
+    return {"aliases_before": before, "aliases": _aliases(client, name), "decisions": decisions}
+
+
+def _decide_in_experiment(client, name: str, best: dict, others: str, key: str, experiment: dict,
+                          note: Callable[[str], None]) -> None:
+    """A DVC experiment's registration: the champion stays; the challenger moves to the best new
+    version only when that beats the current challenger's recorded value (or there is none)."""
+    exp = f"DVC experiment {experiment.get('name') or '?'}"
+    challenger = _alias_version(client, name, "challenger")
+    current = _recorded(challenger, key) if challenger is not None else None
+    mine = f"version {best['version']} ({best['model']}, {key} {best['value']:.4f})"
+    if challenger is not None and str(challenger.version) == best["version"]:
+        note(f"challenger stays version {challenger.version}: it is the best new version itself")
+    elif challenger is None or current is None or best["value"] > current + EPS:
+        was = ("there was none" if challenger is None else
+               f"it beats version {challenger.version}'s {current:.4f}" if current is not None else
+               f"version {challenger.version} has no recorded '{key}'")
+        client.set_registered_model_alias(name, "challenger", best["version"])
+        note(f"challenger -> {mine}: {was}" + (f"; best of the new versions (others: {others})" if others else ""))
+    else:
+        note(f"challenger stays version {challenger.version} ({key} {current:.4f}): {mine} does not beat it")
+    champion = _alias_version(client, name, "champion")
+    if champion is None:
+        note(f"no champion, and {exp} makes none: run dvc repro outside an experiment, or gazemimic register --promote")
+    else:
+        note(f"champion stays version {champion.version}: {exp} registers as challenger at most "
+             "(gazemimic register --promote makes the challenger champion)")
 
 
 @dataclass(frozen=True)
@@ -342,15 +443,18 @@ def checked_export(manifests_dir: Path, scenario: str, model: str) -> Export:
 
 
 def run_register(models_dir: Path, params: Params, *, manifests: Path | None = None,
-                 echo: Callable[[str], None] = print) -> dict:
+                 echo: Callable[[str], None] = print, skip_unchanged: bool = False) -> dict:
     """Register the exported model of every scenario of params x model of params.models; write
     models_dir/registry.json. Returns its content.
 
     manifests: the folder of export manifests (see the module doc): every model must have one that
     matches its files, checked before anything is registered. None: the models found under
-    models_dir/<scenario>/<model>/model.onnx."""
+    models_dir/<scenario>/<model>/model.onnx. skip_unchanged: when models_dir/registry.json already
+    records these very exports registered in this store under the same rule (and the same kind of
+    run: a DVC experiment or not), do nothing (MLflow is not asked) and leave the file as it is."""
     with _no_progress_bars():
-        return _run_register(Path(models_dir), params, echo, Path(manifests) if manifests is not None else None)
+        return _run_register(Path(models_dir), params, echo, Path(manifests) if manifests is not None else None,
+                             skip_unchanged)
 
 
 def _exports(models_dir: Path, params: Params, manifests: Path | None) -> dict[str, tuple[list[Export], list[str]]]:
@@ -366,21 +470,62 @@ def _exports(models_dir: Path, params: Params, manifests: Path | None) -> dict[s
     return out
 
 
-def _run_register(models_dir: Path, params: Params, echo: Callable[[str], None], manifests: Path | None) -> dict:
+def _mode(experiment: dict | None) -> str:
+    return "experiment" if experiment else "main"
+
+
+def _already_recorded(path: Path, params: Params, uri: str, experiment: dict | None,
+                      exports: dict[str, tuple[list[Export], list[str]]]) -> dict | None:
+    """registry.json's content when it records exactly these exports (model, sha256 of model.onnx and
+    of model.json) as registered in this store under this rule and mode; else None."""
+    from gazemimic.runtime.card import sha256_file
+
+    try:
+        recorded = json.loads(path.read_text())
+        if (recorded.get("tracking_uri") != safe_uri(uri) or recorded.get("mode") != _mode(experiment)
+                or recorded.get("promote_metric") != params.registry.promote_metric
+                or recorded.get("min_gain") != params.registry.min_gain):
+            return None
+        wanted = {s: ([(e.model, sha256_file(e.onnx), sha256_file(e.card)) for e in todo], missing)
+                  for s, (todo, missing) in exports.items() if todo}
+        have = {s: ([(v["model"], v["onnx_sha256"], v["card_sha256"]) for v in r["versions"] if v.get("version")],
+                    r.get("missing_models", []))
+                for s, r in (recorded.get("scenarios") or {}).items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return None
+    return recorded if wanted and wanted == have else None
+
+
+def _run_register(models_dir: Path, params: Params, echo: Callable[[str], None], manifests: Path | None,
+                  skip_unchanged: bool = False) -> dict:
     from gazemimic.training import tracking
 
     exports = _exports(models_dir, params, manifests)  # stale exports are refused before MLflow is touched
     uri = tracking.tracking_uri()
+    experiment = tracking.dvc_experiment()
+    if skip_unchanged:
+        recorded = _already_recorded(models_dir / "registry.json", params, uri, experiment, exports)
+        if recorded is not None:
+            n = sum(len(r["versions"]) for r in recorded["scenarios"].values())
+            echo(f"register: {models_dir / 'registry.json'} already records these {n} exports as registered at "
+                 f"{safe_uri(uri)} ({_mode(experiment)}): nothing to do (aliases as recorded: "
+                 + "; ".join(f"{r['registered_model']} {r['aliases']}" for r in recorded["scenarios"].values())
+                 + "; dvc repro -f register asks the store again)")
+            return recorded
     with _using(uri):
-        return _register_all(models_dir, params, echo, uri, _client(uri), exports)
+        return _register_all(models_dir, params, echo, uri, _client(uri), exports, experiment)
 
 
 def _register_all(models_dir: Path, params: Params, echo: Callable[[str], None], uri: str, client,
-                  exports: dict[str, tuple[list[Export], list[str]]]) -> dict:
+                  exports: dict[str, tuple[list[Export], list[str]]], experiment: dict | None = None) -> dict:
     from gazemimic.training import tracking
 
     out: dict = {"tracking_uri": safe_uri(uri), "promote_metric": params.registry.promote_metric,
-                 "min_gain": params.registry.min_gain, "scenarios": {}}
+                 "min_gain": params.registry.min_gain, "mode": _mode(experiment), "experiment": experiment,
+                 "scenarios": {}}
+    if experiment:
+        echo(f"register: in DVC experiment {experiment.get('name') or '?'}: versions take 'challenger' at most, "
+             "the champion stays (gazemimic register --promote moves it)")
     found = 0
     for scenario in params.scenarios:
         todo, missing = exports[scenario]
@@ -393,18 +538,91 @@ def _register_all(models_dir: Path, params: Params, echo: Callable[[str], None],
         existing = _versions(client, name)
         entries = []
         for export in todo:
-            entry = _register_one(client, exp_id, name, export, params, existing)
+            entry = _register_one(client, exp_id, name, export, params, existing, experiment)
             entries.append(entry)
             echo(f"{name}: {'registered' if entry['new'] else 'already registered'} {entry['model']} as version "
                  f"{entry['version']} ({entry['promote_metric']} {_tag_value(entry['value']) or 'n/a'}, "
-                 f"sha256 {entry['onnx_sha256'][:12]})")
-        decision = _decide(client, name, entries, params, echo)
+                 f"sha256 {entry['onnx_sha256'][:12]}, training run {entry.get('training_run_id') or 'unknown'})")
+        decision = _decide(client, name, entries, params, echo, experiment)
         out["scenarios"][scenario] = {"registered_model": name, "versions": entries, "missing_models": missing, **decision}
     if not found:
         raise GazemimicError(f"{models_dir}: no exported models (model.onnx) for scenarios {params.scenarios}: run gazemimic export first")
     models_dir.mkdir(parents=True, exist_ok=True)
     (models_dir / "registry.json").write_text(json.dumps(out, indent=2) + "\n")
     return out
+
+
+def promote(params: Params, *, scenarios: list[str] | None = None, version: str | None = None,
+            models_dir: Path | None = None, echo: Callable[[str], None] = print) -> dict:
+    """`gazemimic register --promote`: make a version the champion of its registered model, by hand
+    (no min_gain rule: a person decided). The version is `version`, else the scenario's challenger
+    (e.g. the best of a queue of DVC experiments). models_dir/registry.json, when it records this store
+    and scenario, gets the new aliases and the decision (so that `dvc repro package` packages the new
+    champion). Returns {scenario: {registered_model, version, was, decision}}."""
+    from gazemimic.training import tracking
+
+    scenarios = list(scenarios or params.scenarios)
+    if version is not None and len(scenarios) != 1:
+        raise GazemimicError(f"--version names one version: give one --scenario (params has {', '.join(scenarios)})")
+    uri = tracking.tracking_uri()
+    client = _client(uri)
+    out: dict = {}
+    for scenario in scenarios:
+        name = registered_model_name(scenario)
+        target = _promotion_target(client, name, version, uri)
+        champion = _alias_version(client, name, "champion")
+        key = target.tags.get("promote_metric") or params.registry.promote_metric
+        value = _recorded(target, key)
+        what = f"version {target.version} ({target.tags.get('model', '?')}, {key} {_tag_value(value) or 'n/a'})"
+        if champion is not None and str(champion.version) == str(target.version):
+            decision = f"champion stays version {target.version}: it is the champion already"
+        else:
+            client.set_registered_model_alias(name, "champion", str(target.version))
+            was = "there was none" if champion is None else (
+                f"was version {champion.version} ({champion.tags.get('model', '?')}, {key} "
+                f"{_tag_value(_recorded(champion, key)) or 'n/a'})")
+            decision = f"champion -> {what}: promoted by gazemimic register --promote ({was})"
+        echo(f"{name}: {decision}")
+        out[scenario] = {"registered_model": name, "version": str(target.version),
+                         "was": str(champion.version) if champion is not None else None, "decision": decision,
+                         "run_id": target.run_id, "training_run_id": target.tags.get("training_run_id", "")}
+        if models_dir is not None:
+            _record_promotion(Path(models_dir) / "registry.json", scenario, uri, _aliases(client, name), decision, echo)
+    return out
+
+
+def _promotion_target(client, name: str, version: str | None, uri: str):
+    from mlflow.exceptions import MlflowException
+
+    if version is None:
+        target = _alias_version(client, name, "challenger")
+        if target is None:
+            raise GazemimicError(f"{name}: no challenger at {safe_uri(uri)} to promote (gazemimic register first, "
+                                 "or --version N)")
+        return target
+    try:
+        return client.get_model_version(name, str(version))
+    except MlflowException:
+        raise GazemimicError(f"{name}: no version {version} at {safe_uri(uri)}") from None
+
+
+def _record_promotion(path: Path, scenario: str, uri: str, aliases: dict, decision: str,
+                      echo: Callable[[str], None]) -> None:
+    if not path.exists():
+        return
+    try:
+        recorded = json.loads(path.read_text())
+        entry = recorded["scenarios"][scenario]
+    except (OSError, ValueError, KeyError, TypeError):
+        echo(f"{path}: no record of {scenario} in it: left as it is")
+        return
+    if recorded.get("tracking_uri") != safe_uri(uri):
+        echo(f"{path}: records the store {recorded.get('tracking_uri')}, not {safe_uri(uri)}: left as it is")
+        return
+    entry["aliases"] = aliases
+    entry["decisions"] = [*entry.get("decisions", []), decision]
+    path.write_text(json.dumps(recorded, indent=2) + "\n")
+    echo(f"{path}: {scenario} aliases now {aliases} (dvc repro package builds the image of the new champion)")
 
 
 def pull_model(scenario: str, alias: str, out_dir: Path, *, timeout: float = 30.0) -> Path:

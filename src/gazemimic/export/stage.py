@@ -94,6 +94,7 @@ def build_card(ckpt: dict, sc, *, exporter: str, opset: int, cv_results: dict):
         cv_results=cv_results,
         package_version=__version__,
         git_commit=str(prov.get("git_commit", "")),
+        training_run_id=str((ckpt.get("fit") or {}).get("run_id") or ""),
         attention_output=ATTENTION_NAME if layout else "",
         attention_names=list(layout["attention"]) if layout else [],
         layout=layout or {},

@@ -82,6 +82,7 @@ class BuildSpec:
     build_args: Mapping[str, str] = field(default_factory=dict)
     secrets: Mapping[str, Path] = field(default_factory=dict)  # id -> file
     network: str | None = None  # e.g. "host"; None: the builder's default
+    labels: Mapping[str, str] = field(default_factory=dict)  # extra labels of the image (--label), e.g. its lineage
 
 
 @dataclass(frozen=True)
@@ -134,6 +135,8 @@ class Builder:
             argv += ["--network", spec.network]
         for key, value in spec.build_args.items():
             argv += ["--build-arg", f"{key}={value}"]
+        for key, value in spec.labels.items():
+            argv += ["--label", f"{key}={value}"]
         for sid, src in spec.secrets.items():
             argv += ["--secret", f"id={sid},src={src}"]
         argv.append(str(spec.context))

@@ -15,7 +15,13 @@
 5. build, tagged `<package.tag_prefix>:<version>-<scenario>`, with the host's CA bundle and pip index
    settings as build secrets (`pip_build_settings`), never as layers or build args;
 6. `<out>/<scenario>.oci.tar` (OCI image layout) and `<out>/image.json` (tag, digest, size, builder,
-   base image, model, sha256s, git commit); the builder's output goes to `<out>/build.log`.
+   base image, model, sha256s, git commit, lineage); the builder's output goes to `<out>/build.log`.
+
+Lineage labels (`image_labels`), beside the Dockerfile's `org.opencontainers.image.revision` (the
+commit the image was built from): `io.gazemimic.registry.model` / `.version` / `.run_id` (the
+registered version packaged and its run: from models/registry.json, or the pull's record; also for a
+model named by folder when registry.json has its sha256) and `io.gazemimic.training.run_id` /
+`.git_commit` (the final-fit run that made the weights and the commit it ran at: the model card's).
 """
 
 from __future__ import annotations
@@ -30,7 +36,7 @@ import sys
 import tempfile
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from gazemimic.config import Params
@@ -66,21 +72,64 @@ SECRET_CA, SECRET_PIP = "ca_bundle", "pip_conf"
 # --- the model ---------------------------------------------------------------------------------------
 
 
+LABEL_REGISTERED_MODEL = "io.gazemimic.registry.model"
+LABEL_VERSION = "io.gazemimic.registry.version"
+LABEL_VERSION_RUN = "io.gazemimic.registry.run_id"
+LABEL_TRAINING_RUN = "io.gazemimic.training.run_id"
+LABEL_TRAINING_COMMIT = "io.gazemimic.training.git_commit"
+
+
 @dataclass(frozen=True)
 class ModelChoice:
     onnx: Path
     card: object  # gazemimic.runtime.card.ModelCard
     source: str  # for image.json: where it came from
     registry_version: str | None = None
+    # the registered version it is: {registered_model, version, run_id} (empty: not known to be one)
+    registry: dict = field(default_factory=dict)
 
 
-def _verified(onnx: Path, scenario: str, source: str, version: str | None = None) -> ModelChoice:
+def _verified(onnx: Path, scenario: str, source: str, version: str | None = None,
+              registry: dict | None = None) -> ModelChoice:
     from gazemimic.runtime.card import verified_card
 
     card = verified_card(onnx)
     if card.scenario != scenario:
         raise GazemimicError(f"{onnx}: its card is of scenario '{card.scenario}', not '{scenario}'")
-    return ModelChoice(onnx, card, source, version)
+    registry = {k: str(v) for k, v in (registry or {}).items() if k in ("registered_model", "version", "run_id") and v}
+    return ModelChoice(onnx, card, source, version or registry.get("version"), registry)
+
+
+def _registered_as(models_dir: Path, scenario: str, onnx_sha256: str) -> dict:
+    """The registry.json entry of the version with this sha256 ({registered_model, version, run_id}), or {}."""
+    try:
+        sc = json.loads((Path(models_dir) / "registry.json").read_text(encoding="utf-8"))["scenarios"][scenario]
+        for entry in sc.get("versions") or []:
+            if entry.get("onnx_sha256") == onnx_sha256 and entry.get("version"):
+                return {**entry, "registered_model": sc.get("registered_model", "")}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        pass
+    return {}
+
+
+def _pulled(onnx: Path) -> dict:
+    """What `pull_model` recorded beside the model it fetched (pulled.json: registered_model, version, run_id)."""
+    try:
+        return json.loads(onnx.with_name("pulled.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return {}
+
+
+def image_labels(choice: ModelChoice) -> dict[str, str]:
+    """The image's lineage labels: the registered version and its run, the training run and its commit
+    (each only when known)."""
+    card = choice.card
+    labels = {LABEL_REGISTERED_MODEL: choice.registry.get("registered_model", ""),
+              LABEL_VERSION: choice.registry.get("version", ""),
+              LABEL_VERSION_RUN: choice.registry.get("run_id", ""),
+              LABEL_TRAINING_RUN: getattr(card, "training_run_id", "") or "",
+              LABEL_TRAINING_COMMIT: getattr(card, "git_commit", "") or ""}
+    return {k: v for k, v in labels.items() if v}
 
 
 def champion_entry(registry: dict, scenario: str, where: object = "models/registry.json") -> dict:
@@ -105,13 +154,16 @@ def select_model(models_dir: Path, scenario: str, model: str, work_dir: Path,
         onnx = models_dir / scenario / model / "model.onnx"
         if not onnx.exists():
             raise GazemimicError(f"{onnx}: not found (run gazemimic export for {scenario}/{model})")
-        return _verified(onnx, scenario, str(onnx.parent))
+        from gazemimic.runtime.card import sha256_file
+
+        return _verified(onnx, scenario, str(onnx.parent), registry=_registered_as(models_dir, scenario, sha256_file(onnx)))
     if pull is None:
         from gazemimic.export.registry import pull_model as pull  # imports MLflow only when it is called
     reg_path = models_dir / "registry.json"
     if not reg_path.exists() and os.environ.get("MLFLOW_TRACKING_URI"):  # e.g. CI: the registry itself
         onnx = pull(scenario, "champion", Path(work_dir) / "champion")
-        return _verified(onnx, scenario, "champion (pulled from the MLflow registry)")
+        pulled = _pulled(onnx)
+        return _verified(onnx, scenario, "champion (pulled from the MLflow registry)", registry=pulled)
     if not reg_path.exists():
         raise GazemimicError(f"{reg_path}: not found: run gazemimic register first, or set package.model (or --model) "
                              f"to a model name (lstm, transformer, pointer) to package {models_dir / scenario}/<model>/")
@@ -128,9 +180,10 @@ def select_model(models_dir: Path, scenario: str, model: str, work_dir: Path,
         from gazemimic.runtime.card import sha256_file
 
         if sha256_file(local) == entry["onnx_sha256"]:
-            return _verified(local, scenario, f"champion v{version} ({local.parent})", version)
+            return _verified(local, scenario, f"champion v{version} ({local.parent})", version, registry=entry)
     onnx = pull(scenario, "champion", Path(work_dir) / "champion")
-    return _verified(onnx, scenario, f"champion v{version} (pulled from the MLflow registry)", version)
+    return _verified(onnx, scenario, f"champion v{version} (pulled from the MLflow registry)", version,
+                     registry={**entry, **_pulled(onnx)})
 
 
 # --- pip and CA settings for the build -------------------------------------------------------------------
@@ -280,6 +333,7 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         choice = select_model(models_dir, scenario, model, tmp)
         card = choice.card
         echo(f"package: {scenario}/{card.model} from {choice.source}, sha256 {card.onnx_sha256[:12]}")
+        echo("package: lineage labels " + (", ".join(f"{k}={v}" for k, v in image_labels(choice).items()) or "none known"))
         builder = builder or find_builder(runner=runner)
         echo(f"package: builder {builder.name}")
         base, how = resolve_base_image(base_image or pkg.base_image, builder, Path(base_dir), runner=runner, echo=echo)
@@ -297,10 +351,11 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         empty.write_text("")
         commit = git_commit(root)
         tag = image_tag(tag_prefix or pkg.tag_prefix, __version__, scenario)
+        labels = image_labels(choice)
         spec = BuildSpec(context=context, tag=tag,
                          build_args=build_args(base_image=base, card=card, version=__version__, commit=commit, builder=builder),
                          secrets={SECRET_CA: ca or empty, SECRET_PIP: pip_conf},
-                         network=os.environ.get("GAZEMIMIC_BUILD_NETWORK") or None)
+                         network=os.environ.get("GAZEMIMIC_BUILD_NETWORK") or None, labels=labels)
         echo(f"package: building {tag} (CA bundle {'secret from ' + str(ca) if ca else 'none extra'}; pip settings "
              f"{', '.join(pip_keys) if pip_keys else 'pip defaults'}); output in {out_dir / 'build.log'}")
         t_build = time.monotonic()
@@ -337,6 +392,10 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         "model": card.model,
         "model_source": choice.source,
         "registry_version": choice.registry_version,
+        # image -> registered version (and its run) -> training run -> its commit (-> dvc.lock)
+        "lineage": {"registered_model": choice.registry.get("registered_model"), "version": choice.registry.get("version"),
+                    "run_id": choice.registry.get("run_id"), "training_run_id": getattr(card, "training_run_id", "") or None,
+                    "training_git_commit": card.git_commit or None, "revision": commit or None},
         "model_sha256": card.onnx_sha256,
         "version": __version__,
         "git_commit": commit,

@@ -88,7 +88,10 @@ class ModelCard:
     params: dict[str, Any] = field(default_factory=dict)
     cv_results: dict[str, Any] = field(default_factory=dict)  # per protocol: test/ceiling scores
     package_version: str = ""
-    git_commit: str = ""
+    git_commit: str = ""  # the commit it was trained at (git_commit() of the train stage; "-dirty": with local changes)
+    # the MLflow run of the final fit that made these weights (its checkpoint's fit.run_id; train.json
+    # runs.final.run_id): the training run a registered version and the image lead back to
+    training_run_id: str = ""
     # the pointer: its second ONNX output, the names of its columns (the entities, then "ahead"), and
     # the layout it reads (entities, directions, modalities); empty for the paper's networks
     attention_output: str = ""

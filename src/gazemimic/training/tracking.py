@@ -2,23 +2,76 @@
 
 MLflow >= 3.13 refuses the old file store, and Lightning's MLFlowLogger defaults to one, so the
 tracking URI is always passed explicitly: `MLFLOW_TRACKING_URI` when set (a server), else the
-embedded sqlite store at the repository root.
+embedded sqlite store `mlflow.db` at the project root, with its artifacts in `mlartifacts/` beside it.
+
+The project root is the repository the pipeline belongs to, never a temporary copy of it: DVC sets
+`DVC_ROOT` for every stage it runs, and for an experiment (`dvc exp run`, `--queue`, `--temp`) it is
+the repository the experiment was started from, while the stage itself runs in a throwaway workspace
+under `<root>/.dvc/tmp/exps/` that has no git-ignored files and is deleted afterwards. So a queued
+experiment logs to the project's one store, like `dvc repro` does. A relative sqlite path in
+`MLFLOW_TRACKING_URI` is taken relative to the project root for the same reason.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
 import subprocess
 from pathlib import Path
 from typing import Any
 
-DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"
-LOCAL_ARTIFACTS = Path("mlartifacts")
+DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"  # relative: resolved against project_root()
+LOCAL_ARTIFACTS = Path("mlartifacts")  # the sqlite store's artifacts, under project_root()
+EXPERIMENT_WORKSPACES = (".dvc", "tmp", "exps")  # where DVC makes the workspaces of queued/temp experiments
+# set by DVC for the stages of an experiment (dvc/env.py), never for `dvc repro`
+EXPERIMENT_ENV = ("DVC_EXP_NAME", "DVC_EXP_BASELINE_REV")
+
+
+def project_root() -> Path:
+    """The repository whose store this is: `DVC_ROOT` (set by DVC for each stage; for an experiment
+    the repository it was queued from), else the repository above a DVC experiment workspace
+    (<root>/.dvc/tmp/exps/...) the working directory lies in, else the working directory."""
+    env = os.environ.get("DVC_ROOT")
+    if env and Path(env).is_dir():
+        return Path(env).resolve()
+    cwd = Path.cwd().resolve()
+    parts = cwd.parts
+    n = len(EXPERIMENT_WORKSPACES)
+    for i in range(len(parts) - n, 0, -1):
+        if parts[i : i + n] == EXPERIMENT_WORKSPACES:
+            return Path(*parts[:i])
+    return cwd
+
+
+def anchored(uri: str, root: Path | None = None) -> str:
+    """`uri` with a relative sqlite path made absolute under the project root (sqlite:///mlflow.db ->
+    sqlite:////<root>/mlflow.db); any other URI as it is."""
+    prefix = "sqlite:///"
+    if not uri.startswith(prefix) or uri.startswith(prefix + "/"):
+        return uri
+    path, sep, query = uri[len(prefix):].partition("?")
+    if not path or path == ":memory:":
+        return uri
+    return f"{prefix}{((root or project_root()) / path).as_posix()}{sep}{query}"
 
 
 def tracking_uri() -> str:
-    return os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI
+    """`MLFLOW_TRACKING_URI`, else the project's sqlite store; a relative sqlite path is anchored at
+    project_root()."""
+    return anchored(os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI)
+
+
+def artifacts_root() -> Path:
+    return project_root() / LOCAL_ARTIFACTS
+
+
+def dvc_experiment() -> dict[str, str] | None:
+    """{name, baseline_rev} when this process runs a stage of a DVC experiment (`dvc exp run`,
+    queued, temp or in the workspace); None for `dvc repro` or a command run by hand."""
+    if not any(os.environ.get(k) for k in EXPERIMENT_ENV):
+        return None
+    return {"name": os.environ.get("DVC_EXP_NAME", ""), "baseline_rev": os.environ.get("DVC_EXP_BASELINE_REV", "")}
 
 
 def client(uri: str | None = None):
@@ -29,7 +82,7 @@ def client(uri: str | None = None):
 
 def experiment_id(mlflow_client, name: str) -> str:
     """The experiment's id, creating it on first use. A local sqlite store keeps artifacts in
-    ./mlartifacts; a server decides for itself (its proxied artifact store)."""
+    <project root>/mlartifacts; a server decides for itself (its proxied artifact store)."""
     exp = mlflow_client.get_experiment_by_name(name)
     if exp is not None:
         if exp.lifecycle_stage == "deleted":
@@ -37,17 +90,26 @@ def experiment_id(mlflow_client, name: str) -> str:
         return exp.experiment_id
     location = None
     if mlflow_client.tracking_uri.startswith("sqlite:"):
-        location = LOCAL_ARTIFACTS.resolve().as_uri()
+        location = artifacts_root().as_uri()
     return mlflow_client.create_experiment(name, artifact_location=location)
 
 
 def git_commit() -> str:
+    """HEAD of the working directory's repository, with "-dirty" when tracked files differ from it
+    ("unknown" outside git)."""
     try:
         out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True, timeout=10)
         dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=10)
         return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
+
+
+def commit_sha(commit: str) -> str:
+    """The bare commit of a git_commit() value ("abc...-dirty" -> "abc..."); "" for "unknown" or ""
+    (what MLflow's `mlflow.source.git.commit` tag takes: a commit, not a state)."""
+    sha = (commit or "").removesuffix("-dirty")
+    return sha if re.fullmatch(r"[0-9a-f]{7,64}", sha) else ""
 
 
 def file_md5(path: Path) -> str:

@@ -284,7 +284,8 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
     client = tracking.client(uri) if lead else None
     exp_id = tracking.experiment_id(client, f"{params.mlflow.experiment_prefix}{sc.name}") if lead else ""
     commit = tracking.git_commit()
-    source = {"mlflow.source.git.commit": commit.removesuffix("-dirty")}
+    sha = tracking.commit_sha(commit)
+    source = {"mlflow.source.git.commit": sha} if sha else {}  # MLflow's tag takes a commit, not "unknown"
     provenance = {
         "git_commit": commit,
         "data.frames_md5": tracking.file_md5(frames_path),
