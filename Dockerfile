@@ -17,6 +17,11 @@
 #
 #   docker run --rm -e NAO_URL=nao://192.168.1.12:9559 -p 5005:5005/udp IMAGE
 #   docker run --rm --network none IMAGE --perception replay: --duration 5     # the card's own scenario
+#
+# The ROS 2 variant (--perception ros2: / --robot ros2:, Cyclone DDS; docs/ros2.md) adds the ros2 extra:
+#
+#   docker build --build-arg MODEL_DIR=models/scenario2/lstm --build-arg EXTRAS=runtime,ros2 -t gazemimic-runtime-ros2 .
+#   docker run --rm --network host -e ROS_DOMAIN_ID=0 IMAGE --perception ros2: --robot ros2:
 
 ARG BASE_IMAGE=python:3.11-slim
 
@@ -26,6 +31,8 @@ FROM ${BASE_IMAGE} AS build
 LABEL io.gazemimic.build-stage="true"
 ARG MODEL_DIR=model
 ARG MODEL_SHA256=
+# the extras installed: ".[runtime]" (libqi, onnxruntime); EXTRAS=runtime,ros2 (".[runtime,ros2]") adds Cyclone DDS
+ARG EXTRAS=runtime
 ENV PIP_NO_CACHE_DIR=1 \
     PIP_DISABLE_PIP_VERSION_CHECK=1 \
     PIP_DEFAULT_TIMEOUT=120
@@ -42,7 +49,7 @@ RUN --mount=type=secret,id=ca_bundle --mount=type=secret,id=pip_conf \
     python3 -m venv /opt/venv; \
     /opt/venv/bin/pip wheel --quiet --no-deps --wheel-dir /wheels .; \
     wheel="$(ls /wheels/gazemimic-*.whl)"; \
-    /opt/venv/bin/pip install --quiet --constraint constraints.txt "${wheel}[runtime]"; \
+    /opt/venv/bin/pip install --quiet --constraint constraints.txt "${wheel}[${EXTRAS}]"; \
     /opt/venv/bin/pip uninstall --quiet --yes pip setuptools wheel 2>/dev/null || true; \
     find /opt/venv -depth -type d -name tests -path '*/site-packages/numpy/*' -exec rm -rf {} +
 COPY ${MODEL_DIR}/model.onnx ${MODEL_DIR}/model.json /opt/gazemimic/model/

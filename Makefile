@@ -11,7 +11,7 @@ BUILDER_TOOLS := buildah podman runc debootstrap
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade "pip==25.3"
-	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[pipeline,runtime,dev]"
+	$(BIN)/python -m pip install --quiet -c constraints.txt -e ".[pipeline,runtime,dev,ros2]"
 	@touch $(STAMP)
 
 venv: $(STAMP)

@@ -421,9 +421,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("robot", _cmd_robot, "run the gaze model on a robot: perception -> ONNX -> NAO head yaw, every step")
     p.add_argument("--model", required=True, help="model.onnx with its model.json card beside it (sha256 checked)")
     p.add_argument("--perception", required=True,
-                   help="replay: (the model card's scenario), replay:SCENARIO.yaml (that scenario's timeline) or "
-                        "udp://127.0.0.1:5005 (Kinect bridge, schema v1)")
-    p.add_argument("--robot", required=True, help="sim (in process) or nao://HOST[:PORT] (a NAO over libqi, port 9559)")
+                   help="replay: (the model card's scenario), replay:SCENARIO.yaml (that scenario's timeline), "
+                        "udp://127.0.0.1:5005 (Kinect bridge, schema v1) or ros2:[KEY=VALUE,...] (ROS4HRI over DDS)")
+    p.add_argument("--robot", required=True, help="sim (in process), nao://HOST[:PORT] (a NAO over libqi, port 9559) or "
+                   "ros2:[KEY=VALUE,...] (HeadYaw on /joint_angles or a JointState topic over DDS; docs/ros2.md)")
     p.add_argument("--hz", type=number(float, high=100.0, **POSITIVE), help="decisions per second (default: params runtime.hz, 10)")
     p.add_argument("--duration", type=number(float, high=1e7, **POSITIVE), help="stop after this many seconds of loop time (default: the replay's "
                    "length, or until SIGTERM / Ctrl-C)")

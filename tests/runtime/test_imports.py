@@ -1,6 +1,7 @@
 """The runtime stays free of the training stack: every gazemimic.runtime module and the
 `gazemimic robot` path (sim and nao://) run in a fresh interpreter without torch, Lightning, MLflow
-or pandas ever being imported."""
+or pandas ever being imported, nor Cyclone DDS, which only a ros2: spec imports (the ros2 extra;
+tests/runtime/test_ros2.py checks that path for the training stack)."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import sys
 from rt_helpers import SCENARIO2
 
 HEAVY = ("torch", "lightning", "pytorch_lightning", "mlflow", "pandas", "sklearn", "matplotlib")
+ROS2_ONLY = ("cyclonedds",)
 
 CODE = r"""
 import importlib, json, pkgutil, sys
@@ -21,12 +23,13 @@ for m in mods:
 from gazemimic.cli import main
 rcs = [main(["robot", "--model", sys.argv[1], "--perception", "replay:" + sys.argv[2], "--robot", robot,
              "--duration", "0.5", "--speed", "20"]) for robot in ("sim", "nao://127.0.0.1:1")]
-print(json.dumps({"mods": mods, "rcs": rcs, "loaded": [m for m in sys.modules if m.split(".")[0] in HEAVY]}))
+print(json.dumps({"mods": mods, "rcs": rcs, "loaded": [m for m in sys.modules if m.split(".")[0] in HEAVY],
+                  "dds": [m for m in sys.modules if m.split(".")[0] in ROS2_ONLY]}))
 """
 
 
 def test_runtime_and_robot_command_never_import_the_training_stack(salience_model, tmp_path):
-    proc = subprocess.run([sys.executable, "-c", f"HEAVY = {HEAVY!r}\n" + CODE, str(salience_model), str(SCENARIO2)],
+    proc = subprocess.run([sys.executable, "-c", f"HEAVY = {HEAVY!r}\nROS2_ONLY = {ROS2_ONLY!r}\n" + CODE, str(salience_model), str(SCENARIO2)],
                           capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -34,3 +37,5 @@ def test_runtime_and_robot_command_never_import_the_training_stack(salience_mode
             "gazemimic.runtime.perception"} <= set(result["mods"])
     assert result["rcs"] == [0, 0]
     assert result["loaded"] == [], f"the runtime imported {result['loaded']}"
+    assert "gazemimic.runtime.ros2" in result["mods"]
+    assert result["dds"] == [], f"the plain runtime imported {result['dds'][:5]} (only ros2: may)"

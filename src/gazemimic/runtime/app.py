@@ -1,6 +1,6 @@
 """`gazemimic robot`: wire a verified model, a perception source and a robot target into the loop.
 
-Imports numpy, onnxruntime, qi (for nao:// only), pydantic/pyyaml and the standard library — never
+Imports numpy, onnxruntime, qi (for nao:// only), cyclonedds (for ros2: only), pydantic/pyyaml and the standard library — never
 torch, Lightning, MLflow or pandas (tests/runtime/test_imports.py checks it).
 """
 
@@ -61,7 +61,16 @@ def open_robot(spec: str, params: RuntimeParams, max_speed_deg_s: float | None =
             return NaoRobot(host, port, params, max_speed_deg_s=max_speed_deg_s)
         except ImportError:
             raise GazemimicError("nao:// needs libqi's Python bindings: pip install 'gazemimic[runtime]'") from None
-    raise GazemimicError(f"--robot {spec}: expected sim or nao://HOST:PORT")
+    if spec == "ros2" or spec.startswith("ros2:"):
+        from gazemimic.runtime.ros2.spec import parse_robot
+
+        options = parse_robot(spec)
+        try:  # the ros2 extra (cyclonedds): imported for a ros2: spec only
+            from gazemimic.runtime.ros2.robot import Ros2Robot
+        except ImportError as exc:
+            raise GazemimicError(f"--robot ros2: needs Cyclone DDS ({exc}): pip install 'gazemimic[ros2]'") from None
+        return Ros2Robot(options, params, max_speed_deg_s=max_speed_deg_s)
+    raise GazemimicError(f"--robot {spec}: expected sim, nao://HOST:PORT or ros2:[KEY=VALUE,...]")
 
 
 def build_loop(model: Path, perception: str, robot: str, params: RuntimeParams, *, hz: float | None = None,

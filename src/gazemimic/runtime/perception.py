@@ -5,6 +5,8 @@
   `replay`) replays the scenario the model card carries, so the container needs no scenario file.
 * `udp://HOST:PORT` (`UdpSource`): Kinect bridge messages (schema v1, docs/kinect_messages.md), one
   datagram per sensor frame, turned into features by `rules` + `features`.
+* `ros2:[KEY=VALUE,...]` (`gazemimic.runtime.ros2.source.Ros2Source`, the `ros2` extra): ROS4HRI
+  bodies, TF and voices over DDS, turned into the same frames for the same rules (docs/ros2.md).
 
 The loop calls `poll(t)` once per step (t = loop time in seconds), then reads `features()` and
 `last_update` (the loop time of the last perception, for the silence timeout). A source never blocks.
@@ -228,4 +230,13 @@ def open_perception(spec: str, scenario: Scenario, feature_names: list[str], par
     if spec.startswith("udp://"):
         host, port = parse_udp_url(spec, bind)
         return UdpSource(host, port, scenario, params)
-    raise GazemimicError(f"--perception {spec}: expected replay:, replay:SCENARIO.yaml or udp://HOST:PORT")
+    if spec == "ros2" or spec.startswith("ros2:"):
+        from gazemimic.runtime.ros2.spec import parse_perception
+
+        options = parse_perception(spec)
+        try:  # the ros2 extra (cyclonedds): imported for a ros2: spec only
+            from gazemimic.runtime.ros2.source import Ros2Source
+        except ImportError as exc:
+            raise GazemimicError(f"--perception ros2: needs Cyclone DDS ({exc}): pip install 'gazemimic[ros2]'") from None
+        return Ros2Source(options, scenario, params)
+    raise GazemimicError(f"--perception {spec}: expected replay:, replay:SCENARIO.yaml, udp://HOST:PORT or ros2:[KEY=VALUE,...]")

@@ -1,0 +1,360 @@
+"""`--perception ros2:`: people from ROS4HRI (REP-155) over DDS -> the rules engine of the Kinect path.
+
+Each step (`poll`) reads what came in since the last one, without blocking:
+
+* `{bodies}/tracked` (hri_msgs/IdsList): the tracked body ids. A new list is what makes perception
+  fresh; when its publisher goes, the loop's silence handling holds the head, then eases it ahead.
+* `/tf`, `/tf_static` (tf2_msgs/TFMessage): the frames `body_<id>` (and `head_<id>` where published)
+  are located in the robot's frame (`frame=`, x ahead, y left, z up) -> azimuth and distance.
+  A body with no path to that frame, a TF older than `tf_timeout`, or a non-finite one is not seen.
+* `{bodies}/<id>/skeleton2d` (hri_msgs/Skeleton2D, where published): the arms, lifted from
+  normalised image coordinates to metres at the body's distance (the camera's `hfov`/`vfov`), for the
+  pointing, waving and arms-crossed rules; without one, the arms hang (no action from them).
+* `{voices}/tracked` + `{voices}/<id>/is_speaking` (std_msgs/Bool): a voice speaks for the body of the
+  same id; a speaking voice with no such body but a TF frame `voice_<id>` is a sound at that azimuth
+  (a non-human sound when no body is near it, as for the Kinect's audio beam).
+* `{stimuli}` (std_msgs/String, JSON `{"entity": ID, "stimulus": NAME, "on": true|false}`): the
+  scenario's objects' stimuli (door opens, phone rings); an `on` holds until its `off`, at most
+  `STIMULUS_MAX_S`. The objects' positions come from the model card's scenario, as for UDP.
+
+All of it becomes one `KinectFrame` per step and goes through `RulesEngine` + `FeatureBuilder`, so
+the UDP path's rules, limits and silence handling apply unchanged. Bounded: at most `MAX_BODIES`
+bodies per frame (those already seen, then the ones nearest ahead), `MAX_CANDIDATES` located per
+step, per-id readers for at most `MAX_BODIES` skeletons and `MAX_VOICES` voices (created at most
+`NEW_READERS_PER_STEP` a step), keep-last histories, and a wall-time budget per step for decoding.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import re
+import time
+from collections import Counter
+
+import numpy as np
+from cyclonedds.idl import IdlStruct
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
+
+from gazemimic.config import RuntimeParams
+from gazemimic.data.scenario import Scenario
+from gazemimic.runtime.features import FeatureBuilder
+from gazemimic.runtime.messages import MAX_BODIES, MAX_NAME_CHARS, Audio, Body, KinectFrame
+from gazemimic.runtime.ros2 import dds
+from gazemimic.runtime.ros2.spec import PerceptionSpec
+from gazemimic.runtime.ros2.tf import TfBuffer
+from gazemimic.runtime.ros2.types import SKELETON_POINTS, Bool, IdsList, Skeleton2D, String, TFMessage
+from gazemimic.runtime.rules import RulesEngine
+
+log = logging.getLogger("gazemimic.perception")
+
+ID_RE = re.compile(r"^[A-Za-z0-9_]{1,64}$")  # a ROS4HRI id: it becomes part of topic and frame names
+DRAIN_BUDGET_S = 0.02
+MAX_CANDIDATES = 64
+MAX_VOICES = 8
+MAX_TRACKED_IDS = 4096  # ids of one IdsList looked at (the rest are counted and ignored)
+MAX_TRANSFORMS_PER_MSG = 1024
+NEW_READERS_PER_STEP = 2
+STIMULUS_MAX_S = 30.0
+SPEAKING_TIMEOUT_S = 2.0  # an is_speaking=true of a voice no longer in {voices}/tracked lasts this long
+LOG_INTERVAL_S = 5.0
+HEAD_ABOVE_BODY_M = 0.6  # head height over body_<id> (the waist) when no head_<id> frame is published
+# neutral arms (Kinect camera space: x right, y up, z forward), relative to body_<id>
+SHOULDER_UP_M, SHOULDER_HALF_M, ELBOW_DROP_M, HAND_DROP_M = 0.5, 0.2, 0.3, 0.55
+SK = {"neck": 1, "shoulder_right": 2, "elbow_right": 3, "hand_right": 4, "shoulder_left": 5, "elbow_left": 6,
+      "hand_left": 7, "hip_right": 8, "hip_left": 11}
+ARMS = ("shoulder_left", "shoulder_right", "elbow_left", "elbow_right", "hand_left", "hand_right")
+
+
+def ros_to_kinect(p) -> tuple[float, float, float]:
+    """REP-103 (x ahead, y left, z up) -> the Kinect camera space the rules read (x right, y up, z ahead)."""
+    return (-p[1], p[2], p[0])
+
+
+class Ros2Source:
+    name = "ros2"
+    finished = False
+
+    def __init__(self, spec: PerceptionSpec, scenario: Scenario, params: RuntimeParams | None = None):
+        self.spec = spec
+        self.p = params or RuntimeParams()
+        self.rules = RulesEngine(scenario, self.p)
+        self.builder = FeatureBuilder(scenario)
+        self.stimulus_keys = set(self.rules.stimulus_keys)
+        self.dp = dds.acquire(spec.domain, spec.config)
+        self._closed = False
+        try:
+            self._topics: dict = {}
+            self.r_tracked = self._reader(f"{spec.bodies}/tracked", IdsList, 10)
+            self.r_tf = self._reader("/tf", TFMessage, 32)
+            self.r_tf_static = self._reader("/tf_static", TFMessage, 100, latched=True)
+            self.r_voices = self._reader(f"{spec.voices}/tracked", IdsList, 10)
+            self.r_stimuli = self._reader(spec.stimuli, String, 64)
+        except Exception:
+            self.close()
+            raise
+        self.tf = TfBuffer()
+        self.last_update: float | None = None
+        self.tracked: list[str] = []
+        self.voices: set[str] = set()
+        self._voices_at = -math.inf
+        self._skeleton_readers: dict[str, DataReader] = {}
+        self._voice_readers: dict[str, DataReader] = {}
+        self._skeletons: dict[str, tuple] = {}  # id -> (received, points)
+        self._speaking: dict[str, tuple] = {}  # voice id -> (received, bool)
+        self._stimuli: dict[tuple[str, str], float] = {}  # (entity, stimulus) -> on since
+        self._kept: list[str] = []
+        self._rr = 0
+        self._features: np.ndarray | None = None
+        self._dirty = False
+        self.counts: Counter = Counter()
+        self._last_log = -math.inf
+        self._logged: Counter = Counter()
+
+    # --- DDS ---
+
+    def _reader(self, name: str, kind, depth: int, latched: bool = False) -> DataReader:
+        key = (name, kind.__name__)
+        topic = self._topics.get(key)
+        if topic is None:
+            topic = self._topics[key] = Topic(self.dp, dds.ros_topic(name), kind)
+        return DataReader(self.dp, topic, qos=dds.reader_qos(depth, latched=latched))
+
+    def _take(self, reader: DataReader, n: int, deadline: float | None = None) -> list:
+        out: list = []
+        while True:
+            try:
+                got = reader.take(N=min(n, 8) if deadline is not None else n)
+            except Exception as exc:  # noqa: BLE001 - a sample that does not decode
+                self._count("undecodable", str(exc))
+                return out
+            out.extend(s for s in got if isinstance(s, IdlStruct))  # not the InvalidSample of a disposal
+            if not got or deadline is None or len(out) >= n or time.perf_counter() > deadline:
+                return out
+
+    def _count(self, reason: str, detail: str = "") -> None:
+        self.counts[reason] += 1
+        self._logged[reason] += 1
+        now = time.monotonic()
+        if now - self._last_log >= LOG_INTERVAL_S:
+            log.warning("ros2: ignored %s (in all %s)%s", dict(self._logged), dict(self.counts),
+                        f"; last: {detail}" if detail else "")
+            self._last_log, self._logged = now, Counter()
+
+    # --- one step ---
+
+    def poll(self, t: float) -> None:
+        start = time.perf_counter()
+        now = time.monotonic()
+        deadline = start + DRAIN_BUDGET_S
+        fresh = False
+        lists = self._take(self.r_tracked, 10)
+        if lists:
+            fresh = True
+            ids = list(lists[-1].ids)
+            if len(ids) > MAX_TRACKED_IDS:
+                self._count("tracked_ids_over_limit")
+                ids = ids[:MAX_TRACKED_IDS]
+            good = [i for i in dict.fromkeys(ids) if isinstance(i, str) and ID_RE.match(i)]
+            if len(good) != len(ids):
+                self._count("bad_or_duplicate_ids")
+            self.tracked = good
+        for reader, static in ((self.r_tf_static, True), (self.r_tf, False)):
+            for msg in self._take(reader, 100 if static else 32, deadline):
+                transforms = msg.transforms
+                if len(transforms) > MAX_TRANSFORMS_PER_MSG:
+                    self._count("transforms_over_limit")
+                    transforms = transforms[:MAX_TRANSFORMS_PER_MSG]
+                for ts in transforms:
+                    tr, q = ts.transform.translation, ts.transform.rotation
+                    if not self.tf.set(ts.header.frame_id, ts.child_frame_id, (tr.x, tr.y, tr.z),
+                                       (q.x, q.y, q.z, q.w), now, static):
+                        self._count("invalid_transform", f"{ts.header.frame_id} -> {ts.child_frame_id}")
+        voice_lists = self._take(self.r_voices, 10)
+        if voice_lists:
+            self.voices = {i for i in voice_lists[-1].ids[:MAX_TRACKED_IDS] if isinstance(i, str) and ID_RE.match(i)}
+            self._voices_at = now
+        for msg in self._take(self.r_stimuli, 64, deadline + DRAIN_BUDGET_S / 2):
+            self._stimulus(msg.data, now)
+        self._manage_readers()
+        for body, reader in self._skeleton_readers.items():
+            got = self._take(reader, 5)
+            if got:
+                self._skeletons[body] = (now, got[-1].skeleton)
+        for voice, reader in self._voice_readers.items():
+            got = self._take(reader, 5)
+            if got:
+                self._speaking[voice] = (now, bool(got[-1].data))
+        if fresh:
+            frame = self._frame(t, now)
+            if self.rules.update(frame):
+                self.counts["frames"] += 1
+                self.last_update = t
+                self._dirty = True
+
+    def _stimulus(self, data: str, now: float) -> None:
+        try:
+            raw = json.loads(data) if len(data) <= 4096 else None
+        except ValueError:
+            raw = None
+        if (not isinstance(raw, dict) or not isinstance(raw.get("entity"), str) or not isinstance(raw.get("stimulus"), str)
+                or not isinstance(raw.get("on"), bool)
+                or not 0 < len(raw["entity"]) <= MAX_NAME_CHARS or not 0 < len(raw["stimulus"]) <= MAX_NAME_CHARS):
+            self._count("bad_stimulus", data[:80])
+            return
+        key = (raw["entity"], raw["stimulus"])
+        if key not in self.stimulus_keys:
+            self._count("unknown_stimulus", f"{key}")
+            return
+        if raw["on"]:
+            self._stimuli.setdefault(key, now)
+        else:
+            self._stimuli.pop(key, None)
+
+    def _manage_readers(self) -> None:
+        want_sk = list(self._kept)
+        want_voice = list(dict.fromkeys([*self._kept, *sorted(self.voices)]))[:MAX_VOICES]
+        new = 0
+        for wanted, readers, suffix, kind, store in (
+                (want_sk, self._skeleton_readers, "skeleton2d", Skeleton2D, self._skeletons),
+                (want_voice, self._voice_readers, "is_speaking", Bool, self._speaking)):
+            for gone in [i for i in readers if i not in wanted]:
+                del readers[gone]  # the reader's entity goes with the last reference
+                store.pop(gone, None)
+            base = self.spec.bodies if suffix == "skeleton2d" else self.spec.voices
+            for i in wanted:
+                if i not in readers and new < NEW_READERS_PER_STEP:
+                    readers[i] = self._reader(f"{base}/{i}/{suffix}", kind, 5)
+                    new += 1
+
+    # --- ROS4HRI -> one Kinect-style frame ---
+
+    def _locate(self, frame: str, now: float):
+        p = self.tf.origin_in(self.spec.frame, frame, now, self.spec.tf_timeout_s)
+        return None if p is None else ros_to_kinect(p)
+
+    def _frame(self, t: float, now: float) -> KinectFrame:
+        kept = set(self._kept)
+        order = sorted((i for i in self.tracked if self.tf.has(f"body_{i}")), key=lambda i: i not in kept)
+        if len(order) < len(self.tracked):
+            self.counts["bodies_without_tf"] += len(self.tracked) - len(order)
+        located = {}
+        for i in order[:MAX_CANDIDATES]:
+            hip = self._locate(f"body_{i}", now)
+            if hip is None or math.hypot(hip[0], hip[2]) < 1e-3:
+                self.counts["bodies_without_tf"] += 1
+                continue
+            located[i] = hip
+        chosen = sorted(located, key=lambda i: (i not in kept, abs(math.atan2(located[i][0], located[i][2]))))[:MAX_BODIES]
+        if len(located) > MAX_BODIES:
+            self.counts["bodies_over_limit"] += len(located) - MAX_BODIES
+        self._kept = chosen
+        bodies, azimuth = [], {}
+        for i in chosen:
+            hip = located[i]
+            head = self._locate(f"head_{i}", now) if self.tf.has(f"head_{i}") else None
+            if head is None:
+                head = (hip[0], hip[1] + HEAD_ABOVE_BODY_M, hip[2])
+            joints = {"head": head, "spine_base": hip, **self._arms(i, hip, now)}
+            bodies.append(Body(i, True, joints))
+            azimuth[i] = math.atan2(head[0], head[2])
+        beams = []
+        for voice, (received, speaking) in sorted(self._speaking.items()):
+            in_list = voice in self.voices and now - self._voices_at <= self.spec.tf_timeout_s * 4 + 1.0
+            if not speaking or not (in_list or now - received <= SPEAKING_TIMEOUT_S):
+                continue
+            if voice in azimuth:
+                beams.append(azimuth[voice])
+            elif self.tf.has(f"voice_{voice}"):
+                p = self._locate(f"voice_{voice}", now)
+                if p is not None and math.hypot(p[0], p[2]) > 1e-3:
+                    beams.append(math.atan2(p[0], p[2]))
+        audio = None
+        if beams:  # one beam a frame, as the Kinect has: several speakers take turns, frame by frame
+            audio = Audio(beams[self._rr % len(beams)], 1.0)
+            self._rr += 1
+        for key, since in list(self._stimuli.items()):
+            if now - since > STIMULUS_MAX_S:
+                del self._stimuli[key]
+                self._count("stimulus_expired", f"{key}")
+        return KinectFrame(t, tuple(bodies), audio, tuple(list(self._stimuli)[:32]))
+
+    def _arms(self, body: str, hip, now: float) -> dict:
+        sk = self._skeletons.get(body)
+        if sk is not None and now - sk[0] <= self.spec.skeleton_timeout_s:
+            arms = lift_arms(sk[1], hip, self.spec.hfov_deg, self.spec.vfov_deg)
+            if arms is not None:
+                return arms
+            self.counts["skeleton_incomplete"] += 1
+        return neutral_arms(hip)
+
+    # --- the loop's side ---
+
+    def features(self) -> np.ndarray | None:
+        if self._dirty:
+            step = self.rules.step()
+            self._features = None if step is None else self.builder.build(step)
+            self._dirty = False
+        return self._features
+
+    def stats(self) -> dict:
+        return {**{k: int(v) for k, v in self.counts.items()}, "tracked": len(self.tracked), "kept": list(self._kept),
+                **{f"tf_{k}": v for k, v in self.tf.counts.items()},
+                **{f"rules_{k}": v for k, v in self.rules.counts.items()}}
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        for name in ("r_tracked", "r_tf", "r_tf_static", "r_voices", "r_stimuli"):
+            self.__dict__.pop(name, None)
+        self.__dict__.pop("_skeleton_readers", None)
+        self.__dict__.pop("_voice_readers", None)
+        self._topics = {}
+        dds.release(self.spec.domain)
+
+
+def _across(hip):
+    d = math.hypot(hip[0], hip[2])
+    right = (hip[2] / d, 0.0, -hip[0] / d)  # the viewer's right, across the line of sight
+
+    def at(base, lateral: float, up: float):
+        return (base[0] + right[0] * lateral, base[1] + up, base[2] + right[2] * lateral)
+
+    return d, at
+
+
+def neutral_arms(hip) -> dict:
+    """Arms hanging at the sides of a body at `hip` (Kinect camera space): no action from them."""
+    _d, at = _across(hip)
+    shoulder_l, shoulder_r = at(hip, -SHOULDER_HALF_M, SHOULDER_UP_M), at(hip, SHOULDER_HALF_M, SHOULDER_UP_M)
+    return {"shoulder_left": shoulder_l, "shoulder_right": shoulder_r,
+            "elbow_left": at(shoulder_l, 0.0, -ELBOW_DROP_M), "elbow_right": at(shoulder_r, 0.0, -ELBOW_DROP_M),
+            "hand_left": at(shoulder_l, 0.0, -HAND_DROP_M), "hand_right": at(shoulder_r, 0.0, -HAND_DROP_M)}
+
+
+def lift_arms(points, hip, hfov_deg: float, vfov_deg: float) -> dict | None:
+    """A Skeleton2D's arms (normalised image coordinates, x right, y down) in metres at the body's
+    distance, in the plane across the line of sight through `hip`; None when a point is missing."""
+    if len(points) != SKELETON_POINTS:
+        return None
+
+    def ok(k):
+        q = points[SK[k]]
+        return (math.isfinite(q.x) and math.isfinite(q.y) and -0.5 <= q.x <= 1.5 and -0.5 <= q.y <= 1.5
+                and not (q.x == 0 and q.y == 0))
+
+    hips = ok("hip_left") and ok("hip_right")
+    if not all(ok(k) for k in ARMS) or not (hips or ok("neck")):
+        return None
+    d, at = _across(hip)
+    sx = 2 * d * math.tan(math.radians(hfov_deg) / 2)
+    sy = 2 * d * math.tan(math.radians(vfov_deg) / 2)
+    if hips:
+        hl, hr = points[SK["hip_left"]], points[SK["hip_right"]]
+        u0, v0, anchor = (hl.x + hr.x) / 2, (hl.y + hr.y) / 2, hip
+    else:
+        u0, v0, anchor = points[SK["neck"]].x, points[SK["neck"]].y, at(hip, 0.0, SHOULDER_UP_M)
+    return {k: at(anchor, (points[SK[k]].x - u0) * sx, -(points[SK[k]].y - v0) * sy) for k in ARMS}

@@ -1,0 +1,123 @@
+"""`ros2:` specs: `ros2:` or `ros2:KEY=VALUE,KEY=VALUE` (pure, no cyclonedds).
+
+Perception (`--perception ros2:...`): domain, frame (alias head_frame), bodies, voices, stimuli,
+tf_timeout, skeleton_timeout, hfov, vfov, config. Robot (`--robot ros2:...`): domain, type
+(joint_angles | joint_state), topic, joint, state, config. docs/ros2.md explains each.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass
+
+from gazemimic.errors import GazemimicError
+
+TOPIC_RE = re.compile(r"^/?[A-Za-z_~][A-Za-z0-9_/]*$")
+FRAME_RE = re.compile(r"^[A-Za-z0-9_./-]{1,128}$")
+
+
+def is_ros2(spec: str) -> bool:
+    return spec == "ros2" or spec.startswith("ros2:")
+
+
+def _pairs(spec: str, flag: str, allowed: set[str]) -> dict[str, str]:
+    rest = spec[len("ros2:"):] if spec.startswith("ros2:") else ""
+    out: dict[str, str] = {}
+    for item in filter(None, (s.strip() for s in rest.split(","))):
+        key, sep, value = item.partition("=")
+        key = key.strip()
+        if not sep or key not in allowed:
+            raise GazemimicError(f"{flag} {spec}: '{item}' is not KEY=VALUE with KEY one of {', '.join(sorted(allowed))}")
+        out[key] = value.strip()
+    return out
+
+
+def _domain(value: str | None, flag: str) -> int:
+    raw = value if value is not None else os.environ.get("ROS_DOMAIN_ID", "0") or "0"
+    try:
+        d = int(raw)
+    except ValueError:
+        raise GazemimicError(f"{flag}: domain {raw!r} is not a number (ROS_DOMAIN_ID)") from None
+    if not 0 <= d <= 232:  # rmw's range (the RTPS port mapping)
+        raise GazemimicError(f"{flag}: domain {d} outside 0..232")
+    return d
+
+
+def _topic(value: str, flag: str, key: str) -> str:
+    if not TOPIC_RE.match(value) or "//" in value or value.endswith("/"):
+        raise GazemimicError(f"{flag}: {key}={value!r} is not a ROS topic name")
+    return value if value.startswith("/") else "/" + value
+
+
+def _positive(value: str, flag: str, key: str, hi: float = math.inf) -> float:
+    try:
+        x = float(value)
+    except ValueError:
+        x = math.nan
+    if not (0 < x <= hi):
+        raise GazemimicError(f"{flag}: {key}={value!r} must be a number in (0, {hi:g}]")
+    return x
+
+
+@dataclass(frozen=True)
+class PerceptionSpec:
+    domain: int = 0
+    frame: str = "base_link"  # body positions are taken in this frame: x ahead, y left, z up (REP-103)
+    bodies: str = "/humans/bodies"
+    voices: str = "/humans/voices"
+    stimuli: str = "/gazemimic/stimuli"
+    tf_timeout_s: float = 0.5  # a body's TF older than this (as received) counts as missing
+    skeleton_timeout_s: float = 0.5
+    hfov_deg: float = 60.0  # the camera's field of view, to lift 2D skeletons (normalised) to metres
+    vfov_deg: float = 45.0
+    config: str = ""  # a Cyclone DDS config (file or XML), after CYCLONEDDS_URI
+
+
+def parse_perception(spec: str) -> PerceptionSpec:
+    flag = "--perception " + spec
+    kv = _pairs(spec, "--perception", {"domain", "frame", "head_frame", "bodies", "voices", "stimuli",
+                                       "tf_timeout", "skeleton_timeout", "hfov", "vfov", "config"})
+    frame = kv.get("frame", kv.get("head_frame", PerceptionSpec.frame)).lstrip("/")
+    if not FRAME_RE.match(frame):
+        raise GazemimicError(f"{flag}: frame={frame!r} is not a TF frame id")
+    return PerceptionSpec(
+        domain=_domain(kv.get("domain"), flag), frame=frame,
+        bodies=_topic(kv.get("bodies", PerceptionSpec.bodies), flag, "bodies"),
+        voices=_topic(kv.get("voices", PerceptionSpec.voices), flag, "voices"),
+        stimuli=_topic(kv.get("stimuli", PerceptionSpec.stimuli), flag, "stimuli"),
+        tf_timeout_s=_positive(kv.get("tf_timeout", "0.5"), flag, "tf_timeout", 60),
+        skeleton_timeout_s=_positive(kv.get("skeleton_timeout", "0.5"), flag, "skeleton_timeout", 60),
+        hfov_deg=_positive(kv.get("hfov", "60"), flag, "hfov", 179), vfov_deg=_positive(kv.get("vfov", "45"), flag, "vfov", 179),
+        config=kv.get("config", ""))
+
+
+ROBOT_TYPES = ("joint_angles", "joint_state")
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    domain: int = 0
+    type: str = "joint_angles"  # naoqi_bridge_msgs/JointAnglesWithSpeed (naoqi_driver) or sensor_msgs/JointState
+    topic: str = "/joint_angles"
+    joint: str = "HeadYaw"
+    state: str = "/joint_states"  # where the head's actual position is read (resync); "" for none
+    config: str = ""
+
+
+def parse_robot(spec: str) -> RobotSpec:
+    flag = "--robot " + spec
+    kv = _pairs(spec, "--robot", {"domain", "type", "topic", "joint", "state", "config"})
+    kind = kv.get("type", "joint_angles")
+    if kind not in ROBOT_TYPES:
+        raise GazemimicError(f"{flag}: type={kind!r}, expected one of {', '.join(ROBOT_TYPES)}")
+    if kind == "joint_state" and "topic" not in kv:
+        raise GazemimicError(f"{flag}: type=joint_state needs topic=... (the head controller's JointState command topic)")
+    joint = kv.get("joint", "HeadYaw")
+    if not re.match(r"^[A-Za-z0-9_./-]{1,64}$", joint):
+        raise GazemimicError(f"{flag}: joint={joint!r} is not a joint name")
+    state = kv.get("state", "/joint_states")
+    return RobotSpec(domain=_domain(kv.get("domain"), flag), type=kind,
+                     topic=_topic(kv.get("topic", "/joint_angles"), flag, "topic"), joint=joint,
+                     state="" if state in ("", "none") else _topic(state, flag, "state"), config=kv.get("config", ""))

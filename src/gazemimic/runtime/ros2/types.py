@@ -1,0 +1,114 @@
+"""The ROS 2 message types we speak, as Cyclone DDS IDL structs under rmw's DDS names.
+
+rmw maps a ROS 2 message `pkg/msg/Name` to the DDS type `pkg::msg::dds_::Name_` (nested types the
+same way), final extensibility, XCDR1 on the wire; the fields are the message's own, in its order.
+A ROS node of any middleware (rmw_cyclonedds, rmw_fastrtps) exchanges these with us unchanged.
+"""
+
+# no `from __future__ import annotations`: cyclonedds reads the field annotations as types
+
+from dataclasses import dataclass, field
+
+from cyclonedds.idl import IdlStruct
+from cyclonedds.idl.types import array, float32, float64, int32, sequence, uint8, uint32
+
+
+@dataclass
+class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
+    sec: int32 = 0
+    nanosec: uint32 = 0
+
+
+@dataclass
+class Header(IdlStruct, typename="std_msgs::msg::dds_::Header_"):
+    stamp: Time = field(default_factory=Time)
+    frame_id: str = ""
+
+
+@dataclass
+class Bool(IdlStruct, typename="std_msgs::msg::dds_::Bool_"):
+    data: bool = False
+
+
+@dataclass
+class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
+    data: str = ""
+
+
+@dataclass
+class IdsList(IdlStruct, typename="hri_msgs::msg::dds_::IdsList_"):
+    header: Header = field(default_factory=Header)
+    ids: sequence[str] = field(default_factory=list)
+
+
+@dataclass
+class NormalizedPointOfInterest2D(IdlStruct, typename="hri_msgs::msg::dds_::NormalizedPointOfInterest2D_"):
+    x: float32 = 0.0
+    y: float32 = 0.0
+    c: float32 = 0.0
+
+
+SKELETON_POINTS = 18  # OpenPose COCO order (hri_msgs/Skeleton2D constants)
+
+
+@dataclass
+class Skeleton2D(IdlStruct, typename="hri_msgs::msg::dds_::Skeleton2D_"):
+    header: Header = field(default_factory=Header)
+    skeleton: array[NormalizedPointOfInterest2D, SKELETON_POINTS] = field(
+        default_factory=lambda: [NormalizedPointOfInterest2D() for _ in range(SKELETON_POINTS)])
+
+
+@dataclass
+class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+
+
+@dataclass
+class Quaternion(IdlStruct, typename="geometry_msgs::msg::dds_::Quaternion_"):
+    x: float64 = 0.0
+    y: float64 = 0.0
+    z: float64 = 0.0
+    w: float64 = 1.0
+
+
+@dataclass
+class Transform(IdlStruct, typename="geometry_msgs::msg::dds_::Transform_"):
+    translation: Vector3 = field(default_factory=Vector3)
+    rotation: Quaternion = field(default_factory=Quaternion)
+
+
+@dataclass
+class TransformStamped(IdlStruct, typename="geometry_msgs::msg::dds_::TransformStamped_"):
+    header: Header = field(default_factory=Header)
+    child_frame_id: str = ""
+    transform: Transform = field(default_factory=Transform)
+
+
+@dataclass
+class TFMessage(IdlStruct, typename="tf2_msgs::msg::dds_::TFMessage_"):
+    transforms: sequence[TransformStamped] = field(default_factory=list)
+
+
+@dataclass
+class JointAnglesWithSpeed(IdlStruct, typename="naoqi_bridge_msgs::msg::dds_::JointAnglesWithSpeed_"):
+    header: Header = field(default_factory=Header)
+    joint_names: sequence[str] = field(default_factory=list)
+    joint_angles: sequence[float32] = field(default_factory=list)
+    speed: float32 = 0.0
+    relative: uint8 = 0
+
+
+@dataclass
+class JointState(IdlStruct, typename="sensor_msgs::msg::dds_::JointState_"):
+    header: Header = field(default_factory=Header)
+    name: sequence[str] = field(default_factory=list)
+    position: sequence[float64] = field(default_factory=list)
+    velocity: sequence[float64] = field(default_factory=list)
+    effort: sequence[float64] = field(default_factory=list)
+
+
+def stamp(wall_s: float) -> Time:
+    sec = int(wall_s)
+    return Time(sec, int((wall_s - sec) * 1e9))

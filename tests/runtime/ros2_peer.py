@@ -1,0 +1,244 @@
+"""The ROS side of the ROS 2 tests, in its own process: a ROS4HRI perception stack (tracked bodies,
+/tf + /tf_static, voices and their is_speaking flags) that publishes a scripted scene, and a head
+controller that records every head command it receives.
+
+    python ros2_peer.py rclpy|cyclone SCRIPT.json OUT.json
+
+`rclpy`: a real rclpy node (ROS 2 Kilted from the ros-* wheels, Fast DDS), run in the cached venv of
+ros2_env.py. `cyclone`: the same over Cyclone DDS with gazemimic's own IDL types (the project venv).
+Bounded: it runs for the script's `duration_s` and stops. The script (JSON):
+
+    {"duration_s": 14, "rate_hz": 10, "robot": "joint_angles" | "joint_state", "topic": "/joint_angles",
+     "bodies": {"anna": [x, y, z], ...}          # positions in the camera frame (REP-103)
+     "speaking": [[t0, t1, "ben"], ...],          # voice "ben" speaks from t0 to t1 (s)
+     "stimuli": [[t0, t1, "door", "open"], ...],   # /gazemimic/stimuli on (each step) from t0, off at t1
+     "stop_at": null | s,                         # everything stops publishing then (a vanishing stack)
+     "nan_body": null | "id", "missing_tf": [...], "extra_ids": 0,   # faults
+     "flood": null | {"from": s, "to": s, "burst": n}}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+CAMERA = ("base_link", "head_camera", (0.05, 0.0, 0.45))
+
+
+def main() -> int:
+    backend, script_path, out_path = sys.argv[1:4]
+    script = json.loads(open(script_path).read())
+    peer = (RclpyPeer if backend == "rclpy" else CyclonePeer)(script)
+    received: list = []
+    rate = script.get("rate_hz", 10)
+    start = time.monotonic()
+    k = 0
+    matched_at = None
+    published = flooded = 0
+    print("ready", flush=True)
+    try:
+        while True:
+            t = time.monotonic() - start
+            if t >= script["duration_s"]:
+                break
+            stop_at = script.get("stop_at")
+            if stop_at is None or t < stop_at:
+                peer.publish_scene(t, k)
+                published += 1
+                flood = script.get("flood")
+                if flood and flood["from"] <= t < flood["to"]:
+                    for i in range(flood["burst"]):
+                        peer.publish_scene(t, k, flood=True)
+                        flooded += 1
+            for msg in peer.received():
+                received.append([time.monotonic() - start, *msg])
+            if matched_at is None and received:
+                matched_at = t
+            k += 1
+            time.sleep(max(0.0, start + k / rate - time.monotonic()))
+        end = time.monotonic() + 3.0  # the runtime's closing commands (head ahead) still come in
+        while time.monotonic() < end:
+            for msg in peer.received():
+                received.append([time.monotonic() - start, *msg])
+            time.sleep(0.02)
+    finally:
+        open(out_path, "w").write(json.dumps({"received": received, "backend": backend, "published": published,
+                                               "flooded": flooded, **peer.info()}))
+        peer.close()
+    return 0
+
+
+def stimuli(script, t, sent_off: set) -> list[str]:
+    """The /gazemimic/stimuli messages (JSON) of this step."""
+    out = []
+    for i, (t0, t1, entity, stimulus) in enumerate(script.get("stimuli", [])):
+        if t0 <= t < t1:
+            out.append(json.dumps({"entity": entity, "stimulus": stimulus, "on": True}))
+        elif t >= t1 and i not in sent_off:
+            sent_off.add(i)
+            out.append(json.dumps({"entity": entity, "stimulus": stimulus, "on": False}))
+    return out
+
+
+def scene(script, t):
+    """(tracked ids, {id: (x, y, z) or None for NaN}, speaking ids)"""
+    bodies = dict(script["bodies"])
+    ids = list(bodies) + [f"x{i:04d}" for i in range(script.get("extra_ids", 0))]
+    pos = {}
+    for i, p in bodies.items():
+        if i in script.get("missing_tf", []):
+            continue
+        pos[i] = None if i == script.get("nan_body") else tuple(p)
+    speaking = {who for t0, t1, who in script.get("speaking", []) if t0 <= t < t1}
+    return ids, pos, speaking
+
+
+class RclpyPeer:
+    def __init__(self, script):
+        import rclpy
+        from geometry_msgs.msg import TransformStamped
+        from hri_msgs.msg import IdsList
+        from naoqi_bridge_msgs.msg import JointAnglesWithSpeed
+        from rclpy.qos import DurabilityPolicy, QoSProfile
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Bool, String
+        from tf2_msgs.msg import TFMessage
+
+        self.script = script
+        self.m = dict(IdsList=IdsList, TransformStamped=TransformStamped, TFMessage=TFMessage, Bool=Bool, String=String)
+        self.off: set = set()
+        rclpy.init()
+        self.rclpy = rclpy
+        self.node = rclpy.create_node("gazemimic_test_hri_stack")
+        self.tracked = self.node.create_publisher(IdsList, "/humans/bodies/tracked", 10)
+        self.voices = self.node.create_publisher(IdsList, "/humans/voices/tracked", 10)
+        self.tf = self.node.create_publisher(TFMessage, "/tf", 100)
+        static_qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.tf_static = self.node.create_publisher(TFMessage, "/tf_static", static_qos)
+        self.speaking = {i: self.node.create_publisher(Bool, f"/humans/voices/{i}/is_speaking", 10)
+                         for i in script["bodies"]}
+        self.stimuli = self.node.create_publisher(String, "/gazemimic/stimuli", 10)
+        self.inbox: list = []
+        if script.get("robot", "joint_angles") == "joint_angles":
+            self.node.create_subscription(JointAnglesWithSpeed, script.get("topic", "/joint_angles"), self._on_angles, 10)
+        else:
+            self.node.create_subscription(JointState, script["topic"], self._on_state, 10)
+        self.tf_static.publish(TFMessage(transforms=[self._ts(CAMERA[0], CAMERA[1], CAMERA[2])]))
+
+    def _on_angles(self, msg):
+        self.inbox.append(["JointAnglesWithSpeed", list(msg.joint_names), [float(a) for a in msg.joint_angles],
+                           float(msg.speed), int(msg.relative)])
+
+    def _on_state(self, msg):
+        self.inbox.append(["JointState", list(msg.name), [float(a) for a in msg.position], [float(v) for v in msg.velocity], 0])
+
+    def _ts(self, parent, child, p):
+        ts = self.m["TransformStamped"]()
+        ts.header.stamp = self.node.get_clock().now().to_msg()
+        ts.header.frame_id, ts.child_frame_id = parent, child
+        ts.transform.translation.x, ts.transform.translation.y, ts.transform.translation.z = (float(v) for v in p)
+        ts.transform.rotation.w = 1.0
+        return ts
+
+    def publish_scene(self, t, k, flood=False):
+        ids, pos, speaking = scene(self.script, t)
+        m = self.m
+        self.tracked.publish(m["IdsList"](ids=ids))
+        self.tf.publish(m["TFMessage"](transforms=[self._ts(CAMERA[1], f"body_{i}", p if p else (math.nan,) * 3)
+                                                   for i, p in pos.items()]))
+        if not flood:
+            self.voices.publish(m["IdsList"](ids=list(self.script["bodies"])))
+            for i, pub in self.speaking.items():
+                pub.publish(m["Bool"](data=i in speaking))
+            for data in stimuli(self.script, t, self.off):
+                self.stimuli.publish(m["String"](data=data))
+
+    def received(self):
+        self.rclpy.spin_once(self.node, timeout_sec=0)
+        for _ in range(50):
+            if not self.rclpy.ok():
+                break
+            before = len(self.inbox)
+            self.rclpy.spin_once(self.node, timeout_sec=0)
+            if len(self.inbox) == before:
+                break
+        out, self.inbox = self.inbox, []
+        return out
+
+    def info(self):
+        return {"rmw": self.rclpy.get_rmw_implementation_identifier() if hasattr(self.rclpy, "get_rmw_implementation_identifier") else ""}
+
+    def close(self):
+        self.node.destroy_node()
+        self.rclpy.shutdown()
+
+
+class CyclonePeer:
+    def __init__(self, script):
+        from cyclonedds.domain import DomainParticipant
+        from cyclonedds.pub import DataWriter
+        from cyclonedds.sub import DataReader
+        from cyclonedds.topic import Topic
+
+        from gazemimic.runtime.ros2 import dds
+        from gazemimic.runtime.ros2 import types as T
+
+        self.script, self.T = script, T
+        self.dp = DomainParticipant(int(__import__("os").environ.get("ROS_DOMAIN_ID", "0")))
+        w = lambda name, kind, qos=None: DataWriter(self.dp, Topic(self.dp, dds.ros_topic(name), kind), qos=qos or dds.writer_qos())  # noqa: E731
+        self.tracked = w("/humans/bodies/tracked", T.IdsList)
+        self.voices = w("/humans/voices/tracked", T.IdsList)
+        self.tf = w("/tf", T.TFMessage)
+        from cyclonedds.core import Policy, Qos
+        from cyclonedds.util import duration
+        static_qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
+                         Policy.History.KeepLast(1), dds.XCDR1)
+        self.tf_static = w("/tf_static", T.TFMessage, static_qos)
+        self.speaking = {i: w(f"/humans/voices/{i}/is_speaking", T.Bool) for i in script["bodies"]}
+        self.stimuli = w("/gazemimic/stimuli", T.String)
+        self.off: set = set()
+        kind = T.JointAnglesWithSpeed if script.get("robot", "joint_angles") == "joint_angles" else T.JointState
+        self.kind = kind
+        self.reader = DataReader(self.dp, Topic(self.dp, dds.ros_topic(script.get("topic", "/joint_angles")), kind),
+                                 qos=dds.writer_qos(100))
+        self.tf_static.write(T.TFMessage([self._ts(CAMERA[0], CAMERA[1], CAMERA[2])]))
+
+    def _ts(self, parent, child, p):
+        T = self.T
+        return T.TransformStamped(T.Header(T.stamp(time.time()), parent), child,
+                                  T.Transform(T.Vector3(*(float(v) for v in p)), T.Quaternion(0.0, 0.0, 0.0, 1.0)))
+
+    def publish_scene(self, t, k, flood=False):
+        T = self.T
+        ids, pos, speaking = scene(self.script, t)
+        self.tracked.write(T.IdsList(T.Header(T.stamp(time.time()), ""), ids))
+        self.tf.write(T.TFMessage([self._ts(CAMERA[1], f"body_{i}", p if p else (math.nan,) * 3) for i, p in pos.items()]))
+        if not flood:
+            self.voices.write(T.IdsList(T.Header(T.stamp(time.time()), ""), list(self.script["bodies"])))
+            for i, wr in self.speaking.items():
+                wr.write(T.Bool(i in speaking))
+            for data in stimuli(self.script, t, self.off):
+                self.stimuli.write(T.String(data))
+
+    def received(self):
+        out = []
+        for m in self.reader.take(N=100):
+            if not isinstance(m, self.kind):  # InvalidSample: the writer went
+                continue
+            if self.kind is self.T.JointAnglesWithSpeed:
+                out.append(["JointAnglesWithSpeed", list(m.joint_names), list(m.joint_angles), float(m.speed), int(m.relative)])
+            else:
+                out.append(["JointState", list(m.name), list(m.position), list(m.velocity), 0])
+        return out
+
+    def info(self):
+        return {"rmw": "cyclonedds (gazemimic types)"}
+
+    def close(self):
+        pass
+
+
+if __name__ == "__main__":
+    sys.exit(main())

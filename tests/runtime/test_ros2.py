@@ -1,0 +1,270 @@
+"""`--perception ros2:` and `--robot ros2:` over real DDS (issue #16), in a private network namespace.
+
+A ROS4HRI stack in another process (tests/runtime/ros2_peer.py: a real rclpy node from the ros-*
+wheels, Fast DDS, in the cached venv of ros2_env.py; or the same over Cyclone DDS) publishes tracked
+bodies, /tf + /tf_static and voices' is_speaking flags, and records the head commands it receives;
+`gazemimic robot --perception ros2: --robot ros2:` runs the model between them. Skipped with a reason
+where cyclonedds, unshare/ip or the rclpy venv's prerequisites are missing; GAZEMIMIC_ROS2_TESTS=require
+(.ci/run) turns those skips into failures.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import statistics
+import subprocess
+import sys
+
+import pytest
+
+from gazemimic.config import RuntimeParams
+from gazemimic.errors import GazemimicError
+from ros2_helpers import missing, require_cyclonedds, round_trip
+
+pytestmark = pytest.mark.ros2
+
+DEFAULTS = RuntimeParams()
+HEAD_YAW_LIMIT_RAD = 2.0857
+MAX_STEP_RAD = math.radians(DEFAULTS.max_speed_deg_s) * 0.1
+TOL = 2e-6  # the log rounds head_yaw_rad to 6 decimals; JointAnglesWithSpeed carries float32
+# two people 2 m ahead in the camera frame (REP-103: x ahead, y left): anna 30 deg left, ben 30 deg right
+BODIES = {"anna": [1.73, 1.0, -0.3], "ben": [1.73, -1.0, -0.3]}
+LEFT_BIN, RIGHT_BIN = -25.5, 25.5  # the model's class centres (viewer's frame, + = right) for +-30 deg
+DOOR_BIN = 77.0  # scenario 2's door, at 72 deg
+
+
+@pytest.fixture(scope="module")
+def rclpy_python():
+    require_cyclonedds()
+    import ros2_env
+
+    try:
+        return str(ros2_env.ensure())
+    except ros2_env.EnvError as exc:
+        missing(f"the rclpy venv cannot be built here: {exc}")
+
+
+@pytest.fixture
+def cyclone():
+    require_cyclonedds()
+    return sys.executable
+
+
+def commands(peer: dict, kind: str) -> list[float]:
+    out = []
+    for _t, k, names, angles, *_ in peer["received"]:
+        assert k == kind and names == ["HeadYaw"] and len(angles) == 1, (k, names, angles)
+        out.append(angles[0])
+    return out
+
+
+def assert_within_limits(sent: list[float], log: list[dict]) -> int:
+    """Every HeadYaw received is one the loop commanded (in order; DDS may drop none here, but keep the
+    check tolerant of skips), inside the joint range, no faster than the speed limit; then the closing
+    ramp: rate limited steps back to exactly 0. Returns the number of loop commands received."""
+    logged = [r["head_yaw_rad"] for r in log]
+    j, prev, n = -1, 0.0, 0
+    for a in sent:
+        assert abs(a) <= HEAD_YAW_LIMIT_RAD + 1e-6
+        k = j + 1
+        while k < len(logged) and abs(logged[k] - a) > TOL:
+            k += 1
+        if k == len(logged):
+            break  # past the loop's last step: the closing ramp
+        assert abs(a - prev) <= MAX_STEP_RAD * (k - j) + 1e-5, f"HeadYaw jumped {math.degrees(abs(a - prev)):.2f} deg"
+        j, prev, n = k, a, n + 1
+    ramp = sent[n:]
+    assert ramp and ramp[-1] == 0.0, "the head is sent back ahead on exit"
+    for a, b in zip([prev, *ramp], ramp):
+        assert abs(b - a) <= math.radians(DEFAULTS.max_speed_deg_s) / 20 + 1e-5
+    return n
+
+
+# --- pure parts ------------------------------------------------------------------------------------
+
+
+def test_ros2_specs():
+    from gazemimic.runtime.ros2.spec import parse_perception, parse_robot
+
+    p = parse_perception("ros2:domain=3,frame=torso,bodies=/hri/bodies,hfov=70")
+    assert (p.domain, p.frame, p.bodies, p.voices, p.hfov_deg) == (3, "torso", "/hri/bodies", "/humans/voices", 70.0)
+    assert parse_perception("ros2:").frame == "base_link"
+    r = parse_robot("ros2:type=joint_state,topic=/head_controller/commands,joint=head_yaw_joint,state=none")
+    assert (r.type, r.topic, r.joint, r.state) == ("joint_state", "/head_controller/commands", "head_yaw_joint", "")
+    assert parse_robot("ros2:").topic == "/joint_angles"
+    for bad in ("ros2:domain=999", "ros2:frame=a b", "ros2:nonsense=1", "ros2:bodies=//x", "ros2:hfov=0"):
+        with pytest.raises(GazemimicError):
+            parse_perception(bad)
+    for bad in ("ros2:type=joint_state", "ros2:type=twist", "ros2:topic=/a b"):
+        with pytest.raises(GazemimicError):
+            parse_robot(bad)
+
+
+def test_tf_buffer_chains_and_refusals():
+    from gazemimic.runtime.ros2.tf import TfBuffer
+
+    s = math.sin(math.pi / 4)
+    b = TfBuffer(max_frames=4)
+    assert b.set("map", "base_link", (1, 0, 0), (0, 0, s, s), 0.0)  # the robot at x=1, turned 90 deg left
+    assert b.set("map", "cam", (0, 0, 1), (0, 0, 0, 1), 0.0, static=True)
+    assert b.set("cam", "body_a", (1, 2, 0), (0, 0, 0, 1), 0.0)
+    p = b.origin_in("base_link", "body_a", 0.1, 0.5)
+    assert p == pytest.approx((2.0, 0.0, 1.0), abs=1e-9)
+    assert b.origin_in("base_link", "body_a", 1.0, 0.5) is None, "a stale link"
+    assert b.origin_in("base_link", "nowhere", 0.0, 0.5) is None
+    assert not b.set("cam", "body_n", (math.nan, 0, 0), (0, 0, 0, 1), 0.0)
+    assert not b.set("cam", "body_q", (0, 0, 0), (0, 0, 0, 0), 0.0)
+    assert b.set("cam", "body_b", (1, 0, 0), (0, 0, 0, 1), 0.0)
+    assert not b.set("cam", "body_c", (1, 0, 0), (0, 0, 0, 1), 0.0), "full"
+    assert b.counts == {"transforms": 4, "invalid": 2, "full": 1}
+
+
+def test_skeleton2d_arms_lifted_for_the_rules():
+    """A Skeleton2D with the right arm raised and waved drives the Kinect path's waving rule; a
+    hanging one gives no action; a missing point falls back to hanging arms."""
+    require_cyclonedds()
+    from gazemimic.data.scenario import ACTION_CODES, load_scenario
+    from gazemimic.runtime.messages import Body, KinectFrame
+    from gazemimic.runtime.ros2.source import lift_arms, neutral_arms
+    from gazemimic.runtime.ros2.types import NormalizedPointOfInterest2D as P
+    from gazemimic.runtime.rules import RulesEngine
+    from rt_helpers import SCENARIO2
+
+    def skeleton(wrist_r):
+        pts = [P(0.0, 0.0, 0.0) for _ in range(18)]
+        for k, xy in {1: (0.5, 0.3), 2: (0.45, 0.32), 3: (0.42, 0.45), 4: (0.42, 0.55), 5: (0.55, 0.32),
+                      6: (0.58, 0.45), 7: (0.58, 0.55), 8: (0.47, 0.6), 11: (0.53, 0.6)}.items():
+            pts[k] = P(*xy, 0.9)
+        pts[3], pts[4] = P(0.40, 0.2, 0.9), P(*wrist_r, 0.9)  # the right arm up (the person's right)
+        return pts
+
+    hip = (0.0, -0.2, 2.0)  # 2 m ahead
+    up = lift_arms(skeleton((0.40, 0.1)), hip, 60, 45)
+    assert up["hand_right"][1] > up["shoulder_right"][1] + 0.3, "the raised hand is above the shoulder"
+    assert up["hand_left"][1] < up["shoulder_left"][1], "the other hangs"
+    assert up["shoulder_right"][0] < up["shoulder_left"][0], "the person's right is the viewer's left (facing)"
+    broken = skeleton((0.40, 0.1))
+    broken[6] = P(math.nan, 0.5, 0.9)
+    assert lift_arms(broken, hip, 60, 45) is None
+    sc = load_scenario(SCENARIO2)
+    rules = RulesEngine(sc, DEFAULTS)
+    for k in range(30):  # 1.5 s of waving at 20 Hz: the wrist left and right above the shoulder
+        arms = lift_arms(skeleton((0.36 if k % 6 < 3 else 0.44, 0.1)), hip, 60, 45)
+        rules.update(KinectFrame(k / 20, (Body("anna", True, {"head": (0.0, 0.4, 2.0), "spine_base": hip, **arms}),)))
+    step = rules.step()
+    slot = rules.slots()["anna"]
+    assert step.action[[e.id for e in sc.entities].index(slot)] == ACTION_CODES["waving"]
+    rules = RulesEngine(sc, DEFAULTS)
+    for k in range(30):
+        rules.update(KinectFrame(k / 20, (Body("anna", True, {"head": (0.0, 0.4, 2.0), "spine_base": hip,
+                                                                **neutral_arms(hip)}),)))
+    assert rules.step().action.max() == ACTION_CODES["idle"]
+
+
+def test_ros2_modules_import_no_training_stack():
+    require_cyclonedds()
+    code = ("import sys, gazemimic.runtime.ros2.source, gazemimic.runtime.ros2.robot; "
+            "print([m for m in sys.modules if m.split('.')[0] in ('torch', 'lightning', 'mlflow', 'pandas', 'sklearn')])")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "[]"
+
+
+# --- round trips -----------------------------------------------------------------------------------
+
+
+def turns(log: list[dict], t0: float, t1: float) -> float:
+    """The median yaw (viewer's frame, deg) over loop time [t0, t1)."""
+    return statistics.median(r["yaw_deg"] for r in log if t0 <= r["t"] < t1)
+
+
+def test_rclpy_stack_to_joint_angles_turns_toward_the_speaker(salience_model, rclpy_python, tmp_path):
+    """The real thing: an rclpy node publishes ROS4HRI bodies, TF and speaking flags; the runtime runs
+    the model and an rclpy subscriber on /joint_angles gets HeadYaw within the limits, toward ben
+    (right, HeadYaw < 0) while he speaks, then toward anna (left, HeadYaw > 0), then ahead."""
+    script = {"duration_s": 14, "rate_hz": 10, "robot": "joint_angles", "topic": "/joint_angles", "bodies": BODIES,
+              "speaking": [[4.0, 8.0, "ben"], [8.5, 14.0, "anna"]]}
+    r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
+    log, peer = r["log"], r["peer"]
+    print(f"\nrclpy peer ({peer['rmw']}) received {len(peer['received'])} JointAnglesWithSpeed; "
+          f"first {peer['received'][:1]}, last {peer['received'][-1:]}")
+    assert [x["step"] for x in log] == list(range(len(log))) and log[-1]["skipped"] == 0
+    sent = commands(peer, "JointAnglesWithSpeed")
+    n = assert_within_limits(sent, log)
+    assert n >= 0.8 * len(log), f"{n} of {len(log)} commands arrived"
+    assert all(0.0 < m[4] <= 1.0 and m[5] == 0 for m in peer["received"]), "speed is a fraction, relative 0"
+    assert turns(log, 6.0, 8.0) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben while he speaks"
+    assert turns(log, 11.0, 13.0) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna while she speaks"
+    assert max(sent) > 0.4 and min(sent) < -0.4, "the robot got both turns (HeadYaw + = left)"
+    assert r["status"]["perception"]["tracked"] == 2
+
+
+def test_rclpy_joint_state_and_a_vanishing_stack(salience_model, rclpy_python, tmp_path):
+    """sensor_msgs/JointState on a controller topic; the whole ROS4HRI stack stops at 8 s: the head
+    holds for silence_timeout_s + silence_hold_s, then eases back ahead, as for UDP."""
+    script = {"duration_s": 14, "rate_hz": 10, "robot": "joint_state", "topic": "/head_controller/commands",
+              "bodies": BODIES, "speaking": [[2.0, 14.0, "ben"]], "stop_at": 8.0}
+    r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script,
+                   robot="ros2:type=joint_state,topic=/head_controller/commands")
+    log, peer = r["log"], r["peer"]
+    sent = commands(peer, "JointState")
+    assert_within_limits(sent, log)
+    assert all(m[4] and 0 <= m[4][0] <= math.radians(DEFAULTS.max_speed_deg_s) + 1e-6 for m in peer["received"]), \
+        "velocity: what the step needs, at most the speed limit"
+    assert turns(log, 6.0, 8.0) == pytest.approx(RIGHT_BIN, abs=1.0)
+    states = [x["state"] for x in log if x["t"] >= 8.0]
+    assert "hold" in states and "ease" in states, states
+    held = [x for x in log if x["state"] == "hold"]
+    assert all(abs(x["target_deg"] - RIGHT_BIN) < 1e-6 for x in held), "the head holds its target"
+    assert abs(log[-1]["yaw_deg"]) < 1.0, "then eases back ahead"
+    assert "perception silent" in r["robot_out"]
+
+
+def test_cyclone_stack_faults_nan_missing_tf_1000_ids_and_a_flood(salience_model, cyclone, tmp_path):
+    """Bodies with NaN TF and with no TF, 1,000 tracked ids, and a flood of tracked lists and TF
+    (200 extra of each per 0.1 s for 4 s): the loop keeps 10 Hz and turns toward the one speaker;
+    then the door opens (/gazemimic/stimuli) and the head turns to it, and back when it is off."""
+    bodies = {**BODIES, "carl": [3.0, 0.0, -0.3], "dora": [2.0, 0.5, -0.3]}
+    script = {"duration_s": 16, "rate_hz": 10, "robot": "joint_angles", "topic": "/joint_angles", "bodies": bodies,
+              "speaking": [[3.0, 16.0, "anna"]], "nan_body": "carl", "missing_tf": ["dora"], "extra_ids": 1000,
+              "flood": {"from": 5.0, "to": 9.0, "burst": 200},
+              "stimuli": [[10.0, 11.5, "door", "open"], [1.0, 2.0, "door", "nonsense"]]}
+    r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
+    log, peer, stats = r["log"], r["peer"], r["status"]["perception"]
+    print(f"\nperception stats: {json.dumps(stats)}")
+    assert [x["step"] for x in log] == list(range(len(log))) and log[-1]["skipped"] == 0, "every step ran"
+    periods = [b["wall"] - a["wall"] for a, b in zip(log, log[1:])]
+    assert 0.095 <= statistics.median(periods) <= 0.105 and max(periods) < 0.3
+    assert max(x["late_ms"] for x in log) < 100
+    sent = commands(peer, "JointAnglesWithSpeed")
+    assert_within_limits(sent, log)
+    assert turns(log, 6.0, 10.0) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna, through the flood"
+    assert turns(log, 10.6, 11.5) == pytest.approx(DOOR_BIN, abs=1.0), "toward the door while it opens"
+    assert turns(log, 13.5, 15.0) == pytest.approx(LEFT_BIN, abs=1.0), "back to anna once it is off"
+    assert stats["unknown_stimulus"] > 0
+    assert stats["tf_invalid"] > 0, "the NaN body's transforms were refused"
+    assert stats["bodies_without_tf"] > 1000, "carl, dora and the 1,000 ids without TF are not seen"
+    assert sorted(stats["kept"]) == ["anna", "ben"] and stats["tracked"] == 1004
+    assert peer["flooded"] >= 2000, f"the flood: {peer['flooded']} extra scenes (tracked list + TF each)"
+
+
+def test_ros2_spec_errors_name_the_extra(monkeypatch):
+    """Without cyclonedds, a ros2: spec says what to install (the plain runtime never imports it)."""
+    import builtins
+
+    from gazemimic.data.scenario import load_scenario
+    from gazemimic.runtime.perception import open_perception
+    from rt_helpers import SCENARIO2
+
+    real = builtins.__import__
+
+    def no_dds(name, *a, **k):
+        if name.startswith("cyclonedds") or name.startswith("gazemimic.runtime.ros2.source"):
+            raise ImportError(f"No module named {name!r}")
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", no_dds)
+    sc = load_scenario(SCENARIO2)
+    with pytest.raises(GazemimicError, match=r"gazemimic\[ros2\]"):
+        open_perception("ros2:", sc, sc.feature_names, DEFAULTS)
