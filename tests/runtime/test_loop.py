@@ -109,7 +109,7 @@ def test_a_model_that_does_not_match_its_card_is_refused(salience_model, tmp_pat
 @pytest.mark.parametrize("perception, robot, message", [
     ("kinect", "sim", "expected replay:"),
     ("udp://10.0.0.5:5005", "sim", "--bind"),
-    ("replay:" + str(SCENARIO2), "pepper://x", "expected sim or nao://"),
+    ("replay:" + str(SCENARIO2), "pepper://x", "expected sim, nao://HOST:PORT or ros2:"),
     ("replay:" + str(SCENARIO2), "nao://host:port", "port must be a number"),
 ])
 def test_bad_targets_are_one_line_errors(salience_model, perception, robot, message, capsys):
