@@ -19,7 +19,7 @@ from gazemimic.runtime.app import build_loop, run_loop
 from gazemimic.runtime.card import ModelCard, card_path_for, verified_card
 from gazemimic.runtime.loop import UNKNOWN, Decider, attended_entity
 from rt_helpers import SCENARIO2, read_log
-from test_imports import CODE, HEAVY
+from test_imports import CODE, HEAVY, ROS2_ONLY
 
 ATTENTION_KEYS = {"attended", "attention_p"}
 
@@ -156,9 +156,10 @@ def test_a_card_that_does_not_match_the_attention_output_is_refused(pointer_mode
 
 
 def test_the_pointer_path_never_imports_the_training_stack(pointer_model, tmp_path):
-    proc = subprocess.run([sys.executable, "-c", f"HEAVY = {HEAVY!r}\n" + CODE, str(pointer_model), str(SCENARIO2)],
-                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    proc = subprocess.run([sys.executable, "-c", f"HEAVY = {HEAVY!r}\nROS2_ONLY = {ROS2_ONLY!r}\n" + CODE, str(pointer_model),
+                           str(SCENARIO2)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["rcs"] == [0, 0]
     assert result["loaded"] == [], f"the runtime imported {result['loaded']}"
+    assert result["dds"] == [], f"the runtime imported {result['dds']} without ros2:"
