@@ -1251,7 +1251,8 @@ def prepare_output(output_dir: Path) -> None:
 
 def _in_order(pool: ThreadPoolExecutor, fn: Callable[[Any], Any], items: Sequence[Any], ahead: int):
     """pool.map with at most `ahead` results waiting: finished tables must not pile up in memory while
-    the writer is behind (pool.map would run every file at once)."""
+    the writer is behind (pool.map would run every file at once). Two per worker keep every worker busy
+    while this thread writes (one per worker measured ~20% slower in bench/ingest.py's study)."""
     pending: deque = deque(pool.submit(fn, item) for item in items[:ahead])
     for item in items[ahead:]:
         yield pending.popleft().result()
@@ -1303,7 +1304,7 @@ def run_ingest(input_dir: Path, output_dir: Path, profile: FormatProfile, *, max
         # Files parse in parallel (pyarrow and numpy release the GIL; each file stays single-threaded,
         # see read_table) while this thread writes the finished ones, in name order, as row groups.
         with ThreadPoolExecutor(max_workers=workers) as pool:
-            for entry, (table, rep) in zip(readable, _in_order(pool, one, readable, workers)):
+            for entry, (table, rep) in zip(readable, _in_order(pool, one, readable, 2 * workers)):
                 rep = duplicate_participant(rep, owners)
                 by_entry[entry] = rep
                 _log_file(rep)
