@@ -30,18 +30,16 @@ METRICS = {
 }
 
 
-@pytest.fixture(scope="module")
-def exported(tmp_path_factory, params, repo) -> Path:
-    """An lstm export for scenario2 (7 classes) whose model folder holds an evaluate metrics.json."""
+def lstm_checkpoint(model_dir: Path, params, repo: Path, *, fit: dict, git_commit: str):
+    """A scenario2 (7 classes) lstm checkpoint with seeded weights and scaler in model_dir/model.ckpt;
+    returns the params with the repository's scenarios folder, for run_export."""
     import torch
 
     from gazemimic.data.scenario import load_scenario
-    from gazemimic.export.stage import run_export
     from gazemimic.models import build_model
     from gazemimic.training.datamodule import Scaler
     from gazemimic.training.train import save_checkpoint
 
-    root = tmp_path_factory.mktemp("card")
     params = params.model_copy(update={"data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")})})
     sc = load_scenario(repo / "data/scenarios/scenario2.yaml")
     spec = params.label_spec("scenario2")
@@ -50,10 +48,19 @@ def exported(tmp_path_factory, params, repo) -> Path:
     holder.net = build_model("lstm", spec.n_classes)
     rng = np.random.default_rng(0)
     scaler = Scaler(rng.uniform(-1, 1, 24).astype(np.float32), rng.uniform(0.5, 2, 24).astype(np.float32))
-    model_dir = root / "models/scenario2/lstm"
     model_dir.mkdir(parents=True)
-    save_checkpoint(model_dir / "model.ckpt", holder, scaler, sc, spec, params, "lstm", {"best_epoch": 3},
-                    {"git_commit": "c0ffee", "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32})
+    save_checkpoint(model_dir / "model.ckpt", holder, scaler, sc, spec, params, "lstm", fit,
+                    {"git_commit": git_commit, "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32})
+    return params
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, params, repo) -> Path:
+    """An lstm export for scenario2 (7 classes) whose model folder holds an evaluate metrics.json."""
+    from gazemimic.export.stage import run_export
+
+    model_dir = tmp_path_factory.mktemp("card") / "models/scenario2/lstm"
+    params = lstm_checkpoint(model_dir, params, repo, fit={"best_epoch": 3}, git_commit="c0ffee")
     (model_dir / "metrics.json").write_text(json.dumps(METRICS))
     run_export(model_dir / "model.ckpt", None, model_dir, params)
     return model_dir / "model.onnx"

@@ -8,41 +8,25 @@ import json
 import shutil
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from gazemimic.cli import main
 from gazemimic.export.model_card import registration, render
 from gazemimic.runtime.card import ModelCard
 from gazemimic.training.tracking import file_md5
+from tests.export.test_model_card import lstm_checkpoint
 
 pytestmark = pytest.mark.filterwarnings("ignore")
 
 
 @pytest.fixture(scope="module")
 def exported(tmp_path_factory, params, repo) -> Path:
-    import torch
-
-    from gazemimic.data.scenario import load_scenario
     from gazemimic.export import onnx_model
     from gazemimic.export.stage import run_export
-    from gazemimic.models import build_model
-    from gazemimic.training.datamodule import Scaler
-    from gazemimic.training.train import save_checkpoint
 
-    params = params.model_copy(update={"data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")})})
-    sc = load_scenario(repo / "data/scenarios/scenario2.yaml")
-    spec = params.label_spec("scenario2")
-    torch.manual_seed(0)
-    holder = type("Module", (), {})()
-    holder.net = build_model("lstm", spec.n_classes)
-    rng = np.random.default_rng(0)
-    scaler = Scaler(rng.uniform(-1, 1, 24).astype(np.float32), rng.uniform(0.5, 2, 24).astype(np.float32))
     model_dir = tmp_path_factory.mktemp("lineage") / "models" / "scenario2" / "lstm"
-    model_dir.mkdir(parents=True)
-    save_checkpoint(model_dir / "model.ckpt", holder, scaler, sc, spec, params, "lstm",
-                    {"best_epoch": 1, "run_id": "0123456789abcdef0123456789abcdef"},
-                    {"git_commit": "c0ffee" * 6 + "abcd", "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32})
+    params = lstm_checkpoint(model_dir, params, repo, fit={"best_epoch": 1, "run_id": "0123456789abcdef0123456789abcdef"},
+                             git_commit="c0ffee" * 6 + "abcd")
     patch = pytest.MonkeyPatch()
     patch.setattr(onnx_model, "N_RANDOM", 100)
     run_export(model_dir / "model.ckpt", None, model_dir, params)

@@ -13,12 +13,12 @@ pipeline state that produced it; later ones replaced it).
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import METADATA_KEY, ModelCard, card_path_for, sha256_file, verified_card
+from gazemimic.training import tracking  # stdlib only: file_md5, the md5 dvc.lock records
 
 PROTOCOL_TITLES = {
     "time_block": "time blocks (held-out stretches of the scenario, purged)",
@@ -70,15 +70,6 @@ def _num(value, digits: int = 3) -> str:
 
 def _mean(value):
     return value.get("mean") if isinstance(value, dict) else value
-
-
-def file_md5(path: Path) -> str:
-    """The md5 DVC records for a file output (dvc.lock); hashlib only (this runs in the runtime image)."""
-    h = hashlib.md5()
-    with Path(path).open("rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def registration(onnx_path: Path, onnx_sha256: str) -> dict:
@@ -226,5 +217,5 @@ def render(onnx_path: Path) -> str:
             parity = None
         if parity and parity.get("onnx_sha256") not in (None, card.onnx_sha256):
             parity = None  # figures of another export
-    return card_markdown(card, source, parity, md5=file_md5(onnx_path),
+    return card_markdown(card, source, parity, md5=tracking.file_md5(onnx_path),
                          registered=registration(onnx_path, card.onnx_sha256 or sha256_file(onnx_path)))

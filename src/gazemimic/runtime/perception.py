@@ -86,7 +86,24 @@ class ReplaySource:
         pass
 
 
-class UdpSource:
+class RulesFedSource:
+    """A source whose frames go to a RulesEngine (`self.rules`) and whose features a FeatureBuilder
+    (`self.builder`) makes from the rules' step, only when a frame came in since (`self._dirty`)."""
+
+    rules: RulesEngine
+    builder: FeatureBuilder
+    _dirty: bool = False
+    _features: np.ndarray | None = None
+
+    def features(self) -> np.ndarray | None:
+        if self._dirty:
+            step = self.rules.step()
+            self._features = None if step is None else self.builder.build(step)
+            self._dirty = False
+        return self._features
+
+
+class UdpSource(RulesFedSource):
     name = "udp"
     finished = False
 
@@ -185,13 +202,6 @@ class UdpSource:
                         "runtime.udp_max_per_step (%d) or %.0f ms allow; acting on the newest",
                         self._stale_since_log, self.stale, self.p.udp_max_per_step, DRAIN_BUDGET_S * 1e3)
             self._last_stale_log, self._stale_since_log = now, 0
-
-    def features(self) -> np.ndarray | None:
-        if self._dirty:
-            step = self.rules.step()
-            self._features = None if step is None else self.builder.build(step)
-            self._dirty = False
-        return self._features
 
     def stats(self) -> dict:
         return {"valid": self.valid, "invalid": self.invalid, "stale": self.stale, "reasons": dict(self.reasons),

@@ -42,6 +42,7 @@ from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import Scenario
 from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import MAX_BODIES, MAX_NAME_CHARS, Audio, Body, KinectFrame
+from gazemimic.runtime.perception import RulesFedSource
 from gazemimic.runtime.ros2 import dds
 from gazemimic.runtime.ros2.spec import PerceptionSpec
 from gazemimic.runtime.ros2.tf import TfBuffer
@@ -73,7 +74,7 @@ def ros_to_kinect(p) -> tuple[float, float, float]:
     return (-p[1], p[2], p[0])
 
 
-class Ros2Source:
+class Ros2Source(RulesFedSource):
     name = "ros2"
     finished = False
 
@@ -291,13 +292,6 @@ class Ros2Source:
         return neutral_arms(hip)
 
     # --- the loop's side ---
-
-    def features(self) -> np.ndarray | None:
-        if self._dirty:
-            step = self.rules.step()
-            self._features = None if step is None else self.builder.build(step)
-            self._dirty = False
-        return self._features
 
     def stats(self) -> dict:
         return {**{k: int(v) for k, v in self.counts.items()}, "tracked": len(self.tracked), "kept": list(self._kept),
