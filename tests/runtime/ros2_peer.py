@@ -1,6 +1,6 @@
 """The ROS side of the ROS 2 tests, in its own process: a ROS4HRI perception stack (tracked bodies,
-/tf + /tf_static, voices and their is_speaking flags) that publishes a scripted scene, and a head
-controller that records every head command it receives.
+/tf + /tf_static, voices and their is_speaking flags, persons and their latched body/voice ids) that
+publishes a scripted scene, and a head controller that records every head command it receives.
 
     python ros2_peer.py rclpy|cyclone SCRIPT.json OUT.json
 
@@ -11,6 +11,10 @@ Bounded: it runs for the script's `duration_s` and stops. The script (JSON):
     {"duration_s": 14, "rate_hz": 10, "robot": "joint_angles" | "joint_state", "topic": "/joint_angles",
      "bodies": {"anna": [x, y, z], ...}          # positions in the camera frame (REP-103)
      "speaking": [[t0, t1, "ben"], ...],          # voice "ben" speaks from t0 to t1 (s)
+     "persons": {"p1": {"body": "ben", "voice": "v7", "until": s}, ...},   # REP-155 persons: body_id and
+                                                  # voice_id latched (published once, before the runtime
+                                                  # joins), in /humans/persons/tracked until `until`
+     "heads": {"ben": [x, y, z]}, "voice_frames": {"v9": [x, y, z]},   # head_<id>, voice_<id> TF frames
      "stimuli": [[t0, t1, "door", "open"], ...],   # /gazemimic/stimuli on (each step) from t0, off at t1
      "stop_at": null | s,                         # everything stops publishing then (a vanishing stack)
      "nan_body": null | "id", "missing_tf": [...], "extra_ids": 0,   # faults
@@ -82,6 +86,34 @@ def stimuli(script, t, sent_off: set) -> list[str]:
     return out
 
 
+def voice_ids(script) -> list[str]:
+    """Every voice of the script: one per body (the id-equals-body-id convention), the persons' and
+    the speakers'; each gets an is_speaking publisher and is in /humans/voices/tracked."""
+    persons = script.get("persons", {}).values()
+    return list(dict.fromkeys([*script["bodies"], *(p["voice"] for p in persons if p.get("voice")),
+                               *(who for _t0, _t1, who in script.get("speaking", []))]))
+
+
+def persons_tracked(script, t) -> list[str]:
+    return [p for p, d in script.get("persons", {}).items() if t < d.get("until", math.inf)]
+
+
+def person_ids(script):
+    """(person, "body_id" | "voice_id", id) of every association, published once (latched)."""
+    for person, d in script.get("persons", {}).items():
+        for field, key in (("body_id", "body"), ("voice_id", "voice")):
+            if key in d:
+                yield person, field, d[key]
+
+
+def frames(script, pos) -> list:
+    """(child frame, position in the camera frame or None for NaN) of this step's /tf."""
+    out = [(f"body_{i}", p) for i, p in pos.items()]
+    out += [(f"head_{i}", tuple(p)) for i, p in script.get("heads", {}).items() if i in pos]
+    out += [(f"voice_{i}", tuple(p)) for i, p in script.get("voice_frames", {}).items()]
+    return out
+
+
 def scene(script, t):
     """(tracked ids, {id: (x, y, z) or None for NaN}, speaking ids)"""
     bodies = dict(script["bodies"])
@@ -118,7 +150,13 @@ class RclpyPeer:
         static_qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.tf_static = self.node.create_publisher(TFMessage, "/tf_static", static_qos)
         self.speaking = {i: self.node.create_publisher(Bool, f"/humans/voices/{i}/is_speaking", 10)
-                         for i in script["bodies"]}
+                         for i in voice_ids(script)}
+        self.persons = self.node.create_publisher(IdsList, "/humans/persons/tracked", 10)
+        self.person_ids = []  # kept: a latched value lives as long as its publisher
+        for person, field, value in person_ids(script):
+            pub = self.node.create_publisher(String, f"/humans/persons/{person}/{field}", static_qos)
+            pub.publish(String(data=value))
+            self.person_ids.append(pub)
         self.stimuli = self.node.create_publisher(String, "/gazemimic/stimuli", 10)
         self.inbox: list = []
         if script.get("robot", "joint_angles") == "joint_angles":
@@ -146,10 +184,11 @@ class RclpyPeer:
         ids, pos, speaking = scene(self.script, t)
         m = self.m
         self.tracked.publish(m["IdsList"](ids=ids))
-        self.tf.publish(m["TFMessage"](transforms=[self._ts(CAMERA[1], f"body_{i}", p if p else (math.nan,) * 3)
-                                                   for i, p in pos.items()]))
+        self.tf.publish(m["TFMessage"](transforms=[self._ts(CAMERA[1], child, p if p else (math.nan,) * 3)
+                                                   for child, p in frames(self.script, pos)]))
         if not flood:
-            self.voices.publish(m["IdsList"](ids=list(self.script["bodies"])))
+            self.voices.publish(m["IdsList"](ids=voice_ids(self.script)))
+            self.persons.publish(m["IdsList"](ids=persons_tracked(self.script, t)))
             for i, pub in self.speaking.items():
                 pub.publish(m["Bool"](data=i in speaking))
             for data in stimuli(self.script, t, self.off):
@@ -196,7 +235,13 @@ class CyclonePeer:
         static_qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
                          Policy.History.KeepLast(1), dds.XCDR1)
         self.tf_static = w("/tf_static", T.TFMessage, static_qos)
-        self.speaking = {i: w(f"/humans/voices/{i}/is_speaking", T.Bool) for i in script["bodies"]}
+        self.speaking = {i: w(f"/humans/voices/{i}/is_speaking", T.Bool) for i in voice_ids(script)}
+        self.persons = w("/humans/persons/tracked", T.IdsList)
+        self.person_ids = []  # kept: a latched value lives as long as its writer
+        for person, field, value in person_ids(script):
+            writer = w(f"/humans/persons/{person}/{field}", T.String, static_qos)
+            writer.write(T.String(value))
+            self.person_ids.append(writer)
         self.stimuli = w("/gazemimic/stimuli", T.String)
         self.off: set = set()
         kind = T.JointAnglesWithSpeed if script.get("robot", "joint_angles") == "joint_angles" else T.JointState
@@ -214,9 +259,11 @@ class CyclonePeer:
         T = self.T
         ids, pos, speaking = scene(self.script, t)
         self.tracked.write(T.IdsList(T.Header(T.stamp(time.time()), ""), ids))
-        self.tf.write(T.TFMessage([self._ts(CAMERA[1], f"body_{i}", p if p else (math.nan,) * 3) for i, p in pos.items()]))
+        self.tf.write(T.TFMessage([self._ts(CAMERA[1], child, p if p else (math.nan,) * 3)
+                                   for child, p in frames(self.script, pos)]))
         if not flood:
-            self.voices.write(T.IdsList(T.Header(T.stamp(time.time()), ""), list(self.script["bodies"])))
+            self.voices.write(T.IdsList(T.Header(T.stamp(time.time()), ""), voice_ids(self.script)))
+            self.persons.write(T.IdsList(T.Header(T.stamp(time.time()), ""), persons_tracked(self.script, t)))
             for i, wr in self.speaking.items():
                 wr.write(T.Bool(i in speaking))
             for data in stimuli(self.script, t, self.off):

@@ -2,7 +2,7 @@
 
 A ROS4HRI stack in another process (tests/runtime/ros2_peer.py: a real rclpy node from the ros-*
 wheels, Fast DDS, in the cached venv of ros2_env.py; or the same over Cyclone DDS) publishes tracked
-bodies, /tf + /tf_static and voices' is_speaking flags, and records the head commands it receives;
+bodies, /tf + /tf_static, voices' is_speaking flags and persons' body/voice ids, and records the head commands it receives;
 `gazemimic robot --perception ros2: --robot ros2:` runs the model between them. Skipped with a reason
 where cyclonedds, unshare/ip or the rclpy venv's prerequisites are missing; GAZEMIMIC_ROS2_TESTS=require
 (.ci/run) turns those skips into failures.
@@ -90,10 +90,13 @@ def test_ros2_specs():
     p = parse_perception("ros2:domain=3,frame=torso,bodies=/hri/bodies,hfov=70")
     assert (p.domain, p.frame, p.bodies, p.voices, p.hfov_deg) == (3, "torso", "/hri/bodies", "/humans/voices", 70.0)
     assert parse_perception("ros2:").frame == "base_link"
+    assert parse_perception("ros2:").persons == "/humans/persons"
+    assert parse_perception("ros2:persons=hri/persons").persons == "/hri/persons"
     r = parse_robot("ros2:type=joint_state,topic=/head_controller/commands,joint=head_yaw_joint,state=none")
     assert (r.type, r.topic, r.joint, r.state) == ("joint_state", "/head_controller/commands", "head_yaw_joint", "")
     assert parse_robot("ros2:").topic == "/joint_angles"
-    for bad in ("ros2:domain=999", "ros2:frame=a b", "ros2:nonsense=1", "ros2:bodies=//x", "ros2:hfov=0"):
+    for bad in ("ros2:domain=999", "ros2:frame=a b", "ros2:nonsense=1", "ros2:bodies=//x", "ros2:hfov=0",
+                "ros2:persons=/a b"):
         with pytest.raises(GazemimicError):
             parse_perception(bad)
     for bad in ("ros2:type=joint_state", "ros2:type=twist", "ros2:topic=/a b"):
@@ -118,6 +121,38 @@ def test_tf_buffer_chains_and_refusals():
     assert b.set("cam", "body_b", (1, 0, 0), (0, 0, 0, 1), 0.0)
     assert not b.set("cam", "body_c", (1, 0, 0), (0, 0, 0, 1), 0.0), "full"
     assert b.counts == {"transforms": 4, "invalid": 2, "full": 1}
+
+
+def test_persons_give_voices_their_bodies_while_tracked():
+    """REP-155 association: a person's voice_id -> its body_id; a person who leaves the tracked list
+    takes both along; bad ids, a cap on persons and a voice two persons claim are counted."""
+    from collections import Counter
+
+    from gazemimic.runtime.ros2.persons import Persons, valid_ids
+
+    counts: Counter = Counter()
+    persons = Persons(lambda reason, _detail: counts.update([reason]), max_persons=3)
+    persons.track(valid_ids(["p1", "p2", "p1", "bad id"], 4096, persons._count, "person"))
+    assert persons.tracked == ["p1", "p2"] and counts["bad_or_duplicate_person_ids"] == 1
+    persons.associate("p1", "body_id", "ben")
+    persons.associate("p1", "voice_id", "v7")
+    persons.associate("p2", "voice_id", "v3")
+    assert persons.voice_bodies() == {"v7": "ben"}, "p2 has no body yet"
+    persons.associate("p2", "body_id", "anna")
+    assert persons.voice_bodies() == {"v7": "ben", "v3": "anna"}
+    persons.associate("p2", "body_id", "")  # REP-155: no body any more
+    assert persons.voice_bodies() == {"v7": "ben"}
+    persons.associate("p2", "body_id", "../x")
+    assert counts["bad_person_association"] == 1 and persons.body_of("p2") is None
+    persons.track(["p2", "p3", "p4", "p5"])
+    assert persons.tracked == ["p2", "p3", "p4"] and counts["persons_over_limit"] == 1, "the ones already kept first"
+    assert persons.voice_bodies() == {} and persons.body_of("p1") is None, "p1 left: its ids went with it"
+    persons.associate("p1", "body_id", "ben")
+    assert persons.body_of("p1") is None, "a late message of a person who left"
+    for p, body in (("p3", "carl"), ("p4", "dora")):
+        persons.associate(p, "voice_id", "v9")
+        persons.associate(p, "body_id", body)
+    assert persons.voice_bodies() == {"v9": "carl"} and counts["voice_of_two_persons"] == 1
 
 
 def test_skeleton2d_arms_lifted_for_the_rules():
@@ -198,6 +233,67 @@ def test_rclpy_stack_to_joint_angles_turns_toward_the_speaker(salience_model, rc
     assert turns(log, 11.0, 13.0) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna while she speaks"
     assert max(sent) > 0.4 and min(sent) < -0.4, "the robot got both turns (HeadYaw + = left)"
     assert r["status"]["perception"]["tracked"] == 2
+
+
+def test_rclpy_person_voice_speaks_for_its_body(salience_model, rclpy_python, tmp_path):
+    """REP-155 persons from a real rclpy node: p1 = body ben + voice v7, p2 = body anna + voice v3, their
+    body_id/voice_id latched (published once, before the runtime joins). The head turns toward ben
+    while v7 speaks, toward anna while v3 speaks; once p2 leaves /humans/persons/tracked, v3 speaks
+    for nobody and the head goes back ahead."""
+    script = {"duration_s": 15, "rate_hz": 10, "robot": "joint_angles", "topic": "/joint_angles", "bodies": BODIES,
+              "persons": {"p1": {"body": "ben", "voice": "v7"}, "p2": {"body": "anna", "voice": "v3", "until": 12.0}},
+              "speaking": [[3.5, 7.5, "v7"], [8.0, 15.0, "v3"]]}
+    r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
+    log, stats = r["log"], r["status"]["perception"]
+    print(f"\nperception stats: {json.dumps(stats)}")
+    assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
+    assert turns(log, 5.5, 7.5) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben while v7 (p1's voice) speaks"
+    assert turns(log, 10.0, 12.0) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna while v3 (p2's voice) speaks"
+    late = [x["target_deg"] for x in log if x["t"] >= 13.0]
+    assert late and all(t == 0.0 for t in late), "p2 left: v3 speaks for no body"
+    assert stats["persons"] == 1 and stats["voice_bodies"] == {"v7": "ben"}
+    assert stats["speaking_unplaced"] > 0, "v3 after p2 left"
+
+
+def present_azimuths(rec: dict, names: list[str]) -> list[float]:
+    """The azimuths (deg, viewer's frame) of the person slots present in one log record's features."""
+    f = dict(zip(names, rec["features"]))
+    return sorted(f[n.replace("_present", "_azimuth")] * 90 for n in names if n.endswith("_present") and f[n] == 1)
+
+
+def test_cyclone_head_frame_gives_the_azimuth(salience_model, cyclone, tmp_path):
+    """ben's body_<id> is straight ahead, his head_<id> 30 deg right: the head frame is where he is
+    (his azimuth feature, and where his voice is heard), so the head turns right while he speaks."""
+    from gazemimic.data.scenario import load_scenario
+    from rt_helpers import SCENARIO2
+
+    bodies = {"anna": BODIES["anna"], "ben": [2.0, 0.0, -0.3]}
+    script = {"duration_s": 10, "rate_hz": 10, "robot": "joint_angles", "topic": "/joint_angles", "bodies": bodies,
+              "heads": {"ben": [1.73, -1.0, 0.3]}, "speaking": [[3.0, 10.0, "ben"]]}
+    r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
+    log, names = r["log"], load_scenario(SCENARIO2).feature_names
+    assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
+    seen = [present_azimuths(x, names) for x in log if x["t"] >= 2.0 and x["features"] is not None]
+    assert seen and all(a == pytest.approx([-29.3, 29.3], abs=1.0) for a in seen), seen[-1:]
+    assert turns(log, 5.0, 8.5) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben's head while he speaks"
+
+
+def test_cyclone_voice_frame_without_a_body_is_a_sound(salience_model, cyclone, tmp_path):
+    """v9 has no body but a voice_v9 frame at the door's azimuth (72 deg right, far from anna and ben):
+    its speech is a non-human sound there, the door's; v8 speaks with neither and is counted."""
+    from gazemimic.data.scenario import load_scenario
+    from rt_helpers import SCENARIO2
+
+    script = {"duration_s": 10, "rate_hz": 10, "robot": "joint_angles", "topic": "/joint_angles", "bodies": BODIES,
+              "voice_frames": {"v9": [1.34, -4.28, 0.0]}, "speaking": [[3.0, 10.0, "v9"], [3.0, 10.0, "v8"]]}
+    r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
+    log, stats, names = r["log"], r["status"]["perception"], load_scenario(SCENARIO2).feature_names
+    assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
+    during = [dict(zip(names, x["features"])) for x in log if 5.0 <= x["t"] < 8.5]
+    assert during and all(f["door_open"] == 1 for f in during), "the door's first sound stimulus"
+    assert all(f[n] == 0 for f in during for n in names if n.endswith("_talking")), "no person speaks"
+    assert turns(log, 5.0, 8.5) == pytest.approx(DOOR_BIN, abs=1.0), "toward the sound"
+    assert stats["speaking_unplaced"] > 0, "v8: no body, no frame"
 
 
 def test_rclpy_joint_state_and_a_vanishing_stack(salience_model, rclpy_python, tmp_path):

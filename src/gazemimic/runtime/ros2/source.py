@@ -10,9 +10,13 @@ Each step (`poll`) reads what came in since the last one, without blocking:
 * `{bodies}/<id>/skeleton2d` (hri_msgs/Skeleton2D, where published): the arms, lifted from
   normalised image coordinates to metres at the body's distance (the camera's `hfov`/`vfov`), for the
   pointing, waving and arms-crossed rules; without one, the arms hang (no action from them).
-* `{voices}/tracked` + `{voices}/<id>/is_speaking` (std_msgs/Bool): a voice speaks for the body of the
-  same id; a speaking voice with no such body but a TF frame `voice_<id>` is a sound at that azimuth
-  (a non-human sound when no body is near it, as for the Kinect's audio beam).
+* `{voices}/tracked` + `{voices}/<id>/is_speaking` (std_msgs/Bool): a voice speaks for the body of its
+  person (below), else for the body of the same id; a speaking voice with neither but a TF frame
+  `voice_<id>` is a sound at that azimuth (a non-human sound when no body is near it, as for the
+  Kinect's audio beam).
+* `{persons}/tracked` (hri_msgs/IdsList) + `{persons}/<id>/body_id`, `voice_id` (std_msgs/String,
+  latched: read reliable + transient local, so a late joiner gets them): the person-level association
+  of REP-155, kept while the person is tracked (`persons.Persons`).
 * `{stimuli}` (std_msgs/String, JSON `{"entity": ID, "stimulus": NAME, "on": true|false}`): the
   scenario's objects' stimuli (door opens, phone rings); an `on` holds until its `off`, at most
   `STIMULUS_MAX_S`. The objects' positions come from the model card's scenario, as for UDP.
@@ -20,8 +24,9 @@ Each step (`poll`) reads what came in since the last one, without blocking:
 All of it becomes one `KinectFrame` per step and goes through `RulesEngine` + `FeatureBuilder`, so
 the UDP path's rules, limits and silence handling apply unchanged. Bounded: at most `MAX_BODIES`
 bodies per frame (those already seen, then the ones nearest ahead), `MAX_CANDIDATES` located per
-step, per-id readers for at most `MAX_BODIES` skeletons and `MAX_VOICES` voices (created at most
-`NEW_READERS_PER_STEP` a step), keep-last histories, and a wall-time budget per step for decoding.
+step, per-id readers for at most `MAX_BODIES` skeletons, `MAX_VOICES` voices and `MAX_PERSONS` persons
+(created at most `NEW_READERS_PER_STEP` a step, all kinds together), keep-last histories, and a
+wall-time budget per step for decoding.
 """
 
 from __future__ import annotations
@@ -29,7 +34,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import re
 import time
 from collections import Counter
 
@@ -44,6 +48,7 @@ from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import MAX_BODIES, MAX_NAME_CHARS, Audio, Body, KinectFrame
 from gazemimic.runtime.perception import RulesFedSource
 from gazemimic.runtime.ros2 import dds
+from gazemimic.runtime.ros2.persons import FIELDS, ID_RE, MAX_PERSONS, Persons, valid_ids
 from gazemimic.runtime.ros2.spec import PerceptionSpec
 from gazemimic.runtime.ros2.tf import TfBuffer
 from gazemimic.runtime.ros2.types import SKELETON_POINTS, Bool, IdsList, Skeleton2D, String, TFMessage
@@ -51,7 +56,6 @@ from gazemimic.runtime.rules import RulesEngine
 
 log = logging.getLogger("gazemimic.perception")
 
-ID_RE = re.compile(r"^[A-Za-z0-9_]{1,64}$")  # a ROS4HRI id: it becomes part of topic and frame names
 DRAIN_BUDGET_S = 0.02
 MAX_CANDIDATES = 64
 MAX_VOICES = 8
@@ -92,6 +96,7 @@ class Ros2Source(RulesFedSource):
             self.r_tf = self._reader("/tf", TFMessage, 32)
             self.r_tf_static = self._reader("/tf_static", TFMessage, 100, latched=True)
             self.r_voices = self._reader(f"{spec.voices}/tracked", IdsList, 10)
+            self.r_persons = self._reader(f"{spec.persons}/tracked", IdsList, 10)
             self.r_stimuli = self._reader(spec.stimuli, String, 64)
         except Exception:
             self.close()
@@ -103,6 +108,8 @@ class Ros2Source(RulesFedSource):
         self._voices_at = -math.inf
         self._skeleton_readers: dict[str, DataReader] = {}
         self._voice_readers: dict[str, DataReader] = {}
+        self._person_readers: dict[tuple[str, str], DataReader] = {}  # (person, "body_id" | "voice_id")
+        self._voice_body: dict[str, str] = {}  # from the persons, refreshed each step
         self._skeletons: dict[str, tuple] = {}  # id -> (received, points)
         self._speaking: dict[str, tuple] = {}  # voice id -> (received, bool)
         self._stimuli: dict[tuple[str, str], float] = {}  # (entity, stimulus) -> on since
@@ -113,15 +120,19 @@ class Ros2Source(RulesFedSource):
         self.counts: Counter = Counter()
         self._last_log = -math.inf
         self._logged: Counter = Counter()
+        self.persons = Persons(self._count)
 
     # --- DDS ---
 
-    def _reader(self, name: str, kind, depth: int, latched: bool = False) -> DataReader:
+    def _reader(self, name: str, kind, depth: int, latched: bool = False, per_id: bool = False) -> DataReader:
+        qos = dds.reader_qos(depth, latched=latched)
+        if per_id:  # not cached: ids come and go for ever, and the reader keeps its own topic alive
+            return DataReader(self.dp, Topic(self.dp, dds.ros_topic(name), kind), qos=qos)
         key = (name, kind.__name__)
         topic = self._topics.get(key)
         if topic is None:
             topic = self._topics[key] = Topic(self.dp, dds.ros_topic(name), kind)
-        return DataReader(self.dp, topic, qos=dds.reader_qos(depth, latched=latched))
+        return DataReader(self.dp, topic, qos=qos)
 
     def _take(self, reader: DataReader, n: int, deadline: float | None = None) -> list:
         out: list = []
@@ -177,6 +188,9 @@ class Ros2Source(RulesFedSource):
         if voice_lists:
             self.voices = {i for i in voice_lists[-1].ids[:MAX_TRACKED_IDS] if isinstance(i, str) and ID_RE.match(i)}
             self._voices_at = now
+        person_lists = self._take(self.r_persons, 10)
+        if person_lists:
+            self.persons.track(valid_ids(person_lists[-1].ids, MAX_TRACKED_IDS, self._count, "person"))
         for msg in self._take(self.r_stimuli, 64, deadline + DRAIN_BUDGET_S / 2):
             self._stimulus(msg.data, now)
         self._manage_readers()
@@ -188,6 +202,11 @@ class Ros2Source(RulesFedSource):
             got = self._take(reader, 5)
             if got:
                 self._speaking[voice] = (now, bool(got[-1].data))
+        for (person, field), reader in self._person_readers.items():
+            got = self._take(reader, 4)
+            if got:
+                self.persons.associate(person, field, got[-1].data)
+        self._voice_body = self.persons.voice_bodies()
         if fresh:
             frame = self._frame(t, now)
             if self.rules.update(frame):
@@ -215,20 +234,21 @@ class Ros2Source(RulesFedSource):
             self._stimuli.pop(key, None)
 
     def _manage_readers(self) -> None:
-        want_sk = list(self._kept)
-        want_voice = list(dict.fromkeys([*self._kept, *sorted(self.voices)]))[:MAX_VOICES]
-        new = 0
-        for wanted, readers, suffix, kind, store in (
-                (want_sk, self._skeleton_readers, "skeleton2d", Skeleton2D, self._skeletons),
-                (want_voice, self._voice_readers, "is_speaking", Bool, self._speaking)):
-            for gone in [i for i in readers if i not in wanted]:
-                del readers[gone]  # the reader's entity goes with the last reference
-                store.pop(gone, None)
-            base = self.spec.bodies if suffix == "skeleton2d" else self.spec.voices
-            for i in wanted:
-                if i not in readers and new < NEW_READERS_PER_STEP:
-                    readers[i] = self._reader(f"{base}/{i}/{suffix}", kind, 5)
-                    new += 1
+        """Per-id readers follow who is kept and tracked. New ones share one budget a step (each costs
+        a discovery round): voices first, those that can speak for a kept body ahead of the rest, then
+        the persons' ids (what makes a voice reach a body), then the skeletons."""
+        spec, kept = self.spec, set(self._kept)
+        theirs = [v for v, b in self._voice_body.items() if b in kept]
+        want_voice = list(dict.fromkeys([*self._kept, *theirs, *sorted(self.voices)]))[:MAX_VOICES]
+        want_person = [(p, f) for p in self.persons.tracked[:MAX_PERSONS] for f in FIELDS]
+        budget = NEW_READERS_PER_STEP
+        budget -= _sync(self._voice_readers, want_voice, self._speaking.pop,
+                        lambda i: self._reader(f"{spec.voices}/{i}/is_speaking", Bool, 5, per_id=True), budget)
+        budget -= _sync(self._person_readers, want_person, lambda _k, _d: None,
+                        lambda k: self._reader(f"{spec.persons}/{k[0]}/{k[1]}", String, 1, latched=True, per_id=True),
+                        budget)
+        _sync(self._skeleton_readers, self._kept, self._skeletons.pop,
+              lambda i: self._reader(f"{spec.bodies}/{i}/skeleton2d", Skeleton2D, 5, per_id=True), budget)
 
     # --- ROS4HRI -> one Kinect-style frame ---
 
@@ -266,12 +286,11 @@ class Ros2Source(RulesFedSource):
             in_list = voice in self.voices and now - self._voices_at <= self.spec.tf_timeout_s * 4 + 1.0
             if not speaking or not (in_list or now - received <= SPEAKING_TIMEOUT_S):
                 continue
-            if voice in azimuth:
-                beams.append(azimuth[voice])
-            elif self.tf.has(f"voice_{voice}"):
-                p = self._locate(f"voice_{voice}", now)
-                if p is not None and math.hypot(p[0], p[2]) > 1e-3:
-                    beams.append(math.atan2(p[0], p[2]))
+            beam = self._beam(voice, azimuth, now)
+            if beam is None:
+                self.counts["speaking_unplaced"] += 1
+            else:
+                beams.append(beam)
         audio = None
         if beams:  # one beam a frame, as the Kinect has: several speakers take turns, frame by frame
             audio = Audio(beams[self._rr % len(beams)], 1.0)
@@ -281,6 +300,17 @@ class Ros2Source(RulesFedSource):
                 del self._stimuli[key]
                 self._count("stimulus_expired", f"{key}")
         return KinectFrame(t, tuple(bodies), audio, tuple(list(self._stimuli)[:32]))
+
+    def _beam(self, voice: str, azimuth: dict, now: float) -> float | None:
+        """Where a speaking voice is heard: at its person's body, else at the body of its own id (for
+        stacks without persons), else at its `voice_<id>` frame; None when none of them is seen."""
+        for body in (self._voice_body.get(voice), voice):
+            if body in azimuth:
+                return azimuth[body]
+        if not self.tf.has(f"voice_{voice}"):
+            return None
+        p = self._locate(f"voice_{voice}", now)
+        return math.atan2(p[0], p[2]) if p is not None and math.hypot(p[0], p[2]) > 1e-3 else None
 
     def _arms(self, body: str, hip, now: float) -> dict:
         sk = self._skeletons.get(body)
@@ -295,6 +325,7 @@ class Ros2Source(RulesFedSource):
 
     def stats(self) -> dict:
         return {**{k: int(v) for k, v in self.counts.items()}, "tracked": len(self.tracked), "kept": list(self._kept),
+                "persons": len(self.persons.tracked), "voice_bodies": dict(self._voice_body),
                 **{f"tf_{k}": v for k, v in self.tf.counts.items()},
                 **{f"rules_{k}": v for k, v in self.rules.counts.items()}}
 
@@ -302,12 +333,26 @@ class Ros2Source(RulesFedSource):
         if self._closed:
             return
         self._closed = True
-        for name in ("r_tracked", "r_tf", "r_tf_static", "r_voices", "r_stimuli"):
+        for name in ("r_tracked", "r_tf", "r_tf_static", "r_voices", "r_persons", "r_stimuli",
+                     "_skeleton_readers", "_voice_readers", "_person_readers"):
             self.__dict__.pop(name, None)
-        self.__dict__.pop("_skeleton_readers", None)
-        self.__dict__.pop("_voice_readers", None)
         self._topics = {}
         dds.release(self.spec.domain)
+
+
+def _sync(readers: dict, wanted: list, drop, open_reader, budget: int) -> int:
+    """Close the readers no longer wanted (dropping what they stored), open up to `budget` of the
+    missing ones; returns how many were opened."""
+    want = set(wanted)
+    for gone in [k for k in readers if k not in want]:
+        del readers[gone]  # the reader's entity goes with the last reference
+        drop(gone, None)
+    new = 0
+    for k in wanted:
+        if k not in readers and new < budget:
+            readers[k] = open_reader(k)
+            new += 1
+    return new
 
 
 def _across(hip):

@@ -1,7 +1,7 @@
 """`ros2:` specs: `ros2:` or `ros2:KEY=VALUE,KEY=VALUE` (pure, no cyclonedds).
 
-Perception (`--perception ros2:...`): domain, frame (alias head_frame), bodies, voices, stimuli,
-tf_timeout, skeleton_timeout, hfov, vfov, config. Robot (`--robot ros2:...`): domain, type
+Perception (`--perception ros2:...`): domain, frame (alias head_frame), bodies, voices, persons,
+stimuli, tf_timeout, skeleton_timeout, hfov, vfov, config. Robot (`--robot ros2:...`): domain, type
 (joint_angles | joint_state), topic, joint, state, config. docs/ros2.md explains each.
 """
 
@@ -67,6 +67,7 @@ class PerceptionSpec:
     frame: str = "base_link"  # body positions are taken in this frame: x ahead, y left, z up (REP-103)
     bodies: str = "/humans/bodies"
     voices: str = "/humans/voices"
+    persons: str = "/humans/persons"
     stimuli: str = "/gazemimic/stimuli"
     tf_timeout_s: float = 0.5  # a body's TF older than this (as received) counts as missing
     skeleton_timeout_s: float = 0.5
@@ -77,8 +78,8 @@ class PerceptionSpec:
 
 def parse_perception(spec: str) -> PerceptionSpec:
     flag = "--perception " + spec
-    kv = _pairs(spec, "--perception", {"domain", "frame", "head_frame", "bodies", "voices", "stimuli",
-                                       "tf_timeout", "skeleton_timeout", "hfov", "vfov", "config"})
+    kv = _pairs(spec, "--perception", {"domain", "frame", "head_frame", "bodies", "voices", "persons",
+                                       "stimuli", "tf_timeout", "skeleton_timeout", "hfov", "vfov", "config"})
     frame = kv.get("frame", kv.get("head_frame", PerceptionSpec.frame)).lstrip("/")
     if not FRAME_RE.match(frame):
         raise GazemimicError(f"{flag}: frame={frame!r} is not a TF frame id")
@@ -86,6 +87,7 @@ def parse_perception(spec: str) -> PerceptionSpec:
         domain=_domain(kv.get("domain"), flag), frame=frame,
         bodies=_topic(kv.get("bodies", PerceptionSpec.bodies), flag, "bodies"),
         voices=_topic(kv.get("voices", PerceptionSpec.voices), flag, "voices"),
+        persons=_topic(kv.get("persons", PerceptionSpec.persons), flag, "persons"),
         stimuli=_topic(kv.get("stimuli", PerceptionSpec.stimuli), flag, "stimuli"),
         tf_timeout_s=_positive(kv.get("tf_timeout", "0.5"), flag, "tf_timeout", 60),
         skeleton_timeout_s=_positive(kv.get("skeleton_timeout", "0.5"), flag, "skeleton_timeout", 60),
