@@ -18,9 +18,11 @@
 #   docker run --rm -e NAO_URL=nao://192.168.1.12:9559 -p 5005:5005/udp IMAGE
 #   docker run --rm --network none IMAGE --perception replay: --duration 5     # the card's own scenario
 #
-# The ROS 2 variant (--perception ros2: / --robot ros2:, Cyclone DDS; docs/ros2.md) adds the ros2 extra:
+# The ROS 2 variant (--perception ros2: / --robot ros2:, Cyclone DDS; docs/ros2.md) adds the ros2 extra;
+# `gazemimic package --out build/image-ros2 --extras runtime,ros2` builds it as
+# gazemimic-runtime:<version>-<scenario>-ros2 (the default image's tag and archive stay as they are). By hand:
 #
-#   docker build --build-arg MODEL_DIR=models/scenario2/lstm --build-arg EXTRAS=runtime,ros2 -t gazemimic-runtime-ros2 .
+#   docker build --build-arg MODEL_DIR=models/scenario2/lstm --build-arg EXTRAS=runtime,ros2 -t gazemimic-runtime:0.1.0-scenario2-ros2 .
 #   docker run --rm --network host -e ROS_DOMAIN_ID=0 IMAGE --perception ros2: --robot ros2:
 
 ARG BASE_IMAGE=python:3.11-slim
@@ -76,6 +78,7 @@ ARG SCENARIO=
 ARG MODEL_NAME=
 ARG MODEL_SHA256=
 ARG GIT_COMMIT=
+ARG EXTRAS=runtime
 LABEL org.opencontainers.image.title="gazemimic-runtime" \
       org.opencontainers.image.description="gazemimic robot: perception -> ONNX gaze model -> NAO head yaw" \
       org.opencontainers.image.licenses="MIT" \
@@ -85,6 +88,7 @@ LABEL org.opencontainers.image.title="gazemimic-runtime" \
       io.gazemimic.scenario="${SCENARIO}" \
       io.gazemimic.model="${MODEL_NAME}" \
       io.gazemimic.model.sha256="${MODEL_SHA256}" \
+      io.gazemimic.extras="${EXTRAS}" \
       io.gazemimic.healthcheck="python -m gazemimic.runtime.health /tmp/gazemimic/status.json"
 # A fixed non-root user, written directly so that it needs no useradd in the base.
 RUN set -eu; \

@@ -248,7 +248,7 @@ def _cmd_package(args: argparse.Namespace) -> None:
     from gazemimic.packaging.stage import run_package
 
     run_package(_params(args), Path(args.out), scenario=args.scenario, model=args.model, models_dir=Path(args.models),
-                base_image=args.base_image, base_dir=Path(args.base_dir), tag_prefix=args.tag_prefix)
+                base_image=args.base_image, base_dir=Path(args.base_dir), tag_prefix=args.tag_prefix, extras=args.extras)
 
 
 def _cmd_base_image(args: argparse.Namespace) -> None:
@@ -441,12 +441,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", help="scenario whose model goes in (default: params package.scenario)")
     p.add_argument("--model", help="champion (the registry's, models/registry.json) or a model folder, e.g. lstm "
                    "(default: params package.model)")
-    p.add_argument("--out", required=True, help="output folder: <scenario>.oci.tar, image.json, build.log")
+    p.add_argument("--out", required=True, help="output folder: <scenario>.oci.tar (<scenario>-ros2.oci.tar for the "
+                   "ros2 variant), image.json, build.log")
     p.add_argument("--models", default="models", help="folder with registry.json and <scenario>/<model>/ (default: %(default)s)")
     p.add_argument("--base-image", help="base image (default: params package.base_image; auto: python:3.11-slim "
                    "when a registry answers, else the local Debian base)")
     p.add_argument("--base-dir", default="build/base", help="where the local base's tarball is kept (default: %(default)s)")
     p.add_argument("--tag-prefix", help="image name (default: params package.tag_prefix)")
+
+    def image_extras(text: str) -> tuple[str, ...]:
+        from gazemimic.packaging.extras import parse_extras  # standard library only
+
+        try:
+            return parse_extras(text)
+        except GazemimicError as exc:
+            raise argparse.ArgumentTypeError(str(exc)) from None
+
+    image_extras.__name__ = "extras"
+    p.add_argument("--extras", type=image_extras, default="runtime",
+                   help="the pyproject extras the image installs, a comma list with runtime among them: runtime,ros2 "
+                   "is the ROS 2 variant (Cyclone DDS; docs/ros2.md), tagged <prefix>:<version>-<scenario>-ros2 "
+                   "(default: %(default)s)")
 
     p = add("base-image", _cmd_base_image, "make the local Debian base image (debootstrap bookworm, python3) and import it")
     p.add_argument("--out", required=True, help="folder for its root filesystem tarball and base-image.json")

@@ -15,7 +15,14 @@
 5. build, tagged `<package.tag_prefix>:<version>-<scenario>`, with the host's CA bundle and pip index
    settings as build secrets (`pip_build_settings`), never as layers or build args;
 6. `<out>/<scenario>.oci.tar` (OCI image layout) and `<out>/image.json` (tag, digest, size, builder,
-   base image, model, sha256s, git commit, lineage); the builder's output goes to `<out>/build.log`.
+   base image, model, sha256s, git commit, lineage, extras); the builder's output goes to `<out>/build.log`.
+
+`--extras` (default `runtime`; `extras.py`) picks the pyproject extras the image installs, the
+Dockerfile's EXTRAS build arg and its `io.gazemimic.extras` label: `runtime,ros2` is the ROS 2 variant
+(Cyclone DDS), tagged `<prefix>:<version>-<scenario>-ros2` and saved as `<scenario>-ros2.oci.tar`, so
+that it never overwrites the default image; an out folder whose image.json is of another variant is
+refused before anything is built (the dvc stage's models/image/ holds the default one; the variant
+goes to e.g. build/image-ros2/, which git ignores).
 
 Lineage labels (`image_labels`), beside the Dockerfile's `org.opencontainers.image.revision` (the
 commit the image was built from): `io.gazemimic.registry.model` / `.version` / `.run_id` (the
@@ -35,7 +42,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -53,6 +60,7 @@ from gazemimic.packaging.builders import (
     run,
     stream,
 )
+from gazemimic.packaging.extras import DEFAULT_EXTRAS, extras_arg, parse_extras, variant_suffix
 
 log = logging.getLogger("gazemimic.package")
 
@@ -278,9 +286,28 @@ def stage_context(root: Path, model: Path, dest: Path) -> Path:
     return dest
 
 
-def image_tag(prefix: str, version: str, scenario: str) -> str:
-    tag = re.sub(r"[^A-Za-z0-9_.-]", "-", f"{version}-{scenario}")[:128]
-    return f"{prefix}:{tag}"
+def image_tag(prefix: str, version: str, scenario: str, extras: Sequence[str] = DEFAULT_EXTRAS) -> str:
+    """`<prefix>:<version>-<scenario>`, with `-ros2` (`variant_suffix`) for a variant beyond the default."""
+    tag = re.sub(r"[^A-Za-z0-9_.-]", "-", f"{version}-{scenario}")[:128 - len(variant_suffix(extras))]
+    return f"{prefix}:{tag}{variant_suffix(extras)}"
+
+
+def archive_name(scenario: str, extras: Sequence[str] = DEFAULT_EXTRAS) -> str:
+    return f"{scenario}{variant_suffix(extras)}.oci.tar"
+
+
+def check_out_dir(out_dir: Path, extras: Sequence[str]) -> None:
+    """Refuse an out folder whose image.json describes another variant (its image.json would be
+    overwritten: models/image/ is the dvc stage's, of the default image)."""
+    try:
+        previous = json.loads((Path(out_dir) / "image.json").read_text(encoding="utf-8"))
+        theirs = parse_extras(previous.get("extras") or DEFAULT_EXTRAS)
+    except (OSError, ValueError, AttributeError, GazemimicError):
+        return
+    if theirs != tuple(extras):
+        ours = extras_arg(extras)
+        raise GazemimicError(f"{out_dir}: its image.json is of the {extras_arg(theirs)} image, not {ours}: give the "
+                             f"{ours} image an out folder of its own (e.g. --out build/image{variant_suffix(extras)})")
 
 
 def git_commit(root: Path) -> str:
@@ -292,9 +319,9 @@ def git_commit(root: Path) -> str:
 
 
 def build_args(*, base_image: str, card, version: str, commit: str, env: Mapping[str, str] | None = None,
-               builder: Builder | None = None) -> dict[str, str]:
+               builder: Builder | None = None, extras: Sequence[str] = DEFAULT_EXTRAS) -> dict[str, str]:
     args = {"BASE_IMAGE": base_image, "MODEL_DIR": "model", "MODEL_SHA256": card.onnx_sha256, "SCENARIO": card.scenario,
-            "MODEL_NAME": card.model, "VERSION": version, "GIT_COMMIT": commit}
+            "MODEL_NAME": card.model, "VERSION": version, "GIT_COMMIT": commit, "EXTRAS": extras_arg(extras)}
     env = os.environ if env is None else env
     if builder is not None and builder.name == "docker":  # podman/buildah pass the host's proxy variables themselves
         args.update({v: env[v] for v in PROXY_VARS if env.get(v)})
@@ -317,14 +344,17 @@ def prune_dangling(builder: Builder, runner: Runner = run) -> int:
 def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, model: str | None = None,
                 models_dir: Path = Path("models"), base_image: str | None = None, base_dir: Path = Path("build/base"),
                 tag_prefix: str | None = None, source: Path | None = None, builder: Builder | None = None,
-                runner: Runner = run, echo: Callable[[str], None] = print) -> dict:
-    """Build, save and describe the runtime image; returns image.json's content."""
+                extras: str | Sequence[str] = DEFAULT_EXTRAS, runner: Runner = run,
+                echo: Callable[[str], None] = print) -> dict:
+    """Build, save and describe the runtime image (with `extras`, e.g. "runtime,ros2"); returns image.json's content."""
     from gazemimic import __version__
 
     pkg = params.package
     scenario = scenario or pkg.scenario
     model = model or pkg.model
+    extras = parse_extras(extras)
     out_dir = Path(out_dir)
+    check_out_dir(out_dir, extras)
     out_dir.mkdir(parents=True, exist_ok=True)
     root = source_root(source)
     t0 = time.monotonic()
@@ -332,7 +362,8 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         tmp = Path(tmp)
         choice = select_model(models_dir, scenario, model, tmp)
         card = choice.card
-        echo(f"package: {scenario}/{card.model} from {choice.source}, sha256 {card.onnx_sha256[:12]}")
+        echo(f"package: {scenario}/{card.model} from {choice.source}, sha256 {card.onnx_sha256[:12]}, extras "
+             f"{extras_arg(extras)}")
         echo("package: lineage labels " + (", ".join(f"{k}={v}" for k, v in image_labels(choice).items()) or "none known"))
         builder = builder or find_builder(runner=runner)
         echo(f"package: builder {builder.name}")
@@ -350,10 +381,11 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         empty = secrets_dir / "empty"
         empty.write_text("")
         commit = git_commit(root)
-        tag = image_tag(tag_prefix or pkg.tag_prefix, __version__, scenario)
+        tag = image_tag(tag_prefix or pkg.tag_prefix, __version__, scenario, extras)
         labels = image_labels(choice)
         spec = BuildSpec(context=context, tag=tag,
-                         build_args=build_args(base_image=base, card=card, version=__version__, commit=commit, builder=builder),
+                         build_args=build_args(base_image=base, card=card, version=__version__, commit=commit, builder=builder,
+                                               extras=extras),
                          secrets={SECRET_CA: ca or empty, SECRET_PIP: pip_conf},
                          network=os.environ.get("GAZEMIMIC_BUILD_NETWORK") or None, labels=labels)
         echo(f"package: building {tag} (CA bundle {'secret from ' + str(ca) if ca else 'none extra'}; pip settings "
@@ -365,7 +397,7 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
             raise GazemimicError(f"{builder.name} build of {tag} failed (rc {rc}: {tail}); full log: {out_dir / 'build.log'}")
         build_s = time.monotonic() - t_build
 
-    archive = out_dir / f"{scenario}.oci.tar"
+    archive = out_dir / archive_name(scenario, extras)
     part = archive.with_name(archive.name + ".part")
     part.unlink(missing_ok=True)
     check(builder.save_cmd(tag, part), f"{builder.name} save of {tag}", timeout=900, runner=runner)
@@ -389,6 +421,7 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         "base_image": base,
         "base_image_choice": how,
         "scenario": scenario,
+        "extras": extras_arg(extras),
         "model": card.model,
         "model_source": choice.source,
         "registry_version": choice.registry_version,
