@@ -147,7 +147,10 @@ stages:
       - scenarios
       - models
       - cv.protocols
+      - cv.default
       - cv.k
+      - cv.seeds
+      - cv.one_seed
       - windows.stride
       - train.max_epochs
       - train.patience

@@ -103,6 +103,11 @@ cv:
   k: 4
   val_fraction: 0.15        # validation carved from the training part (time block / participants / windows)
   seed: 7
+  # training seeds of the default protocol's folds (one seed cannot carry a conclusion: the scenario-2
+  # LSTM moved 19.5 / 14.5 / 25.3% over three); results.md gives the SD over seeds beside the SD over
+  # folds, and the registry promotes on the mean over seeds
+  seeds: 3
+  one_seed: [transformer]   # kept at one seed: it costs 5x the LSTM's time a fold (labelled in results.md)
 
 train:
   max_epochs: 10
@@ -120,13 +125,14 @@ train:
   # The entity pointer's own fit settings: it trains on soft targets, one row per distinct window end
   # step of the training part (every step, not every stride-th; clear of the held-out windows under
   # time_block) with the training participants' class distribution there as its target: ~2,000 rows
-  # and ~8k parameters, so more and cheaper epochs than the paper's networks (about 4 s a fold here).
+  # and ~3.8k parameters, so more and cheaper epochs than the paper's networks (a few seconds a fold).
   pointer:
     max_epochs: 100
     patience: 20
     batch_size: 128
     lr: 0.003
-    hidden: 32
+    hidden: 16                # scorer width: 16 generalised better than 32/64 on unseen time blocks (3 seeds)
+    monitor: val_loss         # early stopping and restored weights follow the soft-target loss (see config.py)
 
 mlflow:
   # MLFLOW_TRACKING_URI if set, else the embedded sqlite:///mlflow.db at the repo root

@@ -83,10 +83,12 @@ def with_models(raw: dict, models: list[str]) -> dict:
 
 
 def tiny_training_params(params: Params, **train) -> Params:
-    """The smoke profile the tests train with: few windows, 2 folds, 2 epochs, no progress bars."""
+    """The smoke profile the tests train with: few windows, 2 folds, 2 epochs, no progress bars; two
+    training seeds under the default protocol (params' cv.one_seed models keep one), so that every stage
+    downstream sees both kinds of rows."""
     return params.model_copy(update={
         "windows": params.windows.model_copy(update={"stride": 30}),
-        "cv": params.cv.model_copy(update={"k": 2}),
+        "cv": params.cv.model_copy(update={"k": 2, "seeds": 2}),
         "train": params.train.model_copy(update={"max_epochs": 2, "patience": 1, "batch_size": 64,
                                                  "pointer": params.train.pointer.model_copy(update={"max_epochs": 8, "patience": 4}),
                                                  **train}),

@@ -163,6 +163,10 @@ class CVParams(_Section):
     k: int = Field(4, ge=2)
     val_fraction: float = Field(0.15, gt=0, lt=0.5)
     seed: int = 7
+    # training seeds of the default protocol's folds: its scores are the mean over seeds, with the SD
+    # over seeds beside the SD over folds; the registry promotes on that mean
+    seeds: int = Field(1, ge=1, le=10)
+    one_seed: list[Literal["lstm", "transformer", "pointer"]] = []  # models kept at one seed (the budget)
 
     @model_validator(mode="after")
     def _default_is_run(self) -> CVParams:
@@ -178,7 +182,10 @@ class PointerTrainParams(_Section):
     patience: int = Field(20, ge=1)
     batch_size: int = Field(128, ge=1)
     lr: float = Field(3e-3, gt=0, allow_inf_nan=False)
-    hidden: int = Field(32, ge=1, le=1024)
+    hidden: int = Field(16, ge=1, le=1024)
+    # what early stopping and the restored weights follow: the soft-target cross-entropy on the
+    # validation part reads every participant's class there, top-1 only each step's modal one
+    monitor: Literal["val_loss", "val_acc"] = "val_loss"
 
 
 class TrainParams(_Section):

@@ -16,9 +16,10 @@ import yaml
 
 from gazemimic.cli import main
 from gazemimic.errors import GazemimicError
-from gazemimic.evaluation.evaluate import evaluate_one, run_evaluate
+from gazemimic.evaluation.evaluate import evaluate_one, run_evaluate, summarise_seeds
 from gazemimic.evaluation.report import run_report, scores_path
 
+from gazemimic.training.train import training_seeds
 from tests.conftest import with_models
 
 NAMES = {"lstm": "LSTM", "transformer": "Transformer", "pointer": "Pointer"}
@@ -60,7 +61,9 @@ def test_evaluate_writes_results_metrics_and_plots(trained_tiny, tmp_path, monke
             assert metrics["protocols"]["participant"]["lookup_top1"]["mean"] is not None
             assert tb["ceiling_top1"]["mean"] >= tb["majority_top1"]["mean"]
             folds = pd.read_csv(folder / "folds.csv")
-            assert len(folds) == 3 * params.cv.k and {"protocol", "fold", "test_top1"} <= set(folds.columns)
+            seeds = training_seeds(params.cv, "time_block", model)
+            assert len(folds) == (seeds + 2) * params.cv.k and {"protocol", "seed", "fold", "test_top1"} <= set(folds.columns)
+            assert tb["seeds"] == metrics["seeds"] == seeds and ("seed_sd" in tb["test_top1"]) == (seeds > 1)
             conf = pd.read_csv(folder / "confusion.csv")
             assert list(conf.columns) == ["actual", "predicted"]
             assert (folder / "confusion_time_block.png").stat().st_size > 5_000
@@ -178,3 +181,35 @@ def test_models_pulled_without_their_runs_still_evaluate(trained_tiny, tmp_path,
     missing = [r for r in caplog.records if "training runs are not in" in r.getMessage()]
     assert len(missing) == 2 * len(names)
     assert not json.loads(scores_path(tmp_path / "reports", "scenario2", "lstm").read_text())["mlflow"]["logged"]
+
+
+def test_seeds_are_averaged_per_fold_first_and_their_spread_reported_apart():
+    """Two seeds x two folds: the mean is over all four, `sd` the spread of the folds (each averaged
+    over the seeds), `seed_sd` the spread of the seeds (each averaged over the folds)."""
+    def m(top1):
+        return {"test_top1": top1, "test_top2": top1, "test_top3": top1, "top1_of_ceiling": top1 / 0.8,
+                "lookup_top1": float("nan"), "ceiling_top1": 0.8}
+
+    per_run = {(0, 0): m(0.50), (0, 1): m(0.70), (1, 0): m(0.60), (1, 1): m(0.80)}
+    out = summarise_seeds(per_run)
+    assert (out["folds"], out["seeds"]) == (2, 2)
+    assert out["test_top1"]["mean"] == pytest.approx(0.65)
+    assert out["test_top1"]["sd"] == pytest.approx(0.1414, abs=1e-4)  # folds 0.55 and 0.75
+    assert out["test_top1"]["seed_sd"] == pytest.approx(0.0707, abs=1e-4)  # seeds 0.60 and 0.70
+    assert out["lookup_top1"] == {"mean": None, "sd": None} and "seed_sd" not in out["ceiling_top1"]
+    one = summarise_seeds({(0, 0): m(0.5), (0, 1): m(0.7)})
+    assert one["seeds"] == 1 and "seed_sd" not in one["test_top1"] and one["test_top1"]["mean"] == pytest.approx(0.6)
+    with pytest.raises(GazemimicError, match="miss"):
+        summarise_seeds({(0, 0): m(0.5), (0, 1): m(0.7), (1, 0): m(0.6)})
+
+
+def test_results_md_names_the_seeds_of_each_row(trained_tiny, tmp_path, monkeypatch):
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", trained_tiny["uri"])
+    params = trained_tiny["params"]
+    run_evaluate(trained_tiny["models"], tmp_path / "reports", params)
+    md = (tmp_path / "reports" / "results.md").read_text()
+    assert "| Top 1 | Top 1 seed SD |" in md
+    rows = [line for line in md.splitlines() if line.startswith("| | | Test |")]
+    assert sum("(2 seeds)" in r for r in rows) == 2 * 2  # LSTM and Pointer time_block, both scenarios
+    assert sum("(1 seed)" in r for r in rows) == len(rows) - 4
+    assert "except Transformer (one seed: the training budget, `cv.one_seed`)" in md

@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gazemimic.training.train import load_checkpoint
+from gazemimic.training.train import load_checkpoint, training_seeds
 
 
 @pytest.mark.parametrize("scenario", ["scenario1", "scenario2"])
@@ -20,14 +20,14 @@ def test_every_original_window_is_tested_once_per_protocol(trained_tiny, scenari
     np.testing.assert_allclose(proba.sum(axis=1), 1.0, atol=1e-5)
     tested = preds[preds["split"] == "test"]
     windows = None
-    for protocol, group in tested.groupby("protocol"):
+    for (protocol, seed), group in tested.groupby(["protocol", "seed"]):
         counts = group["window"].value_counts()
-        assert (counts == 1).all(), protocol
+        assert (counts == 1).all(), (protocol, seed)  # once per training seed
         windows = set(group["window"]) if windows is None else windows
         assert set(group["window"]) == windows  # the same original windows under every protocol
     assert set(tested["protocol"]) == {"time_block", "participant", "window"}
     # a fold never trains on what it tests
-    for (protocol, fold), group in preds.groupby(["protocol", "fold"]):
+    for (protocol, seed, fold), group in preds.groupby(["protocol", "seed", "fold"]):
         assert not set(group.loc[group["split"] == "train", "window"]) & set(group.loc[group["split"] == "test", "window"])
 
 
@@ -49,13 +49,18 @@ def test_mlflow_runs_are_nested_by_fold_without_duplicates(trained_tiny):
     client = MlflowClient(tracking_uri=trained_tiny["uri"])
     exp = client.get_experiment_by_name("gazemimic-scenario1")
     runs = client.search_runs([exp.experiment_id], max_results=1000)
-    k = trained_tiny["params"].cv.k
-    # per model: a parent per protocol, k children each, one final run — nothing else
-    n_models = 3  # the smoke training fixture trains all three
-    assert len(runs) == n_models * (3 + 3 * k + 1)
+    cv = trained_tiny["params"].cv
+    k = cv.k
+    # per model: a parent per protocol, k children each (under time_block k per training seed), one
+    # final run — nothing else
+    models = ("lstm", "transformer", "pointer")  # the smoke training fixture trains all three
+    n_children = sum((training_seeds(cv, "time_block", m) + 2) * k for m in models)
+    assert len(runs) == len(models) * (3 + 1) + n_children
     parents = {r.info.run_id: r for r in runs if r.data.tags.get("kind") == "cv"}
     children = [r for r in runs if r.data.tags.get("kind") == "fold"]
-    assert len(parents) == 3 * n_models and len(children) == 3 * n_models * k
+    assert len(parents) == 3 * len(models) and len(children) == n_children
+    seeded = [c for c in children if c.data.tags["model"] == "lstm" and c.data.tags["protocol"] == "time_block"]
+    assert sorted(c.data.tags["seed"] for c in seeded) == sorted(str(s) for s in range(cv.seeds) for _ in range(k))
     for child in children:
         parent = parents[child.data.tags["mlflow.parentRunId"]]
         assert parent.data.tags["protocol"] == child.data.tags["protocol"]
@@ -70,20 +75,28 @@ def test_mlflow_runs_are_nested_by_fold_without_duplicates(trained_tiny):
 
 
 def test_same_seed_same_metrics(trained_tiny, small_study, repo, tmp_path, monkeypatch, capsys):
+    """Rerun with one training seed: the same predictions as the fixture's first seed (adding seeds
+    leaves the first one's scores as they were), and the other seed's are its own."""
     from gazemimic.training.train import run_train
 
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'again.db'}")
     scenario = repo / "data/scenarios/scenario2.yaml"
     frames = small_study / "processed/scenario2/frames.parquet"
     aug = trained_tiny["root"] / "augment" / "scenario2" / "augmented.npz"
-    run_train(scenario, frames, aug, tmp_path / "again", trained_tiny["params"], "lstm")
+    params = trained_tiny["params"]
+    one_seed = params.model_copy(update={"cv": params.cv.model_copy(update={"seeds": 1})})
+    run_train(scenario, frames, aug, tmp_path / "again", one_seed, "lstm")
     first = pd.read_parquet(trained_tiny["models"] / "scenario2" / "lstm" / "predictions.parquet")
     again = pd.read_parquet(tmp_path / "again" / "predictions.parquet")
-    pd.testing.assert_frame_equal(first, again)
+    assert params.cv.seeds == 2 and set(first["seed"]) == {0, 1} and set(again["seed"]) == {0}
+    pd.testing.assert_frame_equal(first[first["seed"] == 0].reset_index(drop=True), again)
+    p = [f"p{c}" for c in range(7)]
+    tb = first[(first["protocol"] == "time_block") & (first["split"] == "test")]
+    assert not np.allclose(tb.loc[tb["seed"] == 0, p].to_numpy(), tb.loc[tb["seed"] == 1, p].to_numpy())
     # one line per fold with its scores, on stderr beside the progress bars (stdout is block-buffered
     # under dvc repro, so lines there would arrive only at the end)
     err = capsys.readouterr().err
-    assert "scenario2/lstm time_block fold 0: test top-1 " in err and "best val top-1" in err
+    assert "scenario2/lstm time_block fold 0: test top-1 " in err and "best val_acc" in err
 
 
 def test_a_fit_prints_no_dependency_deprecation_warnings(params, recwarn):
@@ -104,3 +117,25 @@ def test_a_fit_prints_no_dependency_deprecation_warnings(params, recwarn):
     assert not [w for w in recwarn if "LeafSpec" in str(w.message)]
     warnings.warn("a warning of our own still shows", UserWarning)  # the filter did not swallow everything
     assert any("of our own" in str(w.message) for w in recwarn)
+
+
+@pytest.mark.parametrize("mode,best", [("max", 1), ("min", 2)])
+def test_restore_best_follows_its_mode(mode, best):
+    """The pointer's weights come back from its lowest validation loss, the paper networks' from their
+    highest validation accuracy."""
+    import torch
+    from types import SimpleNamespace
+
+    from gazemimic.training.module import RestoreBest
+
+    net = torch.nn.Linear(1, 1, bias=False)
+    cb = RestoreBest("score", mode=mode)
+    for epoch, score in enumerate((0.5, 0.9, 0.1)):
+        with torch.no_grad():
+            net.weight.fill_(float(epoch))
+        trainer = SimpleNamespace(sanity_checking=False, current_epoch=epoch, callback_metrics={"score": torch.tensor(score)})
+        cb.on_validation_end(trainer, net)
+    cb.on_fit_end(None, net)
+    assert cb.best_epoch == best and float(net.weight) == best
+    with pytest.raises(ValueError, match="mode"):
+        RestoreBest("score", mode="lowest")

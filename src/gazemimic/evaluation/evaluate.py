@@ -26,7 +26,8 @@ from gazemimic.evaluation.report import PROTOCOL_TITLES, _fmt, results_markdown,
 log = logging.getLogger("gazemimic.evaluate")
 
 TOPK = (1, 2, 3)
-__all__ = ["PROTOCOL_TITLES", "evaluate_model", "evaluate_one", "fold_metrics", "results_markdown", "run_evaluate", "summarise"]
+__all__ = ["PROTOCOL_TITLES", "evaluate_model", "evaluate_one", "fold_metrics", "results_markdown", "run_evaluate", "summarise",
+           "summarise_seeds"]
 
 
 def _scores(split, n_classes: int) -> np.ndarray:
@@ -80,6 +81,33 @@ def summarise(per_fold: list[dict]) -> dict:
     return out
 
 
+SEED_SD_KEYS = ("test_top1", "test_top2", "test_top3", "top1_of_ceiling")
+
+
+def _mean_dict(rows: list[dict]) -> dict:
+    return {key: float(np.mean([r[key] for r in rows])) for key in rows[0]}
+
+
+def summarise_seeds(per_run: dict[tuple[int, int], dict]) -> dict:
+    """Fold metrics of every (seed, fold) -> the protocol's summary: each fold's metrics averaged over
+    the seeds first, so `mean` is the mean over seeds and folds and `sd` the SD over folds as with one
+    seed; with several seeds the test scores also get `seed_sd`, the SD of the seeds' fold means."""
+    from gazemimic.evaluation.metrics import mean_sd
+
+    seeds = sorted({s for s, _ in per_run})
+    folds = sorted({f for _, f in per_run})
+    missing = [(s, f) for s in seeds for f in folds if (s, f) not in per_run]
+    if missing:
+        raise GazemimicError(f"predictions miss (seed, fold) {missing[:3]}: rerun train")
+    per_fold = [_mean_dict([per_run[s, f] for s in seeds]) for f in folds]
+    out = {"folds": len(folds), "seeds": len(seeds), **summarise(per_fold)}
+    if len(seeds) > 1:
+        per_seed = [_mean_dict([per_run[s, f] for f in folds]) for s in seeds]
+        for key in SEED_SD_KEYS:
+            out[key]["seed_sd"] = round(mean_sd([r[key] for r in per_seed])[1], 4)
+    return out
+
+
 def _plot_confusion(path: Path, conf: np.ndarray, title: str) -> None:
     import matplotlib
 
@@ -113,15 +141,17 @@ def evaluate_model(model_dir: Path, state, spec, params: Params) -> dict:
         mine = preds[preds["protocol"] == protocol]
         if mine.empty:
             raise GazemimicError(f"{preds_path}: no predictions for protocol '{protocol}' (params cv.protocols changed: rerun train)")
-        per_fold = []
+        if "seed" not in mine.columns:
+            raise GazemimicError(f"{preds_path}: predictions without a seed column (written by an older train: rerun train)")
+        per_run: dict[tuple[int, int], dict] = {}
         total = np.zeros((spec.n_classes, spec.n_classes), dtype=np.int64)
-        for fold, group in mine.groupby("fold", sort=True):
+        for (seed, fold), group in mine.groupby(["seed", "fold"], sort=True):
             m, conf = fold_metrics(group[group["split"] == "test"], group[group["split"] == "train"], state, spec, window)
-            per_fold.append(m)
+            per_run[int(seed), int(fold)] = m
             total += conf
-            fold_rows.append({"protocol": protocol, "fold": int(fold), **{k: round(v, 4) for k, v in m.items()}})
-        result["protocols"][protocol] = {"folds": len(per_fold), **summarise(per_fold)}
-        result["protocols"][protocol]["per_fold"] = per_fold
+            fold_rows.append({"protocol": protocol, "seed": int(seed), "fold": int(fold), **{k: round(v, 4) for k, v in m.items()}})
+        summary = summarise_seeds(per_run)
+        result["protocols"][protocol] = {**summary, "per_run": per_run}
         confusions[protocol] = total
     result["confusion"] = {p: c.tolist() for p, c in confusions.items()}
     return result, fold_rows, confusions
@@ -150,13 +180,17 @@ def _log_to_mlflow(model_dir: Path, result: dict, fold_pngs: dict[str, Path]) ->
         return info
     for protocol, protocol_runs in runs.items():
         summary = result["protocols"][protocol]
-        for fold_info, fold_metrics_ in zip(protocol_runs["folds"], summary["per_fold"]):
-            tracking.log_metrics(client, fold_info["run_id"], fold_metrics_)
+        for fold_info in protocol_runs["folds"]:
+            key = (int(fold_info.get("seed", 0)), int(fold_info["fold"]))
+            if key in summary["per_run"]:
+                tracking.log_metrics(client, fold_info["run_id"], summary["per_run"][key])
         parent = protocol_runs["parent"]
         flat = {}
         for key, entry in summary.items():
             if isinstance(entry, dict) and entry.get("mean") is not None:
                 flat[f"{key}_mean"], flat[f"{key}_sd"] = entry["mean"], entry["sd"]
+                if "seed_sd" in entry:
+                    flat[f"{key}_seed_sd"] = entry["seed_sd"]
         tracking.log_metrics(client, parent, flat)
         client.log_artifact(parent, str(fold_pngs[protocol]))
     info["logged"] = True
@@ -185,9 +219,9 @@ def evaluate_one(models_dir: Path, reports_dir: Path, params: Params, scenario: 
     if not (model_dir / "train.json").exists():
         raise GazemimicError(f"{model_dir / 'train.json'}: not found (run the train stage first)")
     default = result["protocols"][params.cv.default]
-    summaries = {p: {k: v for k, v in r.items() if k != "per_fold"} for p, r in result["protocols"].items()}
+    summaries = {p: {k: v for k, v in r.items() if k != "per_run"} for p, r in result["protocols"].items()}
     metrics = {
-        "scenario": scenario, "model": model, "default_protocol": params.cv.default,
+        "scenario": scenario, "model": model, "default_protocol": params.cv.default, "seeds": default["seeds"],
         "test_top1": default["test_top1"]["mean"], "test_top2": default["test_top2"]["mean"],
         "test_top3": default["test_top3"]["mean"], "ceiling_top1": default["ceiling_top1"]["mean"],
         "top1_of_ceiling": default["top1_of_ceiling"]["mean"],

@@ -42,6 +42,12 @@ def _fmt(entry: dict | None, pct: bool = True) -> str:
     return f"{100 * m:.1f} ± {100 * s:.1f}" if pct else f"{m:.2f} ± {s:.2f}"
 
 
+def _seed_sd(summary: dict) -> str:
+    n = summary.get("seeds", 1)
+    sd = summary["test_top1"].get("seed_sd")
+    return f"{100 * sd:.1f} ({n} seeds)" if n > 1 and sd is not None else "(1 seed)"
+
+
 def results_markdown(all_results: dict, params: Params) -> str:
     """The tables: all_results = {scenario: {model: {"protocols": {protocol: summary}}}}, in that order."""
     models = list(dict.fromkeys(m for per_model in all_results.values() for m in per_model))
@@ -50,7 +56,8 @@ def results_markdown(all_results: dict, params: Params) -> str:
     if "pointer" in models:
         p = params.train.pointer
         profile += (f"; the Pointer trains on one soft-target row per step with its own settings: at most "
-                    f"{p.max_epochs} epochs (patience {p.patience}), batch {p.batch_size}, lr {p.lr:g}")
+                    f"{p.max_epochs} epochs (patience {p.patience}, on {p.monitor}), batch {p.batch_size}, lr {p.lr:g}, scorer "
+                    f"width {p.hidden}")
     lines = [
         "# Results",
         "",
@@ -59,21 +66,27 @@ def results_markdown(all_results: dict, params: Params) -> str:
         "the per-step lookup (the training participants' modal class at that step; n/a under `time_block`,",
         "where test steps are never seen in training), a stimulus heuristic like NAO's ALBasicAwareness, and",
         "the consensus ceiling (modal class share of the test participants at each step, the best any",
-        "scene-only model can do). `of ceiling` = model top-1 / ceiling top-1.",
+        "scene-only model can do). `of ceiling` = model top-1 / ceiling top-1. `Top 1 seed SD`: where a",
+        "protocol ran several training seeds (params.yaml `cv.seeds`), every score is the mean over seeds",
+        "and folds, the ± beside it the SD over folds, and this column the SD of the seeds' means.",
         "",
         f"{profile}. The paper used 10 folds and 100 epochs on every window; see params.yaml for the paper profile.",
     ]
+    if params.cv.seeds > 1:
+        one = [display_name(m) for m in models if m in params.cv.one_seed]
+        lines += ["", f"`{params.cv.default}`: {params.cv.seeds} training seeds per fold"
+                  + (f", except {' and '.join(one)} (one seed: the training budget, `cv.one_seed`)." if one else ".")]
     for scenario, per_model in all_results.items():
         lines += ["", f"## {scenario}", "",
-                  "| Neural network | Protocol | Train/Test | Top 1 | Top 2 | Top 3 | Majority top 1 | Lookup top 1 | Heuristic top 1 | Ceiling top 1 | Ceiling top 3 | of ceiling |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+                  "| Neural network | Protocol | Train/Test | Top 1 | Top 1 seed SD | Top 2 | Top 3 | Majority top 1 | Lookup top 1 | Heuristic top 1 | Ceiling top 1 | Ceiling top 3 | of ceiling |",
+                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for model, res in per_model.items():
             for protocol in params.cv.protocols:
                 r = res["protocols"][protocol]
-                lines.append(f"| {display_name(model)} | {protocol} | Train | {_fmt(r['train_top1'])} | {_fmt(r['train_top2'])} | "
+                lines.append(f"| {display_name(model)} | {protocol} | Train | {_fmt(r['train_top1'])} | | {_fmt(r['train_top2'])} | "
                              f"{_fmt(r['train_top3'])} | | | | | | |")
                 lines.append(
-                    f"| | | Test | {_fmt(r['test_top1'])} | {_fmt(r['test_top2'])} | {_fmt(r['test_top3'])} | "
+                    f"| | | Test | {_fmt(r['test_top1'])} | {_seed_sd(r)} | {_fmt(r['test_top2'])} | {_fmt(r['test_top3'])} | "
                     f"{_fmt(r['majority_top1'])} | {_fmt(r['lookup_top1'])} | {_fmt(r['heuristic_top1'])} | "
                     f"{_fmt(r['ceiling_top1'])} | {_fmt(r['ceiling_top3'])} | {_fmt(r['top1_of_ceiling'], pct=False)} |"
                 )

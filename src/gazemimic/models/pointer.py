@@ -145,7 +145,7 @@ def _selection(layout: PointerLayout, n_features: int) -> tuple[torch.Tensor, to
 class EntityPointer(nn.Module):
     """x (B, T, F) raw scene features -> log class probabilities (B, C); see the module docstring."""
 
-    def __init__(self, layout: PointerLayout, *, n_features: int = 24, window: int = 30, hidden: int = 32,
+    def __init__(self, layout: PointerLayout, *, n_features: int = 24, window: int = 30, hidden: int = 16,
                  entity_bias: bool = True) -> None:
         super().__init__()
         if len(layout.columns) != n_features:

@@ -19,7 +19,7 @@ class GazeClassifier(L.LightningModule):
     """Cross-entropy on logits, plus the Keras-style L1/L2 kernel penalty where the network has one."""
 
     def __init__(self, model: str, n_classes: int, *, lr: float = 1e-3, window: int = 30, n_features: int = 24,
-                 layout: dict | None = None, hidden: int = 32) -> None:
+                 layout: dict | None = None, hidden: int = 16) -> None:
         super().__init__()
         self.save_hyperparameters()
         self.net = build_model(model, n_classes, n_features=n_features, window=window, layout=layout, hidden=hidden)
@@ -56,8 +56,11 @@ class RestoreBest(L.Callback):
     """Keep the weights of the best validation epoch in memory and put them back when fitting ends
     (Keras's restore_best_weights), without writing a checkpoint per epoch."""
 
-    def __init__(self, monitor: str = "val_acc") -> None:
+    def __init__(self, monitor: str = "val_acc", mode: str = "max") -> None:
+        if mode not in ("max", "min"):
+            raise ValueError(f"mode must be 'max' or 'min', got {mode!r}")
         self.monitor = monitor
+        self.mode = mode
         self.best_score: float | None = None
         self.best_epoch: int | None = None
         self._state: dict | None = None
@@ -69,7 +72,7 @@ class RestoreBest(L.Callback):
         if score is None:
             return
         score = float(score)
-        if self.best_score is None or score > self.best_score:
+        if self.best_score is None or (score > self.best_score if self.mode == "max" else score < self.best_score):
             self.best_score, self.best_epoch = score, trainer.current_epoch
             self._state = copy.deepcopy(pl_module.state_dict())
 

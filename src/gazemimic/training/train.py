@@ -210,14 +210,16 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
     fit = tp.pointer if pointer else tp
     module = GazeClassifier(model_name, n_classes, lr=fit.lr, window=arrays.X_train.shape[1], n_features=arrays.X_train.shape[2],
                             layout=layout, hidden=tp.pointer.hidden)
-    best = RestoreBest("val_acc")
+    monitor = tp.pointer.monitor if pointer else "val_acc"
+    mode = "min" if monitor == "val_loss" else "max"
+    best = RestoreBest(monitor, mode=mode)
     trainer = L.Trainer(
         max_epochs=fit.max_epochs,
         accelerator=tp.accelerator,
         devices=tp.devices,
         strategy=tp.strategy,
         num_nodes=tp.num_nodes,
-        callbacks=[best, EarlyStopping(monitor="val_acc", mode="max", patience=fit.patience)],
+        callbacks=[best, EarlyStopping(monitor=monitor, mode=mode, patience=fit.patience)],
         logger=logger if logger is not None else False,
         enable_checkpointing=False,
         enable_model_summary=False,
@@ -237,7 +239,8 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
     info = {
         "epochs": int(trainer.current_epoch),
         "best_epoch": best.best_epoch,
-        "best_val_acc": best.best_score,
+        "monitor": monitor,
+        f"best_{monitor}": best.best_score,
         "seconds": round(seconds, 2),
         "train_windows": int(len(arrays.y_train)),
         "val_windows": int(len(arrays.y_val)),
@@ -249,9 +252,21 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
     return module.cpu(), dm.scaler, info
 
 
-def _prediction_rows(protocol, fold_index, split, idx, data: TrainingData, proba) -> dict:
+def training_seeds(cv, protocol: str, model_name: str) -> int:
+    """How many training seeds a protocol's folds get: cv.seeds under the default protocol (the one
+    the registry promotes on), one elsewhere and for the models of cv.one_seed."""
+    return cv.seeds if protocol == cv.default and model_name not in cv.one_seed else 1
+
+
+def fit_seed(params: Params, fold_index: int, seed_index: int) -> int:
+    """The fit's seed; seed 0 is the one-seed run's, so adding seeds leaves the first one's scores as they were."""
+    return params.train.seed + fold_index + 1000 * seed_index
+
+
+def _prediction_rows(protocol, fold_index, split, idx, data: TrainingData, proba, seed: int = 0) -> dict:
     return {
         "protocol": np.full(len(idx), protocol, dtype=object),
+        "seed": np.full(len(idx), seed, dtype=np.int16),
         "fold": np.full(len(idx), fold_index, dtype=np.int16),
         "split": np.full(len(idx), split, dtype=object),
         "window": idx.astype(np.int64),
@@ -319,27 +334,32 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
 
     for protocol in cv.protocols:
         folds = make_folds(protocol, data.participant, data.end_step, data.label, k=cv.k, seed=cv.seed, **split_kw)
+        n_seeds = training_seeds(cv, protocol, model_name)
         with mlflow_run(client, exp_id, f"{model_name}-{protocol}",
                         {"model": model_name, "protocol": protocol, "scenario": sc.name, "kind": "cv", **source},
-                        {**section_params, **provenance, "protocol": protocol}) as parent:
-            runs[protocol] = {"parent": parent, "folds": []}
-            for fold in tqdm(folds, desc=f"{sc.name}/{model_name} {protocol}", unit="fold", leave=True, disable=not bars):
+                        {**section_params, **provenance, "protocol": protocol, "seeds": str(n_seeds)}) as parent:
+            runs[protocol] = {"parent": parent, "seeds": n_seeds, "folds": []}
+            todo = [(s, fold) for s in range(n_seeds) for fold in folds]
+            for s, fold in tqdm(todo, desc=f"{sc.name}/{model_name} {protocol}", unit="fold", leave=True, disable=not bars):
                 tags = {"mlflow.parentRunId": parent, "model": model_name, "protocol": protocol,
-                        "fold": str(fold.index), "kind": "fold", **source}
-                with mlflow_run(client, exp_id, f"{model_name}-{protocol}-fold{fold.index}", tags) as child:
+                        "fold": str(fold.index), "seed": str(s), "kind": "fold", **source}
+                name = f"{model_name}-{protocol}-fold{fold.index}" + (f"-seed{s}" if s else "")
+                with mlflow_run(client, exp_id, name, tags) as child:
+                    # the training part is the fold's whatever the seed: only the fit's seed varies
                     arrays, n_aug = training_part(fold, seed=cv.seed + fold.index, protocol=protocol)
-                    module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=params.train.seed + fold.index,
+                    module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=fit_seed(params, fold.index, s),
                                                    logger=logger_for(child), layout=layout)
                 for split, idx in (("test", fold.test), ("train", fold.train)):
                     proba = predict_proba(module, scaler.transform(data.X[idx]))
-                    rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba))
+                    rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
                 test_acc = float(np.mean(rows[-2]["proba"].argmax(axis=1) == data.label[fold.test]))
-                info.update(fold=fold.index, run_id=child, augmented=n_aug, test_windows=int(len(fold.test)),
+                info.update(fold=fold.index, seed=s, run_id=child, augmented=n_aug, test_windows=int(len(fold.test)),
                             test_top1=round(test_acc, 4))
                 runs[protocol]["folds"].append(info)
                 if lead:
-                    tqdm.write(f"{sc.name}/{model_name} {protocol} fold {fold.index}: test top-1 {test_acc:.3f}, "
-                               f"best val top-1 {info['best_val_acc']:.3f} at epoch {info['best_epoch']}, "
+                    seed_note = f" (seed {s})" if n_seeds > 1 else ""
+                    tqdm.write(f"{sc.name}/{model_name} {protocol} fold {fold.index}{seed_note}: test top-1 {test_acc:.3f}, "
+                               f"best {info['monitor']} {info['best_' + info['monitor']]:.3f} at epoch {info['best_epoch']}, "
                                f"{info['epochs']} epochs, {info['seconds']:.0f} s", file=sys.stderr)  # beside the bars
 
     # the final model: all windows, validation carved per the default protocol
@@ -356,7 +376,8 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
                "provenance": provenance, "runs": runs}
     if not lead:
         return summary
-    log.info("%s/%s final fit: best val top-1 %.3f at epoch %s", sc.name, model_name, info["best_val_acc"], info["best_epoch"])
+    log.info("%s/%s final fit: best %s %.3f at epoch %s", sc.name, model_name, info["monitor"],
+             info["best_" + info["monitor"]], info["best_epoch"])
     out_dir.mkdir(parents=True, exist_ok=True)
     save_checkpoint(out_dir / "model.ckpt", module, scaler, sc, spec, params, model_name, info, provenance, layout=layout)
     write_predictions(out_dir / "predictions.parquet", rows, n_classes)
