@@ -136,6 +136,6 @@ def test_restore_best_follows_its_mode(mode, best):
         trainer = SimpleNamespace(sanity_checking=False, current_epoch=epoch, callback_metrics={"score": torch.tensor(score)})
         cb.on_validation_end(trainer, net)
     cb.on_fit_end(None, net)
-    assert cb.best_epoch == best and float(net.weight) == best
+    assert cb.best_epoch == best and float(net.weight.detach()) == best
     with pytest.raises(ValueError, match="mode"):
         RestoreBest("score", mode="lowest")
