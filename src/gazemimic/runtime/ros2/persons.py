@@ -20,7 +20,8 @@ Count = Callable[[str, str], None]
 
 
 def valid_ids(ids, limit: int, count: Count, what: str) -> list[str]:
-    """The first `limit` ids of an IdsList that are ROS4HRI ids, each once; the rest counted."""
+    """The first `limit` ids of an IdsList (tracked bodies, voices, persons) that are ROS4HRI ids, each
+    once; the rest counted as `<what>_ids_over_limit` and `bad_or_duplicate_<what>_ids`."""
     ids = list(ids[:limit + 1])
     if len(ids) > limit:
         count(f"{what}_ids_over_limit", "")

@@ -48,7 +48,7 @@ from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import MAX_BODIES, MAX_NAME_CHARS, Audio, Body, KinectFrame
 from gazemimic.runtime.perception import RulesFedSource
 from gazemimic.runtime.ros2 import dds
-from gazemimic.runtime.ros2.persons import FIELDS, ID_RE, MAX_PERSONS, Persons, valid_ids
+from gazemimic.runtime.ros2.persons import FIELDS, MAX_PERSONS, Persons, valid_ids
 from gazemimic.runtime.ros2.spec import PerceptionSpec
 from gazemimic.runtime.ros2.tf import TfBuffer
 from gazemimic.runtime.ros2.types import SKELETON_POINTS, Bool, IdsList, Skeleton2D, String, TFMessage
@@ -165,14 +165,7 @@ class Ros2Source(RulesFedSource):
         lists = self._take(self.r_tracked, 10)
         if lists:
             fresh = True
-            ids = list(lists[-1].ids)
-            if len(ids) > MAX_TRACKED_IDS:
-                self._count("tracked_ids_over_limit")
-                ids = ids[:MAX_TRACKED_IDS]
-            good = [i for i in dict.fromkeys(ids) if isinstance(i, str) and ID_RE.match(i)]
-            if len(good) != len(ids):
-                self._count("bad_or_duplicate_ids")
-            self.tracked = good
+            self.tracked = valid_ids(lists[-1].ids, MAX_TRACKED_IDS, self._count, "tracked")
         for reader, static in ((self.r_tf_static, True), (self.r_tf, False)):
             for msg in self._take(reader, 100 if static else 32, deadline):
                 transforms = msg.transforms
@@ -186,7 +179,7 @@ class Ros2Source(RulesFedSource):
                         self._count("invalid_transform", f"{ts.header.frame_id} -> {ts.child_frame_id}")
         voice_lists = self._take(self.r_voices, 10)
         if voice_lists:
-            self.voices = {i for i in voice_lists[-1].ids[:MAX_TRACKED_IDS] if isinstance(i, str) and ID_RE.match(i)}
+            self.voices = set(valid_ids(voice_lists[-1].ids, MAX_TRACKED_IDS, self._count, "voice"))
             self._voices_at = now
         person_lists = self._take(self.r_persons, 10)
         if person_lists:
