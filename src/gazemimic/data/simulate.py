@@ -7,13 +7,16 @@ reactions come after a personal latency, head turns follow minimum-jerk profiles
 gaze target (the eyes cover the rest, the paper's missing-pupils problem), and boredom grows over the
 session. The recording then looks like a Unity logger on a Quest 2: 72/90/120 Hz with jitter, dropped
 frames, sensor noise, a heading offset, euler angles in [0, 360), and a few deterministically damaged
-files. Same seed, same bytes.
+files. Same seed, same bytes, on every CPU: numpy picks its sin/exp/power kernels by CPU (AVX-512,
+AVX2, baseline), and they may differ in the last bit, so the study computes its few transcendental
+values with `_sin` and `_exp` below, which use only the IEEE 754 operations that every CPU rounds alike.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import math
 import zlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -51,6 +54,38 @@ class Traits:
     rest_deg: float  # idle resting direction
     heading_offset_deg: float  # headset not quite straight on the head / recentring
     boredom: float  # growth of off-target glances and latency over the session
+
+
+# --- CPU-independent maths -------------------------------------------------------------------------------
+# Only + - * and rint (each correctly rounded by IEEE 754, so the same bits on every CPU), never np.sin or
+# np.exp, whose SIMD kernels differ by an ulp between CPUs (issue #11: truth.parquet differed).
+
+_SIN_TAYLOR = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(11))  # 1, -1/3!, 1/5!, ..., 1/21!
+_EXP_TAYLOR = tuple(1.0 / math.factorial(k) for k in range(15))  # 1, 1, 1/2!, ..., 1/14!
+_LN2 = 0.6931471805599453  # the double nearest ln 2, written out rather than asked of a libm
+
+
+def _horner(coeffs: tuple[float, ...], x: np.ndarray) -> np.ndarray:
+    out = np.full_like(x, coeffs[-1])
+    for c in reversed(coeffs[:-1]):
+        out = out * x + c  # two ufunc calls, never fused into an FMA
+    return out
+
+
+def _sin(x) -> np.ndarray:
+    """sin(x) within 1e-13 for |x| < 300 (1e-12 for |x| < 1e4: the range reduction), bit-identical on every CPU."""
+    x = np.asarray(x, dtype=np.float64)
+    r = x - np.rint(x / (2 * math.pi)) * (2 * math.pi)  # [-pi, pi]
+    r = np.where(r > math.pi / 2, math.pi - r, np.where(r < -math.pi / 2, -math.pi - r, r))  # sin(pi - r) = sin r
+    return r * _horner(_SIN_TAYLOR, r * r)  # |r| <= pi/2: the x^23 term is < 1e-17
+
+
+def _exp(x) -> np.ndarray:
+    """exp(x) within 1e-13 (relative) for |x| <= 700, bit-identical on every CPU."""
+    x = np.clip(np.asarray(x, dtype=np.float64), -700.0, 700.0)
+    k = np.rint(x / _LN2)
+    r = x - k * _LN2  # |r| <= ln2 / 2: the r^15 term is < 1e-18
+    return np.ldexp(_horner(_EXP_TAYLOR, r), k.astype(np.int32))  # exact scaling by 2^k
 
 
 def _scenario_key(name: str) -> int:
@@ -125,7 +160,7 @@ def salience(state: SceneState, onset_tau_s: float = 0.7) -> Salience:
         starts[i] |= _rising(mask)
     # Onset boost: an exponential kernel run forward over each entity's onsets.
     onset = np.zeros_like(ongoing)
-    decay = np.exp(-step / onset_tau_s)
+    decay = float(_exp(-step / onset_tau_s))  # not np.exp: its last bit depends on the CPU
     acc = np.zeros(len(state.entity_ids))
     for t in range(state.n_steps):
         acc = acc * decay + 1.4 * starts[:, t]
@@ -169,7 +204,7 @@ def attend(state: SceneState, sal: Salience, tr: Traits, rng: np.random.Generato
             if current != REST:
                 scores[current] *= 1.0 + tr.hysteresis
             logits = scores / tr.temperature
-            p = np.exp(logits - logits.max())
+            p = _exp(logits - logits.max())  # not np.exp: its last bit depends on the CPU
             p[:-1] *= state.present[:, seen]
             choice = int(rng.choice(len(p), p=p / p.sum()))
             current = REST if choice == len(p) - 1 else choice
@@ -183,7 +218,7 @@ def attend(state: SceneState, sal: Salience, tr: Traits, rng: np.random.Generato
 
 def _min_jerk(s: np.ndarray) -> np.ndarray:
     s = np.clip(s, 0.0, 1.0)
-    return s**3 * (10.0 - 15.0 * s + 6.0 * s * s)
+    return s * s * s * (10.0 - 15.0 * s + 6.0 * s * s)  # not s**3: np.power's last bit depends on the CPU
 
 
 @dataclass(frozen=True)
@@ -235,7 +270,7 @@ def _drift(times: np.ndarray, rng: np.random.Generator, amplitude_deg: float) ->
     out = np.zeros_like(times)
     for _ in range(3):
         f = rng.uniform(0.02, 0.15)
-        out += amplitude_deg / 3 * np.sin(2 * np.pi * f * times + rng.uniform(0, 2 * np.pi))
+        out += amplitude_deg / 3 * _sin(2 * np.pi * f * times + rng.uniform(0, 2 * np.pi))  # _sin: CPU-independent
     return out
 
 
@@ -278,7 +313,8 @@ def record(plan: HeadPlan, tr: Traits, duration_s: float, rng: np.random.Generat
 
 def truth_yaw(plan: HeadPlan, step_times: np.ndarray, drift_seed: int) -> np.ndarray:
     """The head yaw at each step before sensor noise and heading offset (what a perfect sensor sees)."""
-    return plan.yaw_at(step_times) + _drift(step_times, np.random.default_rng(drift_seed), 1.5)
+    yaw = plan.yaw_at(step_times) + _drift(step_times, np.random.default_rng(drift_seed), 1.5)
+    return np.round(yaw, 4)  # the logs' resolution (written to truth.parquet; nothing finer is meaningful)
 
 
 # --- damage and writing ---------------------------------------------------------------------------------
