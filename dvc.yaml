@@ -120,6 +120,7 @@ stages:
       - windows.length
       - cv.protocols
       - cv.default
+      - cv.paper_leaky
       - labels.${item.scenario}
     outs:
       - reports/scores/${item.scenario}-${item.model}.json
@@ -151,6 +152,7 @@ stages:
       - cv.k
       - cv.seeds
       - cv.one_seed
+      - cv.paper_leaky
       - windows.stride
       - train.max_epochs
       - train.patience

@@ -108,6 +108,11 @@ cv:
   # folds, and the registry promotes on the mean over seeds
   seeds: 3
   one_seed: [transformer]   # kept at one seed: it costs 5x the LSTM's time a fold (labelled in results.md)
+  # The paper's protocol as its predecessor code runs it, leaks included, for the LSTM and the
+  # Transformer: the same time_block folds, training parts, seeds and epochs, but the scaler fitted on
+  # every window before splitting and early stopping (best weights restored) on the *test* block.
+  # Reported as its own rows, `time_block (paper-leaky)`, to show what the leaks add; never promoted on.
+  paper_leaky: true
 
 train:
   max_epochs: 10

@@ -10,11 +10,16 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from gazemimic.errors import GazemimicError
 
 DEFAULT_PARAMS = Path("params.yaml")
+# the paper's two networks: the only ones its predecessor code's (leaky) protocol is reproduced for
+PAPER_MODELS = ("lstm", "transformer")
+# where metrics.json and the score files keep the paper-leaky variant, apart from the honest protocols
+PAPER_LEAKY_KEY = "paper_leaky"
+PAPER_LEAKY_PROTOCOL = "time_block_paper_leaky"  # its `protocol` value in predictions.parquet
 
 
 class _Section(BaseModel):
@@ -167,6 +172,12 @@ class CVParams(_Section):
     # over seeds beside the SD over folds; the registry promotes on that mean
     seeds: int = Field(1, ge=1, le=10)
     one_seed: list[Literal["lstm", "transformer", "pointer"]] = []  # models kept at one seed (the budget)
+    # the predecessor code's protocol, leaks included, as its own labelled rows (never promoted on)
+    paper_leaky: Annotated[bool, Field(strict=True)] = True
+
+    def runs_paper_leaky(self, model: str) -> bool:
+        """Whether `model` also gets the paper-leaky time_block variant: the paper's networks only."""
+        return self.paper_leaky and "time_block" in self.protocols and model in PAPER_MODELS
 
     @model_validator(mode="after")
     def _default_is_run(self) -> CVParams:
@@ -219,6 +230,13 @@ class RegistryParams(_Section):
     # higher is better; {mean, sd} entries compare by their mean
     promote_metric: str = "test_top1"
     min_gain: float = Field(0.01, ge=0)
+
+    @field_validator("promote_metric")
+    @classmethod
+    def _not_leaky(cls, key: str) -> str:
+        if key.split(".")[0] == PAPER_LEAKY_KEY:
+            raise ValueError(f"'{key}' is a paper-leaky score (the test block chose its weights): the registry never promotes on it")
+        return key
 
 
 class RuntimeParams(_Section):

@@ -15,6 +15,7 @@ import pytest
 import yaml
 
 from gazemimic.cli import main
+from gazemimic.config import load_params
 from gazemimic.errors import GazemimicError
 from gazemimic.evaluation.evaluate import evaluate_one, run_evaluate, summarise_seeds
 from gazemimic.evaluation.report import run_report, scores_path
@@ -50,7 +51,8 @@ def test_evaluate_writes_results_metrics_and_plots(trained_tiny, tmp_path, monke
     md = (tmp_path / "reports" / "results.md").read_text()
     assert "## scenario1" in md and "## scenario2" in md
     for model in models:
-        assert md.count(f"| {NAMES[model]} |") == 2 * 3  # 3 protocols, both scenarios
+        leaky = params.cv.runs_paper_leaky(model)  # its own row in the paper-leaky table
+        assert md.count(f"| {NAMES[model]} |") == 2 * (3 + leaky)  # 3 protocols, both scenarios
     for scenario in ("scenario1", "scenario2"):
         for model in models:
             folder = trained_tiny["models"] / scenario / model
@@ -62,7 +64,9 @@ def test_evaluate_writes_results_metrics_and_plots(trained_tiny, tmp_path, monke
             assert tb["ceiling_top1"]["mean"] >= tb["majority_top1"]["mean"]
             folds = pd.read_csv(folder / "folds.csv")
             seeds = training_seeds(params.cv, "time_block", model)
-            assert len(folds) == (seeds + 2) * params.cv.k and {"protocol", "seed", "fold", "test_top1"} <= set(folds.columns)
+            leaky_rows = seeds * params.cv.k if params.cv.runs_paper_leaky(model) else 0
+            assert len(folds) == (seeds + 2) * params.cv.k + leaky_rows
+            assert {"protocol", "seed", "fold", "test_top1"} <= set(folds.columns)
             assert tb["seeds"] == metrics["seeds"] == seeds and ("seed_sd" in tb["test_top1"]) == (seeds > 1)
             conf = pd.read_csv(folder / "confusion.csv")
             assert list(conf.columns) == ["actual", "predicted"]
@@ -213,3 +217,46 @@ def test_results_md_names_the_seeds_of_each_row(trained_tiny, tmp_path, monkeypa
     assert sum("(2 seeds)" in r for r in rows) == 2 * 2  # LSTM and Pointer time_block, both scenarios
     assert sum("(1 seed)" in r for r in rows) == len(rows) - 4
     assert "except Transformer (one seed: the training budget, `cv.one_seed`)" in md
+
+
+def test_paper_leaky_scores_stay_apart_from_the_honest_ones(trained_tiny, tmp_path, monkeypatch):
+    """metrics.json keeps the paper-leaky variant under its own key (never among `protocols`, never the
+    top-level score the registry reads); results.md shows it in its own table with what the leaks add."""
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", trained_tiny["uri"])
+    params = trained_tiny["params"]
+    run_evaluate(trained_tiny["models"], tmp_path / "reports", params)
+    md = (tmp_path / "reports" / "results.md").read_text()
+    honest_part, leaky_part = md.split("## The paper's protocol, leaks included")
+    assert "paper-leaky" not in honest_part  # never a row of the honest tables
+    gains = {}
+    for scenario in ("scenario1", "scenario2"):
+        for model in ("lstm", "transformer", "pointer"):
+            metrics = json.loads((trained_tiny["models"] / scenario / model / "metrics.json").read_text())
+            assert set(metrics["protocols"]) == {"time_block", "participant", "window"}
+            assert metrics["test_top1"] == metrics["protocols"]["time_block"]["test_top1"]["mean"]
+            if model == "pointer":
+                assert "paper_leaky" not in metrics
+                continue
+            leaky = metrics["paper_leaky"]
+            assert leaky["protocol"] == "time_block" and leaky["folds"] == params.cv.k
+            assert leaky["seeds"] == metrics["seeds"]  # the same seeds as the honest rows
+            assert leaky["ceiling_top1"] == metrics["protocols"]["time_block"]["ceiling_top1"]  # the same test windows
+            row = f"| {scenario} | {NAMES[model]} | time_block (paper-leaky) | {100 * leaky['test_top1']['mean']:.1f} ± "
+            assert row in leaky_part
+            gains[scenario, model] = 100 * (leaky["test_top1"]["mean"] - metrics["test_top1"])
+    sentence = next(line for line in leaky_part.splitlines() if line.startswith("The two leaks add"))
+    for (scenario, model), gain in gains.items():
+        assert f"{scenario} {NAMES[model]} {gain:+.1f} (" in sentence
+
+
+def test_the_registry_never_promotes_on_a_paper_leaky_score(repo, tmp_path, capsys):
+    """A params file that asks the registry to promote on the leaky variant is refused in one line."""
+    raw = yaml.safe_load((repo / "params.yaml").read_text())
+    raw["registry"]["promote_metric"] = "paper_leaky.test_top1"
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    with pytest.raises(GazemimicError, match="registry.promote_metric.*paper-leaky score.*never promotes"):
+        load_params(path)
+    raw["registry"]["promote_metric"] = "protocols.participant.test_top1"  # an honest nested key still goes
+    path.write_text(yaml.safe_dump(raw, sort_keys=False))
+    assert load_params(path).registry.promote_metric == "protocols.participant.test_top1"

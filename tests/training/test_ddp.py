@@ -27,7 +27,7 @@ TOP1_TOLERANCE = 0.10
 def _profile(repo: Path, tmp_path: Path, **train) -> Path:
     raw = yaml.safe_load((repo / "params.yaml").read_text())
     raw["windows"]["stride"] = 30
-    raw["cv"].update(k=2, protocols=["time_block"], seeds=1)  # one training seed: DDP is the subject
+    raw["cv"].update(k=2, protocols=["time_block"], seeds=1, paper_leaky=False)  # DDP is the subject: one seed, no variant
     raw["train"].update(max_epochs=3, patience=2, batch_size=64, **train)
     raw["machine"]["progress_bar"] = False
     path = tmp_path / f"params-{train.get('strategy', 'auto')}.yaml"

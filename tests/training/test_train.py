@@ -25,7 +25,8 @@ def test_every_original_window_is_tested_once_per_protocol(trained_tiny, scenari
         assert (counts == 1).all(), (protocol, seed)  # once per training seed
         windows = set(group["window"]) if windows is None else windows
         assert set(group["window"]) == windows  # the same original windows under every protocol
-    assert set(tested["protocol"]) == {"time_block", "participant", "window"}
+    leaky = {"time_block_paper_leaky"} if model in ("lstm", "transformer") else set()
+    assert set(tested["protocol"]) == {"time_block", "participant", "window"} | leaky
     # a fold never trains on what it tests
     for (protocol, seed, fold), group in preds.groupby(["protocol", "seed", "fold"]):
         assert not set(group.loc[group["split"] == "train", "window"]) & set(group.loc[group["split"] == "test", "window"])
@@ -52,13 +53,17 @@ def test_mlflow_runs_are_nested_by_fold_without_duplicates(trained_tiny):
     cv = trained_tiny["params"].cv
     k = cv.k
     # per model: a parent per protocol, k children each (under time_block k per training seed), one
-    # final run — nothing else
+    # final run, and for the paper's networks the paper-leaky variant's parent and time_block's children
+    # once more — nothing else
     models = ("lstm", "transformer", "pointer")  # the smoke training fixture trains all three
-    n_children = sum((training_seeds(cv, "time_block", m) + 2) * k for m in models)
-    assert len(runs) == len(models) * (3 + 1) + n_children
+    leaky = [m for m in models if cv.runs_paper_leaky(m)]
+    assert leaky == ["lstm", "transformer"]
+    n_children = sum((training_seeds(cv, "time_block", m) * (1 + (m in leaky)) + 2) * k for m in models)
+    n_parents = 3 * len(models) + len(leaky)
+    assert len(runs) == n_parents + len(models) + n_children
     parents = {r.info.run_id: r for r in runs if r.data.tags.get("kind") == "cv"}
     children = [r for r in runs if r.data.tags.get("kind") == "fold"]
-    assert len(parents) == 3 * len(models) and len(children) == n_children
+    assert len(parents) == n_parents and len(children) == n_children
     seeded = [c for c in children if c.data.tags["model"] == "lstm" and c.data.tags["protocol"] == "time_block"]
     assert sorted(c.data.tags["seed"] for c in seeded) == sorted(str(s) for s in range(cv.seeds) for _ in range(k))
     for child in children:
@@ -139,3 +144,40 @@ def test_restore_best_follows_its_mode(mode, best):
     assert cb.best_epoch == best and float(net.weight.detach()) == best
     with pytest.raises(ValueError, match="mode"):
         RestoreBest("score", mode="lowest")
+
+
+@pytest.mark.parametrize("model", ["lstm", "transformer"])
+def test_paper_leaky_is_time_block_with_its_leaks(trained_tiny, model):
+    """The paper-leaky variant fits the same folds, training parts and seeds as the honest time_block, and
+    its early stopping watched the test block: the restored weights score on the test block exactly
+    the best accuracy early stopping saw (the honest rows watch a validation part instead)."""
+    folder = trained_tiny["models"] / "scenario2" / model
+    preds = pd.read_parquet(folder / "predictions.parquet")
+    key = ["seed", "fold", "split", "window"]
+    honest = preds[preds["protocol"] == "time_block"][key].reset_index(drop=True)
+    leaky = preds[preds["protocol"] == "time_block_paper_leaky"][key].reset_index(drop=True)
+    pd.testing.assert_frame_equal(honest, leaky)
+    runs = json.loads((folder / "train.json").read_text())["runs"]
+    for fold in runs["time_block_paper_leaky"]["folds"]:
+        assert fold["monitor"] == "val_acc" and fold["val_windows"] == fold["test_windows"]
+        assert fold["best_val_acc"] == pytest.approx(fold["test_top1"], abs=1e-4)
+    honest_runs = {(f["seed"], f["fold"]): f for f in runs["time_block"]["folds"]}
+    assert all(f["train_windows"] == honest_runs[f["seed"], f["fold"]]["train_windows"] for f in runs["time_block_paper_leaky"]["folds"])
+
+
+def test_the_pointer_gets_no_paper_leaky_variant(trained_tiny):
+    preds = pd.read_parquet(trained_tiny["models"] / "scenario2" / "pointer" / "predictions.parquet", columns=["protocol"])
+    assert "time_block_paper_leaky" not in set(preds["protocol"])
+
+
+def test_a_given_scaler_is_used_as_it_is():
+    """The leaky variant's scaler (fitted on every window) is the one the fit uses, not one of its training part."""
+    from gazemimic.training.datamodule import FoldArrays, FoldDataModule, Scaler
+
+    rng = np.random.default_rng(0)
+    arrays = FoldArrays(rng.normal(size=(20, 30, 4)).astype(np.float32), np.zeros(20, np.int64),
+                        rng.normal(size=(5, 30, 4)).astype(np.float32), np.zeros(5, np.int64))
+    everything = Scaler.fit(np.concatenate([arrays.X_train, 10 + arrays.X_val]))
+    dm = FoldDataModule(arrays, batch_size=4, seed=0, scaler=everything)
+    assert dm.scaler is everything
+    assert not np.allclose(FoldDataModule(arrays, batch_size=4, seed=0).scaler.mean, everything.mean)

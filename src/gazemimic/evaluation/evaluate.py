@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gazemimic.config import Params
+from gazemimic.config import PAPER_LEAKY_KEY, PAPER_LEAKY_PROTOCOL, Params
 from gazemimic.errors import GazemimicError
 from gazemimic.evaluation.report import PROTOCOL_TITLES, _fmt, results_markdown, run_report, runs_reachable, scores_path
 
@@ -126,7 +126,9 @@ def _plot_confusion(path: Path, conf: np.ndarray, title: str) -> None:
     plt.close(fig)
 
 
-def evaluate_model(model_dir: Path, state, spec, params: Params) -> dict:
+def evaluate_model(model_dir: Path, state, spec, params: Params, model: str | None = None) -> dict:
+    """Every protocol's fold scores of one model's predictions (and, for the paper's networks under
+    `cv.paper_leaky`, the paper-leaky variant's as the protocol `time_block_paper_leaky`)."""
     import pandas as pd
 
     preds_path = model_dir / "predictions.parquet"
@@ -137,10 +139,13 @@ def evaluate_model(model_dir: Path, state, spec, params: Params) -> dict:
     result: dict = {"protocols": {}}
     fold_rows = []
     confusions: dict[str, np.ndarray] = {}
-    for protocol in params.cv.protocols:
+    model = model_dir.name if model is None else model
+    leaky = [PAPER_LEAKY_PROTOCOL] if params.cv.runs_paper_leaky(model) else []
+    for protocol in [*params.cv.protocols, *leaky]:
         mine = preds[preds["protocol"] == protocol]
         if mine.empty:
-            raise GazemimicError(f"{preds_path}: no predictions for protocol '{protocol}' (params cv.protocols changed: rerun train)")
+            raise GazemimicError(f"{preds_path}: no predictions for protocol '{protocol}' (params cv.protocols or "
+                                 "cv.paper_leaky changed: rerun train)")
         if "seed" not in mine.columns:
             raise GazemimicError(f"{preds_path}: predictions without a seed column (written by an older train: rerun train)")
         per_run: dict[tuple[int, int], dict] = {}
@@ -215,17 +220,21 @@ def evaluate_one(models_dir: Path, reports_dir: Path, params: Params, scenario: 
             raise GazemimicError(f"{scenario_file}: not found (scenario '{scenario}' in params data.scenarios_dir)")
         state = scene_state(load_scenario(scenario_file))
     model_dir = Path(models_dir) / scenario / model
-    result, fold_rows, confusions = evaluate_model(model_dir, state, spec, params)
+    result, fold_rows, confusions = evaluate_model(model_dir, state, spec, params, model)
     if not (model_dir / "train.json").exists():
         raise GazemimicError(f"{model_dir / 'train.json'}: not found (run the train stage first)")
     default = result["protocols"][params.cv.default]
     summaries = {p: {k: v for k, v in r.items() if k != "per_run"} for p, r in result["protocols"].items()}
+    # the leaky variant under its own key, never among the honest protocols (nothing may read it as one)
+    leaky = summaries.pop(PAPER_LEAKY_PROTOCOL, None)
+    extra = {PAPER_LEAKY_KEY: {"protocol": "time_block", **leaky}} if leaky is not None else {}
     metrics = {
         "scenario": scenario, "model": model, "default_protocol": params.cv.default, "seeds": default["seeds"],
         "test_top1": default["test_top1"]["mean"], "test_top2": default["test_top2"]["mean"],
         "test_top3": default["test_top3"]["mean"], "ceiling_top1": default["ceiling_top1"]["mean"],
         "top1_of_ceiling": default["top1_of_ceiling"]["mean"],
         "protocols": summaries,
+        **extra,
     }
     (model_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     pd.DataFrame(fold_rows).to_csv(model_dir / "folds.csv", index=False)
@@ -243,7 +252,7 @@ def evaluate_one(models_dir: Path, reports_dir: Path, params: Params, scenario: 
     handoff = scores_path(reports_dir, scenario, model)
     handoff.parent.mkdir(parents=True, exist_ok=True)
     handoff.write_text(json.dumps({"scenario": scenario, "model": model, "default_protocol": params.cv.default,
-                                   "protocols": summaries, "mlflow": mlflow_info}, indent=2) + "\n")
+                                   "protocols": summaries, **extra, "mlflow": mlflow_info}, indent=2) + "\n")
     return result
 
 

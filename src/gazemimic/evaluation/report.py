@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-from gazemimic.config import Params, read_json
+from gazemimic.config import PAPER_LEAKY_KEY, PAPER_LEAKY_PROTOCOL, Params, read_json
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.evaluate")
@@ -90,10 +90,40 @@ def results_markdown(all_results: dict, params: Params) -> str:
                     f"{_fmt(r['majority_top1'])} | {_fmt(r['lookup_top1'])} | {_fmt(r['heuristic_top1'])} | "
                     f"{_fmt(r['ceiling_top1'])} | {_fmt(r['ceiling_top3'])} | {_fmt(r['top1_of_ceiling'], pct=False)} |"
                 )
+    lines += _leaky_lines(all_results)
     lines += ["", "Protocols: " + "; ".join(f"`{p}` = {PROTOCOL_TITLES[p]}" for p in params.cv.protocols) + ".",
               "The paper reports (test top-1): scenario 1 LSTM 67.64%, Transformer 70.40%; scenario 2 LSTM 72.04%, "
               "Transformer 71.59% — on its private recordings, under its own folds.", ""]
     return "\n".join(lines)
+
+
+def _points(entry: dict) -> float:
+    return 100 * entry["mean"]
+
+
+def _leaky_lines(all_results: dict) -> list[str]:
+    """The paper-leaky rows, in a table of their own, and how many points the leaks add."""
+    leaky = {(s, m): res for s, per_model in all_results.items() for m, res in per_model.items() if PAPER_LEAKY_KEY in res}
+    if not leaky:
+        return []
+    lines = ["", "## The paper's protocol, leaks included (`time_block (paper-leaky)`; not comparable with the rows above)", "",
+             "What the predecessor code does, for the paper's networks: the same `time_block` folds, training parts, seeds and",
+             "epochs as the honest rows, but the scaler fitted on every window before splitting, and early stopping with the",
+             "best weights restored on the *test* block's accuracy (params.yaml `cv.paper_leaky`). The registry never promotes",
+             "on these scores.", "",
+             "| Scenario | Neural network | Protocol | Top 1 | Top 1 seed SD | Top 2 | Top 3 | Heuristic top 1 | Ceiling top 1 | of ceiling |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    gains = []
+    for (scenario, model), res in leaky.items():
+        r, honest = res[PAPER_LEAKY_KEY], res["protocols"]["time_block"]
+        lines.append(f"| {scenario} | {display_name(model)} | time_block (paper-leaky) | {_fmt(r['test_top1'])} | {_seed_sd(r)} | "
+                     f"{_fmt(r['test_top2'])} | {_fmt(r['test_top3'])} | {_fmt(r['heuristic_top1'])} | "
+                     f"{_fmt(r['ceiling_top1'])} | {_fmt(r['top1_of_ceiling'], pct=False)} |")
+        gain = _points(r["test_top1"]) - _points(honest["test_top1"])
+        gains.append(f"{scenario} {display_name(model)} {gain:+.1f} ({_points(honest['test_top1']):.1f} -> "
+                     f"{_points(r['test_top1']):.1f}; heuristic {_points(honest['heuristic_top1']):.1f})")
+    lines += ["", "The two leaks add, in test top-1 points over the honest `time_block` rows: " + "; ".join(gains) + "."]
+    return lines
 
 
 def load_scores(reports_dir: Path, params: Params, models: tuple[str, ...] | list[str] | None = None) -> dict:
@@ -115,6 +145,10 @@ def load_scores(reports_dir: Path, params: Params, models: tuple[str, ...] | lis
             for protocol in params.cv.protocols:
                 if protocol not in scores["protocols"]:
                     raise GazemimicError(f"{path}: no scores for protocol '{protocol}' (params cv.protocols changed: {rerun})")
+            if params.cv.runs_paper_leaky(model) and not isinstance(scores.get(PAPER_LEAKY_KEY), dict):
+                raise GazemimicError(f"{path}: no paper-leaky scores (params cv.paper_leaky changed: {rerun})")
+            if not params.cv.runs_paper_leaky(model):
+                scores.pop(PAPER_LEAKY_KEY, None)  # cv.paper_leaky switched off: not shown
             out[scenario][model] = scores
     return out
 
@@ -150,7 +184,8 @@ def _log_report(scores: dict, results_md: Path, params: Params) -> None:
     from gazemimic.training import tracking
 
     info = scores.get("mlflow") or {}
-    parents = {p: r for p, r in (info.get("parents") or {}).items() if p in params.cv.protocols}
+    shown = [*params.cv.protocols, PAPER_LEAKY_PROTOCOL]
+    parents = {p: r for p, r in (info.get("parents") or {}).items() if p in shown}
     if not info.get("logged") or not parents:
         return  # its evaluate stage already said why (no runs, or not in this tracking store)
     client = tracking.client(_with_credentials(info["tracking_uri"]))

@@ -53,12 +53,17 @@ class FoldArrays:
 
 
 class FoldDataModule(L.LightningDataModule):
-    def __init__(self, arrays: FoldArrays, *, batch_size: int, seed: int, scale: bool = True) -> None:
+    def __init__(self, arrays: FoldArrays, *, batch_size: int, seed: int, scale: bool = True,
+                 scaler: Scaler | None = None) -> None:
+        """`scaler` given: used as it is instead of one fitted here (only the paper-leaky variant does,
+        with one fitted on every window)."""
         super().__init__()
         self.arrays = arrays
         self.batch_size = batch_size
         self.seed = seed
-        self.scaler = Scaler.fit(arrays.X_train) if scale else Scaler.identity(arrays.X_train.shape[-1])
+        if scaler is None:
+            scaler = Scaler.fit(arrays.X_train) if scale else Scaler.identity(arrays.X_train.shape[-1])
+        self.scaler = scaler
 
     def _dataset(self, X: np.ndarray, y: np.ndarray) -> TensorDataset:
         target = y.astype(np.float32) if y.ndim == 2 else y.astype(np.int64)

@@ -8,6 +8,11 @@ is one run per fold, not two). The final model is fit on all windows and saved w
 is ended FINISHED, or FAILED (KILLED on an interrupt) when its part raises; each carries MLflow's
 `mlflow.source.git.commit` tag.
 
+With `cv.paper_leaky` the LSTM and the Transformer also run the predecessor code's protocol as its own
+labelled variant (`time_block_paper_leaky`): the same time_block folds, training parts, seeds and epochs,
+but the scaler fitted on every window before splitting and early stopping (with the best weights
+restored) on the test block's accuracy. Its scores show what those two leaks add; nothing promotes on them.
+
 Under `train.strategy: ddp`, Lightning starts the other ranks as copies of this command: every rank
 walks the same folds in lockstep (each fit is one distributed fit, its epoch metrics synced, so early
 stopping and the best-weights restore decide alike everywhere), and only global rank 0 creates MLflow
@@ -189,8 +194,10 @@ def mlflow_run(client, exp_id: str, name: str, tags: dict[str, str], params: dic
     client.set_terminated(run_id, "FINISHED")
 
 
-def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: int, logger=None, layout: dict | None = None):
-    """One Lightning fit; returns (module with the best validation weights, scaler, info)."""
+def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: int, logger=None, layout: dict | None = None,
+            scaler=None):
+    """One Lightning fit; returns (module with the best validation weights, scaler, info). `scaler`:
+    a fitted one to use instead of fitting on the training part (the paper-leaky variant only)."""
     import lightning as L
     import torch
     from lightning.pytorch.callbacks import EarlyStopping
@@ -229,7 +236,8 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
         log_every_n_steps=1,
     )
     # batch_size is the global batch: each of the world's processes takes its share
-    dm = FoldDataModule(arrays, batch_size=max(1, fit.batch_size // trainer.world_size), seed=seed, scale=not pointer)
+    dm = FoldDataModule(arrays, batch_size=max(1, fit.batch_size // trainer.world_size), seed=seed, scale=not pointer,
+                        scaler=scaler)
     started = time.perf_counter()
     with _dependency_warnings_quiet():
         trainer.fit(module, datamodule=dm)
@@ -283,7 +291,9 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
     from tqdm import tqdm
 
     from gazemimic.data.scenario import load_scenario
+    from gazemimic.config import PAPER_LEAKY_PROTOCOL
     from gazemimic.training import tracking
+    from gazemimic.training.datamodule import FoldArrays, Scaler
     from gazemimic.training.module import predict_proba
     from gazemimic.training.splits import final_split, make_folds
 
@@ -332,9 +342,21 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
     def logger_for(run_id: str | None):
         return MLFlowLogger(tracking_uri=uri, run_id=run_id) if run_id is not None else None
 
-    for protocol in cv.protocols:
-        folds = make_folds(protocol, data.participant, data.end_step, data.label, k=cv.k, seed=cv.seed, **split_kw)
-        n_seeds = training_seeds(cv, protocol, model_name)
+    def leaky_part(fold, *, seed: int, protocol: str):
+        # the predecessor code's protocol: the same training part, but the *test* block is what early
+        # stopping watches and whose best epoch's weights are restored (no validation part is used)
+        arrays, n_aug = fold_arrays(data, fold, n_classes, seed=seed, protocol="time_block", window=params.windows.length)
+        return FoldArrays(arrays.X_train, arrays.y_train, data.X[fold.test], data.label[fold.test]), n_aug
+
+    # (protocol, folds protocol, training part, scaler): the honest protocols, then the paper-leaky variant,
+    # whose scaler is fitted on every window before any split (the predecessor code's other leak)
+    plan = [(p, p, training_part, None) for p in cv.protocols]
+    if cv.runs_paper_leaky(model_name):
+        plan.append((PAPER_LEAKY_PROTOCOL, "time_block", leaky_part, Scaler.fit(data.X)))
+    for protocol, fold_protocol, part, fixed_scaler in plan:
+        folds = make_folds(fold_protocol, data.participant, data.end_step, data.label, k=cv.k, seed=cv.seed, **split_kw)
+        # same folds and seeds as the honest protocol it copies
+        n_seeds = training_seeds(cv, fold_protocol, model_name)
         with mlflow_run(client, exp_id, f"{model_name}-{protocol}",
                         {"model": model_name, "protocol": protocol, "scenario": sc.name, "kind": "cv", **source},
                         {**section_params, **provenance, "protocol": protocol, "seeds": str(n_seeds)}) as parent:
@@ -346,9 +368,9 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
                 name = f"{model_name}-{protocol}-fold{fold.index}" + (f"-seed{s}" if s else "")
                 with mlflow_run(client, exp_id, name, tags) as child:
                     # the training part is the fold's whatever the seed: only the fit's seed varies
-                    arrays, n_aug = training_part(fold, seed=cv.seed + fold.index, protocol=protocol)
+                    arrays, n_aug = part(fold, seed=cv.seed + fold.index, protocol=fold_protocol)
                     module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=fit_seed(params, fold.index, s),
-                                                   logger=logger_for(child), layout=layout)
+                                                   logger=logger_for(child), layout=layout, scaler=fixed_scaler)
                 for split, idx in (("test", fold.test), ("train", fold.train)):
                     proba = predict_proba(module, scaler.transform(data.X[idx]))
                     rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
