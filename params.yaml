@@ -51,7 +51,11 @@ ingest:
 # How a run uses this machine and what it prints, never what it computes: no stage tracks this
 # section, so changing it reruns nothing.
 machine:
-  threads: 0                # torch intra-op threads on CPU (0 = torch's default)
+  # torch intra-op threads on CPU (0 = torch's default, one per core). 1: the models are small, and
+  # torch's OpenMP threads spin-wait for each other, so one other busy process on the 2 cores makes
+  # 2 threads catastrophic (measured, one fit side by side, scenario2 time_block fold 0, while another
+  # training ran: LSTM 10 s with 1 thread against 286 s with 2, the pointer 26 s against 338 s).
+  threads: 1
   progress_bar: true
 
 frames:
