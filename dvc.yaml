@@ -8,6 +8,7 @@ stages:
       deps:
         - ${data.scenarios_dir}/${item}.yaml
         - src/gazemimic/data/simulate.py
+        - src/gazemimic/data/race.py
         - src/gazemimic/data/scene.py
         - src/gazemimic/data/scenario.py
       params:

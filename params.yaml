@@ -23,6 +23,10 @@ simulate:
   participants: 41          # as in the paper's study
   seed: 7
   damaged_files: true       # each study carries a deterministic handful of damaged logs
+  # how participants choose what to look at: salience (a softmax over salience at every re-decision, the
+  # default) or race (a leaky competing-accumulator race; gazemimic/data/race.py). The robustness stages
+  # simulate the other account themselves (robustness.behaviours)
+  behaviour: salience
 
 ingest:
   # More than this share of quarantined files fails the stage (a sign the profile is wrong).

@@ -20,6 +20,7 @@ log = logging.getLogger("gazemimic")
 
 Handler = Callable[[argparse.Namespace], int | None]
 MODEL_CHOICES = ("lstm", "transformer", "pointer")  # gazemimic.config.ModelChoice (no torch import here)
+BEHAVIOUR_CHOICES = ("salience", "race")  # gazemimic.data.simulate.BEHAVIOURS, simulate.behaviour in params
 
 
 def number(kind: type, *, low: float | None = None, high: float | None = None, low_open: bool = False):
@@ -72,6 +73,7 @@ def _cmd_simulate(args: argparse.Namespace) -> None:
         participants=args.participants if args.participants is not None else params.simulate.participants,
         seed=args.seed if args.seed is not None else params.simulate.seed,
         damaged_files=params.simulate.damaged_files,
+        behaviour=args.behaviour if args.behaviour is not None else params.simulate.behaviour,
     )
 
 
@@ -300,6 +302,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--participants", type=number(int, low=1, high=999), help="number of participants (default: params simulate.participants)")
     p.add_argument("--seed", type=number(int, low=0, high=2**32 - 1), help="random seed (default: params simulate.seed)")
     p.add_argument("--out", required=True, help="output folder for P01.csv ..., P01.json ..., truth.parquet")
+    p.add_argument("--behaviour", choices=list(BEHAVIOUR_CHOICES),
+                   help="how participants choose what to look at: salience (a softmax over salience) or race (a "
+                   "leaky competing-accumulator race) (default: params simulate.behaviour)")
 
     p = add("ingest", _cmd_ingest, "validate raw head-tracking logs into samples.parquet")
     p.add_argument("--input", required=True, help="folder of *.csv, *.txt, *.csv.gz logs, one per participant")

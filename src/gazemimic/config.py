@@ -118,6 +118,9 @@ class SimulateParams(_Section):
     participants: int = Field(41, ge=1, le=999)
     seed: int = 7
     damaged_files: bool = True
+    # how a simulated participant chooses what to look at: a softmax over salience (gazemimic.data.simulate)
+    # or a leaky competing-accumulator race (gazemimic.data.race)
+    behaviour: Literal["salience", "race"] = "salience"
 
 
 class FramesParams(_Section):

@@ -8,6 +8,12 @@ gaze target (the eyes cover the rest, the paper's missing-pupils problem), and b
 session. The recording then looks like a Unity logger on a Quest 2: 72/90/120 Hz with jitter, dropped
 frames, sensor noise, a heading offset, euler angles in [0, 360), and a few deterministically damaged
 files. Same seed, same bytes.
+
+That choice (`simulate.behaviour: salience`, the default) is one account of human attention: a
+softmax over salience re-drawn whenever something changes, with a drawn latency. `behaviour: race`
+(`gazemimic.data.race`) replaces only the attention by a leaky competing-accumulator race, in which the
+latency emerges from the race; everything from the head onwards is the same code. The robustness
+stages (`reports/robustness.md`) train and score the models on both.
 """
 
 from __future__ import annotations
@@ -22,6 +28,7 @@ import numpy as np
 
 from gazemimic.data.scenario import ACTION_CODES, load_scenario
 from gazemimic.data.scene import SceneState, scene_state
+from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.simulate")
 
@@ -31,6 +38,8 @@ REST = -1  # attention index for "resting direction / looking around"
 LOG_COLUMNS = ("time_s", "yaw_deg", "pitch_deg", "roll_deg", "tracked")
 
 DAMAGE_KINDS = ("truncated_last_line", "duplicated_timestamps", "lost_tracking", "missing_yaw_column")
+
+BEHAVIOURS = ("salience", "race")  # simulate.behaviour: how a participant chooses what to look at
 
 
 @dataclass(frozen=True)
@@ -335,21 +344,46 @@ def truncate_last_line(data: bytes) -> bytes:
 # --- the stage -------------------------------------------------------------------------------------------------
 
 
-def simulate_participant(state: SceneState, sal: Salience, tr: Traits, rng: np.random.Generator):
-    target, gaze = attend(state, sal, tr, rng)
+def follow_gaze(state: SceneState, gaze: np.ndarray, tr: Traits, rng: np.random.Generator):
+    """The head and the logger after the attention: (truth yaw per step, recording)."""
     plan = plan_head(gaze, tr, state.scenario.step_s, rng)
     rec, drift_seed = record(plan, tr, state.scenario.duration_s, rng)
-    return target, truth_yaw(plan, state.time_s, int(drift_seed[0])), rec
+    return truth_yaw(plan, state.time_s, int(drift_seed[0])), rec
 
 
-def run_simulate(scenario_path: Path, out: Path, *, participants: int, seed: int, damaged_files: bool = True) -> Path:
+def simulate_participant(state: SceneState, sal: Salience, tr: Traits, rng: np.random.Generator):
+    target, gaze = attend(state, sal, tr, rng)
+    yaw, rec = follow_gaze(state, gaze, tr, rng)
+    return target, yaw, rec
+
+
+def race_stream(seed: int, scenario_key: int, index: int) -> np.random.Generator:
+    """The race account's own stream of one participant (its traits and its accumulator noise): the
+    participant's main stream, which draws the body and drives the head and the logger, is untouched."""
+    return np.random.default_rng([seed, scenario_key, index, 1])
+
+
+def check_behaviour(behaviour: str) -> str:
+    if behaviour not in BEHAVIOURS:
+        raise GazemimicError(f"simulate behaviour '{behaviour}': must be one of {', '.join(BEHAVIOURS)}")
+    return behaviour
+
+
+def run_simulate(scenario_path: Path, out: Path, *, participants: int, seed: int, damaged_files: bool = True,
+                 behaviour: str = "salience") -> Path:
     import pyarrow as pa
     import pyarrow.parquet as pq
     from tqdm import tqdm
 
+    check_behaviour(behaviour)
     sc = load_scenario(scenario_path)
     state = scene_state(sc)
-    sal = salience(state)
+    if behaviour == "race":
+        from gazemimic.data import race
+
+        evidence = race.evidence(state)
+    else:
+        sal = salience(state)
     key = _scenario_key(sc.name)
     out.mkdir(parents=True, exist_ok=True)
     for stale in [*out.glob("P*.csv"), *out.glob("P*.json")]:
@@ -358,11 +392,19 @@ def run_simulate(scenario_path: Path, out: Path, *, participants: int, seed: int
     damaged = choose_damage(ids, seed, key) if damaged_files else {}
     truth_cols: dict[str, list] = {"participant": [], "step": [], "time_s": [], "target": [], "yaw_deg": []}
     names = [*state.entity_ids, "rest"]
-    log.info("simulating %d participants of %s (%d steps), seed %d", participants, sc.name, state.n_steps, seed)
+    log.info("simulating %d participants of %s (%d steps), seed %d, behaviour %s", participants, sc.name, state.n_steps,
+             seed, behaviour)
     for i in tqdm(range(participants), desc=f"simulate {sc.name}", unit="participant", leave=False):
         rng = np.random.default_rng([seed, key, i])
         tr = draw_traits(rng, i)
-        target, yaw, rec = simulate_participant(state, sal, tr, rng)
+        if behaviour == "race":
+            own = race_stream(seed, key, i)
+            race_traits = race.draw_race_traits(own, tr)
+            target, gaze = race.attend(state, evidence, race_traits, own)
+            yaw, rec = follow_gaze(state, gaze, tr, rng)
+            log.debug("%s race: %s", tr.participant, {k: v for k, v in asdict(race_traits).items() if k != "body"})
+        else:
+            target, yaw, rec = simulate_participant(state, sal, tr, rng)
         kind = damaged.get(tr.participant)
         if kind:
             rec = damage(rec, kind, rng)
@@ -389,6 +431,8 @@ def run_simulate(scenario_path: Path, out: Path, *, participants: int, seed: int
     pq.write_table(table, out / "truth.parquet")
     study = {"scenario": sc.name, "participants": participants, "seed": seed, "log_columns": list(LOG_COLUMNS),
              "damaged": dict(sorted(damaged.items()))}
+    if behaviour != "salience":  # no key = salience: a default study's study.json stays as it always was
+        study["behaviour"] = behaviour
     (out / "study.json").write_text(json.dumps(study, indent=2) + "\n")
     log.info("wrote %d logs to %s (damaged: %s)", participants, out, ", ".join(f"{k} {v}" for k, v in sorted(damaged.items())) or "none")
     return out
