@@ -271,6 +271,63 @@ stages:
       metrics:
         - models/transfer.json
 
+  # the models again on a study simulated under another account of attention (robustness.behaviours:
+  # race), with its own seed: simulate, ingest, frames, augment and the time_block folds of
+  # robustness.models with the train stage's settings, in-process (no MLflow runs, no final fit)
+  robustness:
+    matrix:
+      scenario: ${scenarios}
+      behaviour: ${robustness.behaviours}
+    cmd: >-
+      gazemimic robustness --scenario ${data.scenarios_dir}/${item.scenario}.yaml --behaviour ${item.behaviour}
+      --data data/robustness/${item.scenario}-${item.behaviour} --out models/robustness/${item.scenario}-${item.behaviour}
+    deps:
+      - ${data.scenarios_dir}/${item.scenario}.yaml
+      - src/gazemimic/data
+      - src/gazemimic/training
+      - src/gazemimic/models
+      - src/gazemimic/evaluation/robustness.py
+      - src/gazemimic/evaluation/evaluate.py
+      - src/gazemimic/evaluation/baselines.py
+      - src/gazemimic/evaluation/metrics.py
+      - src/gazemimic/evaluation/report.py
+    params:
+      - simulate.participants
+      - simulate.damaged_files
+      - robustness.seed
+      - robustness.participants
+      - robustness.models
+      - ingest
+      - frames
+      - windows
+      - augment
+      - cv
+      - train
+      - labels.${item.scenario}
+    outs:
+      - data/robustness/${item.scenario}-${item.behaviour}
+      - models/robustness/${item.scenario}-${item.behaviour}
+
+  # per scenario, the salience scores of the main pipeline (the evaluate stages' handoffs) beside the
+  # robustness studies' (one stage while robustness.behaviours is [race], none when it is [])
+  robustness-report:
+    foreach: ${robustness.behaviours}
+    do:
+      cmd: >-
+        gazemimic robustness-report --dir models/robustness --scores reports/scores
+        --report reports/robustness.md --metrics models/robustness.json
+      deps:
+        - models/robustness
+        - reports/scores
+        - src/gazemimic/evaluation/robustness.py
+      params:
+        - scenarios
+        - robustness
+      outs:
+        - reports/robustness.md
+      metrics:
+        - models/robustness.json
+
   # every exported model of params (through the export stages' manifests, each checked against its
   # files) as a version of gazemimic-<scenario>; champion/challenger moved on registry.promote_metric
   # (in a `dvc exp run`, challenger at most: `gazemimic register --promote` moves the champion).

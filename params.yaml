@@ -10,6 +10,17 @@ transfer:
   models: [pointer]
 replay:
   model: pointer            # whose gaze the replay video draws (and, for the pointer, what it attends to)
+robustness:
+  # Every score above comes from participants who choose by a softmax over salience (simulate.behaviour),
+  # which the pointer resembles. The stages robustness@<scenario>-<behaviour> simulate a study of each
+  # scenario under another account of attention (race: a leaky competing-accumulator race,
+  # gazemimic/data/race.py), ingest, frame and augment it, and train these models under time_block only
+  # with the settings below (cv, train); robustness-report puts them beside the salience scores in
+  # reports/robustness.md and models/robustness.json. [] = no robustness stages
+  behaviours: [race]
+  seed: 11                  # the robustness study's own simulation seed
+  participants: null        # null = simulate.participants
+  models: [lstm, pointer]   # each must be in `models`
 
 data:
   scenarios_dir: data/scenarios

@@ -77,9 +77,12 @@ def repo_copy(tmp_path) -> Path:
 
 
 def with_models(raw: dict, models: list[str]) -> dict:
-    """A raw params mapping with `models` and the settings that must name one of them (replay, transfer)."""
+    """A raw params mapping with `models` and the settings that must name one of them (replay, transfer,
+    robustness: the models of robustness.models that are trained, else the first one)."""
+    robust = {**raw.get("robustness", {})}
+    robust["models"] = [m for m in robust.get("models", ["lstm", "pointer"]) if m in models] or models[:1]
     return {**raw, "models": models, "replay": {"model": "pointer" if "pointer" in models else models[0]},
-            "transfer": {"models": [m for m in models if m == "pointer"]}}
+            "transfer": {"models": [m for m in models if m == "pointer"]}, "robustness": robust}
 
 
 def tiny_training_params(params: Params, **train) -> Params:

@@ -36,7 +36,8 @@ PER_MODEL = ("train", "evaluate", "export", "responses")
 ROOT_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "constraints.txt", "README.md")
 
 
-def _pipeline_copy(root: Path, scenarios: list[str], models: list[str] | None, *, with_src: bool = False) -> Path:
+def _pipeline_copy(root: Path, scenarios: list[str], models: list[str] | None, *, with_src: bool = False,
+                   behaviours: list[str] | None = None) -> Path:
     """dvc.yaml, params.yaml (with these lists) and data/scenarios in a fresh git + DVC repo."""
     from dvc.repo import Repo
 
@@ -52,6 +53,8 @@ def _pipeline_copy(root: Path, scenarios: list[str], models: list[str] | None, *
     raw["scenarios"] = scenarios
     if models is not None:  # with what a lab sets beside them (the params check refuses a mismatch)
         raw = with_models(raw, models)
+    if behaviours is not None:
+        raw["robustness"]["behaviours"] = behaviours
     from gazemimic.config import Params
 
     Params.model_validate(raw)
@@ -93,17 +96,21 @@ def _mentions(path: str, name: str) -> bool:
 
 
 CASES = [
-    (["scenario2"], None),  # the repository's models list
-    (["scenario2"], ["lstm"]),
-    (["scenario1", "scenario2"], ["lstm", "transformer"]),
+    (["scenario2"], None, None),  # the repository's models list
+    (["scenario2"], ["lstm"], None),
+    (["scenario1", "scenario2"], ["lstm", "transformer"], None),
+    (["scenario1", "scenario2"], None, []),  # no robustness study
 ]
 
 
-@pytest.mark.parametrize(("scenarios", "models"), CASES, ids=["scenario2-all-models", "scenario2-lstm", "both-two-models"])
-def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models):
-    root = _pipeline_copy(tmp_path / "repo", scenarios, models)
+@pytest.mark.parametrize(("scenarios", "models", "behaviours"), CASES,
+                         ids=["scenario2-all-models", "scenario2-lstm", "both-two-models", "both-no-robustness"])
+def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models, behaviours):
+    root = _pipeline_copy(tmp_path / "repo", scenarios, models, behaviours=behaviours)
     if models is None:
         models = yaml.safe_load((REPO / "params.yaml").read_text())["models"]
+    raw = yaml.safe_load((root / "params.yaml").read_text())
+    behaviours, robust_models = raw["robustness"]["behaviours"], raw["robustness"]["models"]
     stages, upstream = _load(root)
     pairs = list(product(scenarios, models))
 
@@ -149,6 +156,19 @@ def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models):
     transfers = {n for n in stages if n.startswith("transfer@")}
     assert transfers == ({f"transfer@pointer-{a}-{b}" for a, b in product(scenarios, scenarios)} if "pointer" in models else set())
     assert ("transfer-report@pointer" in stages) == ("pointer" in models)
+    # the robustness studies: one per scenario and other behaviour, then one report beside the salience
+    # scores of the evaluate stages (none of it when robustness.behaviours is [])
+    robust = {n for n in stages if n.startswith("robustness@")}
+    assert robust == {f"robustness@{s}-{b}" for s, b in product(scenarios, behaviours)}
+    assert {n for n in stages if n.startswith("robustness-report@")} == {f"robustness-report@{b}" for b in behaviours}
+    for b in behaviours:
+        assert upstream[f"robustness-report@{b}"] == robust | {f"evaluate@{s}-{m}" for s, m in pairs}
+        assert {"models/robustness", "reports/scores"} <= set(_paths(stages[f"robustness-report@{b}"])[0])
+        assert set(_paths(stages[f"robustness-report@{b}"])[1]) == {"reports/robustness.md", "models/robustness.json"}
+        for s in scenarios:
+            assert set(_paths(stages[f"robustness@{s}-{b}"])[1]) == {f"data/robustness/{s}-{b}", f"models/robustness/{s}-{b}"}
+            assert upstream[f"robustness@{s}-{b}"] == set()  # it simulates its own study
+    assert set(robust_models) <= set(models)
 
 
 def test_stage_commands_match_the_cli_and_the_handoff_paths(tmp_path):
@@ -181,6 +201,17 @@ def test_stage_commands_match_the_cli_and_the_handoff_paths(tmp_path):
     assert {"scenarios", "models", "registry"} <= params
     params = {p for d in stages["results"].deps if d.def_path == "params.yaml" for p in d.params}
     assert {"scenarios", "models", "cv.protocols"} <= params
+    # the robustness study writes where its report reads, from the scores folder the evaluate stages write
+    args = parse("robustness@scenario2-race")
+    assert (args.command, args.behaviour, args.scenario) == ("robustness", "race", "data/scenarios/scenario2.yaml")
+    assert {args.data, args.out} == set(_paths(stages["robustness@scenario2-race"])[1])
+    args = parse("robustness-report@race")
+    assert args.command == "robustness-report" and args.dir == PurePosixPath(parse("robustness@scenario2-race").out).parent.as_posix()
+    assert (Path(args.scores) == Path(parse("evaluate@scenario2-lstm").reports) / "scores"
+            and args.scores in _paths(stages["robustness-report@race"])[0])
+    assert {args.report, args.metrics} == set(_paths(stages["robustness-report@race"])[1])
+    params = {p for d in stages["robustness@scenario2-race"].deps if d.def_path == "params.yaml" for p in d.params}
+    assert {"robustness.seed", "robustness.models", "cv", "train", "simulate.participants"} <= params
 
 
 SHIM = '''\
@@ -243,10 +274,14 @@ def test_dvc_repro_reruns_the_aggregates_only_when_a_handoff_changes(tmp_path):
     # always_changed (DVC cannot see the MLflow store it writes to) and a no-op while nothing changed
     assert repro() == ["register"]
 
-    # one model's scores change: `results` reruns; its export reruns (metrics.json) but writes the same
-    # files, so its manifest and `register` stay
+    # one model's scores change: `results` and the robustness report (the LSTM's salience scores) rerun;
+    # its export reruns (metrics.json) but writes the same files, so its manifest and `register` stay
     assert repro("-f", "-s", "evaluate@scenario2-lstm", round_="1") == ["evaluate@scenario2-lstm"]
-    assert sorted(repro()) == ["export@scenario2-lstm", "register", "results"]
+    assert sorted(repro()) == ["export@scenario2-lstm", "register", "results", "robustness-report@race"]
+
+    # the robustness study changes: only its report reruns
+    assert repro("-f", "-s", "robustness@scenario2-race", round_="1") == ["robustness@scenario2-race"]
+    assert sorted(repro()) == ["register", "robustness-report@race"]
 
     # one export changes: `register` reruns (and the model's responses), `results` does not; the stand-in
     # writes the same registry.json, so `package` stays

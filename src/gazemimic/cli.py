@@ -143,6 +143,18 @@ def _cmd_transfer_report(args: argparse.Namespace) -> None:
     run_transfer_report(Path(args.dir), Path(args.report), Path(args.metrics), _params(args))
 
 
+def _cmd_robustness(args: argparse.Namespace) -> None:
+    from gazemimic.evaluation.robustness import run_robustness
+
+    run_robustness(Path(args.scenario), args.behaviour, Path(args.data), Path(args.out), _params(args))
+
+
+def _cmd_robustness_report(args: argparse.Namespace) -> None:
+    from gazemimic.evaluation.robustness import run_robustness_report
+
+    run_robustness_report(Path(args.dir), Path(args.scores), Path(args.report), Path(args.metrics), _params(args))
+
+
 def _cmd_model_info(args: argparse.Namespace) -> None:
     import json
 
@@ -396,6 +408,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--dir", default="models/transfer", help="folder of <from>-<to>/transfer.json (default: %(default)s)")
     p.add_argument("--report", default="reports/transfer.md", help="Markdown table (default: %(default)s)")
     p.add_argument("--metrics", default="models/transfer.json", help="DVC metrics file (default: %(default)s)")
+
+    p = add("robustness", _cmd_robustness, "simulate a study under another account of attention and cross-validate "
+            "params robustness.models on it under time_block (no MLflow, no final fit)")
+    p.add_argument("--scenario", required=True, help="scenario YAML")
+    p.add_argument("--behaviour", required=True, choices=[b for b in BEHAVIOUR_CHOICES if b != "salience"],
+                   help="the account of attention of the simulated participants")
+    p.add_argument("--data", required=True, help="folder for the study's raw/, interim/, processed/ (summary.json with the "
+                   "consensus ceiling) and augment/, e.g. data/robustness/scenario2-race")
+    p.add_argument("--out", required=True, help="folder for scores.json and <model>/predictions.parquet, folds.csv, e.g. "
+                   "models/robustness/scenario2-race")
+
+    p = add("robustness-report", _cmd_robustness_report, "the salience scores beside the robustness studies': "
+            "Markdown table and DVC metrics")
+    p.add_argument("--dir", default="models/robustness", help="folder of <scenario>-<behaviour>/scores.json (default: %(default)s)")
+    p.add_argument("--scores", default="reports/scores", help="folder of the evaluate stages' <scenario>-<model>.json "
+                   "(the salience scores; default: %(default)s)")
+    p.add_argument("--report", default="reports/robustness.md", help="Markdown table (default: %(default)s)")
+    p.add_argument("--metrics", default="models/robustness.json", help="DVC metrics file (default: %(default)s)")
 
     p = add("model-card", _cmd_model_card, "print an exported model's card as markdown")
     p.add_argument("onnx", help="model.onnx (its model.json beside it is read and its sha256 checked)")

@@ -288,6 +288,21 @@ class TransferParams(_Section):
     models: list[Literal["pointer"]] = Field(["pointer"], max_length=1)
 
 
+class RobustnessParams(_Section):
+    """`robustness`: the models trained and scored again on a study simulated under another account of
+    attention (stages robustness@<scenario>-<behaviour>, then robustness-report: reports/robustness.md
+    beside the main pipeline's salience scores). `behaviours: []` runs none of it."""
+
+    # the other accounts of attention (the main pipeline's study is simulate.behaviour's); one at most:
+    # its report is one file
+    behaviours: list[Literal["race"]] = Field(["race"], max_length=1)
+    seed: int = Field(11, ge=0, le=2**32 - 1)  # the robustness study's own simulation seed
+    participants: int | None = Field(None, ge=1, le=999)  # None: simulate.participants
+    # trained under time_block with the main pipeline's settings; each must be in `models` (its salience
+    # scores come from the evaluate stages)
+    models: list[ModelChoice] = Field(["lstm", "pointer"], min_length=1)
+
+
 class Params(_Section):
     seed: int = 7
     scenarios: list[str] = Field(min_length=1)
@@ -295,6 +310,7 @@ class Params(_Section):
     models: list[ModelChoice] = Field(["lstm", "transformer", "pointer"], min_length=1)
     transfer: TransferParams = TransferParams()
     replay: ReplayParams = ReplayParams()
+    robustness: RobustnessParams = RobustnessParams()
     data: DataParams = DataParams()
     simulate: SimulateParams = SimulateParams()
     ingest: IngestParams
@@ -321,6 +337,13 @@ class Params(_Section):
         untrained = [m for m in self.transfer.models if m not in self.models]
         if untrained:
             raise ValueError(f"transfer.models {untrained} must also be in models {self.models} (set transfer.models: [])")
+        robust = self.robustness.models
+        if len(set(robust)) != len(robust):
+            raise ValueError(f"robustness.models lists an entry twice: {robust}")
+        untrained = [m for m in robust if m not in self.models]
+        if untrained:
+            raise ValueError(f"robustness.models {untrained} must also be in models {self.models}: their salience "
+                             "scores come from the evaluate stages")
         return self
 
     def label_spec(self, scenario: str) -> LabelSpec:

@@ -168,3 +168,27 @@ def test_race_study_ceiling_and_classes_are_in_the_band(tmp_path, repo, params):
         shares = counts / counts.sum()
         assert 0.60 <= summary["consensus_ceiling"] <= 0.85, (name, summary["consensus_ceiling"])
         assert shares.min() >= 0.02 and shares.max() <= 0.50, (name, shares.round(3).tolist())
+
+
+def test_the_cli_takes_the_behaviour_from_params_or_the_flag(tmp_path, repo, capsys):
+    import yaml
+
+    from gazemimic.cli import main
+
+    scenario = str(repo / "data/scenarios/scenario2.yaml")
+    raw = yaml.safe_load((repo / "params.yaml").read_text())
+    assert raw["simulate"]["behaviour"] == "salience"  # the default: every published score's simulator
+    raw["simulate"]["behaviour"] = "race"
+    (tmp_path / "race.yaml").write_text(yaml.safe_dump(raw))
+    assert main(["--params", str(tmp_path / "race.yaml"), "simulate", "--scenario", scenario, "--participants", "1",
+                 "--out", str(tmp_path / "a")]) == 0
+    assert json.loads((tmp_path / "a/study.json").read_text())["behaviour"] == "race"
+    assert main(["--params", str(tmp_path / "race.yaml"), "simulate", "--scenario", scenario, "--participants", "1",
+                 "--behaviour", "salience", "--out", str(tmp_path / "b")]) == 0
+    assert "behaviour" not in json.loads((tmp_path / "b/study.json").read_text())
+    raw["simulate"]["behaviour"] = "softmax"
+    (tmp_path / "bad.yaml").write_text(yaml.safe_dump(raw))
+    capsys.readouterr()
+    assert main(["--params", str(tmp_path / "bad.yaml"), "simulate", "--scenario", scenario, "--out", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "simulate.behaviour" in err and "'salience' or 'race'" in err
