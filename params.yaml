@@ -21,6 +21,10 @@ robustness:
   seed: 11                  # the robustness study's own simulation seed
   participants: null        # null = simulate.participants
   models: [lstm, pointer]   # each must be in `models`
+  # training seeds per fold (null = cv.seeds, the main pipeline's 3). One keeps the stages within the
+  # make repro budget (scenario 2 with 3 seeds: 4.8 min on one busy core, scenario 1 about twice that);
+  # seed 0 is the main pipeline's seed 0 (same fit seeds), and the salience rows are means over cv.seeds
+  seeds: 1
 
 data:
   scenarios_dir: data/scenarios

@@ -131,6 +131,9 @@ def _tiny_profile(path: Path) -> None:
     params["cv"]["k"] = 2
     params["cv"]["protocols"] = [params["cv"]["default"]]  # one protocol: 3 fits per model instead of 7
     params["train"].update(max_epochs=1, patience=1, batch_size=64)
+    # the pointer's own fit as in tests/conftest.py's smoke profile: it is trained by the train stages and
+    # again by the robustness stages (2 scenarios x 2 folds x cv.seeds each)
+    params["train"]["pointer"].update(max_epochs=8, patience=4)
     params["machine" if "machine" in params else "train"]["progress_bar"] = False
     path.write_text(yaml.safe_dump(params, sort_keys=False))
 
@@ -183,7 +186,9 @@ def test_retrain_steps_run_locally_with_a_folder_remote(repo_copy, venv_env, tmp
     assert "DVC_REMOTE_URL" not in (repo_copy / ".dvc" / "config").read_text()
     assert any(p.is_file() for p in remote.rglob("*")), "dvc push put nothing on the remote"
     lock = yaml.safe_load((repo_copy / "dvc.lock").read_text())
-    assert {"simulate@scenario1", "train@scenario2-lstm", "train@scenario2-pointer", "evaluate@scenario2-lstm", "results"} <= set(lock["stages"])
+    assert {"simulate@scenario1", "train@scenario2-lstm", "train@scenario2-pointer", "evaluate@scenario2-lstm", "results",
+            "robustness@scenario1-race", "robustness@scenario2-race", "robustness-report@race"} <= set(lock["stages"])
+    assert "| scenario2 | `race` |" in (repo_copy / "reports" / "robustness.md").read_text()
     text = summary.read_text()
     assert "## Retraining: metrics against `main`" in text and "| Path" in text
     assert "metrics.json" in text and "## Plots against `main`" in text

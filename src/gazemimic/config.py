@@ -298,6 +298,8 @@ class RobustnessParams(_Section):
     behaviours: list[Literal["race"]] = Field(["race"], max_length=1)
     seed: int = Field(11, ge=0, le=2**32 - 1)  # the robustness study's own simulation seed
     participants: int | None = Field(None, ge=1, le=999)  # None: simulate.participants
+    # training seeds of each time_block fold; None: the main pipeline's (cv.seeds, cv.one_seed models one)
+    seeds: int | None = Field(None, ge=1, le=10)
     # trained under time_block with the main pipeline's settings; each must be in `models` (its salience
     # scores come from the evaluate stages)
     models: list[ModelChoice] = Field(["lstm", "pointer"], min_length=1)

@@ -116,15 +116,23 @@ def test_robustness_models_must_be_trained_by_the_main_pipeline(params):
 
 @pytest.fixture(scope="module")
 def tiny_robustness(tmp_path_factory, tiny_params, repo):
-    """scenario2 under race, 6 participants, the smoke profile (2 folds, 2 seeds), both models."""
+    """scenario2 under race, 6 participants, the smoke profile (2 folds, 2 seeds), both models; one torch
+    thread (the same results, and no spinning threads on a busy machine), restored afterwards."""
+    import torch
+
     params = tiny_params.model_copy(update={
-        "robustness": tiny_params.robustness.model_copy(update={"participants": 6}),
+        "robustness": tiny_params.robustness.model_copy(update={"participants": 6, "seeds": None}),  # cv.seeds: 2
         "train": tiny_params.train.model_copy(update={"pointer": tiny_params.train.pointer.model_copy(
             update={"max_epochs": 3, "patience": 2})}),
+        "machine": tiny_params.machine.model_copy(update={"threads": 1}),
     })
     root = tmp_path_factory.mktemp("robustness")
-    result = run_robustness(repo / "data/scenarios/scenario2.yaml", "race", root / "data", root / "models", params)
-    return {"root": root, "result": result, "params": params}
+    threads = torch.get_num_threads()
+    try:
+        result = run_robustness(repo / "data/scenarios/scenario2.yaml", "race", root / "data", root / "models", params)
+        yield {"root": root, "result": result, "params": params}
+    finally:
+        torch.set_num_threads(threads)
 
 
 @pytest.mark.slow
@@ -163,3 +171,23 @@ def test_the_robustness_folds_are_the_train_stages_own(tiny_robustness, tmp_path
         ours = pd.read_parquet(root / "models" / model / "predictions.parquet").sort_values(keys).reset_index(drop=True)
         theirs = pd.read_parquet(tmp_path / model / "predictions.parquet").sort_values(keys).reset_index(drop=True)
         pd.testing.assert_frame_equal(ours, theirs, check_exact=False, rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_robustness_seeds_cut_the_seeds_and_keep_the_first(tiny_robustness, repo):
+    """robustness.seeds 1: one fit per fold, and it is seed 0 of the full run (seed 0 is the one-seed run's)."""
+    from gazemimic.data.scenario import load_scenario
+    from gazemimic.evaluation.robustness import cross_validate
+    from gazemimic.training.train import write_predictions
+
+    root, params = tiny_robustness["root"], tiny_robustness["params"]
+    one = params.model_copy(update={"robustness": params.robustness.model_copy(update={"seeds": 1})})
+    rows = cross_validate(load_scenario(repo / "data/scenarios/scenario2.yaml"), root / "data/processed/frames.parquet",
+                          root / "data/augment/augmented.npz", one, "lstm")
+    write_predictions(root / "one.parquet", rows, 7)
+    keys = ["fold", "split", "window"]
+    ours = pd.read_parquet(root / "one.parquet").sort_values(keys).reset_index(drop=True)
+    full = pd.read_parquet(root / "models/lstm/predictions.parquet")
+    first = full[full["seed"] == 0].sort_values(keys).reset_index(drop=True)
+    assert set(ours["seed"]) == {0} and set(full["seed"]) == {0, 1}
+    pd.testing.assert_frame_equal(ours, first, check_exact=False, rtol=1e-5, atol=1e-6)

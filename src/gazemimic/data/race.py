@@ -48,12 +48,14 @@ random draws are untouched and a participant does not depend on the study's size
 Population traits (`draw_race_traits`; uniform unless said otherwise). The papers above give the form of
 the model, not these numbers: the numbers are ours, in the model's own units (threshold 1, tau 0.1 s),
 chosen so that the simulated behaviour has the properties people's gaze is known to have at the level of
-ranges: shift latencies mostly of 0.15-0.6 s after an onset (saccadic latencies are commonly around
-0.15-0.25 s, and head-and-eye gaze shifts to a new target take longer), looks at an entity lasting from a
+ranges: shift latencies of a few hundred ms after an onset, right-skewed as reaction times are (saccadic
+latencies are commonly around 0.15-0.25 s, and head-and-eye gaze shifts to a new target take longer;
+measured on the default studies at seed 11: the first look at an entity after its onset comes a median
+0.2-0.3 s later, interquartile range 0.2-0.6 s at the 0.1 s step), looks at an entity lasting from a
 fraction of a second to several seconds (single fixations in scene viewing last a few hundred ms on
 average, Henderson 2003, Trends in Cognitive Sciences 7, 498-504; an entity is usually looked at with
 several), and a consensus ceiling of the study in the range of the salience simulator's (0.60-0.85,
-checked by `tests/data/test_simulate_race.py` on a small study and printed by the frames stage):
+checked by `tests/data/test_simulate_race.py` on studies of the default size; the frames stage prints it):
 
 | trait | range | meaning |
 |---|---|---|

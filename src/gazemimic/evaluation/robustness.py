@@ -49,6 +49,12 @@ def protocol_params(params: Params) -> Params:
     return params.model_copy(update={"cv": params.cv.model_copy(update={"protocols": [PROTOCOL], "default": PROTOCOL})})
 
 
+def robustness_cv(params: Params):
+    """cv with the robustness study's training seeds (`robustness.seeds`; None: the main pipeline's cv.seeds)."""
+    seeds = params.robustness.seeds
+    return params.cv if seeds is None else params.cv.model_copy(update={"seeds": seeds})
+
+
 # --- the stage -----------------------------------------------------------------------------------------
 
 
@@ -73,7 +79,7 @@ def cross_validate(sc, frames_path: Path, augmented_path: Path, params: Params, 
     folds = make_folds(protocol, data.participant, data.end_step, data.label, k=cv.k, seed=cv.seed, window=window,
                        val_fraction=cv.val_fraction, situation_changes=data.situation_changes, n_steps=data.n_steps)
     layout = PointerLayout.from_scenario(sc, spec.edges).to_dict() if model_name in LAYOUT_MODELS else None
-    n_seeds = training_seeds(cv, protocol, model_name)
+    n_seeds = training_seeds(robustness_cv(params), protocol, model_name)
     rows: list[dict] = []
     todo = [(s, fold) for s in range(n_seeds) for fold in folds]
     for s, fold in tqdm(todo, desc=f"robustness {sc.name}/{model_name}", unit="fold", leave=False,
@@ -256,7 +262,7 @@ def robustness_table(scores_dir: Path, robust_dir: Path, params: Params) -> dict
     return table
 
 
-def _pct(e: dict | None) -> str:
+def _pct(e: dict | None, seeds: int | None = None) -> str:
     if not e or e.get("mean") is None:
         return "n/a"
     text = f"{100 * e['mean']:.1f}"
@@ -264,6 +270,8 @@ def _pct(e: dict | None) -> str:
         text += f" ± {100 * e['sd']:.1f}"
     if e.get("seed_sd") is not None:
         text += f" (seeds {100 * e['seed_sd']:.1f})"
+    elif seeds == 1:
+        text += " (1 seed)"
     return text
 
 
@@ -309,7 +317,9 @@ def robustness_markdown(table: dict, params: Params) -> str:
         "",
         f"Test top-1 (%) under `{PROTOCOL}` (unseen time blocks): mean over training seeds and folds ± SD over",
         "folds (seeds: SD of the seeds' means); the stimulus heuristic and the consensus ceiling on the same",
-        "folds; margins in top-1 points (differences of the means over the same folds).",
+        "folds; margins in top-1 points (differences of the means over the same folds). Training seeds per fold:",
+        f"`salience` the main pipeline's (`cv.seeds` {params.cv.seeds}), the others `robustness.seeds` "
+        f"({'the same' if params.robustness.seeds is None else params.robustness.seeds}); `cv.one_seed` models keep one.",
         "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
@@ -317,7 +327,7 @@ def robustness_markdown(table: dict, params: Params) -> str:
     for scenario, rows in table.items():
         for behaviour in behaviours:
             r = rows[behaviour]
-            cells = [scenario, f"`{behaviour}`", *[_pct(r["models"][m]) for m in models],
+            cells = [scenario, f"`{behaviour}`", *[_pct(r["models"][m], r["seeds"][m]) for m in models],
                      _pct({"mean": r["heuristic_top1"]["mean"], "sd": r["heuristic_top1"]["sd"]}),
                      _pct({"mean": r["ceiling_top1"]["mean"], "sd": r["ceiling_top1"]["sd"]})]
             if "pointer" in models:
