@@ -296,6 +296,7 @@ stages:
       - simulate.damaged_files
       - robustness.seed
       - robustness.participants
+      - robustness.seeds
       - robustness.models
       - ingest
       - frames

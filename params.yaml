@@ -22,8 +22,9 @@ robustness:
   participants: null        # null = simulate.participants
   models: [lstm, pointer]   # each must be in `models`
   # training seeds per fold (null = cv.seeds, the main pipeline's 3). One keeps the stages within the
-  # make repro budget (scenario 2 with 3 seeds: 4.8 min on one busy core, scenario 1 about twice that);
-  # seed 0 is the main pipeline's seed 0 (same fit seeds), and the salience rows are means over cv.seeds
+  # make repro budget: measured on one torch thread of a busy 2-core machine, scenario 1 + scenario 2 take
+  # 214 + 113 s with one seed (scenario 2 alone: 292 s with three). Seed 0 fits with the main pipeline's
+  # seed-0 fit seeds; the salience rows stay means over cv.seeds
   seeds: 1
 
 data:

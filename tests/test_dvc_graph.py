@@ -211,7 +211,11 @@ def test_stage_commands_match_the_cli_and_the_handoff_paths(tmp_path):
             and args.scores in _paths(stages["robustness-report@race"])[0])
     assert {args.report, args.metrics} == set(_paths(stages["robustness-report@race"])[1])
     params = {p for d in stages["robustness@scenario2-race"].deps if d.def_path == "params.yaml" for p in d.params}
-    assert {"robustness.seed", "robustness.models", "cv", "train", "simulate.participants"} <= params
+    from gazemimic.config import RobustnessParams
+
+    # every setting the study reads (behaviours is the matrix itself)
+    assert {f"robustness.{f}" for f in RobustnessParams.model_fields if f != "behaviours"} <= params
+    assert {"cv", "train", "simulate.participants", "simulate.damaged_files", "windows", "augment", "ingest", "frames"} <= params
 
 
 SHIM = '''\

@@ -192,3 +192,13 @@ def test_the_cli_takes_the_behaviour_from_params_or_the_flag(tmp_path, repo, cap
     assert main(["--params", str(tmp_path / "bad.yaml"), "simulate", "--scenario", scenario, "--out", str(tmp_path / "c")]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "simulate.behaviour" in err and "'salience' or 'race'" in err
+
+
+def test_the_behaviour_lists_agree():
+    from typing import get_args
+
+    from gazemimic.cli import BEHAVIOUR_CHOICES
+    from gazemimic.config import SimulateParams
+    from gazemimic.data.simulate import BEHAVIOURS
+
+    assert BEHAVIOURS == BEHAVIOUR_CHOICES == get_args(SimulateParams.model_fields["behaviour"].annotation)
