@@ -10,6 +10,22 @@ transfer:
   models: [pointer]
 replay:
   model: pointer            # whose gaze the replay video draws (and, for the pointer, what it attends to)
+robustness:
+  # Every score above comes from participants who choose by a softmax over salience (simulate.behaviour),
+  # which the pointer resembles. The stages robustness@<scenario>-<behaviour> simulate a study of each
+  # scenario under another account of attention (race: a leaky competing-accumulator race,
+  # gazemimic/data/race.py), ingest, frame and augment it, and train these models under time_block only
+  # with the settings below (cv, train); robustness-report puts them beside the salience scores in
+  # reports/robustness.md and models/robustness.json. [] = no robustness stages
+  behaviours: [race]
+  seed: 11                  # the robustness study's own simulation seed
+  participants: null        # null = simulate.participants
+  models: [lstm, pointer]   # each must be in `models`
+  # training seeds per fold (null = cv.seeds, the main pipeline's 3). One keeps the stages within the
+  # make repro budget: measured on one torch thread of a busy 2-core machine, scenario 1 + scenario 2 take
+  # 214 + 113 s with one seed (scenario 2 alone: 292 s with three). Seed 0 fits with the main pipeline's
+  # seed-0 fit seeds; the salience rows stay means over cv.seeds
+  seeds: 1
 
 data:
   scenarios_dir: data/scenarios
@@ -23,6 +39,10 @@ simulate:
   participants: 41          # as in the paper's study
   seed: 7
   damaged_files: true       # each study carries a deterministic handful of damaged logs
+  # how participants choose what to look at: salience (a softmax over salience at every re-decision, the
+  # default) or race (a leaky competing-accumulator race; gazemimic/data/race.py). The robustness stages
+  # simulate the other account themselves (robustness.behaviours)
+  behaviour: salience
 
 ingest:
   # More than this share of quarantined files fails the stage (a sign the profile is wrong).
