@@ -10,8 +10,8 @@ import pytest
 
 from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
-from gazemimic.evaluation.robustness import (behaviour_row, comparisons, robustness_markdown, robustness_table,
-                                             run_robustness, run_robustness_report, study_dir)
+from gazemimic.evaluation.robustness import (behaviour_row, comparisons, conclusion, robustness_markdown,
+                                             robustness_table, run_robustness, run_robustness_report, study_dir)
 
 
 def _summary(top1: float, heuristic: float, ceiling: float, *, sd=0.05, seed_sd=0.01, seeds=3) -> dict:
@@ -62,9 +62,9 @@ def test_report_puts_both_behaviours_side_by_side_with_the_margins(tmp_path, one
     assert ("| scenario2 | `salience` | 16.9 ± 5.0 (seeds 1.0) | 65.3 ± 5.0 (seeds 1.0) | 45.0 ± 7.0 | 76.4 ± 3.0 | 0.85 "
             "| +20.3 | +48.4 |") in md
     assert "| scenario2 | `race` | 30.0 ± 5.0 (seeds 1.0) | 41.0 ± 5.0 (seeds 1.0) | 43.0 ± 7.0 | 70.0 ± 3.0 | 0.59 | -2.0 | +11.0 |" in md
-    assert "| scenario2 | the pointer beats the stimulus heuristic | +20.3 | -2.0 | **no** |" in md
-    assert "| scenario2 | the pointer beats the LSTM | +48.4 | +11.0 | yes |" in md
-    assert "| scenario2 | the LSTM beats the stimulus heuristic | -28.1 | -13.0 | yes |" in md
+    assert "| scenario2 | pointer − heuristic | +20.3 | -2.0 | the pointer beats the stimulus heuristic | **no** |" in md
+    assert "| scenario2 | pointer − LSTM | +48.4 | +11.0 | the pointer beats the LSTM | yes |" in md
+    assert "| scenario2 | LSTM − heuristic | -28.1 | -13.0 | the stimulus heuristic beats the LSTM | yes |" in md
     assert "consensus ceiling 0.759" in md
 
 
@@ -72,6 +72,8 @@ def test_margins_are_differences_of_the_means_and_the_pointer_is_optional():
     row = behaviour_row({"lstm": _summary(0.2, 0.4, 0.8), "pointer": _summary(0.5, 0.4, 0.8)})
     assert row["margins"] == {"pointer_minus_heuristic": pytest.approx(0.1), "pointer_minus_lstm": pytest.approx(0.3)}
     assert comparisons(row)["lstm_minus_heuristic"] == pytest.approx(-0.2)
+    assert conclusion("pointer_minus_lstm", 0.3) == "the pointer beats the LSTM"
+    assert conclusion("pointer_minus_heuristic", -0.01) == "the stimulus heuristic beats the pointer"
     alone = behaviour_row({"lstm": _summary(0.2, 0.4, 0.8)})
     assert alone["margins"] == {} and comparisons(alone) == {"lstm_minus_heuristic": pytest.approx(-0.2)}
 
@@ -80,7 +82,7 @@ def test_report_without_the_pointer_has_no_pointer_columns(tmp_path, one_scenari
     scores, robust = _write_inputs(tmp_path)
     params = one_scenario.model_copy(update={"robustness": one_scenario.robustness.model_copy(update={"models": ["lstm"]})})
     md = robustness_markdown(robustness_table(scores, robust, params), params)
-    assert "Pointer" not in md and "pointer −" not in md and "the LSTM beats the stimulus heuristic" in md
+    assert "Pointer" not in md and "pointer −" not in md and "| LSTM − heuristic |" in md
 
 
 def test_missing_inputs_name_the_stage_to_run(tmp_path, one_scenario):

@@ -279,18 +279,27 @@ def _pts(v) -> str:
     return "n/a" if v is None else f"{100 * v:+.1f}"
 
 
-COMPARISON_TEXT = {"pointer_minus_heuristic": "the pointer beats the stimulus heuristic"}
-
-
-def _comparison_text(key: str) -> str:
+def _name(key: str) -> str:
     from gazemimic.evaluation.report import display_name
 
-    if key in COMPARISON_TEXT:
-        return COMPARISON_TEXT[key]
+    return {"pointer": "the pointer", "heuristic": "the stimulus heuristic"}.get(key, f"the {display_name(key)}")
+
+
+def _short(key: str) -> str:
+    from gazemimic.evaluation.report import display_name
+
+    return {"pointer": "pointer", "heuristic": "heuristic"}.get(key, display_name(key))
+
+
+def conclusion(key: str, value: float | None) -> str:
+    """`a_minus_b` and its difference -> the conclusion it supports, e.g. "the pointer beats the LSTM"."""
     a, b = key.split("_minus_")
-    name = "the pointer" if a == "pointer" else f"the {display_name(a)}"
-    other = "the stimulus heuristic" if b == "heuristic" else f"the {display_name(b)}"
-    return f"{name} beats {other}"
+    if value is None:
+        return "n/a"
+    if value == 0:
+        return f"{_name(a)} and {_name(b)} tie"
+    winner, loser = (a, b) if value > 0 else (b, a)
+    return f"{_name(winner)} beats {_name(loser)}"
 
 
 def robustness_markdown(table: dict, params: Params) -> str:
@@ -303,7 +312,7 @@ def robustness_markdown(table: dict, params: Params) -> str:
         margin_keys = ["pointer_minus_heuristic", *[f"pointer_minus_{m}" for m in models if m != "pointer"]]
     head = ["scenario", "participants choose by", *[display_name(m) for m in models], "heuristic", "ceiling",
             *(["pointer of ceiling"] if "pointer" in models else []),
-            *[f"pointer − {'heuristic' if k.endswith('heuristic') else display_name(k.split('_minus_')[1])}" for k in margin_keys]]
+            *[f"pointer − {_short(k.split('_minus_')[1])}" for k in margin_keys]]
     others = ", ".join(f"`{b}`" for b in params.robustness.behaviours)
     lines = [
         "# Robustness: the scores under another account of human attention",
@@ -336,16 +345,19 @@ def robustness_markdown(table: dict, params: Params) -> str:
             cells += [_pts(r["margins"].get(k)) for k in margin_keys]
             lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "## Which conclusions hold under both accounts", "",
-              "A comparison holds when its sign is the same under every account of attention above.", "",
-              "| scenario | comparison | " + " | ".join(f"`{b}`" for b in behaviours) + " | holds |",
-              "|" + "---|" * (3 + len(behaviours))]
+              "Each conclusion of the `salience` scores, and whether the other accounts give the same one (the same",
+              "sign of the difference; differences in top-1 points).", "",
+              "| scenario | difference | " + " | ".join(f"`{b}`" for b in behaviours) + " | conclusion under `salience` | holds |",
+              "|" + "---|" * (4 + len(behaviours))]
     for scenario, rows in table.items():
         per = {b: comparisons(rows[b]) for b in behaviours}
         for key in per[SALIENCE]:
             values = [per[b].get(key) for b in behaviours]
             known = [v for v in values if v is not None]
             holds = "n/a" if len(known) < len(values) else ("yes" if all(v > 0 for v in known) or all(v < 0 for v in known) else "**no**")
-            lines.append(f"| {scenario} | {_comparison_text(key)} | " + " | ".join(_pts(v) for v in values) + f" | {holds} |")
+            a, b = key.split("_minus_")
+            lines.append(f"| {scenario} | {_short(a)} − {_short(b)} | " + " | ".join(_pts(v) for v in values)
+                         + f" | {conclusion(key, per[SALIENCE][key])} | {holds} |")
     studies = [(s, b, rows[b]["study"]) for s, rows in table.items() for b in behaviours if "study" in rows[b]]
     if studies:
         lines += ["", "The robustness studies (frames stage of each: `data/robustness/<scenario>-<behaviour>/processed/summary.json`):", ""]
