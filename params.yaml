@@ -21,11 +21,11 @@ robustness:
   seed: 11                  # the robustness study's own simulation seed
   participants: null        # null = simulate.participants
   models: [lstm, pointer]   # each must be in `models`
-  # training seeds per fold (null = cv.seeds, the main pipeline's 3). One keeps the stages within the
-  # make repro budget: measured on one torch thread of a busy 2-core machine, scenario 1 + scenario 2 take
-  # 214 + 113 s with one seed (scenario 2 alone: 292 s with three). Seed 0 fits with the main pipeline's
-  # seed-0 fit seeds; the salience rows stay means over cv.seeds
-  seeds: 1
+  # training seeds per fold (null = cv.seeds, the main pipeline's 3): the conclusions this table draws
+  # need the seed mean as much as results.md's do (one seed of the race LSTM moved 11.5 points SD);
+  # measured on one torch thread of a busy 2-core machine, scenario 2 takes 292 s with three seeds
+  # (113 s with one). Seed s fits with the main pipeline's fit seeds of seed s
+  seeds: null
 
 data:
   scenarios_dir: data/scenarios
