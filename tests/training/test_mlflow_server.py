@@ -29,8 +29,10 @@ def test_train_and_evaluate_against_a_tracking_server(mlflow_server, small_study
     client = MlflowClient(tracking_uri=mlflow_server)
     exp = client.get_experiment_by_name("gazemimic-servertest-scenario2")
     runs = client.search_runs([exp.experiment_id], max_results=100)
-    # parents of both protocols, the time_block folds once per training seed, the participant folds, the final fit
-    assert len(runs) == 2 + params.cv.seeds * params.cv.k + params.cv.k + 1
+    # parents of both protocols and of the paper-leaky variant, the time_block folds once per training seed
+    # (twice: honest and leaky), the participant folds, the final fit
+    assert params.cv.runs_paper_leaky("lstm")
+    assert len(runs) == 3 + 2 * params.cv.seeds * params.cv.k + params.cv.k + 1
     train = json.loads((tmp_path / "models/scenario2/lstm/train.json").read_text())
     parent = train["runs"]["participant"]["parent"]
     children = [r for r in runs if r.data.tags.get("mlflow.parentRunId") == parent]

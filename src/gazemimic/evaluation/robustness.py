@@ -45,8 +45,10 @@ def study_dir(out_root: Path, scenario: str, behaviour: str) -> Path:
 def protocol_params(params: Params) -> Params:
     """Params whose `cv.protocols` is time_block alone (what `evaluate_model` scores). `cv.default` is set
     to time_block too (the validator wants it among the protocols); the number of training seeds is
-    decided from the original params (`training_seeds`), so it is the main pipeline's."""
-    return params.model_copy(update={"cv": params.cv.model_copy(update={"protocols": [PROTOCOL], "default": PROTOCOL})})
+    decided from the original params (`training_seeds`), so it is the main pipeline's. No paper-leaky
+    variant: the robustness study compares honest scores only."""
+    cv = params.cv.model_copy(update={"protocols": [PROTOCOL], "default": PROTOCOL, "paper_leaky": False})
+    return params.model_copy(update={"cv": cv})
 
 
 def robustness_cv(params: Params):
