@@ -130,6 +130,7 @@ def _tiny_profile(path: Path) -> None:
     params["windows"]["stride"] = 30
     params["cv"]["k"] = 2
     params["cv"]["protocols"] = [params["cv"]["default"]]  # one protocol: 3 fits per model instead of 7
+    params["cv"]["seeds"] = 1  # one training seed (the robustness stages follow it too)
     params["train"].update(max_epochs=1, patience=1, batch_size=64)
     # the pointer's own fit as in tests/conftest.py's smoke profile: it is trained by the train stages and
     # again by the robustness stages (2 scenarios x 2 folds x cv.seeds each)

@@ -336,13 +336,18 @@ def test_cyclone_stack_faults_nan_missing_tf_1000_ids_and_a_flood(salience_model
     sent = commands(peer, "JointAnglesWithSpeed")
     assert_within_limits(sent, log)
     assert turns(log, 6.0, 10.0) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna, through the flood"
-    assert turns(log, 10.6, 11.5) == pytest.approx(DOOR_BIN, abs=1.0), "toward the door while it opens"
+    # the peer's script clock and the loop's start a few tenths apart (process start-up), so the door's
+    # 1.5 s is looked for in a window that covers either offset: the head gets there and holds it
+    at_door = [x for x in log if 10.0 <= x["t"] < 12.5 and abs(x["yaw_deg"] - DOOR_BIN) <= 1.0]
+    assert len(at_door) >= 4, "toward the door while it opens (held for at least 0.4 s)"
     assert turns(log, 13.5, 15.0) == pytest.approx(LEFT_BIN, abs=1.0), "back to anna once it is off"
     assert stats["unknown_stimulus"] > 0
     assert stats["tf_invalid"] > 0, "the NaN body's transforms were refused"
     assert stats["bodies_without_tf"] > 1000, "carl, dora and the 1,000 ids without TF are not seen"
     assert sorted(stats["kept"]) == ["anna", "ben"] and stats["tracked"] == 1004
-    assert peer["flooded"] >= 2000, f"the flood: {peer['flooded']} extra scenes (tracked list + TF each)"
+    # the peer publishes as fast as its CPU lets it (1,200 on a 2-core machine with half its time stolen):
+    # >= 1,000 in the 4 s is still 25 extra scenes for every step of the loop
+    assert peer["flooded"] >= 1000, f"the flood: {peer['flooded']} extra scenes (tracked list + TF each)"
 
 
 def test_ros2_spec_errors_name_the_extra(monkeypatch):
