@@ -181,3 +181,28 @@ def test_a_given_scaler_is_used_as_it_is():
     dm = FoldDataModule(arrays, batch_size=4, seed=0, scaler=everything)
     assert dm.scaler is everything
     assert not np.allclose(FoldDataModule(arrays, batch_size=4, seed=0).scaler.mean, everything.mean)
+
+
+def test_training_batches_are_the_seeded_shuffle_of_the_training_part():
+    """Batches cut in one indexing each are the ones torch's shuffling loader gives for the same seed
+    (so the seeded fits, and every score, stay as they were), every window once an epoch; validation
+    batches keep the windows' order."""
+    import torch
+    from torch.utils.data import DataLoader
+
+    from gazemimic.training.datamodule import FoldArrays, FoldDataModule
+
+    rng = np.random.default_rng(1)
+    X, y = rng.normal(size=(300, 30, 4)).astype(np.float32), rng.integers(0, 5, 300)
+    dm = FoldDataModule(FoldArrays(X, y, X[:200], y[:200]), batch_size=64, seed=3)
+    dm.setup()
+    ours = list(dm.train_dataloader())
+    torchs = list(DataLoader(dm.train_set, batch_size=64, shuffle=True, generator=torch.Generator().manual_seed(3)))
+    assert [len(b[1]) for b in ours] == [64, 64, 64, 64, 44]
+    assert all(torch.equal(a[0], b[0]) and torch.equal(a[1], b[1]) for a, b in zip(ours, torchs, strict=True))
+    assert sorted(torch.cat([b[1] for b in ours]).tolist()) == sorted(y.tolist())
+    other = FoldDataModule(FoldArrays(X, y, X[:200], y[:200]), batch_size=64, seed=4)
+    other.setup()
+    assert not torch.equal(next(iter(other.train_dataloader()))[1], ours[0][1])
+    val = list(dm.val_dataloader())
+    assert torch.equal(torch.cat([b[1] for b in val]), torch.from_numpy(y[:200]))

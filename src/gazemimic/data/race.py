@@ -83,7 +83,7 @@ import numpy as np
 
 from gazemimic.data.scenario import ACTION_CODES
 from gazemimic.data.scene import SceneState
-from gazemimic.data.simulate import _exp  # not np.exp: its last bit depends on the CPU (see simulate.py)
+from gazemimic.data.simulate import _exp, onsets  # _exp, not np.exp: its last bit depends on the CPU (see simulate.py)
 
 REST = -1  # as in gazemimic.data.simulate
 TAU_S = 0.1  # accumulator time constant
@@ -160,11 +160,6 @@ class Evidence:
     is_person: np.ndarray  # (E,)
 
 
-def _rising(mask: np.ndarray) -> np.ndarray:
-    prev = np.concatenate([np.zeros_like(mask[..., :1]), mask[..., :-1]], axis=-1)
-    return mask & ~prev
-
-
 def evidence(state: SceneState) -> Evidence:
     sc = state.scenario
     act = state.action
@@ -183,8 +178,6 @@ def evidence(state: SceneState) -> Evidence:
     person_cues = np.where(person, present * cues, 0.0)
     sound = np.zeros(present.shape)
     visual = np.zeros(present.shape)
-    starts = _rising(state.talking) | _rising(state.pointed_at) | _rising(present & person)
-    starts |= _rising(act != 0) | _rising(state.moving)
     for (ent, stim), mask in state.stimuli.items():
         i = state.index(ent)
         modalities = set(sc.entity(ent).stimuli[stim])
@@ -192,8 +185,7 @@ def evidence(state: SceneState) -> Evidence:
             sound[i] = np.maximum(sound[i], mask)
         if "visual" in modalities:
             visual[i] = np.maximum(visual[i], mask)
-        starts[i] |= _rising(mask)
-    return Evidence(person_cues, state.pointed_at.astype(float), sound, visual, starts & present, present.copy(),
+    return Evidence(person_cues, state.pointed_at.astype(float), sound, visual, onsets(state) & present, present.copy(),
                     state.is_person.copy())
 
 

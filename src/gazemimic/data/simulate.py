@@ -138,6 +138,18 @@ def _rising(mask: np.ndarray) -> np.ndarray:
     return mask & ~prev
 
 
+def onsets(state: SceneState) -> np.ndarray:
+    """(E, T) bool: something about the entity started at this step (a person talks, is pointed at,
+    appears, starts an action or moving; an object stimulus comes on). Both accounts of attention
+    (`salience` here, the race in race.py) react to the same onsets."""
+    person = state.is_person[:, None]
+    starts = _rising(state.talking) | _rising(state.pointed_at) | _rising(state.present & person)
+    starts |= _rising(state.action != 0) | _rising(state.moving)
+    for (ent, _stim), mask in state.stimuli.items():
+        starts[state.index(ent)] |= _rising(mask)
+    return starts
+
+
 def salience(state: SceneState, onset_tau_s: float = 0.7) -> Salience:
     sc = state.scenario
     step = sc.step_s
@@ -160,13 +172,10 @@ def salience(state: SceneState, onset_tau_s: float = 0.7) -> Salience:
         0.0,
     )
     ongoing = ongoing + 1.3 * state.pointed_at
-    starts = _rising(state.talking) | _rising(state.pointed_at) | _rising(present & person)
-    starts |= _rising(act != 0) | _rising(state.moving)
+    starts = onsets(state)
     for (ent, stim), mask in state.stimuli.items():
-        i = state.index(ent)
         modalities = set(sc.entity(ent).stimuli[stim])
-        ongoing[i] += mask * (0.55 + 0.3 * ("sound" in modalities) + 0.3 * ("visual" in modalities))
-        starts[i] |= _rising(mask)
+        ongoing[state.index(ent)] += mask * (0.55 + 0.3 * ("sound" in modalities) + 0.3 * ("visual" in modalities))
     # Onset boost: an exponential kernel run forward over each entity's onsets.
     onset = np.zeros_like(ongoing)
     decay = float(_exp(-step / onset_tau_s))  # not np.exp: its last bit depends on the CPU

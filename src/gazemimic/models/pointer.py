@@ -51,6 +51,7 @@ AHEAD = "ahead"
 _ACTIONS = ("walking", "waving", "arms_crossed", "conversation", "entering", "pointing")
 # per-entity on/off channels, in this order
 CHANNELS = ("talking", *_ACTIONS, "moving", "near", "pointed_at", "visual", "sound", "present")
+_READ = tuple(c for c in CHANNELS if c not in _ACTIONS)  # the channels read straight from columns
 _DIRECT = {"talking": "talking", "moving": "moving", "near": "near", "pointed_at": "pointed_at", "present": "present"}
 TAUS_S = (0.3, 1.0, 3.0)  # onset/offset recency time scales
 N_TEMPORAL = 2 + 2 * len(TAUS_S)  # now, share, onset x taus, offset x taus
@@ -123,10 +124,11 @@ class PointerLayout:
 
 
 def _selection(layout: PointerLayout, n_features: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(F, Q, E) weights from columns to on/off channels, (F, E) from columns to each person's action
-    code, (F, E) from columns to each person's azimuth (zero where a scenario has no such column)."""
-    q_index = {c: i for i, c in enumerate(CHANNELS)}
-    sel = torch.zeros(n_features, len(CHANNELS), layout.n_entities)
+    """(F, Q', E) weights from columns to the on/off channels read straight from them (`_READ`), (F, E)
+    from columns to each person's action code, (F, E) from columns to each person's azimuth (zero where
+    a scenario has no such column)."""
+    q_index = {c: i for i, c in enumerate(_READ)}
+    sel = torch.zeros(n_features, len(_READ), layout.n_entities)
     action_col = torch.zeros(n_features, layout.n_entities)
     azimuth = torch.zeros(n_features, layout.n_entities)
     for j, (e, kind) in enumerate(layout.columns):
@@ -162,11 +164,23 @@ class EntityPointer(nn.Module):
             if kind == "present":
                 has_present[e] = 1.0
         # objects are always there; a person with no presence column counts as present
-        self.register_buffer("always_present", 1.0 - has_present)
+        bias = torch.zeros(len(_READ), layout.n_entities)
+        bias[_READ.index("present")] = 1.0 - has_present
+        self.register_buffer("read_bias", bias.reshape(-1), persistent=False)
         self.register_buffer("is_person", torch.tensor([float(p) for p in layout.is_person]))
         self.register_buffer("object_az", torch.tensor(layout.object_azimuth_deg))
         lags = torch.arange(window - 1, -1, -1, dtype=torch.float32) * layout.step_s  # age of each step
-        self.register_buffer("decay", torch.stack([torch.exp(-lags / tau) for tau in TAUS_S]))  # (S, T)
+        decay = torch.stack([torch.exp(-lags / tau) for tau in TAUS_S])  # (S, T)
+        # _over_time(): the level rows give now (the last step), share (the mean) and, per time scale,
+        # the decayed sum of the steps' changes (onsets - offsets); a change at step t weighs decay[:, t]
+        level = torch.zeros(2 + len(TAUS_S), window)
+        level[0, -1], level[1] = 1.0, 1.0 / window
+        level[2:, 1:] += decay[:, 1:]
+        level[2:, :-1] -= decay[:, 1:]
+        self.register_buffer("level_weights", level, persistent=False)
+        self.register_buffer("step_decay", decay[:, 1:].contiguous(), persistent=False)
+        self.register_buffer("lag_steps", torch.tensor([max(window - 1 - lag, 0) for lag in AZIMUTH_LAGS]),
+                             persistent=False)
         edges = torch.tensor(layout.class_edges_deg[1:-1], dtype=torch.float32)
         self.register_buffer("inner_edges", edges)
         self.scorer = nn.Sequential(nn.Linear(N_SCORER_IN, hidden), nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(),
@@ -214,39 +228,51 @@ class EntityPointer(nn.Module):
 
     # --- pieces ---------------------------------------------------------------------------------------
 
-    def cues(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        """(cues (B, E, T, Q) in [0, 1], azimuth (B, E) deg at the last step, present (B, E) at the last step)."""
-        B, T, F = x.shape
-        E, Q = self.layout.n_entities, len(CHANNELS)
-        direct = (x.reshape(B * T, F) @ self.sel).reshape(B, T, Q, E).clamp(0.0, 1.0)
-        code = (x @ self.action_col) * MAX_ACTION_CODE  # (B, T, E)
-        # triangular one-hot: exact on the integer codes, continuous in between
-        actions = torch.relu(1.0 - (code.unsqueeze(-1) - self.action_codes).abs())  # (B, T, E, A)
-        present = (direct[:, :, -1, :] + self.always_present).clamp(0.0, 1.0)  # (B, T, E)
-        n_act = len(_ACTIONS)  # channels 1..n_act are the decoded actions (no column maps to them directly)
-        cues = torch.cat([direct[:, :, :1], actions.permute(0, 1, 3, 2), direct[:, :, 1 + n_act : -1],
-                          present.unsqueeze(2)], dim=2)  # (B, T, Q, E)
-        cues = cues.permute(0, 3, 1, 2)  # (B, E, T, Q)
-        # where a person was over the last second: heads lag behind a person who moves
-        lagged = x[:, [max(T - 1 - lag, 0) for lag in AZIMUTH_LAGS], :] @ self.azimuth_col  # (B, L, E)
-        mix = torch.softmax(self.lag_logits, dim=0).reshape(1, -1, 1)
-        az = (lagged * mix).sum(dim=1) * 90.0 * self.is_person + self.object_az
-        return cues, az, present[:, -1, :]
+    def cues(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(channels read from columns (T, B, R, E) and decoded actions (T, B, A, E), both in [0, 1],
+        azimuth (B, E) deg at the last step, present (B, E) at the last step).
 
-    def temporal(self, cues: torch.Tensor) -> torch.Tensor:
-        """(B, E, Q * N_TEMPORAL): now, share on, onset/offset recencies of every channel."""
-        prev = torch.cat([cues[:, :, :1], cues[:, :, :-1]], dim=2)
-        rise, fall = torch.relu(cues - prev), torch.relu(prev - cues)
-        now, share = cues[:, :, -1], cues.mean(dim=2)
-        onset = torch.einsum("betq,st->beqs", rise, self.decay)
-        offset = torch.einsum("betq,st->beqs", fall, self.decay)
-        B, E = cues.shape[:2]
-        return torch.cat([now, share, onset.reshape(B, E, -1), offset.reshape(B, E, -1)], dim=-1)
+        Time leads and the two groups stay apart: the temporal features are then plain matrix products
+        over the steps, with no copy of the cues (reshuffling them cost more than the rest of a step)."""
+        B, T, F = x.shape
+        E = self.layout.n_entities
+        xt = x.transpose(0, 1).contiguous()  # (T, B, F)
+        # objects and a person with no presence column count as present: a bias on the presence channel
+        read = torch.addmm(self.read_bias, xt.reshape(T * B, F), self.sel).clamp(0.0, 1.0).reshape(T, B, -1, E)
+        code = (xt @ self.action_col) * MAX_ACTION_CODE  # (T, B, E)
+        # triangular one-hot: exact on the integer codes, continuous in between
+        actions = torch.relu(1.0 - (code.unsqueeze(2) - self.action_codes.unsqueeze(-1)).abs())  # (T, B, A, E)
+        # where a person was over the last second: heads lag behind a person who moves
+        lagged = xt[self.lag_steps] @ self.azimuth_col  # (L, B, E)
+        mix = torch.softmax(self.lag_logits, dim=0).reshape(-1, 1, 1)
+        az = (lagged * mix).sum(dim=0) * 90.0 * self.is_person + self.object_az
+        return read, actions, az, read[-1, :, -1]
+
+    def _over_time(self, cues: torch.Tensor) -> torch.Tensor:
+        """(N_TEMPORAL, B, q, E) of cues (T, B, q, E): now, share, onsets and offsets per time scale."""
+        T, B, q, E = cues.shape
+        flat = cues.reshape(T, B * q * E)
+        rise = torch.relu(flat[1:] - flat[:-1])  # the first step has no rise or fall
+        level = self.level_weights @ flat  # now, share, and each scale's sum of steps (rises - falls)
+        onset = self.step_decay @ rise
+        return torch.cat([level[:2], onset, onset - level[2:]]).reshape(N_TEMPORAL, B, q, E)
+
+    def temporal(self, read: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """(B, E, Q * N_TEMPORAL): now, share on, onset/offset recencies of every channel (CHANNELS
+        order; per channel q its onsets at q * S + s, as the scorer reads them)."""
+        r, a = self._over_time(read), self._over_time(actions)
+        full = torch.cat([r[:, :, :1], a, r[:, :, 1:]], dim=2)  # (N_TEMPORAL, B, Q, E): small
+        _, B, Q, E = full.shape
+        S = len(TAUS_S)
+        now_share = full[:2].permute(1, 3, 0, 2).reshape(B, E, 2 * Q)
+        onset = full[2 : 2 + S].permute(1, 3, 2, 0).reshape(B, E, Q * S)
+        offset = full[2 + S :].permute(1, 3, 2, 0).reshape(B, E, Q * S)
+        return torch.cat([now_share, onset, offset], dim=-1)
 
     def scores(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(attention logits (B, E + 1), entity azimuth (B, E))."""
-        cues, az, present = self.cues(x)
-        feats = self.temporal(cues)
+        read, actions, az, present = self.cues(x)
+        feats = self.temporal(read, actions)
         B, E = feats.shape[:2]
         static = torch.stack([self.is_person.expand(B, E), 1.0 - self.is_person.expand(B, E), az.abs() / 90.0], dim=-1)
         inp = torch.cat([feats, static], dim=-1)

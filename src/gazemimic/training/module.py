@@ -24,6 +24,7 @@ class GazeClassifier(L.LightningModule):
         self.save_hyperparameters()
         self.net = build_model(model, n_classes, n_features=n_features, window=window, layout=layout, hidden=hidden)
         self.loss = nn.CrossEntropyLoss()
+        self._epoch_totals: dict[str, torch.Tensor] = {}  # stage -> (loss * n, correct, n) so far this epoch
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
@@ -35,18 +36,41 @@ class GazeClassifier(L.LightningModule):
         if stage == "train" and hasattr(self.net, "regularization_loss"):
             loss = loss + self.net.regularization_loss()
         target = y.argmax(dim=1) if y.ndim == 2 else y
-        acc = (logits.argmax(dim=1) == target).float().mean()
-        # synced across DDP ranks (a no-op in one process), so early stopping and RestoreBest see one
-        # val_acc everywhere and every rank stops and restores alike
-        self.log(f"{stage}_loss", loss, on_step=False, on_epoch=True, batch_size=len(y), prog_bar=stage == "val", sync_dist=True)
-        self.log(f"{stage}_acc", acc, on_step=False, on_epoch=True, batch_size=len(y), prog_bar=True, sync_dist=True)
+        correct = (logits.argmax(dim=1) == target).sum()
+        # summed here, logged once an epoch: Lightning's self.log costs ~2 ms a call, more than a
+        # training step of the pointer
+        total = torch.stack([loss.detach() * len(y), correct.to(loss.dtype), loss.new_tensor(float(len(y)))])
+        self._epoch_totals[stage] = total if stage not in self._epoch_totals else self._epoch_totals[stage] + total
         return loss
+
+    def _log_epoch(self, stage: str) -> None:
+        total = self._epoch_totals.pop(stage, None)
+        if total is None:
+            return
+        # summed over DDP ranks (a no-op in one process), so early stopping and RestoreBest see one
+        # val_acc everywhere and every rank stops and restores alike: the batch-weighted means over
+        # every rank's windows
+        loss_sum, correct, n = self.trainer.strategy.reduce(total, reduce_op="sum")
+        self.log(f"{stage}_loss", loss_sum / n, prog_bar=stage == "val")
+        self.log(f"{stage}_acc", correct / n, prog_bar=True)
+
+    def on_train_epoch_start(self) -> None:
+        self._epoch_totals.pop("train", None)
+
+    def on_validation_epoch_start(self) -> None:
+        self._epoch_totals.pop("val", None)
 
     def training_step(self, batch, batch_idx: int) -> torch.Tensor:
         return self._step(batch, "train")
 
     def validation_step(self, batch, batch_idx: int) -> None:
         self._step(batch, "val")
+
+    def on_train_epoch_end(self) -> None:
+        self._log_epoch("train")
+
+    def on_validation_epoch_end(self) -> None:
+        self._log_epoch("val")
 
     def configure_optimizers(self):
         return torch.optim.Adam(self.parameters(), lr=self.hparams.lr)

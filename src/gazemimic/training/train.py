@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gazemimic.config import Params
+from gazemimic.config import PAPER_LEAKY_PROTOCOL, Params
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.train")
@@ -202,10 +202,9 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
     import torch
     from lightning.pytorch.callbacks import EarlyStopping
 
+    from gazemimic.models import LAYOUT_MODELS
     from gazemimic.training.datamodule import FoldDataModule
     from gazemimic.training.module import GazeClassifier, RestoreBest
-
-    from gazemimic.models import LAYOUT_MODELS
 
     tp = params.train
     _quiet_lightning()
@@ -291,7 +290,6 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
     from tqdm import tqdm
 
     from gazemimic.data.scenario import load_scenario
-    from gazemimic.config import PAPER_LEAKY_PROTOCOL
     from gazemimic.training import tracking
     from gazemimic.training.datamodule import FoldArrays, Scaler
     from gazemimic.training.module import predict_proba
