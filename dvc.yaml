@@ -89,6 +89,7 @@ stages:
       - ${data.processed_dir}/${item.scenario}/augment/augmented.npz
       - src/gazemimic/training
       - src/gazemimic/models
+      - src/gazemimic/tracking.py
     params:
       - windows
       - augment
@@ -177,6 +178,8 @@ stages:
       - ${data.scenarios_dir}/${item.scenario}.yaml
       - src/gazemimic/export
       - src/gazemimic/models/onnx_export.py
+      - src/gazemimic/models/checkpoint.py
+      - src/gazemimic/tracking.py
       - src/gazemimic/runtime/card.py
     outs:
       - models/${item.scenario}/${item.model}/model.onnx

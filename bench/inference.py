@@ -36,14 +36,12 @@ def _model(name: str, scenario: str, models_dir: Path, tmp: Path):
 
     from gazemimic.export import onnx_model
     from gazemimic.runtime.card import ModelCard
-    from gazemimic.training.datamodule import Scaler
+    from gazemimic.models.checkpoint import Checkpoint, Scaler
 
     ckpt_path, onnx_path = models_dir / scenario / name / "model.ckpt", models_dir / scenario / name / "model.onnx"
     if ckpt_path.exists() and onnx_path.exists():
-        from gazemimic.training.train import load_checkpoint
-
-        net, ckpt = load_checkpoint(ckpt_path)
-        scaler = Scaler.from_dict(ckpt["scaler"])
+        ckpt = Checkpoint.load(ckpt_path)
+        net, scaler = ckpt.network(), ckpt.scaler
         exporter = ModelCard.load(onnx_path.with_name("model.json")).exporter
         source = f"trained ({onnx_path})"
     else:

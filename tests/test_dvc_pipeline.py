@@ -214,9 +214,9 @@ def test_lineage_from_the_image_back_to_the_training_run_commit_and_dvc_lock(tin
             choice = select_model(root / "models", "scenario2", "champion", tmp_path)
         finally:
             os.chdir(old)
-        from gazemimic.packaging.stage import git_commit
+        from gazemimic import tracking
 
-        labels = {**image_labels(choice), "org.opencontainers.image.revision": git_commit(root)}
+        labels = {**image_labels(choice), "org.opencontainers.image.revision": tracking.commit_sha(tracking.git_commit(root))}
     head = _run(["git", "rev-parse", "HEAD"], root, env).strip()
     assert labels["org.opencontainers.image.revision"] == head
 

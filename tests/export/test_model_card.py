@@ -37,8 +37,8 @@ def lstm_checkpoint(model_dir: Path, params, repo: Path, *, fit: dict, git_commi
 
     from gazemimic.data.scenario import load_scenario
     from gazemimic.models import build_model
-    from gazemimic.training.datamodule import Scaler
-    from gazemimic.training.train import save_checkpoint
+    from gazemimic.models.checkpoint import Scaler
+    from gazemimic.training.train import final_checkpoint
 
     params = params.model_copy(update={"data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")})})
     sc = load_scenario(repo / "data/scenarios/scenario2.yaml")
@@ -49,8 +49,9 @@ def lstm_checkpoint(model_dir: Path, params, repo: Path, *, fit: dict, git_commi
     rng = np.random.default_rng(0)
     scaler = Scaler(rng.uniform(-1, 1, 24).astype(np.float32), rng.uniform(0.5, 2, 24).astype(np.float32))
     model_dir.mkdir(parents=True)
-    save_checkpoint(model_dir / "model.ckpt", holder, scaler, sc, spec, params, "lstm", fit,
-                    {"git_commit": git_commit, "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32})
+    final_checkpoint(holder, scaler, sc, spec, params, "lstm", fit,
+                     {"git_commit": git_commit, "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32}
+                     ).save(model_dir / "model.ckpt")
     return params
 
 

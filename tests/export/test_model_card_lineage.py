@@ -13,7 +13,7 @@ import pytest
 from gazemimic.cli import main
 from gazemimic.export.model_card import registration, render
 from gazemimic.runtime.card import ModelCard
-from gazemimic.training.tracking import file_md5
+from gazemimic.tracking import file_md5
 from tests.export.test_model_card import lstm_checkpoint
 
 pytestmark = pytest.mark.filterwarnings("ignore")

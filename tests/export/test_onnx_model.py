@@ -1,6 +1,6 @@
 """ONNX export of trained checkpoints: raw features in, probabilities out, parity with torch.
 
-Checkpoints are written with the training code's own `save_checkpoint` from freshly initialised
+Checkpoints are written with the training code's own `final_checkpoint` from freshly initialised
 networks and a deliberately non-trivial scaler (mean != 0, std != 1), so the folding is really tested.
 """
 
@@ -38,9 +38,9 @@ def export_params(params, repo) -> Params:
 def make_checkpoint(model_dir: Path, model: str, scenario: str, params: Params, repo: Path, seed: int = 0,
                     frames_md5: str = "0" * 32, fit: dict | None = None) -> Path:
     from gazemimic.data.scenario import load_scenario
-    from gazemimic.training.datamodule import Scaler
+    from gazemimic.models.checkpoint import Scaler
     from gazemimic.training.module import GazeClassifier
-    from gazemimic.training.train import save_checkpoint
+    from gazemimic.training.train import final_checkpoint
 
     sc = load_scenario(repo / f"data/scenarios/{scenario}.yaml")
     spec = params.label_spec(scenario)
@@ -50,8 +50,8 @@ def make_checkpoint(model_dir: Path, model: str, scenario: str, params: Params, 
     scaler = Scaler(rng.uniform(-0.5, 0.5, 24).astype(np.float32), rng.uniform(0.2, 3.0, 24).astype(np.float32))
     model_dir.mkdir(parents=True, exist_ok=True)
     path = model_dir / "model.ckpt"
-    save_checkpoint(path, module, scaler, sc, spec, params, model, fit or {"best_epoch": 0},
-                    {"git_commit": "f" * 40, "data.frames_md5": frames_md5, "data.augmented_md5": "a" * 32})
+    final_checkpoint(module, scaler, sc, spec, params, model, fit or {"best_epoch": 0},
+                     {"git_commit": "f" * 40, "data.frames_md5": frames_md5, "data.augmented_md5": "a" * 32}).save(path)
     return path
 
 
@@ -77,7 +77,7 @@ def synthetic_frames(path: Path, scenario_steps: int, n_classes: int, participan
 def test_export_parity_both_models_both_class_counts(tmp_path, export_params, repo, model, scenario):
     import onnx
 
-    from gazemimic.training.tracking import file_md5
+    from gazemimic.tracking import file_md5
 
     n_classes = SCENARIO_CLASSES[scenario]
     frames = synthetic_frames(tmp_path / "frames.parquet", SCENARIO_STEPS[scenario], n_classes) if model == "lstm" else None
@@ -132,11 +132,10 @@ def test_export_parity_both_models_both_class_counts(tmp_path, export_params, re
 
 @pytest.mark.parametrize("model", ["lstm", "transformer"])
 def test_graph_fed_raw_features_equals_torch_fed_scaled(tmp_path, export_params, repo, model):
-    from gazemimic.training.datamodule import Scaler
-    from gazemimic.training.train import load_checkpoint
+    from gazemimic.models.checkpoint import Checkpoint
 
-    net, ckpt = load_checkpoint(make_checkpoint(tmp_path / "m", model, "scenario2", export_params, repo, seed=5))
-    scaler = Scaler.from_dict(ckpt["scaler"])
+    ckpt = Checkpoint.load(make_checkpoint(tmp_path / "m", model, "scenario2", export_params, repo, seed=5))
+    net, scaler = ckpt.network(), ckpt.scaler
     assert not np.allclose(scaler.mean, 0) and not np.allclose(scaler.std, 1)
     path = onnx_model.export_proba_model(net, scaler, tmp_path / "model.onnx", exporter="legacy", window=30, n_features=24)
     sess = onnx_model.session(path)

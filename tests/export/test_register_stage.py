@@ -22,7 +22,7 @@ import yaml
 
 from gazemimic.cli import main
 from gazemimic.errors import GazemimicError
-from gazemimic.training import tracking
+from gazemimic import tracking
 
 from tests.conftest import with_models
 from tests.export.test_registry import build_round, reg_params, variants, write_manifest  # noqa: F401 (fixtures)
@@ -190,7 +190,7 @@ def _register_project(root: Path, variants) -> Path:
 def test_the_register_stage_follows_the_store_and_experiments_take_challenger_at_most(tmp_path, variants, venv_env):
     from mlflow.tracking import MlflowClient
 
-    from gazemimic.training.tracking import file_md5
+    from gazemimic.tracking import file_md5
 
     root = _register_project(tmp_path / "project", variants)
     env = {k: v for k, v in venv_env.items() if k not in ("MLFLOW_TRACKING_URI", "DVC_ROOT", *tracking.EXPERIMENT_ENV)}

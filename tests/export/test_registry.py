@@ -48,10 +48,9 @@ def variants(tmp_path_factory, reg_params, repo) -> dict[str, Path]:
     from gazemimic.data.scenario import load_scenario
     from gazemimic.export.stage import run_export
     from gazemimic.models import build_model
-    from gazemimic.training.datamodule import Scaler
-    from gazemimic.training.train import save_checkpoint
-
     from gazemimic.export import onnx_model
+    from gazemimic.models.checkpoint import Scaler
+    from gazemimic.training.train import final_checkpoint
 
     root = tmp_path_factory.mktemp("variants")
     sc = load_scenario(repo / "data/scenarios/scenario2.yaml")
@@ -67,8 +66,8 @@ def variants(tmp_path_factory, reg_params, repo) -> dict[str, Path]:
         scaler = Scaler(rng.uniform(-1, 1, 24).astype(np.float32), rng.uniform(0.5, 2, 24).astype(np.float32))
         d = root / key
         d.mkdir()
-        save_checkpoint(d / "model.ckpt", holder, scaler, sc, spec, reg_params, model, {},
-                        {"git_commit": "abc", "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32})
+        final_checkpoint(holder, scaler, sc, spec, reg_params, model, {},
+                         {"git_commit": "abc", "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32}).save(d / "model.ckpt")
         run_export(d / "model.ckpt", None, d, reg_params, exporter="legacy")
         out[key] = d
     patch.undo()
@@ -98,7 +97,7 @@ def promotion_rounds(tmp_path: Path, variants, reg_params: Params, capsys, repo:
     from mlflow.tracking import MlflowClient
 
     from gazemimic.export.registry import run_register
-    from gazemimic.training.tracking import tracking_uri
+    from gazemimic.tracking import tracking_uri
 
     client = MlflowClient(tracking_uri=tracking_uri(), registry_uri=tracking_uri())
 

@@ -28,7 +28,7 @@ def build(out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, 
     from gazemimic.export.onnx_model import export_proba_model
     from gazemimic.models.pointer import EntityPointer, PointerLayout
     from gazemimic.runtime.card import ModelCard, card_path_for, sha256_file
-    from gazemimic.training.datamodule import Scaler
+    from gazemimic.models.checkpoint import Scaler
 
     sc = load_scenario(scenario_path)
     out_dir = Path(out_dir)

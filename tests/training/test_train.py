@@ -8,7 +8,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from gazemimic.training.train import load_checkpoint, training_seeds
+from gazemimic.models.checkpoint import Checkpoint
+from gazemimic.training.train import training_seeds
 
 
 @pytest.mark.parametrize("scenario", ["scenario1", "scenario2"])
@@ -33,12 +34,18 @@ def test_every_original_window_is_tested_once_per_protocol(trained_tiny, scenari
 
 
 def test_final_checkpoint_is_self_describing(trained_tiny, repo):
-    net, ckpt = load_checkpoint(trained_tiny["models"] / "scenario2" / "lstm" / "model.ckpt")
-    assert ckpt["model"] == "lstm" and ckpt["n_classes"] == 7 and ckpt["window"] == 30
-    assert len(ckpt["feature_names"]) == 24 and len(ckpt["scaler"]["mean"]) == 24
-    assert ckpt["class_edges_deg"] == [-90, -64, -38, -13, 13, 38, 64, 90]
-    assert ckpt["provenance"]["data.frames_md5"]
     import torch
+
+    path = trained_tiny["models"] / "scenario2" / "lstm" / "model.ckpt"
+    ckpt = Checkpoint.load(path)
+    assert ckpt.model == "lstm" and ckpt.n_classes == 7 and ckpt.window == 30
+    assert len(ckpt.feature_names) == 24 and len(ckpt.scaler.mean) == 24
+    assert ckpt.class_edges_deg == [-90, -64, -38, -13, 13, 38, 64, 90]
+    assert ckpt.provenance["data.frames_md5"]
+    # on disk a plain dict (readable with weights_only=True), the same fields
+    raw = torch.load(path, weights_only=True)
+    assert raw["format"] == "gazemimic-checkpoint/1" and raw["scaler"]["mean"] == ckpt.scaler.mean.tolist()
+    net = ckpt.network()
 
     out = net(torch.zeros(3, 30, 24))
     assert out.shape == (3, 7)
@@ -172,7 +179,8 @@ def test_the_pointer_gets_no_paper_leaky_variant(trained_tiny):
 
 def test_a_given_scaler_is_used_as_it_is():
     """The leaky variant's scaler (fitted on every window) is the one the fit uses, not one of its training part."""
-    from gazemimic.training.datamodule import FoldArrays, FoldDataModule, Scaler
+    from gazemimic.models.checkpoint import Scaler
+    from gazemimic.training.datamodule import FoldArrays, FoldDataModule
 
     rng = np.random.default_rng(0)
     arrays = FoldArrays(rng.normal(size=(20, 30, 4)).astype(np.float32), np.zeros(20, np.int64),

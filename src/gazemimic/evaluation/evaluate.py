@@ -166,7 +166,7 @@ def _log_to_mlflow(model_dir: Path, result: dict, fold_pngs: dict[str, Path]) ->
     """Fold metrics into the fold runs, summaries and confusion plots into the parent runs of the model's
     training; returns the handoff's `mlflow` entry (where results.md goes later: `report.run_report`)."""
     from gazemimic.export.registry import safe_uri
-    from gazemimic.training import tracking
+    from gazemimic import tracking
 
     train_path = model_dir / "train.json"
     try:

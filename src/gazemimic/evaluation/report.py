@@ -173,7 +173,7 @@ def _with_credentials(stored: str) -> str:
     """The handoff's tracking URI (written without credentials), or this process's own
     MLFLOW_TRACKING_URI when that is the same store (it may carry user:password@)."""
     from gazemimic.export.registry import safe_uri
-    from gazemimic.training import tracking
+    from gazemimic import tracking
 
     current = tracking.tracking_uri()
     return current if safe_uri(current) == stored else stored
@@ -181,7 +181,7 @@ def _with_credentials(stored: str) -> str:
 
 def _log_report(scores: dict, results_md: Path, params: Params) -> None:
     """results.md into each parent run of the model (those its evaluate stage logged its scores into)."""
-    from gazemimic.training import tracking
+    from gazemimic import tracking
 
     info = scores.get("mlflow") or {}
     shown = [*params.cv.protocols, PAPER_LEAKY_PROTOCOL]

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import METADATA_KEY, ModelCard, card_path_for, sha256_file, verified_card
-from gazemimic.training import tracking  # stdlib only: file_md5, the md5 dvc.lock records
+from gazemimic import tracking  # stdlib only: file_md5, the md5 dvc.lock records
 
 PROTOCOL_TITLES = {
     "time_block": "time blocks (held-out stretches of the scenario, purged)",

@@ -219,7 +219,7 @@ def training_run_id(card, model_dir: Path) -> str:
 
 
 def _lineage(card, onnx_path: Path, model_dir: Path) -> dict[str, str]:
-    from gazemimic.training import tracking
+    from gazemimic import tracking
 
     return {"training_run_id": training_run_id(card, model_dir), "training_git_commit": card.git_commit or "",
             "onnx_md5": tracking.file_md5(onnx_path)}
@@ -241,7 +241,7 @@ def _register_one(client, exp_id: str, name: str, export: Export, params: Params
     import onnx
 
     from gazemimic.runtime.card import sha256_file, verified_card
-    from gazemimic.training import tracking
+    from gazemimic import tracking
 
     onnx_path, card_path, model_dir = export.onnx, export.card, export.onnx.parent
     card = verified_card(onnx_path, card_path)  # a local file that does not match its card is not registered
@@ -498,7 +498,7 @@ def _already_recorded(path: Path, params: Params, uri: str, experiment: dict | N
 
 def _run_register(models_dir: Path, params: Params, echo: Callable[[str], None], manifests: Path | None,
                   skip_unchanged: bool = False) -> dict:
-    from gazemimic.training import tracking
+    from gazemimic import tracking
 
     exports = _exports(models_dir, params, manifests)  # stale exports are refused before MLflow is touched
     uri = tracking.tracking_uri()
@@ -518,7 +518,7 @@ def _run_register(models_dir: Path, params: Params, echo: Callable[[str], None],
 
 def _register_all(models_dir: Path, params: Params, echo: Callable[[str], None], uri: str, client,
                   exports: dict[str, tuple[list[Export], list[str]]], experiment: dict | None = None) -> dict:
-    from gazemimic.training import tracking
+    from gazemimic import tracking
 
     out: dict = {"tracking_uri": safe_uri(uri), "promote_metric": params.registry.promote_metric,
                  "min_gain": params.registry.min_gain, "mode": _mode(experiment), "experiment": experiment,
@@ -559,7 +559,7 @@ def promote(params: Params, *, scenarios: list[str] | None = None, version: str 
     (e.g. the best of a queue of DVC experiments). models_dir/registry.json, when it records this store
     and scenario, gets the new aliases and the decision (so that `dvc repro package` packages the new
     champion). Returns {scenario: {registered_model, version, was, decision}}."""
-    from gazemimic.training import tracking
+    from gazemimic import tracking
 
     scenarios = list(scenarios or params.scenarios)
     if version is not None and len(scenarios) != 1:
@@ -633,7 +633,7 @@ def pull_model(scenario: str, alias: str, out_dir: Path, *, timeout: float = 30.
     Before the registry is asked anything, out_dir must be (or be creatable as) a writable folder and
     the tracking URI a store this can read (see the module doc); a server gets `timeout` seconds in all.
     """
-    from gazemimic.training import tracking
+    from gazemimic import tracking
 
     out_dir = Path(out_dir)
     uri = tracking.tracking_uri()

@@ -14,15 +14,21 @@ import json
 import logging
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
+from gazemimic import tracking
 from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
+
+if TYPE_CHECKING:  # importing gazemimic.models imports torch
+    from gazemimic.models.checkpoint import Checkpoint
 
 log = logging.getLogger("gazemimic.export")
 
 
-def held_out_windows(ckpt: dict, sc, frames_path: Path) -> tuple[np.ndarray, np.ndarray, dict]:
+def held_out_windows(ckpt: Checkpoint, sc, frames_path: Path) -> tuple[np.ndarray, np.ndarray, dict]:
     """(X raw, labels, info) of the final fit's validation part, rebuilt like `gazemimic.training.train`."""
     import pandas as pd
 
@@ -32,7 +38,7 @@ def held_out_windows(ckpt: dict, sc, frames_path: Path) -> tuple[np.ndarray, np.
 
     if not frames_path.exists():
         raise GazemimicError(f"{frames_path}: not found (run the frames stage first)")
-    p = ckpt["params"]
+    p = ckpt.params
     window, stride = int(p["windows"]["length"]), int(p["windows"]["stride"])
     frames = pd.read_parquet(frames_path, columns=["participant", "step", "label"])
     idx = frames_window_index(frames, window, stride)
@@ -41,16 +47,14 @@ def held_out_windows(ckpt: dict, sc, frames_path: Path) -> tuple[np.ndarray, np.
     fold = final_split(p["cv"]["default"], idx.participant, idx.end_step, idx.label, seed=int(p["cv"]["seed"]),
                        window=window, val_fraction=float(p["cv"]["val_fraction"]), n_steps=sc.n_steps)
     scene = feature_matrix(scene_state(sc))
-    from gazemimic.training.tracking import file_md5
-
-    md5 = file_md5(frames_path)
-    trained_on = ckpt.get("provenance", {}).get("data.frames_md5", "")
+    md5 = tracking.file_md5(frames_path)
+    trained_on = ckpt.provenance.get("data.frames_md5", "")
     if trained_on and md5 != trained_on:
         log.warning("%s is not the frames file the model was trained on (md5 %s, trained on %s): its final "
                     "validation windows are rebuilt from this file", frames_path, md5, trained_on)
     info = {"frames": str(frames_path), "frames_md5": md5, "same_frames_as_training": md5 == trained_on,
             "protocol": p["cv"]["default"], "windows_in_frames": int(len(idx.label))}
-    fitted = ckpt.get("fit", {}).get("val_windows")
+    fitted = ckpt.fit.get("val_windows")
     if fitted is not None:  # the final fit recorded how many validation windows it had: the rebuild must agree
         info["matches_final_fit"] = int(fitted) == len(fold.val)
         if md5 == trained_on and not info["matches_final_fit"]:
@@ -68,21 +72,21 @@ def _cv_results(model_dir: Path) -> dict:
         raise GazemimicError(f"{path}: unreadable metrics: {exc}") from None
 
 
-def build_card(ckpt: dict, sc, *, exporter: str, opset: int, cv_results: dict):
+def build_card(ckpt: Checkpoint, sc, *, exporter: str, opset: int, cv_results: dict):
     from gazemimic import __version__
     from gazemimic.export.onnx_model import ATTENTION_NAME
     from gazemimic.runtime.card import ModelCard
 
-    prov = ckpt.get("provenance", {})
-    layout = ckpt.get("layout")
+    prov = ckpt.provenance
+    layout = ckpt.layout
     return ModelCard(
-        scenario=ckpt["scenario"],
-        model=ckpt["model"],
-        feature_names=list(ckpt["feature_names"]),
-        window=int(ckpt["window"]),
-        step_s=float(ckpt["step_s"]),
-        class_edges_deg=[float(e) for e in ckpt["class_edges_deg"]],
-        class_centres_deg=[float(c) for c in ckpt["class_centres_deg"]],
+        scenario=ckpt.scenario,
+        model=ckpt.model,
+        feature_names=list(ckpt.feature_names),
+        window=ckpt.window,
+        step_s=ckpt.step_s,
+        class_edges_deg=list(ckpt.class_edges_deg),
+        class_centres_deg=list(ckpt.class_centres_deg),
         scenario_spec=sc.model_dump(mode="json", by_alias=True),
         input_name="x",
         output_name="proba",
@@ -90,15 +94,15 @@ def build_card(ckpt: dict, sc, *, exporter: str, opset: int, cv_results: dict):
         exporter=exporter,
         onnx_sha256="",
         training_data={k.removeprefix("data."): v for k, v in prov.items() if k.startswith("data.")},
-        params={**ckpt.get("params", {}), "labels": {"edges": [float(e) for e in ckpt["class_edges_deg"]]}},
+        params={**ckpt.params, "labels": {"edges": list(ckpt.class_edges_deg)}},
         cv_results=cv_results,
         package_version=__version__,
         git_commit=str(prov.get("git_commit", "")),
-        training_run_id=str((ckpt.get("fit") or {}).get("run_id") or ""),
+        training_run_id=str(ckpt.fit.get("run_id") or ""),
         attention_output=ATTENTION_NAME if layout else "",
         attention_names=list(layout["attention"]) if layout else [],
         layout=layout or {},
-        trained_on=str(ckpt.get("trained_on") or ckpt["scenario"]),
+        trained_on=ckpt.training_study,
         targeted_to=sc.name,
     )
 
@@ -112,43 +116,43 @@ def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Par
     (the DVC stage's handoff to `register`) gets the paths and sha256s of what was written.
     """
     from gazemimic.data.scenario import load_scenario
-    from gazemimic.training.train import load_checkpoint
+    from gazemimic.models.checkpoint import Checkpoint
 
     checkpoint, out_dir = Path(checkpoint), Path(out_dir)
-    net, ckpt = load_checkpoint(checkpoint)
-    scenario_path = Path(params.data.scenarios_dir) / f"{ckpt['scenario']}.yaml"
+    ckpt = Checkpoint.load(checkpoint)
+    net = ckpt.network()
+    scenario_path = Path(params.data.scenarios_dir) / f"{ckpt.scenario}.yaml"
     sc = load_scenario(scenario_path)
-    if sc.feature_names != list(ckpt["feature_names"]):
+    if sc.feature_names != list(ckpt.feature_names):
         raise GazemimicError(f"{scenario_path}: feature columns differ from those {checkpoint} was trained on "
                              "(the scenario file changed after training: rerun train)")
-    if float(sc.step_s) != float(ckpt["step_s"]):
-        raise GazemimicError(f"{scenario_path}: step_s {sc.step_s} differs from the checkpoint's {ckpt['step_s']}")
+    if float(sc.step_s) != ckpt.step_s:
+        raise GazemimicError(f"{scenario_path}: step_s {sc.step_s} differs from the checkpoint's {ckpt.step_s}")
     return export_network(net, ckpt, sc, out_dir, frames=frames, exporter=exporter, manifest=manifest,
                           cv_results=_cv_results(checkpoint.parent), source=str(checkpoint))
 
 
-def export_network(net, ckpt: dict, sc, out_dir: Path, *, frames: Path | None = None, exporter: str | None = None,
+def export_network(net, ckpt: Checkpoint, sc, out_dir: Path, *, frames: Path | None = None, exporter: str | None = None,
                    manifest: Path | None = None, cv_results: dict | None = None, source: str = "") -> dict:
-    """The export proper, for a network and its checkpoint dict (a trained one, or one re-targeted)."""
+    """The export proper, for a network and its checkpoint (a trained one, or one re-targeted)."""
     from gazemimic.data.scene import feature_matrix, scene_state
     from gazemimic.export import onnx_model
     from gazemimic.runtime.card import METADATA_KEY, sha256_file
-    from gazemimic.training.datamodule import Scaler
 
     cv_results = cv_results or {}
-    scaler = Scaler.from_dict(ckpt["scaler"])
-    window, n_features = int(ckpt["window"]), len(ckpt["feature_names"])
+    scaler = ckpt.scaler
+    window, n_features = ckpt.window, len(ckpt.feature_names)
 
     sets: dict[str, np.ndarray] = {}
     held_info: dict = {}
     labels = None
     if frames is not None:
         sets["held_out"], labels, held_info = held_out_windows(ckpt, sc, Path(frames))
-    stride = int(ckpt["params"]["windows"]["stride"])
+    stride = int(ckpt.params["windows"]["stride"])
     sets["scene"] = onnx_model.scene_windows(feature_matrix(scene_state(sc)), window, stride)
-    sets["random"] = onnx_model.random_windows(scaler, onnx_model.N_RANDOM, window, seed=int(ckpt["params"]["train"]["seed"]))
+    sets["random"] = onnx_model.random_windows(scaler, onnx_model.N_RANDOM, window, seed=int(ckpt.params["train"]["seed"]))
 
-    first = exporter or onnx_model.DEFAULT_EXPORTER[ckpt["model"]]
+    first = exporter or onnx_model.DEFAULT_EXPORTER[ckpt.model]
     if first not in onnx_model.OTHER_EXPORTER:
         raise GazemimicError(f"unknown exporter {first!r}; expected 'legacy' or 'dynamo'")
     exporters = [first, onnx_model.OTHER_EXPORTER[first]]
@@ -164,7 +168,7 @@ def export_network(net, ckpt: dict, sc, out_dir: Path, *, frames: Path | None = 
     used, result, attempts = onnx_model.export_with_parity(net, scaler, onnx_path, sets, exporters=exporters,
                                                           window=window, n_features=n_features, metadata=metadata)
     report = {
-        "checkpoint": source, "scenario": ckpt["scenario"], "model": ckpt["model"],
+        "checkpoint": source, "scenario": ckpt.scenario, "model": ckpt.model,
         "exporter": used or None, "default_exporter": first, "passed": bool(used),
         "opset": result.get("opset"), "atol": onnx_model.PARITY_ATOL, "top1_margin": onnx_model.TOP1_MARGIN,
         "max_abs_diff": result.get("max_abs_diff"), "top1_mismatches": result.get("top1_mismatches"),

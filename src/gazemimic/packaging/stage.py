@@ -38,7 +38,6 @@ import logging
 import os
 import re
 import shutil
-import subprocess
 import sys
 import tempfile
 import time
@@ -46,6 +45,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from gazemimic import tracking
 from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
 from gazemimic.packaging.base_image import resolve_base_image
@@ -310,14 +310,6 @@ def check_out_dir(out_dir: Path, extras: Sequence[str]) -> None:
                              f"{ours} image an out folder of its own (e.g. --out build/image{variant_suffix(extras)})")
 
 
-def git_commit(root: Path) -> str:
-    try:
-        out = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
-    except (OSError, subprocess.TimeoutExpired):
-        return ""
-    return out.stdout.strip() if out.returncode == 0 else ""
-
-
 def build_args(*, base_image: str, card, version: str, commit: str, env: Mapping[str, str] | None = None,
                builder: Builder | None = None, extras: Sequence[str] = DEFAULT_EXTRAS) -> dict[str, str]:
     args = {"BASE_IMAGE": base_image, "MODEL_DIR": "model", "MODEL_SHA256": card.onnx_sha256, "SCENARIO": card.scenario,
@@ -380,7 +372,7 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         pip_conf.write_text(conf_text)
         empty = secrets_dir / "empty"
         empty.write_text("")
-        commit = git_commit(root)
+        commit = tracking.commit_sha(tracking.git_commit(root))  # the image's revision label: a commit, not a state
         tag = image_tag(tag_prefix or pkg.tag_prefix, __version__, scenario, extras)
         labels = image_labels(choice)
         spec = BuildSpec(context=context, tag=tag,

@@ -1,4 +1,4 @@
-"""Fold data for Lightning: arrays in memory, a scaler fitted on the fold's training part only."""
+"""Fold data for Lightning: arrays in memory, a scaler (models/checkpoint.py) fitted on the fold's training part only."""
 
 from __future__ import annotations
 
@@ -9,35 +9,7 @@ import numpy as np
 import torch
 from torch.utils.data import BatchSampler, DataLoader, RandomSampler, SequentialSampler, TensorDataset
 
-
-@dataclass(frozen=True)
-class Scaler:
-    """Per-feature standardisation. Fitted on training windows only: fitting on everything leaks."""
-
-    mean: np.ndarray  # (F,)
-    std: np.ndarray  # (F,)
-
-    @classmethod
-    def identity(cls, n_features: int) -> Scaler:
-        """No scaling: for models that read the raw features' meaning (the pointer's 0/1 cues)."""
-        return cls(np.zeros(n_features, np.float32), np.ones(n_features, np.float32))
-
-    @classmethod
-    def fit(cls, X: np.ndarray) -> Scaler:
-        flat = X.reshape(-1, X.shape[-1]).astype(np.float64)
-        std = flat.std(axis=0)
-        # a feature constant over the training part carries no information there; do not divide by ~0
-        return cls(flat.mean(axis=0).astype(np.float32), np.where(std < 1e-6, 1.0, std).astype(np.float32))
-
-    def transform(self, X: np.ndarray) -> np.ndarray:
-        return ((X - self.mean) / self.std).astype(np.float32)
-
-    def to_dict(self) -> dict:
-        return {"mean": self.mean.tolist(), "std": self.std.tolist()}
-
-    @classmethod
-    def from_dict(cls, d: dict) -> Scaler:
-        return cls(np.asarray(d["mean"], np.float32), np.asarray(d["std"], np.float32))
+from gazemimic.models.checkpoint import Scaler
 
 
 @dataclass(frozen=True)

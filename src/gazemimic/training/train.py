@@ -177,7 +177,7 @@ def mlflow_run(client, exp_id: str, name: str, tags: dict[str, str], params: dic
     if client is None:
         yield None
         return
-    from gazemimic.training import tracking
+    from gazemimic import tracking
 
     run = client.create_run(exp_id, run_name=name, tags=tags)
     run_id = run.info.run_id
@@ -289,9 +289,10 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
     from lightning.pytorch.loggers import MLFlowLogger
     from tqdm import tqdm
 
+    from gazemimic import tracking
     from gazemimic.data.scenario import load_scenario
-    from gazemimic.training import tracking
-    from gazemimic.training.datamodule import FoldArrays, Scaler
+    from gazemimic.models.checkpoint import Scaler
+    from gazemimic.training.datamodule import FoldArrays
     from gazemimic.training.module import predict_proba
     from gazemimic.training.splits import final_split, make_folds
 
@@ -399,7 +400,7 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
     log.info("%s/%s final fit: best %s %.3f at epoch %s", sc.name, model_name, info["monitor"],
              info["best_" + info["monitor"]], info["best_epoch"])
     out_dir.mkdir(parents=True, exist_ok=True)
-    save_checkpoint(out_dir / "model.ckpt", module, scaler, sc, spec, params, model_name, info, provenance, layout=layout)
+    final_checkpoint(module, scaler, sc, spec, params, model_name, info, provenance, layout=layout).save(out_dir / "model.ckpt")
     write_predictions(out_dir / "predictions.parquet", rows, n_classes)
     (out_dir / "train.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
@@ -417,48 +418,13 @@ def write_predictions(path: Path, rows: list[dict], n_classes: int) -> None:
     pd.concat(frames, ignore_index=True).to_parquet(path, index=False)
 
 
-def save_checkpoint(path: Path, module, scaler, sc, spec, params: Params, model_name: str, info: dict, provenance: dict,
-                    *, layout: dict | None = None) -> None:
-    import torch
+def final_checkpoint(module, scaler, sc, spec, params: Params, model_name: str, info: dict, provenance: dict,
+                     *, layout: dict | None = None):
+    """The final fit as the checkpoint `export` and `retarget` read (models/checkpoint.py)."""
+    from gazemimic.models.checkpoint import Checkpoint
 
-    torch.save(
-        {
-            "format": "gazemimic-checkpoint/1",
-            "model": model_name,
-            "n_classes": spec.n_classes,
-            "state_dict": module.net.state_dict(),
-            "scaler": scaler.to_dict(),
-            "class_edges_deg": spec.edges,
-            "class_centres_deg": spec.centres,
-            "feature_names": sc.feature_names,
-            "window": params.windows.length,
-            "step_s": sc.step_s,
-            "scenario": sc.name,
-            "params": {s: getattr(params, s).model_dump() for s in ("windows", "augment", "cv", "train")},
-            "fit": info,
-            "provenance": provenance,
-            "layout": layout,  # the pointer's entity layout (None for the paper's networks)
-            "hidden": params.train.pointer.hidden,
-        },
-        path,
-    )
-
-
-def load_checkpoint(path: Path):
-    """(network in eval mode, checkpoint dict)."""
-    import torch
-
-    from gazemimic.models import build_model
-
-    if not path.exists():
-        raise GazemimicError(f"{path}: checkpoint not found (run the train stage first)")
-    try:  # plain values only: a checkpoint that needs pickled objects is not one of ours
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # noqa: BLE001 - torch raises UnpicklingError, RuntimeError or EOFError here
-        raise GazemimicError(f"{path}: not a readable gazemimic checkpoint ({str(exc).splitlines()[0][:200]})") from None
-    if ckpt.get("format") != "gazemimic-checkpoint/1":
-        raise GazemimicError(f"{path}: not a gazemimic checkpoint")
-    net = build_model(ckpt["model"], ckpt["n_classes"], n_features=len(ckpt["feature_names"]), window=ckpt["window"],
-                      layout=ckpt.get("layout"), hidden=int(ckpt.get("hidden") or 32))
-    net.load_state_dict(ckpt["state_dict"])
-    return net.eval(), ckpt
+    return Checkpoint(model=model_name, n_classes=spec.n_classes, state_dict=module.net.state_dict(), scaler=scaler,
+                      class_edges_deg=spec.edges, class_centres_deg=spec.centres, feature_names=sc.feature_names,
+                      window=params.windows.length, step_s=sc.step_s, scenario=sc.name,
+                      params={s: getattr(params, s).model_dump() for s in ("windows", "augment", "cv", "train")},
+                      fit=info, provenance=provenance, layout=layout, hidden=params.train.pointer.hidden)

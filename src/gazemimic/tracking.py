@@ -94,19 +94,23 @@ def experiment_id(mlflow_client, name: str) -> str:
     return mlflow_client.create_experiment(name, artifact_location=location)
 
 
-def git_commit() -> str:
-    """HEAD of the working directory's repository, with "-dirty" when tracked files differ from it
-    ("unknown" outside git)."""
+def git_commit(root: Path | None = None) -> str:
+    """HEAD of the repository at `root` (the working directory's by default), with "-dirty" when
+    tracked files differ from it; "" outside git (or without git)."""
+    where = ["-C", str(root)] if root is not None else []
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, check=True, timeout=10)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=10)
-        return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
+        out = subprocess.run(["git", *where, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        if out.returncode != 0:
+            return ""
+        dirty = subprocess.run(["git", *where, "status", "--porcelain", "--untracked-files=no"], capture_output=True,
+                               text=True, timeout=10)
     except (OSError, subprocess.SubprocessError):
-        return "unknown"
+        return ""
+    return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")
 
 
 def commit_sha(commit: str) -> str:
-    """The bare commit of a git_commit() value ("abc...-dirty" -> "abc..."); "" for "unknown" or ""
+    """The bare commit of a git_commit() value ("abc...-dirty" -> "abc..."); "" for "" (or anything else)
     (what MLflow's `mlflow.source.git.commit` tag takes: a commit, not a state)."""
     sha = (commit or "").removesuffix("-dirty")
     return sha if re.fullmatch(r"[0-9a-f]{7,64}", sha) else ""
