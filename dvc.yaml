@@ -22,7 +22,7 @@ stages:
       cmd: gazemimic ingest --input ${data.raw_dir}/${item} --output ${data.interim_dir}/${item}
       deps:
         - ${data.raw_dir}/${item}
-        - src/gazemimic/data/ingest.py
+        - src/gazemimic/data/ingest
         - src/gazemimic/data/angles.py
       params:
         - ingest

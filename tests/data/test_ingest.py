@@ -16,7 +16,9 @@ import pytest
 from gazemimic.cli import main
 from gazemimic.config import FormatColumns, FormatProfile, load_format_profile
 from gazemimic.data.angles import circular_difference, quaternion_from_yaw_pitch_roll
-from gazemimic.data.ingest import RULES, SAMPLES_SCHEMA, ingest_bytes, participant_id, run_ingest, sniff_delimiter
+from gazemimic.data.ingest import RULES, SAMPLES_SCHEMA, ingest_bytes, run_ingest
+from gazemimic.data.ingest.files import participant_id
+from gazemimic.data.ingest.layout import sniff_delimiter
 from gazemimic.errors import GazemimicError
 
 REPO = Path(__file__).resolve().parents[2]

@@ -15,7 +15,8 @@ import pytest
 
 from gazemimic.cli import main
 from gazemimic.config import load_format_profile
-from gazemimic.data.ingest import MAX_LINE_BYTES, RULES, run_ingest
+from gazemimic.data.ingest import RULES, run_ingest
+from gazemimic.data.ingest.parse import MAX_LINE_BYTES
 from gazemimic.errors import GazemimicError
 from tests.data.test_ingest import DEFAULT, HEADER, REPO, assert_accounting, file_entry, good_log, good_row, only
 
