@@ -47,7 +47,8 @@ class InputEntry:
     copyable: bool = True  # may be copied into quarantine/ (never a link out of the input folder)
 
     def report(self) -> FileReport:
-        return quarantined_report(self.name, display_name(participant_id(self.path.name)), self.problem or "", self.status)
+        participant = display_name(participant_id(self.path.name))
+        return quarantined_report(self.name, participant, self.problem or "", self.status)
 
 
 _NOT_REGULAR = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),

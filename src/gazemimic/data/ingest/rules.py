@@ -48,7 +48,8 @@ class _Drops:
     def alive(self) -> npt.NDArray[np.intp]:
         return np.flatnonzero(self.code == _KEPT)
 
-    def mark(self, rows: npt.NDArray[np.intp], rule: int, explain: Callable[[int], tuple[int, str | None, str]]) -> None:
+    def mark(self, rows: npt.NDArray[np.intp], rule: int,
+             explain: Callable[[int], tuple[int, str | None, str]]) -> None:
         """Drop table rows `rows` (all still kept) under `rule`; explain(i) -> (line, field, reason)."""
         if rows.size == 0:
             return
@@ -141,11 +142,13 @@ def mark_time_order(drops: _Drops, time: np.ndarray, unit: str, lines: np.ndarra
     seconds = t / SECONDS_DIVISOR[unit]  # float seconds (coarse for ticks) are enough to see a jump of 1 s
     glitch = time_outliers(seconds)
     if glitch.any():
-        around = {int(rows[i]): (seconds[max(i - 1, 0)], seconds[i]) for i in np.flatnonzero(glitch)[:EXAMPLES_PER_RULE]}
+        shown = np.flatnonzero(glitch)[:EXAMPLES_PER_RULE]
+        around = {int(rows[i]): (seconds[max(i - 1, 0)], seconds[i]) for i in shown}
 
         def explain_outlier(i: int) -> tuple[int, str | None, str]:
             before, value = around[i]
-            return int(lines[i]), label, f"time {value:.6g} s is an outlier (the rows around it are near {before:.6g} s)"
+            reason = f"time {value:.6g} s is an outlier (the rows around it are near {before:.6g} s)"
+            return int(lines[i]), label, reason
 
         drops.mark(rows[glitch], _OUTLIER, explain_outlier)
         rows, t, seconds = rows[~glitch], t[~glitch], seconds[~glitch]
@@ -204,9 +207,8 @@ def mark_tracking_lost(
         off_norm = np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE
         norm_at = dict(zip(rows[off_norm].tolist(), norm[off_norm].tolist()))
         tol = QUATERNION_NORM_TOLERANCE
-        drops.mark(
-            rows[off_norm], _TRACKING, lambda i: (int(lines[i]), None, f"quaternion norm {norm_at[i]:.6g} is off 1 by more than {tol:g}")
-        )
+        drops.mark(rows[off_norm], _TRACKING,
+                   lambda i: (int(lines[i]), None, f"quaternion norm {norm_at[i]:.6g} is off 1 by more than {tol:g}"))
     rows = drops.alive()
     if rows.size < 2:
         return
@@ -317,12 +319,14 @@ def clean_log(parsed: ParsedLog, file_name: str, profile: FormatProfile, *,
     unterminated_last = last_line if parsed.unterminated else None
     labels = {name: _column_label(name, mapped) for name in fields}
     gone = [InvalidRow(line, 0, "") for line in vanished]
-    invalid_codes, invalid_examples = classify_invalid_rows([*invalid, *gone], unterminated_last, parsed.n_fields, parsed.overlong)
+    invalid_codes, invalid_examples = classify_invalid_rows([*invalid, *gone], unterminated_last, parsed.n_fields,
+                                                            parsed.overlong)
 
     drops = _Drops(np.zeros(n_table, dtype=np.int8))
     if parsed.overlong:  # a blanked line reads as a row of empty fields: rule 1, not 3
         blanked = np.flatnonzero(np.isin(lines, list(parsed.overlong)))
-        drops.mark(blanked, _OVERLONG, lambda i: (int(lines[i]), None, _overlong_reason(parsed.overlong[int(lines[i])])))
+        drops.mark(blanked, _OVERLONG,
+                   lambda i: (int(lines[i]), None, _overlong_reason(parsed.overlong[int(lines[i])])))
     last_in_table = unterminated_last if n_table and lines[-1] == unterminated_last else None
     mark_unparseable(drops, fields, lines, last_in_table, labels)
     time = fields["time"].values
@@ -350,9 +354,11 @@ def clean_log(parsed: ParsedLog, file_name: str, profile: FormatProfile, *,
     rows = slice(0, kept.size)
     warnings = [w for w in (radians_warning(fields, rows, profile),) if w]
     kept_time = time[rows]
-    degraded = None if max_drop_fraction is None else degraded_reason(dropped, rows_read, max_drop_fraction, fields["time"], kept_time)
+    degraded = (None if max_drop_fraction is None
+                else degraded_reason(dropped, rows_read, max_drop_fraction, fields["time"], kept_time))
     seconds = time_seconds(kept_time, profile.time_unit, 0 if profile.time_origin == "first_sample" else None)
     yaw, pitch, roll = orientation_degrees(fields, rows, profile)
     table = samples_table(participant, seconds, yaw, pitch, roll, lines)
     status = "degraded" if degraded else "ok"
-    return table, FileReport(file_name, participant, status, degraded, rows_read, int(kept.size), dropped, examples, warnings)
+    return table, FileReport(file_name, participant, status, degraded, rows_read, int(kept.size), dropped, examples,
+                             warnings)

@@ -94,7 +94,8 @@ def _log_file(rep: FileReport) -> None:
         return
     drops = ", ".join(f"{rule} {n}" for rule, n in rep.dropped.items() if n)
     detail = f" ({drops})" if drops else ""
-    log.info("%s: %d rows read, %d kept, %d dropped%s", rep.file, rep.rows_read, rep.rows_kept, rep.rows_dropped, detail)
+    log.info("%s: %d rows read, %d kept, %d dropped%s", rep.file, rep.rows_read, rep.rows_kept, rep.rows_dropped,
+             detail)
     if rep.status != "ok":
         log.warning("%s: %s: %s", rep.file, rep.status, rep.reason)
     for warning in rep.warnings:
