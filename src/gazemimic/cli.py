@@ -77,15 +77,15 @@ def _cmd_simulate(args: argparse.Namespace) -> None:
     )
 
 
-def _cmd_ingest(args: argparse.Namespace) -> int:
+def _cmd_ingest(args: argparse.Namespace) -> None:
     from gazemimic.config import load_format_profile
     from gazemimic.data.ingest import run_ingest
 
     params = _params(args)
     profile = load_format_profile(Path(args.format)) if args.format else params.ingest.profile()
     ing = params.ingest
-    return run_ingest(Path(args.input), Path(args.output), profile, max_bad_fraction=ing.max_bad_fraction,
-                      max_drop_fraction=ing.max_drop_fraction, max_file_mb=ing.max_file_mb)
+    run_ingest(Path(args.input), Path(args.output), profile, max_bad_fraction=ing.max_bad_fraction,
+               max_drop_fraction=ing.max_drop_fraction, max_file_mb=ing.max_file_mb)
 
 
 def _cmd_frames(args: argparse.Namespace) -> None:

@@ -54,7 +54,7 @@ def ingest(tmp_path: Path, files: dict[str, str | bytes], profile: FormatProfile
     src.mkdir(exist_ok=True)
     for name, content in files.items():
         (src / name).write_bytes(content.encode() if isinstance(content, str) else content)
-    assert run_ingest(src, out, profile, max_bad_fraction=max_bad_fraction) == 0
+    run_ingest(src, out, profile, max_bad_fraction=max_bad_fraction)
     report = json.loads((out / "ingest_report.json").read_text())
     assert_accounting(report)
     return report, pq.read_table(out / "samples.parquet").to_pydict()
@@ -371,7 +371,7 @@ def test_fails_over_max_bad_fraction(tmp_path: Path, max_bad_fraction: float, fa
             run_ingest(src, out, DEFAULT, max_bad_fraction=max_bad_fraction)
         assert (out / "ingest_report.json").exists()
     else:
-        assert run_ingest(src, out, DEFAULT, max_bad_fraction=max_bad_fraction) == 0
+        run_ingest(src, out, DEFAULT, max_bad_fraction=max_bad_fraction)
         assert pq.read_table(out / "samples.parquet").num_rows == 6
 
 
@@ -395,7 +395,7 @@ def test_profiles_are_valid() -> None:
 
 def test_real_quest2_fixture(tmp_path: Path) -> None:
     out = tmp_path / "out"
-    assert run_ingest(REAL, out, load_format_profile(QUEST2_PROFILE), max_bad_fraction=0.25) == 0
+    run_ingest(REAL, out, load_format_profile(QUEST2_PROFILE), max_bad_fraction=0.25)
     report = json.loads((out / "ingest_report.json").read_text())
     assert_accounting(report)
     (f,) = report["files"]  # README.md and LICENSE.head_trajectory are not logs

@@ -37,8 +37,8 @@ def run(tmp_path: Path, files: dict[str, str | bytes], *, max_drop_fraction: flo
     src.mkdir(exist_ok=True)
     for name, content in files.items():
         (src / name).write_bytes(content.encode() if isinstance(content, str) else content)
-    assert run_ingest(src, out, DEFAULT, max_bad_fraction=max_bad_fraction, max_drop_fraction=max_drop_fraction,
-                      max_file_mb=max_file_mb) == 0
+    run_ingest(src, out, DEFAULT, max_bad_fraction=max_bad_fraction, max_drop_fraction=max_drop_fraction,
+               max_file_mb=max_file_mb)
     report = json.loads((out / "ingest_report.json").read_text(encoding="utf-8"))
     assert_accounting(report)
     return report, pq.read_table(out / "samples.parquet").to_pydict()
@@ -204,7 +204,7 @@ def test_links_out_of_the_folder_are_quarantined_unread_and_odd_entries_skipped(
     (src / "P04.csv").symlink_to(src / "sub" / "real.csv")  # inside the input folder: read
     os.mkfifo(src / "P05.csv")  # opening it would block the stage for ever
     (src / "P07.csv").mkdir()
-    assert run_ingest(src, out, DEFAULT, max_bad_fraction=0.5) == 0
+    run_ingest(src, out, DEFAULT, max_bad_fraction=0.5)
     report = json.loads((out / "ingest_report.json").read_text())
     by_name = {f["file"]: f for f in report["files"]}
     assert by_name["P02.csv"]["status"] == by_name["P06.csv"]["status"] == "quarantined"
@@ -237,7 +237,7 @@ def test_a_name_that_is_not_utf8_is_quarantined_and_the_others_go_on(tmp_path: P
     (src / "P01.csv").write_text(good_log(20))
     bad = os.fsdecode(b"P\xff.csv")
     (src / bad).write_text(good_log(20))
-    assert run_ingest(src, out, DEFAULT, max_bad_fraction=0.5) == 0
+    run_ingest(src, out, DEFAULT, max_bad_fraction=0.5)
     raw = (out / "ingest_report.json").read_bytes()
     report = json.loads(raw.decode("utf-8"))  # valid UTF-8, no lone surrogates
     entry = file_entry(report, "P\\xff.csv")
@@ -268,7 +268,7 @@ def test_an_unreadable_file_is_quarantined_with_its_reason(tmp_path: Path, monke
 
         monkeypatch.setattr(Path, "read_bytes", read_bytes)
         monkeypatch.setattr(shutil, "copyfile", copyfile)
-    assert run_ingest(src, out, DEFAULT, max_bad_fraction=0.5) == 0
+    run_ingest(src, out, DEFAULT, max_bad_fraction=0.5)
     entry = file_entry(json.loads((out / "ingest_report.json").read_text()), "P02.csv")
     assert entry["status"] == "quarantined"
     assert entry["reason"] == "cannot read: Permission denied (not copied to quarantine/: Permission denied)"

@@ -159,7 +159,7 @@ def quarantine_copies(entries: Sequence[InputEntry], reports: list[FileReport], 
 
 
 def run_ingest(input_dir: Path, output_dir: Path, profile: FormatProfile, *, max_bad_fraction: float,
-               max_drop_fraction: float = 1.0, max_file_mb: float | None = None) -> int:
+               max_drop_fraction: float = 1.0, max_file_mb: float | None = None) -> None:
     """The stage: every log in `input_dir` -> output_dir/samples.parquet, ingest_report.json, quarantine/.
 
     Raises GazemimicError (after writing the report) when no file is usable or too many are quarantined;
@@ -218,4 +218,3 @@ def run_ingest(input_dir: Path, output_dir: Path, profile: FormatProfile, *, max
         "%s: %d rows from %d files (%d degraded, %d quarantined, %d skipped) -> %s",
         input_dir, t["rows_kept"], t["ok"] + t["degraded"], t["degraded"], t["quarantined"], t["skipped"], samples_path,
     )
-    return 0
