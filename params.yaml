@@ -1,5 +1,4 @@
 # gazemimic pipeline parameters. Every stage reads only its own sections (see dvc.yaml `params:`).
-seed: 7
 scenarios: [scenario1, scenario2]
 # the paper's two networks (its reproduction) and our entity pointer (the one meant to generalise);
 # this list drives the train/export/responses matrices and what evaluate and register read
@@ -174,38 +173,38 @@ registry:
   min_gain: 0.01
 
 runtime:
-  # `gazemimic robot` (the NAO/Kinect loop); the runtime reads only this section and falls back to
-  # these defaults when no params.yaml is present (the runtime container has none).
-  hz: 10                    # decisions per second (the model card's 0.1 s step)
-  max_yaw_deg: 119.5        # |HeadYaw| limit in degrees (NAO's own range is +-119.5)
-  max_speed_deg_s: 120      # rate limit of the commanded head yaw
-  min_move_s: 0.3           # shortest minimum-jerk approach to a new target
-  deadband_deg: 2.0         # target changes smaller than this are ignored
-  top_k_min_ratio: 0.5      # --top-k > 1: a candidate class needs >= this share of the best probability
-  silence_timeout_s: 1.0    # perception silent longer than this: hold the head ...
-  silence_hold_s: 1.0       # ... this long, then ease back ahead
-  # Perception rules (Kinect bodies and audio beam -> scene features); the paper's kinematic-energy cut-offs.
-  slot_hysteresis_deg: 8.0  # two people swap person slots only once this far out of left-to-right order
-  moving_speed_m_s: 0.2     # hip speed that counts as moving, over moving_window_s
+  # `gazemimic robot` (the NAO/Kinect loop): it reads only this section and falls back to these defaults
+  # when no params.yaml is present (the runtime container has none). What each key means, its unit and
+  # its range: RuntimeParams in src/gazemimic/config.py (one `description` per field).
+  hz: 10
+  max_yaw_deg: 119.5
+  max_speed_deg_s: 120
+  min_move_s: 0.3
+  deadband_deg: 2.0
+  top_k_min_ratio: 0.5
+  silence_timeout_s: 1.0
+  silence_hold_s: 1.0
+  slot_hysteresis_deg: 8.0
+  moving_speed_m_s: 0.2
   moving_window_s: 0.4
-  waving_window_s: 1.2      # hand above the shoulder, lateral travel >= amplitude, >= reversals direction changes
+  waving_window_s: 1.2
   waving_min_amplitude_m: 0.08
   waving_min_reversals: 2
-  pointing_elbow_deg: 150   # pointing: elbow at least this straight ...
-  pointing_min_raise_deg: 40  # ... and the arm at least this far from hanging down
-  pointing_target_max_deg: 30  # the pointed-at entity lies within this angle of the arm's direction
-  speaking_confidence: 0.5  # audio beam confidence that counts as a sound
-  speaking_max_deg: 15      # a beam within this of a body is that person speaking
+  pointing_elbow_deg: 150
+  pointing_min_raise_deg: 40
+  pointing_target_max_deg: 30
+  speaking_confidence: 0.5
+  speaking_max_deg: 15
   speaking_hold_s: 0.3
-  sound_min_separation_deg: 25  # a beam this far from every body is a non-human sound ...
-  sound_object_max_deg: 45  # ... of the sounding scenario object nearest in azimuth (within this)
-  object_event_hold_s: 0.5  # an object event (or attributed sound) stays on this long
-  entering_edge_deg: 25     # a body first tracked beyond this azimuth is entering, for entering_s
+  sound_min_separation_deg: 25
+  sound_object_max_deg: 45
+  object_event_hold_s: 0.5
+  entering_edge_deg: 25
   entering_s: 3.0
-  conversation_window_s: 2.5  # two present people who both spoke within this are in conversation
-  reconnect_initial_s: 0.25 # NAO reconnect backoff: doubles from this up to reconnect_max_s
+  conversation_window_s: 2.5
+  reconnect_initial_s: 0.25
   reconnect_max_s: 5.0
-  udp_max_per_step: 512     # Kinect datagrams parsed per step at most (the newest; older ones are skipped as stale)
+  udp_max_per_step: 512
 
 package:
   # `gazemimic package` (the dvc stage `package`): the robot runtime image, built with docker (when its

@@ -244,39 +244,52 @@ class RegistryParams(_Section):
 
 class RuntimeParams(_Section):
     """`gazemimic robot`: loop rate, head limits and smoothing, fault handling, and the perception rules'
-    thresholds (the paper's "kinematic energy" cut-offs). The runtime reads only this section."""
+    thresholds (the paper's "kinematic energy" cut-offs). The runtime reads only this section. Each
+    field's meaning is its `description`, here only (params.yaml lists the values)."""
 
-    hz: float = Field(10.0, gt=0, le=100)  # decisions per second; the model card's step_s should match
-    max_yaw_deg: float = Field(119.5, gt=0, le=119.5)  # |head yaw| limit; NAO's HeadYaw range is +-119.5 deg
-    max_speed_deg_s: float = Field(120.0, gt=0)  # rate limit of the commanded yaw
-    min_move_s: float = Field(0.3, gt=0)  # shortest minimum-jerk approach to a new target
-    deadband_deg: float = Field(2.0, ge=0)  # a new target closer than this to the current one is ignored
-    top_k_min_ratio: float = Field(0.5, gt=0, le=1)  # --top-k: candidates need >= this share of the best probability
-    silence_timeout_s: float = Field(1.0, gt=0)  # perception silent longer than this: hold the head ...
-    silence_hold_s: float = Field(1.0, ge=0)  # ... this long, then ease back ahead
-    # perception rules (gazemimic.runtime.rules)
-    slot_hysteresis_deg: float = Field(8.0, ge=0)  # two people swap person slots only once this far out of order
-    moving_speed_m_s: float = Field(0.2, gt=0)  # hip (spine_base) speed that counts as moving
-    moving_window_s: float = Field(0.4, gt=0)
-    waving_window_s: float = Field(1.2, gt=0)
-    waving_min_amplitude_m: float = Field(0.08, gt=0)  # lateral hand travel above the shoulder
-    waving_min_reversals: int = Field(2, ge=1)
-    pointing_elbow_deg: float = Field(150.0, gt=90, le=180)  # elbow at least this straight
-    pointing_min_raise_deg: float = Field(40.0, gt=0, lt=180)  # arm at least this far from hanging down
-    pointing_target_max_deg: float = Field(30.0, gt=0)  # pointed-at entity within this angle of the arm
-    speaking_confidence: float = Field(0.5, ge=0, le=1)  # audio beam confidence that counts as sound
-    speaking_max_deg: float = Field(15.0, gt=0)  # a beam this close to a body is that person speaking
-    speaking_hold_s: float = Field(0.3, ge=0)
-    sound_min_separation_deg: float = Field(25.0, gt=0)  # a beam this far from every body is a non-human sound
-    sound_object_max_deg: float = Field(45.0, gt=0)  # ... attributed to the nearest sounding object within this
-    object_event_hold_s: float = Field(0.5, ge=0)  # an object event (or sound) stays on this long
-    entering_edge_deg: float = Field(25.0, ge=0)  # a body first tracked beyond this azimuth is entering
-    entering_s: float = Field(3.0, gt=0)
-    conversation_window_s: float = Field(2.5, gt=0)  # two people speaking within this are in conversation
+    hz: float = Field(10.0, gt=0, le=100, description="decisions per second (the model card's 0.1 s step: 10)")
+    max_yaw_deg: float = Field(119.5, gt=0, le=119.5, description="|HeadYaw| limit in degrees (NAO's own range is +-119.5)")
+    max_speed_deg_s: float = Field(120.0, gt=0, description="rate limit of the commanded head yaw, deg/s")
+    min_move_s: float = Field(0.3, gt=0, description="shortest minimum-jerk approach to a new target, s")
+    deadband_deg: float = Field(2.0, ge=0, description="target changes smaller than this are ignored, deg")
+    top_k_min_ratio: float = Field(0.5, gt=0, le=1, description="--top-k > 1: a candidate class needs >= this share "
+                                   "of the best probability")
+    silence_timeout_s: float = Field(1.0, gt=0, description="perception silent longer than this: hold the head ...")
+    silence_hold_s: float = Field(1.0, ge=0, description="... this long, then ease back ahead")
+    # perception rules (gazemimic.runtime.rules): Kinect bodies and audio beam -> scene features
+    slot_hysteresis_deg: float = Field(8.0, ge=0, description="two people swap person slots only once this far out "
+                                       "of left-to-right order, deg")
+    moving_speed_m_s: float = Field(0.2, gt=0, description="hip (spine_base) speed that counts as moving, over "
+                                    "moving_window_s")
+    moving_window_s: float = Field(0.4, gt=0, description="the window of moving_speed_m_s, s")
+    waving_window_s: float = Field(1.2, gt=0, description="waving: hand above the shoulder within this window, s, "
+                                   "with lateral travel >= waving_min_amplitude_m and >= waving_min_reversals")
+    waving_min_amplitude_m: float = Field(0.08, gt=0, description="waving: lateral hand travel, m")
+    waving_min_reversals: int = Field(2, ge=1, description="waving: direction changes of the hand")
+    pointing_elbow_deg: float = Field(150.0, gt=90, le=180, description="pointing: elbow at least this straight, deg")
+    pointing_min_raise_deg: float = Field(40.0, gt=0, lt=180, description="pointing: the arm at least this far from "
+                                          "hanging down, deg")
+    pointing_target_max_deg: float = Field(30.0, gt=0, description="pointing: the pointed-at entity lies within this "
+                                           "angle of the arm's direction, deg")
+    speaking_confidence: float = Field(0.5, ge=0, le=1, description="audio beam confidence that counts as a sound")
+    speaking_max_deg: float = Field(15.0, gt=0, description="a beam within this of a body is that person speaking, deg")
+    speaking_hold_s: float = Field(0.3, ge=0, description="speaking stays on this long after the beam, s")
+    sound_min_separation_deg: float = Field(25.0, gt=0, description="a beam this far from every body is a non-human "
+                                            "sound ...")
+    sound_object_max_deg: float = Field(45.0, gt=0, description="... of the sounding scenario object nearest in "
+                                        "azimuth (within this), deg")
+    object_event_hold_s: float = Field(0.5, ge=0, description="an object event (or attributed sound) stays on this "
+                                       "long, s")
+    entering_edge_deg: float = Field(25.0, ge=0, description="a body first tracked beyond this azimuth is entering, "
+                                     "for entering_s")
+    entering_s: float = Field(3.0, gt=0, description="how long a body counts as entering, s")
+    conversation_window_s: float = Field(2.5, gt=0, description="two present people who both spoke within this are "
+                                         "in conversation, s")
     # robot connection
-    reconnect_initial_s: float = Field(0.25, gt=0)
-    reconnect_max_s: float = Field(5.0, gt=0)
-    udp_max_per_step: int = Field(512, ge=1)  # Kinect datagrams parsed per step at most, the newest; older ones: stale
+    reconnect_initial_s: float = Field(0.25, gt=0, description="NAO reconnect backoff: doubles from this ...")
+    reconnect_max_s: float = Field(5.0, gt=0, description="... up to this, s")
+    udp_max_per_step: int = Field(512, ge=1, description="Kinect datagrams parsed per step at most (the newest; older "
+                                  "ones are skipped as stale)")
 
 
 class PackageParams(_Section):
@@ -324,7 +337,6 @@ class RobustnessParams(_Section):
 
 
 class Params(_Section):
-    seed: int = 7
     scenarios: list[str] = Field(min_length=1)
     # the models every per-model stage (train, export, responses) runs for, and evaluate/register read
     models: list[ModelChoice] = Field(["lstm", "transformer", "pointer"], min_length=1)

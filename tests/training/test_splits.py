@@ -125,8 +125,7 @@ def test_clear_of_held_out_drops_shifted_copies_that_reach_into_the_purge_gap():
 @pytest.mark.parametrize("protocol", PROTOCOLS)
 def test_final_split_has_no_test_and_a_validation_part(protocol):
     participant, end_step, label = _index()
-    fold = final_split(protocol, participant, end_step, label, seed=3, window=WINDOW,
-                       situation_changes=CHANGES, n_steps=N_STEPS)
+    fold = final_split(protocol, participant, end_step, label, seed=3, window=WINDOW, n_steps=N_STEPS)
     assert fold.index == -1 and len(fold.test) == 0
     assert len(fold.val) and len(fold.train)
     assert not set(fold.train) & set(fold.val)

@@ -88,7 +88,6 @@ def final_split(
     seed: int,
     window: int = 30,
     val_fraction: float = 0.15,
-    situation_changes: np.ndarray | None = None,
     n_steps: int | None = None,
 ) -> Fold:
     """The split of the final fit: everything trains except a validation part (for early stopping).
@@ -96,11 +95,9 @@ def final_split(
     The validation part is carved the way the protocol carves it inside a fold: under ``time_block``
     the last ``val_fraction`` of the timeline (the most recent situations; purged like a fold's), under
     ``participant`` about ``val_fraction`` of the participants held out whole, under ``window`` a
-    stratified random ``val_fraction`` of the windows. `situation_changes` is accepted for symmetry with
-    `make_folds` but unused: the final validation block is not snapped (no test block to align with).
-    Index -1 marks the final fit.
+    stratified random ``val_fraction`` of the windows. Unlike a fold's, the final validation block is
+    not snapped to a situation change (there is no test block to align with). Index -1 marks the final fit.
     """
-    del situation_changes  # same signature as make_folds so callers can pass one settings dict
     participant, end_step, label = _check(protocol, participant, end_step, label, seed, window, val_fraction)
     everything = np.arange(len(end_step))
     if protocol == "time_block":

@@ -384,7 +384,8 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
                                f"{info['epochs']} epochs, {info['seconds']:.0f} s", file=sys.stderr)  # beside the bars
 
     # the final model: all windows, validation carved per the default protocol
-    fold = final_split(cv.default, data.participant, data.end_step, data.label, seed=cv.seed, **split_kw)
+    fold = final_split(cv.default, data.participant, data.end_step, data.label, seed=cv.seed, window=params.windows.length,
+                       val_fraction=cv.val_fraction, n_steps=data.n_steps)
     with mlflow_run(client, exp_id, f"{model_name}-final",
                     {"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final", **source},
                     {**section_params, **provenance, "protocol": cv.default}) as final:
