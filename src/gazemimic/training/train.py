@@ -284,32 +284,109 @@ def _prediction_rows(protocol, fold_index, split, idx, data: TrainingData, proba
     }
 
 
-def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_dir: Path, params: Params, model_name: str) -> dict:
-    import pandas as pd
-    from lightning.pytorch.loggers import MLFlowLogger
+@dataclass(frozen=True)
+class _Run:
+    """What every fit of one train stage shares: its data, settings and MLflow experiment."""
+
+    data: TrainingData
+    params: Params
+    model_name: str
+    n_classes: int
+    scenario: str
+    layout: dict | None  # the pointer's entity layout (None for the paper's networks)
+    lead: bool  # global rank 0: the one process that tracks and writes (see the module doc)
+    client: object | None  # MlflowClient on the lead rank, None elsewhere
+    uri: str
+    exp_id: str
+    source: dict[str, str]  # MLflow's git tag, when the commit is known
+    run_params: dict[str, str]  # the sections' params and the provenance, logged on each parent run
+
+    def training_part(self, fold, *, seed: int, protocol: str):
+        window = self.params.windows.length
+        if self.layout is not None:
+            return pointer_fold_arrays(self.data, fold, self.n_classes, protocol=protocol, window=window)
+        return fold_arrays(self.data, fold, self.n_classes, seed=seed, protocol=protocol, window=window)
+
+    def leaky_part(self, fold, *, seed: int, protocol: str):
+        """The predecessor code's protocol: the same training part, but the *test* block is what early
+        stopping watches and whose best epoch's weights are restored (no validation part is used)."""
+        from gazemimic.training.datamodule import FoldArrays
+
+        arrays, n_aug = fold_arrays(self.data, fold, self.n_classes, seed=seed, protocol="time_block",
+                                    window=self.params.windows.length)
+        return FoldArrays(arrays.X_train, arrays.y_train, self.data.X[fold.test], self.data.label[fold.test]), n_aug
+
+    def logger(self, run_id: str | None):
+        from lightning.pytorch.loggers import MLFlowLogger
+
+        return MLFlowLogger(tracking_uri=self.uri, run_id=run_id) if run_id is not None else None
+
+
+def cross_validate(run: _Run, protocol: str, fold_protocol: str, part, scaler, rows: list[dict]) -> dict:
+    """One protocol's folds (times its training seeds), each fit in its own MLflow child run under one
+    parent run; appends the test and training predictions to `rows`; returns train.json's record."""
     from tqdm import tqdm
 
+    from gazemimic.training.module import predict_proba
+    from gazemimic.training.splits import make_folds
+
+    data, cv = run.data, run.params.cv
+    folds = make_folds(fold_protocol, data.participant, data.end_step, data.label, k=cv.k, seed=cv.seed,
+                       window=run.params.windows.length, val_fraction=cv.val_fraction,
+                       situation_changes=data.situation_changes, n_steps=data.n_steps)
+    # same folds and seeds as the honest protocol it copies
+    n_seeds = training_seeds(cv, fold_protocol, run.model_name)
+    tags = {"model": run.model_name, "protocol": protocol, "scenario": run.scenario, **run.source}
+    record: dict = {"parent": None, "seeds": n_seeds, "folds": []}
+    with mlflow_run(run.client, run.exp_id, f"{run.model_name}-{protocol}", {**tags, "kind": "cv"},
+                    {**run.run_params, "protocol": protocol, "seeds": str(n_seeds)}) as parent:
+        record["parent"] = parent
+        todo = [(s, fold) for s in range(n_seeds) for fold in folds]
+        bars = run.params.machine.progress_bar and run.lead
+        for s, fold in tqdm(todo, desc=f"{run.scenario}/{run.model_name} {protocol}", unit="fold", leave=True,
+                            disable=not bars):
+            name = f"{run.model_name}-{protocol}-fold{fold.index}" + (f"-seed{s}" if s else "")
+            child_tags = {**tags, "mlflow.parentRunId": parent, "fold": str(fold.index), "seed": str(s), "kind": "fold"}
+            with mlflow_run(run.client, run.exp_id, name, child_tags) as child:
+                # the training part is the fold's whatever the seed: only the fit's seed varies
+                arrays, n_aug = part(fold, seed=cv.seed + fold.index, protocol=fold_protocol)
+                module, fitted, info = fit_one(arrays, run.model_name, run.n_classes, run.params,
+                                               seed=fit_seed(run.params, fold.index, s), logger=run.logger(child),
+                                               layout=run.layout, scaler=scaler)
+            for split, idx in (("test", fold.test), ("train", fold.train)):
+                proba = predict_proba(module, fitted.transform(data.X[idx]))
+                rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
+            test_acc = float(np.mean(rows[-2]["proba"].argmax(axis=1) == data.label[fold.test]))
+            info.update(fold=fold.index, seed=s, run_id=child, augmented=n_aug, test_windows=int(len(fold.test)),
+                        test_top1=round(test_acc, 4))
+            record["folds"].append(info)
+            if run.lead:
+                seed_note = f" (seed {s})" if n_seeds > 1 else ""
+                tqdm.write(f"{run.scenario}/{run.model_name} {protocol} fold {fold.index}{seed_note}: test top-1 "
+                           f"{test_acc:.3f}, best {info['monitor']} {info['best_' + info['monitor']]:.3f} at epoch "
+                           f"{info['best_epoch']}, {info['epochs']} epochs, {info['seconds']:.0f} s",
+                           file=sys.stderr)  # beside the bars
+    return record
+
+
+def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_dir: Path, params: Params,
+              model_name: str) -> dict:
     from gazemimic import tracking
     from gazemimic.data.scenario import load_scenario
+    from gazemimic.models import LAYOUT_MODELS, PointerLayout
     from gazemimic.models.checkpoint import Scaler
-    from gazemimic.training.datamodule import FoldArrays
-    from gazemimic.training.module import predict_proba
-    from gazemimic.training.splits import final_split, make_folds
+    from gazemimic.training.splits import final_split
 
     sc = load_scenario(scenario_path)
     spec = params.label_spec(sc.name)
     data = load_training_data(sc, frames_path, augmented_path, params)
-    n_classes = spec.n_classes
     cv = params.cv
-    split_kw = dict(window=params.windows.length, val_fraction=cv.val_fraction,
-                    situation_changes=data.situation_changes, n_steps=data.n_steps)
     uri = tracking.tracking_uri()
-    lead = world_rank(params.train.num_nodes) == 0  # only rank 0 tracks and writes (see the module doc)
+    lead = world_rank(params.train.num_nodes) == 0
     client = tracking.client(uri) if lead else None
     exp_id = tracking.experiment_id(client, f"{params.mlflow.experiment_prefix}{sc.name}") if lead else ""
     commit = tracking.git_commit()
     sha = tracking.commit_sha(commit)
-    source = {"mlflow.source.git.commit": sha} if sha else {}  # MLflow's tag takes a commit, not "unknown"
     provenance = {
         "git_commit": commit,
         "data.frames_md5": tracking.file_md5(frames_path),
@@ -321,77 +398,33 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
     for section in ("windows", "augment", "cv", "train"):
         section_params.update(tracking.flatten(section, getattr(params, section).model_dump()))
     section_params["labels.edges"] = str(spec.edges)
-
-    from gazemimic.models import LAYOUT_MODELS, PointerLayout
-
     layout = PointerLayout.from_scenario(sc, spec.edges).to_dict() if model_name in LAYOUT_MODELS else None
-
-    def training_part(fold, *, seed: int, protocol: str):
-        if layout is not None:
-            return pointer_fold_arrays(data, fold, n_classes, protocol=protocol, window=params.windows.length)
-        return fold_arrays(data, fold, n_classes, seed=seed, protocol=protocol, window=params.windows.length)
-
-    rows: list[dict] = []
-    runs: dict[str, dict] = {}
-    bars = params.machine.progress_bar and lead
+    run = _Run(data=data, params=params, model_name=model_name, n_classes=spec.n_classes, scenario=sc.name,
+               layout=layout, lead=lead, client=client, uri=uri, exp_id=exp_id,
+               source={"mlflow.source.git.commit": sha} if sha else {},  # MLflow's tag takes a commit, not a state
+               run_params={**section_params, **provenance})
     if lead:
         log.info("%s/%s: %d windows (%d augmented in the pool), protocols %s, %d folds, tracking %s",
                  sc.name, model_name, len(data.label), len(data.pool_label), cv.protocols, cv.k, uri)
 
-    def logger_for(run_id: str | None):
-        return MLFlowLogger(tracking_uri=uri, run_id=run_id) if run_id is not None else None
-
-    def leaky_part(fold, *, seed: int, protocol: str):
-        # the predecessor code's protocol: the same training part, but the *test* block is what early
-        # stopping watches and whose best epoch's weights are restored (no validation part is used)
-        arrays, n_aug = fold_arrays(data, fold, n_classes, seed=seed, protocol="time_block", window=params.windows.length)
-        return FoldArrays(arrays.X_train, arrays.y_train, data.X[fold.test], data.label[fold.test]), n_aug
-
     # (protocol, folds protocol, training part, scaler): the honest protocols, then the paper-leaky variant,
     # whose scaler is fitted on every window before any split (the predecessor code's other leak)
-    plan = [(p, p, training_part, None) for p in cv.protocols]
+    plan = [(p, p, run.training_part, None) for p in cv.protocols]
     if cv.runs_paper_leaky(model_name):
-        plan.append((PAPER_LEAKY_PROTOCOL, "time_block", leaky_part, Scaler.fit(data.X)))
-    for protocol, fold_protocol, part, fixed_scaler in plan:
-        folds = make_folds(fold_protocol, data.participant, data.end_step, data.label, k=cv.k, seed=cv.seed, **split_kw)
-        # same folds and seeds as the honest protocol it copies
-        n_seeds = training_seeds(cv, fold_protocol, model_name)
-        with mlflow_run(client, exp_id, f"{model_name}-{protocol}",
-                        {"model": model_name, "protocol": protocol, "scenario": sc.name, "kind": "cv", **source},
-                        {**section_params, **provenance, "protocol": protocol, "seeds": str(n_seeds)}) as parent:
-            runs[protocol] = {"parent": parent, "seeds": n_seeds, "folds": []}
-            todo = [(s, fold) for s in range(n_seeds) for fold in folds]
-            for s, fold in tqdm(todo, desc=f"{sc.name}/{model_name} {protocol}", unit="fold", leave=True, disable=not bars):
-                tags = {"mlflow.parentRunId": parent, "model": model_name, "protocol": protocol,
-                        "fold": str(fold.index), "seed": str(s), "kind": "fold", **source}
-                name = f"{model_name}-{protocol}-fold{fold.index}" + (f"-seed{s}" if s else "")
-                with mlflow_run(client, exp_id, name, tags) as child:
-                    # the training part is the fold's whatever the seed: only the fit's seed varies
-                    arrays, n_aug = part(fold, seed=cv.seed + fold.index, protocol=fold_protocol)
-                    module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=fit_seed(params, fold.index, s),
-                                                   logger=logger_for(child), layout=layout, scaler=fixed_scaler)
-                for split, idx in (("test", fold.test), ("train", fold.train)):
-                    proba = predict_proba(module, scaler.transform(data.X[idx]))
-                    rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
-                test_acc = float(np.mean(rows[-2]["proba"].argmax(axis=1) == data.label[fold.test]))
-                info.update(fold=fold.index, seed=s, run_id=child, augmented=n_aug, test_windows=int(len(fold.test)),
-                            test_top1=round(test_acc, 4))
-                runs[protocol]["folds"].append(info)
-                if lead:
-                    seed_note = f" (seed {s})" if n_seeds > 1 else ""
-                    tqdm.write(f"{sc.name}/{model_name} {protocol} fold {fold.index}{seed_note}: test top-1 {test_acc:.3f}, "
-                               f"best {info['monitor']} {info['best_' + info['monitor']]:.3f} at epoch {info['best_epoch']}, "
-                               f"{info['epochs']} epochs, {info['seconds']:.0f} s", file=sys.stderr)  # beside the bars
+        plan.append((PAPER_LEAKY_PROTOCOL, "time_block", run.leaky_part, Scaler.fit(data.X)))
+    rows: list[dict] = []
+    runs = {protocol: cross_validate(run, protocol, fold_protocol, part, scaler, rows)
+            for protocol, fold_protocol, part, scaler in plan}
 
     # the final model: all windows, validation carved per the default protocol
-    fold = final_split(cv.default, data.participant, data.end_step, data.label, seed=cv.seed, window=params.windows.length,
-                       val_fraction=cv.val_fraction, n_steps=data.n_steps)
+    fold = final_split(cv.default, data.participant, data.end_step, data.label, seed=cv.seed,
+                       window=params.windows.length, val_fraction=cv.val_fraction, n_steps=data.n_steps)
     with mlflow_run(client, exp_id, f"{model_name}-final",
-                    {"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final", **source},
-                    {**section_params, **provenance, "protocol": cv.default}) as final:
-        arrays, n_aug = training_part(fold, seed=cv.seed, protocol=cv.default)
-        module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=params.train.seed,
-                                       logger=logger_for(final), layout=layout)
+                    {"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final", **run.source},
+                    {**run.run_params, "protocol": cv.default}) as final:
+        arrays, n_aug = run.training_part(fold, seed=cv.seed, protocol=cv.default)
+        module, scaler, info = fit_one(arrays, model_name, spec.n_classes, params, seed=params.train.seed,
+                                       logger=run.logger(final), layout=layout)
     info.update(run_id=final, augmented=n_aug)
     runs["final"] = info
     summary = {"scenario": sc.name, "model": model_name, "tracking_uri": uri, "experiment_id": exp_id,
@@ -402,7 +435,7 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
              info["best_" + info["monitor"]], info["best_epoch"])
     out_dir.mkdir(parents=True, exist_ok=True)
     final_checkpoint(module, scaler, sc, spec, params, model_name, info, provenance, layout=layout).save(out_dir / "model.ckpt")
-    write_predictions(out_dir / "predictions.parquet", rows, n_classes)
+    write_predictions(out_dir / "predictions.parquet", rows, spec.n_classes)
     (out_dir / "train.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
