@@ -376,6 +376,12 @@ class Params(_Section):
         if untrained:
             raise ValueError(f"robustness.models {untrained} must also be in models {self.models}: their salience "
                              "scores come from the evaluate stages")
+        if self.package.scenario not in self.scenarios:
+            raise ValueError(f"package.scenario '{self.package.scenario}' must be one of scenarios {self.scenarios}: "
+                             "the scenario whose model goes into the runtime image")
+        missing = [s for s in self.scenarios if s not in self.labels]
+        if missing:
+            raise ValueError(f"labels has no class edges for {missing}: every scenario needs labels.<name>.edges")
         return self
 
     def label_spec(self, scenario: str) -> LabelSpec:
