@@ -253,9 +253,15 @@ def _cmd_pull_model(args: argparse.Namespace) -> None:
 
 
 def _cmd_robot(args: argparse.Namespace) -> int:
-    from gazemimic.runtime.app import run_robot  # numpy, onnxruntime, qi: never the training stack
+    from gazemimic.runtime.app import RobotOptions, run_robot  # numpy, onnxruntime, qi: never the training stack
 
-    return run_robot(args)
+    def path(value: str | None) -> Path | None:
+        return Path(value) if value else None
+
+    return run_robot(RobotOptions(model=Path(args.model), perception=args.perception, robot=args.robot,
+                                  params_path=path(args.params), hz=args.hz, duration_s=args.duration, top_k=args.top_k,
+                                  log_path=path(args.log), max_speed_deg_s=args.max_speed, bind=args.bind,
+                                  status_path=path(args.status_file), speed=args.speed))
 
 
 def _cmd_package(args: argparse.Namespace) -> None:
@@ -278,16 +284,22 @@ ROBOT_ENV_DEFAULTS = {"--model": "MODEL", "--perception": "PERCEPTION", "--robot
                       "--status-file": "STATUS_FILE"}
 
 
-def _robot_env_defaults(robot: argparse.ArgumentParser) -> None:
+def _env_option(p: argparse.ArgumentParser, flag: str, *, help: str, required: bool = False) -> None:
+    """A flag whose default is its environment variable (ROBOT_ENV_DEFAULTS), required only when that is unset."""
     import os
 
-    for action in robot._actions:
-        var = next((ROBOT_ENV_DEFAULTS[f] for f in action.option_strings if f in ROBOT_ENV_DEFAULTS), None)
-        if var is None:
-            continue
-        action.help = f"{action.help or ''} [env {var}]"
-        if os.environ.get(var):
-            action.default, action.required = os.environ[var], False
+    var = ROBOT_ENV_DEFAULTS[flag]
+    value = os.environ.get(var) or None
+    p.add_argument(flag, default=value, required=required and value is None, help=f"{help} [env {var}]")
+
+
+def _scenario_option(p: argparse.ArgumentParser, help: str = "scenario YAML", *, required: bool = True) -> None:
+    p.add_argument("--scenario", required=required, help=help)
+
+
+def _model_option(p: argparse.ArgumentParser, help: str | None = None, *, required: bool = True) -> None:
+    """--model naming one of the models (train, evaluate, model-info); other commands take a file."""
+    p.add_argument("--model", required=required, choices=list(MODEL_CHOICES), help=help)
 
 
 # --- parser ----------------------------------------------------------------------------------------
@@ -310,7 +322,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output Parquet file")
 
     p = add("simulate", _cmd_simulate, "write a simulated Quest 2 study: one raw log per participant")
-    p.add_argument("--scenario", required=True, help="scenario YAML")
+    _scenario_option(p)
     p.add_argument("--participants", type=number(int, low=1, high=999), help="number of participants (default: params simulate.participants)")
     p.add_argument("--seed", type=number(int, low=0, high=2**32 - 1), help="random seed (default: params simulate.seed)")
     p.add_argument("--out", required=True, help="output folder for P01.csv ..., P01.json ..., truth.parquet")
@@ -324,18 +336,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--format", help="format profile YAML (default: params ingest.format)")
 
     p = add("frames", _cmd_frames, "resample samples to the scenario's 0.1 s grid, label and join scene features")
-    p.add_argument("--scenario", required=True, help="scenario YAML")
+    _scenario_option(p)
     p.add_argument("--samples", required=True, help="samples.parquet from ingest")
     p.add_argument("--output", required=True, help="output folder (frames.parquet, summary.json, plots)")
 
     p = add("augment", _cmd_augment, "write the class-balancing pool of augmented windows")
-    p.add_argument("--scenario", required=True, help="scenario YAML")
+    _scenario_option(p)
     p.add_argument("--frames", required=True, help="frames.parquet")
     p.add_argument("--output", required=True, help="output folder (augmented.npz, augment_counts.json, plot)")
 
     p = add("train", _cmd_train, "cross-validate one model under every protocol, then fit the final model")
-    p.add_argument("--scenario", required=True, help="scenario YAML")
-    p.add_argument("--model", required=True, choices=list(MODEL_CHOICES))
+    _scenario_option(p)
+    _model_option(p)
     p.add_argument("--frames", required=True, help="frames.parquet")
     p.add_argument("--augmented", required=True, help="augmented.npz from the augment stage")
     p.add_argument("--out", required=True, help="output folder, e.g. models/scenario1/lstm")
@@ -343,20 +355,20 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("evaluate", _cmd_evaluate, "score every model beside baselines and the consensus ceiling")
     p.add_argument("--models", default="models", help="folder with <scenario>/<model>/predictions.parquet")
     p.add_argument("--reports", default="reports", help="output folder for scores/<scenario>-<model>.json and results.md")
-    p.add_argument("--scenario", help="with --model: score this one model (scenario name, e.g. scenario2) and write "
-                   "its scores file but not results.md (the dvc stage evaluate@<scenario>-<model>); default: every "
-                   "scenario and model of params, then results.md")
-    p.add_argument("--model", choices=list(MODEL_CHOICES), help="with --scenario: the model to score")
+    _scenario_option(p, "with --model: score this one model (scenario name, e.g. scenario2) and write its scores "
+                     "file but not results.md (the dvc stage evaluate@<scenario>-<model>); default: every scenario "
+                     "and model of params, then results.md", required=False)
+    _model_option(p, "with --scenario: the model to score", required=False)
 
     p = add("report", _cmd_report, "write results.md for every scenario and model of params from their scores files")
     p.add_argument("--reports", default="reports", help="folder with scores/<scenario>-<model>.json (from gazemimic "
                    "evaluate); results.md goes here (default: %(default)s)")
 
     p = add("model-info", _cmd_model_info, "print a model's trainable parameter count")
-    p.add_argument("--model", required=True, choices=list(MODEL_CHOICES))
+    _model_option(p)
     p.add_argument("--classes", type=int, choices=range(2, 65), metavar="N",
                    help="number of gaze classes (the LSTM and Transformer; 2..64)")
-    p.add_argument("--scenario", help="scenario YAML (required for the pointer: its layout; classes from params.yaml)")
+    _scenario_option(p, "scenario YAML (required for the pointer: its layout; classes from params.yaml)", required=False)
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
     p = add("survey", _cmd_survey, "questionnaire table: Likert answers -> mean, SD, median, Cronbach's alpha, chart")
@@ -364,7 +376,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output Markdown, e.g. reports/survey.md (the chart goes beside it, .png)")
 
     p = add("replay-video", _cmd_replay_video, "top-down replay of a scenario: stimuli, human gaze mean ± SD, robot gaze")
-    p.add_argument("--scenario", required=True, help="scenario YAML")
+    _scenario_option(p)
     p.add_argument("--model", required=True, help="model.onnx (its model.json card beside it)")
     p.add_argument("--frames", required=True, help="frames.parquet of the human participants")
     p.add_argument("--out", required=True, help="output .gif or .mp4 (.mp4 needs ffmpeg); a 6-panel _strip.png goes beside it")
@@ -375,7 +387,7 @@ def build_parser() -> argparse.ArgumentParser:
     source = p.add_mutually_exclusive_group(required=True)
     source.add_argument("--log", help="the JSON lines of `gazemimic robot --log` on a replay")
     source.add_argument("--model", help="model.onnx: replay the scenario through the runtime loop offline (sim robot)")
-    p.add_argument("--scenario", required=True, help="the replayed scenario YAML")
+    _scenario_option(p, "the replayed scenario YAML")
     p.add_argument("--frames", help="frames.parquet: the human participants' shares beside the robot's")
     p.add_argument("--out", help="write the events and shares as JSON here")
     p.add_argument("--within", type=number(float, high=60.0, **POSITIVE), default=1.5, help="seconds allowed after the onset (default: %(default)s)")
@@ -394,13 +406,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("retarget", _cmd_retarget, "lay a trained pointer out on another room's scenario file (no retraining): ONNX + card")
     p.add_argument("--model", required=True, help="the pointer's model.ckpt (from the train stage)")
-    p.add_argument("--scenario", required=True, help="the room's scenario YAML (its class edges come from params.yaml labels)")
+    _scenario_option(p, "the room's scenario YAML (its class edges come from params.yaml labels)")
     p.add_argument("--out", required=True, help="output folder (model.onnx, model.json, parity.json)")
     p.add_argument("--exporter", choices=["legacy", "dynamo"], help="override the default ONNX exporter")
 
     p = add("transfer", _cmd_transfer, "re-target a trained pointer to another study's room and score it on that study")
     p.add_argument("--model", required=True, help="the pointer's model.ckpt, trained on the source study")
-    p.add_argument("--scenario", required=True, help="the target study's scenario YAML")
+    _scenario_option(p, "the target study's scenario YAML")
     p.add_argument("--frames", required=True, help="the target study's frames.parquet")
     p.add_argument("--out", required=True, help="output folder (the re-targeted model.onnx, model.json, transfer.json)")
 
@@ -411,7 +423,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("robustness", _cmd_robustness, "simulate a study under another account of attention and cross-validate "
             "params robustness.models on it under time_block (no MLflow, no final fit)")
-    p.add_argument("--scenario", required=True, help="scenario YAML")
+    _scenario_option(p)
     p.add_argument("--behaviour", required=True, choices=[b for b in BEHAVIOUR_CHOICES if b != "salience"],
                    help="the account of attention of the simulated participants")
     p.add_argument("--data", required=True, help="folder for the study's raw/, interim/, processed/ (summary.json with the "
@@ -454,12 +466,12 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seconds to wait for a tracking server, in all; no request is retried (default: %(default)g)")
 
     p = add("robot", _cmd_robot, "run the gaze model on a robot: perception -> ONNX -> NAO head yaw, every step")
-    p.add_argument("--model", required=True, help="model.onnx with its model.json card beside it (sha256 checked)")
-    p.add_argument("--perception", required=True,
-                   help="replay: (the model card's scenario), replay:SCENARIO.yaml (that scenario's timeline), "
-                        "udp://127.0.0.1:5005 (Kinect bridge, schema v1) or ros2:[KEY=VALUE,...] (ROS4HRI over DDS)")
-    p.add_argument("--robot", required=True, help="sim (in process), nao://HOST[:PORT] (a NAO over libqi, port 9559) or "
-                   "ros2:[KEY=VALUE,...] (HeadYaw on /joint_angles or a JointState topic over DDS; docs/ros2.md)")
+    _env_option(p, "--model", required=True, help="model.onnx with its model.json card beside it (sha256 checked)")
+    _env_option(p, "--perception", required=True,
+                help="replay: (the model card's scenario), replay:SCENARIO.yaml (that scenario's timeline), "
+                     "udp://127.0.0.1:5005 (Kinect bridge, schema v1) or ros2:[KEY=VALUE,...] (ROS4HRI over DDS)")
+    _env_option(p, "--robot", required=True, help="sim (in process), nao://HOST[:PORT] (a NAO over libqi, port 9559) "
+                "or ros2:[KEY=VALUE,...] (HeadYaw on /joint_angles or a JointState topic over DDS; docs/ros2.md)")
     p.add_argument("--hz", type=number(float, high=100.0, **POSITIVE), help="decisions per second (default: params runtime.hz, 10)")
     p.add_argument("--duration", type=number(float, high=1e7, **POSITIVE), help="stop after this many seconds of loop time (default: the replay's "
                    "length, or until SIGTERM / Ctrl-C)")
@@ -467,9 +479,9 @@ def build_parser() -> argparse.ArgumentParser:
                    "nearest the head's heading (default: %(default)s, the most probable)")
     p.add_argument("--log", help="JSON lines, one per step: features, probabilities, class, yaw, latencies")
     p.add_argument("--max-speed", type=number(float, high=1000.0, **POSITIVE), help="head speed limit, deg/s (default: params runtime.max_speed_deg_s)")
-    p.add_argument("--bind", help="address the UDP listener binds (default: 127.0.0.1)")
-    p.add_argument("--status-file", help="JSON status of the last step, for a HEALTHCHECK "
-                   "(python -m gazemimic.runtime.health PATH)")
+    _env_option(p, "--bind", help="address the UDP listener binds (default: 127.0.0.1)")
+    _env_option(p, "--status-file", help="JSON status of the last step, for a HEALTHCHECK "
+                "(python -m gazemimic.runtime.health PATH)")
     p.add_argument("--speed", type=number(float, high=1000.0, **POSITIVE), default=1.0, help="replay only: run this many times faster than real time")
 
     p = add("package", _cmd_package, "build the robot runtime image (docker, podman or buildah) with one exported model")
@@ -503,8 +515,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--ref", help="image name (default: localhost/gazemimic-base:bookworm)")
     p.add_argument("--mirror", help="Debian mirror (default: this machine's apt mirror, else deb.debian.org)")
     p.add_argument("--rebuild", action="store_true", help="debootstrap again even when the image or tarball exists")
-
-    _robot_env_defaults(sub.choices["robot"])
 
     return parser
 

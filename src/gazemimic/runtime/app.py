@@ -6,10 +6,10 @@ torch, Lightning, MLflow or pandas (tests/runtime/test_imports.py checks it).
 
 from __future__ import annotations
 
-import argparse
 import logging
 import signal
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 
 from pydantic import ValidationError
@@ -126,18 +126,36 @@ def run_loop(loop: RobotLoop, paced: bool = True) -> LoopSummary:
     return summary
 
 
-def run_robot(args: argparse.Namespace) -> int:
-    params = load_runtime_params(getattr(args, "params", None))
-    if args.max_speed is not None:
-        if args.max_speed <= 0:
+@dataclass(frozen=True)
+class RobotOptions:
+    """What `gazemimic robot` was asked for; the CLI has range-checked every number (None: the params'
+    or the replay's own value)."""
+
+    model: Path
+    perception: str
+    robot: str
+    params_path: Path | None = None
+    hz: float | None = None
+    duration_s: float | None = None
+    top_k: int = 1
+    log_path: Path | None = None
+    max_speed_deg_s: float | None = None
+    bind: str | None = None
+    status_path: Path | None = None
+    speed: float = 1.0
+
+
+def run_robot(opts: RobotOptions) -> int:
+    params = load_runtime_params(opts.params_path)
+    if opts.max_speed_deg_s is not None:
+        if opts.max_speed_deg_s <= 0:
             raise GazemimicError("--max-speed must be positive")
-        params = params.model_copy(update={"max_speed_deg_s": float(args.max_speed)})
-    loop = build_loop(Path(args.model), args.perception, args.robot, params, hz=args.hz, duration_s=args.duration,
-                      top_k=args.top_k, log_path=Path(args.log) if args.log else None,
-                      max_speed_deg_s=args.max_speed, bind=args.bind,
-                      status_path=Path(args.status_file) if args.status_file else None, speed=args.speed)
-    log.info("robot loop: %s -> %s at %g Hz (x%g), model %s", args.perception, args.robot, 1 / loop.step_s,
-             loop.speed, args.model)
+        params = params.model_copy(update={"max_speed_deg_s": float(opts.max_speed_deg_s)})
+    loop = build_loop(opts.model, opts.perception, opts.robot, params, hz=opts.hz, duration_s=opts.duration_s,
+                      top_k=opts.top_k, log_path=opts.log_path, max_speed_deg_s=opts.max_speed_deg_s, bind=opts.bind,
+                      status_path=opts.status_path, speed=opts.speed)
+    log.info("robot loop: %s -> %s at %g Hz (x%g), model %s", opts.perception, opts.robot, 1 / loop.step_s,
+             loop.speed, opts.model)
     summary = run_loop(loop)
     stats = loop.robot.stats()
     log.info("robot loop done: %d steps (%d skipped, max %.1f ms late), %d decisions, stopped by %s; robot %s",
