@@ -4,7 +4,8 @@ A person becomes a skeleton facing the robot at its azimuth and distance (camera
 x + = right, y up, z forward); waving raises a bent arm and swings the hand sideways at 2 Hz; pointing
 stretches the arm toward the target entity; arms crossed puts each hand at the other elbow; a talking
 person gets the audio beam; object stimuli come as `objects` events. Joints get 1 cm of Gaussian noise
-(seeded), like a Kinect's own jitter. Used by the rules tests and the UDP end-to-end test.
+(seeded), like a Kinect's own jitter. Used by the rules tests and the UDP end-to-end test;
+`frame_message` writes a frame back as its v1 message (the inverse of `messages.parse_message`).
 """
 
 from __future__ import annotations
@@ -15,10 +16,28 @@ import numpy as np
 
 from gazemimic.data.scenario import ACTION_CODES
 from gazemimic.data.scene import SceneState
-from gazemimic.runtime.messages import Audio, Body, KinectFrame
+from gazemimic.runtime.messages import SCHEMA_VERSION, Audio, Body, KinectFrame
 
 HIP_Y, SHOULDER_Y, HEAD_Y = -0.35, 0.15, 0.4
 SHOULDER_HALF = 0.18
+
+
+def frame_message(frame: KinectFrame) -> dict:
+    """The v1 JSON object of a frame: `parse_message` of its JSON gives the frame back."""
+    bodies = []
+    for b in frame.bodies:
+        item: dict = {"id": b.id, "tracked": b.tracked}
+        if b.tracked:
+            item["joints"] = {k: list(v) for k, v in b.joints.items()}
+            item["hand_left_state"] = b.hand_left_state
+            item["hand_right_state"] = b.hand_right_state
+        bodies.append(item)
+    out: dict = {"v": SCHEMA_VERSION, "t": frame.t, "bodies": bodies,
+                 "audio": None if frame.audio is None else {"beam_angle_rad": frame.audio.beam_angle_rad,
+                                                            "confidence": frame.audio.confidence}}
+    if frame.objects:
+        out["objects"] = [{"object": o, "event": e} for o, e in frame.objects]
+    return out
 
 
 def _xz(az_deg: float, dist: float) -> tuple[float, float]:
@@ -115,10 +134,8 @@ def send(port: int, host: str = "127.0.0.1", fps: float = 30.0, scenario=None) -
 
     from gazemimic.data.scenario import load_scenario
     from gazemimic.data.scene import scene_state
-    from gazemimic.runtime.messages import frame_to_message
-
     path = scenario or Path(__file__).resolve().parents[2] / "data" / "scenarios" / "scenario2.yaml"
-    packets = [json.dumps(frame_to_message(f)).encode() for f in render(scene_state(load_scenario(path)), fps=fps)]
+    packets = [json.dumps(frame_message(f)).encode() for f in render(scene_state(load_scenario(path)), fps=fps)]
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         start = time.monotonic()
         for i, data in enumerate(packets):

@@ -7,12 +7,18 @@ import math
 import socket
 import subprocess
 import sys
+import time
 
 import pytest
 
 from gazemimic.cli import main
+from gazemimic.config import RuntimeParams
+from gazemimic.data.scenario import load_scenario
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime import kinect_bridge as kb
+from gazemimic.runtime import messages
+from gazemimic.runtime.perception import UdpSource
+from rt_helpers import SCENARIO2
 
 NAN = float("nan")
 
@@ -114,9 +120,48 @@ def test_json_round_trip():
     m = kb.frame_to_message(3.25, [body(), body(5, head=(-1.0, 0.2, 3.0))], 0.5, 0.25, [{"object": "phone", "event": "ring"}])
     data = kb.encode(m)
     assert isinstance(data, bytes) and b" " not in data  # compact
-    assert kb.decode(data) == m == json.loads(data.decode("utf-8"))
-    with pytest.raises(ValueError):
-        kb.decode(json.dumps({**m, "v": 2}).encode())
+    assert json.loads(data.decode("utf-8")) == m
+    frame = messages.parse_message(data)
+    assert [b.id for b in frame.bodies] == [72057594037928001, 5] and frame.objects == (("phone", "ring"),)
+    with pytest.raises(messages.MessageError, match="version"):
+        messages.parse_message(kb.encode({**m, "v": 2}))
+
+
+def test_the_bridge_speaks_the_receivers_vocabulary():
+    assert (kb.SCHEMA_VERSION, kb.MAX_MESSAGE_BYTES, kb.MAX_BODIES, kb.MAX_NAME_CHARS) == (
+        messages.SCHEMA_VERSION, messages.MAX_MESSAGE_BYTES, messages.MAX_BODIES, messages.MAX_NAME_CHARS)
+    assert tuple(kb.JOINTS) == messages.JOINTS  # the wire's joint names, in its order
+    assert set(kb.HAND_STATES.values()) == set(messages.HAND_STATES)
+    assert kb.MAX_OBJECTS <= messages.MAX_OBJECT_EVENTS
+
+
+def _padded(size: int) -> dict:
+    """A bridge message whose encoding is `size` bytes (the receiver ignores the extra key)."""
+    m = {**kb.frame_to_message(0.0, [], None, None), "pad": ""}
+    m["pad"] = "x" * (size - len(kb.encode(m)))
+    return m
+
+
+def test_one_size_limit_on_both_ends_of_the_wire():
+    """What the bridge sends at the limit, the listener takes; one byte more, neither does."""
+    limit = messages.MAX_MESSAGE_BYTES
+    assert limit <= 65_507  # one UDP/IPv4 datagram's payload
+    at_limit = kb.encode(_padded(limit))
+    assert len(at_limit) == limit
+    over = _padded(limit)
+    over["pad"] += "x"
+    with pytest.raises(ValueError, match="exceeds"):
+        kb.encode(over)
+    source = UdpSource("127.0.0.1", 0, load_scenario(SCENARIO2), RuntimeParams())
+    try:
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as tx:
+            tx.sendto(at_limit, source.address)
+            tx.sendto(at_limit + b" ", source.address)  # another sender's: valid JSON, one byte over
+        time.sleep(0.2)
+        source.poll(0.0)
+        assert (source.valid, source.invalid) == (1, 1) and list(source.reasons) == ["size"]
+    finally:
+        source.close()
 
 
 def test_send_loop_over_udp_loopback():
@@ -127,7 +172,7 @@ def test_send_loop_over_udp_loopback():
         frames = [{"t": i * 0.01, "bodies": [body(i)], "beam_angle_rad": 0.1, "beam_confidence": 0.9} for i in range(3)]
         sent = kb.send_loop(f"udp://127.0.0.1:{port}", [frames[0], None, frames[1], frames[2]], hz=200)
         assert sent == 3
-        got = [kb.decode(rx.recv(65536)) for _ in range(3)]
+        got = [json.loads(rx.recv(65536)) for _ in range(3)]
     assert [m["bodies"][0]["id"] for m in got] == [0, 1, 2]
     assert got[0]["audio"]["beam_angle_rad"] == -0.1
 

@@ -10,8 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from fuzz import broken_messages, encode, malformed_packets, valid_messages
-from gazemimic.runtime.messages import (MAX_MESSAGE_BYTES, JOINTS, KinectFrame, MessageError, frame_to_message,
-                                        parse_message)
+from gazemimic.runtime.messages import MAX_MESSAGE_BYTES, JOINTS, KinectFrame, MessageError, parse_message
+from kinect_synth import frame_message
 
 EXAMPLE = {
     "v": 1, "t": 12.345,
@@ -34,7 +34,7 @@ def test_the_documented_example_parses():
     assert frame.bodies[0].hand_right_state == "closed"
     assert frame.audio.beam_angle_rad == 0.31 and frame.audio.confidence == 0.82
     assert frame.objects == (("door", "open"),)
-    assert parse_message(json.dumps(frame_to_message(frame)).encode()) == frame
+    assert parse_message(json.dumps(frame_message(frame)).encode()) == frame
 
 
 def test_optional_parts_may_be_left_out():
@@ -64,12 +64,13 @@ def test_invalid_messages_name_their_problem(data, reason):
 
 
 def test_size_limit():
-    pad = " " * (MAX_MESSAGE_BYTES - 40)
-    ok = ('{"v": 1, "t": 0, "bodies": []' + pad + "}").encode()
-    assert len(ok) <= MAX_MESSAGE_BYTES
+    assert MAX_MESSAGE_BYTES <= 65_507  # the payload of one UDP/IPv4 datagram: a larger limit admits the unsendable
+    head = b'{"v": 1, "t": 0, "bodies": []'
+    ok = head + b" " * (MAX_MESSAGE_BYTES - len(head) - 1) + b"}"
+    assert len(ok) == MAX_MESSAGE_BYTES
     parse_message(ok)
     with pytest.raises(MessageError, match="byte limit"):
-        parse_message(ok + b" " * 64)
+        parse_message(ok + b" ")
 
 
 def test_deep_nesting_is_refused_not_crashed():
@@ -82,7 +83,7 @@ def test_deep_nesting_is_refused_not_crashed():
 def test_valid_messages_parse_and_round_trip(msg):
     frame = parse_message(encode(msg))
     assert len(frame.bodies) == len(msg["bodies"])
-    assert parse_message(encode(frame_to_message(frame))) == frame
+    assert parse_message(encode(frame_message(frame))) == frame
 
 
 @settings(max_examples=150, deadline=None)

@@ -14,8 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from fuzz import malformed_packets
 from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import scene_state
-from gazemimic.runtime.messages import frame_to_message
-from kinect_synth import render
+from kinect_synth import frame_message, render
 from rt_helpers import SCENARIO2, free_port, read_log, robot_cmd, start_robot, wait_for
 
 CALM_S = 2.5  # valid frames only, then the flood
@@ -37,7 +36,7 @@ def fuzzed_packets(n: int = 300) -> list[bytes]:
 
 def test_malformed_flood_leaves_the_loop_at_10hz(salience_model, tmp_path):
     packets = fuzzed_packets()
-    frames = [json.dumps(frame_to_message(f)).encode() for f in render(scene_state(load_scenario(SCENARIO2)))]
+    frames = [json.dumps(frame_message(f)).encode() for f in render(scene_state(load_scenario(SCENARIO2)))]
     port = free_port(socket.SOCK_DGRAM)
     log, status = tmp_path / "run.jsonl", tmp_path / "status.json"
     proc = start_robot(robot_cmd(salience_model, f"udp://127.0.0.1:{port}", "sim", "--duration", "6",

@@ -16,9 +16,9 @@ from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import load_scenario
 from gazemimic.runtime import perception
 from gazemimic.runtime.app import build_loop, run_loop
-from gazemimic.runtime.messages import Body, KinectFrame, frame_to_message
+from gazemimic.runtime.messages import Body, KinectFrame
 from gazemimic.runtime.perception import UdpSource
-from kinect_synth import skeleton
+from kinect_synth import frame_message, skeleton
 from rt_helpers import SCENARIO2, read_log
 
 FLOOD = 2000
@@ -35,7 +35,7 @@ def message(t: float, az: float | None = None) -> bytes:
     """A v1 datagram: nobody in view, or one person at azimuth `az`. Empty frames are small, so that the
     socket buffer holds a long backlog of them."""
     bodies = () if az is None else (Body(7, True, skeleton(az, 2.0), "open", "open"),)
-    return json.dumps(frame_to_message(KinectFrame(t, bodies))).encode()
+    return json.dumps(frame_message(KinectFrame(t, bodies))).encode()
 
 
 def flood(addr, t0: float) -> float:

@@ -5,7 +5,8 @@ pykinect2 (an optional extra, imported only when the bridge runs) and sends one 
 (30 Hz by default) in one UDP datagram. The frame -> message conversion (`frame_to_message`) is a pure
 function, tested without the SDK.
 
-Message schema v1 (compact UTF-8 JSON, always under MAX_MESSAGE_BYTES):
+Message schema v1 (compact UTF-8 JSON, at most MAX_MESSAGE_BYTES; the schema's version and limits are
+`gazemimic.runtime.messages`', the receiver's own):
 
     {"v": 1, "t": 12.345,
      "bodies": [{"id": 72057594037928001, "tracked": true,
@@ -60,14 +61,13 @@ from typing import Any
 from urllib.parse import urlsplit
 
 from gazemimic.errors import GazemimicError
+from gazemimic.runtime.messages import MAX_BODIES, MAX_MESSAGE_BYTES, MAX_NAME_CHARS, SCHEMA_VERSION
 
 log = logging.getLogger("gazemimic.kinect_bridge")
 
-SCHEMA_VERSION = 1
-MAX_BODIES = 6
+# the bridge's own cap on forwarded events, kept under the schema's MAX_OBJECT_EVENTS so that the
+# receiver takes every message the bridge sends
 MAX_OBJECTS = 16
-MAX_NAME_CHARS = 64
-MAX_MESSAGE_BYTES = 65_000  # under 64 KiB, and under the 65,507-byte payload of one UDP/IPv4 datagram
 COORD_DECIMALS = 3  # metres -> millimetres
 STALE_BODIES_S = 1.0  # no new body frame for this long: send no bodies rather than old ones
 INSTALL_HINT = "pip install gazemimic[kinect] on the Windows PC next to the Kinect"
@@ -187,14 +187,6 @@ def encode(message: Mapping[str, Any]) -> bytes:
     if len(data) > MAX_MESSAGE_BYTES:
         raise ValueError(f"message of {len(data)} bytes exceeds {MAX_MESSAGE_BYTES} (one UDP datagram)")
     return data
-
-
-def decode(data: bytes) -> dict:
-    """The receiver's side of `encode`: one datagram -> message; ValueError if it is not schema v1."""
-    message = json.loads(data.decode("utf-8"))
-    if not isinstance(message, dict) or message.get("v") != SCHEMA_VERSION:
-        raise ValueError(f"not a kinect-bridge v{SCHEMA_VERSION} message")
-    return message
 
 
 def parse_udp_url(url: str) -> tuple[str, int]:

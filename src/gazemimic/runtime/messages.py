@@ -1,7 +1,9 @@
-"""Kinect bridge messages, schema v1 (docs/kinect_messages.md): parse and validate one datagram.
+"""Kinect bridge messages, schema v1 (docs/kinect_messages.md): the wire's one definition, and
+parsing and validating one datagram.
 
 Pure: bytes in, a `KinectFrame` or a `MessageError` out. The listener (`perception.UdpSource`) counts
-and drops what this refuses; `rules` reads the frames.
+and drops what this refuses; `rules` reads the frames. The sender (`kinect_bridge`) takes its schema
+version and limits from here, so that both ends of the wire agree.
 """
 
 from __future__ import annotations
@@ -11,7 +13,11 @@ import math
 from dataclasses import dataclass
 
 SCHEMA_VERSION = 1
-MAX_MESSAGE_BYTES = 64 * 1024
+# One message is one UDP datagram, and a UDP/IPv4 datagram carries at most 65,507 bytes (65,535 less
+# the 8-byte UDP and 20-byte IP headers): a 64 KiB limit would let the receiver accept messages no
+# sender could send. 65,000 stays under that with room for IP options; the bridge refuses to encode
+# more and the listener drops more.
+MAX_MESSAGE_BYTES = 65_000
 MAX_BODIES = 6
 JOINTS = ("head", "spine_base", "shoulder_left", "shoulder_right", "elbow_left", "elbow_right", "hand_left", "hand_right")
 HAND_STATES = ("open", "closed", "lasso", "unknown", "not_tracked")
@@ -158,20 +164,3 @@ def parse_message(data: bytes) -> KinectFrame:
         objects.append((_name(ev.get("object"), f"objects[{i}].object"), _name(ev.get("event"), f"objects[{i}].event")))
     return KinectFrame(t, bodies, audio, tuple(objects))
 
-
-def frame_to_message(frame: KinectFrame) -> dict:
-    """The v1 JSON object of a frame (the inverse of `parse_message`; for tests and bridges)."""
-    bodies = []
-    for b in frame.bodies:
-        item: dict = {"id": b.id, "tracked": b.tracked}
-        if b.tracked:
-            item["joints"] = {k: list(v) for k, v in b.joints.items()}
-            item["hand_left_state"] = b.hand_left_state
-            item["hand_right_state"] = b.hand_right_state
-        bodies.append(item)
-    out: dict = {"v": SCHEMA_VERSION, "t": frame.t, "bodies": bodies,
-                 "audio": None if frame.audio is None else {"beam_angle_rad": frame.audio.beam_angle_rad,
-                                                            "confidence": frame.audio.confidence}}
-    if frame.objects:
-        out["objects"] = [{"object": o, "event": e} for o, e in frame.objects]
-    return out
