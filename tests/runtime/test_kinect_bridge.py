@@ -177,10 +177,11 @@ def test_send_loop_over_udp_loopback():
     assert got[0]["audio"]["beam_angle_rad"] == -0.1
 
 
-@pytest.mark.parametrize("url", ["tcp://robot:5005", "udp://robot", "udp://:5005", "robot:5005", "udp://robot:99999"])
+@pytest.mark.parametrize("url", ["tcp://robot:5005", "udp://robot", "udp://:5005", "robot:5005", "udp://robot:99999",
+                                 "udp://robot:0"])
 def test_bad_urls(url):
     with pytest.raises(GazemimicError, match="udp://HOST:PORT"):
-        kb.parse_udp_url(url)
+        kb.send_loop(url, [])
 
 
 def test_without_pykinect2_the_cli_says_how_to_install(capsys, monkeypatch):

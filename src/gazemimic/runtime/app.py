@@ -20,7 +20,8 @@ from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import ModelCard, verified_card
 from gazemimic.runtime.loop import Decider, LoopSummary, RobotLoop
 from gazemimic.runtime.perception import open_perception
-from gazemimic.runtime.robots import NaoRobot, SimRobot, parse_nao_url
+from gazemimic.runtime.endpoints import parse_endpoint
+from gazemimic.runtime.robots import DEFAULT_NAO_PORT, NaoRobot, SimRobot
 
 log = logging.getLogger("gazemimic.robot")
 
@@ -56,7 +57,8 @@ def open_robot(spec: str, params: RuntimeParams, max_speed_deg_s: float | None =
     if spec == "sim":
         return SimRobot(params.max_yaw_deg)
     if spec.startswith("nao://"):
-        host, port = parse_nao_url(spec)
+        host, port = parse_endpoint(spec, "nao", option="--robot", example="nao://192.168.1.10:9559",
+                                    default_port=DEFAULT_NAO_PORT)
         try:
             return NaoRobot(host, port, params, max_speed_deg_s=max_speed_deg_s)
         except ImportError:

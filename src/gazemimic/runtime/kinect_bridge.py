@@ -58,9 +58,9 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
-from urllib.parse import urlsplit
 
 from gazemimic.errors import GazemimicError
+from gazemimic.runtime.endpoints import parse_endpoint
 from gazemimic.runtime.messages import MAX_BODIES, MAX_MESSAGE_BYTES, MAX_NAME_CHARS, SCHEMA_VERSION
 
 log = logging.getLogger("gazemimic.kinect_bridge")
@@ -187,17 +187,6 @@ def encode(message: Mapping[str, Any]) -> bytes:
     if len(data) > MAX_MESSAGE_BYTES:
         raise ValueError(f"message of {len(data)} bytes exceeds {MAX_MESSAGE_BYTES} (one UDP datagram)")
     return data
-
-
-def parse_udp_url(url: str) -> tuple[str, int]:
-    parts = urlsplit(url)
-    try:
-        port = parts.port
-    except ValueError:
-        port = None
-    if parts.scheme != "udp" or not parts.hostname or port is None or not 0 < port < 65536:
-        raise GazemimicError(f"{url}: expected udp://HOST:PORT, e.g. udp://ROBOT_PC:5005")
-    return parts.hostname, port
 
 
 # --- the Kinect (Windows, pykinect2) ---------------------------------------------------------------------------
@@ -362,7 +351,7 @@ def send_loop(url: str, source: Any = "kinect", hz: float = 30.0, *, max_message
     read(), a callable, or an iterable yielding frame dicts (frame_to_message's keyword arguments) or
     None (nothing new this tick).
     """
-    host, port = parse_udp_url(url)
+    host, port = parse_endpoint(url, "udp", example="udp://ROBOT_PC:5005")
     if not hz > 0:
         raise GazemimicError(f"--hz must be > 0, got {hz}")
     try:

@@ -26,6 +26,7 @@ from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import Scenario, load_scenario
 from gazemimic.data.scene import feature_matrix, scene_state
 from gazemimic.errors import GazemimicError
+from gazemimic.runtime.endpoints import parse_endpoint
 from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import MAX_MESSAGE_BYTES, MessageError, parse_message
 from gazemimic.runtime.rules import RulesEngine
@@ -211,24 +212,16 @@ class UdpSource(RulesFedSource):
         self.sock.close()
 
 
-def parse_udp_url(spec: str, bind: str | None) -> tuple[str, int]:
-    rest = spec[len("udp://"):]
-    host, sep, port = rest.rpartition(":")
-    if not sep:
-        host, port = "", rest
-    host = host.strip("[]")
-    try:
-        port_n = int(port)
-    except ValueError:
-        raise GazemimicError(f"--perception {spec}: expected udp://HOST:PORT, e.g. udp://127.0.0.1:5005") from None
-    if not 0 <= port_n < 65536:
-        raise GazemimicError(f"--perception {spec}: port out of range")
+def listen_address(spec: str, bind: str | None) -> tuple[str, int]:
+    """(address, port) the listener of `--perception udp://HOST:PORT` binds: loopback unless `bind`."""
+    host, port = parse_endpoint(spec, "udp", option="--perception", example="udp://127.0.0.1:5005",
+                                default_host="127.0.0.1", any_port=True)
     if bind:
-        return bind, port_n
-    if host and host not in LOOPBACK:
+        return bind, port
+    if host not in LOOPBACK:
         raise GazemimicError(f"--perception {spec}: the listener binds loopback only unless --bind names the "
                              f"address to listen on (e.g. --bind {host} or --bind 0.0.0.0)")
-    return host if host in ("::1",) else "127.0.0.1", port_n
+    return host if host in ("::1",) else "127.0.0.1", port
 
 
 def open_perception(spec: str, scenario: Scenario, feature_names: list[str], params: RuntimeParams,
@@ -238,7 +231,7 @@ def open_perception(spec: str, scenario: Scenario, feature_names: list[str], par
     if spec.startswith("replay:"):
         return ReplaySource(spec[len("replay:"):], feature_names)
     if spec.startswith("udp://"):
-        host, port = parse_udp_url(spec, bind)
+        host, port = listen_address(spec, bind)
         return UdpSource(host, port, scenario, params)
     if spec == "ros2" or spec.startswith("ros2:"):
         from gazemimic.runtime.ros2.spec import parse_perception

@@ -19,7 +19,6 @@ import threading
 import time
 
 from gazemimic.config import RuntimeParams
-from gazemimic.errors import GazemimicError
 from gazemimic.runtime.smoothing import NAO_HEAD_YAW_LIMIT_DEG, clamp, robot_to_viewer_deg, viewer_to_robot_rad
 
 log = logging.getLogger("gazemimic.robot")
@@ -65,19 +64,6 @@ class SimRobot:
 
     def close(self) -> None:
         self.closed = True
-
-
-def parse_nao_url(spec: str) -> tuple[str, int]:
-    rest = spec[len("nao://"):]
-    host, _, port = rest.rpartition(":") if ":" in rest else (rest, "", str(DEFAULT_NAO_PORT))
-    host = host.strip("[]")
-    try:
-        port_n = int(port)
-    except ValueError:
-        raise GazemimicError(f"--robot {spec}: the port must be a number (nao://HOST:PORT)") from None
-    if not host or not 0 < port_n < 65536:
-        raise GazemimicError(f"--robot {spec}: expected nao://HOST:PORT, e.g. nao://192.168.1.10:9559")
-    return host, port_n
 
 
 class NaoRobot:
