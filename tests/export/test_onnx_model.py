@@ -19,6 +19,7 @@ from gazemimic.errors import GazemimicError
 from gazemimic.export import onnx_model
 from gazemimic.export.stage import run_export
 from gazemimic.runtime.card import METADATA_KEY, ModelCard, sha256_file
+from gazemimic.runtime.onnx_session import open_session
 
 pytestmark = pytest.mark.filterwarnings("ignore")
 
@@ -139,7 +140,7 @@ def test_graph_fed_raw_features_equals_torch_fed_scaled(tmp_path, export_params,
     scaler = Scaler.from_dict(ckpt["scaler"])
     assert not np.allclose(scaler.mean, 0) and not np.allclose(scaler.std, 1)
     path = onnx_model.export_proba_model(net, scaler, tmp_path / "model.onnx", exporter="legacy", window=30, n_features=24)
-    sess = onnx_model.session(path)
+    sess = open_session(path, batch=True)
     rng = np.random.default_rng(11)
     for batch in (1, 5, 300):
         raw = rng.uniform(-2, 2, (batch, 30, 24)).astype(np.float32)

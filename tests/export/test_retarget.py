@@ -12,12 +12,13 @@ from gazemimic.data.scene import feature_matrix, scene_state
 from gazemimic.errors import GazemimicError
 from gazemimic.export import onnx_model
 from gazemimic.runtime.card import ModelCard
+from gazemimic.runtime.onnx_session import open_session
 
 from tests.conftest import REPO
 
 
 def _outputs(onnx_path, X):
-    sess = onnx_model.session(onnx_path)
+    sess = open_session(onnx_path, batch=True)
     return sess.run(["proba", "attention"], {"x": X})
 
 

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
 from gazemimic.models import build_model
-from gazemimic.models.onnx_export import export_onnx, onnx_max_abs_diff
+from gazemimic.models.onnx_export import INPUT_NAME, export_onnx
+from gazemimic.runtime.onnx_session import open_session
 
 TOLERANCE = 1e-5
 
@@ -29,6 +31,15 @@ CASES = [
     ("dynamo", "lstm", 6),
     ("dynamo", "transformer", 7),
 ]
+
+
+def onnx_max_abs_diff(model: torch.nn.Module, path: Path, x: torch.Tensor) -> float:
+    """Largest |onnxruntime(path)(x) - model(x)| (model in eval mode)."""
+    (got,) = open_session(path, batch=True).run(None, {INPUT_NAME: x.numpy().astype(np.float32)})
+    with torch.no_grad():
+        want = model(x).numpy()
+    assert got.shape == want.shape
+    return float(np.max(np.abs(got - want)))
 
 
 # small models on 2 shared cores: one thread is faster and keeps the numbers stable

@@ -46,6 +46,7 @@ def run_transfer(checkpoint: Path, scenario_path: Path, frames_path: Path, out_d
     from gazemimic.evaluation import baselines
     from gazemimic.export import onnx_model
     from gazemimic.export.retarget import run_retarget
+    from gazemimic.runtime.onnx_session import open_session
 
     sc = load_scenario(scenario_path)
     spec = params.label_spec(sc.name)
@@ -59,7 +60,7 @@ def run_transfer(checkpoint: Path, scenario_path: Path, frames_path: Path, out_d
         raise GazemimicError(f"{frames_path}: no complete windows of {win.length} steps")
     state = scene_state(sc)
     X = window_features(feature_matrix(state), idx.end_step, win.length).astype(np.float32)
-    proba = onnx_model.onnx_proba(onnx_model.session(Path(result["onnx"])), X, onnx_model.BATCH)
+    proba = onnx_model.onnx_proba(open_session(result["onnx"], batch=True), X, onnx_model.BATCH)
     scores = score_windows(proba, idx.label, baselines.heuristic_scores(state, idx.end_step, spec, window=win.length),
                            baselines.ceiling_scores(idx.end_step, idx.label, spec.n_classes))
     summary = {"trained_on": result["trained_on"], "targeted_to": sc.name, "in_sample": result["trained_on"] == sc.name,

@@ -18,6 +18,7 @@ from pathlib import Path
 
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import METADATA_KEY, ModelCard, card_path_for, sha256_file, verified_card
+from gazemimic.runtime.onnx_session import open_session
 from gazemimic.training import tracking  # stdlib only: file_md5, the md5 dvc.lock records
 
 PROTOCOL_TITLES = {
@@ -29,13 +30,11 @@ PROTOCOL_TITLES = {
 
 def embedded_card(onnx_path: Path) -> ModelCard:
     """The card copy inside the ONNX metadata_props (onnx_sha256 is empty there)."""
-    import onnxruntime as ort
-
     onnx_path = Path(onnx_path)
     if not onnx_path.exists():
         raise GazemimicError(f"{onnx_path}: model file not found")
     try:
-        sess = ort.InferenceSession(str(onnx_path), providers=["CPUExecutionProvider"])
+        sess = open_session(onnx_path, batch=True)
     except Exception as exc:  # onnxruntime raises its own exception types for unreadable files
         raise GazemimicError(f"{onnx_path}: not a loadable ONNX model: {str(exc).splitlines()[0][:300]}") from None
     raw = sess.get_modelmeta().custom_metadata_map.get(METADATA_KEY)

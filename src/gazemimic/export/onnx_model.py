@@ -20,6 +20,7 @@ import torch
 from torch import nn
 
 from gazemimic.models.onnx_export import DEFAULT_OPSET, INPUT_NAME, Exporter, export_onnx
+from gazemimic.runtime.onnx_session import open_session
 
 OUTPUT_NAME = "proba"
 ATTENTION_NAME = "attention"  # the pointer's second output: (batch, E + 1) over its entities and "ahead"
@@ -141,16 +142,6 @@ def reference_attention(net: nn.Module, scaler, X: np.ndarray, batch_size: int =
     return np.concatenate(out)
 
 
-def session(path: Path, threads: int = 0):
-    import onnxruntime as ort
-
-    options = ort.SessionOptions()
-    if threads:
-        options.intra_op_num_threads = threads
-        options.inter_op_num_threads = 1
-    return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
-
-
 def onnx_proba(sess, X: np.ndarray, batch_size: int, output: str = OUTPUT_NAME) -> np.ndarray:
     out = []
     for start in range(0, len(X), batch_size):
@@ -202,7 +193,7 @@ def set_parity(got_batched: np.ndarray, got_single: np.ndarray, want: np.ndarray
 
 def parity(path: Path, net: nn.Module, scaler, sets: Mapping[str, np.ndarray]) -> dict:
     """onnxruntime(path)(raw X) vs the torch training-time path for each named window set."""
-    sess = session(path)
+    sess = open_session(path, batch=True)
     out: dict = {"atol": PARITY_ATOL, "top1_margin": TOP1_MARGIN, "sets": {}}
     for name, X in sets.items():
         want = reference_proba(net, scaler, X)

@@ -133,6 +133,7 @@ def export_network(net, ckpt: dict, sc, out_dir: Path, *, frames: Path | None = 
     from gazemimic.data.scene import feature_matrix, scene_state
     from gazemimic.export import onnx_model
     from gazemimic.runtime.card import METADATA_KEY, sha256_file
+    from gazemimic.runtime.onnx_session import open_session
     from gazemimic.training.datamodule import Scaler
 
     cv_results = cv_results or {}
@@ -171,7 +172,7 @@ def export_network(net, ckpt: dict, sc, out_dir: Path, *, frames: Path | None = 
         "sets": result.get("sets", {}), "held_out": held_info, "scene_stride": stride, "attempts": attempts,
     }
     if used and labels is not None and len(labels):
-        proba = onnx_model.onnx_proba(onnx_model.session(onnx_path), sets["held_out"], onnx_model.BATCH)
+        proba = onnx_model.onnx_proba(open_session(onnx_path, batch=True), sets["held_out"], onnx_model.BATCH)
         report["held_out"]["onnx_top1_accuracy"] = round(float(np.mean(proba.argmax(axis=1) == labels)), 4)
     if not used:
         parity_path.write_text(json.dumps(report, indent=2) + "\n")

@@ -1,4 +1,5 @@
-"""Export a window classifier to ONNX with a dynamic batch axis, and check it against torch.
+"""Export a window classifier to ONNX with a dynamic batch axis (checked against torch by the export
+stage's `gazemimic.export.onnx_model.parity`).
 
 Generic on purpose: the export stage wraps the logits model with its softmax and passes that in.
 Two exporters are offered because they fail differently: the legacy TorchScript exporter turns
@@ -12,7 +13,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-import numpy as np
 import torch
 from torch import nn
 
@@ -79,15 +79,3 @@ def export_onnx(
             program.save(str(path))
     return path
 
-
-def onnx_max_abs_diff(model: nn.Module, path: str | Path, x: torch.Tensor) -> float:
-    """Largest |onnxruntime(path)(x) - model(x)| (model in eval mode); the parity figure for exports."""
-    import onnxruntime as ort  # the runtime extra; imported here so torch-only users never need it
-
-    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
-    (got,) = session.run(None, {INPUT_NAME: x.numpy().astype(np.float32)})
-    with torch.no_grad():
-        want = model(x).numpy()
-    if got.shape != want.shape:
-        raise AssertionError(f"ONNX output shape {got.shape} != torch output shape {want.shape}")
-    return float(np.max(np.abs(got - want)))

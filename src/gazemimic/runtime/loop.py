@@ -39,6 +39,7 @@ from gazemimic.config import RuntimeParams
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import ModelCard
 from gazemimic.runtime.features import RingBuffer
+from gazemimic.runtime.onnx_session import open_session
 from gazemimic.runtime.smoothing import HeadSmoother, viewer_to_robot_rad
 
 log = logging.getLogger("gazemimic.loop")
@@ -51,16 +52,8 @@ class Decider:
     """The ONNX model: one (1, window, n_features) window -> class probabilities -> a class."""
 
     def __init__(self, onnx_path: Path, card: ModelCard, *, top_k: int = 1, top_k_min_ratio: float = 0.5):
-        import onnxruntime as ort
-
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = 1  # one window at 10 Hz: threads would only spin
-        opts.inter_op_num_threads = 1
-        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
-        opts.log_severity_level = 3
         try:
-            self.session = ort.InferenceSession(str(onnx_path), opts, providers=["CPUExecutionProvider"])
+            self.session = open_session(onnx_path)
         except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own types
             raise GazemimicError(f"{onnx_path}: onnxruntime cannot load the model: {exc}") from None
         inputs = {i.name: i for i in self.session.get_inputs()}
@@ -105,9 +98,6 @@ class Decider:
         """(class probabilities, attention or None) of one window: one session run for both outputs."""
         outs = self.session.run(self._outputs, {self.input_name: batch})
         return outs[0][0], (outs[1][0] if len(outs) > 1 else None)
-
-    def proba(self, batch: np.ndarray) -> np.ndarray:
-        return self.infer(batch)[0]
 
     def attended(self, attention: np.ndarray | None) -> tuple[str | None, float | None]:
         """(name, probability) of the most attended entity; ("unknown", None) for an attention that is
