@@ -72,12 +72,13 @@ def _model(name: str, scenario: str, models_dir: Path, tmp: Path):
 
 
 def _windows(scenario: str, stride: int = 1) -> np.ndarray:
+    from gazemimic.data.frames import window_features
     from gazemimic.data.scenario import load_scenario
     from gazemimic.data.scene import feature_matrix, scene_state
-    from gazemimic.export.onnx_model import scene_windows
 
     sc = load_scenario(ROOT / "data" / "scenarios" / f"{scenario}.yaml")
-    return scene_windows(feature_matrix(scene_state(sc)), 30, stride)
+    scene = feature_matrix(scene_state(sc))
+    return window_features(scene, np.arange(29, len(scene), stride), 30).astype(np.float32)
 
 
 def _time(fn, windows: np.ndarray, calls: int, warmup: int) -> np.ndarray:

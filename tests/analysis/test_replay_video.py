@@ -82,14 +82,6 @@ def test_rate_limit():
     assert head[-1] == -30
 
 
-def test_scene_windows_end_at_each_step():
-    scene = feature_matrix(scene_state(load_scenario(SCENARIO)))
-    x = rv.scene_windows(scene, 30)
-    assert x.shape == (len(scene) - 29, 30, 24) and x.dtype == np.float32
-    np.testing.assert_array_equal(x[0], scene[:30])
-    np.testing.assert_array_equal(x[71], scene[71:101])  # x[i] ends at step i + 29
-
-
 def test_robot_gaze_looks_ahead_then_follows_class_centres(model):
     from gazemimic.runtime.card import verified_card
 

@@ -9,7 +9,9 @@ import pandas as pd
 import pytest
 
 from gazemimic.config import LabelSpec
-from gazemimic.data.frames import MISSING, consensus_shares, label_yaw, resample_circular, window_index, windows
+from gazemimic.data.frames import (MISSING, consensus_shares, label_yaw, participant_yaw, resample_circular,
+                                   window_features, window_index, windows)
+from gazemimic.errors import GazemimicError
 from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import feature_matrix, scene_state
 
@@ -44,6 +46,29 @@ def test_windows_skip_missing_steps():
     idx = window_index(np.array(["a"] * 8), np.arange(8), labels, window=3)
     assert idx.end_step.tolist() == [2, 6, 7]
     assert idx.label.tolist() == [1, 2, 2]
+
+
+def test_window_features_end_at_each_step(repo):
+    scene = feature_matrix(scene_state(load_scenario(repo / "data" / "scenarios" / "scenario2.yaml")))
+    x = window_features(scene, np.arange(29, len(scene)), 30)
+    assert x.shape == (len(scene) - 29, 30, 24) and x.dtype == scene.dtype
+    np.testing.assert_array_equal(x[0], scene[:30])
+    np.testing.assert_array_equal(x[71], scene[71:101])  # x[i] ends at step i + 29
+    np.testing.assert_array_equal(x, np.lib.stride_tricks.sliding_window_view(scene, (30, 24))[:, 0])
+    strided = window_features(scene, np.arange(29, len(scene), 7), 30)
+    np.testing.assert_array_equal(strided, x[::7])
+
+
+def test_participant_yaw_is_participants_by_steps(tmp_path):
+    path = tmp_path / "frames.parquet"
+    pd.DataFrame({"participant": ["P02", "P01", "P01", "P02"], "step": [0, 0, 2, 9],
+                  "yaw_deg": [10.0, -20.0, 5.0, 99.0]}).to_parquet(path)
+    yaw = participant_yaw(path, 3)  # step 9 lies beyond the 3 steps: ignored
+    np.testing.assert_array_equal(yaw, [[-20.0, np.nan, 5.0], [10.0, np.nan, np.nan]])
+    with pytest.raises(GazemimicError, match="another scenario"):
+        participant_yaw(path, 0)
+    with pytest.raises(GazemimicError, match="not found"):
+        participant_yaw(tmp_path / "nope.parquet", 3)
 
 
 @pytest.fixture(scope="module")

@@ -7,10 +7,10 @@ import json
 import numpy as np
 import pytest
 
+from gazemimic.data.frames import window_features
 from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import feature_matrix, scene_state
 from gazemimic.errors import GazemimicError
-from gazemimic.export import onnx_model
 from gazemimic.runtime.card import ModelCard
 from gazemimic.runtime.onnx_session import open_session
 
@@ -24,7 +24,8 @@ def _outputs(onnx_path, X):
 
 def _scene_windows(name: str) -> np.ndarray:
     sc = load_scenario(REPO / "data" / "scenarios" / f"{name}.yaml")
-    return onnx_model.scene_windows(feature_matrix(scene_state(sc)), 30, 7)
+    scene = feature_matrix(scene_state(sc))
+    return window_features(scene, np.arange(29, len(scene), 7), 30).astype(np.float32)
 
 
 def _params_here(trained_tiny):

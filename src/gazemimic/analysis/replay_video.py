@@ -35,6 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gazemimic.data.frames import circular_mean_sd, participant_yaw, window_features
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.replay_video")
@@ -65,14 +66,6 @@ def rate_limit(target_deg: np.ndarray, max_step_deg: float, start_deg: float = L
         head += float(np.clip(t - head, -max_step_deg, max_step_deg))
         out[i] = head
     return out
-
-
-def scene_windows(scene: np.ndarray, window: int) -> np.ndarray:
-    """(T - window + 1, window, F) float32: the window ending at each step from window-1 on."""
-    if len(scene) < window:
-        return np.zeros((0, window, scene.shape[1]), dtype=np.float32)
-    view = np.lib.stride_tricks.sliding_window_view(scene, (window, scene.shape[1]))[:, 0]
-    return np.ascontiguousarray(view, dtype=np.float32)
 
 
 @dataclass
@@ -107,7 +100,7 @@ def robot_outputs(model_path: Path, card, scene: np.ndarray, max_speed_deg_s: fl
     if att_name and att_name not in [o.name for o in session.get_outputs()]:
         raise GazemimicError(f"{model_path}: its card names the attention output '{att_name}', the model has "
                              f"{[o.name for o in session.get_outputs()]}")
-    x = scene_windows(scene, card.window)
+    x = window_features(scene, np.arange(card.window - 1, len(scene)), card.window).astype(np.float32)
     classes = np.zeros(0, dtype=np.int64)
     attention = None
     if att_name:
@@ -148,34 +141,8 @@ def attended_per_step(attention: np.ndarray, names: list[str]) -> tuple[list[str
     return who, prob
 
 
-def participant_yaw(frames_path: Path, n_steps: int) -> np.ndarray:
-    """Yaw in deg of a frames table as participants (sorted by id) x steps, NaN where a step is missing."""
-    import pandas as pd
-
-    if not frames_path.exists():
-        raise GazemimicError(f"{frames_path}: frames file not found (run the frames stage first)")
-    try:
-        frames = pd.read_parquet(frames_path, columns=["participant", "step", "yaw_deg"])
-    except Exception as exc:  # pyarrow: missing columns or not a Parquet file
-        raise GazemimicError(f"{frames_path}: not a frames table with columns participant, step, yaw_deg "
-                             f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
-    step = frames["step"].to_numpy()
-    inside = (step >= 0) & (step < n_steps)
-    if not inside.any():
-        raise GazemimicError(f"{frames_path}: no step in 0..{n_steps - 1}: the frames belong to another scenario")
-    if not inside.all():
-        log.warning("%s: %d rows with steps beyond the scenario's %d are ignored", frames_path, int((~inside).sum()), n_steps)
-    frames = frames[inside]
-    pid, rows = np.unique(frames["participant"].astype(str).to_numpy(), return_inverse=True)
-    yaw = np.full((len(pid), n_steps), np.nan)
-    yaw[rows, frames["step"].to_numpy().astype(np.int64)] = frames["yaw_deg"].to_numpy(dtype=np.float64)
-    return yaw
-
-
 def human_gaze(frames_path: Path, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per step: circular mean and SD of the participants' yaw (deg, NaN ignored) and how many are valid."""
-    from gazemimic.data.frames import circular_mean_sd
-
     yaw = participant_yaw(frames_path, n_steps)
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN steps: mean of empty slice

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gazemimic.data.frames import participant_yaw
 from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import SceneState, scene_state
 from gazemimic.errors import GazemimicError
@@ -148,8 +149,6 @@ def robot_records(model: Path, scenario: Path, params_path: Path | None = None) 
 def human_shares(frames: Path, state: SceneState, within_s: float, tol_deg: float) -> dict:
     """The same shares for every human participant of the frames table (their own yaw, not a class
     centre), then mean and SD over participants: the reference a robot's shares are read against."""
-    from gazemimic.analysis.replay_video import participant_yaw
-
     yaw = participant_yaw(frames, state.n_steps)
     per: dict[str, list[float]] = {}
     for row in yaw:

@@ -71,7 +71,7 @@ def circular_mean_sd(yaw_deg: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.rad2deg(np.arctan2(s, c)), np.rad2deg(np.sqrt(-2.0 * np.log(r)))
 
 
-# --- windows (used by training) ------------------------------------------------------------------------------
+# --- windows ------------------------------------------------------------------------------------------------
 
 
 @dataclass(frozen=True)
@@ -116,7 +116,11 @@ def frames_window_index(frames, window: int, stride: int = 1) -> WindowIndex:
 
 
 def window_features(scene: np.ndarray, end_step: np.ndarray, window: int) -> np.ndarray:
-    """(N, window, F) windows of the scene matrix ending at each step."""
+    """(N, window, F) windows of the scene matrix ending at each step: every window the pipeline feeds a
+    model (training, augmentation, the export's parity sets, transfer) is cut here. The windows of a
+    whole scene are those ending at `np.arange(window - 1, len(scene), stride)`: inputs are scene-only and
+    every participant's windows end at these same steps (`window_index`), so at the training stride they
+    are all the distinct inputs of the training data, held-out windows included."""
     offsets = np.arange(-window + 1, 1)
     return scene[np.asarray(end_step)[:, None] + offsets[None, :]]
 
@@ -126,6 +130,34 @@ def windows(frames, scenario: Scenario, window: int = 30, stride: int = 1) -> tu
     idx = frames_window_index(frames, window, stride)
     scene = feature_matrix(scene_state(scenario))
     return window_features(scene, idx.end_step, window), idx.label, idx
+
+
+# --- reading a frames table -------------------------------------------------------------------------------
+
+
+def participant_yaw(frames_path: Path, n_steps: int) -> np.ndarray:
+    """Yaw in deg of a frames.parquet as participants (sorted by id) x steps, NaN where a step is missing."""
+    import pandas as pd
+
+    if not frames_path.exists():
+        raise GazemimicError(f"{frames_path}: frames file not found (run the frames stage first)")
+    try:
+        frames = pd.read_parquet(frames_path, columns=["participant", "step", "yaw_deg"])
+    except Exception as exc:  # pyarrow: missing columns or not a Parquet file
+        raise GazemimicError(f"{frames_path}: not a frames table with columns participant, step, yaw_deg "
+                             f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
+    step = frames["step"].to_numpy()
+    inside = (step >= 0) & (step < n_steps)
+    if not inside.any():
+        raise GazemimicError(f"{frames_path}: no step in 0..{n_steps - 1}: the frames belong to another scenario")
+    if not inside.all():
+        log.warning("%s: %d rows with steps beyond the scenario's %d are ignored", frames_path,
+                    int((~inside).sum()), n_steps)
+    frames = frames[inside]
+    pid, rows = np.unique(frames["participant"].astype(str).to_numpy(), return_inverse=True)
+    yaw = np.full((len(pid), n_steps), np.nan)
+    yaw[rows, frames["step"].to_numpy().astype(np.int64)] = frames["yaw_deg"].to_numpy(dtype=np.float64)
+    return yaw
 
 
 # --- the stage ---------------------------------------------------------------------------------------------------

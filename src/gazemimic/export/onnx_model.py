@@ -157,17 +157,6 @@ def random_windows(scaler, n: int, window: int, seed: int = 0) -> np.ndarray:
     return (z * scaler.std + scaler.mean).astype(np.float32)
 
 
-def scene_windows(scene: np.ndarray, window: int, stride: int = 1) -> np.ndarray:
-    """The windows of a scene matrix (n_steps, F) ending at every `stride`-th step from window - 1.
-
-    Inputs are scene-only and every participant's windows end at these same steps (see
-    `gazemimic.data.frames.window_index`), so at the training stride these are all the distinct
-    inputs of the training data, held-out windows included."""
-    from gazemimic.data.frames import window_features
-
-    return window_features(scene, np.arange(window - 1, len(scene), stride), window).astype(np.float32)
-
-
 def set_parity(got_batched: np.ndarray, got_single: np.ndarray, want: np.ndarray, *, atol: float = PARITY_ATOL,
                margin: float = TOP1_MARGIN) -> dict:
     """Parity figures of one window set: onnxruntime at a large batch and at batch 1 vs torch."""

@@ -130,6 +130,7 @@ def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Par
 def export_network(net, ckpt: dict, sc, out_dir: Path, *, frames: Path | None = None, exporter: str | None = None,
                    manifest: Path | None = None, cv_results: dict | None = None, source: str = "") -> dict:
     """The export proper, for a network and its checkpoint dict (a trained one, or one re-targeted)."""
+    from gazemimic.data.frames import window_features
     from gazemimic.data.scene import feature_matrix, scene_state
     from gazemimic.export import onnx_model
     from gazemimic.runtime.card import METADATA_KEY, sha256_file
@@ -146,7 +147,8 @@ def export_network(net, ckpt: dict, sc, out_dir: Path, *, frames: Path | None = 
     if frames is not None:
         sets["held_out"], labels, held_info = held_out_windows(ckpt, sc, Path(frames))
     stride = int(ckpt["params"]["windows"]["stride"])
-    sets["scene"] = onnx_model.scene_windows(feature_matrix(scene_state(sc)), window, stride)
+    scene = feature_matrix(scene_state(sc))
+    sets["scene"] = window_features(scene, np.arange(window - 1, len(scene), stride), window).astype(np.float32)
     sets["random"] = onnx_model.random_windows(scaler, onnx_model.N_RANDOM, window, seed=int(ckpt["params"]["train"]["seed"]))
 
     first = exporter or onnx_model.DEFAULT_EXPORTER[ckpt["model"]]
