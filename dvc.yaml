@@ -212,7 +212,8 @@ stages:
       - models/${item.scenario}/${item.model}/responses.json
 
   # the paper's Figs. 10/13: a top-down replay of each scenario with a model's gaze (replay.model; the
-  # pointer's also says what it attends to) and the humans'
+  # pointer's also says what it attends to) and the humans'; the robot's gaze is the runtime loop's,
+  # replayed offline as in `responses`
   replay:
     foreach: ${scenarios}
     do:
@@ -226,6 +227,10 @@ stages:
         - ${data.scenarios_dir}/${item}.yaml
         - ${data.processed_dir}/${item}/frames.parquet
         - src/gazemimic/analysis/replay_video.py
+        - src/gazemimic/analysis/responses.py
+        - src/gazemimic/runtime
+      params:
+        - runtime
       outs:
         - reports/${item}/replay.gif
       plots:

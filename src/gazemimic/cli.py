@@ -193,7 +193,7 @@ def _cmd_replay_video(args: argparse.Namespace) -> None:
     from gazemimic.analysis.replay_video import run_replay_video
 
     run_replay_video(Path(args.scenario), Path(args.model), Path(args.frames), Path(args.out), every=args.every,
-                     max_speed_deg_s=args.max_speed)
+                     max_speed_deg_s=args.max_speed, params_path=Path(args.params))
 
 
 def _cmd_responses(args: argparse.Namespace) -> None:
@@ -369,7 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", required=True, help="frames.parquet of the human participants")
     p.add_argument("--out", required=True, help="output .gif or .mp4 (.mp4 needs ffmpeg); a 6-panel _strip.png goes beside it")
     p.add_argument("--every", type=number(int, low=1, high=1000), default=2, help="render every k-th step (default: %(default)s)")
-    p.add_argument("--max-speed", type=number(float, high=1000.0, **POSITIVE), default=120.0, help="robot head speed limit, deg/s (default: %(default)s)")
+    p.add_argument("--max-speed", type=number(float, high=1000.0, **POSITIVE),
+                   help="robot head speed limit, deg/s (default: params runtime.max_speed_deg_s)")
 
     p = add("responses", _cmd_responses, "does the head turn toward door openings and speakers, and how soon?")
     source = p.add_mutually_exclusive_group(required=True)

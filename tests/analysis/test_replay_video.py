@@ -1,4 +1,4 @@
-"""`gazemimic replay-video`: robot gaze from the ONNX model over the scene, human gaze from frames, GIF + strip."""
+"""`gazemimic replay-video`: the runtime loop's gaze on the scenario, human gaze from frames, GIF + strip."""
 
 from __future__ import annotations
 
@@ -8,9 +8,11 @@ import numpy as np
 import pytest
 
 from gazemimic.analysis import replay_video as rv
+from gazemimic.analysis.responses import replay_log, robot_records
 from gazemimic.cli import main
+from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import load_scenario
-from gazemimic.data.scene import feature_matrix, scene_state
+from gazemimic.data.scene import scene_state
 from gazemimic.errors import GazemimicError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -74,25 +76,26 @@ def frames(tmp_path_factory) -> Path:
     return make_frames(tmp_path_factory.mktemp("frames") / "frames.parquet")
 
 
-def test_rate_limit():
-    target = np.array([0, 60, 60, 60, 60, 60, -30, -30, -30, -30])
-    head = rv.rate_limit(target, 25.0)
-    assert np.all(np.abs(np.diff(np.concatenate([[0.0], head]))) <= 25.0 + 1e-9)
-    assert head[:6].tolist() == [0, 25, 50, 60, 60, 60]
-    assert head[-1] == -30
+def test_the_robot_rests_ahead_then_follows_class_centres_at_its_speed_limit(model):
+    track = rv.robot_track(model, RuntimeParams())
+    n = load_scenario(SCENARIO).n_steps
+    assert len(track.target_deg) == len(track.head_deg) == n and track.attended is None
+    assert np.all(track.target_deg[:29] == 0.0) and np.all(track.head_deg[:29] == 0.0)
+    assert set(np.unique(track.target_deg[29:])) <= set(CENTRES)
+    assert len(np.unique(track.target_deg[29:])) > 1  # the scene changes, and so does the class
+    assert np.max(np.abs(np.diff(track.head_deg))) <= 12.0 + 1e-3  # 120 deg/s at 0.1 s steps (4-decimal log)
+    slow = rv.robot_track(model, RuntimeParams(max_speed_deg_s=40.0))
+    assert np.max(np.abs(np.diff(slow.head_deg))) <= 4.0 + 1e-3
+    np.testing.assert_array_equal(slow.target_deg[:29], 0.0)
 
 
-def test_robot_gaze_looks_ahead_then_follows_class_centres(model):
-    from gazemimic.runtime.card import verified_card
-
-    card = verified_card(model)
-    scene = feature_matrix(scene_state(load_scenario(SCENARIO)))
-    target, head = rv.robot_gaze(model, card, scene, max_speed_deg_s=120.0)
-    assert len(target) == len(scene) == len(head)
-    assert np.all(target[:29] == 0.0) and np.all(head[:29] == 0.0)
-    assert set(np.unique(target[29:])) <= set(CENTRES)
-    assert len(np.unique(target[29:])) > 1  # the scene changes, and so does the class
-    assert np.max(np.abs(np.diff(head))) <= 12.0 + 1e-9  # 120 deg/s at 0.1 s steps
+def test_the_video_draws_what_the_responses_stage_scores(model, frames):
+    """One offline driver of the runtime loop: the video's head track is the responses stage's."""
+    rp, card = rv.replay_of(SCENARIO, model, frames, RuntimeParams())
+    scored = robot_records(model, SCENARIO)
+    assert [r["step"] for r in scored] == list(range(len(rp.robot_deg))) and len(scored) == rp.state.n_steps
+    np.testing.assert_array_equal(rp.robot_deg, [r["yaw_deg"] for r in scored])
+    assert card.window == 30
 
 
 def test_human_gaze_is_the_circular_mean_ignoring_nan(tmp_path):
@@ -209,44 +212,33 @@ def _texts(artists) -> list[str]:
 
 
 def _replay(model_path: Path, frames: Path) -> rv.Replay:
-    """The Replay run_replay_video draws, built the same way (for looking at single steps)."""
-    from gazemimic.runtime.card import verified_card
-
-    card = verified_card(model_path)
-    state = scene_state(load_scenario(SCENARIO))
-    gaze = rv.robot_outputs(model_path, card, feature_matrix(state), 120.0)
-    attended, attended_p = (None, None)
-    if gaze.attention is not None:
-        attended, attended_p = rv.attended_per_step(gaze.attention, gaze.attention_names)
-    mean, sd, n = rv.human_gaze(frames, state.n_steps)
-    return rv.Replay(state, gaze.target_deg, gaze.head_deg, mean, sd, n, list(card.class_edges_deg), 5.0, {},
-                     attended, attended_p)
+    """The Replay run_replay_video draws (for looking at single steps)."""
+    return rv.replay_of(SCENARIO, model_path, frames, RuntimeParams())[0]
 
 
-def test_robot_outputs_of_a_pointer_carry_its_attention(pointer_model, model):
+def test_the_robot_track_of_a_pointer_carries_what_the_loop_says_it_attends_to(pointer_model, model):
     from gazemimic.runtime.card import verified_card
 
     card = verified_card(pointer_model)
-    scene = feature_matrix(scene_state(load_scenario(SCENARIO)))
-    g = rv.robot_outputs(pointer_model, card, scene, 120.0)
-    assert g.attention.shape == (len(scene), len(card.attention_names)) and g.attention_names == card.attention_names
-    assert np.isnan(g.attention[:29]).all() and np.isfinite(g.attention[29:]).all()
-    np.testing.assert_allclose(g.attention[29:].sum(axis=1), 1.0, atol=1e-5)
-    target, head = rv.robot_gaze(pointer_model, card, scene, 120.0)  # the two-value form is unchanged
-    np.testing.assert_array_equal(target, g.target_deg)
-    np.testing.assert_array_equal(head, g.head_deg)
-    who, p = rv.attended_per_step(g.attention, g.attention_names)
-    assert who[:29] == [None] * 29 and set(who[29:]) <= set(card.attention_names)
-    assert np.isnan(p[:29]).all() and ((p[29:] > 0) & (p[29:] <= 1)).all()
-    plain = rv.robot_outputs(model, verified_card(model), scene, 120.0)  # the lstm-like model: no attention
-    assert plain.attention is None and plain.attention_names is None
+    track = rv.robot_track(pointer_model, RuntimeParams())
+    logged = replay_log(pointer_model, None, RuntimeParams())
+    assert track.attended == [r["attended"] for r in logged]  # all finite here: no "unknown" to rename
+    assert track.attended[:29] == [None] * 29 and set(track.attended[29:]) <= set(card.attention_names)
+    assert np.isnan(track.attended_p[:29]).all() and ((track.attended_p[29:] > 0) & (track.attended_p[29:] <= 1)).all()
+    np.testing.assert_array_equal(track.head_deg, [r["yaw_deg"] for r in logged])
+    plain = rv.robot_track(model, RuntimeParams())  # the lstm-like model: no attention
+    assert plain.attended is None and plain.attended_p is None
 
 
-def test_attended_per_step_marks_non_finite_rows():
-    att = np.array([[np.nan, np.nan, np.nan], [0.1, 0.7, 0.2], [0.1, np.inf, 0.2], [0.0, 0.4, 0.6]])
-    who, p = rv.attended_per_step(att, ["w1", "door", "ahead"])
-    assert who == [None, "door", "?", "ahead"]
-    assert np.isnan(p[[0, 2]]).all() and p[1] == pytest.approx(0.7) and p[3] == pytest.approx(0.6)
+def test_a_non_finite_attention_is_drawn_as_a_question_mark(monkeypatch):
+    records = [{"step": 0, "target_deg": 0.0, "yaw_deg": 0.0, "attended": None, "attention_p": None},
+               {"step": 1, "target_deg": 51.0, "yaw_deg": 12.0, "attended": "door", "attention_p": 0.7},
+               {"step": 2, "target_deg": 51.0, "yaw_deg": 24.0, "attended": "unknown", "attention_p": None}]
+    monkeypatch.setattr("gazemimic.analysis.responses.replay_log", lambda model, scenario, params: records)
+    track = rv.robot_track(Path("m.onnx"), RuntimeParams())
+    assert track.attended == [None, "door", "?"]
+    assert np.isnan(track.attended_p[[0, 2]]).all() and track.attended_p[1] == pytest.approx(0.7)
+    assert track.head_deg.tolist() == [0.0, 12.0, 24.0] and track.target_deg.tolist() == [0.0, 51.0, 51.0]
 
 
 def test_a_pointer_frame_labels_what_the_robot_attends_to(pointer_model, model, frames):

@@ -5,15 +5,15 @@ always, each labelled), active stimuli highlighted (an object's stimulus in oran
 and speech under its name, pointing as an arrow), the human participants' circular mean gaze with a
 ±1 SD wedge (from frames.parquet, NaN ignored), and the robot's commanded gaze.
 
-The robot's gaze is computed here, self-contained (the robot runtime is not imported): the ONNX model
-(checked against its card) classifies every 30-step window of the card's own scenario scene matrix,
-the class becomes its centre angle, and a rate limit (120 deg/s by default) makes it move like a
-head. Before the first full window (step window-1) the robot looks ahead (0 deg).
+The robot's gaze is what the robot would do: the runtime loop itself (its `Decider` and `HeadSmoother`,
+with the `runtime:` section of params.yaml) replays the card's own scenario on the sim robot, offline,
+by the same driver the responses stage scores (`responses.replay_log`), and the video draws each step's
+commanded yaw. Before the first full window (step window-1) the robot looks ahead (0 deg).
 
 A model that also says what it attends to (the pointer: its card names an `attention_output`) gets
-its attended entity marked: a dashed red ring around that entity (the "ahead" mark boxed in red when
-it attends to nothing in particular), and its name and probability beside the robot's gaze ray ("?"
-when the attention is not finite). Models without attention are drawn as before.
+its attended entity marked, as the loop logs it: a dashed red ring around that entity (the "ahead" mark
+boxed in red when it attends to nothing in particular), and its name and probability beside the robot's
+gaze ray ("?" when the attention is not finite). Models without attention are drawn as before.
 
 Also writes `<out stem>_strip.png` beside the video: 6 panels at stimulus onsets + 1 s spread over the
 scenario, for the README. The strip's PNG text chunk `gazemimic_steps` lists the panels' steps.
@@ -35,12 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gazemimic.data.frames import circular_mean_sd, participant_yaw, window_features
+from gazemimic.config import RuntimeParams
+from gazemimic.data.frames import circular_mean_sd, participant_yaw
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.replay_video")
 
-LOOK_AHEAD_DEG = 0.0
 N_MOMENTS = 6
 MOMENT_DELAY_S = 1.0
 OBJECT_SIZE, OBJECT_ACTIVE_SIZE = 0.2, 0.3  # m, half-diagonal of an object's square (a stimulus of it on: larger)
@@ -55,90 +55,32 @@ PERSON_COLOURS = ("#9467bd", "#1f77b4", "#8c564b", "#e377c2", "#17becf", "#bcbd2
 VIDEO_SIZE_IN, VIDEO_DPI = (6.4, 4.8), 80  # 512 x 384 px (even, as yuv420p needs)
 
 
-# --- numerics -------------------------------------------------------------------------------------------------
-
-
-def rate_limit(target_deg: np.ndarray, max_step_deg: float, start_deg: float = LOOK_AHEAD_DEG) -> np.ndarray:
-    """Follow `target_deg` step by step, moving at most `max_step_deg` per step (a head, not a jump)."""
-    out = np.empty(len(target_deg), dtype=np.float64)
-    head = float(start_deg)
-    for i, t in enumerate(np.asarray(target_deg, dtype=np.float64)):
-        head += float(np.clip(t - head, -max_step_deg, max_step_deg))
-        out[i] = head
-    return out
+# --- the robot and the humans ---------------------------------------------------------------------------------
 
 
 @dataclass
-class RobotGaze:
-    target_deg: np.ndarray  # per step: the class centre the model chose (ahead before the first window)
-    head_deg: np.ndarray  # per step: the rate-limited head
-    attention: np.ndarray | None = None  # (steps, E + 1) of a model with attention, NaN before the first window
-    attention_names: list[str] | None = None  # its columns: the entities, then "ahead"
+class RobotTrack:
+    target_deg: np.ndarray  # per step: the loop's target (a class centre; ahead before the first window)
+    head_deg: np.ndarray  # per step: the yaw the loop commanded (smoothed and speed-limited)
+    # a model with attention: per step the attended entity id ("ahead", "?" where the attention was not
+    # finite, None before the first window) and its probability (NaN where none); None without attention
+    attended: list[str | None] | None = None
+    attended_p: np.ndarray | None = None
 
 
-def robot_gaze(model_path: Path, card, scene: np.ndarray, max_speed_deg_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """(target, head) in degrees per step: the model's class centre, then rate-limited."""
-    g = robot_outputs(model_path, card, scene, max_speed_deg_s)
-    return g.target_deg, g.head_deg
+def robot_track(model: Path, params: RuntimeParams) -> RobotTrack:
+    """The runtime loop's run over the scenario `model`'s card carries (`responses.replay_log`), per step."""
+    from gazemimic.analysis.responses import replay_log
+    from gazemimic.runtime.loop import UNKNOWN
 
-
-def robot_outputs(model_path: Path, card, scene: np.ndarray, max_speed_deg_s: float) -> RobotGaze:
-    """The robot's gaze over `scene` and, for a model with attention, what it attends to per step
-    (both outputs of one session run per batch)."""
-    import onnxruntime as ort
-
-    opts = ort.SessionOptions()
-    opts.intra_op_num_threads = 2
-    opts.log_severity_level = 3
-    try:
-        session = ort.InferenceSession(str(model_path), opts, providers=["CPUExecutionProvider"])
-    except Exception as exc:  # onnxruntime raises its own exception types for bad files
-        raise GazemimicError(f"{model_path}: onnxruntime cannot load the model: {exc}") from None
-    att_name = getattr(card, "attention_output", "") or None
-    names = list(getattr(card, "attention_names", []) or [])
-    outputs = [card.output_name] + ([att_name] if att_name else [])
-    if att_name and att_name not in [o.name for o in session.get_outputs()]:
-        raise GazemimicError(f"{model_path}: its card names the attention output '{att_name}', the model has "
-                             f"{[o.name for o in session.get_outputs()]}")
-    x = window_features(scene, np.arange(card.window - 1, len(scene)), card.window).astype(np.float32)
-    classes = np.zeros(0, dtype=np.int64)
-    attention = None
-    if att_name:
-        attention = np.full((len(scene), len(names)), np.nan)
-    if len(x):
-        runs = [session.run(outputs, {card.input_name: x[i:i + 512]}) for i in range(0, len(x), 512)]
-        proba = np.concatenate([r[0] for r in runs])
-        if proba.ndim != 2 or proba.shape[1] != card.n_classes:
-            raise GazemimicError(f"{model_path}: output of shape {proba.shape}, its card has {card.n_classes} classes")
-        classes = proba.argmax(axis=1)
-        if att_name:
-            att = np.concatenate([r[1] for r in runs])
-            if att.shape != (len(x), len(names)):
-                raise GazemimicError(f"{model_path}: attention of shape {att.shape}, its card names {len(names)} "
-                                     "entities (attention_names)")
-            attention[card.window - 1:] = att
-    target = np.full(len(scene), LOOK_AHEAD_DEG)
-    target[card.window - 1:] = np.asarray(card.class_centres_deg, dtype=np.float64)[classes]
-    return RobotGaze(target, rate_limit(target, max_speed_deg_s * card.step_s), attention,
-                     names if att_name else None)
-
-
-def attended_per_step(attention: np.ndarray, names: list[str]) -> tuple[list[str | None], np.ndarray]:
-    """Per step: the attended name (argmax; None before the first window, i.e. an all-NaN row; "?"
-    for a row that is partly non-finite) and its probability (NaN where there is none)."""
-    who: list[str | None] = []
-    prob = np.full(len(attention), np.nan)
-    for k, row in enumerate(np.asarray(attention, dtype=np.float64)):
-        finite = np.isfinite(row)
-        if not finite.any():
-            who.append(None)
-        elif not finite.all():
-            who.append("?")
-        else:
-            i = int(np.argmax(row))
-            who.append(names[i])
-            prob[k] = float(row[i])
-    return who, prob
+    records = replay_log(model, None, params)
+    target = np.array([r["target_deg"] for r in records], dtype=np.float64)
+    head = np.array([r["yaw_deg"] for r in records], dtype=np.float64)
+    if not any("attended" in r for r in records):
+        return RobotTrack(target, head)
+    attended = ["?" if r["attended"] == UNKNOWN else r["attended"] for r in records]
+    p = np.array([np.nan if r["attention_p"] is None else r["attention_p"] for r in records], dtype=np.float64)
+    return RobotTrack(target, head, attended, p)
 
 
 def human_gaze(frames_path: Path, n_steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -477,24 +419,19 @@ def strip_path_for(out: Path) -> Path:
     return out.with_name(f"{out.stem}_strip.png")
 
 
-def run_replay_video(scenario: Path, model: Path, frames: Path, out: Path, every: int = 2,
-                     max_speed_deg_s: float = 120.0) -> Path:
-    """Render the replay to `out` (.gif or .mp4) and the 6-moment strip beside it; return `out`."""
+def replay_of(scenario: Path, model: Path, frames: Path, params: RuntimeParams):
+    """(the Replay the video and the strip draw, the model's card): `scenario` as drawn, the robot's track
+    on the card's scenario (`robot_track`) and the humans' gaze from `frames`."""
     from gazemimic.data.scenario import ACTION_CODES, Scenario, load_scenario
-    from gazemimic.data.scene import feature_matrix, scene_state
+    from gazemimic.data.scene import scene_state
     from gazemimic.runtime.card import verified_card
 
-    scenario, model, frames, out = Path(scenario), Path(model), Path(frames), Path(out)
-    if every < 1:
-        raise GazemimicError(f"--every must be a whole number of steps >= 1, got {every}")
-    if max_speed_deg_s <= 0:
-        raise GazemimicError(f"--max-speed must be > 0 deg/s, got {max_speed_deg_s:g}")
-    ffmpeg = _check_output(out)
     sc = load_scenario(scenario)
     card = verified_card(model)
     trained_on = Scenario.model_validate(card.scenario_spec)  # the scenario the model was trained on
     if trained_on.name != sc.name:
-        raise GazemimicError(f"{model}: the model was trained on scenario '{trained_on.name}', not '{sc.name}' ({scenario})")
+        raise GazemimicError(f"{model}: the model was trained on scenario '{trained_on.name}', not '{sc.name}' "
+                             f"({scenario})")
     if list(card.feature_names) != trained_on.feature_names:
         raise GazemimicError(f"{model}: its card's feature_names differ from its scenario_spec's features")
     if trained_on != sc:
@@ -502,16 +439,37 @@ def run_replay_video(scenario: Path, model: Path, frames: Path, out: Path, every
                     "card's scenario, the drawing follows %s", scenario, scenario)
 
     state = scene_state(sc)
-    gaze = robot_outputs(model, card, feature_matrix(scene_state(trained_on)), max_speed_deg_s)
-    target, head = gaze.target_deg, gaze.head_deg
-    n = min(state.n_steps, len(head))
-    mean, sd, count = human_gaze(frames, state.n_steps)
+    mean, sd, count = human_gaze(frames, state.n_steps)  # before the replay: a bad frames file fails fast
+    robot = robot_track(model, params)
+    n = min(state.n_steps, len(robot.head_deg))
     radius = max(3.0, float(np.max(state.distance_m[state.present])) * 1.12 if state.present.any() else 3.0)
-    attended, attended_p = None, None
-    if gaze.attention is not None:
-        attended, attended_p = attended_per_step(gaze.attention[:n], gaze.attention_names)
-    rp = Replay(state, target[:n], head[:n], mean, sd, count, list(card.class_edges_deg), radius,
+    attended = None if robot.attended is None else robot.attended[:n]
+    attended_p = None if robot.attended_p is None else robot.attended_p[:n]
+    rp = Replay(state, robot.target_deg[:n], robot.head_deg[:n], mean, sd, count, list(card.class_edges_deg), radius,
                 {code: name.replace("_", " ") for name, code in ACTION_CODES.items()}, attended, attended_p)
+    return rp, card
+
+
+def run_replay_video(scenario: Path, model: Path, frames: Path, out: Path, every: int = 2,
+                     max_speed_deg_s: float | None = None, params_path: Path | None = None) -> Path:
+    """Render the replay to `out` (.gif or .mp4) and the 6-moment strip beside it; return `out`.
+
+    The robot runs with the `runtime:` section of `params_path` (its defaults without one), its head speed
+    limit `max_speed_deg_s` where given."""
+    from gazemimic.runtime.app import load_runtime_params
+
+    scenario, model, frames, out = Path(scenario), Path(model), Path(frames), Path(out)
+    if every < 1:
+        raise GazemimicError(f"--every must be a whole number of steps >= 1, got {every}")
+    if max_speed_deg_s is not None and max_speed_deg_s <= 0:
+        raise GazemimicError(f"--max-speed must be > 0 deg/s, got {max_speed_deg_s:g}")
+    ffmpeg = _check_output(out)
+    params = load_runtime_params(params_path)
+    if max_speed_deg_s is not None:
+        params = params.model_copy(update={"max_speed_deg_s": float(max_speed_deg_s)})
+    rp, card = replay_of(scenario, model, frames, params)
+    sc = rp.state.scenario
+    n = len(rp.robot_deg)
 
     import matplotlib
 

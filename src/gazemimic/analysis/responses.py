@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gazemimic.config import RuntimeParams
 from gazemimic.data.frames import participant_yaw
 from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import SceneState, scene_state
@@ -93,6 +94,14 @@ def share(events: list[dict]) -> float:
     return sum(e["delay_s"] is not None for e in events) / len(events) if events else float("nan")
 
 
+def _record(rec: dict) -> dict:
+    """The fields of a run-log record the scores read."""
+    record = {"step": int(rec["step"]), "yaw_deg": float(rec["yaw_deg"])}
+    if "attended" in rec:  # a model with attention (the pointer)
+        record["attended"] = None if rec["attended"] is None else str(rec["attended"])
+    return record
+
+
 def read_run_log(path: Path) -> list[dict]:
     """The records of a `gazemimic robot --log` file; a bad line is one error naming the file and line."""
     try:
@@ -104,11 +113,7 @@ def read_run_log(path: Path) -> list[dict]:
         if not line.strip():
             continue
         try:
-            rec = json.loads(line)
-            record = {"step": int(rec["step"]), "yaw_deg": float(rec["yaw_deg"])}
-            if "attended" in rec:  # a model with attention (the pointer)
-                record["attended"] = None if rec["attended"] is None else str(rec["attended"])
-            records.append(record)
+            records.append(_record(json.loads(line)))
         except (ValueError, TypeError) as exc:
             raise GazemimicError(f"{path}: line {n}: not a run-log record ({exc})") from None
         except KeyError as exc:
@@ -130,20 +135,30 @@ def summarise(events: dict[str, list[dict]], within_s: float = WITHIN_S) -> dict
     return out
 
 
-def robot_records(model: Path, scenario: Path, params_path: Path | None = None) -> list[dict]:
-    """Replay `scenario` through the runtime loop (the code a robot runs) with `model` on the sim robot,
-    unpaced: every step, no wall clock, so the same model gives the same records."""
+def replay_log(model: Path, scenario: Path | None, params: RuntimeParams) -> list[dict]:
+    """Replay `scenario` (None: the scenario `model`'s card carries) through the runtime loop (the code a
+    robot runs) with `model` on the sim robot, unpaced: every step, no wall clock, so the same model gives
+    the same records. Returns the loop's log, one record per step, as `gazemimic robot --log` writes it.
+    The one offline driver of the loop: the responses stage scores it, the replay video draws it."""
     import tempfile
 
-    from gazemimic.runtime.app import build_loop, load_runtime_params, run_loop
+    from gazemimic.runtime.app import build_loop, run_loop
 
-    params = load_runtime_params(params_path)
-    with tempfile.TemporaryDirectory(prefix="gazemimic-responses-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="gazemimic-replay-") as tmp:
         run_log = Path(tmp) / "run.jsonl"
-        loop = build_loop(model, f"replay:{scenario}", "sim", params, log_path=run_log)
+        loop = build_loop(model, "replay:" if scenario is None else f"replay:{scenario}", "sim", params,
+                          log_path=run_log)
         summary = run_loop(loop, paced=False)
-        log.info("%s on %s: %d steps, %d decisions", model, scenario, summary.steps, summary.decisions)
-        return read_run_log(run_log)
+        log.info("%s on %s: %d steps, %d decisions", model, scenario or "its card's scenario", summary.steps,
+                 summary.decisions)
+        return [json.loads(line) for line in run_log.read_text(encoding="utf-8").splitlines() if line.strip()]
+
+
+def robot_records(model: Path, scenario: Path, params_path: Path | None = None) -> list[dict]:
+    """The scored records of `replay_log` with the `runtime:` section of `params_path`."""
+    from gazemimic.runtime.app import load_runtime_params
+
+    return [_record(r) for r in replay_log(model, scenario, load_runtime_params(params_path))]
 
 
 def human_shares(frames: Path, state: SceneState, within_s: float, tol_deg: float) -> dict:
