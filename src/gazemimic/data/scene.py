@@ -15,8 +15,9 @@ import numpy as np
 from gazemimic.data.scenario import ACTION_CODES, MAX_ACTION_CODE, Entity, Event, Scenario, load_scenario
 from gazemimic.errors import GazemimicError
 
-# When two actions overlap, the code shows the more conspicuous one.
-_ACTION_PRIORITY = ("pointing", "waving", "entering", "walking", "conversation", "arms_crossed")
+# When two actions overlap, the code shows the more conspicuous one (the runtime's rules use the same order,
+# so that a live action code means what it meant in training).
+ACTION_PRIORITY = ("pointing", "waving", "entering", "walking", "conversation", "arms_crossed")
 _STIMULUS_ACTION = {"point": "pointing", "wave": "waving", "enter": "entering", "exit": "entering",
                     "walk": "walking", "converse": "conversation", "arms_crossed": "arms_crossed"}
 _MOTION = ("enter", "walk", "exit")
@@ -154,7 +155,7 @@ def scene_state(sc: Scenario) -> SceneState:
     moving = np.zeros((n_e, n_t), dtype=bool)
     stimuli: dict[tuple[str, str], np.ndarray] = {}
 
-    masks = {ent.id: {name: np.zeros(n_t, dtype=bool) for name in _ACTION_PRIORITY} for ent in sc.entities}
+    masks = {ent.id: {name: np.zeros(n_t, dtype=bool) for name in ACTION_PRIORITY} for ent in sc.entities}
     for i, ent in enumerate(sc.entities):
         events = by_entity[ent.id]
         if ent.kind == "object":
@@ -190,7 +191,7 @@ def scene_state(sc: Scenario) -> SceneState:
                 pointed[ids.index(ev.target)] |= win
     for i, ent in enumerate(sc.entities):
         # lowest priority first, so the more conspicuous action overwrites
-        for name in reversed(_ACTION_PRIORITY):
+        for name in reversed(ACTION_PRIORITY):
             action[i] = np.where(masks[ent.id][name], ACTION_CODES[name], action[i])
 
     talking &= present

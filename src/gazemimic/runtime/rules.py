@@ -46,7 +46,7 @@ import numpy as np
 
 from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import ACTION_CODES, Scenario
-from gazemimic.data.scene import _ACTION_PRIORITY as ACTION_PRIORITY  # one priority for training and runtime
+from gazemimic.data.scene import ACTION_PRIORITY  # one priority for training and runtime
 from gazemimic.runtime.messages import Body, KinectFrame
 
 ARMS_CROSSED_REACH_M = 0.2  # a hand this close to the other arm's elbow
