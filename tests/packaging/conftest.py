@@ -17,8 +17,10 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 RUNTIME_TESTS = REPO / "tests" / "runtime"
-if str(RUNTIME_TESTS) not in sys.path:
-    sys.path.insert(0, str(RUNTIME_TESTS))  # salience_model, rt_helpers, naoqi_standin
+# image_helpers beside this file; salience_model, rt_helpers and naoqi_standin in tests/runtime
+for _path in (Path(__file__).resolve().parent, RUNTIME_TESTS):
+    if str(_path) not in sys.path:
+        sys.path.insert(0, str(_path))
 
 
 @pytest.fixture(scope="session")
@@ -52,8 +54,8 @@ def _package(tmp_path_factory, test_models, image_builder, *, extras: str = "run
 
     from gazemimic.config import load_params
     from gazemimic.packaging.base_image import LOCAL_BASE
-    from gazemimic.packaging.builders import image_runner
     from gazemimic.packaging.stage import run_package
+    from image_helpers import image_runner
 
     root = tmp_path_factory.mktemp(name)
     lines: list[str] = []

@@ -14,11 +14,11 @@ from gazemimic.packaging.builders import (
     Builder,
     BuildSpec,
     find_builder,
-    image_runner,
     last_line,
     oci_archive_info,
     probe,
 )
+from image_helpers import image_runner
 
 ULIMITS = (("nofile", 20000), ("nproc", 32768))
 SPEC = BuildSpec(context=Path("/ctx"), tag="gazemimic-runtime:0.1.0-scenario2",

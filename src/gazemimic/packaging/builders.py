@@ -322,17 +322,6 @@ def find_builder(order: Sequence[str] = ORDER, *, which: Callable[[str], str | N
     raise GazemimicError(f"no image builder works here (tried {'; '.join(reasons)}): {INSTALL_HINT}")
 
 
-def image_runner(builder: Builder, which: Callable[[str], str | None] | None = None) -> Builder:
-    """A builder that can also run images: itself, or podman beside buildah (they share storage)."""
-    which = which or shutil.which
-    if builder.name != "buildah":
-        return builder
-    if not which("podman"):
-        raise GazemimicError("buildah builds but runs no images: install podman to run them")
-    return Builder("podman", exe=which("podman") or "podman", storage_driver=builder.storage_driver,
-                   runtime=builder.runtime, ulimits=builder.ulimits)
-
-
 # --- doing -----------------------------------------------------------------------------------------------
 
 
