@@ -31,7 +31,8 @@ DEFAULT_NAO_PORT = 9559
 
 
 class SimRobot:
-    """Records (loop time s, HeadYaw rad) for every command; `trajectory` feeds the replay video."""
+    """Records (loop time s, HeadYaw rad) for every command (`trajectory`); the offline replays read the
+    loop's log instead, which also carries the target and the attention."""
 
     name = "sim"
 
