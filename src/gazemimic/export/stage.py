@@ -135,9 +135,11 @@ def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Par
 def export_network(net, ckpt: Checkpoint, sc, out_dir: Path, *, frames: Path | None = None, exporter: str | None = None,
                    manifest: Path | None = None, cv_results: dict | None = None, source: str = "") -> dict:
     """The export proper, for a network and its checkpoint (a trained one, or one re-targeted)."""
+    from gazemimic.data.frames import window_features
     from gazemimic.data.scene import feature_matrix, scene_state
     from gazemimic.export import onnx_model
     from gazemimic.runtime.card import METADATA_KEY, sha256_file
+    from gazemimic.runtime.onnx_session import open_session
 
     cv_results = cv_results or {}
     scaler = ckpt.scaler
@@ -149,7 +151,8 @@ def export_network(net, ckpt: Checkpoint, sc, out_dir: Path, *, frames: Path | N
     if frames is not None:
         sets["held_out"], labels, held_info = held_out_windows(ckpt, sc, Path(frames))
     stride = int(ckpt.params["windows"]["stride"])
-    sets["scene"] = onnx_model.scene_windows(feature_matrix(scene_state(sc)), window, stride)
+    scene = feature_matrix(scene_state(sc))
+    sets["scene"] = window_features(scene, np.arange(window - 1, len(scene), stride), window).astype(np.float32)
     sets["random"] = onnx_model.random_windows(scaler, onnx_model.N_RANDOM, window, seed=int(ckpt.params["train"]["seed"]))
 
     first = exporter or onnx_model.DEFAULT_EXPORTER[ckpt.model]
@@ -175,7 +178,7 @@ def export_network(net, ckpt: Checkpoint, sc, out_dir: Path, *, frames: Path | N
         "sets": result.get("sets", {}), "held_out": held_info, "scene_stride": stride, "attempts": attempts,
     }
     if used and labels is not None and len(labels):
-        proba = onnx_model.onnx_proba(onnx_model.session(onnx_path), sets["held_out"], onnx_model.BATCH)
+        proba = onnx_model.onnx_proba(open_session(onnx_path, batch=True), sets["held_out"], onnx_model.BATCH)
         report["held_out"]["onnx_top1_accuracy"] = round(float(np.mean(proba.argmax(axis=1) == labels)), 4)
     if not used:
         parity_path.write_text(json.dumps(report, indent=2) + "\n")

@@ -5,7 +5,8 @@ pykinect2 (an optional extra, imported only when the bridge runs) and sends one 
 (30 Hz by default) in one UDP datagram. The frame -> message conversion (`frame_to_message`) is a pure
 function, tested without the SDK.
 
-Message schema v1 (compact UTF-8 JSON, always under MAX_MESSAGE_BYTES):
+Message schema v1 (compact UTF-8 JSON, at most MAX_MESSAGE_BYTES; the schema's version and limits are
+`gazemimic.runtime.messages`', the receiver's own):
 
     {"v": 1, "t": 12.345,
      "bodies": [{"id": 72057594037928001, "tracked": true,
@@ -57,17 +58,16 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any
-from urllib.parse import urlsplit
 
 from gazemimic.errors import GazemimicError
+from gazemimic.runtime.endpoints import parse_endpoint
+from gazemimic.runtime.messages import MAX_BODIES, MAX_MESSAGE_BYTES, MAX_NAME_CHARS, SCHEMA_VERSION
 
 log = logging.getLogger("gazemimic.kinect_bridge")
 
-SCHEMA_VERSION = 1
-MAX_BODIES = 6
+# the bridge's own cap on forwarded events, kept under the schema's MAX_OBJECT_EVENTS so that the
+# receiver takes every message the bridge sends
 MAX_OBJECTS = 16
-MAX_NAME_CHARS = 64
-MAX_MESSAGE_BYTES = 65_000  # under 64 KiB, and under the 65,507-byte payload of one UDP/IPv4 datagram
 COORD_DECIMALS = 3  # metres -> millimetres
 STALE_BODIES_S = 1.0  # no new body frame for this long: send no bodies rather than old ones
 INSTALL_HINT = "pip install gazemimic[kinect] on the Windows PC next to the Kinect"
@@ -187,25 +187,6 @@ def encode(message: Mapping[str, Any]) -> bytes:
     if len(data) > MAX_MESSAGE_BYTES:
         raise ValueError(f"message of {len(data)} bytes exceeds {MAX_MESSAGE_BYTES} (one UDP datagram)")
     return data
-
-
-def decode(data: bytes) -> dict:
-    """The receiver's side of `encode`: one datagram -> message; ValueError if it is not schema v1."""
-    message = json.loads(data.decode("utf-8"))
-    if not isinstance(message, dict) or message.get("v") != SCHEMA_VERSION:
-        raise ValueError(f"not a kinect-bridge v{SCHEMA_VERSION} message")
-    return message
-
-
-def parse_udp_url(url: str) -> tuple[str, int]:
-    parts = urlsplit(url)
-    try:
-        port = parts.port
-    except ValueError:
-        port = None
-    if parts.scheme != "udp" or not parts.hostname or port is None or not 0 < port < 65536:
-        raise GazemimicError(f"{url}: expected udp://HOST:PORT, e.g. udp://ROBOT_PC:5005")
-    return parts.hostname, port
 
 
 # --- the Kinect (Windows, pykinect2) ---------------------------------------------------------------------------
@@ -370,7 +351,7 @@ def send_loop(url: str, source: Any = "kinect", hz: float = 30.0, *, max_message
     read(), a callable, or an iterable yielding frame dicts (frame_to_message's keyword arguments) or
     None (nothing new this tick).
     """
-    host, port = parse_udp_url(url)
+    host, port = parse_endpoint(url, "udp", example="udp://ROBOT_PC:5005")
     if not hz > 0:
         raise GazemimicError(f"--hz must be > 0, got {hz}")
     try:
