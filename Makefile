@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: repro test venv bench clean-venv builder
+.PHONY: repro test lint venv bench clean-venv builder
 # what the package stage (the runtime image) needs where no docker daemon answers
 BUILDER_TOOLS := buildah podman runc debootstrap
 
@@ -34,8 +34,13 @@ repro: $(STAMP) builder
 	@test -d .dvc || $(BIN)/dvc init
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/dvc repro
 
-test: $(STAMP)
+test: $(STAMP) lint
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m pytest $(PYTEST_ARGS)
+
+# ruff's rules and format (pyproject.toml [tool.ruff]) over everything the tests cover
+lint: $(STAMP)
+	$(BIN)/ruff check src tests bench
+	$(BIN)/ruff format --check src tests bench
 
 bench: $(STAMP)
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python bench/ingest.py

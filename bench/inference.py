@@ -35,8 +35,8 @@ def _model(name: str, scenario: str, models_dir: Path, tmp: Path):
     import torch
 
     from gazemimic.export import onnx_model
-    from gazemimic.runtime.card import ModelCard
     from gazemimic.models.checkpoint import Checkpoint, Scaler
+    from gazemimic.runtime.card import ModelCard
 
     ckpt_path, onnx_path = models_dir / scenario / name / "model.ckpt", models_dir / scenario / name / "model.onnx"
     if ckpt_path.exists() and onnx_path.exists():
@@ -64,7 +64,9 @@ def _model(name: str, scenario: str, models_dir: Path, tmp: Path):
             net = build_model(name, 7).eval()
             scaler = Scaler(rng.uniform(-0.5, 0.5, 24).astype(np.float32), rng.uniform(0.5, 2.0, 24).astype(np.float32))
         exporter = onnx_model.DEFAULT_EXPORTER[name]
-        onnx_path = onnx_model.export_proba_model(net, scaler, tmp / f"{name}.onnx", exporter=exporter, window=30, n_features=24)
+        onnx_path = onnx_model.export_proba_model(
+            net, scaler, tmp / f"{name}.onnx", exporter=exporter, window=30, n_features=24
+        )
         source = "random weights, exported now"
     return onnx_model.ProbaModel(net, scaler.mean, scaler.std).eval(), onnx_path, exporter, source
 
@@ -130,9 +132,15 @@ def run(calls: int, warmup: int, scenario: str, models_dir: Path) -> list[dict]:
             onnx_us = _time(onnx_decide, windows, calls, warmup)
             eager_us = _time(eager_decide, windows, calls, warmup)
             row = {
-                "model": name, "exporter": exporter, "source": source, "calls": calls, "max_abs_diff": diff,
-                "onnx_p50_us": float(np.percentile(onnx_us, 50)), "onnx_p99_us": float(np.percentile(onnx_us, 99)),
-                "eager_p50_us": float(np.percentile(eager_us, 50)), "eager_p99_us": float(np.percentile(eager_us, 99)),
+                "model": name,
+                "exporter": exporter,
+                "source": source,
+                "calls": calls,
+                "max_abs_diff": diff,
+                "onnx_p50_us": float(np.percentile(onnx_us, 50)),
+                "onnx_p99_us": float(np.percentile(onnx_us, 99)),
+                "eager_p50_us": float(np.percentile(eager_us, 50)),
+                "eager_p99_us": float(np.percentile(eager_us, 99)),
             }
             row["ratio_p50"] = row["eager_p50_us"] / row["onnx_p50_us"]
             row["ratio_p99"] = row["eager_p99_us"] / row["onnx_p99_us"]
@@ -147,7 +155,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--calls", type=int, default=3000, help="timed calls per model and side (>= 2000)")
     ap.add_argument("--warmup", type=int, default=200)
     ap.add_argument("--scenario", default="scenario2")
-    ap.add_argument("--models", default=str(ROOT / "models"), help="folder with <scenario>/<model>/model.ckpt + model.onnx")
+    ap.add_argument(
+        "--models", default=str(ROOT / "models"), help="folder with <scenario>/<model>/model.ckpt + model.onnx"
+    )
     ap.add_argument("--json", help="also write the figures to this file")
     args = ap.parse_args(argv)
     if args.calls < 2000:
@@ -157,15 +167,21 @@ def main(argv: list[str] | None = None) -> int:
 
     rows = run(args.calls, args.warmup, args.scenario, Path(args.models))
     load = os.getloadavg() if hasattr(os, "getloadavg") else (float("nan"),) * 3
-    print(f"single-window decision latency, {args.calls} calls each, 1 thread; torch {torch.__version__}, "
-          f"onnxruntime {onnxruntime.__version__}, {os.cpu_count()} CPUs, load average {load[0]:.2f}")
-    print(f"{'model':<12} {'exporter':<8} {'ONNX p50':>10} {'ONNX p99':>10} {'eager p50':>10} {'eager p99':>10} "
-          f"{'p50 x':>7} {'p99 x':>7}  targets (p99 < 1 ms, p50 >= 5x)")
+    print(
+        f"single-window decision latency, {args.calls} calls each, 1 thread; torch {torch.__version__}, "
+        f"onnxruntime {onnxruntime.__version__}, {os.cpu_count()} CPUs, load average {load[0]:.2f}"
+    )
+    print(
+        f"{'model':<12} {'exporter':<8} {'ONNX p50':>10} {'ONNX p99':>10} {'eager p50':>10} {'eager p99':>10} "
+        f"{'p50 x':>7} {'p99 x':>7}  targets (p99 < 1 ms, p50 >= 5x)"
+    )
     for r in rows:
-        print(f"{r['model']:<12} {r['exporter']:<8} {r['onnx_p50_us']:>8.0f}us {r['onnx_p99_us']:>8.0f}us "
-              f"{r['eager_p50_us']:>8.0f}us {r['eager_p99_us']:>8.0f}us {r['ratio_p50']:>6.1f}x {r['ratio_p99']:>6.1f}x  "
-              f"{'ok' if r['onnx_p99_under_1ms'] else 'MISSED'} / {'ok' if r['ratio_p50_at_least_5x'] else 'MISSED'}"
-              f"   ({r['source']}, max |delta| {r['max_abs_diff']:.1e})")
+        print(
+            f"{r['model']:<12} {r['exporter']:<8} {r['onnx_p50_us']:>8.0f}us {r['onnx_p99_us']:>8.0f}us "
+            f"{r['eager_p50_us']:>8.0f}us {r['eager_p99_us']:>8.0f}us {r['ratio_p50']:>6.1f}x {r['ratio_p99']:>6.1f}x  "
+            f"{'ok' if r['onnx_p99_under_1ms'] else 'MISSED'} / {'ok' if r['ratio_p50_at_least_5x'] else 'MISSED'}"
+            f"   ({r['source']}, max |delta| {r['max_abs_diff']:.1e})"
+        )
     if args.json:
         Path(args.json).write_text(json.dumps({"load_average": load, "rows": rows}, indent=2) + "\n")
     return 0

@@ -90,8 +90,12 @@ print(status("VmHWM") - before)
 
 def peak_increase(src: Path, out: Path) -> int:
     """Bytes the ingest of `src` adds to a warmed-up process's peak RSS (a fresh process per call)."""
-    run = subprocess.run([sys.executable, "-c", _MEASURE, str(src), str(out), str(REPO / "params.yaml")],
-                         capture_output=True, text=True, check=True)
+    run = subprocess.run(
+        [sys.executable, "-c", _MEASURE, str(src), str(out), str(REPO / "params.yaml")],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return int(run.stdout.strip().splitlines()[-1])
 
 
@@ -136,7 +140,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rows", type=int, default=2_000_000, help="rows in the whole study (default: %(default)s)")
     ap.add_argument("--files", type=int, default=40, help="participants / files (default: %(default)s)")
     ap.add_argument("--repeat", type=int, default=3, help="best of this many runs (default: %(default)s)")
-    ap.add_argument("--memory-rows", type=int, default=1_300_000, help="rows of the memory case's log (default: %(default)s)")
+    ap.add_argument(
+        "--memory-rows", type=int, default=1_300_000, help="rows of the memory case's log (default: %(default)s)"
+    )
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.WARNING)
     profile = load_params(REPO / "params.yaml").ingest.profile()
@@ -159,7 +165,9 @@ def main(argv: list[str] | None = None) -> int:
         t_pandas, cpu_pandas = best_of(args.repeat, bare_pandas)
     print(f"cores: {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}")
     print(f"ingest (validate + Parquet): {t_ours:.3f} s ({cpu_ours:.3f} s CPU)  {args.rows / t_ours:,.0f} rows/s")
-    print(f"pandas.read_csv (parse only): {t_pandas:.3f} s ({cpu_pandas:.3f} s CPU)  {args.rows / t_pandas:,.0f} rows/s")
+    print(
+        f"pandas.read_csv (parse only): {t_pandas:.3f} s ({cpu_pandas:.3f} s CPU)  {args.rows / t_pandas:,.0f} rows/s"
+    )
     print(f"ratio ingest / pandas (rows/s): {t_pandas / t_ours:.2f}  (target >= 1.0)")
     with tempfile.TemporaryDirectory(prefix="gazemimic-bench-mem-") as tmp:
         memory(Path(tmp), args.memory_rows)

@@ -50,9 +50,15 @@ def pick_model(requested: str | None, tmp: Path) -> tuple[Path, str]:
                 return trained, f"trained {card.model} of {card.scenario} ({trained.relative_to(REPO)})"
             except GazemimicError as exc:
                 print(f"trained model not usable ({exc})", file=sys.stderr)
-    out = subprocess.run([sys.executable, str(REPO / "tests" / "runtime" / "salience_model.py"), str(tmp)],
-                         capture_output=True, text=True, check=True)
-    return Path(out.stdout.strip().splitlines()[-1]), "hand-made salience test model (tests/runtime/salience_model.py; no trained model found)"
+    out = subprocess.run(
+        [sys.executable, str(REPO / "tests" / "runtime" / "salience_model.py"), str(tmp)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return Path(
+        out.stdout.strip().splitlines()[-1]
+    ), "hand-made salience test model (tests/runtime/salience_model.py; no trained model found)"
 
 
 def free_udp_port() -> int:
@@ -70,7 +76,9 @@ def pct(values, q: float) -> float:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="loop time to run (default: %(default)s)")
-    ap.add_argument("--model", help="an ONNX model with its card (default: trained LSTM if present, else the test model)")
+    ap.add_argument(
+        "--model", help="an ONNX model with its card (default: trained LSTM if present, else the test model)"
+    )
     ap.add_argument("--speed", type=float, default=1.0, help="times real time (default: %(default)s)")
     ap.add_argument("--perception", choices=["replay", "udp"], default="replay")
     ap.add_argument("--json", help="also write the figures to this JSON file")
@@ -86,11 +94,13 @@ def main(argv: list[str] | None = None) -> int:
             perception = f"udp://127.0.0.1:{port}"
         else:
             perception = f"replay:{scenario}"
-        loop = build_loop(model, perception, "sim", RuntimeParams(), duration_s=args.seconds,
-                          speed=args.speed, keep_timings=True)
+        loop = build_loop(
+            model, perception, "sim", RuntimeParams(), duration_s=args.seconds, speed=args.speed, keep_timings=True
+        )
         if args.perception == "udp":
-            sender = subprocess.Popen([sys.executable, str(REPO / "tests" / "runtime" / "kinect_synth.py"), str(port),
-                                       str(scenario)])
+            sender = subprocess.Popen(
+                [sys.executable, str(REPO / "tests" / "runtime" / "kinect_synth.py"), str(port), str(scenario)]
+            )
             time.sleep(1.5)  # the sender renders the scenario before its first frame
         ru0, t0 = resource.getrusage(resource.RUSAGE_SELF), time.monotonic()
         try:
@@ -109,9 +119,19 @@ def main(argv: list[str] | None = None) -> int:
     period_err = [abs(b - a) for a, b in zip(late, late[1:])]  # period = nominal + (late[k+1] - late[k])
     cpu = (ru1.ru_utime - ru0.ru_utime + ru1.ru_stime - ru0.ru_stime) / wall
     figures = {
-        "model": which, "perception": args.perception, "seconds": args.seconds, "speed": args.speed, "steps": summary.steps,
-        "skipped": summary.skipped, "decisions": len(decision),
-        "decision_ms": {"p50": pct(decision, 50), "p90": pct(decision, 90), "p99": pct(decision, 99), "max": max(decision, default=float("nan"))},
+        "model": which,
+        "perception": args.perception,
+        "seconds": args.seconds,
+        "speed": args.speed,
+        "steps": summary.steps,
+        "skipped": summary.skipped,
+        "decisions": len(decision),
+        "decision_ms": {
+            "p50": pct(decision, 50),
+            "p90": pct(decision, 90),
+            "p99": pct(decision, 99),
+            "max": max(decision, default=float("nan")),
+        },
         "onnx_ms": {"p50": pct(onnx, 50), "p99": pct(onnx, 99)},
         "lateness_ms": {"p50": pct(late, 50), "p99": pct(late, 99), "max": max(late, default=float("nan"))},
         "period_error_ms": {"p50": pct(period_err, 50), "p99": pct(period_err, 99)},
@@ -119,13 +139,21 @@ def main(argv: list[str] | None = None) -> int:
         "peak_rss_mib": ru1.ru_maxrss / 1024,
     }
     print(f"model: {which}; perception: {args.perception}")
-    print(f"{summary.steps} steps over {wall:.1f} s wall ({args.speed:g}x real time), {summary.skipped} skipped, "
-          f"{len(decision)} decisions")
-    print(f"decision latency (features -> ONNX -> command): p50 {figures['decision_ms']['p50']:.3f} ms, p90 {figures['decision_ms']['p90']:.3f} ms, "
-          f"p99 {figures['decision_ms']['p99']:.3f} ms, max {figures['decision_ms']['max']:.3f} ms   (target p99 < 1 ms)")
+    print(
+        f"{summary.steps} steps over {wall:.1f} s wall ({args.speed:g}x real time), {summary.skipped} skipped, "
+        f"{len(decision)} decisions"
+    )
+    print(
+        f"decision latency (features -> ONNX -> command): p50 {figures['decision_ms']['p50']:.3f} ms, p90 "
+        f"{figures['decision_ms']['p90']:.3f} ms, "
+        f"p99 {figures['decision_ms']['p99']:.3f} ms, max {figures['decision_ms']['max']:.3f} ms   (target p99 < 1 ms)"
+    )
     print(f"  of which ONNX: p50 {figures['onnx_ms']['p50']:.3f} ms, p99 {figures['onnx_ms']['p99']:.3f} ms")
-    print(f"loop jitter: start lateness p99 {figures['lateness_ms']['p99']:.3f} ms (max {figures['lateness_ms']['max']:.3f}); "
-          f"period error p99 {figures['period_error_ms']['p99']:.3f} ms   (target p99 < 5 ms)")
+    print(
+        f"loop jitter: start lateness p99 {figures['lateness_ms']['p99']:.3f} ms (max "
+        f"{figures['lateness_ms']['max']:.3f}); "
+        f"period error p99 {figures['period_error_ms']['p99']:.3f} ms   (target p99 < 5 ms)"
+    )
     print(f"CPU: {cpu:.2%} of one core   (target < 10%)")
     print(f"peak RSS: {figures['peak_rss_mib']:.1f} MiB")
     if args.json:

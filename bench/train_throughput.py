@@ -39,9 +39,17 @@ def run_lightning(model: str, n: int, epochs: int, batch_size: int) -> float:
     L.seed_everything(0, verbose=False)
     dm = FoldDataModule(FoldArrays(X, y, X[:256], y[:256]), batch_size=batch_size, seed=0)
     module = GazeClassifier(model, 7)
-    trainer = L.Trainer(max_epochs=epochs, logger=False, enable_checkpointing=False, enable_progress_bar=False,
-                        enable_model_summary=False, num_sanity_val_steps=0, limit_val_batches=0, accelerator="cpu",
-                        devices=1)
+    trainer = L.Trainer(
+        max_epochs=epochs,
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
+        limit_val_batches=0,
+        accelerator="cpu",
+        devices=1,
+    )
     started = time.perf_counter()
     trainer.fit(module, datamodule=dm)
     return n * epochs / (time.perf_counter() - started)
@@ -58,8 +66,12 @@ def run_plain(model: str, n: int, epochs: int, batch_size: int) -> float:
     net = build_model(model, 7)
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     loss_fn = torch.nn.CrossEntropyLoss()
-    loader = DataLoader(TensorDataset(torch.from_numpy(X), torch.from_numpy(y)), batch_size=batch_size, shuffle=True,
-                        generator=torch.Generator().manual_seed(0))
+    loader = DataLoader(
+        TensorDataset(torch.from_numpy(X), torch.from_numpy(y)),
+        batch_size=batch_size,
+        shuffle=True,
+        generator=torch.Generator().manual_seed(0),
+    )
     net.train()
     started = time.perf_counter()
     for _ in range(epochs):
@@ -92,22 +104,43 @@ def main() -> None:
     if args.variant:
         child(args)
         return
-    print(f"{args.windows} windows x {args.epochs} epochs, batch {args.batch_size}, best of {args.rounds} alternating rounds")
+    print(
+        f"{args.windows} windows x {args.epochs} epochs, batch {args.batch_size}, best of {args.rounds} alternating "
+        "rounds"
+    )
     print(f"{'model':<12} {'lightning/s':>12} {'hand loop/s':>12} {'ratio':>7} {'RSS L (MiB)':>12} {'RSS hand':>9}")
     for model in ("lstm", "transformer"):
         best: dict[str, dict] = {}
         for _ in range(args.rounds):
             for variant in ("lightning", "plain"):
                 out = subprocess.run(
-                    [sys.executable, __file__, "--variant", variant, "--model", model, "--windows", str(args.windows),
-                     "--epochs", str(args.epochs), "--batch-size", str(args.batch_size)],
-                    capture_output=True, text=True, check=True)
+                    [
+                        sys.executable,
+                        __file__,
+                        "--variant",
+                        variant,
+                        "--model",
+                        model,
+                        "--windows",
+                        str(args.windows),
+                        "--epochs",
+                        str(args.epochs),
+                        "--batch-size",
+                        str(args.batch_size),
+                    ],
+                    capture_output=True,
+                    text=True,
+                    check=True,
+                )
                 result = json.loads(out.stdout.strip().splitlines()[-1])
                 if variant not in best or result["samples_per_s"] > best[variant]["samples_per_s"]:
                     best[variant] = result
         light, plain = best["lightning"], best["plain"]
-        print(f"{model:<12} {light['samples_per_s']:>12.0f} {plain['samples_per_s']:>12.0f} "
-              f"{light['samples_per_s'] / plain['samples_per_s']:>7.2f} {light['peak_rss_mib']:>12.0f} {plain['peak_rss_mib']:>9.0f}")
+        print(
+            f"{model:<12} {light['samples_per_s']:>12.0f} {plain['samples_per_s']:>12.0f} "
+            f"{light['samples_per_s'] / plain['samples_per_s']:>7.2f} {light['peak_rss_mib']:>12.0f} "
+            f"{plain['peak_rss_mib']:>9.0f}"
+        )
 
 
 if __name__ == "__main__":

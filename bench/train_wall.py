@@ -50,9 +50,14 @@ def main(argv: list[str] | None = None) -> int:
             parts = ", ".join(f"{name} {n} fits {s:.0f} s" for name, (n, s) in per.items())
             print(f"{scenario:10s} {model:8s} {shared:7.1f} s without the paper-leaky variant ({parts})")
     (lstm_shared, lstm_all), (ptr_shared, _) = totals["lstm"], totals["pointer"]
-    print(f"pointer / LSTM wall time, what both run: {ptr_shared:.0f} / {lstm_shared:.0f} s = {ptr_shared / lstm_shared:.2f}")
-    print(f"pointer / LSTM wall time, the LSTM's paper-leaky fits counted: {ptr_shared:.0f} / {lstm_all:.0f} s "
-          f"= {ptr_shared / lstm_all:.2f}")
+    print(
+        f"pointer / LSTM wall time, what both run: {ptr_shared:.0f} / {lstm_shared:.0f} s = "
+        f"{ptr_shared / lstm_shared:.2f}"
+    )
+    print(
+        f"pointer / LSTM wall time, the LSTM's paper-leaky fits counted: {ptr_shared:.0f} / {lstm_all:.0f} s "
+        f"= {ptr_shared / lstm_all:.2f}"
+    )
     return 0
 
 

@@ -81,22 +81,35 @@ def with_models(raw: dict, models: list[str]) -> dict:
     robustness: the models of robustness.models that are trained, else the first one)."""
     robust = {**raw.get("robustness", {})}
     robust["models"] = [m for m in robust.get("models", ["lstm", "pointer"]) if m in models] or models[:1]
-    return {**raw, "models": models, "replay": {"model": "pointer" if "pointer" in models else models[0]},
-            "transfer": {"models": [m for m in models if m == "pointer"]}, "robustness": robust}
+    return {
+        **raw,
+        "models": models,
+        "replay": {"model": "pointer" if "pointer" in models else models[0]},
+        "transfer": {"models": [m for m in models if m == "pointer"]},
+        "robustness": robust,
+    }
 
 
 def tiny_training_params(params: Params, **train) -> Params:
     """The smoke profile the tests train with: few windows, 2 folds, 2 epochs, no progress bars; two
     training seeds under the default protocol (params' cv.one_seed models keep one), so that every stage
     downstream sees both kinds of rows."""
-    return params.model_copy(update={
-        "windows": params.windows.model_copy(update={"stride": 30}),
-        "cv": params.cv.model_copy(update={"k": 2, "seeds": 2}),
-        "train": params.train.model_copy(update={"max_epochs": 2, "patience": 1, "batch_size": 64,
-                                                 "pointer": params.train.pointer.model_copy(update={"max_epochs": 8, "patience": 4}),
-                                                 **train}),
-        "machine": params.machine.model_copy(update={"progress_bar": False}),
-    })
+    return params.model_copy(
+        update={
+            "windows": params.windows.model_copy(update={"stride": 30}),
+            "cv": params.cv.model_copy(update={"k": 2, "seeds": 2}),
+            "train": params.train.model_copy(
+                update={
+                    "max_epochs": 2,
+                    "patience": 1,
+                    "batch_size": 64,
+                    "pointer": params.train.pointer.model_copy(update={"max_epochs": 8, "patience": 4}),
+                    **train,
+                }
+            ),
+            "machine": params.machine.model_copy(update={"progress_bar": False}),
+        }
+    )
 
 
 @pytest.fixture(scope="session")
@@ -148,9 +161,20 @@ def mlflow_server(tmp_path_factory, venv_env):
 
     root = tmp_path_factory.mktemp("mlflow_server")
     port = _free_port()
-    cmd = [str(Path(sys.executable).parent / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
-           "--workers", "1", "--backend-store-uri", f"sqlite:///{root / 'server.db'}",
-           "--artifacts-destination", str(root / "artifacts")]
+    cmd = [
+        str(Path(sys.executable).parent / "mlflow"),
+        "server",
+        "--host",
+        "127.0.0.1",
+        "--port",
+        str(port),
+        "--workers",
+        "1",
+        "--backend-store-uri",
+        f"sqlite:///{root / 'server.db'}",
+        "--artifacts-destination",
+        str(root / "artifacts"),
+    ]
     log = (root / "server.log").open("wb")
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, env=venv_env, cwd=root)
     url = f"http://127.0.0.1:{port}"

@@ -25,7 +25,6 @@ import yaml
 from gazemimic.cli import build_parser
 from gazemimic.evaluation.report import scores_path
 from gazemimic.export.registry import manifest_path
-
 from tests.conftest import with_models
 
 REPO = Path(__file__).resolve().parents[1]
@@ -36,8 +35,14 @@ PER_MODEL = ("train", "evaluate", "export", "responses")
 ROOT_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "constraints.txt", "README.md")
 
 
-def _pipeline_copy(root: Path, scenarios: list[str], models: list[str] | None, *, with_src: bool = False,
-                   behaviours: list[str] | None = None) -> Path:
+def _pipeline_copy(
+    root: Path,
+    scenarios: list[str],
+    models: list[str] | None,
+    *,
+    with_src: bool = False,
+    behaviours: list[str] | None = None,
+) -> Path:
     """dvc.yaml, params.yaml (with these lists) and data/scenarios in a fresh git + DVC repo."""
     from dvc.repo import Repo
 
@@ -103,8 +108,11 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize(("scenarios", "models", "behaviours"), CASES,
-                         ids=["scenario2-all-models", "scenario2-lstm", "both-two-models", "both-no-robustness"])
+@pytest.mark.parametrize(
+    ("scenarios", "models", "behaviours"),
+    CASES,
+    ids=["scenario2-all-models", "scenario2-lstm", "both-two-models", "both-no-robustness"],
+)
 def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models, behaviours):
     root = _pipeline_copy(tmp_path / "repo", scenarios, models, behaviours=behaviours)
     if models is None:
@@ -154,7 +162,9 @@ def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models, beh
         assert f"export@{s}-{replay_model}" in upstream[f"replay@{s}"]
     # the pointer's transfer stages: every ordered pair of scenarios, only when the pointer is trained
     transfers = {n for n in stages if n.startswith("transfer@")}
-    assert transfers == ({f"transfer@pointer-{a}-{b}" for a, b in product(scenarios, scenarios)} if "pointer" in models else set())
+    assert transfers == (
+        {f"transfer@pointer-{a}-{b}" for a, b in product(scenarios, scenarios)} if "pointer" in models else set()
+    )
     assert ("transfer-report@pointer" in stages) == ("pointer" in models)
     # the robustness studies: one per scenario and other behaviour, then one report beside the salience
     # scores of the evaluate stages (none of it when robustness.behaviours is [])
@@ -166,7 +176,10 @@ def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models, beh
         assert {"models/robustness", "reports/scores"} <= set(_paths(stages[f"robustness-report@{b}"])[0])
         assert set(_paths(stages[f"robustness-report@{b}"])[1]) == {"reports/robustness.md", "models/robustness.json"}
         for s in scenarios:
-            assert set(_paths(stages[f"robustness@{s}-{b}"])[1]) == {f"data/robustness/{s}-{b}", f"models/robustness/{s}-{b}"}
+            assert set(_paths(stages[f"robustness@{s}-{b}"])[1]) == {
+                f"data/robustness/{s}-{b}",
+                f"models/robustness/{s}-{b}",
+            }
             assert upstream[f"robustness@{s}-{b}"] == set()  # it simulates its own study
     assert set(robust_models) <= set(models)
 
@@ -185,7 +198,9 @@ def test_stage_commands_match_the_cli_and_the_handoff_paths(tmp_path):
     for m in ("lstm", "transformer"):
         args = parse(f"evaluate@scenario2-{m}")
         assert (args.command, args.scenario, args.model) == ("evaluate", "scenario2", m)
-        assert scores_path(Path(args.reports), "scenario2", m).as_posix() in _paths(stages[f"evaluate@scenario2-{m}"])[1]
+        assert (
+            scores_path(Path(args.reports), "scenario2", m).as_posix() in _paths(stages[f"evaluate@scenario2-{m}"])[1]
+        )
         assert f"{args.models}/scenario2/{m}/predictions.parquet" in _paths(stages[f"evaluate@scenario2-{m}"])[0]
         args = parse(f"export@scenario2-{m}")
         assert args.command == "export" and args.out == f"models/scenario2/{m}"
@@ -206,19 +221,33 @@ def test_stage_commands_match_the_cli_and_the_handoff_paths(tmp_path):
     assert (args.command, args.behaviour, args.scenario) == ("robustness", "race", "data/scenarios/scenario2.yaml")
     assert {args.data, args.out} == set(_paths(stages["robustness@scenario2-race"])[1])
     args = parse("robustness-report@race")
-    assert args.command == "robustness-report" and args.dir == PurePosixPath(parse("robustness@scenario2-race").out).parent.as_posix()
-    assert (Path(args.scores) == Path(parse("evaluate@scenario2-lstm").reports) / "scores"
-            and args.scores in _paths(stages["robustness-report@race"])[0])
+    assert (
+        args.command == "robustness-report"
+        and args.dir == PurePosixPath(parse("robustness@scenario2-race").out).parent.as_posix()
+    )
+    assert (
+        Path(args.scores) == Path(parse("evaluate@scenario2-lstm").reports) / "scores"
+        and args.scores in _paths(stages["robustness-report@race"])[0]
+    )
     assert {args.report, args.metrics} == set(_paths(stages["robustness-report@race"])[1])
     params = {p for d in stages["robustness@scenario2-race"].deps if d.def_path == "params.yaml" for p in d.params}
     from gazemimic.config import RobustnessParams
 
     # every setting the study reads (behaviours is the matrix itself)
     assert {f"robustness.{f}" for f in RobustnessParams.model_fields if f != "behaviours"} <= params
-    assert {"cv", "train", "simulate.participants", "simulate.damaged_files", "windows", "augment", "ingest", "frames"} <= params
+    assert {
+        "cv",
+        "train",
+        "simulate.participants",
+        "simulate.damaged_files",
+        "windows",
+        "augment",
+        "ingest",
+        "frames",
+    } <= params
 
 
-SHIM = '''\
+SHIM = """\
 import json, os, sys
 from pathlib import Path
 
@@ -232,7 +261,7 @@ for f in plan["files"]:
     Path(f).write_text(f"{stage} {tag}\\n")
 with open(os.environ["FAKE_LOG"], "a") as log:
     log.write(stage + "\\n")
-'''
+"""
 
 
 def test_dvc_repro_reruns_the_aggregates_only_when_a_handoff_changes(tmp_path):
@@ -258,16 +287,23 @@ def test_dvc_repro_reruns_the_aggregates_only_when_a_handoff_changes(tmp_path):
     shim.write_text(f"#!{sys.executable}\n{SHIM}")
     shim.chmod(0o755)
     log = tmp_path / "ran.log"
-    env = dict(os.environ, PATH=f"{bin_dir}{os.pathsep}{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
-               FAKE_PLAN=str(tmp_path / "plan.json"), FAKE_LOG=str(log), DVC_NO_ANALYTICS="1")
+    env = dict(
+        os.environ,
+        PATH=f"{bin_dir}{os.pathsep}{Path(sys.executable).parent}{os.pathsep}{os.environ.get('PATH', '')}",
+        FAKE_PLAN=str(tmp_path / "plan.json"),
+        FAKE_LOG=str(log),
+        DVC_NO_ANALYTICS="1",
+    )
     env.pop("FAKE_ROUND", None)
 
     def repro(*args: str, round_: str | None = None) -> list[str]:
         before = log.read_text().splitlines() if log.exists() else []
         run_env = dict(env, **({"FAKE_ROUND": round_} if round_ else {}))
-        out = subprocess.run(["dvc", "repro", *args], cwd=root, env=run_env, capture_output=True, text=True, timeout=600)
+        out = subprocess.run(
+            ["dvc", "repro", *args], cwd=root, env=run_env, capture_output=True, text=True, timeout=600
+        )
         assert out.returncode == 0, f"dvc repro {' '.join(args)}:\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}"
-        return (log.read_text().splitlines() if log.exists() else [])[len(before):]
+        return (log.read_text().splitlines() if log.exists() else [])[len(before) :]
 
     ran = repro()
     assert sorted(ran) == sorted(stages)  # every stage, once

@@ -31,7 +31,11 @@ def test_data_stages_reproduce_and_a_second_run_does_nothing(repo_copy, venv_env
     lock = yaml.safe_load((repo_copy / "dvc.lock").read_text())
     assert {"simulate@scenario1", "ingest@scenario2", "frames@scenario1"} <= set(lock["stages"])
     # outputs are DVC's, ignored by git
-    ignored = _run(["git", "check-ignore", "data/processed/scenario1/frames.parquet", "data/raw/sim/scenario1"], repo_copy, venv_env)
+    ignored = _run(
+        ["git", "check-ignore", "data/processed/scenario1/frames.parquet", "data/raw/sim/scenario1"],
+        repo_copy,
+        venv_env,
+    )
     assert "frames.parquet" in ignored
 
     second = _run(["dvc", "repro", "frames"], repo_copy, venv_env)
@@ -50,8 +54,18 @@ def test_bytecode_caches_do_not_change_a_code_dependency(repo_copy, venv_env):
     """A clone has no __pycache__ where the machine that wrote dvc.lock had one: it must not make the
     stages that depend on src/ look changed."""
     _run(["git", "init", "-q"], repo_copy, venv_env)
-    stage = ["dvc", "stage", "add", "-n", "code", "-d", "src/gazemimic/runtime", "-o", "out.txt",
-             "python -c \"open('out.txt', 'w').write('x')\""]
+    stage = [
+        "dvc",
+        "stage",
+        "add",
+        "-n",
+        "code",
+        "-d",
+        "src/gazemimic/runtime",
+        "-o",
+        "out.txt",
+        "python -c \"open('out.txt', 'w').write('x')\"",
+    ]
     _run(stage, repo_copy, venv_env)
     _run(["dvc", "repro", "code"], repo_copy, venv_env)
     cache = repo_copy / "src" / "gazemimic" / "runtime" / "__pycache__"
@@ -64,10 +78,23 @@ def test_bytecode_caches_do_not_change_a_code_dependency(repo_copy, venv_env):
 
 # --- experiments and lineage (issue #13 §2 and §5): a tiny project, run for real -------------------------
 
-GIT_ENV = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@example.invalid", "GIT_COMMITTER_NAME": "t",
-           "GIT_COMMITTER_EMAIL": "t@example.invalid"}
-PROJECT_FILES = ("dvc.yaml", "params.yaml", ".dvcignore", ".gitignore", "Dockerfile", ".dockerignore", "pyproject.toml",
-                 "README.md", "constraints.txt")
+GIT_ENV = {
+    "GIT_AUTHOR_NAME": "t",
+    "GIT_AUTHOR_EMAIL": "t@example.invalid",
+    "GIT_COMMITTER_NAME": "t",
+    "GIT_COMMITTER_EMAIL": "t@example.invalid",
+}
+PROJECT_FILES = (
+    "dvc.yaml",
+    "params.yaml",
+    ".dvcignore",
+    ".gitignore",
+    "Dockerfile",
+    ".dockerignore",
+    "pyproject.toml",
+    "README.md",
+    "constraints.txt",
+)
 NAME = "gazemimic-scenario2"
 
 
@@ -109,11 +136,16 @@ def tiny_project(tmp_path_factory, venv_env):
     from gazemimic.packaging.base_image import LOCAL_BASE
 
     # its own image name (never the shipped pipeline's tag), on the base the image tests use
-    raw["package"].update(tag_prefix=f"localhost/gazemimic-lineage-test-{os.getpid()}",
-                          base_image=os.environ.get("GAZEMIMIC_TEST_BASE_IMAGE") or LOCAL_BASE)
+    raw["package"].update(
+        tag_prefix=f"localhost/gazemimic-lineage-test-{os.getpid()}",
+        base_image=os.environ.get("GAZEMIMIC_TEST_BASE_IMAGE") or LOCAL_BASE,
+    )
     (root / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
-    env = {k: v for k, v in venv_env.items()
-           if k not in ("MLFLOW_TRACKING_URI", "DVC_ROOT", "DVC_EXP_NAME", "DVC_EXP_BASELINE_REV")}
+    env = {
+        k: v
+        for k, v in venv_env.items()
+        if k not in ("MLFLOW_TRACKING_URI", "DVC_ROOT", "DVC_EXP_NAME", "DVC_EXP_BASELINE_REV")
+    }
     env.update(GIT_ENV, DVC_NO_ANALYTICS="1")
     _run(["git", "init", "-q", "-b", "main"], root, env)
     _run(["git", "add", "-A"], root, env)
@@ -216,7 +248,10 @@ def test_lineage_from_the_image_back_to_the_training_run_commit_and_dvc_lock(tin
             os.chdir(old)
         from gazemimic import tracking
 
-        labels = {**image_labels(choice), "org.opencontainers.image.revision": tracking.commit_sha(tracking.git_commit(root))}
+        labels = {
+            **image_labels(choice),
+            "org.opencontainers.image.revision": tracking.commit_sha(tracking.git_commit(root)),
+        }
     head = _run(["git", "rev-parse", "HEAD"], root, env).strip()
     assert labels["org.opencontainers.image.revision"] == head
 
@@ -231,8 +266,14 @@ def test_lineage_from_the_image_back_to_the_training_run_commit_and_dvc_lock(tin
     assert training.info.run_id == labels["io.gazemimic.training.run_id"] and training.data.tags["kind"] == "final"
     assert training.info.status == "FINISHED"
     # 3. training run -> the git commit it ran at
-    commit = training.data.tags.get("mlflow.source.git.commit") or training.data.params["git_commit"].removesuffix("-dirty")
-    assert commit == mv.tags["git_commit"].removesuffix("-dirty") == labels["io.gazemimic.training.git_commit"].removesuffix("-dirty")
+    commit = training.data.tags.get("mlflow.source.git.commit") or training.data.params["git_commit"].removesuffix(
+        "-dirty"
+    )
+    assert (
+        commit
+        == mv.tags["git_commit"].removesuffix("-dirty")
+        == labels["io.gazemimic.training.git_commit"].removesuffix("-dirty")
+    )
     assert _run(["git", "cat-file", "-t", commit], root, env).strip() == "commit"
     # 4. commit -> dvc.lock: the commit whose dvc.lock recorded this model.onnx (by the md5 DVC keeps)
     md5 = mv.tags["onnx_md5"]
@@ -246,11 +287,17 @@ def test_lineage_from_the_image_back_to_the_training_run_commit_and_dvc_lock(tin
 
     # and `gazemimic model-card` says all of it
     card = _run(["gazemimic", "model-card", "models/scenario2/lstm/model.onnx"], root, env)
-    for text in (f"`{NAME}` version {version}", training.info.run_id, commit, f"git log --all --reverse -S {md5} -- dvc.lock"):
+    for text in (
+        f"`{NAME}` version {version}",
+        training.info.run_id,
+        commit,
+        f"git log --all --reverse -S {md5} -- dvc.lock",
+    ):
         assert text in card, text
 
 
 # --- a lab's own room (issue #14 §4): one scenario file and its params lines, nothing else ---------------
+
 
 def _third_room() -> str:
     """scenario2's people and objects in a mirrored room (every azimuth negated), its first 30 s only."""

@@ -4,12 +4,10 @@ moto server on loopback), `dvc push`, a second clone, `dvc pull`, and nothing to
 from __future__ import annotations
 
 import hashlib
-import os
 import random
 import socket
 import subprocess
 import sys
-import textwrap
 import time
 import urllib.error
 import urllib.request
@@ -23,7 +21,7 @@ BIN = Path(sys.executable).parent
 BUCKET = "gazemimic-dvc-test"
 KEY_ID, SECRET = "testing-key-id", "testing-secret"
 
-SPLIT = '''\
+SPLIT = """\
 import sys
 from pathlib import Path
 
@@ -32,9 +30,9 @@ out = Path(sys.argv[2])
 out.mkdir(parents=True, exist_ok=True)
 for i in range(0, len(data), 4096):
     (out / f"part-{i // 4096:03d}.bin").write_bytes(data[i:i + 4096])
-'''
+"""
 
-DIGEST = '''\
+DIGEST = """\
 import hashlib
 import json
 import sys
@@ -43,9 +41,9 @@ from pathlib import Path
 parts = sorted(Path(sys.argv[1]).iterdir())
 digest = {p.name: hashlib.sha256(p.read_bytes()).hexdigest() for p in parts}
 Path(sys.argv[2]).write_text(json.dumps(digest, indent=1, sort_keys=True))
-'''
+"""
 
-DVC_YAML = '''\
+DVC_YAML = """\
 stages:
   split:
     cmd: python split.py data/raw.bin out/parts
@@ -55,7 +53,7 @@ stages:
     cmd: python digest.py out/parts out/digest.json
     deps: [digest.py, out/parts]
     outs: [out/digest.json]
-'''
+"""
 
 
 def _free_port() -> int:
@@ -74,17 +72,27 @@ def isolated_env(tmp_path, venv_env) -> dict[str, str]:
     (home / "aws_credentials").write_text("")
     (home / "gitconfig").write_text("[init]\n\tdefaultBranch = main\n")
     env = {k: v for k, v in venv_env.items() if not k.startswith(("AWS_", "DVC_", "GIT_"))}
-    env.update({
-        "AWS_ACCESS_KEY_ID": KEY_ID, "AWS_SECRET_ACCESS_KEY": SECRET, "AWS_DEFAULT_REGION": "us-east-1",
-        "AWS_CONFIG_FILE": str(home / "aws_config"), "AWS_SHARED_CREDENTIALS_FILE": str(home / "aws_credentials"),
-        "AWS_EC2_METADATA_DISABLED": "true",
-        "DVC_NO_ANALYTICS": "1", "DVC_GLOBAL_CONFIG_DIR": str(home / "dvc_global"),
-        "DVC_SYSTEM_CONFIG_DIR": str(home / "dvc_system"), "DVC_SITE_CACHE_DIR": str(home / "dvc_site"),
-        "GIT_CONFIG_NOSYSTEM": "1", "GIT_CONFIG_GLOBAL": str(home / "gitconfig"),
-        "GIT_AUTHOR_NAME": "Gaze Tester", "GIT_AUTHOR_EMAIL": "tester@example.invalid",
-        "GIT_COMMITTER_NAME": "Gaze Tester", "GIT_COMMITTER_EMAIL": "tester@example.invalid",
-        "HOME": str(home),
-    })
+    env.update(
+        {
+            "AWS_ACCESS_KEY_ID": KEY_ID,
+            "AWS_SECRET_ACCESS_KEY": SECRET,
+            "AWS_DEFAULT_REGION": "us-east-1",
+            "AWS_CONFIG_FILE": str(home / "aws_config"),
+            "AWS_SHARED_CREDENTIALS_FILE": str(home / "aws_credentials"),
+            "AWS_EC2_METADATA_DISABLED": "true",
+            "DVC_NO_ANALYTICS": "1",
+            "DVC_GLOBAL_CONFIG_DIR": str(home / "dvc_global"),
+            "DVC_SYSTEM_CONFIG_DIR": str(home / "dvc_system"),
+            "DVC_SITE_CACHE_DIR": str(home / "dvc_site"),
+            "GIT_CONFIG_NOSYSTEM": "1",
+            "GIT_CONFIG_GLOBAL": str(home / "gitconfig"),
+            "GIT_AUTHOR_NAME": "Gaze Tester",
+            "GIT_AUTHOR_EMAIL": "tester@example.invalid",
+            "GIT_COMMITTER_NAME": "Gaze Tester",
+            "GIT_COMMITTER_EMAIL": "tester@example.invalid",
+            "HOME": str(home),
+        }
+    )
     return env
 
 
@@ -95,8 +103,13 @@ def s3_server(tmp_path, isolated_env):
     url = f"http://127.0.0.1:{port}"
     log_path = tmp_path / "moto.log"
     log = log_path.open("wb")
-    proc = subprocess.Popen([str(BIN / "moto_server"), "-H", "127.0.0.1", "-p", str(port)],
-                            stdout=log, stderr=subprocess.STDOUT, env=isolated_env, cwd=tmp_path)
+    proc = subprocess.Popen(
+        [str(BIN / "moto_server"), "-H", "127.0.0.1", "-p", str(port)],
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        env=isolated_env,
+        cwd=tmp_path,
+    )
     try:
         deadline = time.monotonic() + 60
         while True:
@@ -113,8 +126,9 @@ def s3_server(tmp_path, isolated_env):
 
         import boto3
 
-        s3 = boto3.session.Session(aws_access_key_id=KEY_ID, aws_secret_access_key=SECRET,
-                                   region_name="us-east-1").client("s3", endpoint_url=url)
+        s3 = boto3.session.Session(
+            aws_access_key_id=KEY_ID, aws_secret_access_key=SECRET, region_name="us-east-1"
+        ).client("s3", endpoint_url=url)
         s3.create_bucket(Bucket=BUCKET)
         yield url, s3
     finally:

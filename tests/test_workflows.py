@@ -38,8 +38,18 @@ def _steps_running(job: dict) -> list[str]:
 def test_workflows_validate_against_the_github_schema():
     exe = BIN / "check-jsonschema"
     assert exe.exists(), "check-jsonschema is in the dev extra: make venv"
-    out = subprocess.run([str(exe), "--builtin-schema", "vendor.github-workflows", str(WORKFLOWS / "retrain.yml"),
-                          str(WORKFLOWS / "test.yml")], capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [
+            str(exe),
+            "--builtin-schema",
+            "vendor.github-workflows",
+            str(WORKFLOWS / "retrain.yml"),
+            str(WORKFLOWS / "test.yml"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stdout + out.stderr
 
 
@@ -52,8 +62,9 @@ def test_retrain_triggers_and_steps():
     runs = "\n".join(_steps_running(retrain))
     assert "make venv" in runs
     # the same steps as the local runs below, in this order (branch only after push)
-    order = [f"scripts/ci-retrain.sh {s}"
-             for s in ("remote", "pull", "repro", "push", "register", "branch", "pr", "report")]
+    order = [
+        f"scripts/ci-retrain.sh {s}" for s in ("remote", "pull", "repro", "push", "register", "branch", "pr", "report")
+    ]
     positions = [runs.index(s) for s in order]
     assert positions == sorted(positions)
     setup = next(s for s in retrain["steps"] if s.get("uses", "").startswith("actions/setup-python"))
@@ -101,8 +112,12 @@ def test_every_action_is_pinned_by_a_commit_sha():
     for path in sorted(WORKFLOWS.glob("*.y*ml")):
         text = path.read_text()
         uses = [m for m in map(_USES.match, text.splitlines()) if m]
-        parsed = [s.get("uses") for job in yaml.safe_load(text)["jobs"].values()
-                  for s in [job, *job.get("steps", [])] if s.get("uses")]
+        parsed = [
+            s.get("uses")
+            for job in yaml.safe_load(text)["jobs"].values()
+            for s in [job, *job.get("steps", [])]
+            if s.get("uses")
+        ]
         assert len(uses) == len(parsed), f"{path.name}: a `uses:` the line scan missed"
         for m in uses:
             ref = m["ref"]
@@ -110,8 +125,9 @@ def test_every_action_is_pinned_by_a_commit_sha():
                 continue  # an action of this repository, at this very commit
             action, _, sha = ref.partition("@")
             assert re.fullmatch(r"[0-9a-f]{40}", sha), f"{path.name}: {ref} is not pinned by a full commit SHA"
-            assert re.fullmatch(r"\s+#\s*v\d+(\.\d+)*\s*", m["comment"]), \
+            assert re.fullmatch(r"\s+#\s*v\d+(\.\d+)*\s*", m["comment"]), (
                 f"{path.name}: {ref} has no `# vX.Y.Z` comment naming the pinned tag"
+            )
             seen.setdefault(action, set()).add(ref + m["comment"].strip())
     assert {"actions/checkout", "actions/setup-python"} <= set(seen)
     for action, refs in seen.items():
@@ -140,16 +156,22 @@ def _tiny_profile(path: Path) -> None:
 
 
 def _git(cwd: Path, *args: str) -> str:
-    env = dict(os.environ, GIT_AUTHOR_NAME="ci", GIT_AUTHOR_EMAIL="ci@example.invalid", GIT_COMMITTER_NAME="ci",
-               GIT_COMMITTER_EMAIL="ci@example.invalid")
+    env = dict(
+        os.environ,
+        GIT_AUTHOR_NAME="ci",
+        GIT_AUTHOR_EMAIL="ci@example.invalid",
+        GIT_COMMITTER_NAME="ci",
+        GIT_COMMITTER_EMAIL="ci@example.invalid",
+    )
     out = subprocess.run(["git", "-C", str(cwd), *args], capture_output=True, text=True, env=env, timeout=60)
     assert out.returncode == 0, out.stderr
     return out.stdout
 
 
 def _ci(cwd: Path, env: dict, *steps: str, timeout: float = 900) -> subprocess.CompletedProcess:
-    out = subprocess.run(["bash", "scripts/ci-retrain.sh", *steps], cwd=cwd, env=env, capture_output=True, text=True,
-                         timeout=timeout)
+    out = subprocess.run(
+        ["bash", "scripts/ci-retrain.sh", *steps], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout
+    )
     assert out.returncode == 0, f"ci-retrain.sh {' '.join(steps)} failed:\n{out.stdout[-4000:]}\n{out.stderr[-4000:]}"
     return out
 
@@ -172,8 +194,14 @@ def test_retrain_steps_run_locally_with_a_folder_remote(repo_copy, venv_env, tmp
 
     remote = tmp_path / "remote"
     summary = tmp_path / "summary.md"
-    env = dict(venv_env, DVC_REMOTE_URL=str(remote), MLFLOW_TRACKING_URI=f"sqlite:///{tmp_path / 'mlflow.db'}",
-               GITHUB_STEP_SUMMARY=str(summary), BASELINE_REF="main", DVC_NO_ANALYTICS="1")
+    env = dict(
+        venv_env,
+        DVC_REMOTE_URL=str(remote),
+        MLFLOW_TRACKING_URI=f"sqlite:///{tmp_path / 'mlflow.db'}",
+        GITHUB_STEP_SUMMARY=str(summary),
+        BASELINE_REF="main",
+        DVC_NO_ANALYTICS="1",
+    )
     env.pop("GITHUB_ACTIONS", None)
     t0 = time.monotonic()
     # `all` less `branch` (this copy has no git origin: the git trace has its own tests below)
@@ -187,8 +215,16 @@ def test_retrain_steps_run_locally_with_a_folder_remote(repo_copy, venv_env, tmp
     assert "DVC_REMOTE_URL" not in (repo_copy / ".dvc" / "config").read_text()
     assert any(p.is_file() for p in remote.rglob("*")), "dvc push put nothing on the remote"
     lock = yaml.safe_load((repo_copy / "dvc.lock").read_text())
-    assert {"simulate@scenario1", "train@scenario2-lstm", "train@scenario2-pointer", "evaluate@scenario2-lstm", "results",
-            "robustness@scenario1-race", "robustness@scenario2-race", "robustness-report@race"} <= set(lock["stages"])
+    assert {
+        "simulate@scenario1",
+        "train@scenario2-lstm",
+        "train@scenario2-pointer",
+        "evaluate@scenario2-lstm",
+        "results",
+        "robustness@scenario1-race",
+        "robustness@scenario2-race",
+        "robustness-report@race",
+    } <= set(lock["stages"])
     assert "| scenario2 | `race` |" in (repo_copy / "reports" / "robustness.md").read_text()
     text = summary.read_text()
     assert "## Retraining: metrics against `main`" in text and "| Path" in text
@@ -210,8 +246,9 @@ def test_retrain_steps_run_locally_with_a_folder_remote(repo_copy, venv_env, tmp
     assert (fresh / "models" / "scenario2" / "lstm" / "model.ckpt").is_file()
     status = subprocess.run(["dvc", "status"], cwd=fresh, env=env, capture_output=True, text=True, timeout=300)
     # up to date but `register`, which is always_changed (DVC cannot see the MLflow store it writes to)
-    assert status.returncode == 0 and status.stdout.split() == ["register:", "always", "changed"], status.stdout + status.stderr
-
+    assert status.returncode == 0 and status.stdout.split() == ["register:", "always", "changed"], (
+        status.stdout + status.stderr
+    )
 
 
 # --- the git trace (#13 §3): a two-stage project, a bare "origin", a folder DVC remote, a stand-in gh --
@@ -225,12 +262,22 @@ _SCORE = """import json, pathlib
 lr = float(pathlib.Path("data/data.txt").read_text())
 pathlib.Path("metrics.json").write_text(json.dumps({"score": round(lr * 10, 3)}) + "\\n")
 """
-_DVC_YAML = {"stages": {
-    "prepare": {"cmd": "python prepare.py", "deps": ["prepare.py"], "params": ["train.lr"], "outs": ["data/data.txt"]},
-    # a metric kept in git (cache: false): the branch commits it beside dvc.lock
-    "score": {"cmd": "python score.py", "deps": ["score.py", "data/data.txt"],
-              "metrics": [{"metrics.json": {"cache": False}}]},
-}}
+_DVC_YAML = {
+    "stages": {
+        "prepare": {
+            "cmd": "python prepare.py",
+            "deps": ["prepare.py"],
+            "params": ["train.lr"],
+            "outs": ["data/data.txt"],
+        },
+        # a metric kept in git (cache: false): the branch commits it beside dvc.lock
+        "score": {
+            "cmd": "python score.py",
+            "deps": ["score.py", "data/data.txt"],
+            "metrics": [{"metrics.json": {"cache": False}}],
+        },
+    }
+}
 # what gh (GitHub's CLI: no GitHub here) is asked, one argument a line, and a pull request URL back
 _FAKE_GH = """#!/usr/bin/env bash
 printf '%s\\n' "$@" > "$FAKE_GH_ARGS"
@@ -268,8 +315,9 @@ class Trace:
         return dst
 
     def run(self, cwd: Path, *steps: str, env: dict | None = None) -> subprocess.CompletedProcess:
-        return subprocess.run(["bash", str(SCRIPT), *steps], cwd=cwd, env=env or self.env, capture_output=True,
-                              text=True, timeout=300)
+        return subprocess.run(
+            ["bash", str(SCRIPT), *steps], cwd=cwd, env=env or self.env, capture_output=True, text=True, timeout=300
+        )
 
 
 @pytest.fixture
@@ -283,11 +331,18 @@ def trace(tmp_path, venv_env) -> Trace:
     gh.chmod(0o755)
     (home / "gitconfig").write_text("")
     env = {k: v for k, v in venv_env.items() if not k.startswith(("GITHUB_", "GIT_", "RETRAIN_", "DVC_", "GH_"))}
-    env.update(PATH=f"{home / 'bin'}{os.pathsep}{venv_env['PATH']}", HOME=str(home), DVC_NO_ANALYTICS="1",
-               GIT_CONFIG_GLOBAL=str(home / "gitconfig"), GIT_CONFIG_NOSYSTEM="1",
-               DVC_REMOTE_URL=str(tmp_path / "dvc-remote"), FAKE_GH_ARGS=str(tmp_path / "gh-args.txt"),
-               GITHUB_OUTPUT=str(tmp_path / "github-output.txt"), GITHUB_STEP_SUMMARY=str(tmp_path / "summary.md"),
-               BASELINE_REF="main")
+    env.update(
+        PATH=f"{home / 'bin'}{os.pathsep}{venv_env['PATH']}",
+        HOME=str(home),
+        DVC_NO_ANALYTICS="1",
+        GIT_CONFIG_GLOBAL=str(home / "gitconfig"),
+        GIT_CONFIG_NOSYSTEM="1",
+        DVC_REMOTE_URL=str(tmp_path / "dvc-remote"),
+        FAKE_GH_ARGS=str(tmp_path / "gh-args.txt"),
+        GITHUB_OUTPUT=str(tmp_path / "github-output.txt"),
+        GITHUB_STEP_SUMMARY=str(tmp_path / "summary.md"),
+        BASELINE_REF="main",
+    )
     t = Trace(tmp_path, env)
     t.git(tmp_path, "init", "-q", "--bare", "-b", "main", str(t.origin))
     work = tmp_path / "work"
@@ -320,8 +375,9 @@ def _lock(text: str) -> dict:
 def test_retrain_commits_the_new_lock_on_a_branch_and_opens_its_pull_request(trace):
     # a params change lands on main: the retrain job checks that out and runs its steps
     (trace.work / "params.yaml").write_text("train:\n  lr: 0.2\n")
-    trace.git(trace.work, "-c", "user.name=lab", "-c", "user.email=lab@example.invalid", "commit", "-q", "-am",
-              "lr 0.2")
+    trace.git(
+        trace.work, "-c", "user.name=lab", "-c", "user.email=lab@example.invalid", "commit", "-q", "-am", "lr 0.2"
+    )
     trace.git(trace.work, "push", "-q", "origin", "main")
     base = trace.git(trace.work, "rev-parse", "HEAD")
     ci = trace.checkout("ci")
@@ -334,11 +390,15 @@ def test_retrain_commits_the_new_lock_on_a_branch_and_opens_its_pull_request(tra
     assert re.fullmatch(rf"retrain/\d{{8}}-\d{{6}}-{base[:8]}", branch), branch
     tip = heads[branch]
     origin = trace.origin
-    assert trace.git(origin, "rev-parse", f"{tip}^") == base and trace.git(origin, "rev-list", "--count",
-                                                                            f"{base}..{tip}") == "1"
+    assert (
+        trace.git(origin, "rev-parse", f"{tip}^") == base
+        and trace.git(origin, "rev-list", "--count", f"{base}..{tip}") == "1"
+    )
     # exactly what DVC wrote into git: the lock and the git-kept metric
-    assert trace.git(origin, "diff-tree", "--no-commit-id", "--name-only", "-r", tip).split() == ["dvc.lock",
-                                                                                               "metrics.json"]
+    assert trace.git(origin, "diff-tree", "--no-commit-id", "--name-only", "-r", tip).split() == [
+        "dvc.lock",
+        "metrics.json",
+    ]
     old, new = (_lock(trace.git(origin, "show", f"{rev}:dvc.lock")) for rev in (base, tip))
     assert new != old
     assert old["prepare"]["params"]["params.yaml"]["train.lr"] == 0.1  # the stale lock main still has

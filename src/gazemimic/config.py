@@ -90,7 +90,9 @@ class FormatProfile(_Section):
         if not self.header:
             named = [k for k, v in refs.items() if not isinstance(v, int)]
             if named:
-                raise ValueError(f"header is false, so columns must be 0-based indices (not names) for: {', '.join(named)}")
+                raise ValueError(
+                    f"header is false, so columns must be 0-based indices (not names) for: {', '.join(named)}"
+                )
         return self
 
 
@@ -238,7 +240,9 @@ class RegistryParams(_Section):
     @classmethod
     def _not_leaky(cls, key: str) -> str:
         if key.split(".")[0] == PAPER_LEAKY_KEY:
-            raise ValueError(f"'{key}' is a paper-leaky score (the test block chose its weights): the registry never promotes on it")
+            raise ValueError(
+                f"'{key}' is a paper-leaky score (the test block chose its weights): the registry never promotes on it"
+            )
         return key
 
 
@@ -248,48 +252,65 @@ class RuntimeParams(_Section):
     field's meaning is its `description`, here only (params.yaml lists the values)."""
 
     hz: float = Field(10.0, gt=0, le=100, description="decisions per second (the model card's 0.1 s step: 10)")
-    max_yaw_deg: float = Field(119.5, gt=0, le=119.5, description="|HeadYaw| limit in degrees (NAO's own range is +-119.5)")
+    max_yaw_deg: float = Field(
+        119.5, gt=0, le=119.5, description="|HeadYaw| limit in degrees (NAO's own range is +-119.5)"
+    )
     max_speed_deg_s: float = Field(120.0, gt=0, description="rate limit of the commanded head yaw, deg/s")
     min_move_s: float = Field(0.3, gt=0, description="shortest minimum-jerk approach to a new target, s")
     deadband_deg: float = Field(2.0, ge=0, description="target changes smaller than this are ignored, deg")
-    top_k_min_ratio: float = Field(0.5, gt=0, le=1, description="--top-k > 1: a candidate class needs >= this share "
-                                   "of the best probability")
+    top_k_min_ratio: float = Field(
+        0.5, gt=0, le=1, description="--top-k > 1: a candidate class needs >= this share of the best probability"
+    )
     silence_timeout_s: float = Field(1.0, gt=0, description="perception silent longer than this: hold the head ...")
     silence_hold_s: float = Field(1.0, ge=0, description="... this long, then ease back ahead")
     # perception rules (gazemimic.runtime.rules): Kinect bodies and audio beam -> scene features
-    slot_hysteresis_deg: float = Field(8.0, ge=0, description="two people swap person slots only once this far out "
-                                       "of left-to-right order, deg")
-    moving_speed_m_s: float = Field(0.2, gt=0, description="hip (spine_base) speed that counts as moving, over "
-                                    "moving_window_s")
+    slot_hysteresis_deg: float = Field(
+        8.0, ge=0, description="two people swap person slots only once this far out of left-to-right order, deg"
+    )
+    moving_speed_m_s: float = Field(
+        0.2, gt=0, description="hip (spine_base) speed that counts as moving, over moving_window_s"
+    )
     moving_window_s: float = Field(0.4, gt=0, description="the window of moving_speed_m_s, s")
-    waving_window_s: float = Field(1.2, gt=0, description="waving: hand above the shoulder within this window, s, "
-                                   "with lateral travel >= waving_min_amplitude_m and >= waving_min_reversals")
+    waving_window_s: float = Field(
+        1.2,
+        gt=0,
+        description="waving: hand above the shoulder within this window, s, "
+        "with lateral travel >= waving_min_amplitude_m and >= waving_min_reversals",
+    )
     waving_min_amplitude_m: float = Field(0.08, gt=0, description="waving: lateral hand travel, m")
     waving_min_reversals: int = Field(2, ge=1, description="waving: direction changes of the hand")
     pointing_elbow_deg: float = Field(150.0, gt=90, le=180, description="pointing: elbow at least this straight, deg")
-    pointing_min_raise_deg: float = Field(40.0, gt=0, lt=180, description="pointing: the arm at least this far from "
-                                          "hanging down, deg")
-    pointing_target_max_deg: float = Field(30.0, gt=0, description="pointing: the pointed-at entity lies within this "
-                                           "angle of the arm's direction, deg")
+    pointing_min_raise_deg: float = Field(
+        40.0, gt=0, lt=180, description="pointing: the arm at least this far from hanging down, deg"
+    )
+    pointing_target_max_deg: float = Field(
+        30.0, gt=0, description="pointing: the pointed-at entity lies within this angle of the arm's direction, deg"
+    )
     speaking_confidence: float = Field(0.5, ge=0, le=1, description="audio beam confidence that counts as a sound")
     speaking_max_deg: float = Field(15.0, gt=0, description="a beam within this of a body is that person speaking, deg")
     speaking_hold_s: float = Field(0.3, ge=0, description="speaking stays on this long after the beam, s")
-    sound_min_separation_deg: float = Field(25.0, gt=0, description="a beam this far from every body is a non-human "
-                                            "sound ...")
-    sound_object_max_deg: float = Field(45.0, gt=0, description="... of the sounding scenario object nearest in "
-                                        "azimuth (within this), deg")
-    object_event_hold_s: float = Field(0.5, ge=0, description="an object event (or attributed sound) stays on this "
-                                       "long, s")
-    entering_edge_deg: float = Field(25.0, ge=0, description="a body first tracked beyond this azimuth is entering, "
-                                     "for entering_s")
+    sound_min_separation_deg: float = Field(
+        25.0, gt=0, description="a beam this far from every body is a non-human sound ..."
+    )
+    sound_object_max_deg: float = Field(
+        45.0, gt=0, description="... of the sounding scenario object nearest in azimuth (within this), deg"
+    )
+    object_event_hold_s: float = Field(
+        0.5, ge=0, description="an object event (or attributed sound) stays on this long, s"
+    )
+    entering_edge_deg: float = Field(
+        25.0, ge=0, description="a body first tracked beyond this azimuth is entering, for entering_s"
+    )
     entering_s: float = Field(3.0, gt=0, description="how long a body counts as entering, s")
-    conversation_window_s: float = Field(2.5, gt=0, description="two present people who both spoke within this are "
-                                         "in conversation, s")
+    conversation_window_s: float = Field(
+        2.5, gt=0, description="two present people who both spoke within this are in conversation, s"
+    )
     # robot connection
     reconnect_initial_s: float = Field(0.25, gt=0, description="NAO reconnect backoff: doubles from this ...")
     reconnect_max_s: float = Field(5.0, gt=0, description="... up to this, s")
-    udp_max_per_step: int = Field(512, ge=1, description="Kinect datagrams parsed per step at most (the newest; older "
-                                  "ones are skipped as stale)")
+    udp_max_per_step: int = Field(
+        512, ge=1, description="Kinect datagrams parsed per step at most (the newest; older ones are skipped as stale)"
+    )
 
 
 class PackageParams(_Section):
@@ -300,7 +321,9 @@ class PackageParams(_Section):
     scenario: str = "scenario2"
     # champion: the registry's (models/registry.json); or a folder name under models/<scenario>/
     model: str = Field("champion", pattern=r"^[A-Za-z0-9_.-]+$")
-    tag_prefix: str = Field("gazemimic-runtime", pattern=r"^[a-z0-9]+([._/:-][a-z0-9]+)*$")  # <prefix>:<version>-<scenario>
+    tag_prefix: str = Field(
+        "gazemimic-runtime", pattern=r"^[a-z0-9]+([._/:-][a-z0-9]+)*$"
+    )  # <prefix>:<version>-<scenario>
 
 
 ModelChoice = Literal["lstm", "transformer", "pointer"]
@@ -368,17 +391,23 @@ class Params(_Section):
             raise ValueError(f"replay.model '{self.replay.model}' must be one of models {self.models}")
         untrained = [m for m in self.transfer.models if m not in self.models]
         if untrained:
-            raise ValueError(f"transfer.models {untrained} must also be in models {self.models} (set transfer.models: [])")
+            raise ValueError(
+                f"transfer.models {untrained} must also be in models {self.models} (set transfer.models: [])"
+            )
         robust = self.robustness.models
         if len(set(robust)) != len(robust):
             raise ValueError(f"robustness.models lists an entry twice: {robust}")
         untrained = [m for m in robust if m not in self.models]
         if untrained:
-            raise ValueError(f"robustness.models {untrained} must also be in models {self.models}: their salience "
-                             "scores come from the evaluate stages")
+            raise ValueError(
+                f"robustness.models {untrained} must also be in models {self.models}: their salience "
+                "scores come from the evaluate stages"
+            )
         if self.package.scenario not in self.scenarios:
-            raise ValueError(f"package.scenario '{self.package.scenario}' must be one of scenarios {self.scenarios}: "
-                             "the scenario whose model goes into the runtime image")
+            raise ValueError(
+                f"package.scenario '{self.package.scenario}' must be one of scenarios {self.scenarios}: "
+                "the scenario whose model goes into the runtime image"
+            )
         missing = [s for s in self.scenarios if s not in self.labels]
         if missing:
             raise ValueError(f"labels has no class edges for {missing}: every scenario needs labels.<name>.edges")

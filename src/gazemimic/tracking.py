@@ -50,7 +50,7 @@ def anchored(uri: str, root: Path | None = None) -> str:
     prefix = "sqlite:///"
     if not uri.startswith(prefix) or uri.startswith(prefix + "/"):
         return uri
-    path, sep, query = uri[len(prefix):].partition("?")
+    path, sep, query = uri[len(prefix) :].partition("?")
     if not path or path == ":memory:":
         return uri
     return f"{prefix}{((root or project_root()) / path).as_posix()}{sep}{query}"
@@ -102,8 +102,9 @@ def git_commit(root: Path | None = None) -> str:
         out = subprocess.run(["git", *where, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
         if out.returncode != 0:
             return ""
-        dirty = subprocess.run(["git", *where, "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, timeout=10)
+        dirty = subprocess.run(
+            ["git", *where, "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=10
+        )
     except (OSError, subprocess.SubprocessError):
         return ""
     return out.stdout.strip() + ("-dirty" if dirty.stdout.strip() else "")

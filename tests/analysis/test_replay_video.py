@@ -12,7 +12,6 @@ from gazemimic.analysis.responses import replay_log, robot_records
 from gazemimic.cli import main
 from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import load_scenario
-from gazemimic.data.scene import scene_state
 from gazemimic.errors import GazemimicError
 
 REPO = Path(__file__).resolve().parents[2]
@@ -43,9 +42,17 @@ def make_model(folder: Path, scenario: Path = SCENARIO, seed: int = 0) -> Path:
     torch.manual_seed(seed)
     path = export_onnx(Tiny().eval(), folder / "model.onnx", exporter="legacy")
     sc = load_scenario(scenario)
-    card = ModelCard(scenario=sc.name, model="lstm", feature_names=sc.feature_names, window=30, step_s=0.1,
-                     class_edges_deg=EDGES, class_centres_deg=CENTRES,
-                     scenario_spec=sc.model_dump(mode="json", by_alias=True), onnx_sha256=sha256_file(path))
+    card = ModelCard(
+        scenario=sc.name,
+        model="lstm",
+        feature_names=sc.feature_names,
+        window=30,
+        step_s=0.1,
+        class_edges_deg=EDGES,
+        class_centres_deg=CENTRES,
+        scenario_spec=sc.model_dump(mode="json", by_alias=True),
+        onnx_sha256=sha256_file(path),
+    )
     (folder / "model.json").write_text(card.to_json())
     return path
 
@@ -60,8 +67,17 @@ def make_frames(path: Path, n_steps: int = 1200, participants: int = 4, seed: in
         yaw = 40 * np.sin(t / 6 + p * 0.3) + rng.normal(0, 8, n_steps)
         yaw[rng.random(n_steps) < 0.05] = np.nan
         label = np.where(np.isnan(yaw), -1, np.searchsorted(EDGES[1:-1], np.nan_to_num(yaw)))
-        rows.append(pd.DataFrame({"participant": f"P{p + 1:02d}", "step": np.arange(n_steps, dtype=np.int32),
-                                  "time_s": t, "yaw_deg": yaw, "label": label.astype(np.int8)}))
+        rows.append(
+            pd.DataFrame(
+                {
+                    "participant": f"P{p + 1:02d}",
+                    "step": np.arange(n_steps, dtype=np.int32),
+                    "time_s": t,
+                    "yaw_deg": yaw,
+                    "label": label.astype(np.int8),
+                }
+            )
+        )
     pd.concat(rows).to_parquet(path)
     return path
 
@@ -102,9 +118,15 @@ def test_human_gaze_is_the_circular_mean_ignoring_nan(tmp_path):
     import pandas as pd
 
     path = tmp_path / "frames.parquet"
-    pd.DataFrame({"participant": ["A", "B", "C", "A", "B"], "step": [0, 0, 0, 1, 1],
-                  "time_s": [0.0, 0.0, 0.0, 0.1, 0.1], "yaw_deg": [170.0, -170.0, np.nan, np.nan, np.nan],
-                  "label": [0, 0, -1, -1, -1]}).to_parquet(path)
+    pd.DataFrame(
+        {
+            "participant": ["A", "B", "C", "A", "B"],
+            "step": [0, 0, 0, 1, 1],
+            "time_s": [0.0, 0.0, 0.0, 0.1, 0.1],
+            "yaw_deg": [170.0, -170.0, np.nan, np.nan, np.nan],
+            "label": [0, 0, -1, -1, -1],
+        }
+    ).to_parquet(path)
     mean, sd, n = rv.human_gaze(path, 3)
     assert abs(abs(mean[0]) - 180.0) < 1e-6  # 170 and -170 meet at 180, not at 0
     assert n.tolist() == [2, 0, 0]
@@ -142,8 +164,21 @@ def test_gif_and_strip(tmp_path, model, frames):
 
 def test_cli_gif(tmp_path, model, frames):
     out = tmp_path / "r.gif"
-    rc = main(["replay-video", "--scenario", str(SCENARIO), "--model", str(model), "--frames", str(frames),
-               "--out", str(out), "--every", "600"])
+    rc = main(
+        [
+            "replay-video",
+            "--scenario",
+            str(SCENARIO),
+            "--model",
+            str(model),
+            "--frames",
+            str(frames),
+            "--out",
+            str(out),
+            "--every",
+            "600",
+        ]
+    )
     assert rc == 0 and out.exists() and (tmp_path / "r_strip.png").exists()
 
 
@@ -156,8 +191,20 @@ def _one_line_error(capsys, argv) -> str:
 
 def test_mp4_without_ffmpeg_is_one_line(tmp_path, model, frames, capsys, monkeypatch):
     monkeypatch.setattr(rv, "_ffmpeg_path", lambda: None)
-    err = _one_line_error(capsys, ["replay-video", "--scenario", str(SCENARIO), "--model", str(model),
-                                   "--frames", str(frames), "--out", str(tmp_path / "r.mp4")])
+    err = _one_line_error(
+        capsys,
+        [
+            "replay-video",
+            "--scenario",
+            str(SCENARIO),
+            "--model",
+            str(model),
+            "--frames",
+            str(frames),
+            "--out",
+            str(tmp_path / "r.mp4"),
+        ],
+    )
     assert "ffmpeg" in err and ".gif" in err
     assert not (tmp_path / "r.mp4").exists()
 
@@ -165,19 +212,46 @@ def test_mp4_without_ffmpeg_is_one_line(tmp_path, model, frames, capsys, monkeyp
 def test_bad_inputs_are_one_line(tmp_path, model, frames, capsys):
     base = ["replay-video", "--scenario", str(SCENARIO), "--model", str(model), "--frames", str(frames)]
     assert ".gif or .mp4" in _one_line_error(capsys, [*base, "--out", str(tmp_path / "r.avi")])
-    assert "nope.parquet" in _one_line_error(capsys, ["replay-video", "--scenario", str(SCENARIO), "--model", str(model),
-                                                      "--frames", str(tmp_path / "nope.parquet"),
-                                                      "--out", str(tmp_path / "r.gif")])
+    assert "nope.parquet" in _one_line_error(
+        capsys,
+        [
+            "replay-video",
+            "--scenario",
+            str(SCENARIO),
+            "--model",
+            str(model),
+            "--frames",
+            str(tmp_path / "nope.parquet"),
+            "--out",
+            str(tmp_path / "r.gif"),
+        ],
+    )
     other = load_scenario(REPO / "data" / "scenarios" / "scenario1.yaml")
-    assert "scenario2" in _one_line_error(capsys, ["replay-video", "--scenario", str(REPO / "data" / "scenarios" / "scenario1.yaml"),
-                                                   "--model", str(model), "--frames", str(frames),
-                                                   "--out", str(tmp_path / "r.gif")]) and other.name == "scenario1"
+    assert (
+        "scenario2"
+        in _one_line_error(
+            capsys,
+            [
+                "replay-video",
+                "--scenario",
+                str(REPO / "data" / "scenarios" / "scenario1.yaml"),
+                "--model",
+                str(model),
+                "--frames",
+                str(frames),
+                "--out",
+                str(tmp_path / "r.gif"),
+            ],
+        )
+        and other.name == "scenario1"
+    )
     tampered = tmp_path / "tampered"
     tampered.mkdir()
     (tampered / "model.onnx").write_bytes(model.read_bytes() + b"\0")
     (tampered / "model.json").write_text((model.parent / "model.json").read_text())
-    assert "sha256" in _one_line_error(capsys, [*base[:3], "--model", str(tampered / "model.onnx"), *base[5:],
-                                                "--out", str(tmp_path / "r.gif")])
+    assert "sha256" in _one_line_error(
+        capsys, [*base[:3], "--model", str(tampered / "model.onnx"), *base[5:], "--out", str(tmp_path / "r.gif")]
+    )
 
 
 def test_mp4_pipes_raw_frames_into_ffmpeg(tmp_path, model, frames, monkeypatch):
@@ -187,10 +261,12 @@ def test_mp4_pipes_raw_frames_into_ffmpeg(tmp_path, model, frames, monkeypatch):
     import sys
 
     fake = tmp_path / "ffmpeg"
-    fake.write_text(f"#!{sys.executable}\n"
-                    "import json, sys\n"
-                    "data = sys.stdin.buffer.read()\n"
-                    "open(sys.argv[-1], 'w').write(json.dumps({'args': sys.argv[1:], 'bytes': len(data)}))\n")
+    fake.write_text(
+        f"#!{sys.executable}\n"
+        "import json, sys\n"
+        "data = sys.stdin.buffer.read()\n"
+        "open(sys.argv[-1], 'w').write(json.dumps({'args': sys.argv[1:], 'bytes': len(data)}))\n"
+    )
     fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
     monkeypatch.setattr(rv, "_ffmpeg_path", lambda: str(fake))
     out = tmp_path / "replay.mp4"
@@ -231,9 +307,11 @@ def test_the_robot_track_of_a_pointer_carries_what_the_loop_says_it_attends_to(p
 
 
 def test_a_non_finite_attention_is_drawn_as_a_question_mark(monkeypatch):
-    records = [{"step": 0, "target_deg": 0.0, "yaw_deg": 0.0, "attended": None, "attention_p": None},
-               {"step": 1, "target_deg": 51.0, "yaw_deg": 12.0, "attended": "door", "attention_p": 0.7},
-               {"step": 2, "target_deg": 51.0, "yaw_deg": 24.0, "attended": "unknown", "attention_p": None}]
+    records = [
+        {"step": 0, "target_deg": 0.0, "yaw_deg": 0.0, "attended": None, "attention_p": None},
+        {"step": 1, "target_deg": 51.0, "yaw_deg": 12.0, "attended": "door", "attention_p": 0.7},
+        {"step": 2, "target_deg": 51.0, "yaw_deg": 24.0, "attended": "unknown", "attention_p": None},
+    ]
     monkeypatch.setattr("gazemimic.analysis.responses.replay_log", lambda model, scenario, params: records)
     track = rv.robot_track(Path("m.onnx"), RuntimeParams())
     assert track.attended == [None, "door", "?"]

@@ -23,8 +23,10 @@ def state():
 
 
 def _write(path: Path, yaws: list[float]) -> Path:
-    path.write_text("".join(json.dumps({"step": k, "yaw_deg": y, "state": "model"}) + "\n"
-                            for k, y in enumerate(yaws)), encoding="utf-8")
+    path.write_text(
+        "".join(json.dumps({"step": k, "yaw_deg": y, "state": "model"}) + "\n" for k, y in enumerate(yaws)),
+        encoding="utf-8",
+    )
     return path
 
 
@@ -56,8 +58,9 @@ def test_late_turns_do_not_count(state):
     yaws[k] = float(state.azimuth_deg[door, k])
     events = response_events([{"step": kk, "yaw_deg": y} for kk, y in enumerate(yaws)], state)
     assert events["door_open"][0]["delay_s"] is None
-    assert response_events([{"step": kk, "yaw_deg": y} for kk, y in enumerate(yaws)], state,
-                           within_s=2.5)["door_open"][0]["delay_s"] == pytest.approx(2.0)
+    assert response_events([{"step": kk, "yaw_deg": y} for kk, y in enumerate(yaws)], state, within_s=2.5)["door_open"][
+        0
+    ]["delay_s"] == pytest.approx(2.0)
 
 
 def test_cli_prints_shares_and_writes_the_events(state, tmp_path, capsys):
@@ -67,8 +70,13 @@ def test_cli_prints_shares_and_writes_the_events(state, tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "door_open: turned toward it within 1.5 s in 0 of 5 (0%)" in printed
     saved = json.loads(out.read_text())
-    assert saved["summary"]["door_open"] == {"events": 5, "responded": 0, "share": 0.0, "median_delay_s": None,
-                                             "within_s": 1.5}
+    assert saved["summary"]["door_open"] == {
+        "events": 5,
+        "responded": 0,
+        "share": 0.0,
+        "median_delay_s": None,
+        "within_s": 1.5,
+    }
     events = json.loads((tmp_path / "shares_events.json").read_text())
     assert len(events["speech_onset"]) == saved["summary"]["speech_onset"]["events"] > 0
 
@@ -101,8 +109,11 @@ def test_human_participants_are_scored_one_by_one(state, tmp_path):
     pd.DataFrame(rows).to_parquet(frames)
     log = _write(tmp_path / "run.jsonl", [0.0] * n)
     result = run_responses(SCENARIO2, log_path=log, frames=frames)
-    assert result["humans"]["door_open"] == {"participants": 3, "share_mean": pytest.approx(2 / 3, abs=1e-4),
-                                             "share_sd": pytest.approx(float(np.std([1, 0, 1], ddof=1)), abs=1e-4)}
+    assert result["humans"]["door_open"] == {
+        "participants": 3,
+        "share_mean": pytest.approx(2 / 3, abs=1e-4),
+        "share_sd": pytest.approx(float(np.std([1, 0, 1], ddof=1)), abs=1e-4),
+    }
 
 
 def test_log_or_model_not_both(tmp_path):
@@ -117,8 +128,9 @@ def test_a_log_with_attention_says_when_the_model_attended_to_the_stimulus(state
     records = []
     for k in range(state.n_steps):
         attended = "door" if k0 + 5 <= k < k0 + 30 else ("unknown" if k == k0 + 2 else "w1")
-        records.append({"step": k, "yaw_deg": float(state.azimuth_deg[door, k]) if k >= k0 + 8 else 0.0,
-                        "attended": attended})
+        records.append(
+            {"step": k, "yaw_deg": float(state.azimuth_deg[door, k]) if k >= k0 + 8 else 0.0, "attended": attended}
+        )
     first = response_events(records, state)["door_open"][0]
     assert first["delay_s"] == pytest.approx(0.8)
     assert first["attention_delay_s"] == pytest.approx(0.5)
@@ -131,10 +143,16 @@ def test_a_log_with_attention_says_when_the_model_attended_to_the_stimulus(state
 
 def test_read_run_log_keeps_the_attended_entity(tmp_path):
     log = tmp_path / "run.jsonl"
-    log.write_text('{"step": 0, "yaw_deg": 0.0, "attended": null}\n{"step": 1, "yaw_deg": 1.0, "attended": "door"}\n'
-                   '{"step": 2, "yaw_deg": 2.0}\n', encoding="utf-8")
-    assert read_run_log(log) == [{"step": 0, "yaw_deg": 0.0, "attended": None},
-                                 {"step": 1, "yaw_deg": 1.0, "attended": "door"}, {"step": 2, "yaw_deg": 2.0}]
+    log.write_text(
+        '{"step": 0, "yaw_deg": 0.0, "attended": null}\n{"step": 1, "yaw_deg": 1.0, "attended": "door"}\n'
+        '{"step": 2, "yaw_deg": 2.0}\n',
+        encoding="utf-8",
+    )
+    assert read_run_log(log) == [
+        {"step": 0, "yaw_deg": 0.0, "attended": None},
+        {"step": 1, "yaw_deg": 1.0, "attended": "door"},
+        {"step": 2, "yaw_deg": 2.0},
+    ]
 
 
 def test_responses_of_a_pointer_replayed_offline(pointer_model, tmp_path, capsys):

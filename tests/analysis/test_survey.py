@@ -10,20 +10,32 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gazemimic.analysis.survey import (PAPER_STATEMENTS, cronbach_alpha, describe, parse_likert, read_survey,
-                                       run_survey)
+from gazemimic.analysis.survey import PAPER_STATEMENTS, cronbach_alpha, describe, parse_likert, read_survey, run_survey
 from gazemimic.cli import main
 from gazemimic.errors import GazemimicError
 
 FIXTURE = Path(__file__).parent / "fixtures" / "survey_example.csv"
 
 
-@pytest.mark.parametrize(("cell", "value", "reason"), [
-    ("4", 4, None), (" 5 ", 5, None), ("1", 1, None), ("3.0", 3, None), ("+2", 2, None),
-    ("", None, "blank"), ("   ", None, "blank"), ("3.5", None, "non-integer"), ("2e0", None, "non-integer"),
-    ("n/a", None, "not a number"), ("agree", None, "not a number"),
-    ("0", None, "out of 1-5"), ("6", None, "out of 1-5"), ("-1", None, "out of 1-5"),
-])
+@pytest.mark.parametrize(
+    ("cell", "value", "reason"),
+    [
+        ("4", 4, None),
+        (" 5 ", 5, None),
+        ("1", 1, None),
+        ("3.0", 3, None),
+        ("+2", 2, None),
+        ("", None, "blank"),
+        ("   ", None, "blank"),
+        ("3.5", None, "non-integer"),
+        ("2e0", None, "non-integer"),
+        ("n/a", None, "not a number"),
+        ("agree", None, "not a number"),
+        ("0", None, "out of 1-5"),
+        ("6", None, "out of 1-5"),
+        ("-1", None, "out of 1-5"),
+    ],
+)
 def test_parse_likert(cell, value, reason):
     assert parse_likert(cell) == (value, reason)
 
@@ -73,7 +85,9 @@ def test_example_report(tmp_path):
     by_id = {s["id"]: s for s in summary["statements"]}
     assert list(by_id) == [f"S{i}" for i in range(1, 11)]
     # one bad cell each in S3 (blank), S5 (text), S7 (6) and S9 (3.5): left out, never guessed
-    assert {sid: s["n"] for sid, s in by_id.items()} == {f"S{i}": (11 if i in (3, 5, 7, 9) else 12) for i in range(1, 11)}
+    assert {sid: s["n"] for sid, s in by_id.items()} == {
+        f"S{i}": (11 if i in (3, 5, 7, 9) else 12) for i in range(1, 11)
+    }
     bad = summary["bad_cells"]
     assert bad["S3"] == {"count": 1, "reasons": {"blank": 1}, "first_lines": [5]}
     assert bad["S5"]["reasons"] == {"not a number": 1} and bad["S5"]["first_lines"] == [9]
@@ -104,8 +118,7 @@ def test_example_report(tmp_path):
 
 def test_header_text_semicolons_and_malformed_rows(tmp_path):
     path = tmp_path / "r.csv"
-    path.write_text("id;S2: The robot looked where people looked.;S1\n"
-                    "a;4;5\nb;3;4\n\nc;5;5;9\nd;2\n", encoding="utf-8")
+    path.write_text("id;S2: The robot looked where people looked.;S1\na;4;5\nb;3;4\n\nc;5;5;9\nd;2\n", encoding="utf-8")
     survey = read_survey(path)
     assert [s.id for s in survey.statements] == ["S1", "S2"]  # sorted by number
     assert survey.statements[1].text == "The robot looked where people looked."
@@ -125,14 +138,17 @@ def test_all_bad_column_and_alpha_not_computable(tmp_path):
     assert "not computed" in (tmp_path / "s.md").read_text()
 
 
-@pytest.mark.parametrize("content", [
-    b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\x00\x00",  # binary: not a CSV
-    b"name,age,score\nann,31,4\n",  # no statement columns
-    b"",  # empty
-    b",,,\n,,\n",  # only separators
-    b"S1,S2\n",  # header only
-    b'S1,S2\n"4,5\n',  # broken quoting
-])
+@pytest.mark.parametrize(
+    "content",
+    [
+        b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\x00\x00",  # binary: not a CSV
+        b"name,age,score\nann,31,4\n",  # no statement columns
+        b"",  # empty
+        b",,,\n,,\n",  # only separators
+        b"S1,S2\n",  # header only
+        b'S1,S2\n"4,5\n',  # broken quoting
+    ],
+)
 def test_bad_files_are_one_line(tmp_path, capsys, content):
     path = tmp_path / "responses.csv"
     path.write_bytes(content)

@@ -84,7 +84,12 @@ def test_pure_pitch_and_roll() -> None:
 def test_composed_yaw_and_pitch() -> None:
     # Unity applies pitch then yaw (q = qy * qx): yaw 45 right, pitch 30 down, written out by hand.
     hy, hp = math.radians(45 / 2), math.radians(30 / 2)
-    q = (math.cos(hy) * math.sin(hp), math.sin(hy) * math.cos(hp), -math.sin(hy) * math.sin(hp), math.cos(hy) * math.cos(hp))
+    q = (
+        math.cos(hy) * math.sin(hp),
+        math.sin(hy) * math.cos(hp),
+        -math.sin(hy) * math.sin(hp),
+        math.cos(hy) * math.cos(hp),
+    )
     y, p, r = yaw_pitch_roll_from_quaternion(*q)
     assert (float(y), float(p), float(r)) == pytest.approx((45.0, 30.0, 0.0), abs=1e-9)
     np.testing.assert_allclose(quaternion_from_yaw_pitch_roll(45.0, 30.0, 0.0), q, atol=1e-15)

@@ -9,11 +9,19 @@ import pandas as pd
 import pytest
 
 from gazemimic.config import LabelSpec
-from gazemimic.data.frames import (MISSING, consensus_shares, label_yaw, participant_yaw, resample_circular,
-                                   window_features, window_index, windows)
-from gazemimic.errors import GazemimicError
+from gazemimic.data.frames import (
+    MISSING,
+    consensus_shares,
+    label_yaw,
+    participant_yaw,
+    resample_circular,
+    window_features,
+    window_index,
+    windows,
+)
 from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import feature_matrix, scene_state
+from gazemimic.errors import GazemimicError
 
 
 def test_interpolation_crosses_180_not_0():
@@ -61,8 +69,9 @@ def test_window_features_end_at_each_step(repo):
 
 def test_participant_yaw_is_participants_by_steps(tmp_path):
     path = tmp_path / "frames.parquet"
-    pd.DataFrame({"participant": ["P02", "P01", "P01", "P02"], "step": [0, 0, 2, 9],
-                  "yaw_deg": [10.0, -20.0, 5.0, 99.0]}).to_parquet(path)
+    pd.DataFrame(
+        {"participant": ["P02", "P01", "P01", "P02"], "step": [0, 0, 2, 9], "yaw_deg": [10.0, -20.0, 5.0, 99.0]}
+    ).to_parquet(path)
     yaw = participant_yaw(path, 3)  # step 9 lies beyond the 3 steps: ignored
     np.testing.assert_array_equal(yaw, [[-20.0, np.nan, 5.0], [10.0, np.nan, np.nan]])
     with pytest.raises(GazemimicError, match="another scenario"):

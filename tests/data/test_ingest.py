@@ -30,12 +30,21 @@ HEADER = "time_s,yaw_deg,pitch_deg,roll_deg,tracked"
 
 def make_profile(columns: FormatColumns, **keys: object) -> FormatProfile:
     """A profile with every required key: the simulated format's values unless given."""
-    base = {"delimiter": "auto", "header": True, "skip_rows": 0, "time_unit": "s", "angle_unit": "deg",
-            "time_origin": "first_sample", "yaw_offset_deg": 0.0}
+    base = {
+        "delimiter": "auto",
+        "header": True,
+        "skip_rows": 0,
+        "time_unit": "s",
+        "angle_unit": "deg",
+        "time_origin": "first_sample",
+        "yaw_offset_deg": 0.0,
+    }
     return FormatProfile(columns=columns, **{**base, **keys})
 
 
-DEFAULT = make_profile(FormatColumns(time="time_s", yaw="yaw_deg", pitch="pitch_deg", roll="roll_deg", tracked="tracked"))
+DEFAULT = make_profile(
+    FormatColumns(time="time_s", yaw="yaw_deg", pitch="pitch_deg", roll="roll_deg", tracked="tracked")
+)
 QUATERNION = make_profile(FormatColumns(time="t", qx="qx", qy="qy", qz="qz", qw="qw"))
 
 
@@ -48,7 +57,9 @@ def good_log(n: int, t0: float = 0.0) -> str:
     return HEADER + "\n" + "".join(good_row(i, t0) + "\n" for i in range(n))
 
 
-def ingest(tmp_path: Path, files: dict[str, str | bytes], profile: FormatProfile = DEFAULT, max_bad_fraction: float = 0.5):
+def ingest(
+    tmp_path: Path, files: dict[str, str | bytes], profile: FormatProfile = DEFAULT, max_bad_fraction: float = 0.5
+):
     """Run the stage on a folder of these files; return (report, samples table as a dict of lists)."""
     src, out = tmp_path / "in", tmp_path / "out"
     src.mkdir(exist_ok=True)
@@ -96,11 +107,19 @@ CASES = {
     "bad_tracked_flag": (GOOD[:3] + ["0.300,5,1,0,maybe"] + GOOD[4:], {"unparseable": 1}, [5]),
     "bad_time": (GOOD[:3] + ["0.3s,5,1,0,1"] + GOOD[4:], {"unparseable": 1}, [5]),
     "duplicate_timestamp": (GOOD[:4] + ["0.300,99,1,0,1"] + GOOD[4:], {"duplicate_timestamp": 1}, [6]),
-    "backwards_timestamp": (GOOD[:4] + ["0.150,99,1,0,1", "0.250,98,1,0,1"] + GOOD[4:], {"backwards_timestamp": 2}, [6, 7]),
+    "backwards_timestamp": (
+        GOOD[:4] + ["0.150,99,1,0,1", "0.250,98,1,0,1"] + GOOD[4:],
+        {"backwards_timestamp": 2},
+        [6, 7],
+    ),
     "duplicate_before_backwards": (GOOD[:4] + ["0.100,99,1,0,1"] + GOOD[4:], {"duplicate_timestamp": 1}, [6]),
     "tracked_false": (GOOD[:3] + ["0.300,5,1,0,0", "0.400,6,1,0,false"] + GOOD[5:], {"tracking_lost": 2}, [5, 6]),
     # a pose repeated bit-for-bit from 0.3 s to 0.9 s: the first row is the last real pose, 6 copies go
-    "frozen_pose": ([*GOOD[:3], *[f"{0.1 * i:.3f},5.0,1.0,0.0,1" for i in range(3, 10)], *GOOD[10:]], {"tracking_lost": 6}, [6, 7, 8, 9, 10, 11]),
+    "frozen_pose": (
+        [*GOOD[:3], *[f"{0.1 * i:.3f},5.0,1.0,0.0,1" for i in range(3, 10)], *GOOD[10:]],
+        {"tracking_lost": 6},
+        [6, 7, 8, 9, 10, 11],
+    ),
     # repeated for only 0.2 s: a still head, kept
     "short_repeat_kept": ([*GOOD[:3], *[f"{0.1 * i:.3f},5.0,1.0,0.0,1" for i in range(3, 6)], *GOOD[6:]], {}, []),
 }
@@ -164,7 +183,8 @@ def test_same_damage_mid_file_is_unparseable_not_truncated(tmp_path: Path) -> No
 
 def test_every_rule_in_one_file_with_crlf(tmp_path: Path) -> None:
     lines = [
-        good_row(0), good_row(1),
+        good_row(0),
+        good_row(1),
         "0.200,abc,1,0,1",  # unparseable, line 4
         good_row(3),
         "0.300,7,1,0,1",  # duplicate, line 6
@@ -337,7 +357,11 @@ def test_quarantine_reasons(tmp_path: Path, content: bytes, reason: str, caplog:
 
 
 def test_not_a_gzip_file_and_duplicate_participant(tmp_path: Path) -> None:
-    report, _ = ingest(tmp_path, {"P01.csv": good_log(3), "P01.txt": good_log(3), "P02.csv.gz": b"plain", "P03.csv": good_log(3)}, max_bad_fraction=0.5)
+    report, _ = ingest(
+        tmp_path,
+        {"P01.csv": good_log(3), "P01.txt": good_log(3), "P02.csv.gz": b"plain", "P03.csv": good_log(3)},
+        max_bad_fraction=0.5,
+    )
     reasons = {f["file"]: f["reason"] for f in report["files"]}
     assert reasons["P01.txt"] == "duplicate participant id 'P01' (also P01.csv)"
     assert reasons["P02.csv.gz"].startswith("not a valid gzip file")
@@ -367,7 +391,10 @@ def test_fails_over_max_bad_fraction(tmp_path: Path, max_bad_fraction: float, fa
     for name in ("Q1", "Q2"):
         (src / f"{name}.csv").write_bytes(b"")
     if fails:
-        with pytest.raises(GazemimicError, match=r"more than max_bad_fraction 0.25 .*2 of 4 quarantined.*Q1.csv: empty file; Q2.csv: empty file"):
+        with pytest.raises(
+            GazemimicError,
+            match=r"more than max_bad_fraction 0.25 .*2 of 4 quarantined.*Q1.csv: empty file; Q2.csv: empty file",
+        ):
             run_ingest(src, out, DEFAULT, max_bad_fraction=max_bad_fraction)
         assert (out / "ingest_report.json").exists()
     else:
@@ -399,7 +426,11 @@ def test_real_quest2_fixture(tmp_path: Path) -> None:
     report = json.loads((out / "ingest_report.json").read_text())
     assert_accounting(report)
     (f,) = report["files"]  # README.md and LICENSE.head_trajectory are not logs
-    assert (f["file"], f["participant"], f["status"]) == ("quest2_center_eye_traj1.txt", "quest2_center_eye_traj1", "ok")
+    assert (f["file"], f["participant"], f["status"]) == (
+        "quest2_center_eye_traj1.txt",
+        "quest2_center_eye_traj1",
+        "ok",
+    )
     assert (f["rows_read"], f["rows_kept"]) == (9875, 9874)
     assert f["dropped"] == only(truncated_final_line=1)
     assert f["examples"][0]["row"] == 9875
@@ -438,12 +469,26 @@ def test_cli_all_bad_prints_one_line_and_fails(tmp_path: Path, capsys: pytest.Ca
     assert "Traceback" not in err
     lines = [line for line in err.splitlines() if "error" in line]
     assert len(lines) == 1
-    assert lines[0].startswith("gazemimic ingest: error: ") and "A.csv: empty file" in lines[0] and "B.txt: not a text file" in lines[0]
+    assert (
+        lines[0].startswith("gazemimic ingest: error: ")
+        and "A.csv: empty file" in lines[0]
+        and "B.txt: not a text file" in lines[0]
+    )
 
 
 def test_cli_real_fixture_with_format(tmp_path: Path) -> None:
     src = tmp_path / "in"
     shutil.copytree(REAL, src)
-    argv = ["--params", str(REPO / "params.yaml"), "ingest", "--input", str(src), "--output", str(tmp_path / "out"), "--format", str(QUEST2_PROFILE)]
+    argv = [
+        "--params",
+        str(REPO / "params.yaml"),
+        "ingest",
+        "--input",
+        str(src),
+        "--output",
+        str(tmp_path / "out"),
+        "--format",
+        str(QUEST2_PROFILE),
+    ]
     assert main(argv) == 0
     assert pq.read_table(tmp_path / "out" / "samples.parquet").num_rows == 9874

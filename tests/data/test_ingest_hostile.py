@@ -15,7 +15,7 @@ import pytest
 
 from gazemimic.cli import main
 from gazemimic.config import load_format_profile
-from gazemimic.data.ingest import RULES, run_ingest
+from gazemimic.data.ingest import run_ingest
 from gazemimic.data.ingest.parse import MAX_LINE_BYTES
 from gazemimic.errors import GazemimicError
 from tests.data.test_ingest import DEFAULT, HEADER, REPO, assert_accounting, file_entry, good_log, good_row, only
@@ -31,14 +31,26 @@ def text(rows: list[str]) -> str:
     return HEADER + "\n" + "".join(r + "\n" for r in rows)
 
 
-def run(tmp_path: Path, files: dict[str, str | bytes], *, max_drop_fraction: float = 0.2,
-        max_file_mb: float | None = None, max_bad_fraction: float = 0.5) -> tuple[dict, dict]:
+def run(
+    tmp_path: Path,
+    files: dict[str, str | bytes],
+    *,
+    max_drop_fraction: float = 0.2,
+    max_file_mb: float | None = None,
+    max_bad_fraction: float = 0.5,
+) -> tuple[dict, dict]:
     src, out = tmp_path / "in", tmp_path / "out"
     src.mkdir(exist_ok=True)
     for name, content in files.items():
         (src / name).write_bytes(content.encode() if isinstance(content, str) else content)
-    run_ingest(src, out, DEFAULT, max_bad_fraction=max_bad_fraction, max_drop_fraction=max_drop_fraction,
-               max_file_mb=max_file_mb)
+    run_ingest(
+        src,
+        out,
+        DEFAULT,
+        max_bad_fraction=max_bad_fraction,
+        max_drop_fraction=max_drop_fraction,
+        max_file_mb=max_file_mb,
+    )
     report = json.loads((out / "ingest_report.json").read_text(encoding="utf-8"))
     assert_accounting(report)
     return report, pq.read_table(out / "samples.parquet").to_pydict()
@@ -81,7 +93,9 @@ def test_a_short_excursion_back_in_time_is_still_backwards(tmp_path: Path) -> No
     assert file_entry(report, "P01.csv")["dropped"] == only(backwards_timestamp=6)
 
 
-def test_a_logger_restart_quarantines_the_file_with_that_reason(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+def test_a_logger_restart_quarantines_the_file_with_that_reason(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     rows = lines_of(1200) + [good_row(i) for i in range(800)]  # the clock starts again from 0 at line 1202
     with caplog.at_level(logging.WARNING, logger="gazemimic.ingest"):
         report, samples = run(tmp_path, {"P01.csv": text(rows), "P02.csv": good_log(50), "P03.csv": good_log(50)})
@@ -93,7 +107,9 @@ def test_a_logger_restart_quarantines_the_file_with_that_reason(tmp_path: Path, 
     assert any("P01.csv: quarantined: logger restart" in r.getMessage() for r in caplog.records)
 
 
-def test_a_file_that_loses_most_rows_is_degraded_with_a_warning(tmp_path: Path, caplog: pytest.LogCaptureFixture) -> None:
+def test_a_file_that_loses_most_rows_is_degraded_with_a_warning(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
     rows = [f"{1e17 + 0.1 * i!r},{(3 * i) % 360},1,0,1" for i in range(N)]  # float64 has 16 s steps at 1e17
     with caplog.at_level(logging.WARNING, logger="gazemimic.ingest"):
         report, samples = run(tmp_path, {"P01.csv": text(rows), "P02.csv": good_log(50)})
@@ -171,8 +187,9 @@ PROFILE = (REPO / "data" / "formats" / "example_semicolon_ms_rad.yaml").read_tex
         (("time: t_ms", "time: -1"), "columns.time"),
     ],
 )
-def test_a_profile_value_out_of_range_or_missing_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str],
-                                                            edit: tuple[str, str], message: str) -> None:
+def test_a_profile_value_out_of_range_or_missing_is_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], edit: tuple[str, str], message: str
+) -> None:
     assert edit[0] in PROFILE
     bad = tmp_path / "bad.yaml"
     bad.write_text(PROFILE.replace(*edit))
@@ -208,7 +225,10 @@ def test_links_out_of_the_folder_are_quarantined_unread_and_odd_entries_skipped(
     report = json.loads((out / "ingest_report.json").read_text())
     by_name = {f["file"]: f for f in report["files"]}
     assert by_name["P02.csv"]["status"] == by_name["P06.csv"]["status"] == "quarantined"
-    assert "symbolic link to" in by_name["P02.csv"]["reason"] and "outside the input folder: not read" in by_name["P02.csv"]["reason"]
+    assert (
+        "symbolic link to" in by_name["P02.csv"]["reason"]
+        and "outside the input folder: not read" in by_name["P02.csv"]["reason"]
+    )
     assert (by_name["P03.csv"]["status"], by_name["P03.csv"]["reason"]) == ("skipped", "a dangling symbolic link")
     assert by_name["P05.csv"]["status"] == "skipped" and by_name["P05.csv"]["reason"] == "a FIFO, not a log file"
     assert by_name["P07.csv"]["status"] == "skipped" and by_name["P07.csv"]["reason"] == "a folder, not a log file"
@@ -275,13 +295,18 @@ def test_an_unreadable_file_is_quarantined_with_its_reason(tmp_path: Path, monke
     locked.chmod(0o644)
 
 
-def test_an_unusable_output_path_is_one_line_before_any_work(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_an_unusable_output_path_is_one_line_before_any_work(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     src = tmp_path / "in"
     src.mkdir()
     (src / "P01.csv").write_text(good_log(5))
     a_file = tmp_path / "a-file"
     a_file.write_text("x")
-    for out, message in ((a_file, "the output path is a file, not a folder"), (a_file / "sub", "cannot write the output folder")):
+    for out, message in (
+        (a_file, "the output path is a file, not a folder"),
+        (a_file / "sub", "cannot write the output folder"),
+    ):
         rc = main(["ingest", "--input", str(src), "--output", str(out)])
         err = capsys.readouterr().err.strip().splitlines()
         assert rc != 0 and len(err) == 1 and message in err[0], err
@@ -326,11 +351,15 @@ def test_a_file_over_max_file_mb_is_quarantined_unread(tmp_path: Path) -> None:
     bomb = gzip.compress(b"time_s,yaw_deg,pitch_deg,roll_deg,tracked\n" + b"0" * 30_000_000, compresslevel=9)
     assert len(bomb) < 100_000
     big = text(lines_of(60_000))  # ~2 MB
-    report, samples = run(tmp_path, {"P01.csv": good_log(20), "P02.csv.gz": bomb, "P03.csv": big}, max_file_mb=1.0,
-                          max_bad_fraction=1.0)
+    report, samples = run(
+        tmp_path, {"P01.csv": good_log(20), "P02.csv.gz": bomb, "P03.csv": big}, max_file_mb=1.0, max_bad_fraction=1.0
+    )
     for name in ("P02.csv.gz", "P03.csv"):
         entry = file_entry(report, name)
-        assert entry["status"] == "quarantined" and entry["reason"] == "more than 1 MB of data (ingest.max_file_mb): not read"
+        assert (
+            entry["status"] == "quarantined"
+            and entry["reason"] == "more than 1 MB of data (ingest.max_file_mb): not read"
+        )
     assert set(samples["participant"]) == {"P01"}
 
 
@@ -338,8 +367,9 @@ def test_a_file_over_max_file_mb_is_quarantined_unread(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("name", ["P0\n1.csv", "P 01.csv", "-rf.csv", "Müller.csv", ".hidden.csv", ("P" * 65) + ".csv"])
-def test_an_unsafe_participant_id_is_quarantined_with_the_reason(tmp_path: Path, name: str,
-                                                                caplog: pytest.LogCaptureFixture) -> None:
+def test_an_unsafe_participant_id_is_quarantined_with_the_reason(
+    tmp_path: Path, name: str, caplog: pytest.LogCaptureFixture
+) -> None:
     with caplog.at_level(logging.INFO, logger="gazemimic.ingest"):
         report, samples = run(tmp_path, {"P01.csv": good_log(20), name: good_log(20)})
     entry = next(f for f in report["files"] if f["file"] != "P01.csv")

@@ -39,8 +39,22 @@ def test_scenario2_matches_the_paper(repo):
     assert len(sc.features) == N_FEATURES
     assert sum(f.entity in {p.id for p in persons} for f in sc.features) == 16  # 4 per person
     stimuli = {ev.stimulus for ev in sc.events}
-    assert {"enter", "exit", "walk", "converse", "wave", "point", "fall", "static", "news", "open", "close", "knock",
-            "alert", "ring"} <= stimuli
+    assert {
+        "enter",
+        "exit",
+        "walk",
+        "converse",
+        "wave",
+        "point",
+        "fall",
+        "static",
+        "news",
+        "open",
+        "close",
+        "knock",
+        "alert",
+        "ring",
+    } <= stimuli
 
 
 def _write_bad(tmp_path: Path, repo: Path, mutate) -> Path:
@@ -54,15 +68,38 @@ def _write_bad(tmp_path: Path, repo: Path, mutate) -> Path:
 @pytest.mark.parametrize(
     ("mutate", "expected"),
     [
-        (lambda d: d["events"].append({"t": 3.0, "entity": "ghost", "stimulus": "speak"}), ["events[", "ghost", "unknown entity"]),
-        (lambda d: d["events"].append({"t": 119.0, "entity": "w1", "stimulus": "speak", "duration_s": 5}), ["events[", "beyond", "duration_s"]),
+        (
+            lambda d: d["events"].append({"t": 3.0, "entity": "ghost", "stimulus": "speak"}),
+            ["events[", "ghost", "unknown entity"],
+        ),
+        (
+            lambda d: d["events"].append({"t": 119.0, "entity": "w1", "stimulus": "speak", "duration_s": 5}),
+            ["events[", "beyond", "duration_s"],
+        ),
         (lambda d: d["features"].pop(), ["features", "23 feature columns", "24"]),
-        (lambda d: d["events"].append({"t": 3.0, "entity": "door", "stimulus": "explode"}), ["events[", "no stimulus 'explode'"]),
-        (lambda d: d["events"].append({"t": 3.0, "entity": "w1", "stimulus": "point", "target": "moon"}), ["unknown target entity 'moon'"]),
-        (lambda d: d["events"].append({"t": 60.0, "entity": "w1", "stimulus": "converse", "with": ["m1"], "turn_s": 0.01}),
-         ["events[", "turn_s 0.01", "shorter than one step"]),
+        (
+            lambda d: d["events"].append({"t": 3.0, "entity": "door", "stimulus": "explode"}),
+            ["events[", "no stimulus 'explode'"],
+        ),
+        (
+            lambda d: d["events"].append({"t": 3.0, "entity": "w1", "stimulus": "point", "target": "moon"}),
+            ["unknown target entity 'moon'"],
+        ),
+        (
+            lambda d: d["events"].append(
+                {"t": 60.0, "entity": "w1", "stimulus": "converse", "with": ["m1"], "turn_s": 0.01}
+            ),
+            ["events[", "turn_s 0.01", "shorter than one step"],
+        ),
     ],
-    ids=["unknown-entity", "beyond-duration", "feature-count", "unknown-stimulus", "unknown-point-target", "turn-under-a-step"],
+    ids=[
+        "unknown-entity",
+        "beyond-duration",
+        "feature-count",
+        "unknown-stimulus",
+        "unknown-point-target",
+        "turn-under-a-step",
+    ],
 )
 def test_bad_scenario_is_refused_with_file_event_and_reason(tmp_path, repo, mutate, expected):
     path = _write_bad(tmp_path, repo, mutate)
@@ -120,6 +157,7 @@ def test_step_count_is_limited_at_load_in_one_line(tmp_path, repo, capsys, chang
 def _set_first(key: str, value, section: str):
     def mutate(doc):
         doc[section][0][key] = value
+
     return mutate
 
 
@@ -138,8 +176,19 @@ def _set_first(key: str, value, section: str):
         (lambda d: d.update(step_s=True), "step_s"),
         (lambda d: d.update(near_m=float("inf")), "near_m"),
     ],
-    ids=["azimuth-true", "distance-true", "present-1", "t-true", "duration-string", "turn-true", "t-inf",
-         "duration-nan", "to-deg-true", "step-true", "near-inf"],
+    ids=[
+        "azimuth-true",
+        "distance-true",
+        "present-1",
+        "t-true",
+        "duration-string",
+        "turn-true",
+        "t-inf",
+        "duration-nan",
+        "to-deg-true",
+        "step-true",
+        "near-inf",
+    ],
 )
 def test_numbers_are_numbers(tmp_path, repo, mutate, field):
     """#12 case 12: `azimuth_deg: true` was read as 1 deg; a boolean, a string or a non-finite number is refused."""
@@ -164,13 +213,25 @@ def test_shipped_scenarios_warn_nothing(repo, caplog, name):
     ("event", "expected"),
     [
         ({"t": 60.03, "entity": "door", "stimulus": "open", "duration_s": 0.04}, ["duration_s 0.04", "never on"]),
-        ({"t": 7.5, "entity": "door", "stimulus": "close", "duration_s": 1.0}, ["shows 'close' while events[2] shows 'open'"]),
-        ({"t": 2.0, "entity": "w2", "stimulus": "speak", "duration_s": 2.0}, ["person 'w2' is absent for 20 of its 20 steps"]),
-        ({"t": 0.5, "entity": "w1", "stimulus": "converse", "duration_s": 4.0, "with": ["m2"], "turn_s": 2.0},
-         ["person 'm2' is absent"]),
+        (
+            {"t": 7.5, "entity": "door", "stimulus": "close", "duration_s": 1.0},
+            ["shows 'close' while events[2] shows 'open'"],
+        ),
+        (
+            {"t": 2.0, "entity": "w2", "stimulus": "speak", "duration_s": 2.0},
+            ["person 'w2' is absent for 20 of its 20 steps"],
+        ),
+        (
+            {"t": 0.5, "entity": "w1", "stimulus": "converse", "duration_s": 4.0, "with": ["m2"], "turn_s": 2.0},
+            ["person 'm2' is absent"],
+        ),
     ],
-    ids=["event-between-two-steps", "door-opens-and-closes-at-once", "speech-of-an-absent-person",
-         "conversation-with-an-absent-person"],
+    ids=[
+        "event-between-two-steps",
+        "door-opens-and-closes-at-once",
+        "speech-of-an-absent-person",
+        "conversation-with-an-absent-person",
+    ],
 )
 def test_suspicious_event_is_a_warning_naming_the_event(tmp_path, repo, caplog, event, expected):
     """#12 case 12: valid but lost on the step grid, so it loads, with one WARNING naming file and events[i]."""

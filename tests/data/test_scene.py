@@ -18,7 +18,19 @@ BINARY_KINDS = {"present", "near", "talking", "pointed_at", "moving", "stimulus"
 @pytest.mark.parametrize("name", ["scenario1", "scenario2"])
 def test_scene_matrix_schema_and_ranges(tmp_path, repo, name):
     out = tmp_path / "scene.parquet"
-    assert main(["--params", str(repo / "params.yaml"), "scene", str(repo / f"data/scenarios/{name}.yaml"), "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "--params",
+                str(repo / "params.yaml"),
+                "scene",
+                str(repo / f"data/scenarios/{name}.yaml"),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     sc = load_scenario(repo / f"data/scenarios/{name}.yaml")
     df = pd.read_parquet(out)
     assert list(df.columns) == ["step", "time_s", *sc.feature_names]
@@ -81,7 +93,9 @@ def test_scene_refuses_to_overwrite_its_scenario(tmp_path, repo, capsys, monkeyp
     shutil.copy(repo / "data/scenarios/scenario2.yaml", scenario)
     before = scenario.read_bytes()
     monkeypatch.chdir(tmp_path)
-    out = {"same": "X.yaml", "dot": "./sub/../X.yaml", "symlink": "link.parquet"}[spelling]  # dot: same file, other name
+    out = {"same": "X.yaml", "dot": "./sub/../X.yaml", "symlink": "link.parquet"}[
+        spelling
+    ]  # dot: same file, other name
     (tmp_path / "sub").mkdir()
     if spelling == "symlink":
         (tmp_path / out).symlink_to(scenario)

@@ -10,7 +10,7 @@ import pytest
 
 from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import scene_state
-from gazemimic.data.simulate import DAMAGE_KINDS, run_simulate, salience, simulate_participant, draw_traits
+from gazemimic.data.simulate import DAMAGE_KINDS, draw_traits, run_simulate, salience, simulate_participant
 
 
 @pytest.fixture(scope="module")
@@ -113,7 +113,12 @@ def test_head_turns_after_a_latency_and_undershoots(scenario2_people):
             assert hits[0] * 0.1 >= tr.latency_s - 0.051
     assert len(delays) >= len(people) // 3
     assert 0.15 <= np.median(delays) <= 0.6
-    reached = [yaw[t] for _, target, yaw in people for t in range(60, 120) if target[t] == door and target[t - 8 : t].min() == door]
+    reached = [
+        yaw[t]
+        for _, target, yaw in people
+        for t in range(60, 120)
+        if target[t] == door and target[t - 8 : t].min() == door
+    ]
     assert reached, "someone must look at the door after the knock"
     assert np.median(reached) < door_deg - 3.0
 

@@ -40,34 +40,34 @@ SEED = 7
 
 # md5 of every file of the tiny study; re-record only as the module docstring says
 RECORDED = {
-    'interim/ingest_report.json': '211acb6adcce562ce45729fe717d05ba',
-    'interim/quarantine/P02.csv': 'f28a66244f249c39f8dbf2d1ad0582c1',
-    'interim/samples.parquet': '2e061df1cda0f9a271f54581646b1660',
-    'processed/augment/augment_classes.png': 'ad34c83951041c7b7c41b3af0b47cc8f',
-    'processed/augment/augment_counts.json': 'e3ad2c945178939af0b0f3790545810d',
-    'processed/augment/augmented.npz': 'aeeb69f74ebd0b65c28d19ac43fc6390',
-    'processed/class_distribution.png': '2fef72defcce470e7a3f64d88646dce1',
-    'processed/frames.parquet': 'd571f5378d550d82056aa1633f8c0d98',
-    'processed/summary.json': 'c98169189ed0abd02d016756ce873e13',
-    'processed/yaw_mean_sd.png': '6988c9312492e6b98a701b5292e68e3e',
-    'raw/P01.csv': '89a9838cba7cccc960607ce3e5da1fb1',
-    'raw/P01.json': '6db20d8381efc31f983eed649042ce47',
-    'raw/P02.csv': 'f28a66244f249c39f8dbf2d1ad0582c1',
-    'raw/P02.json': '8723287bc6b1553dd09470f52aa9bb33',
-    'raw/P03.csv': '8bd209d79ae5db4a73d5ca1578bc9382',
-    'raw/P03.json': 'bfe6ed260f1fed81bd74005e4336079e',
-    'raw/P04.csv': '95b90465df7ab8a3363cb0de8b4f1797',
-    'raw/P04.json': '2d4ff4c03d6561c7b820c15017dd1c8e',
-    'raw/P05.csv': '9e296662cf19f1f6be4d5fdf97249b52',
-    'raw/P05.json': 'ced27366d000032ead1d21cb06cda3f3',
-    'raw/P06.csv': '73286408aeab18aa8e27994f5939b16b',
-    'raw/P06.json': '91ce419c9971957fa5c4196e55d7d482',
-    'raw/P07.csv': 'd97d0826335fd40af40c2e06517b0b5f',
-    'raw/P07.json': '0b659e56d0978fd39be6dc5273f60901',
-    'raw/P08.csv': '595c6c143f76b908e4cf57500a68a28d',
-    'raw/P08.json': '40cb3b5c6da4136ced1b19d93221d5ca',
-    'raw/study.json': '671373764cbda7843c3c392055210d6b',
-    'raw/truth.parquet': '046d82c2c89d9ae343f3c25c9a8b699a',
+    "interim/ingest_report.json": "211acb6adcce562ce45729fe717d05ba",
+    "interim/quarantine/P02.csv": "f28a66244f249c39f8dbf2d1ad0582c1",
+    "interim/samples.parquet": "2e061df1cda0f9a271f54581646b1660",
+    "processed/augment/augment_classes.png": "ad34c83951041c7b7c41b3af0b47cc8f",
+    "processed/augment/augment_counts.json": "e3ad2c945178939af0b0f3790545810d",
+    "processed/augment/augmented.npz": "aeeb69f74ebd0b65c28d19ac43fc6390",
+    "processed/class_distribution.png": "2fef72defcce470e7a3f64d88646dce1",
+    "processed/frames.parquet": "d571f5378d550d82056aa1633f8c0d98",
+    "processed/summary.json": "c98169189ed0abd02d016756ce873e13",
+    "processed/yaw_mean_sd.png": "6988c9312492e6b98a701b5292e68e3e",
+    "raw/P01.csv": "89a9838cba7cccc960607ce3e5da1fb1",
+    "raw/P01.json": "6db20d8381efc31f983eed649042ce47",
+    "raw/P02.csv": "f28a66244f249c39f8dbf2d1ad0582c1",
+    "raw/P02.json": "8723287bc6b1553dd09470f52aa9bb33",
+    "raw/P03.csv": "8bd209d79ae5db4a73d5ca1578bc9382",
+    "raw/P03.json": "bfe6ed260f1fed81bd74005e4336079e",
+    "raw/P04.csv": "95b90465df7ab8a3363cb0de8b4f1797",
+    "raw/P04.json": "2d4ff4c03d6561c7b820c15017dd1c8e",
+    "raw/P05.csv": "9e296662cf19f1f6be4d5fdf97249b52",
+    "raw/P05.json": "ced27366d000032ead1d21cb06cda3f3",
+    "raw/P06.csv": "73286408aeab18aa8e27994f5939b16b",
+    "raw/P06.json": "91ce419c9971957fa5c4196e55d7d482",
+    "raw/P07.csv": "d97d0826335fd40af40c2e06517b0b5f",
+    "raw/P07.json": "0b659e56d0978fd39be6dc5273f60901",
+    "raw/P08.csv": "595c6c143f76b908e4cf57500a68a28d",
+    "raw/P08.json": "40cb3b5c6da4136ced1b19d93221d5ca",
+    "raw/study.json": "671373764cbda7843c3c392055210d6b",
+    "raw/truth.parquet": "046d82c2c89d9ae343f3c25c9a8b699a",
 }
 
 
@@ -86,16 +86,25 @@ def build_study(root: Path) -> Path:
     with contextlib.chdir(root):  # ingest_report.json names its input folder: the same relative one everywhere
         raw, interim, processed = Path("raw"), Path("interim"), Path("processed")
         run_simulate(scenario, raw, participants=PARTICIPANTS, seed=SEED)
-        run_ingest(raw, interim, ing.profile(), max_bad_fraction=ing.max_bad_fraction,
-                   max_drop_fraction=ing.max_drop_fraction, max_file_mb=ing.max_file_mb)
+        run_ingest(
+            raw,
+            interim,
+            ing.profile(),
+            max_bad_fraction=ing.max_bad_fraction,
+            max_drop_fraction=ing.max_drop_fraction,
+            max_file_mb=ing.max_file_mb,
+        )
         run_frames(scenario, interim / "samples.parquet", processed, params)
         run_augment(scenario, processed / "frames.parquet", processed / "augment", params)
     return root
 
 
 def file_hashes(root: Path) -> dict[str, str]:
-    return {p.relative_to(root).as_posix(): hashlib.md5(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        p.relative_to(root).as_posix(): hashlib.md5(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def assert_same_files(got: dict[str, str], want: dict[str, str], what: str) -> None:
@@ -133,15 +142,25 @@ def _dispatched_features() -> list[str]:
 def test_same_bytes_with_numpy_simd_kernels_off(study, tmp_path):
     features = _dispatched_features()
     if not features:
-        pytest.skip("numpy runs no dispatched SIMD kernels here (none for this CPU, or NPY_*_CPU_FEATURES turned them "
-                    "off): only its baseline ones, nothing to turn off")
+        pytest.skip(
+            "numpy runs no dispatched SIMD kernels here (none for this CPU, or NPY_*_CPU_FEATURES turned them "
+            "off): only its baseline ones, nothing to turn off"
+        )
     import gazemimic
 
-    env = dict(os.environ, NPY_DISABLE_CPU_FEATURES=" ".join(_dispatch_targets()),  # all of them: baseline only
-               PYTHONPATH=os.pathsep.join([str(Path(gazemimic.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]))
+    env = dict(
+        os.environ,
+        NPY_DISABLE_CPU_FEATURES=" ".join(_dispatch_targets()),  # all of them: baseline only
+        PYTHONPATH=os.pathsep.join([str(Path(gazemimic.__file__).parents[1]), os.environ.get("PYTHONPATH", "")]),
+    )
     env.pop("NPY_ENABLE_CPU_FEATURES", None)  # numpy refuses both at once
-    out = subprocess.run([sys.executable, __file__, "--build", str(tmp_path / "study")], env=env,
-                         capture_output=True, text=True, timeout=600)
+    out = subprocess.run(
+        [sys.executable, __file__, "--build", str(tmp_path / "study")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     still_on = json.loads(out.stdout.strip().splitlines()[-1])
     assert not still_on, f"NPY_DISABLE_CPU_FEATURES={env['NPY_DISABLE_CPU_FEATURES']} left {still_on} on"
@@ -170,8 +189,30 @@ class _OneUlpOff:
 
 # numpy's transcendental ufuncs with CPU-specific kernels (numpy.lib.introspect.opt_func_info). The `**`
 # operator reaches np.power without this module attribute, so it is not covered: the data code has none.
-ONE_ULP_OFF = ("sin", "cos", "tan", "arcsin", "arccos", "arctan", "arctan2", "sinh", "cosh", "tanh", "arcsinh",
-               "arccosh", "arctanh", "exp", "exp2", "expm1", "log", "log2", "log10", "log1p", "power", "cbrt")
+ONE_ULP_OFF = (
+    "sin",
+    "cos",
+    "tan",
+    "arcsin",
+    "arccos",
+    "arctan",
+    "arctan2",
+    "sinh",
+    "cosh",
+    "tanh",
+    "arcsinh",
+    "arccosh",
+    "arctanh",
+    "exp",
+    "exp2",
+    "expm1",
+    "log",
+    "log2",
+    "log10",
+    "log1p",
+    "power",
+    "cbrt",
+)
 
 
 def test_same_bytes_when_transcendental_functions_are_one_ulp_off(study, tmp_path, monkeypatch):

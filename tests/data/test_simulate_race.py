@@ -34,8 +34,12 @@ def _study_sha256(folder) -> str:
 def studies(tmp_path_factory, repo):
     root = tmp_path_factory.mktemp("race_studies")
     scenario = repo / "data/scenarios/scenario2.yaml"
-    for name, seed, behaviour in (("salience", 7, "salience"), ("race_a", 7, "race"), ("race_b", 7, "race"),
-                                  ("race_c", 8, "race")):
+    for name, seed, behaviour in (
+        ("salience", 7, "salience"),
+        ("race_a", 7, "race"),
+        ("race_b", 7, "race"),
+        ("race_c", 8, "race"),
+    ):
         run_simulate(scenario, root / name, participants=9, seed=seed, behaviour=behaviour)
     return root
 
@@ -71,7 +75,9 @@ def test_race_participant_does_not_depend_on_study_size(tmp_path, repo):
 
 def test_an_unknown_behaviour_is_one_clear_error(tmp_path, repo):
     with pytest.raises(GazemimicError, match="behaviour 'softmax': must be one of salience, race"):
-        run_simulate(repo / "data/scenarios/scenario2.yaml", tmp_path / "x", participants=1, seed=7, behaviour="softmax")
+        run_simulate(
+            repo / "data/scenarios/scenario2.yaml", tmp_path / "x", participants=1, seed=7, behaviour="softmax"
+        )
     assert not (tmp_path / "x").exists()
 
 
@@ -161,9 +167,13 @@ def test_race_study_ceiling_and_classes_are_in_the_band(tmp_path, repo, params):
 
     for name in ("scenario1", "scenario2"):
         scenario = repo / "data" / "scenarios" / f"{name}.yaml"
-        run_simulate(scenario, tmp_path / "raw" / name, participants=params.simulate.participants, seed=11, behaviour="race")
+        run_simulate(
+            scenario, tmp_path / "raw" / name, participants=params.simulate.participants, seed=11, behaviour="race"
+        )
         run_ingest(tmp_path / "raw" / name, tmp_path / "interim" / name, params.ingest.profile(), max_bad_fraction=0.25)
-        summary = run_frames(scenario, tmp_path / "interim" / name / "samples.parquet", tmp_path / "processed" / name, params)
+        summary = run_frames(
+            scenario, tmp_path / "interim" / name / "samples.parquet", tmp_path / "processed" / name, params
+        )
         counts = np.array(summary["class_counts"])
         shares = counts / counts.sum()
         assert 0.60 <= summary["consensus_ceiling"] <= 0.85, (name, summary["consensus_ceiling"])
@@ -180,16 +190,49 @@ def test_the_cli_takes_the_behaviour_from_params_or_the_flag(tmp_path, repo, cap
     assert raw["simulate"]["behaviour"] == "salience"  # the default: every published score's simulator
     raw["simulate"]["behaviour"] = "race"
     (tmp_path / "race.yaml").write_text(yaml.safe_dump(raw))
-    assert main(["--params", str(tmp_path / "race.yaml"), "simulate", "--scenario", scenario, "--participants", "1",
-                 "--out", str(tmp_path / "a")]) == 0
+    assert (
+        main(
+            [
+                "--params",
+                str(tmp_path / "race.yaml"),
+                "simulate",
+                "--scenario",
+                scenario,
+                "--participants",
+                "1",
+                "--out",
+                str(tmp_path / "a"),
+            ]
+        )
+        == 0
+    )
     assert json.loads((tmp_path / "a/study.json").read_text())["behaviour"] == "race"
-    assert main(["--params", str(tmp_path / "race.yaml"), "simulate", "--scenario", scenario, "--participants", "1",
-                 "--behaviour", "salience", "--out", str(tmp_path / "b")]) == 0
+    assert (
+        main(
+            [
+                "--params",
+                str(tmp_path / "race.yaml"),
+                "simulate",
+                "--scenario",
+                scenario,
+                "--participants",
+                "1",
+                "--behaviour",
+                "salience",
+                "--out",
+                str(tmp_path / "b"),
+            ]
+        )
+        == 0
+    )
     assert "behaviour" not in json.loads((tmp_path / "b/study.json").read_text())
     raw["simulate"]["behaviour"] = "softmax"
     (tmp_path / "bad.yaml").write_text(yaml.safe_dump(raw))
     capsys.readouterr()
-    assert main(["--params", str(tmp_path / "bad.yaml"), "simulate", "--scenario", scenario, "--out", str(tmp_path / "c")]) == 2
+    assert (
+        main(["--params", str(tmp_path / "bad.yaml"), "simulate", "--scenario", scenario, "--out", str(tmp_path / "c")])
+        == 2
+    )
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "simulate.behaviour" in err and "'salience' or 'race'" in err
 

@@ -72,21 +72,29 @@ def _tiny_state():
     """12 s: a talker at +40 deg speaks 0.5-8.5 s, a door at -70 deg opens 4.0-5.5 s, another person
     at -20 deg speaks 6.0-9.0 s. Steps are 0.1 s, so the talker talks on steps 5..84, the door is on
     40..54, the other speaks 60..89."""
-    sc = Scenario.model_validate({
-        "name": "tiny",
-        "duration_s": 12.0,
-        "entities": [
-            {"id": "talker", "kind": "person", "azimuth_deg": 40.0, "distance_m": 1.5},
-            {"id": "other", "kind": "person", "azimuth_deg": -20.0, "distance_m": 1.5},
-            {"id": "door", "kind": "object", "azimuth_deg": -70.0, "distance_m": 3.0, "stimuli": {"open": ["visual", "sound"]}},
-        ],
-        "events": [
-            {"t": 0.5, "entity": "talker", "stimulus": "speak", "duration_s": 8.0},
-            {"t": 4.0, "entity": "door", "stimulus": "open", "duration_s": 1.5},
-            {"t": 6.0, "entity": "other", "stimulus": "speak", "duration_s": 3.0},
-        ],
-        "features": [{"name": "talker_talking", "entity": "talker", "kind": "talking"}],
-    })
+    sc = Scenario.model_validate(
+        {
+            "name": "tiny",
+            "duration_s": 12.0,
+            "entities": [
+                {"id": "talker", "kind": "person", "azimuth_deg": 40.0, "distance_m": 1.5},
+                {"id": "other", "kind": "person", "azimuth_deg": -20.0, "distance_m": 1.5},
+                {
+                    "id": "door",
+                    "kind": "object",
+                    "azimuth_deg": -70.0,
+                    "distance_m": 3.0,
+                    "stimuli": {"open": ["visual", "sound"]},
+                },
+            ],
+            "events": [
+                {"t": 0.5, "entity": "talker", "stimulus": "speak", "duration_s": 8.0},
+                {"t": 4.0, "entity": "door", "stimulus": "open", "duration_s": 1.5},
+                {"t": 6.0, "entity": "other", "stimulus": "speak", "duration_s": 3.0},
+            ],
+            "features": [{"name": "talker_talking", "entity": "talker", "kind": "talking"}],
+        }
+    )
     # model_validate does not count features (check_scenario does), and scene_state does not need 24
     with pytest.raises(GazemimicError, match="exactly 24"):
         check_scenario(sc, "tiny")
@@ -97,17 +105,17 @@ def test_heuristic_looks_at_the_newest_onset_then_the_speaker_then_ahead():
     state = _tiny_state()
     # horizon 2.0 s = 20 steps: an onset counts while its age (step - onset) is 0..19
     cases = {
-        6: 40.0,    # talk onset at 5, age 1: the talker
-        30: 40.0,   # talk onset 25 steps ago, too old, but the talker still speaks (rule 2)
-        39: 40.0,   # just before the door
+        6: 40.0,  # talk onset at 5, age 1: the talker
+        30: 40.0,  # talk onset 25 steps ago, too old, but the talker still speaks (rule 2)
+        39: 40.0,  # just before the door
         40: -70.0,  # door onset: newest onset wins
         54: -70.0,  # last step the door is open, age 14
-        55: 40.0,   # door off: back to the speaker
+        55: 40.0,  # door off: back to the speaker
         60: -20.0,  # the other starts talking: newest onset
         79: -20.0,  # age 19, still recent
         82: -20.0,  # both speak, onsets too old: the one who started most recently (60 > 5)
         86: -20.0,  # the talker stopped at 84, the other still speaks
-        95: 0.0,    # nothing going on: straight ahead
+        95: 0.0,  # nothing going on: straight ahead
     }
     steps = np.array(list(cases))
     np.testing.assert_array_equal(heuristic_yaw(state, steps), list(cases.values()))

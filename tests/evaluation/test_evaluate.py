@@ -19,7 +19,6 @@ from gazemimic.config import load_params
 from gazemimic.errors import GazemimicError
 from gazemimic.evaluation.evaluate import evaluate_one, run_evaluate, summarise_seeds
 from gazemimic.evaluation.report import run_report, scores_path
-
 from gazemimic.training.train import training_seeds
 from tests.conftest import with_models
 
@@ -28,7 +27,11 @@ NAMES = {"lstm": "LSTM", "transformer": "Transformer", "pointer": "Pointer"}
 
 def _trained(trained_tiny) -> list[str]:
     """The models the session's trained_tiny fixture trained, in params.models order."""
-    return [m for m in trained_tiny["params"].models if (trained_tiny["models"] / "scenario1" / m / "predictions.parquet").exists()]
+    return [
+        m
+        for m in trained_tiny["params"].models
+        if (trained_tiny["models"] / "scenario1" / m / "predictions.parquet").exists()
+    ]
 
 
 def _params_file(tmp_path: Path, repo: Path, **top) -> Path:
@@ -77,7 +80,8 @@ def test_evaluate_writes_results_metrics_and_plots(trained_tiny, tmp_path, monke
             assert scores["protocols"] == metrics["protocols"] and scores["mlflow"]["logged"] is True
     assert set(results) == {"scenario1", "scenario2"}
     assert sorted(p.name for p in (tmp_path / "reports" / "scores").iterdir()) == sorted(
-        f"{s}-{m}.json" for s in ("scenario1", "scenario2") for m in models)
+        f"{s}-{m}.json" for s in ("scenario1", "scenario2") for m in models
+    )
 
     from mlflow.tracking import MlflowClient
 
@@ -118,8 +122,12 @@ def test_per_model_evaluate_then_report_is_the_one_go_table(trained_tiny, tmp_pa
 
     # the table went into the parent runs of the models' training (this content: params order above)
     train = json.loads((models / "lstm" / "train.json").read_text())
-    got = mlflow.artifacts.download_artifacts(run_id=train["runs"]["time_block"]["parent"], artifact_path="results.md",
-                                              dst_path=str(tmp_path / "dl"), tracking_uri=trained_tiny["uri"])
+    got = mlflow.artifacts.download_artifacts(
+        run_id=train["runs"]["time_block"]["parent"],
+        artifact_path="results.md",
+        dst_path=str(tmp_path / "dl"),
+        tracking_uri=trained_tiny["uri"],
+    )
     assert Path(got).read_text() == md
 
 
@@ -130,8 +138,24 @@ def test_report_refuses_a_missing_or_stale_scores_file(trained_tiny, tmp_path, r
     reports = tmp_path / "reports"
 
     # the per-model CLI form: that model's scores file, no results.md
-    assert main(["--params", str(params_path), "evaluate", "--scenario", "scenario2", "--model", "lstm",
-                 "--models", str(models.parent.parent), "--reports", str(reports)]) == 0
+    assert (
+        main(
+            [
+                "--params",
+                str(params_path),
+                "evaluate",
+                "--scenario",
+                "scenario2",
+                "--model",
+                "lstm",
+                "--models",
+                str(models.parent.parent),
+                "--reports",
+                str(reports),
+            ]
+        )
+        == 0
+    )
     assert scores_path(reports, "scenario2", "lstm").is_file() and not (reports / "results.md").exists()
     assert (models / "metrics.json").is_file()
 
@@ -163,7 +187,9 @@ def test_report_refuses_a_missing_or_stale_scores_file(trained_tiny, tmp_path, r
     with pytest.raises(GazemimicError, match="scenario2/transformer, not scenario2/lstm"):
         run_report(reports, trained_tiny["params"].model_copy(update={"scenarios": ["scenario2"], "models": ["lstm"]}))
 
-    err = one_line_error(["--params", str(params_path), "evaluate", "--scenario", "scenario2", "--models", str(tmp_path)])
+    err = one_line_error(
+        ["--params", str(params_path), "evaluate", "--scenario", "scenario2", "--models", str(tmp_path)]
+    )
     assert "--scenario and --model go together" in err
 
 
@@ -190,9 +216,16 @@ def test_models_pulled_without_their_runs_still_evaluate(trained_tiny, tmp_path,
 def test_seeds_are_averaged_per_fold_first_and_their_spread_reported_apart():
     """Two seeds x two folds: the mean is over all four, `sd` the spread of the folds (each averaged
     over the seeds), `seed_sd` the spread of the seeds (each averaged over the folds)."""
+
     def m(top1):
-        return {"test_top1": top1, "test_top2": top1, "test_top3": top1, "top1_of_ceiling": top1 / 0.8,
-                "lookup_top1": float("nan"), "ceiling_top1": 0.8}
+        return {
+            "test_top1": top1,
+            "test_top2": top1,
+            "test_top3": top1,
+            "top1_of_ceiling": top1 / 0.8,
+            "lookup_top1": float("nan"),
+            "ceiling_top1": 0.8,
+        }
 
     per_run = {(0, 0): m(0.50), (0, 1): m(0.70), (1, 0): m(0.60), (1, 1): m(0.80)}
     out = summarise_seeds(per_run)
@@ -241,7 +274,9 @@ def test_paper_leaky_scores_stay_apart_from_the_honest_ones(trained_tiny, tmp_pa
             assert leaky["protocol"] == "time_block" and leaky["folds"] == params.cv.k
             assert leaky["seeds"] == metrics["seeds"]  # the same seeds as the honest rows
             assert leaky["ceiling_top1"] == metrics["protocols"]["time_block"]["ceiling_top1"]  # the same test windows
-            row = f"| {scenario} | {NAMES[model]} | time_block (paper-leaky) | {100 * leaky['test_top1']['mean']:.1f} ± "
+            row = (
+                f"| {scenario} | {NAMES[model]} | time_block (paper-leaky) | {100 * leaky['test_top1']['mean']:.1f} ± "
+            )
             assert row in leaky_part
             gains[scenario, model] = 100 * (leaky["test_top1"]["mean"] - metrics["test_top1"])
     sentence = next(line for line in leaky_part.splitlines() if line.startswith("The two leaks add"))

@@ -9,12 +9,14 @@ from gazemimic.evaluation.metrics import confusion_matrix, mean_sd, per_class_re
 
 
 def test_topk_accuracy_counts_hits_among_the_k_best():
-    scores = np.array([
-        [0.1, 0.6, 0.3],  # order 1, 2, 0; label 2 -> rank 1: miss at k=1, hit at k=2
-        [0.7, 0.2, 0.1],  # order 0, 1, 2; label 0 -> rank 0: hit
-        [0.2, 0.3, 0.5],  # order 2, 1, 0; label 0 -> rank 2: hit only at k=3
-        [0.2, 0.5, 0.3],  # order 1, 2, 0; label 1 -> rank 0: hit
-    ])
+    scores = np.array(
+        [
+            [0.1, 0.6, 0.3],  # order 1, 2, 0; label 2 -> rank 1: miss at k=1, hit at k=2
+            [0.7, 0.2, 0.1],  # order 0, 1, 2; label 0 -> rank 0: hit
+            [0.2, 0.3, 0.5],  # order 2, 1, 0; label 0 -> rank 2: hit only at k=3
+            [0.2, 0.5, 0.3],  # order 1, 2, 0; label 1 -> rank 0: hit
+        ]
+    )
     labels = np.array([2, 0, 0, 1])
     assert topk_accuracy(scores, labels, 1) == pytest.approx(2 / 4)
     assert topk_accuracy(scores, labels, 2) == pytest.approx(3 / 4)

@@ -10,13 +10,26 @@ import pytest
 
 from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
-from gazemimic.evaluation.robustness import (behaviour_row, comparisons, conclusion, robustness_markdown,
-                                             robustness_table, run_robustness, run_robustness_report, study_dir)
+from gazemimic.evaluation.robustness import (
+    behaviour_row,
+    comparisons,
+    conclusion,
+    robustness_markdown,
+    robustness_table,
+    run_robustness,
+    run_robustness_report,
+    study_dir,
+)
 
 
 def _summary(top1: float, heuristic: float, ceiling: float, *, sd=0.05, seed_sd=0.01, seeds=3) -> dict:
-    return {"folds": 4, "seeds": seeds, "test_top1": {"mean": top1, "sd": sd, "seed_sd": seed_sd},
-            "heuristic_top1": {"mean": heuristic, "sd": 0.07}, "ceiling_top1": {"mean": ceiling, "sd": 0.03}}
+    return {
+        "folds": 4,
+        "seeds": seeds,
+        "test_top1": {"mean": top1, "sd": sd, "seed_sd": seed_sd},
+        "heuristic_top1": {"mean": heuristic, "sd": 0.07},
+        "ceiling_top1": {"mean": ceiling, "sd": 0.03},
+    }
 
 
 # test top-1 of (lstm, pointer), heuristic, ceiling; salience like the README's scenario 2, race made up so
@@ -29,16 +42,36 @@ def _write_inputs(root, scenario="scenario2"):
     scores, robust = root / "reports" / "scores", root / "models" / "robustness"
     scores.mkdir(parents=True)
     for m in ("lstm", "pointer"):
-        (scores / f"{scenario}-{m}.json").write_text(json.dumps({
-            "scenario": scenario, "model": m, "default_protocol": "time_block",
-            "protocols": {"time_block": _summary(SALIENCE[m], SALIENCE["heuristic"], SALIENCE["ceiling"]),
-                          "participant": _summary(0.7, 0.45, 0.77, seeds=1)}}))
+        (scores / f"{scenario}-{m}.json").write_text(
+            json.dumps(
+                {
+                    "scenario": scenario,
+                    "model": m,
+                    "default_protocol": "time_block",
+                    "protocols": {
+                        "time_block": _summary(SALIENCE[m], SALIENCE["heuristic"], SALIENCE["ceiling"]),
+                        "participant": _summary(0.7, 0.45, 0.77, seeds=1),
+                    },
+                }
+            )
+        )
     folder = study_dir(robust, scenario, "race")
     folder.mkdir(parents=True)
-    (folder / "scores.json").write_text(json.dumps({
-        "scenario": scenario, "behaviour": "race", "seed": 11, "participants": 41, "participants_kept": 40,
-        "protocol": "time_block", "consensus_ceiling": 0.7586, "class_shares": [0.053, 0.17, 0.167, 0.143, 0.177, 0.194, 0.096],
-        "models": {m: _summary(RACE[m], RACE["heuristic"], RACE["ceiling"]) for m in ("lstm", "pointer")}}))
+    (folder / "scores.json").write_text(
+        json.dumps(
+            {
+                "scenario": scenario,
+                "behaviour": "race",
+                "seed": 11,
+                "participants": 41,
+                "participants_kept": 40,
+                "protocol": "time_block",
+                "consensus_ceiling": 0.7586,
+                "class_shares": [0.053, 0.17, 0.167, 0.143, 0.177, 0.194, 0.096],
+                "models": {m: _summary(RACE[m], RACE["heuristic"], RACE["ceiling"]) for m in ("lstm", "pointer")},
+            }
+        )
+    )
     return scores, robust
 
 
@@ -49,20 +82,30 @@ def one_scenario(params) -> Params:
 
 def test_report_puts_both_behaviours_side_by_side_with_the_margins(tmp_path, one_scenario):
     scores, robust = _write_inputs(tmp_path)
-    out = run_robustness_report(robust, scores, tmp_path / "reports/robustness.md", tmp_path / "models/robustness.json",
-                                one_scenario)
+    out = run_robustness_report(
+        robust, scores, tmp_path / "reports/robustness.md", tmp_path / "models/robustness.json", one_scenario
+    )
     sal, race = out["scenario2"]["salience"], out["scenario2"]["race"]
     assert sal["pointer_top1"] == 0.653 and sal["lstm_top1"] == 0.169 and sal["heuristic_top1"] == 0.450
     assert sal["pointer_minus_heuristic"] == pytest.approx(0.203) and sal["pointer_minus_lstm"] == pytest.approx(0.484)
-    assert race["pointer_minus_heuristic"] == pytest.approx(-0.020) and race["pointer_minus_lstm"] == pytest.approx(0.110)
+    assert race["pointer_minus_heuristic"] == pytest.approx(-0.020) and race["pointer_minus_lstm"] == pytest.approx(
+        0.110
+    )
     assert race["ceiling_top1"] == 0.700 and race["consensus_ceiling"] == 0.7586 and "consensus_ceiling" not in sal
     assert json.loads((tmp_path / "models/robustness.json").read_text()) == out
 
     md = (tmp_path / "reports/robustness.md").read_text()
-    assert ("| scenario2 | `salience` | 16.9 ± 5.0 (seeds 1.0) | 65.3 ± 5.0 (seeds 1.0) | 45.0 ± 7.0 | 76.4 ± 3.0 | 0.85 "
-            "| +20.3 | +48.4 |") in md
-    assert "| scenario2 | `race` | 30.0 ± 5.0 (seeds 1.0) | 41.0 ± 5.0 (seeds 1.0) | 43.0 ± 7.0 | 70.0 ± 3.0 | 0.59 | -2.0 | +11.0 |" in md
-    assert "| scenario2 | pointer − heuristic | +20.3 | -2.0 | the pointer beats the stimulus heuristic | **no** |" in md
+    assert (
+        "| scenario2 | `salience` | 16.9 ± 5.0 (seeds 1.0) | 65.3 ± 5.0 (seeds 1.0) | 45.0 ± 7.0 | 76.4 ± 3.0 | 0.85 "
+        "| +20.3 | +48.4 |"
+    ) in md
+    assert (
+        "| scenario2 | `race` | 30.0 ± 5.0 (seeds 1.0) | 41.0 ± 5.0 (seeds 1.0) | 43.0 ± 7.0 | 70.0 ± 3.0 | 0.59 | "
+        "-2.0 | +11.0 |" in md
+    )
+    assert (
+        "| scenario2 | pointer − heuristic | +20.3 | -2.0 | the pointer beats the stimulus heuristic | **no** |" in md
+    )
     assert "| scenario2 | pointer − LSTM | +48.4 | +11.0 | the pointer beats the LSTM | yes |" in md
     assert "| scenario2 | LSTM − heuristic | -28.1 | -13.0 | the stimulus heuristic beats the LSTM | yes |" in md
     assert "consensus ceiling 0.759" in md
@@ -80,7 +123,9 @@ def test_margins_are_differences_of_the_means_and_the_pointer_is_optional():
 
 def test_report_without_the_pointer_has_no_pointer_columns(tmp_path, one_scenario):
     scores, robust = _write_inputs(tmp_path)
-    params = one_scenario.model_copy(update={"robustness": one_scenario.robustness.model_copy(update={"models": ["lstm"]})})
+    params = one_scenario.model_copy(
+        update={"robustness": one_scenario.robustness.model_copy(update={"models": ["lstm"]})}
+    )
     md = robustness_markdown(robustness_table(scores, robust, params), params)
     assert "Pointer" not in md and "pointer −" not in md and "| LSTM − heuristic |" in md
 
@@ -91,12 +136,16 @@ def test_missing_inputs_name_the_stage_to_run(tmp_path, one_scenario):
     with pytest.raises(GazemimicError, match=r"dvc repro robustness@scenario2-race"):
         robustness_table(scores, robust, one_scenario)
     (scores / "scenario2-pointer.json").unlink()
-    with pytest.raises(GazemimicError, match=r"scenario2-pointer.json: not found \(run dvc repro evaluate@scenario2-pointer\)"):
+    with pytest.raises(
+        GazemimicError, match=r"scenario2-pointer.json: not found \(run dvc repro evaluate@scenario2-pointer\)"
+    ):
         robustness_table(scores, robust, one_scenario)
 
 
 def test_no_other_behaviour_gives_a_report_that_says_so(tmp_path, one_scenario):
-    params = one_scenario.model_copy(update={"robustness": one_scenario.robustness.model_copy(update={"behaviours": []})})
+    params = one_scenario.model_copy(
+        update={"robustness": one_scenario.robustness.model_copy(update={"behaviours": []})}
+    )
     out = run_robustness_report(tmp_path / "none", tmp_path / "none", tmp_path / "r.md", tmp_path / "m.json", params)
     assert out == {} and "robustness.behaviours: []" in (tmp_path / "r.md").read_text()
 
@@ -122,12 +171,15 @@ def tiny_robustness(tmp_path_factory, tiny_params, repo):
     thread (the same results, and no spinning threads on a busy machine), restored afterwards."""
     import torch
 
-    params = tiny_params.model_copy(update={
-        "robustness": tiny_params.robustness.model_copy(update={"participants": 6, "seeds": None}),  # cv.seeds: 2
-        "train": tiny_params.train.model_copy(update={"pointer": tiny_params.train.pointer.model_copy(
-            update={"max_epochs": 3, "patience": 2})}),
-        "machine": tiny_params.machine.model_copy(update={"threads": 1}),
-    })
+    params = tiny_params.model_copy(
+        update={
+            "robustness": tiny_params.robustness.model_copy(update={"participants": 6, "seeds": None}),  # cv.seeds: 2
+            "train": tiny_params.train.model_copy(
+                update={"pointer": tiny_params.train.pointer.model_copy(update={"max_epochs": 3, "patience": 2})}
+            ),
+            "machine": tiny_params.machine.model_copy(update={"threads": 1}),
+        }
+    )
     root = tmp_path_factory.mktemp("robustness")
     threads = torch.get_num_threads()
     try:
@@ -167,8 +219,14 @@ def test_the_robustness_folds_are_the_train_stages_own(tiny_robustness, tmp_path
     root, params = tiny_robustness["root"], tiny_robustness["params"]
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
     for model in ("lstm", "pointer"):
-        run_train(repo / "data/scenarios/scenario2.yaml", root / "data/processed/frames.parquet",
-                  root / "data/augment/augmented.npz", tmp_path / model, protocol_params(params), model)
+        run_train(
+            repo / "data/scenarios/scenario2.yaml",
+            root / "data/processed/frames.parquet",
+            root / "data/augment/augmented.npz",
+            tmp_path / model,
+            protocol_params(params),
+            model,
+        )
         keys = ["seed", "fold", "split", "window"]
         ours = pd.read_parquet(root / "models" / model / "predictions.parquet").sort_values(keys).reset_index(drop=True)
         theirs = pd.read_parquet(tmp_path / model / "predictions.parquet").sort_values(keys).reset_index(drop=True)
@@ -184,8 +242,13 @@ def test_robustness_seeds_cut_the_seeds_and_keep_the_first(tiny_robustness, repo
 
     root, params = tiny_robustness["root"], tiny_robustness["params"]
     one = params.model_copy(update={"robustness": params.robustness.model_copy(update={"seeds": 1})})
-    rows = cross_validate(load_scenario(repo / "data/scenarios/scenario2.yaml"), root / "data/processed/frames.parquet",
-                          root / "data/augment/augmented.npz", one, "lstm")
+    rows = cross_validate(
+        load_scenario(repo / "data/scenarios/scenario2.yaml"),
+        root / "data/processed/frames.parquet",
+        root / "data/augment/augmented.npz",
+        one,
+        "lstm",
+    )
     write_predictions(root / "one.parquet", rows, 7)
     keys = ["fold", "split", "window"]
     ours = pd.read_parquet(root / "one.parquet").sort_values(keys).reset_index(drop=True)

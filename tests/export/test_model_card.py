@@ -19,13 +19,25 @@ from gazemimic.runtime.card import ModelCard, sha256_file, verified_card
 pytestmark = pytest.mark.filterwarnings("ignore")
 
 METRICS = {
-    "scenario": "scenario2", "model": "lstm", "default_protocol": "time_block", "test_top1": 0.4123,
+    "scenario": "scenario2",
+    "model": "lstm",
+    "default_protocol": "time_block",
+    "test_top1": 0.4123,
     "protocols": {
-        "time_block": {"folds": 4, "test_top1": {"mean": 0.4123, "sd": 0.03}, "test_top2": {"mean": 0.61, "sd": 0.02},
-                       "test_top3": {"mean": 0.75, "sd": 0.02}, "ceiling_top1": {"mean": 0.5871, "sd": 0.04},
-                       "top1_of_ceiling": {"mean": 0.70, "sd": 0.05}},
-        "participant": {"folds": 4, "test_top1": {"mean": 0.45, "sd": 0.02}, "ceiling_top1": {"mean": 0.60, "sd": 0.01},
-                        "top1_of_ceiling": {"mean": 0.75, "sd": 0.03}},
+        "time_block": {
+            "folds": 4,
+            "test_top1": {"mean": 0.4123, "sd": 0.03},
+            "test_top2": {"mean": 0.61, "sd": 0.02},
+            "test_top3": {"mean": 0.75, "sd": 0.02},
+            "ceiling_top1": {"mean": 0.5871, "sd": 0.04},
+            "top1_of_ceiling": {"mean": 0.70, "sd": 0.05},
+        },
+        "participant": {
+            "folds": 4,
+            "test_top1": {"mean": 0.45, "sd": 0.02},
+            "ceiling_top1": {"mean": 0.60, "sd": 0.01},
+            "top1_of_ceiling": {"mean": 0.75, "sd": 0.03},
+        },
     },
 }
 
@@ -40,7 +52,9 @@ def lstm_checkpoint(model_dir: Path, params, repo: Path, *, fit: dict, git_commi
     from gazemimic.models.checkpoint import Scaler
     from gazemimic.training.train import final_checkpoint
 
-    params = params.model_copy(update={"data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")})})
+    params = params.model_copy(
+        update={"data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")})}
+    )
     sc = load_scenario(repo / "data/scenarios/scenario2.yaml")
     spec = params.label_spec("scenario2")
     torch.manual_seed(0)
@@ -49,9 +63,16 @@ def lstm_checkpoint(model_dir: Path, params, repo: Path, *, fit: dict, git_commi
     rng = np.random.default_rng(0)
     scaler = Scaler(rng.uniform(-1, 1, 24).astype(np.float32), rng.uniform(0.5, 2, 24).astype(np.float32))
     model_dir.mkdir(parents=True)
-    final_checkpoint(holder, scaler, sc, spec, params, "lstm", fit,
-                     {"git_commit": git_commit, "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32}
-                     ).save(model_dir / "model.ckpt")
+    final_checkpoint(
+        holder,
+        scaler,
+        sc,
+        spec,
+        params,
+        "lstm",
+        fit,
+        {"git_commit": git_commit, "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32},
+    ).save(model_dir / "model.ckpt")
     return params
 
 
@@ -104,9 +125,19 @@ def test_model_card_page(exported, capsys):
     page = capsys.readouterr().out
     assert page == render(exported)
     assert page.startswith("# gazemimic model card: scenario2 / lstm")
-    for text in ("## Intended use", "## Limits", "Scene-only model", "consensus ceiling", "## Cross-validated results",
-                 "## Export parity", "sha256 of model.onnx verified", ModelCard.load(exported.with_name("model.json")).onnx_sha256,
-                 "float32 (batch, 30, 24)", "`proba`: float32 (batch, 7)", "legacy exporter"):
+    for text in (
+        "## Intended use",
+        "## Limits",
+        "Scene-only model",
+        "consensus ceiling",
+        "## Cross-validated results",
+        "## Export parity",
+        "sha256 of model.onnx verified",
+        ModelCard.load(exported.with_name("model.json")).onnx_sha256,
+        "float32 (batch, 30, 24)",
+        "`proba`: float32 (batch, 7)",
+        "legacy exporter",
+    ):
         assert text in page, text
     # the default protocol's score against its ceiling
     assert "top-1 0.412 ± 0.030 against a consensus ceiling of 0.587 ± 0.040" in page
@@ -146,16 +177,19 @@ def test_a_sha256_mismatch_names_both_full_digests(exported, tmp_path):
     assert actual in str(exc.value) and near in str(exc.value)
 
 
-@pytest.mark.parametrize(("field", "value", "says"), [
-    ("class_centres_deg", "centre 1000", "class_centres_deg.0"),
-    ("class_centres_deg", "centre nan", "class_centres_deg.0"),
-    ("class_edges_deg", "edges unsorted", "class_edges_deg must increase strictly"),
-    ("window", True, "window"),
-    ("step_s", float("inf"), "step_s"),
-    ("step_s", 0, "step_s"),
-    ("feature_names", [], "feature_names"),
-    ("onnx_sha256", "abc", "onnx_sha256"),
-])
+@pytest.mark.parametrize(
+    ("field", "value", "says"),
+    [
+        ("class_centres_deg", "centre 1000", "class_centres_deg.0"),
+        ("class_centres_deg", "centre nan", "class_centres_deg.0"),
+        ("class_edges_deg", "edges unsorted", "class_edges_deg must increase strictly"),
+        ("window", True, "window"),
+        ("step_s", float("inf"), "step_s"),
+        ("step_s", 0, "step_s"),
+        ("feature_names", [], "feature_names"),
+        ("onnx_sha256", "abc", "onnx_sha256"),
+    ],
+)
 def test_a_card_with_a_bad_value_is_refused_in_one_line_naming_the_field(exported, tmp_path, field, value, says):
     import json
 

@@ -33,11 +33,21 @@ pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 @pytest.fixture(scope="module")
 def export_params(params, repo) -> Params:
-    return params.model_copy(update={"data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")})})
+    return params.model_copy(
+        update={"data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")})}
+    )
 
 
-def make_checkpoint(model_dir: Path, model: str, scenario: str, params: Params, repo: Path, seed: int = 0,
-                    frames_md5: str = "0" * 32, fit: dict | None = None) -> Path:
+def make_checkpoint(
+    model_dir: Path,
+    model: str,
+    scenario: str,
+    params: Params,
+    repo: Path,
+    seed: int = 0,
+    frames_md5: str = "0" * 32,
+    fit: dict | None = None,
+) -> Path:
     from gazemimic.data.scenario import load_scenario
     from gazemimic.models.checkpoint import Scaler
     from gazemimic.training.module import GazeClassifier
@@ -51,8 +61,16 @@ def make_checkpoint(model_dir: Path, model: str, scenario: str, params: Params, 
     scaler = Scaler(rng.uniform(-0.5, 0.5, 24).astype(np.float32), rng.uniform(0.2, 3.0, 24).astype(np.float32))
     model_dir.mkdir(parents=True, exist_ok=True)
     path = model_dir / "model.ckpt"
-    final_checkpoint(module, scaler, sc, spec, params, model, fit or {"best_epoch": 0},
-                     {"git_commit": "f" * 40, "data.frames_md5": frames_md5, "data.augmented_md5": "a" * 32}).save(path)
+    final_checkpoint(
+        module,
+        scaler,
+        sc,
+        spec,
+        params,
+        model,
+        fit or {"best_epoch": 0},
+        {"git_commit": "f" * 40, "data.frames_md5": frames_md5, "data.augmented_md5": "a" * 32},
+    ).save(path)
     return path
 
 
@@ -66,22 +84,33 @@ def synthetic_frames(path: Path, scenario_steps: int, n_classes: int, participan
         steps = np.arange(scenario_steps)
         if p == 1:
             steps = steps[(steps < 300) | (steps > 360)]  # a tracking gap: windows touching it are skipped
-        rows.append(pd.DataFrame({"participant": f"P{p + 1:02d}", "step": steps,
-                                  "label": rng.integers(0, n_classes, len(steps)).astype(np.int16)}))
+        rows.append(
+            pd.DataFrame(
+                {
+                    "participant": f"P{p + 1:02d}",
+                    "step": steps,
+                    "label": rng.integers(0, n_classes, len(steps)).astype(np.int16),
+                }
+            )
+        )
     path.parent.mkdir(parents=True, exist_ok=True)
     pd.concat(rows, ignore_index=True).to_parquet(path, index=False)
     return path
 
 
-@pytest.mark.parametrize(("model", "scenario"), [("lstm", "scenario1"), ("lstm", "scenario2"),
-                                                 ("transformer", "scenario1"), ("transformer", "scenario2")])
+@pytest.mark.parametrize(
+    ("model", "scenario"),
+    [("lstm", "scenario1"), ("lstm", "scenario2"), ("transformer", "scenario1"), ("transformer", "scenario2")],
+)
 def test_export_parity_both_models_both_class_counts(tmp_path, export_params, repo, model, scenario):
     import onnx
 
     from gazemimic.tracking import file_md5
 
     n_classes = SCENARIO_CLASSES[scenario]
-    frames = synthetic_frames(tmp_path / "frames.parquet", SCENARIO_STEPS[scenario], n_classes) if model == "lstm" else None
+    frames = (
+        synthetic_frames(tmp_path / "frames.parquet", SCENARIO_STEPS[scenario], n_classes) if model == "lstm" else None
+    )
     fit = None
     if frames is not None:
         # the final fit's own validation windows, carved from the frames as gazemimic.training.train does
@@ -92,11 +121,26 @@ def test_export_parity_both_models_both_class_counts(tmp_path, export_params, re
 
         cv, win = export_params.cv, export_params.windows
         idx = frames_window_index(pd.read_parquet(frames), win.length, win.stride)
-        fold = final_split(cv.default, idx.participant, idx.end_step, idx.label, seed=cv.seed, window=win.length,
-                           val_fraction=cv.val_fraction, n_steps=SCENARIO_STEPS[scenario])
+        fold = final_split(
+            cv.default,
+            idx.participant,
+            idx.end_step,
+            idx.label,
+            seed=cv.seed,
+            window=win.length,
+            val_fraction=cv.val_fraction,
+            n_steps=SCENARIO_STEPS[scenario],
+        )
         fit = {"best_epoch": 0, "val_windows": len(fold.val)}
-    ckpt = make_checkpoint(tmp_path / "m", model, scenario, export_params, repo,
-                           frames_md5=file_md5(frames) if frames else "0" * 32, fit=fit)
+    ckpt = make_checkpoint(
+        tmp_path / "m",
+        model,
+        scenario,
+        export_params,
+        repo,
+        frames_md5=file_md5(frames) if frames else "0" * 32,
+        fit=fit,
+    )
     result = run_export(ckpt, frames, tmp_path / "out", export_params)
 
     assert result["exporter"] == onnx_model.DEFAULT_EXPORTER[model]
@@ -105,7 +149,10 @@ def test_export_parity_both_models_both_class_counts(tmp_path, export_params, re
     assert report["max_abs_diff"] <= 1e-5 and report["top1_mismatches"] == 0
     assert report["sets"]["random"]["windows"] == 1000
     stride = export_params.windows.stride
-    assert report["sets"]["scene"]["windows"] == len(range(29, SCENARIO_STEPS[scenario], stride)) and report["scene_stride"] == stride
+    assert (
+        report["sets"]["scene"]["windows"] == len(range(29, SCENARIO_STEPS[scenario], stride))
+        and report["scene_stride"] == stride
+    )
     for s in report["sets"].values():
         assert s["passed"] and s["batch_sizes"] == [1, onnx_model.BATCH]
         assert s["single_windows"] == min(onnx_model.N_SINGLE, s["windows"])
@@ -138,7 +185,9 @@ def test_graph_fed_raw_features_equals_torch_fed_scaled(tmp_path, export_params,
     ckpt = Checkpoint.load(make_checkpoint(tmp_path / "m", model, "scenario2", export_params, repo, seed=5))
     net, scaler = ckpt.network(), ckpt.scaler
     assert not np.allclose(scaler.mean, 0) and not np.allclose(scaler.std, 1)
-    path = onnx_model.export_proba_model(net, scaler, tmp_path / "model.onnx", exporter="legacy", window=30, n_features=24)
+    path = onnx_model.export_proba_model(
+        net, scaler, tmp_path / "model.onnx", exporter="legacy", window=30, n_features=24
+    )
     sess = open_session(path, batch=True)
     rng = np.random.default_rng(11)
     for batch in (1, 5, 300):

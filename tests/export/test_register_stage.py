@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -20,10 +19,9 @@ from pathlib import Path
 import pytest
 import yaml
 
+from gazemimic import tracking
 from gazemimic.cli import main
 from gazemimic.errors import GazemimicError
-from gazemimic import tracking
-
 from tests.conftest import with_models
 from tests.export.test_registry import build_round, reg_params, variants, write_manifest  # noqa: F401 (fixtures)
 
@@ -31,8 +29,12 @@ pytestmark = pytest.mark.filterwarnings("ignore")
 
 REPO = Path(__file__).resolve().parents[2]
 NAME = "gazemimic-scenario2"
-GIT_ENV = {"GIT_AUTHOR_NAME": "t", "GIT_AUTHOR_EMAIL": "t@example.invalid", "GIT_COMMITTER_NAME": "t",
-           "GIT_COMMITTER_EMAIL": "t@example.invalid"}
+GIT_ENV = {
+    "GIT_AUTHOR_NAME": "t",
+    "GIT_AUTHOR_EMAIL": "t@example.invalid",
+    "GIT_COMMITTER_NAME": "t",
+    "GIT_COMMITTER_EMAIL": "t@example.invalid",
+}
 
 
 # --- where the store is ----------------------------------------------------------------------------------
@@ -74,8 +76,9 @@ def test_the_default_store_is_the_project_root_never_an_experiment_workspace(tmp
 # --- promote ----------------------------------------------------------------------------------------------
 
 
-def test_an_experiment_takes_challenger_at_most_and_promote_moves_the_champion(tmp_path, monkeypatch, variants,
-                                                                               reg_params, capsys, repo):
+def test_an_experiment_takes_challenger_at_most_and_promote_moves_the_champion(
+    tmp_path, monkeypatch, variants, reg_params, capsys, repo
+):
     from mlflow.tracking import MlflowClient
 
     from gazemimic.export.registry import promote, run_register
@@ -97,12 +100,18 @@ def test_an_experiment_takes_challenger_at_most_and_promote_moves_the_champion(t
     # experiments: far better than the champion, still only the challenger; a worse one moves nothing
     monkeypatch.setenv("DVC_EXP_NAME", "keen-lark")
     monkeypatch.setenv("DVC_EXP_BASELINE_REV", "f" * 40)
-    better = run_register(build_round(tmp_path / "r2", {"lstm": ("lstm2", 0.70)}, variants), params)["scenarios"]["scenario2"]
+    better = run_register(build_round(tmp_path / "r2", {"lstm": ("lstm2", 0.70)}, variants), params)["scenarios"][
+        "scenario2"
+    ]
     assert aliases() == {"champion": "1", "challenger": "2"} == better["aliases"]
-    assert any("champion stays version 1: DVC experiment keen-lark registers as challenger at most" in d
-               for d in better["decisions"])
+    assert any(
+        "champion stays version 1: DVC experiment keen-lark registers as challenger at most" in d
+        for d in better["decisions"]
+    )
     assert client.get_model_version(NAME, "2").tags["dvc.experiment"] == "keen-lark"
-    worse = run_register(build_round(tmp_path / "r3", {"lstm": ("lstm1", 0.60)}, variants), params)["scenarios"]["scenario2"]
+    worse = run_register(build_round(tmp_path / "r3", {"lstm": ("lstm1", 0.60)}, variants), params)["scenarios"][
+        "scenario2"
+    ]
     assert aliases() == {"champion": "1", "challenger": "2"}
     assert any("challenger stays version 2" in d and "does not beat it" in d for d in worse["decisions"])
     monkeypatch.delenv("DVC_EXP_NAME")
@@ -118,8 +127,10 @@ def test_an_experiment_takes_challenger_at_most_and_promote_moves_the_champion(t
     argv = ["--params", str(tmp_path / "params.yaml"), "register", "--promote", "--models", str(tmp_path / "r1")]
     assert main(argv) == 0
     out = capsys.readouterr().out
-    assert f"{NAME}: champion -> version 2 (lstm, test_top1 0.7): promoted by gazemimic register --promote " \
-           "(was version 1 (lstm, test_top1 0.5))" in out
+    assert (
+        f"{NAME}: champion -> version 2 (lstm, test_top1 0.7): promoted by gazemimic register --promote "
+        "(was version 1 (lstm, test_top1 0.5))" in out
+    )
     assert aliases() == {"champion": "2", "challenger": "2"}
     after = json.loads((tmp_path / "r1/registry.json").read_text())
     assert after["scenarios"]["scenario2"]["aliases"] == {"champion": "2", "challenger": "2"}
@@ -170,13 +181,21 @@ def _register_project(root: Path, variants) -> Path:
     (a stage that depends on models/registry.json), with lstm (0.50) and transformer (0.40) exported."""
     root.mkdir()
     stages = yaml.safe_load((REPO / "dvc.yaml").read_text())["stages"]
-    dvc_yaml = {"stages": {"register": stages["register"],
-                           "downstream": {"cmd": "cp models/registry.json downstream.json",
-                                          "deps": ["models/registry.json"], "outs": ["downstream.json"]}}}
+    dvc_yaml = {
+        "stages": {
+            "register": stages["register"],
+            "downstream": {
+                "cmd": "cp models/registry.json downstream.json",
+                "deps": ["models/registry.json"],
+                "outs": ["downstream.json"],
+            },
+        }
+    }
     (root / "dvc.yaml").write_text(yaml.safe_dump(dvc_yaml, sort_keys=False))
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
-    (root / "params.yaml").write_text(yaml.safe_dump(with_models({**raw, "scenarios": ["scenario2"]}, ["lstm", "transformer"]),
-                                                     sort_keys=False))
+    (root / "params.yaml").write_text(
+        yaml.safe_dump(with_models({**raw, "scenarios": ["scenario2"]}, ["lstm", "transformer"]), sort_keys=False)
+    )
     shutil.copytree(REPO / "data" / "scenarios", root / "data" / "scenarios")
     (root / "src/gazemimic/export").mkdir(parents=True)
     shutil.copy2(REPO / "src/gazemimic/export/registry.py", root / "src/gazemimic/export/registry.py")
@@ -195,8 +214,12 @@ def test_the_register_stage_follows_the_store_and_experiments_take_challenger_at
     root = _register_project(tmp_path / "project", variants)
     env = {k: v for k, v in venv_env.items() if k not in ("MLFLOW_TRACKING_URI", "DVC_ROOT", *tracking.EXPERIMENT_ENV)}
     env.update(GIT_ENV, DVC_NO_ANALYTICS="1")
-    for cmd in (["git", "init", "-q", "-b", "main"], ["dvc", "init", "-q"], ["git", "add", "-A"],
-                ["git", "commit", "-q", "-m", "baseline"]):
+    for cmd in (
+        ["git", "init", "-q", "-b", "main"],
+        ["dvc", "init", "-q"],
+        ["git", "add", "-A"],
+        ["git", "commit", "-q", "-m", "baseline"],
+    ):
         _run(cmd, root, env)
     head = _run(["git", "rev-parse", "HEAD"], root, env).strip()
     store = root.resolve() / "mlflow.db"
@@ -219,7 +242,10 @@ def test_the_register_stage_follows_the_store_and_experiments_take_challenger_at
     mv = client().get_model_version(NAME, "1")
     onnx_md5 = file_md5(root / "models/scenario2/lstm/model.onnx")
     assert mv.tags["training_run_id"] == "run-of-lstm0" and mv.tags["onnx_md5"] == onnx_md5
-    assert "training run run-of-lstm0" in mv.description and f"git log --all --reverse -S {onnx_md5} -- dvc.lock" in mv.description
+    assert (
+        "training run run-of-lstm0" in mv.description
+        and f"git log --all --reverse -S {onnx_md5} -- dvc.lock" in mv.description
+    )
     run = client().get_run(mv.run_id)
     assert run.data.tags["mlflow.source.git.commit"] == head and run.data.tags["training_run_id"] == "run-of-lstm0"
     assert run.data.tags["kind"] == "register" and run.data.tags["onnx_sha256"] == mv.tags["onnx_sha256"]
@@ -242,7 +268,10 @@ def test_the_register_stage_follows_the_store_and_experiments_take_challenger_at
     # and back: the first store already has them, nothing new is registered, the champion stays
     out = _run(["dvc", "repro"], root, env)
     assert "already registered lstm as version 1" in out and "already registered transformer as version 2" in out
-    assert len(client().search_model_versions(f"name='{NAME}'")) == 2 and aliases() == {"champion": "1", "challenger": "1"}
+    assert len(client().search_model_versions(f"name='{NAME}'")) == 2 and aliases() == {
+        "champion": "1",
+        "challenger": "1",
+    }
 
     # 4. experiments (dvc exp run): a far better model takes challenger only; a worse one moves nothing
     _put(root, variants, "lstm", "lstm2", 0.70, "run-of-lstm2")

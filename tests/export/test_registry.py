@@ -24,7 +24,6 @@ from gazemimic.cli import main
 from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import ModelCard, sha256_file
-
 from tests.conftest import with_models
 
 pytestmark = pytest.mark.filterwarnings("ignore")
@@ -34,10 +33,12 @@ NAME = "gazemimic-scenario2"
 
 @pytest.fixture(scope="module")
 def reg_params(params, repo) -> Params:
-    return params.model_copy(update={
-        "scenarios": ["scenario2"],
-        "data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")}),
-    })
+    return params.model_copy(
+        update={
+            "scenarios": ["scenario2"],
+            "data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")}),
+        }
+    )
 
 
 @pytest.fixture(scope="module")
@@ -46,9 +47,9 @@ def variants(tmp_path_factory, reg_params, repo) -> dict[str, Path]:
     import torch
 
     from gazemimic.data.scenario import load_scenario
+    from gazemimic.export import onnx_model
     from gazemimic.export.stage import run_export
     from gazemimic.models import build_model
-    from gazemimic.export import onnx_model
     from gazemimic.models.checkpoint import Scaler
     from gazemimic.training.train import final_checkpoint
 
@@ -58,7 +59,12 @@ def variants(tmp_path_factory, reg_params, repo) -> dict[str, Path]:
     out = {}
     patch = pytest.MonkeyPatch()
     patch.setattr(onnx_model, "N_RANDOM", 100)  # parity is tested in test_onnx_model; these only need to exist
-    for key, model, seed in (("lstm0", "lstm", 0), ("lstm1", "lstm", 1), ("lstm2", "lstm", 2), ("tr1", "transformer", 1)):
+    for key, model, seed in (
+        ("lstm0", "lstm", 0),
+        ("lstm1", "lstm", 1),
+        ("lstm2", "lstm", 2),
+        ("tr1", "transformer", 1),
+    ):
         torch.manual_seed(seed)
         holder = type("Module", (), {})()
         holder.net = build_model(model, spec.n_classes)
@@ -66,8 +72,16 @@ def variants(tmp_path_factory, reg_params, repo) -> dict[str, Path]:
         scaler = Scaler(rng.uniform(-1, 1, 24).astype(np.float32), rng.uniform(0.5, 2, 24).astype(np.float32))
         d = root / key
         d.mkdir()
-        final_checkpoint(holder, scaler, sc, spec, reg_params, model, {},
-                         {"git_commit": "abc", "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32}).save(d / "model.ckpt")
+        final_checkpoint(
+            holder,
+            scaler,
+            sc,
+            spec,
+            reg_params,
+            model,
+            {},
+            {"git_commit": "abc", "data.frames_md5": "1" * 32, "data.augmented_md5": "2" * 32},
+        ).save(d / "model.ckpt")
         run_export(d / "model.ckpt", None, d, reg_params, exporter="legacy")
         out[key] = d
     patch.undo()
@@ -81,11 +95,20 @@ def build_round(root: Path, models: dict[str, tuple[str, float]], variants: dict
         d.mkdir(parents=True)
         for name in ("model.onnx", "model.json", "parity.json"):
             shutil.copy(variants[key] / name, d / name)
-        (d / "metrics.json").write_text(json.dumps({
-            "test_top1": top1,
-            "protocols": {"time_block": {"test_top1": {"mean": top1, "sd": 0.01}, "ceiling_top1": {"mean": 0.7, "sd": 0.01}},
-                          "participant": {"test_top1": {"mean": top1 - 0.02, "sd": 0.01}}},
-        }))
+        (d / "metrics.json").write_text(
+            json.dumps(
+                {
+                    "test_top1": top1,
+                    "protocols": {
+                        "time_block": {
+                            "test_top1": {"mean": top1, "sd": 0.01},
+                            "ceiling_top1": {"mean": 0.7, "sd": 0.01},
+                        },
+                        "participant": {"test_top1": {"mean": top1 - 0.02, "sd": 0.01}},
+                    },
+                }
+            )
+        )
     return root
 
 
@@ -115,12 +138,16 @@ def promotion_rounds(tmp_path: Path, variants, reg_params: Params, capsys, repo:
     mv = client.get_model_version(NAME, "1")
     assert mv.tags["model"] == "lstm" and mv.tags["onnx_sha256"] == sha(variants, "lstm0")
     assert mv.tags["card_sha256"] == sha256_file(variants["lstm0"] / "model.json")
-    assert float(mv.tags["time_block.test_top1"]) == 0.5 and float(mv.tags["participant.test_top1"]) == pytest.approx(0.48)
+    assert float(mv.tags["time_block.test_top1"]) == 0.5 and float(mv.tags["participant.test_top1"]) == pytest.approx(
+        0.48
+    )
     assert float(mv.tags["promote.test_top1"]) == 0.5 and mv.tags["exporter"] == "legacy"
     assert {"model.json", "parity.json"} <= {a.path for a in client.list_artifacts(mv.run_id)}
 
     # worse (lstm) and better by less than min_gain (transformer): challenger moves, champion stays
-    r2 = run_register(build_round(tmp_path / "r2", {"lstm": ("lstm1", 0.45), "transformer": ("tr1", 0.505)}, variants), reg_params)
+    r2 = run_register(
+        build_round(tmp_path / "r2", {"lstm": ("lstm1", 0.45), "transformer": ("tr1", 0.505)}, variants), reg_params
+    )
     s2 = r2["scenarios"]["scenario2"]
     assert [(v["model"], v["version"]) for v in s2["versions"]] == [("lstm", "2"), ("transformer", "3")]
     assert s2["aliases"] == {"champion": "1", "challenger": "3"} == aliases()
@@ -184,8 +211,6 @@ def test_promotion_and_pull_against_a_server(mlflow_server, tmp_path, monkeypatc
     from mlflow.exceptions import MlflowException
     from mlflow.tracking import MlflowClient
 
-    from gazemimic.export.registry import pull_model
-
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
     try:  # the server lives for the whole session: start this registered model afresh
@@ -196,7 +221,9 @@ def test_promotion_and_pull_against_a_server(mlflow_server, tmp_path, monkeypatc
     assert not (tmp_path / "mlartifacts").exists()  # artifacts went to the server's proxied store
 
     capsys.readouterr()
-    assert main(["pull-model", "--scenario", "scenario2", "--alias", "challenger", "--out", str(tmp_path / "pulled")]) == 0
+    assert (
+        main(["pull-model", "--scenario", "scenario2", "--alias", "challenger", "--out", str(tmp_path / "pulled")]) == 0
+    )
     assert "verified" in capsys.readouterr().out
     assert sha256_file(tmp_path / "pulled/model.onnx") == sha(variants, "lstm2")
 
@@ -216,8 +243,19 @@ def write_manifest(manifests: Path, scenario: str, model: str, model_dir: Path, 
 
     path = manifests / f"{scenario}-{model}.json"
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"scenario": scenario, "model": model, "onnx": name(onnx), "card": name(card),
-                                "onnx_sha256": sha256_file(onnx), "card_sha256": sha256_file(card)}, indent=2))
+    path.write_text(
+        json.dumps(
+            {
+                "scenario": scenario,
+                "model": model,
+                "onnx": name(onnx),
+                "card": name(card),
+                "onnx_sha256": sha256_file(onnx),
+                "card_sha256": sha256_file(card),
+            },
+            indent=2,
+        )
+    )
     return path
 
 
@@ -244,8 +282,11 @@ def test_manifest_check_refuses_stale_missing_and_foreign_exports(tmp_path, vari
     with pytest.raises(GazemimicError, match=r"lstm/model.json: stale: .*export@scenario2-lstm"):
         checked_export(manifests, "scenario2", "lstm")
 
-    with pytest.raises(GazemimicError, match=r"scenario2-pointer.json: no export manifest for scenario2/pointer "
-                                             r"\(run dvc repro export@scenario2-pointer\)"):
+    with pytest.raises(
+        GazemimicError,
+        match=r"scenario2-pointer.json: no export manifest for scenario2/pointer "
+        r"\(run dvc repro export@scenario2-pointer\)",
+    ):
         checked_export(manifests, "scenario2", "pointer")
     foreign = json.loads((manifests / "scenario2-transformer.json").read_text())
     (manifests / "scenario2-lstm.json").write_text(json.dumps(foreign))
@@ -253,7 +294,9 @@ def test_manifest_check_refuses_stale_missing_and_foreign_exports(tmp_path, vari
         checked_export(manifests, "scenario2", "lstm")
     del foreign["card_sha256"]
     (manifests / "scenario2-transformer.json").write_text(json.dumps(foreign))
-    with pytest.raises(GazemimicError, match=r"not an export manifest \(no card_sha256; run dvc repro export@scenario2-transformer\)"):
+    with pytest.raises(
+        GazemimicError, match=r"not an export manifest \(no card_sha256; run dvc repro export@scenario2-transformer\)"
+    ):
         checked_export(manifests, "scenario2", "transformer")
     (manifests / "scenario2-transformer.json").write_text("{not json")
     with pytest.raises(GazemimicError, match="unreadable export manifest"):
@@ -261,7 +304,10 @@ def test_manifest_check_refuses_stale_missing_and_foreign_exports(tmp_path, vari
 
     # paths as the dvc stage writes them: relative to the repository root, where the stage runs
     write_manifest(manifests, "scenario2", "transformer", models / "scenario2" / "transformer", base=tmp_path)
-    assert json.loads((manifests / "scenario2-transformer.json").read_text())["onnx"] == "models/scenario2/transformer/model.onnx"
+    assert (
+        json.loads((manifests / "scenario2-transformer.json").read_text())["onnx"]
+        == "models/scenario2/transformer/model.onnx"
+    )
     monkeypatch.chdir(tmp_path)
     assert checked_export(manifests, "scenario2", "transformer").onnx == Path("models/scenario2/transformer/model.onnx")
     monkeypatch.chdir(models)
@@ -277,13 +323,18 @@ def test_the_export_stage_manifest_passes_the_check(tmp_path, variants):
     if not hasattr(stage, "write_manifest"):
         pytest.skip("gazemimic export has no --manifest yet")
     d = build_round(tmp_path / "models", {"lstm": ("lstm0", 0.5)}, variants) / "scenario2" / "lstm"
-    stage.write_manifest(tmp_path / "exports" / "scenario2-lstm.json", ModelCard.load(d / "model.json"), d / "model.onnx",
-                         d / "model.json")
+    stage.write_manifest(
+        tmp_path / "exports" / "scenario2-lstm.json",
+        ModelCard.load(d / "model.json"),
+        d / "model.onnx",
+        d / "model.json",
+    )
     assert checked_export(tmp_path / "exports", "scenario2", "lstm").onnx == d / "model.onnx"
 
 
-def test_register_with_manifests_takes_params_models_and_refuses_a_stale_one_first(tmp_path, monkeypatch, variants,
-                                                                                   reg_params, capsys, repo):
+def test_register_with_manifests_takes_params_models_and_refuses_a_stale_one_first(
+    tmp_path, monkeypatch, variants, reg_params, capsys, repo
+):
     from mlflow.tracking import MlflowClient
 
     from gazemimic.export.registry import run_register
@@ -306,7 +357,15 @@ def test_register_with_manifests_takes_params_models_and_refuses_a_stale_one_fir
     for name in ("model.onnx", "model.json"):
         shutil.copy(variants["lstm2"] / name, models / "scenario2/transformer" / name)
     capsys.readouterr()
-    argv = ["--params", str(tmp_path / "params.yaml"), "register", "--models", str(models), "--manifests", str(manifests)]
+    argv = [
+        "--params",
+        str(tmp_path / "params.yaml"),
+        "register",
+        "--models",
+        str(models),
+        "--manifests",
+        str(manifests),
+    ]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1, err
@@ -326,7 +385,9 @@ def test_register_with_manifests_takes_params_models_and_refuses_a_stale_one_fir
 
     # params lists one model: only its manifest is read, whatever else lies in the folder
     (manifests / "scenario2-transformer.json").write_text("{stale")
-    out = run_register(models, reg_params.model_copy(update={"models": ["lstm"]}), manifests=manifests)["scenarios"]["scenario2"]
+    out = run_register(models, reg_params.model_copy(update={"models": ["lstm"]}), manifests=manifests)["scenarios"][
+        "scenario2"
+    ]
     assert [(v["model"], v["new"]) for v in out["versions"]] == [("lstm", False)]
     # a model of params without a manifest is an error, not a silent skip
     with pytest.raises(GazemimicError, match=r"scenario2-pointer.json: no export manifest .*export@scenario2-pointer"):
@@ -340,8 +401,12 @@ def test_register_without_manifests_takes_the_exported_models_of_params(tmp_path
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
     models = build_round(tmp_path / "models", {"lstm": ("lstm0", 0.50), "transformer": ("tr1", 0.55)}, variants)
     # a model of params that was never exported is listed as missing; one not in params is left alone
-    out = run_register(models, reg_params.model_copy(update={"models": ["transformer", "pointer"]}))["scenarios"]["scenario2"]
+    out = run_register(models, reg_params.model_copy(update={"models": ["transformer", "pointer"]}))["scenarios"][
+        "scenario2"
+    ]
     assert [v["model"] for v in out["versions"]] == ["transformer"] and out["missing_models"] == ["pointer"]
-    out = run_register(models, reg_params.model_copy(update={"models": ["lstm", "transformer", "pointer"]}))["scenarios"]["scenario2"]
+    out = run_register(models, reg_params.model_copy(update={"models": ["lstm", "transformer", "pointer"]}))[
+        "scenarios"
+    ]["scenario2"]
     assert [v["model"] for v in out["versions"]] == ["lstm", "transformer"] and out["missing_models"] == ["pointer"]
     assert out["aliases"]["challenger"] == out["versions"][1]["version"]  # the transformer: the best of the models

@@ -13,7 +13,6 @@ from gazemimic.data.scene import feature_matrix, scene_state
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import ModelCard
 from gazemimic.runtime.onnx_session import open_session
-
 from tests.conftest import REPO
 
 
@@ -29,8 +28,11 @@ def _scene_windows(name: str) -> np.ndarray:
 
 
 def _params_here(trained_tiny):
-    return trained_tiny["params"].model_copy(update={"data": trained_tiny["params"].data.model_copy(
-        update={"scenarios_dir": str(REPO / "data" / "scenarios")})})
+    return trained_tiny["params"].model_copy(
+        update={
+            "data": trained_tiny["params"].data.model_copy(update={"scenarios_dir": str(REPO / "data" / "scenarios")})
+        }
+    )
 
 
 def test_retarget_to_its_own_room_is_its_own_export(trained_tiny, tmp_path):
@@ -70,20 +72,31 @@ def test_only_a_pointer_can_be_retargeted(trained_tiny, tmp_path):
     from gazemimic.export.retarget import run_retarget
 
     with pytest.raises(GazemimicError, match="pointer"):
-        run_retarget(trained_tiny["models"] / "scenario2" / "lstm" / "model.ckpt",
-                     REPO / "data" / "scenarios" / "scenario1.yaml", tmp_path / "x", _params_here(trained_tiny))
+        run_retarget(
+            trained_tiny["models"] / "scenario2" / "lstm" / "model.ckpt",
+            REPO / "data" / "scenarios" / "scenario1.yaml",
+            tmp_path / "x",
+            _params_here(trained_tiny),
+        )
 
 
 def test_transfer_scores_the_retargeted_model_on_the_other_study(trained_tiny, small_study, tmp_path):
     from gazemimic.evaluation.transfer import run_transfer, run_transfer_report
 
     params = _params_here(trained_tiny)
-    for source, target in (("scenario2", "scenario1"), ("scenario1", "scenario2"),
-                           ("scenario1", "scenario1"), ("scenario2", "scenario2")):
-        summary = run_transfer(trained_tiny["models"] / source / "pointer" / "model.ckpt",
-                               REPO / "data" / "scenarios" / f"{target}.yaml",
-                               small_study / "processed" / target / "frames.parquet",
-                               tmp_path / "transfer" / f"{source}-{target}", params)
+    for source, target in (
+        ("scenario2", "scenario1"),
+        ("scenario1", "scenario2"),
+        ("scenario1", "scenario1"),
+        ("scenario2", "scenario2"),
+    ):
+        summary = run_transfer(
+            trained_tiny["models"] / source / "pointer" / "model.ckpt",
+            REPO / "data" / "scenarios" / f"{target}.yaml",
+            small_study / "processed" / target / "frames.parquet",
+            tmp_path / "transfer" / f"{source}-{target}",
+            params,
+        )
         assert summary["trained_on"] == source and summary["targeted_to"] == target
         assert summary["in_sample"] == (source == target)
         assert 0 <= summary["test_top1"] <= summary["test_top3"] <= 1 and summary["ceiling_top1"] > 0

@@ -12,13 +12,11 @@ from torch import nn
 
 from gazemimic.errors import GazemimicError
 from gazemimic.models import MODEL_NAMES, BiLSTMClassifier, TransformerClassifier, build_model
+from tests.conftest import REPO
 
 WINDOW, FEATURES = 30, 24
 
-
 # small models on 2 shared cores: one thread is faster and keeps the numbers stable
-from tests.conftest import REPO
-
 pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 

@@ -12,7 +12,6 @@ from gazemimic.data.scene import feature_matrix, scene_state
 from gazemimic.evaluation.baselines import heuristic_yaw
 from gazemimic.models import build_model, trainable_params
 from gazemimic.models.pointer import AHEAD, EntityPointer, PointerLayout, retarget_state
-
 from tests.conftest import REPO
 
 WINDOW = 30
@@ -80,7 +79,9 @@ def test_needs_the_layout_and_counts_its_parameters(params):
         build_model("pointer", 7)
     net = build_model("pointer", 7, layout=PointerLayout.from_scenario(_scenario(), _edges(params)))
     # one scorer shared by all entities: only the per-entity residual grows with the number of entities
-    other = build_model("pointer", 6, layout=PointerLayout.from_scenario(_scenario("scenario1"), _edges(params, "scenario1")))
+    other = build_model(
+        "pointer", 6, layout=PointerLayout.from_scenario(_scenario("scenario1"), _edges(params, "scenario1"))
+    )
     assert trainable_params(net) - trainable_params(other) == net.layout.n_entities - other.layout.n_entities
     assert trainable_params(net) < 10_000
 
@@ -101,8 +102,11 @@ def test_permuting_person_slots_with_their_columns_changes_nothing(params):
     perm = list(range(len(feats)))
     for a, b in zip(cols["w1"], cols["m1"]):
         perm[a], perm[b] = b, a
-    swapped = _with(sc, entities=[e.model_dump(by_alias=True) for e in ents],
-                    features=[feats[k].model_dump(by_alias=True) for k in perm])
+    swapped = _with(
+        sc,
+        entities=[e.model_dump(by_alias=True) for e in ents],
+        features=[feats[k].model_dump(by_alias=True) for k in perm],
+    )
     X = _windows(sc, stride=7)
     assert np.array_equal(_windows(swapped, stride=7), X[..., perm])  # the scene really is the permuted one
     other_layout = PointerLayout.from_scenario(swapped, _edges(params))

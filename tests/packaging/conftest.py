@@ -46,25 +46,42 @@ def image_builder():
         pytest.skip(str(exc))
 
 
-def _package(tmp_path_factory, test_models, image_builder, *, extras: str = "runtime", base_image: str | None = None,
-             name: str = "package"):
+def _package(
+    tmp_path_factory,
+    test_models,
+    image_builder,
+    *,
+    extras: str = "runtime",
+    base_image: str | None = None,
+    name: str = "package",
+):
     """`gazemimic package` for real (run_package): image.json's content, plus the runner builder (the image is
     removed again after the session)."""
     import time
 
+    from image_helpers import image_runner
+
     from gazemimic.config import load_params
     from gazemimic.packaging.base_image import LOCAL_BASE
     from gazemimic.packaging.stage import run_package
-    from image_helpers import image_runner
 
     root = tmp_path_factory.mktemp(name)
     lines: list[str] = []
     t0 = time.monotonic()
-    info = run_package(load_params(REPO / "params.yaml"), root / "image", scenario="scenario2", model="lstm",
-                       models_dir=test_models,
-                       base_image=base_image or os.environ.get("GAZEMIMIC_TEST_BASE_IMAGE") or LOCAL_BASE,
-                       base_dir=root / "base", tag_prefix=f"localhost/gazemimic-runtime-test-{os.getpid()}", source=REPO,
-                       builder=image_builder, extras=extras, echo=lines.append)
+    info = run_package(
+        load_params(REPO / "params.yaml"),
+        root / "image",
+        scenario="scenario2",
+        model="lstm",
+        models_dir=test_models,
+        base_image=base_image or os.environ.get("GAZEMIMIC_TEST_BASE_IMAGE") or LOCAL_BASE,
+        base_dir=root / "base",
+        tag_prefix=f"localhost/gazemimic-runtime-test-{os.getpid()}",
+        source=REPO,
+        builder=image_builder,
+        extras=extras,
+        echo=lines.append,
+    )
     info["_seconds"] = time.monotonic() - t0
     info["_lines"] = lines
     info["_out"] = root / "image"
@@ -89,7 +106,13 @@ def packaged_ros2(tmp_path_factory, test_models, image_builder, packaged):
     the builder's store, not made again); built after it, so that both tags are in the store together."""
     from gazemimic.packaging.builders import run
 
-    info = _package(tmp_path_factory, test_models, image_builder, extras="runtime,ros2",
-                    base_image=packaged["base_image"], name="package_ros2")
+    info = _package(
+        tmp_path_factory,
+        test_models,
+        image_builder,
+        extras="runtime,ros2",
+        base_image=packaged["base_image"],
+        name="package_ros2",
+    )
     yield info
     run(image_builder.remove_cmd(info["tag"]), 120)

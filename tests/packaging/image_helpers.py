@@ -16,5 +16,10 @@ def image_runner(builder: Builder, which: Callable[[str], str | None] | None = N
         return builder
     if not which("podman"):
         raise GazemimicError("buildah builds but runs no images: install podman to run them")
-    return Builder("podman", exe=which("podman") or "podman", storage_driver=builder.storage_driver,
-                   runtime=builder.runtime, ulimits=builder.ulimits)
+    return Builder(
+        "podman",
+        exe=which("podman") or "podman",
+        storage_driver=builder.storage_driver,
+        runtime=builder.runtime,
+        ulimits=builder.ulimits,
+    )

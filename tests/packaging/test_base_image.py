@@ -39,8 +39,14 @@ def test_registry_hosts():
 
 def test_debootstrap_recipe():
     argv = bi.debootstrap_cmd(Path("/b/rootfs"), "http://deb.debian.org/debian")
-    assert argv == ["debootstrap", "--variant=minbase", "--include=python3,python3-venv,python3-pip,ca-certificates",
-                    "bookworm", "/b/rootfs", "http://deb.debian.org/debian"]
+    assert argv == [
+        "debootstrap",
+        "--variant=minbase",
+        "--include=python3,python3-venv,python3-pip,ca-certificates",
+        "bookworm",
+        "/b/rootfs",
+        "http://deb.debian.org/debian",
+    ]
     assert bi.tarball_name() == "gazemimic-base-bookworm.tar"
 
 
@@ -64,7 +70,8 @@ def test_debian_mirror_from_apt_sources(tmp_path):
     (apt / "sources.list.d").mkdir(parents=True)
     (apt / "sources.list.d" / "debian.sources").write_text(
         "Types: deb\nURIs: http://mirror.example/debian/\nSuites: bookworm bookworm-updates\nComponents: main\n\n"
-        "Types: deb\nURIs: http://mirror.example/debian-security\nSuites: bookworm-security\nComponents: main\n")
+        "Types: deb\nURIs: http://mirror.example/debian-security\nSuites: bookworm-security\nComponents: main\n"
+    )
     assert bi.debian_mirror(apt) == "http://mirror.example/debian"
     other = tmp_path / "apt2"
     other.mkdir()
@@ -78,16 +85,18 @@ def test_auto_prefers_python_slim_when_a_registry_answers(tmp_path):
     ref, how = bi.resolve_base_image("auto", Builder("podman"), tmp_path, runner=store, answers=lambda r: (True, ""))
     assert ref == bi.DEFAULT_BASE and "answers" in how
     store = Store({bi.DEFAULT_BASE})
-    ref, how = bi.resolve_base_image("auto", Builder("podman"), tmp_path, runner=store,
-                                     answers=lambda r: pytest.fail("no probe needed"))
+    ref, how = bi.resolve_base_image(
+        "auto", Builder("podman"), tmp_path, runner=store, answers=lambda r: pytest.fail("no probe needed")
+    )
     assert ref == bi.DEFAULT_BASE and "store" in how
 
 
 def test_auto_offline_reuses_the_local_base(tmp_path):
     store = Store({bi.LOCAL_BASE})
     lines = []
-    ref, how = bi.resolve_base_image("auto", Builder("podman"), tmp_path, runner=store,
-                                     answers=lambda r: (False, "no DNS"), echo=lines.append)
+    ref, how = bi.resolve_base_image(
+        "auto", Builder("podman"), tmp_path, runner=store, answers=lambda r: (False, "no DNS"), echo=lines.append
+    )
     assert ref == bi.LOCAL_BASE and "no registry (no DNS)" in how
     assert not any(c[1] == "import" for c in store.calls) and any("reused" in ln for ln in lines)
 
@@ -95,18 +104,32 @@ def test_auto_offline_reuses_the_local_base(tmp_path):
 def test_offline_with_a_kept_tarball_imports_without_debootstrap(tmp_path):
     (tmp_path / bi.tarball_name()).write_bytes(b"tar")
     store = Store()
-    ref, _ = bi.resolve_base_image("auto", Builder("podman"), tmp_path, runner=store, answers=lambda r: (False, "offline"),
-                                   echo=lambda s: None)
+    ref, _ = bi.resolve_base_image(
+        "auto", Builder("podman"), tmp_path, runner=store, answers=lambda r: (False, "offline"), echo=lambda s: None
+    )
     assert ref == bi.LOCAL_BASE
     imports = [c for c in store.calls if c[1] == "import"]
-    assert imports == [["podman", "import", "--change", 'CMD ["python3"]', "--change", "ENV LANG=C.UTF-8",
-                        str(tmp_path / bi.tarball_name()), bi.LOCAL_BASE]]
+    assert imports == [
+        [
+            "podman",
+            "import",
+            "--change",
+            'CMD ["python3"]',
+            "--change",
+            "ENV LANG=C.UTF-8",
+            str(tmp_path / bi.tarball_name()),
+            bi.LOCAL_BASE,
+        ]
+    ]
     assert (tmp_path / "base-image.json").is_file()
 
 
 def test_explicit_bases(tmp_path):
     store = Store()
-    assert bi.resolve_base_image("python:3.12-slim", Builder("podman"), tmp_path, runner=store) == ("python:3.12-slim", "params")
+    assert bi.resolve_base_image("python:3.12-slim", Builder("podman"), tmp_path, runner=store) == (
+        "python:3.12-slim",
+        "params",
+    )
     with pytest.raises(GazemimicError, match="never pulled"):
         bi.resolve_base_image("localhost/other:1", Builder("podman"), tmp_path, runner=store)
 

@@ -8,6 +8,7 @@ import tarfile
 from pathlib import Path
 
 import pytest
+from image_helpers import image_runner
 
 from gazemimic.errors import GazemimicError
 from gazemimic.packaging.builders import (
@@ -18,12 +19,14 @@ from gazemimic.packaging.builders import (
     oci_archive_info,
     probe,
 )
-from image_helpers import image_runner
 
 ULIMITS = (("nofile", 20000), ("nproc", 32768))
-SPEC = BuildSpec(context=Path("/ctx"), tag="gazemimic-runtime:0.1.0-scenario2",
-                 build_args={"BASE_IMAGE": "localhost/gazemimic-base:bookworm", "MODEL_SHA256": "ab" * 32},
-                 secrets={"ca_bundle": Path("/etc/ssl/certs/ca-certificates.crt"), "pip_conf": Path("/tmp/s/pip.conf")})
+SPEC = BuildSpec(
+    context=Path("/ctx"),
+    tag="gazemimic-runtime:0.1.0-scenario2",
+    build_args={"BASE_IMAGE": "localhost/gazemimic-base:bookworm", "MODEL_SHA256": "ab" * 32},
+    secrets={"ca_bundle": Path("/etc/ssl/certs/ca-certificates.crt"), "pip_conf": Path("/tmp/s/pip.conf")},
+)
 
 
 def fake_which(installed):
@@ -65,8 +68,14 @@ def test_buildah_build_command_takes_the_runtime_per_command_and_a_storage_drive
     assert argv[:4] == ["buildah", "--storage-driver", "vfs", "build"]
     assert argv[argv.index("--runtime") + 1] == "runc"
     assert argv[argv.index("--network") + 1] == "host"
-    assert b.save_cmd("t:1", Path("/o/x.oci.tar")) == ["buildah", "--storage-driver", "vfs", "push", "t:1",
-                                                        "oci-archive:/o/x.oci.tar:t:1"]
+    assert b.save_cmd("t:1", Path("/o/x.oci.tar")) == [
+        "buildah",
+        "--storage-driver",
+        "vfs",
+        "push",
+        "t:1",
+        "oci-archive:/o/x.oci.tar:t:1",
+    ]
     assert b.inspect_cmd("t:1")[-4:] == ["inspect", "--type", "image", "t:1"]
 
 
@@ -82,10 +91,19 @@ def test_docker_build_uses_buildkit_and_no_podman_options():
 
 def test_save_inspect_import_and_run_commands():
     p = Builder("podman", ulimits=ULIMITS)
-    assert p.save_cmd("t:1", Path("/o/a.tar")) == ["podman", "save", "--format", "oci-archive", "--output", "/o/a.tar", "t:1"]
+    assert p.save_cmd("t:1", Path("/o/a.tar")) == [
+        "podman",
+        "save",
+        "--format",
+        "oci-archive",
+        "--output",
+        "/o/a.tar",
+        "t:1",
+    ]
     assert p.exists_cmd("t:1") == ["podman", "image", "exists", "t:1"]
     assert p.import_cmds(Path("/b.tar"), "localhost/b:1", ['CMD ["python3"]']) == [
-        ["podman", "import", "--change", 'CMD ["python3"]', "/b.tar", "localhost/b:1"]]
+        ["podman", "import", "--change", 'CMD ["python3"]', "/b.tar", "localhost/b:1"]
+    ]
     run = p.run_cmd("t:1", ["--duration", "5"], network="none", volumes=["/h:/out"], env={"NAO_URL": "sim"})
     assert run[:2] == ["podman", "run"] and "nofile=20000:20000" in run
     assert run[-3:] == ["t:1", "--duration", "5"] and run[run.index("--network") + 1] == "none"
@@ -93,7 +111,9 @@ def test_save_inspect_import_and_run_commands():
     assert p.healthcheck_cmd("c") == ["podman", "healthcheck", "run", "c"]
     with pytest.raises(GazemimicError):
         Builder("docker").healthcheck_cmd("c")
-    cmds = Builder("buildah").import_cmds(Path("/b.tar"), "localhost/b:1", ['CMD ["python3"]', "ENV LANG=C.UTF-8"], work="w")
+    cmds = Builder("buildah").import_cmds(
+        Path("/b.tar"), "localhost/b:1", ['CMD ["python3"]', "ENV LANG=C.UTF-8"], work="w"
+    )
     assert cmds[0] == ["buildah", "from", "--name", "w", "scratch"]
     assert ["buildah", "add", "w", "/b.tar", "/"] in cmds
     assert ["buildah", "config", "--env", "LANG=C.UTF-8", "w"] in cmds
@@ -103,16 +123,27 @@ def test_save_inspect_import_and_run_commands():
 
 
 def test_docker_without_a_daemon_falls_through_to_podman():
-    runner = FakeRunner({"/usr/bin/docker version": (1, "", "Cannot connect to the Docker daemon at unix:///var/run/docker.sock. "
-                                                             "Is the docker daemon running?\n")})
+    runner = FakeRunner(
+        {
+            "/usr/bin/docker version": (
+                1,
+                "",
+                "Cannot connect to the Docker daemon at unix:///var/run/docker.sock. Is the docker daemon running?\n",
+            )
+        }
+    )
     b = find_builder(which=fake_which({"docker", "podman", "runc"}), runner=runner, env={})
     assert b.name == "podman" and b.runtime == "runc"
     assert any(c[0].endswith("docker") for c in runner.calls)
 
 
 def test_no_builder_is_one_line_naming_each_one_and_why():
-    runner = FakeRunner({"/usr/bin/docker": (1, "", "Cannot connect to the Docker daemon\n"),
-                         "/usr/bin/podman": (125, "", 'Error: kernel does not support overlay fs: "overlay" is not supported\n')})
+    runner = FakeRunner(
+        {
+            "/usr/bin/docker": (1, "", "Cannot connect to the Docker daemon\n"),
+            "/usr/bin/podman": (125, "", 'Error: kernel does not support overlay fs: "overlay" is not supported\n'),
+        }
+    )
     with pytest.raises(GazemimicError) as exc:
         find_builder(which=fake_which({"docker", "podman"}), runner=runner, env={})
     msg = str(exc.value)
@@ -133,8 +164,11 @@ def test_overlay_failure_retries_with_vfs():
 
 def test_forced_builder_and_overrides():
     runner = FakeRunner({})
-    b = find_builder(which=fake_which({"docker", "podman", "buildah", "runc"}), runner=runner,
-                     env={"GAZEMIMIC_BUILDER": "buildah", "GAZEMIMIC_STORAGE_DRIVER": "overlay", "GAZEMIMIC_OCI_RUNTIME": "crun"})
+    b = find_builder(
+        which=fake_which({"docker", "podman", "buildah", "runc"}),
+        runner=runner,
+        env={"GAZEMIMIC_BUILDER": "buildah", "GAZEMIMIC_STORAGE_DRIVER": "overlay", "GAZEMIMIC_OCI_RUNTIME": "crun"},
+    )
     assert (b.name, b.storage_driver, b.runtime) == ("buildah", "overlay", "crun")
     with pytest.raises(GazemimicError, match="GAZEMIMIC_BUILDER=kaniko"):
         find_builder(which=fake_which({"docker"}), runner=runner, env={"GAZEMIMIC_BUILDER": "kaniko"})
@@ -143,14 +177,31 @@ def test_forced_builder_and_overrides():
 
 
 def test_parse_inspect_of_each_builder():
-    podman = json.dumps([{"Id": "abc", "Size": 318_000_000, "Config": {"User": "10001:10001", "Labels": {"a": "1"}},
-                          "Healthcheck": {"Test": ["CMD-SHELL", "python -m gazemimic.runtime.health x"]}}])
+    podman = json.dumps(
+        [
+            {
+                "Id": "abc",
+                "Size": 318_000_000,
+                "Config": {"User": "10001:10001", "Labels": {"a": "1"}},
+                "Healthcheck": {"Test": ["CMD-SHELL", "python -m gazemimic.runtime.health x"]},
+            }
+        ]
+    )
     got = Builder("podman").parse_inspect(podman)
-    assert got == {"id": "sha256:abc", "size": 318_000_000, "healthcheck": ["CMD-SHELL", "python -m gazemimic.runtime.health x"],
-                   "labels": {"a": "1"}, "user": "10001:10001"}
-    docker = json.dumps([{"Id": "sha256:def", "Size": 5, "Config": {"User": "10001", "Healthcheck": {"Test": ["CMD", "x"]}}}])
+    assert got == {
+        "id": "sha256:abc",
+        "size": 318_000_000,
+        "healthcheck": ["CMD-SHELL", "python -m gazemimic.runtime.health x"],
+        "labels": {"a": "1"},
+        "user": "10001:10001",
+    }
+    docker = json.dumps(
+        [{"Id": "sha256:def", "Size": 5, "Config": {"User": "10001", "Healthcheck": {"Test": ["CMD", "x"]}}}]
+    )
     assert Builder("docker").parse_inspect(docker)["healthcheck"] == ["CMD", "x"]
-    buildah = json.dumps({"FromImageID": "fff", "Docker": {"config": {"User": "10001", "Healthcheck": {"Test": ["CMD", "y"]}}}})
+    buildah = json.dumps(
+        {"FromImageID": "fff", "Docker": {"config": {"User": "10001", "Healthcheck": {"Test": ["CMD", "y"]}}}}
+    )
     got = Builder("buildah").parse_inspect(buildah)
     assert got["id"] == "sha256:fff" and got["size"] is None and got["healthcheck"] == ["CMD", "y"]
 
@@ -168,12 +219,29 @@ def _blob(tar, data: bytes) -> str:
 def test_oci_archive_info(tmp_path):
     path = tmp_path / "a.oci.tar"
     with tarfile.open(path, "w") as tar:
-        config = _blob(tar, json.dumps({"config": {"Labels": {"a": "b"}, "Healthcheck": {"Test": ["CMD", "x"]}}}).encode())
-        manifest = json.dumps({"schemaVersion": 2, "config": {"digest": config, "size": 2},
-                               "layers": [{"digest": "sha256:1", "size": 100}, {"digest": "sha256:2", "size": 23}]}).encode()
+        config = _blob(
+            tar, json.dumps({"config": {"Labels": {"a": "b"}, "Healthcheck": {"Test": ["CMD", "x"]}}}).encode()
+        )
+        manifest = json.dumps(
+            {
+                "schemaVersion": 2,
+                "config": {"digest": config, "size": 2},
+                "layers": [{"digest": "sha256:1", "size": 100}, {"digest": "sha256:2", "size": 23}],
+            }
+        ).encode()
         mdigest = _blob(tar, manifest)
-        index = json.dumps({"schemaVersion": 2, "manifests": [{"mediaType": "application/vnd.oci.image.manifest.v1+json",
-                                                              "digest": mdigest, "size": len(manifest)}]}).encode()
+        index = json.dumps(
+            {
+                "schemaVersion": 2,
+                "manifests": [
+                    {
+                        "mediaType": "application/vnd.oci.image.manifest.v1+json",
+                        "digest": mdigest,
+                        "size": len(manifest),
+                    }
+                ],
+            }
+        ).encode()
         info = tarfile.TarInfo("index.json")
         info.size = len(index)
         tar.addfile(info, io.BytesIO(index))
@@ -200,13 +268,41 @@ def test_pruning_touches_only_our_dangling_images():
 
     p = Builder("podman", storage_driver="overlay")
     assert p.prune_cmds() == [
-        ["podman", "--storage-driver", "overlay", "image", "prune", "--force", "--filter", "label=io.gazemimic.build-stage"],
-        ["podman", "--storage-driver", "overlay", "image", "prune", "--force", "--filter",
-         "label=org.opencontainers.image.title=gazemimic-runtime"]]
+        [
+            "podman",
+            "--storage-driver",
+            "overlay",
+            "image",
+            "prune",
+            "--force",
+            "--filter",
+            "label=io.gazemimic.build-stage",
+        ],
+        [
+            "podman",
+            "--storage-driver",
+            "overlay",
+            "image",
+            "prune",
+            "--force",
+            "--filter",
+            "label=org.opencontainers.image.title=gazemimic-runtime",
+        ],
+    ]
     assert Builder("docker").prune_cmds()[0][:4] == ["docker", "image", "prune", "--force"]
     assert Builder("buildah").prune_cmds() == [], "buildah cannot filter what it prunes: it prunes nothing"
-    runner = FakeRunner({"podman --storage-driver overlay image prune --force --filter label=io.gazemimic.build-stage":
-                         (0, "4f1c2d3e4f5a6b7c\n" + "a" * 64 + "\n", ""),
-                         "podman --storage-driver overlay image prune --force --filter label=org":
-                         (125, "", "Error: image is in use by a container")})
+    runner = FakeRunner(
+        {
+            "podman --storage-driver overlay image prune --force --filter label=io.gazemimic.build-stage": (
+                0,
+                "4f1c2d3e4f5a6b7c\n" + "a" * 64 + "\n",
+                "",
+            ),
+            "podman --storage-driver overlay image prune --force --filter label=org": (
+                125,
+                "",
+                "Error: image is in use by a container",
+            ),
+        }
+    )
     assert prune_dangling(p, runner) == 2, "a failed prune only warns"

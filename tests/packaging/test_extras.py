@@ -14,8 +14,14 @@ import pytest
 from gazemimic.cli import build_parser, main
 from gazemimic.errors import GazemimicError
 from gazemimic.packaging import stage
-from gazemimic.packaging.extras import (DEFAULT_EXTRAS, IMAGE_EXTRAS, LABEL_EXTRAS, extras_arg, parse_extras,
-                                        variant_suffix)
+from gazemimic.packaging.extras import (
+    DEFAULT_EXTRAS,
+    IMAGE_EXTRAS,
+    LABEL_EXTRAS,
+    extras_arg,
+    parse_extras,
+    variant_suffix,
+)
 
 REPO = Path(__file__).resolve().parents[2]
 # pyproject's extras that never go into the runtime image (the training stack, DVC remotes, the Kinect's
@@ -30,12 +36,15 @@ def test_image_extras_are_pyprojects_runtime_side_extras():
     assert DEFAULT_EXTRAS == ("runtime",)
 
 
-@pytest.mark.parametrize(("text", "expected"), [
-    ("runtime", ("runtime",)),
-    ("runtime,ros2", ("runtime", "ros2")),
-    ("ros2,runtime", ("runtime", "ros2")),  # one order, so one tag per variant
-    (" runtime , ros2 ", ("runtime", "ros2")),
-])
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("runtime", ("runtime",)),
+        ("runtime,ros2", ("runtime", "ros2")),
+        ("ros2,runtime", ("runtime", "ros2")),  # one order, so one tag per variant
+        (" runtime , ros2 ", ("runtime", "ros2")),
+    ],
+)
 def test_extras_taken(text, expected):
     assert parse_extras(text) == expected
     assert build_parser().parse_args(["package", "--out", "o", "--extras", text]).extras == expected
@@ -46,17 +55,23 @@ def test_extras_default_is_the_runtime():
     assert parse_extras(["runtime", "ros2"]) == ("runtime", "ros2")
 
 
-@pytest.mark.parametrize(("text", "why"), [
-    ("ros2", "runtime is required"),
-    ("", "without empty names"),
-    ("runtime,", "without empty names"),
-    ("runtime,,ros2", "without empty names"),
-    ("runtime,pipeline", "pipeline: not an extra of the runtime image (its extras: runtime, ros2; runtime required)"),
-    ("runtime,dev,kinect", "dev, kinect: not extras of the runtime image"),
-    ("runtime,ROS2", "ROS2: not an extra"),
-    ("runtime,ros2,ros2", "ros2 given twice"),
-    ("runtime[ros2]", "not an extra"),
-])
+@pytest.mark.parametrize(
+    ("text", "why"),
+    [
+        ("ros2", "runtime is required"),
+        ("", "without empty names"),
+        ("runtime,", "without empty names"),
+        ("runtime,,ros2", "without empty names"),
+        (
+            "runtime,pipeline",
+            "pipeline: not an extra of the runtime image (its extras: runtime, ros2; runtime required)",
+        ),
+        ("runtime,dev,kinect", "dev, kinect: not extras of the runtime image"),
+        ("runtime,ROS2", "ROS2: not an extra"),
+        ("runtime,ros2,ros2", "ros2 given twice"),
+        ("runtime[ros2]", "not an extra"),
+    ],
+)
 def test_bad_extras_are_refused_while_parsing_in_one_line(text, why, capsys):
     with pytest.raises(GazemimicError, match=re.escape(why)):
         parse_extras(text)
@@ -85,7 +100,10 @@ def test_variant_tag_archive_and_build_arg():
     assert extras_arg(ros2) == "runtime,ros2"
     # the default image keeps its tag and archive name (the dvc stage's outs); the variant gets its own
     assert stage.image_tag("gazemimic-runtime", "0.1.0", "scenario2") == "gazemimic-runtime:0.1.0-scenario2"
-    assert stage.image_tag("gazemimic-runtime", "0.1.0", "scenario2", DEFAULT_EXTRAS) == "gazemimic-runtime:0.1.0-scenario2"
+    assert (
+        stage.image_tag("gazemimic-runtime", "0.1.0", "scenario2", DEFAULT_EXTRAS)
+        == "gazemimic-runtime:0.1.0-scenario2"
+    )
     assert stage.image_tag("gazemimic-runtime", "0.1.0", "scenario2", ros2) == "gazemimic-runtime:0.1.0-scenario2-ros2"
     long = stage.image_tag("x", "0.1.0", "s" * 200, ros2)
     assert long.endswith("-ros2") and len(long.split(":", 1)[1]) == 128
@@ -96,7 +114,9 @@ def test_variant_tag_archive_and_build_arg():
         onnx_sha256, scenario, model = "ab" * 32, "scenario2", "lstm"
 
     assert stage.build_args(base_image="b", card=Card, version="0.1.0", commit="")["EXTRAS"] == "runtime"
-    assert stage.build_args(base_image="b", card=Card, version="0.1.0", commit="", extras=ros2)["EXTRAS"] == "runtime,ros2"
+    assert (
+        stage.build_args(base_image="b", card=Card, version="0.1.0", commit="", extras=ros2)["EXTRAS"] == "runtime,ros2"
+    )
 
 
 def test_dockerfile_installs_and_labels_the_extras():
@@ -126,8 +146,17 @@ def test_cli_passes_the_extras_and_refuses_the_default_images_folder(test_models
     import gazemimic.packaging.builders as builders
 
     monkeypatch.setattr(builders.shutil, "which", lambda name: None)
-    base = ["--params", str(REPO / "params.yaml"), "package", "--scenario", "scenario2", "--model", "lstm",
-            "--models", str(test_models)]
+    base = [
+        "--params",
+        str(REPO / "params.yaml"),
+        "package",
+        "--scenario",
+        "scenario2",
+        "--model",
+        "lstm",
+        "--models",
+        str(test_models),
+    ]
     # accepted and validated: the stage gets as far as looking for a builder
     rc = main([*base, "--out", str(tmp_path / "image-ros2"), "--extras", "runtime,ros2"])
     err = capsys.readouterr().err.strip()

@@ -68,12 +68,23 @@ def test_image_json_archive_labels_and_size(packaged):
     runner = packaged["_runner"]
     if info["builder"] in ("podman", "docker"):  # the build stage's image does not pile up build after build
         assert info["pruned_dangling_images"] >= 1
-        left = _run([*runner.base(), "images", "--quiet", "--filter", "dangling=true",
-                     "--filter", "label=io.gazemimic.build-stage"])
+        left = _run(
+            [
+                *runner.base(),
+                "images",
+                "--quiet",
+                "--filter",
+                "dangling=true",
+                "--filter",
+                "label=io.gazemimic.build-stage",
+            ]
+        )
         assert left.returncode == 0 and left.stdout.strip() == "", left.stdout + left.stderr
     assert info["user"] and not info["user"].startswith(("0", "root"))
-    print(f"\nimage {info['tag']}: {info['size_mb']} MB, archive {info['archive_bytes'] / 1e6:.0f} MB, "
-          f"package {info['_seconds']:.0f} s ({info['builder']}, base {info['base_image']})")
+    print(
+        f"\nimage {info['tag']}: {info['size_mb']} MB, archive {info['archive_bytes'] / 1e6:.0f} MB, "
+        f"package {info['_seconds']:.0f} s ({info['builder']}, base {info['base_image']})"
+    )
 
 
 def test_replay_on_the_sim_robot_without_network(packaged, tmp_path):
@@ -81,9 +92,12 @@ def test_replay_on_the_sim_robot_without_network(packaged, tmp_path):
     out.mkdir()
     os.chmod(out, 0o777)  # the image's user (10001) writes the log
     # bare `replay:` is the scenario the model card carries; the other tests name the file it is written to
-    argv = packaged["_runner"].run_cmd(packaged["tag"], ["--perception", "replay:", "--robot", "sim", "--duration", "5",
-                                                        "--log", "/out/run.jsonl"],
-                                       network="none", volumes=[f"{out}:/out"])
+    argv = packaged["_runner"].run_cmd(
+        packaged["tag"],
+        ["--perception", "replay:", "--robot", "sim", "--duration", "5", "--log", "/out/run.jsonl"],
+        network="none",
+        volumes=[f"{out}:/out"],
+    )
     t0 = time.monotonic()
     proc = _run(argv, timeout=120)
     wall = time.monotonic() - t0
@@ -106,8 +120,12 @@ def test_drives_the_standin_naoqi_over_loopback(packaged, tmp_path):
     standin = StandIn(free_port(), tmp_path)
     standin.start()
     try:
-        argv = runner.run_cmd(packaged["tag"], ["--perception", REPLAY, "--duration", "20", "--speed", "5"],
-                              network="host", env={"NAO_URL": f"nao://127.0.0.1:{standin.port}"})
+        argv = runner.run_cmd(
+            packaged["tag"],
+            ["--perception", REPLAY, "--duration", "20", "--speed", "5"],
+            network="host",
+            env={"NAO_URL": f"nao://127.0.0.1:{standin.port}"},
+        )
         proc = _run(argv, timeout=120)
         text = proc.stdout + proc.stderr
         assert proc.returncode == 0, text[-3000:]
@@ -125,9 +143,11 @@ def test_drives_the_standin_naoqi_over_loopback(packaged, tmp_path):
 
 
 def test_runs_as_non_root_without_the_training_stack(packaged):
-    code = ("import importlib.util as u, json, os; print(json.dumps({'uid': os.getuid(), 'found': [m for m in "
-            "('torch', 'lightning', 'mlflow', 'pandas', 'dvc', 'pip') if u.find_spec(m)], "
-            "'needed': [m for m in ('onnxruntime', 'numpy', 'qi', 'yaml', 'pydantic', 'gazemimic') if u.find_spec(m)]}))")
+    code = (
+        "import importlib.util as u, json, os; print(json.dumps({'uid': os.getuid(), 'found': [m for m in "
+        "('torch', 'lightning', 'mlflow', 'pandas', 'dvc', 'pip') if u.find_spec(m)], "
+        "'needed': [m for m in ('onnxruntime', 'numpy', 'qi', 'yaml', 'pydantic', 'gazemimic') if u.find_spec(m)]}))"
+    )
     proc = _run(packaged["_runner"].run_cmd(packaged["tag"], ["-c", code], network="none", entrypoint="python"))
     assert proc.returncode == 0, proc.stderr[-2000:]
     seen = json.loads(proc.stdout.strip().splitlines()[-1])
@@ -146,8 +166,14 @@ def test_entrypoint_defaults_come_from_the_environment(packaged):
 
 def test_healthcheck_passes_while_the_loop_runs(packaged, container):
     runner = packaged["_runner"]
-    argv = runner.run_cmd(packaged["tag"], ["--perception", REPLAY, "--duration", "60"], name=container,
-                          network="none", detach=True, remove=False)
+    argv = runner.run_cmd(
+        packaged["tag"],
+        ["--perception", REPLAY, "--duration", "60"],
+        name=container,
+        network="none",
+        detach=True,
+        remove=False,
+    )
     started = _run(argv, timeout=60)
     assert started.returncode == 0, started.stderr[-2000:]
     health = ["python", "-m", "gazemimic.runtime.health", "/tmp/gazemimic/status.json"]
@@ -174,11 +200,29 @@ def test_dockerignore_lets_only_the_allow_list_into_a_repo_root_context(packaged
     from gazemimic.packaging.builders import BuildSpec, run
 
     repo = tmp_path / "repo"
-    keep = ["Dockerfile", "pyproject.toml", "README.md", "constraints.txt", "src/gazemimic/cli.py",
-            "models/scenario2/lstm/model.onnx", "models/scenario2/lstm/model.json"]
-    drop = [".venv/bin/python", "data/raw/sim/P01.csv", "mlruns/0/meta.yaml", ".dvc/cache/files/md5/ab/cd", "mlflow.db",
-            "models/scenario2/lstm/model.ckpt", "models/registry.json", "models/image/scenario2.oci.tar",
-            "src/gazemimic/__pycache__/cli.cpython-311.pyc", "src/gazemimic.egg-info/PKG-INFO", ".git/HEAD", "notes.txt"]
+    keep = [
+        "Dockerfile",
+        "pyproject.toml",
+        "README.md",
+        "constraints.txt",
+        "src/gazemimic/cli.py",
+        "models/scenario2/lstm/model.onnx",
+        "models/scenario2/lstm/model.json",
+    ]
+    drop = [
+        ".venv/bin/python",
+        "data/raw/sim/P01.csv",
+        "mlruns/0/meta.yaml",
+        ".dvc/cache/files/md5/ab/cd",
+        "mlflow.db",
+        "models/scenario2/lstm/model.ckpt",
+        "models/registry.json",
+        "models/image/scenario2.oci.tar",
+        "src/gazemimic/__pycache__/cli.cpython-311.pyc",
+        "src/gazemimic.egg-info/PKG-INFO",
+        ".git/HEAD",
+        "notes.txt",
+    ]
     for rel in keep + drop:
         (repo / rel).parent.mkdir(parents=True, exist_ok=True)
         (repo / rel).write_text("x")
@@ -192,7 +236,7 @@ def test_dockerignore_lets_only_the_allow_list_into_a_repo_root_context(packaged
         runner = packaged["_runner"]
         listing = _run(runner.run_cmd(tag, ["/ctx", "-type", "f"], network="none", entrypoint="find"))
         assert listing.returncode == 0, listing.stderr
-        got = sorted(line[len("/ctx/"):] for line in listing.stdout.split())
+        got = sorted(line[len("/ctx/") :] for line in listing.stdout.split())
         assert got == sorted(keep + [".dockerignore"]) or got == sorted(keep), got
     finally:
         run(image_builder.remove_cmd(tag), 120)
@@ -228,8 +272,15 @@ def test_the_archive_loads_and_its_label_restores_the_health_check(packaged, tmp
     name = f"gazemimic-archive-{uuid.uuid4().hex[:8]}"
     try:
         health_cmd = packaged["health_cmd_label"]
-        argv = runner.run_cmd(ref, ["--perception", "replay:", "--duration", "60"], name=name, network="none",
-                              detach=True, remove=False, extra=["--health-cmd", health_cmd, "--health-interval", "disable"])
+        argv = runner.run_cmd(
+            ref,
+            ["--perception", "replay:", "--duration", "60"],
+            name=name,
+            network="none",
+            detach=True,
+            remove=False,
+            extra=["--health-cmd", health_cmd, "--health-interval", "disable"],
+        )
         started = _run(argv, timeout=60)
         assert started.returncode == 0, started.stderr[-2000:]
         deadline = time.monotonic() + 30

@@ -58,32 +58,52 @@ def test_variant_tag_label_archive_beside_the_default(packaged, packaged_ros2):
     runner = info["_runner"]
     still = runner.parse_inspect(_run(runner.inspect_cmd(default["tag"])).stdout)
     assert still["id"] == default["image_id"] and still["labels"]["io.gazemimic.extras"] == "runtime"
-    print(f"\nimage {info['tag']}: {info['size_mb']} MB (default {default['size_mb']} MB), "
-          f"build {info['build_seconds']:.0f} s, package {info['_seconds']:.0f} s (default: build "
-          f"{default['build_seconds']:.0f} s, package {default['_seconds']:.0f} s; {info['builder']}, "
-          f"base {info['base_image']})")
+    print(
+        f"\nimage {info['tag']}: {info['size_mb']} MB (default {default['size_mb']} MB), "
+        f"build {info['build_seconds']:.0f} s, package {info['_seconds']:.0f} s (default: build "
+        f"{default['build_seconds']:.0f} s, package {default['_seconds']:.0f} s; {info['builder']}, "
+        f"base {info['base_image']})"
+    )
 
 
 def test_cyclonedds_in_the_variant_only(packaged, packaged_ros2):
     runner = packaged_ros2["_runner"]
-    proc = _run(runner.run_cmd(packaged_ros2["tag"], ["-c", "import cyclonedds, cyclonedds.domain; print('ok')"],
-                               network="none", entrypoint="python"))
+    proc = _run(
+        runner.run_cmd(
+            packaged_ros2["tag"],
+            ["-c", "import cyclonedds, cyclonedds.domain; print('ok')"],
+            network="none",
+            entrypoint="python",
+        )
+    )
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stdout + proc.stderr[-2000:]
-    code = ("import importlib.util as u, json; print(json.dumps({m: bool(u.find_spec(m)) for m in "
-            "('cyclonedds', 'onnxruntime', 'qi', 'torch', 'mlflow', 'pip')}))")
+    code = (
+        "import importlib.util as u, json; print(json.dumps({m: bool(u.find_spec(m)) for m in "
+        "('cyclonedds', 'onnxruntime', 'qi', 'torch', 'mlflow', 'pip')}))"
+    )
     seen = {}
     for name, info in (("default", packaged), ("ros2", packaged_ros2)):
         proc = _run(runner.run_cmd(info["tag"], ["-c", code], network="none", entrypoint="python"))
         assert proc.returncode == 0, proc.stderr[-2000:]
         seen[name] = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert seen["default"] == {"cyclonedds": False, "onnxruntime": True, "qi": True, "torch": False, "mlflow": False,
-                               "pip": False}
+    assert seen["default"] == {
+        "cyclonedds": False,
+        "onnxruntime": True,
+        "qi": True,
+        "torch": False,
+        "mlflow": False,
+        "pip": False,
+    }
     assert seen["ros2"] == {**seen["default"], "cyclonedds": True}
 
 
 def test_the_default_image_names_the_variant_for_ros2(packaged):
-    proc = _run(packaged["_runner"].run_cmd(packaged["tag"], ["--perception", "ros2:", "--robot", "sim", "--duration", "2"],
-                                            network="none"), timeout=60)
+    proc = _run(
+        packaged["_runner"].run_cmd(
+            packaged["tag"], ["--perception", "ros2:", "--robot", "sim", "--duration", "2"], network="none"
+        ),
+        timeout=60,
+    )
     text = proc.stdout + proc.stderr
     assert proc.returncode == 2, text[-3000:]
     assert "--perception ros2: needs Cyclone DDS" in text and "gazemimic[ros2]" in text
@@ -92,9 +112,24 @@ def test_the_default_image_names_the_variant_for_ros2(packaged):
 def test_ros2_perception_on_the_sim_robot_without_network(packaged_ros2, tmp_path):
     out = _out_dir(tmp_path)
     argv = packaged_ros2["_runner"].run_cmd(
-        packaged_ros2["tag"], ["--model", MODEL_IN_IMAGE, "--perception", "ros2:", "--robot", "sim", "--duration", "2",
-                               "--log", "/out/run.jsonl", "--status-file", "/out/status.json"],
-        network="none", volumes=[f"{out}:/out"])
+        packaged_ros2["tag"],
+        [
+            "--model",
+            MODEL_IN_IMAGE,
+            "--perception",
+            "ros2:",
+            "--robot",
+            "sim",
+            "--duration",
+            "2",
+            "--log",
+            "/out/run.jsonl",
+            "--status-file",
+            "/out/status.json",
+        ],
+        network="none",
+        volumes=[f"{out}:/out"],
+    )
     proc = _run(argv, timeout=120)
     text = proc.stdout + proc.stderr
     assert proc.returncode == 0, text[-3000:]
@@ -119,13 +154,36 @@ def test_a_cyclone_peer_in_the_container_gets_the_head_commands(packaged_ros2, t
     for name in ("ros2_run.py", "ros2_peer.py"):
         shutil.copy2(RUNTIME_TESTS / name, scripts / name)
     # ben speaks all along; the robot starts a second or two after the peer and stops before it does
-    script = {"duration_s": 11, "rate_hz": 10, "robot": "joint_angles", "topic": "/joint_angles", "bodies": BODIES,
-              "speaking": [[1.0, 11.0, "ben"]]}
-    (out / "cfg.json").write_text(json.dumps({
-        "out_dir": "/out", "model": MODEL_IN_IMAGE, "backend": "cyclone", "peer_python": "python", "script": script,
-        "perception": "ros2:", "robot": "ros2:", "robot_duration_s": 8, "domain": 17}))
-    argv = packaged_ros2["_runner"].run_cmd(packaged_ros2["tag"], ["/t/ros2_run.py", "/out/cfg.json"], network="none",
-                                            entrypoint="python", volumes=[f"{out}:/out", f"{scripts}:/t:ro"])
+    script = {
+        "duration_s": 11,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": BODIES,
+        "speaking": [[1.0, 11.0, "ben"]],
+    }
+    (out / "cfg.json").write_text(
+        json.dumps(
+            {
+                "out_dir": "/out",
+                "model": MODEL_IN_IMAGE,
+                "backend": "cyclone",
+                "peer_python": "python",
+                "script": script,
+                "perception": "ros2:",
+                "robot": "ros2:",
+                "robot_duration_s": 8,
+                "domain": 17,
+            }
+        )
+    )
+    argv = packaged_ros2["_runner"].run_cmd(
+        packaged_ros2["tag"],
+        ["/t/ros2_run.py", "/out/cfg.json"],
+        network="none",
+        entrypoint="python",
+        volumes=[f"{out}:/out", f"{scripts}:/t:ro"],
+    )
     proc = _run(argv, timeout=150)
     robot_out = (out / "robot.out").read_text() if (out / "robot.out").exists() else ""
     peer_err = (out / "peer.err").read_text() if (out / "peer.err").exists() else ""

@@ -15,8 +15,11 @@ from gazemimic.packaging import stage
 from gazemimic.packaging.builders import Builder, BuildSpec
 from gazemimic.runtime.card import ModelCard
 
-LINEAGE = {"io.gazemimic.registry.model": "gazemimic-scenario2", "io.gazemimic.registry.version": "4",
-           "io.gazemimic.registry.run_id": "reg-run-4"}
+LINEAGE = {
+    "io.gazemimic.registry.model": "gazemimic-scenario2",
+    "io.gazemimic.registry.version": "4",
+    "io.gazemimic.registry.run_id": "reg-run-4",
+}
 
 
 def _with_training_run(models: Path, run_id: str = "train-run-9", commit: str = "c0ffee" * 6 + "abcd") -> Path:
@@ -29,11 +32,29 @@ def _with_training_run(models: Path, run_id: str = "train-run-9", commit: str = 
 
 def _registry(models: Path, onnx: Path, champion: str = "4") -> None:
     sha = json.loads(onnx.with_name("model.json").read_text())["onnx_sha256"]
-    (models / "registry.json").write_text(json.dumps({"tracking_uri": "sqlite:////lab/mlflow.db", "scenarios": {"scenario2": {
-        "registered_model": "gazemimic-scenario2",
-        "versions": [{"version": "4", "model": "lstm", "onnx": str(onnx), "onnx_sha256": sha, "run_id": "reg-run-4",
-                      "training_run_id": "train-run-9"}],
-        "aliases": {"champion": champion, "challenger": "4"}}}}))
+    (models / "registry.json").write_text(
+        json.dumps(
+            {
+                "tracking_uri": "sqlite:////lab/mlflow.db",
+                "scenarios": {
+                    "scenario2": {
+                        "registered_model": "gazemimic-scenario2",
+                        "versions": [
+                            {
+                                "version": "4",
+                                "model": "lstm",
+                                "onnx": str(onnx),
+                                "onnx_sha256": sha,
+                                "run_id": "reg-run-4",
+                                "training_run_id": "train-run-9",
+                            }
+                        ],
+                        "aliases": {"champion": champion, "challenger": "4"},
+                    }
+                },
+            }
+        )
+    )
 
 
 @pytest.mark.parametrize("name", ["docker", "podman", "buildah"])
@@ -53,16 +74,24 @@ def test_the_champion_from_registry_json_names_its_version_run_and_training(test
     _registry(models, onnx)
     choice = stage.select_model(models, "scenario2", "champion", tmp_path, pull=lambda *a: pytest.fail("pulled"))
     assert choice.registry == {"registered_model": "gazemimic-scenario2", "version": "4", "run_id": "reg-run-4"}
-    assert stage.image_labels(choice) == {**LINEAGE, "io.gazemimic.training.run_id": "train-run-9",
-                                          "io.gazemimic.training.git_commit": "c0ffee" * 6 + "abcd"}
+    assert stage.image_labels(choice) == {
+        **LINEAGE,
+        "io.gazemimic.training.run_id": "train-run-9",
+        "io.gazemimic.training.git_commit": "c0ffee" * 6 + "abcd",
+    }
 
     # a model named by folder is labelled as the version too when registry.json lists its sha256
-    assert stage.image_labels(stage.select_model(models, "scenario2", "lstm", tmp_path))[
-        "io.gazemimic.registry.version"] == "4"
+    assert (
+        stage.image_labels(stage.select_model(models, "scenario2", "lstm", tmp_path))["io.gazemimic.registry.version"]
+        == "4"
+    )
     # ... and not when it does not (nothing is made up: the training labels come from the card alone)
     (models / "registry.json").unlink()
     labels = stage.image_labels(stage.select_model(models, "scenario2", "lstm", tmp_path))
-    assert labels == {"io.gazemimic.training.run_id": "train-run-9", "io.gazemimic.training.git_commit": "c0ffee" * 6 + "abcd"}
+    assert labels == {
+        "io.gazemimic.training.run_id": "train-run-9",
+        "io.gazemimic.training.git_commit": "c0ffee" * 6 + "abcd",
+    }
 
 
 def test_a_pulled_champion_takes_its_version_and_run_from_the_pull_record(test_models, tmp_path, monkeypatch):
@@ -74,8 +103,11 @@ def test_a_pulled_champion_takes_its_version_and_run_from_the_pull_record(test_m
         out.mkdir(parents=True)
         for name in ("model.onnx", "model.json"):
             shutil.copy2(onnx.with_name(name), out / name)
-        (out / "pulled.json").write_text(json.dumps({"registered_model": "gazemimic-scenario2", "alias": "champion",
-                                                     "version": "7", "run_id": "reg-run-7"}))
+        (out / "pulled.json").write_text(
+            json.dumps(
+                {"registered_model": "gazemimic-scenario2", "alias": "champion", "version": "7", "run_id": "reg-run-7"}
+            )
+        )
         return out / "model.onnx"
 
     # without registry.json, from the registry itself (CI)
@@ -86,5 +118,8 @@ def test_a_pulled_champion_takes_its_version_and_run_from_the_pull_record(test_m
     # registry.json names a champion whose files are not the local ones: pulled, labelled from the pull
     _registry(models, onnx, champion="7")
     choice = stage.select_model(models, "scenario2", "champion", tmp_path / "w2", pull=pull)
-    assert {k: stage.image_labels(choice)[k] for k in LINEAGE} == {**LINEAGE, "io.gazemimic.registry.version": "7",
-                                                                   "io.gazemimic.registry.run_id": "reg-run-7"}
+    assert {k: stage.image_labels(choice)[k] for k in LINEAGE} == {
+        **LINEAGE,
+        "io.gazemimic.registry.version": "7",
+        "io.gazemimic.registry.run_id": "reg-run-7",
+    }

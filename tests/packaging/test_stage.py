@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from pydantic import ValidationError
 
 from gazemimic.cli import build_parser, main
 from gazemimic.config import PackageParams, load_params
@@ -80,10 +81,19 @@ def test_a_tampered_model_is_refused(test_models, tmp_path):
 
 
 def _registry(models: Path, version: str, sha: str, onnx: str = "") -> None:
-    (models / "registry.json").write_text(json.dumps({"scenarios": {"scenario2": {
-        "registered_model": "gazemimic-scenario2",
-        "versions": [{"version": "1", "model": "lstm", "onnx": onnx, "onnx_sha256": sha}],
-        "aliases": {"champion": version, "challenger": "1"}}}}))
+    (models / "registry.json").write_text(
+        json.dumps(
+            {
+                "scenarios": {
+                    "scenario2": {
+                        "registered_model": "gazemimic-scenario2",
+                        "versions": [{"version": "1", "model": "lstm", "onnx": onnx, "onnx_sha256": sha}],
+                        "aliases": {"champion": version, "challenger": "1"},
+                    }
+                }
+            }
+        )
+    )
 
 
 def test_champion_from_registry_json(test_models, tmp_path, monkeypatch):
@@ -153,14 +163,21 @@ def test_tag_build_args_and_params():
     from gazemimic.packaging.builders import Builder
 
     env = {"HTTPS_PROXY": "http://proxy:3128"}
-    args = stage.build_args(base_image="b", card=Card, version="0.1.0", commit="c0ffee", env=env, builder=Builder("docker"))
-    assert args["MODEL_SHA256"] == "ab" * 32 and args["GIT_COMMIT"] == "c0ffee" and args["HTTPS_PROXY"] == "http://proxy:3128"
-    assert "HTTPS_PROXY" not in stage.build_args(base_image="b", card=Card, version="0.1.0", commit="", env=env,
-                                                 builder=Builder("podman"))
+    args = stage.build_args(
+        base_image="b", card=Card, version="0.1.0", commit="c0ffee", env=env, builder=Builder("docker")
+    )
+    assert (
+        args["MODEL_SHA256"] == "ab" * 32
+        and args["GIT_COMMIT"] == "c0ffee"
+        and args["HTTPS_PROXY"] == "http://proxy:3128"
+    )
+    assert "HTTPS_PROXY" not in stage.build_args(
+        base_image="b", card=Card, version="0.1.0", commit="", env=env, builder=Builder("podman")
+    )
     params = load_params(REPO / "params.yaml")
     assert params.package.base_image == "auto" and params.package.scenario == "scenario2"
     assert PackageParams().model == "champion"
-    with pytest.raises(Exception):
+    with pytest.raises(ValidationError):
         PackageParams(model="../x")
 
 
@@ -176,8 +193,12 @@ def test_cli_subcommands_and_robot_environment_defaults(monkeypatch):
     monkeypatch.setenv("PERCEPTION", "udp://0.0.0.0:5005")
     monkeypatch.setenv("BIND", "0.0.0.0")
     args = build_parser().parse_args(["robot"])
-    assert (args.model, args.robot, args.perception, args.bind) == ("/opt/gazemimic/model/model.onnx", "nao://10.0.0.2:9559",
-                                                                    "udp://0.0.0.0:5005", "0.0.0.0")
+    assert (args.model, args.robot, args.perception, args.bind) == (
+        "/opt/gazemimic/model/model.onnx",
+        "nao://10.0.0.2:9559",
+        "udp://0.0.0.0:5005",
+        "0.0.0.0",
+    )
     args = build_parser().parse_args(["robot", "--robot", "sim"])  # a flag still wins
     assert args.robot == "sim"
 
@@ -186,8 +207,21 @@ def test_no_builder_fails_the_stage_with_one_line(test_models, tmp_path, capsys,
     import gazemimic.packaging.builders as builders
 
     monkeypatch.setattr(builders.shutil, "which", lambda name: None)
-    rc = main(["--params", str(REPO / "params.yaml"), "package", "--scenario", "scenario2", "--model", "lstm",
-               "--models", str(test_models), "--out", str(tmp_path / "image")])
+    rc = main(
+        [
+            "--params",
+            str(REPO / "params.yaml"),
+            "package",
+            "--scenario",
+            "scenario2",
+            "--model",
+            "lstm",
+            "--models",
+            str(test_models),
+            "--out",
+            str(tmp_path / "image"),
+        ]
+    )
     err = capsys.readouterr().err.strip()
     assert rc == 2 and len(err.splitlines()) == 1, err
     assert "no image builder works here" in err
@@ -198,6 +232,7 @@ def test_no_builder_fails_the_stage_with_one_line(test_models, tmp_path, capsys,
 def test_builders_module_reports_like_make_expects(tmp_path):
     """`python -m gazemimic.packaging.builders` (the Makefile's check): rc 1 and the reason without builders."""
     env = {"PATH": str(tmp_path), "HOME": str(tmp_path)}
-    out = subprocess.run([sys.executable, "-m", "gazemimic.packaging.builders"], capture_output=True, text=True, env=env,
-                         timeout=60)
+    out = subprocess.run(
+        [sys.executable, "-m", "gazemimic.packaging.builders"], capture_output=True, text=True, env=env, timeout=60
+    )
     assert out.returncode == 1 and "no image builder works here" in out.stderr

@@ -38,5 +38,3 @@ def standin(tmp_path):
     s.start()
     yield s
     s.kill()
-
-

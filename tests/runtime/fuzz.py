@@ -15,22 +15,34 @@ vec3 = st.lists(coord, min_size=3, max_size=3)
 
 @st.composite
 def bodies(draw, body_id=None):
-    return {"id": body_id if body_id is not None else draw(st.integers(0, 2**63)), "tracked": True,
-            "joints": {j: draw(vec3) for j in JOINTS},
-            "hand_left_state": draw(st.sampled_from(["open", "closed", "lasso", "unknown", "not_tracked"])),
-            "hand_right_state": draw(st.sampled_from(["open", "closed", "lasso", "unknown", "not_tracked"]))}
+    return {
+        "id": body_id if body_id is not None else draw(st.integers(0, 2**63)),
+        "tracked": True,
+        "joints": {j: draw(vec3) for j in JOINTS},
+        "hand_left_state": draw(st.sampled_from(["open", "closed", "lasso", "unknown", "not_tracked"])),
+        "hand_right_state": draw(st.sampled_from(["open", "closed", "lasso", "unknown", "not_tracked"])),
+    }
 
 
 @st.composite
 def valid_messages(draw) -> dict:
     n = draw(st.integers(0, 3))
     ids = draw(st.lists(st.integers(0, 2**63), min_size=n, max_size=n, unique=True))
-    msg = {"v": 1, "t": draw(st.floats(0, 1e6, allow_nan=False)), "bodies": [draw(bodies(i)) for i in ids],
-           "audio": draw(st.none() | st.fixed_dictionaries({"beam_angle_rad": st.floats(-0.87, 0.87),
-                                                            "confidence": st.floats(0, 1)}))}
+    msg = {
+        "v": 1,
+        "t": draw(st.floats(0, 1e6, allow_nan=False)),
+        "bodies": [draw(bodies(i)) for i in ids],
+        "audio": draw(
+            st.none() | st.fixed_dictionaries({"beam_angle_rad": st.floats(-0.87, 0.87), "confidence": st.floats(0, 1)})
+        ),
+    }
     if draw(st.booleans()):
-        msg["objects"] = [{"object": draw(st.sampled_from(["door", "phone", "nothing"])),
-                           "event": draw(st.sampled_from(["open", "ring", "close", "x"]))}]
+        msg["objects"] = [
+            {
+                "object": draw(st.sampled_from(["door", "phone", "nothing"])),
+                "event": draw(st.sampled_from(["open", "ring", "close", "x"])),
+            }
+        ]
     return msg
 
 
@@ -49,9 +61,30 @@ def broken_messages(draw) -> dict:
     if not msg["bodies"]:
         msg["bodies"].append(draw(bodies(1)))
     body = draw(st.sampled_from(msg["bodies"]))
-    kind = draw(st.sampled_from(["drop_top", "version", "t", "nan", "inf", "joint_missing", "joint_type", "joint_len",
-                                 "hand_state", "too_many", "dup_id", "id_type", "tracked_type", "bodies_type",
-                                 "audio_range", "audio_type", "objects_type", "top_type"]))
+    kind = draw(
+        st.sampled_from(
+            [
+                "drop_top",
+                "version",
+                "t",
+                "nan",
+                "inf",
+                "joint_missing",
+                "joint_type",
+                "joint_len",
+                "hand_state",
+                "too_many",
+                "dup_id",
+                "id_type",
+                "tracked_type",
+                "bodies_type",
+                "audio_range",
+                "audio_type",
+                "objects_type",
+                "top_type",
+            ]
+        )
+    )
     if kind == "drop_top":
         del msg[draw(st.sampled_from(["v", "t", "bodies"]))]
     elif kind == "version":
@@ -70,17 +103,26 @@ def broken_messages(draw) -> dict:
         body["joints"][joint] = body["joints"][joint][: draw(st.integers(0, 2))] or [1.0, 2.0, 3.0, 4.0]
     elif kind == "hand_state":
         body[draw(st.sampled_from(["hand_left_state", "hand_right_state"]))] = draw(
-            st.text(max_size=8).filter(lambda s: s not in ("open", "closed", "lasso", "unknown", "not_tracked")) | st.none())
+            st.text(max_size=8).filter(lambda s: s not in ("open", "closed", "lasso", "unknown", "not_tracked"))
+            | st.none()
+        )
     elif kind == "too_many":
         msg["bodies"] = [draw(bodies(i)) for i in range(7, 7 + draw(st.integers(7, 9)))]
     elif kind == "dup_id":
         msg["bodies"].append(copy.deepcopy(body))
     elif kind == "id_type":
-        body["id"] = draw(st.none() | st.booleans() | st.floats() | st.lists(st.integers(), max_size=2) | st.just(-1) | st.just(""))
+        body["id"] = draw(
+            st.none() | st.booleans() | st.floats() | st.lists(st.integers(), max_size=2) | st.just(-1) | st.just("")
+        )
     elif kind == "tracked_type":
         body["tracked"] = draw(st.none() | st.integers() | st.text(max_size=3))
     elif kind == "bodies_type":
-        msg["bodies"] = draw(st.none() | st.integers() | st.text(max_size=3) | st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
+        msg["bodies"] = draw(
+            st.none()
+            | st.integers()
+            | st.text(max_size=3)
+            | st.dictionaries(st.text(max_size=3), st.integers(), max_size=2)
+        )
     elif kind == "audio_range":
         msg["audio"] = {"beam_angle_rad": draw(st.floats(4, 100)), "confidence": 0.5}
     elif kind == "audio_type":
@@ -100,5 +142,7 @@ malformed_packets = (
     broken_messages().map(encode)
     | st.binary(max_size=512)
     | json_values.map(lambda v: json.dumps(v, allow_nan=True).encode())
-    | valid_messages().map(encode).flatmap(lambda b: st.integers(1, max(1, len(b) - 1)).map(lambda n: b[:n]))  # truncated
+    | valid_messages()
+    .map(encode)
+    .flatmap(lambda b: st.integers(1, max(1, len(b) - 1)).map(lambda n: b[:n]))  # truncated
 )

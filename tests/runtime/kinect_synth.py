@@ -32,9 +32,14 @@ def frame_message(frame: KinectFrame) -> dict:
             item["hand_left_state"] = b.hand_left_state
             item["hand_right_state"] = b.hand_right_state
         bodies.append(item)
-    out: dict = {"v": SCHEMA_VERSION, "t": frame.t, "bodies": bodies,
-                 "audio": None if frame.audio is None else {"beam_angle_rad": frame.audio.beam_angle_rad,
-                                                            "confidence": frame.audio.confidence}}
+    out: dict = {
+        "v": SCHEMA_VERSION,
+        "t": frame.t,
+        "bodies": bodies,
+        "audio": None
+        if frame.audio is None
+        else {"beam_angle_rad": frame.audio.beam_angle_rad, "confidence": frame.audio.confidence},
+    }
     if frame.objects:
         out["objects"] = [{"object": o, "event": e} for o, e in frame.objects]
     return out
@@ -45,22 +50,36 @@ def _xz(az_deg: float, dist: float) -> tuple[float, float]:
     return dist * math.sin(a), dist * math.cos(a)
 
 
-def skeleton(az_deg: float, dist: float, *, t: float = 0.0, waving: bool = False, point_to=None,
-             arms_crossed: bool = False, rng: np.random.Generator | None = None, noise_m: float = 0.01) -> dict:
+def skeleton(
+    az_deg: float,
+    dist: float,
+    *,
+    t: float = 0.0,
+    waving: bool = False,
+    point_to=None,
+    arms_crossed: bool = False,
+    rng: np.random.Generator | None = None,
+    noise_m: float = 0.01,
+) -> dict:
     """Joint positions of a person facing the robot."""
     cx, cz = _xz(az_deg, dist)
     a = math.radians(az_deg)
     u = (math.cos(a), -math.sin(a))  # the robot's right, across the line of sight
+
     # facing the robot, the person's left is on the robot's right
     def at(lat: float, y: float, fwd: float = 0.0):
         # fwd: toward the robot
         return [cx + lat * u[0] - fwd * math.sin(a), y, cz + lat * u[1] - fwd * math.cos(a)]
 
     j = {
-        "head": at(0.0, HEAD_Y), "spine_base": at(0.0, HIP_Y),
-        "shoulder_left": at(SHOULDER_HALF, SHOULDER_Y), "shoulder_right": at(-SHOULDER_HALF, SHOULDER_Y),
-        "elbow_left": at(SHOULDER_HALF + 0.04, SHOULDER_Y - 0.27), "elbow_right": at(-SHOULDER_HALF - 0.04, SHOULDER_Y - 0.27),
-        "hand_left": at(SHOULDER_HALF + 0.05, SHOULDER_Y - 0.5, 0.05), "hand_right": at(-SHOULDER_HALF - 0.05, SHOULDER_Y - 0.5, 0.05),
+        "head": at(0.0, HEAD_Y),
+        "spine_base": at(0.0, HIP_Y),
+        "shoulder_left": at(SHOULDER_HALF, SHOULDER_Y),
+        "shoulder_right": at(-SHOULDER_HALF, SHOULDER_Y),
+        "elbow_left": at(SHOULDER_HALF + 0.04, SHOULDER_Y - 0.27),
+        "elbow_right": at(-SHOULDER_HALF - 0.04, SHOULDER_Y - 0.27),
+        "hand_left": at(SHOULDER_HALF + 0.05, SHOULDER_Y - 0.5, 0.05),
+        "hand_right": at(-SHOULDER_HALF - 0.05, SHOULDER_Y - 0.5, 0.05),
     }
     if arms_crossed:
         j["elbow_left"] = at(SHOULDER_HALF, SHOULDER_Y - 0.25, 0.1)
@@ -106,21 +125,38 @@ def render(state: SceneState, fps: float = 30.0, seed: int = 7, noise_m: float =
             code = int(state.action[i, k])
             target = None
             if code == ACTION_CODES["pointing"]:
-                ev = next((e for e in sc.events if e.entity == sc.entities[i].id and e.stimulus == "point"
-                           and e.t - 1e-9 <= t < e.end), None)
+                ev = next(
+                    (
+                        e
+                        for e in sc.events
+                        if e.entity == sc.entities[i].id and e.stimulus == "point" and e.t - 1e-9 <= t < e.end
+                    ),
+                    None,
+                )
                 if ev is not None:
                     target = xz_of[state.index(ev.target)]
-            joints = skeleton(state.azimuth_deg[i, k], state.distance_m[i, k], t=t,
-                              waving=code == ACTION_CODES["waving"], point_to=target,
-                              arms_crossed=code == ACTION_CODES["arms_crossed"], rng=rng, noise_m=noise_m)
+            joints = skeleton(
+                state.azimuth_deg[i, k],
+                state.distance_m[i, k],
+                t=t,
+                waving=code == ACTION_CODES["waving"],
+                point_to=target,
+                arms_crossed=code == ACTION_CODES["arms_crossed"],
+                rng=rng,
+                noise_m=noise_m,
+            )
             bodies.append(Body(1000 + i, True, joints, "open", "open"))
             if state.talking[i, k]:
                 talkers.append(i)
         audio = None
         if talkers:
             audio = Audio(math.radians(state.azimuth_deg[talkers[0], k]), 0.9)
-        events = tuple((sc.entities[i].id, stim) for (ent, stim), mask in state.stimuli.items()
-                       for i in objects if sc.entities[i].id == ent and mask[k])
+        events = tuple(
+            (sc.entities[i].id, stim)
+            for (ent, stim), mask in state.stimuli.items()
+            for i in objects
+            if sc.entities[i].id == ent and mask[k]
+        )
         frames.append(KinectFrame(round(t, 6), tuple(bodies), audio, events))
     return frames
 
@@ -134,6 +170,7 @@ def send(port: int, host: str = "127.0.0.1", fps: float = 30.0, scenario=None) -
 
     from gazemimic.data.scenario import load_scenario
     from gazemimic.data.scene import scene_state
+
     path = scenario or Path(__file__).resolve().parents[2] / "data" / "scenarios" / "scenario2.yaml"
     packets = [json.dumps(frame_message(f)).encode() for f in render(scene_state(load_scenario(path)), fps=fps)]
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:

@@ -161,8 +161,12 @@ class GazemimicStandin:
 
     def getState(self):
         """[head yaw rad, head stiffness, autonomous life state, basic awareness enabled]"""
-        return [self._motion._angles["HeadYaw"], self._motion._stiffness["HeadYaw"], self._life._state,
-                self._awareness._enabled]
+        return [
+            self._motion._angles["HeadYaw"],
+            self._motion._stiffness["HeadYaw"],
+            self._life._state,
+            self._awareness._enabled,
+        ]
 
 
 def main(argv: list[str]) -> int:

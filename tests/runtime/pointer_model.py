@@ -26,9 +26,9 @@ def build(out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, 
 
     from gazemimic.data.scenario import load_scenario
     from gazemimic.export.onnx_model import export_proba_model
+    from gazemimic.models.checkpoint import Scaler
     from gazemimic.models.pointer import EntityPointer, PointerLayout
     from gazemimic.runtime.card import ModelCard, card_path_for, sha256_file
-    from gazemimic.models.checkpoint import Scaler
 
     sc = load_scenario(scenario_path)
     out_dir = Path(out_dir)
@@ -38,15 +38,33 @@ def build(out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, 
     net = EntityPointer(layout, n_features=len(sc.features), window=30).eval()
     with warnings.catch_warnings():  # the legacy exporter's deprecation notices
         warnings.simplefilter("ignore")
-        onnx_path = export_proba_model(net, Scaler.identity(len(sc.features)), out_dir / "model.onnx",
-                                       exporter="legacy", window=30, n_features=len(sc.features))
+        onnx_path = export_proba_model(
+            net,
+            Scaler.identity(len(sc.features)),
+            out_dir / "model.onnx",
+            exporter="legacy",
+            window=30,
+            n_features=len(sc.features),
+        )
     centres = [(a + b) / 2 for a, b in zip(edges, edges[1:])]
     spec = layout.to_dict()
-    card = ModelCard(scenario=sc.name, model="pointer", feature_names=sc.feature_names, window=30,
-                     step_s=sc.step_s, class_edges_deg=[float(e) for e in edges], class_centres_deg=centres,
-                     scenario_spec=sc.model_dump(mode="json", by_alias=True), onnx_sha256=sha256_file(onnx_path),
-                     exporter="legacy", attention_output="attention", attention_names=list(spec["attention"]),
-                     layout=spec, trained_on=sc.name, targeted_to=sc.name)
+    card = ModelCard(
+        scenario=sc.name,
+        model="pointer",
+        feature_names=sc.feature_names,
+        window=30,
+        step_s=sc.step_s,
+        class_edges_deg=[float(e) for e in edges],
+        class_centres_deg=centres,
+        scenario_spec=sc.model_dump(mode="json", by_alias=True),
+        onnx_sha256=sha256_file(onnx_path),
+        exporter="legacy",
+        attention_output="attention",
+        attention_names=list(spec["attention"]),
+        layout=spec,
+        trained_on=sc.name,
+        targeted_to=sc.name,
+    )
     card_path_for(onnx_path).write_text(card.to_json(), encoding="utf-8")
     return onnx_path
 

@@ -24,8 +24,10 @@ HERE = Path(__file__).resolve().parent
 REQUIREMENTS = HERE / "ros2_requirements.txt"
 MSGS = HERE / "ros2_msgs"
 PACKAGES = ("hri_msgs", "tf2_msgs", "naoqi_bridge_msgs")  # in dependency order
-SMOKE = ("import rclpy, std_msgs.msg, sensor_msgs.msg, hri_msgs.msg, tf2_msgs.msg, naoqi_bridge_msgs.msg; "
-         "rclpy.init(); n = rclpy.create_node('gazemimic_env_check'); n.destroy_node(); rclpy.shutdown(); print('ok')")
+SMOKE = (
+    "import rclpy, std_msgs.msg, sensor_msgs.msg, hri_msgs.msg, tf2_msgs.msg, naoqi_bridge_msgs.msg; "
+    "rclpy.init(); n = rclpy.create_node('gazemimic_env_check'); n.destroy_node(); rclpy.shutdown(); print('ok')"
+)
 # where the manylinux wheels were built: their CMake exports name these include dirs
 WHEEL_PY_INCLUDE = "/opt/python/cp311-cp311/include/python3.11"
 WHEEL_NUMPY_INCLUDE = "/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include"
@@ -55,7 +57,9 @@ def _run(cmd: list[str], log: Path, env: dict | None = None, cwd: Path | None = 
         try:
             r = subprocess.run(cmd, stdout=f, stderr=subprocess.STDOUT, env=env, cwd=cwd, timeout=timeout)
         except subprocess.TimeoutExpired:
-            raise EnvError(f"{cmd[0]} {cmd[1] if len(cmd) > 1 else ''} timed out after {timeout:.0f} s (log: {log})") from None
+            raise EnvError(
+                f"{cmd[0]} {cmd[1] if len(cmd) > 1 else ''} timed out after {timeout:.0f} s (log: {log})"
+            ) from None
     if r.returncode != 0:
         tail = log.read_text(errors="replace")[-1500:]
         raise EnvError(f"`{' '.join(cmd[:4])} ...` failed (log: {log}):\n{tail}")
@@ -63,8 +67,12 @@ def _run(cmd: list[str], log: Path, env: dict | None = None, cwd: Path | None = 
 
 def _fix_cmake_exports(venv: Path) -> None:
     py_inc = sysconfig.get_paths()["include"]
-    np_inc = subprocess.run([str(venv / "bin" / "python"), "-c", "import numpy; print(numpy.get_include())"],
-                            capture_output=True, text=True, check=True).stdout.strip()
+    np_inc = subprocess.run(
+        [str(venv / "bin" / "python"), "-c", "import numpy; print(numpy.get_include())"],
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout.strip()
     for f in (venv / "share").rglob("*.cmake"):
         text = f.read_text(errors="replace")
         if "/opt/python/cp311-cp311" in text:
@@ -87,8 +95,22 @@ def build(venv: Path) -> None:
     for pkg in PACKAGES:
         b = venv / "build" / pkg
         shutil.rmtree(b, ignore_errors=True)
-        _run(["cmake", "-S", str(MSGS / pkg), "-B", str(b), f"-DCMAKE_INSTALL_PREFIX={venv}", f"-DCMAKE_PREFIX_PATH={venv}",
-              f"-DPython3_EXECUTABLE={venv / 'bin' / 'python'}", "-DBUILD_TESTING=OFF", "-DCMAKE_BUILD_TYPE=Release"], log, env)
+        _run(
+            [
+                "cmake",
+                "-S",
+                str(MSGS / pkg),
+                "-B",
+                str(b),
+                f"-DCMAKE_INSTALL_PREFIX={venv}",
+                f"-DCMAKE_PREFIX_PATH={venv}",
+                f"-DPython3_EXECUTABLE={venv / 'bin' / 'python'}",
+                "-DBUILD_TESTING=OFF",
+                "-DCMAKE_BUILD_TYPE=Release",
+            ],
+            log,
+            env,
+        )
         _run(["cmake", "--build", str(b), "-j", str(min(4, os.cpu_count() or 1))], log, env)
         _run(["cmake", "--install", str(b)], log, env)
     shutil.rmtree(venv / "build", ignore_errors=True)

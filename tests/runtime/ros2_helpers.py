@@ -14,7 +14,7 @@ import pytest
 
 HERE = Path(__file__).resolve().parent
 REQUIRE = os.environ.get("GAZEMIMIC_ROS2_TESTS", "") == "require"
-NETNS_PREFIX = ["unshare", "-n", "sh", "-c", "ip link set lo up && ip link set lo multicast on && exec \"$@\"", "netns"]
+NETNS_PREFIX = ["unshare", "-n", "sh", "-c", 'ip link set lo up && ip link set lo multicast on && exec "$@"', "netns"]
 
 
 def missing(reason: str):
@@ -29,7 +29,8 @@ def netns_reason() -> str | None:
         return "needs unshare (util-linux) and ip (iproute2) for a private network namespace"
     probe = subprocess.run([*NETNS_PREFIX, "true"], capture_output=True, text=True, timeout=20)
     if probe.returncode != 0:
-        return f"cannot make a private network namespace (unshare -n; root or user namespaces): {probe.stderr.strip()[-200:]}"
+        why = probe.stderr.strip()[-200:]
+        return f"cannot make a private network namespace (unshare -n; root or user namespaces): {why}"
     return None
 
 
@@ -43,18 +44,41 @@ def require_cyclonedds() -> None:
         missing(reason)
 
 
-def round_trip(tmp_path: Path, *, model: Path, backend: str, peer_python: str, script: dict,
-               perception: str = "ros2:", robot: str = "ros2:", robot_duration_s: float | None = None,
-               robot_args: tuple = (), timeout_s: float = 120) -> dict:
+def round_trip(
+    tmp_path: Path,
+    *,
+    model: Path,
+    backend: str,
+    peer_python: str,
+    script: dict,
+    perception: str = "ros2:",
+    robot: str = "ros2:",
+    robot_duration_s: float | None = None,
+    robot_args: tuple = (),
+    timeout_s: float = 120,
+) -> dict:
     """Run ros2_run.py in a fresh network namespace; return its outputs."""
     out = tmp_path / "rt"
     out.mkdir(exist_ok=True)
-    cfg = {"out_dir": str(out), "model": str(model), "backend": backend, "peer_python": peer_python, "script": script,
-           "perception": perception, "robot": robot, "robot_duration_s": robot_duration_s or script["duration_s"] - 1,
-           "robot_args": list(robot_args), "domain": 17}
+    cfg = {
+        "out_dir": str(out),
+        "model": str(model),
+        "backend": backend,
+        "peer_python": peer_python,
+        "script": script,
+        "perception": perception,
+        "robot": robot,
+        "robot_duration_s": robot_duration_s or script["duration_s"] - 1,
+        "robot_args": list(robot_args),
+        "domain": 17,
+    }
     (out / "cfg.json").write_text(json.dumps(cfg))
-    proc = subprocess.run([*NETNS_PREFIX, sys.executable, str(HERE / "ros2_run.py"), str(out / "cfg.json")],
-                          capture_output=True, text=True, timeout=timeout_s)
+    proc = subprocess.run(
+        [*NETNS_PREFIX, sys.executable, str(HERE / "ros2_run.py"), str(out / "cfg.json")],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+    )
     robot_out = (out / "robot.out").read_text() if (out / "robot.out").exists() else ""
     peer_err = (out / "peer.err").read_text() if (out / "peer.err").exists() else ""
     assert proc.returncode == 0, f"{proc.stdout[-2000:]}\n{proc.stderr[-2000:]}\npeer: {peer_err[-2000:]}"
@@ -62,5 +86,10 @@ def round_trip(tmp_path: Path, *, model: Path, backend: str, peer_python: str, s
     assert rcs == {"robot": 0, "peer": 0}, f"{rcs}\nrobot:\n{robot_out[-3000:]}\npeer:\n{peer_err[-3000:]}"
     from rt_helpers import read_log
 
-    return {"log": read_log(out / "run.jsonl"), "peer": json.loads((out / "peer.json").read_text()),
-            "robot_out": robot_out, "peer_err": peer_err, "status": json.loads((out / "status.json").read_text())}
+    return {
+        "log": read_log(out / "run.jsonl"),
+        "peer": json.loads((out / "peer.json").read_text()),
+        "robot_out": robot_out,
+        "peer_err": peer_err,
+        "status": json.loads((out / "status.json").read_text()),
+    }

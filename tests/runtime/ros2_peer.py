@@ -53,7 +53,7 @@ def main() -> int:
                 published += 1
                 flood = script.get("flood")
                 if flood and flood["from"] <= t < flood["to"]:
-                    for i in range(flood["burst"]):
+                    for _ in range(flood["burst"]):
                         peer.publish_scene(t, k, flood=True)
                         flooded += 1
             for msg in peer.received():
@@ -68,8 +68,11 @@ def main() -> int:
                 received.append([time.monotonic() - start, *msg])
             time.sleep(0.02)
     finally:
-        open(out_path, "w").write(json.dumps({"received": received, "backend": backend, "published": published,
-                                               "flooded": flooded, **peer.info()}))
+        open(out_path, "w").write(
+            json.dumps(
+                {"received": received, "backend": backend, "published": published, "flooded": flooded, **peer.info()}
+            )
+        )
         peer.close()
     return 0
 
@@ -90,8 +93,15 @@ def voice_ids(script) -> list[str]:
     """Every voice of the script: one per body (the id-equals-body-id convention), the persons' and
     the speakers'; each gets an is_speaking publisher and is in /humans/voices/tracked."""
     persons = script.get("persons", {}).values()
-    return list(dict.fromkeys([*script["bodies"], *(p["voice"] for p in persons if p.get("voice")),
-                               *(who for _t0, _t1, who in script.get("speaking", []))]))
+    return list(
+        dict.fromkeys(
+            [
+                *script["bodies"],
+                *(p["voice"] for p in persons if p.get("voice")),
+                *(who for _t0, _t1, who in script.get("speaking", [])),
+            ]
+        )
+    )
 
 
 def persons_tracked(script, t) -> list[str]:
@@ -149,8 +159,9 @@ class RclpyPeer:
         self.tf = self.node.create_publisher(TFMessage, "/tf", 100)
         static_qos = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         self.tf_static = self.node.create_publisher(TFMessage, "/tf_static", static_qos)
-        self.speaking = {i: self.node.create_publisher(Bool, f"/humans/voices/{i}/is_speaking", 10)
-                         for i in voice_ids(script)}
+        self.speaking = {
+            i: self.node.create_publisher(Bool, f"/humans/voices/{i}/is_speaking", 10) for i in voice_ids(script)
+        }
         self.persons = self.node.create_publisher(IdsList, "/humans/persons/tracked", 10)
         self.person_ids = []  # kept: a latched value lives as long as its publisher
         for person, field, value in person_ids(script):
@@ -160,17 +171,28 @@ class RclpyPeer:
         self.stimuli = self.node.create_publisher(String, "/gazemimic/stimuli", 10)
         self.inbox: list = []
         if script.get("robot", "joint_angles") == "joint_angles":
-            self.node.create_subscription(JointAnglesWithSpeed, script.get("topic", "/joint_angles"), self._on_angles, 10)
+            self.node.create_subscription(
+                JointAnglesWithSpeed, script.get("topic", "/joint_angles"), self._on_angles, 10
+            )
         else:
             self.node.create_subscription(JointState, script["topic"], self._on_state, 10)
         self.tf_static.publish(TFMessage(transforms=[self._ts(CAMERA[0], CAMERA[1], CAMERA[2])]))
 
     def _on_angles(self, msg):
-        self.inbox.append(["JointAnglesWithSpeed", list(msg.joint_names), [float(a) for a in msg.joint_angles],
-                           float(msg.speed), int(msg.relative)])
+        self.inbox.append(
+            [
+                "JointAnglesWithSpeed",
+                list(msg.joint_names),
+                [float(a) for a in msg.joint_angles],
+                float(msg.speed),
+                int(msg.relative),
+            ]
+        )
 
     def _on_state(self, msg):
-        self.inbox.append(["JointState", list(msg.name), [float(a) for a in msg.position], [float(v) for v in msg.velocity], 0])
+        self.inbox.append(
+            ["JointState", list(msg.name), [float(a) for a in msg.position], [float(v) for v in msg.velocity], 0]
+        )
 
     def _ts(self, parent, child, p):
         ts = self.m["TransformStamped"]()
@@ -184,8 +206,13 @@ class RclpyPeer:
         ids, pos, speaking = scene(self.script, t)
         m = self.m
         self.tracked.publish(m["IdsList"](ids=ids))
-        self.tf.publish(m["TFMessage"](transforms=[self._ts(CAMERA[1], child, p if p else (math.nan,) * 3)
-                                                   for child, p in frames(self.script, pos)]))
+        self.tf.publish(
+            m["TFMessage"](
+                transforms=[
+                    self._ts(CAMERA[1], child, p if p else (math.nan,) * 3) for child, p in frames(self.script, pos)
+                ]
+            )
+        )
         if not flood:
             self.voices.publish(m["IdsList"](ids=voice_ids(self.script)))
             self.persons.publish(m["IdsList"](ids=persons_tracked(self.script, t)))
@@ -207,7 +234,11 @@ class RclpyPeer:
         return out
 
     def info(self):
-        return {"rmw": self.rclpy.get_rmw_implementation_identifier() if hasattr(self.rclpy, "get_rmw_implementation_identifier") else ""}
+        return {
+            "rmw": self.rclpy.get_rmw_implementation_identifier()
+            if hasattr(self.rclpy, "get_rmw_implementation_identifier")
+            else ""
+        }
 
     def close(self):
         self.node.destroy_node()
@@ -226,14 +257,22 @@ class CyclonePeer:
 
         self.script, self.T = script, T
         self.dp = DomainParticipant(int(__import__("os").environ.get("ROS_DOMAIN_ID", "0")))
-        w = lambda name, kind, qos=None: DataWriter(self.dp, Topic(self.dp, dds.ros_topic(name), kind), qos=qos or dds.writer_qos())  # noqa: E731
+
+        def w(name, kind, qos=None):
+            return DataWriter(self.dp, Topic(self.dp, dds.ros_topic(name), kind), qos=qos or dds.writer_qos())
+
         self.tracked = w("/humans/bodies/tracked", T.IdsList)
         self.voices = w("/humans/voices/tracked", T.IdsList)
         self.tf = w("/tf", T.TFMessage)
         from cyclonedds.core import Policy, Qos
         from cyclonedds.util import duration
-        static_qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
-                         Policy.History.KeepLast(1), dds.XCDR1)
+
+        static_qos = Qos(
+            Policy.Reliability.Reliable(duration(seconds=1)),
+            Policy.Durability.TransientLocal,
+            Policy.History.KeepLast(1),
+            dds.XCDR1,
+        )
         self.tf_static = w("/tf_static", T.TFMessage, static_qos)
         self.speaking = {i: w(f"/humans/voices/{i}/is_speaking", T.Bool) for i in voice_ids(script)}
         self.persons = w("/humans/persons/tracked", T.IdsList)
@@ -246,21 +285,28 @@ class CyclonePeer:
         self.off: set = set()
         kind = T.JointAnglesWithSpeed if script.get("robot", "joint_angles") == "joint_angles" else T.JointState
         self.kind = kind
-        self.reader = DataReader(self.dp, Topic(self.dp, dds.ros_topic(script.get("topic", "/joint_angles")), kind),
-                                 qos=dds.writer_qos(100))
+        self.reader = DataReader(
+            self.dp, Topic(self.dp, dds.ros_topic(script.get("topic", "/joint_angles")), kind), qos=dds.writer_qos(100)
+        )
         self.tf_static.write(T.TFMessage([self._ts(CAMERA[0], CAMERA[1], CAMERA[2])]))
 
     def _ts(self, parent, child, p):
         T = self.T
-        return T.TransformStamped(T.Header(T.stamp(time.time()), parent), child,
-                                  T.Transform(T.Vector3(*(float(v) for v in p)), T.Quaternion(0.0, 0.0, 0.0, 1.0)))
+        return T.TransformStamped(
+            T.Header(T.stamp(time.time()), parent),
+            child,
+            T.Transform(T.Vector3(*(float(v) for v in p)), T.Quaternion(0.0, 0.0, 0.0, 1.0)),
+        )
 
     def publish_scene(self, t, k, flood=False):
         T = self.T
         ids, pos, speaking = scene(self.script, t)
         self.tracked.write(T.IdsList(T.Header(T.stamp(time.time()), ""), ids))
-        self.tf.write(T.TFMessage([self._ts(CAMERA[1], child, p if p else (math.nan,) * 3)
-                                   for child, p in frames(self.script, pos)]))
+        self.tf.write(
+            T.TFMessage(
+                [self._ts(CAMERA[1], child, p if p else (math.nan,) * 3) for child, p in frames(self.script, pos)]
+            )
+        )
         if not flood:
             self.voices.write(T.IdsList(T.Header(T.stamp(time.time()), ""), voice_ids(self.script)))
             self.persons.write(T.IdsList(T.Header(T.stamp(time.time()), ""), persons_tracked(self.script, t)))
@@ -275,7 +321,9 @@ class CyclonePeer:
             if not isinstance(m, self.kind):  # InvalidSample: the writer went
                 continue
             if self.kind is self.T.JointAnglesWithSpeed:
-                out.append(["JointAnglesWithSpeed", list(m.joint_names), list(m.joint_angles), float(m.speed), int(m.relative)])
+                out.append(
+                    ["JointAnglesWithSpeed", list(m.joint_names), list(m.joint_angles), float(m.speed), int(m.relative)]
+                )
             else:
                 out.append(["JointState", list(m.name), list(m.position), list(m.velocity), 0])
         return out

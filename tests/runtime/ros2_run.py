@@ -25,18 +25,44 @@ def main() -> int:
     peer_env = dict(env, **cfg.get("peer_env", {}))
     script = out / "script.json"
     script.write_text(json.dumps(cfg["script"]))
-    peer = subprocess.Popen([cfg["peer_python"], str(HERE / "ros2_peer.py"), cfg["backend"], str(script), str(out / "peer.json")],
-                            stdout=subprocess.PIPE, stderr=(out / "peer.err").open("w"), text=True, env=peer_env, cwd=out)
+    peer = subprocess.Popen(
+        [cfg["peer_python"], str(HERE / "ros2_peer.py"), cfg["backend"], str(script), str(out / "peer.json")],
+        stdout=subprocess.PIPE,
+        stderr=(out / "peer.err").open("w"),
+        text=True,
+        env=peer_env,
+        cwd=out,
+    )
     line = peer.stdout.readline()
     if not line.startswith("ready"):
         peer.kill()
         print("peer did not start", file=sys.stderr)
         return 3
-    robot = subprocess.Popen([sys.executable, "-m", "gazemimic.cli", "robot", "--model", cfg["model"],
-                              "--perception", cfg["perception"], "--robot", cfg["robot"],
-                              "--duration", str(cfg["robot_duration_s"]), "--log", str(out / "run.jsonl"),
-                              "--status-file", str(out / "status.json"), *cfg.get("robot_args", [])],
-                             stdout=(out / "robot.out").open("w"), stderr=subprocess.STDOUT, env=env, cwd=out)
+    robot = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "gazemimic.cli",
+            "robot",
+            "--model",
+            cfg["model"],
+            "--perception",
+            cfg["perception"],
+            "--robot",
+            cfg["robot"],
+            "--duration",
+            str(cfg["robot_duration_s"]),
+            "--log",
+            str(out / "run.jsonl"),
+            "--status-file",
+            str(out / "status.json"),
+            *cfg.get("robot_args", []),
+        ],
+        stdout=(out / "robot.out").open("w"),
+        stderr=subprocess.STDOUT,
+        env=env,
+        cwd=out,
+    )
     deadline = time.monotonic() + cfg["script"]["duration_s"] + 40
     rcs = {}
     for name, proc in (("robot", robot), ("peer", peer)):

@@ -35,8 +35,12 @@ class StandIn:
     def start(self, timeout_s: float = 20.0) -> None:
         self.generation += 1
         log = (self.log_dir / f"standin{self.generation}.log").open("w")
-        self.proc = subprocess.Popen([sys.executable, str(HERE / "naoqi_standin.py"), str(self.port)],
-                                     stdout=subprocess.PIPE, stderr=log, text=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, str(HERE / "naoqi_standin.py"), str(self.port)],
+            stdout=subprocess.PIPE,
+            stderr=log,
+            text=True,
+        )
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             line = self.proc.stdout.readline()
@@ -45,7 +49,9 @@ class StandIn:
             if not line and self.proc.poll() is not None:
                 break
         self.kill()
-        raise RuntimeError(f"stand-in NAOqi did not start: {(self.log_dir / f'standin{self.generation}.log').read_text()[-2000:]}")
+        raise RuntimeError(
+            f"stand-in NAOqi did not start: {(self.log_dir / f'standin{self.generation}.log').read_text()[-2000:]}"
+        )
 
     def kill(self) -> None:
         if self.proc is not None and self.proc.poll() is None:
@@ -78,8 +84,19 @@ class StandIn:
 
 
 def robot_cmd(model: Path, perception: str, robot: str, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "gazemimic.cli", "robot", "--model", str(model), "--perception", perception,
-            "--robot", robot, *extra]
+    return [
+        sys.executable,
+        "-m",
+        "gazemimic.cli",
+        "robot",
+        "--model",
+        str(model),
+        "--perception",
+        perception,
+        "--robot",
+        robot,
+        *extra,
+    ]
 
 
 def start_robot(cmd: list[str], cwd: Path) -> subprocess.Popen:

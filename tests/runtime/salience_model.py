@@ -25,8 +25,16 @@ SCENARIO = REPO / "data" / "scenarios" / "scenario2.yaml"
 EDGES_SCENARIO2 = [-90.0, -64.0, -38.0, -13.0, 13.0, 38.0, 64.0, 90.0]
 
 PERSON_WEIGHTS = {"talking": 3.0, "action": 2.0, "pointed_at": 1.5}  # action: code / 6, so pointing 2.0
-STIMULUS_WEIGHTS = {"open": 4.0, "fall": 4.0, "knock": 3.5, "ring": 3.5, "alert": 3.5, "static": 3.2,
-                    "news": 3.2, "close": 2.5}
+STIMULUS_WEIGHTS = {
+    "open": 4.0,
+    "fall": 4.0,
+    "knock": 3.5,
+    "ring": 3.5,
+    "alert": 3.5,
+    "static": 3.2,
+    "news": 3.2,
+    "close": 2.5,
+}
 OBJECT_DEFAULT = 3.0
 AHEAD_SALIENCE = 0.5
 SHARPNESS = 20.0  # softmax temperature: the most salient entity takes (nearly) all
@@ -60,7 +68,14 @@ def build_module(scenario, edges):
     class Salience(nn.Module):
         def __init__(self):
             super().__init__()
-            for name, value in (("w_sal", w_sal), ("b_sal", b_sal), ("w_az", w_az), ("b_az", b_az), ("lo", lo), ("hi", hi)):
+            for name, value in (
+                ("w_sal", w_sal),
+                ("b_sal", b_sal),
+                ("w_az", w_az),
+                ("b_az", b_az),
+                ("lo", lo),
+                ("hi", hi),
+            ):
                 self.register_buffer(name, value)
 
         def forward(self, x):
@@ -85,13 +100,22 @@ def build(out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, 
     out_dir = Path(out_dir)
     with warnings.catch_warnings():  # the legacy exporter's deprecation notices
         warnings.simplefilter("ignore", DeprecationWarning)
-        onnx_path = export_onnx(build_module(sc, edges), out_dir / "model.onnx", exporter=exporter,
-                                window=30, n_features=len(sc.features))
+        onnx_path = export_onnx(
+            build_module(sc, edges), out_dir / "model.onnx", exporter=exporter, window=30, n_features=len(sc.features)
+        )
     centres = [(a + b) / 2 for a, b in zip(edges, edges[1:])]
-    card = ModelCard(scenario=sc.name, model="salience-test", feature_names=sc.feature_names, window=30,
-                     step_s=sc.step_s, class_edges_deg=list(edges), class_centres_deg=centres,
-                     scenario_spec=yaml.safe_load(Path(scenario_path).read_text(encoding="utf-8")),
-                     onnx_sha256=sha256_file(onnx_path), exporter=exporter)
+    card = ModelCard(
+        scenario=sc.name,
+        model="salience-test",
+        feature_names=sc.feature_names,
+        window=30,
+        step_s=sc.step_s,
+        class_edges_deg=list(edges),
+        class_centres_deg=centres,
+        scenario_spec=yaml.safe_load(Path(scenario_path).read_text(encoding="utf-8")),
+        onnx_sha256=sha256_file(onnx_path),
+        exporter=exporter,
+    )
     card_path_for(onnx_path).write_text(card.to_json(), encoding="utf-8")
     return onnx_path
 

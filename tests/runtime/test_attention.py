@@ -12,20 +12,21 @@ import sys
 
 import numpy as np
 import pytest
+from rt_helpers import SCENARIO2
+from test_imports import CODE, HEAVY, ROS2_ONLY
 
 from gazemimic.config import RuntimeParams
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.app import build_loop, run_loop
 from gazemimic.runtime.card import ModelCard, card_path_for, verified_card
 from gazemimic.runtime.loop import UNKNOWN, Decider, attended_entity
-from rt_helpers import SCENARIO2, read_log
-from test_imports import CODE, HEAVY, ROS2_ONLY
 
 ATTENTION_KEYS = {"attended", "attention_p"}
 
 
 def _strict(line: str) -> dict:
     """A JSON line that must not hold NaN or Infinity (json.loads accepts them by default)."""
+
     def bad(token):
         raise ValueError(f"non-standard JSON constant {token}")
 
@@ -51,8 +52,9 @@ class RunCounter:
 
 def _run(model, tmp_path, duration_s=4.0, spoil=None):
     log_path = tmp_path / "run.jsonl"
-    loop = build_loop(model, f"replay:{SCENARIO2}", "sim", RuntimeParams(), duration_s=duration_s, speed=200,
-                      log_path=log_path)
+    loop = build_loop(
+        model, f"replay:{SCENARIO2}", "sim", RuntimeParams(), duration_s=duration_s, speed=200, log_path=log_path
+    )
     counter = RunCounter(loop.decider.session, spoil)
     loop.decider.session = counter
     summary = run_loop(loop)
@@ -65,9 +67,30 @@ def test_robot_cli_logs_the_attended_entity_each_step(pointer_model, tmp_path):
     names = card.attention_names
     assert card.attention_output == "attention" and names[-1] == "ahead"
     log_path = tmp_path / "run.jsonl"
-    proc = subprocess.run([sys.executable, "-m", "gazemimic.cli", "robot", "--model", str(pointer_model),
-                           "--perception", "replay:", "--robot", "sim", "--duration", "3", "--speed", "5",
-                           "--log", str(log_path)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "gazemimic.cli",
+            "robot",
+            "--model",
+            str(pointer_model),
+            "--perception",
+            "replay:",
+            "--robot",
+            "sim",
+            "--duration",
+            "3",
+            "--speed",
+            "5",
+            "--log",
+            str(log_path),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     recs = [_strict(line) for line in log_path.read_text(encoding="utf-8").splitlines()]
     assert len(recs) == 30
@@ -88,8 +111,23 @@ def test_both_outputs_come_from_one_session_run(pointer_model, tmp_path):
     assert summary.decisions == sum(r["state"] == "model" for r in recs) > 0
     assert len(counter.calls) == summary.decisions  # one run per decision, no second run for the attention
     assert all(names == ["proba", "attention"] for names in counter.calls)
-    base = {"step", "t", "wall", "late_ms", "state", "features", "proba", "class", "target_deg", "yaw_deg",
-            "head_yaw_rad", "perception_age_s", "robot_connected", "skipped", "latency_ms"}
+    base = {
+        "step",
+        "t",
+        "wall",
+        "late_ms",
+        "state",
+        "features",
+        "proba",
+        "class",
+        "target_deg",
+        "yaw_deg",
+        "head_yaw_rad",
+        "perception_age_s",
+        "robot_connected",
+        "skipped",
+        "latency_ms",
+    }
     assert all(set(r) == base | ATTENTION_KEYS for r in recs)
 
 
@@ -100,9 +138,11 @@ def test_a_model_without_attention_logs_as_before(salience_model, tmp_path):
     assert all(names == ["proba"] for names in counter.calls)
 
 
-@pytest.mark.parametrize("spoil", [lambda a: np.full_like(a, np.nan),
-                                   lambda a: np.where(np.arange(a.shape[-1]) == 0, np.inf, a).astype(a.dtype)],
-                         ids=["nan", "inf"])
+@pytest.mark.parametrize(
+    "spoil",
+    [lambda a: np.full_like(a, np.nan), lambda a: np.where(np.arange(a.shape[-1]) == 0, np.inf, a).astype(a.dtype)],
+    ids=["nan", "inf"],
+)
 def test_non_finite_attention_is_unknown_and_never_reaches_the_head(pointer_model, tmp_path, spoil):
     (tmp_path / "clean").mkdir()
     _, clean, _ = _run(pointer_model, tmp_path / "clean")
@@ -156,8 +196,19 @@ def test_a_card_that_does_not_match_the_attention_output_is_refused(pointer_mode
 
 
 def test_the_pointer_path_never_imports_the_training_stack(pointer_model, tmp_path):
-    proc = subprocess.run([sys.executable, "-c", f"HEAVY = {HEAVY!r}\nROS2_ONLY = {ROS2_ONLY!r}\n" + CODE, str(pointer_model),
-                           str(SCENARIO2)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            f"HEAVY = {HEAVY!r}\nROS2_ONLY = {ROS2_ONLY!r}\n" + CODE,
+            str(pointer_model),
+            str(SCENARIO2),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     assert result["rcs"] == [0, 0]

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from rt_helpers import REPO, SCENARIO2
 
 from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import feature_matrix, scene_state
@@ -11,7 +12,6 @@ from gazemimic.errors import GazemimicError
 from gazemimic.runtime.features import FeatureBuilder, RingBuffer
 from gazemimic.runtime.perception import ReplaySource
 from gazemimic.runtime.rules import EntityStep
-from rt_helpers import REPO, SCENARIO2
 
 
 @pytest.mark.parametrize("name", ["scenario1", "scenario2"])
@@ -21,9 +21,17 @@ def test_one_step_states_give_the_scene_matrix_rows(name):
     matrix = feature_matrix(state)
     builder = FeatureBuilder(sc)
     for k in range(0, state.n_steps, 7):
-        step = EntityStep(float(state.time_s[k]), state.present[:, k], state.azimuth_deg[:, k], state.distance_m[:, k],
-                          state.action[:, k], state.talking[:, k], state.pointed_at[:, k], state.moving[:, k],
-                          {key: bool(mask[k]) for key, mask in state.stimuli.items()})
+        step = EntityStep(
+            float(state.time_s[k]),
+            state.present[:, k],
+            state.azimuth_deg[:, k],
+            state.distance_m[:, k],
+            state.action[:, k],
+            state.talking[:, k],
+            state.pointed_at[:, k],
+            state.moving[:, k],
+            {key: bool(mask[k]) for key, mask in state.stimuli.items()},
+        )
         row = builder.build(step)
         assert row.dtype == np.float32 and row.shape == (24,)
         np.testing.assert_array_equal(row, matrix[k])

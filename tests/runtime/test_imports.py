@@ -29,12 +29,27 @@ print(json.dumps({"mods": mods, "rcs": rcs, "loaded": [m for m in sys.modules if
 
 
 def test_runtime_and_robot_command_never_import_the_training_stack(salience_model, tmp_path):
-    proc = subprocess.run([sys.executable, "-c", f"HEAVY = {HEAVY!r}\nROS2_ONLY = {ROS2_ONLY!r}\n" + CODE, str(salience_model), str(SCENARIO2)],
-                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            f"HEAVY = {HEAVY!r}\nROS2_ONLY = {ROS2_ONLY!r}\n" + CODE,
+            str(salience_model),
+            str(SCENARIO2),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=tmp_path,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert {"gazemimic.runtime.loop", "gazemimic.runtime.rules", "gazemimic.runtime.robots",
-            "gazemimic.runtime.perception"} <= set(result["mods"])
+    assert {
+        "gazemimic.runtime.loop",
+        "gazemimic.runtime.rules",
+        "gazemimic.runtime.robots",
+        "gazemimic.runtime.perception",
+    } <= set(result["mods"])
     assert result["rcs"] == [0, 0]
     assert result["loaded"] == [], f"the runtime imported {result['loaded']}"
     assert "gazemimic.runtime.ros2" in result["mods"]

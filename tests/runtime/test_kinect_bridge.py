@@ -10,6 +10,7 @@ import sys
 import time
 
 import pytest
+from rt_helpers import SCENARIO2
 
 from gazemimic.cli import main
 from gazemimic.config import RuntimeParams
@@ -18,15 +19,21 @@ from gazemimic.errors import GazemimicError
 from gazemimic.runtime import kinect_bridge as kb
 from gazemimic.runtime import messages
 from gazemimic.runtime.perception import UdpSource
-from rt_helpers import SCENARIO2
 
 NAN = float("nan")
 
 
 def body(body_id=72057594037928001, tracked=True, head=(0.5, 0.3, 2.0), **over):
-    joints = {"head": head, "spine_base": (0.5, -0.4, 2.1), "shoulder_left": (0.7, 0.1, 2.0),
-              "shoulder_right": (0.3, 0.1, 2.0), "elbow_left": (0.8, -0.1, 2.0), "elbow_right": (0.2, -0.1, 2.0),
-              "hand_left": (0.85, -0.3, 1.9), "hand_right": (0.15, -0.3, 1.9)}
+    joints = {
+        "head": head,
+        "spine_base": (0.5, -0.4, 2.1),
+        "shoulder_left": (0.7, 0.1, 2.0),
+        "shoulder_right": (0.3, 0.1, 2.0),
+        "elbow_left": (0.8, -0.1, 2.0),
+        "elbow_right": (0.2, -0.1, 2.0),
+        "hand_left": (0.85, -0.3, 1.9),
+        "hand_right": (0.15, -0.3, 1.9),
+    }
     joints.update(over.pop("joints", {}))
     return {"id": body_id, "tracked": tracked, "joints": joints, "hand_left_state": 2, "hand_right_state": 3, **over}
 
@@ -53,10 +60,21 @@ def test_coordinates_round_to_millimetres_and_zero_is_not_negative():
     assert head == [0.0, 1.235, 2.988] and math.copysign(1.0, head[0]) == 1.0
 
 
-@pytest.mark.parametrize(("state", "name"), [
-    (0, "unknown"), (1, "not_tracked"), (2, "open"), (3, "closed"), (4, "lasso"), (7, "unknown"),
-    ("HandState_Lasso", "lasso"), ("HandState_NotTracked", "not_tracked"), ("open", "open"), (None, "unknown"),
-])
+@pytest.mark.parametrize(
+    ("state", "name"),
+    [
+        (0, "unknown"),
+        (1, "not_tracked"),
+        (2, "open"),
+        (3, "closed"),
+        (4, "lasso"),
+        (7, "unknown"),
+        ("HandState_Lasso", "lasso"),
+        ("HandState_NotTracked", "not_tracked"),
+        ("open", "open"),
+        (None, "unknown"),
+    ],
+)
 def test_hand_states(state, name):
     assert kb.hand_state(state) == name
 
@@ -82,8 +100,13 @@ def test_joints_by_jointtype_value_and_extra_joints_ignored():
 
 
 def test_duplicate_ids_and_empty_object_names():
-    m = kb.frame_to_message(0.0, [body(1), body(1, head=(0, 0, 3.0))], None, None,
-                            [{"object": "", "event": "open"}, {"object": "door"}, {"object": "door", "event": "open"}])
+    m = kb.frame_to_message(
+        0.0,
+        [body(1), body(1, head=(0, 0, 3.0))],
+        None,
+        None,
+        [{"object": "", "event": "open"}, {"object": "door"}, {"object": "door", "event": "open"}],
+    )
     assert [b["joints"]["head"][2] for b in m["bodies"]] == [2.0]
     assert m["objects"] == [{"object": "door", "event": "open"}]
 
@@ -105,8 +128,13 @@ def test_size_bound():
     data = kb.encode(m)
     assert len(data) < kb.MAX_MESSAGE_BYTES < 64 * 1024
     # worst case by construction: 6 bodies with long ids and coordinates, every object at full length
-    worst = kb.frame_to_message(1e15, [body(2**64 - 1 - i, head=(-123456.789, -123456.789, i)) for i in range(6)],
-                                -0.123456, 0.123456, [{"object": "ü" * 99, "event": "ü" * 99}] * 99)
+    worst = kb.frame_to_message(
+        1e15,
+        [body(2**64 - 1 - i, head=(-123456.789, -123456.789, i)) for i in range(6)],
+        -0.123456,
+        0.123456,
+        [{"object": "ü" * 99, "event": "ü" * 99}] * 99,
+    )
     assert len(kb.encode(worst)) < kb.MAX_MESSAGE_BYTES
     with pytest.raises(ValueError, match="exceeds"):
         kb.encode({**m, "objects": [{"object": "x" * 70_000, "event": ""}]})
@@ -117,7 +145,9 @@ def test_size_bound():
 
 
 def test_json_round_trip():
-    m = kb.frame_to_message(3.25, [body(), body(5, head=(-1.0, 0.2, 3.0))], 0.5, 0.25, [{"object": "phone", "event": "ring"}])
+    m = kb.frame_to_message(
+        3.25, [body(), body(5, head=(-1.0, 0.2, 3.0))], 0.5, 0.25, [{"object": "phone", "event": "ring"}]
+    )
     data = kb.encode(m)
     assert isinstance(data, bytes) and b" " not in data  # compact
     assert json.loads(data.decode("utf-8")) == m
@@ -129,7 +159,11 @@ def test_json_round_trip():
 
 def test_the_bridge_speaks_the_receivers_vocabulary():
     assert (kb.SCHEMA_VERSION, kb.MAX_MESSAGE_BYTES, kb.MAX_BODIES, kb.MAX_NAME_CHARS) == (
-        messages.SCHEMA_VERSION, messages.MAX_MESSAGE_BYTES, messages.MAX_BODIES, messages.MAX_NAME_CHARS)
+        messages.SCHEMA_VERSION,
+        messages.MAX_MESSAGE_BYTES,
+        messages.MAX_BODIES,
+        messages.MAX_NAME_CHARS,
+    )
     assert tuple(kb.JOINTS) == messages.JOINTS  # the wire's joint names, in its order
     assert set(kb.HAND_STATES.values()) == set(messages.HAND_STATES)
     assert kb.MAX_OBJECTS <= messages.MAX_OBJECT_EVENTS
@@ -177,8 +211,9 @@ def test_send_loop_over_udp_loopback():
     assert got[0]["audio"]["beam_angle_rad"] == -0.1
 
 
-@pytest.mark.parametrize("url", ["tcp://robot:5005", "udp://robot", "udp://:5005", "robot:5005", "udp://robot:99999",
-                                 "udp://robot:0"])
+@pytest.mark.parametrize(
+    "url", ["tcp://robot:5005", "udp://robot", "udp://:5005", "robot:5005", "udp://robot:99999", "udp://robot:0"]
+)
 def test_bad_urls(url):
     with pytest.raises(GazemimicError, match="udp://HOST:PORT"):
         kb.send_loop(url, [])
@@ -193,9 +228,12 @@ def test_without_pykinect2_the_cli_says_how_to_install(capsys, monkeypatch):
 
 
 def test_importing_the_bridge_pulls_in_no_training_stack():
-    code = ("import sys, gazemimic.runtime.kinect_bridge\n"
-            "bad = sorted(m for m in ('torch', 'pandas', 'mlflow', 'lightning', 'pykinect2', 'comtypes') if m in sys.modules)\n"
-            "print(','.join(bad))")
+    code = (
+        "import sys, gazemimic.runtime.kinect_bridge\n"
+        "bad = sorted(m for m in ('torch', 'pandas', 'mlflow', 'lightning', 'pykinect2', 'comtypes') if m in "
+        "sys.modules)\n"
+        "print(','.join(bad))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True)
     assert out.stdout.strip() == ""
 
@@ -204,11 +242,21 @@ def test_the_robot_side_parser_accepts_every_message():
     """The receiver (gazemimic.runtime.messages, a colleague's module) must take what the bridge sends."""
     messages = pytest.importorskip("gazemimic.runtime.messages")
     frames = [
-        kb.frame_to_message(1.5, [body(1), body(2, joints={"hand_left": (NAN, NAN, NAN)}), body(3, tracked=False)],
-                            0.31, 0.82, [{"object": "door", "event": "open"}]),
+        kb.frame_to_message(
+            1.5,
+            [body(1), body(2, joints={"hand_left": (NAN, NAN, NAN)}), body(3, tracked=False)],
+            0.31,
+            0.82,
+            [{"object": "door", "event": "open"}],
+        ),
         kb.frame_to_message(0.0, [], None, None),
-        kb.frame_to_message(2.0, [body(i, head=(0.0, 0.0, 1.0 + i)) for i in range(9)], -0.87, 1.0,
-                            [{"object": "o" * 99, "event": "e"}] * 40),
+        kb.frame_to_message(
+            2.0,
+            [body(i, head=(0.0, 0.0, 1.0 + i)) for i in range(9)],
+            -0.87,
+            1.0,
+            [{"object": "o" * 99, "event": "e"}] * 40,
+        ),
     ]
     for m in frames:
         parsed = messages.parse_message(kb.encode(m))

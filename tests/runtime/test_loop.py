@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+from rt_helpers import SCENARIO2, read_log
 
 from gazemimic.cli import main
 from gazemimic.config import RuntimeParams
@@ -17,7 +18,6 @@ from gazemimic.runtime import health
 from gazemimic.runtime.app import build_loop, load_runtime_params, run_loop
 from gazemimic.runtime.card import verified_card
 from gazemimic.runtime.loop import Decider
-from rt_helpers import SCENARIO2, read_log
 
 DOOR_OPEN = 16  # scenario 2's door_open column
 
@@ -46,8 +46,17 @@ class FakePerception:
 
 
 def loop_with(model, tmp_path, perception, duration_s, **kw):
-    loop = build_loop(model, f"replay:{SCENARIO2}", "sim", RuntimeParams(), duration_s=duration_s, speed=200,
-                      log_path=tmp_path / "run.jsonl", status_path=tmp_path / "status.json", **kw)
+    loop = build_loop(
+        model,
+        f"replay:{SCENARIO2}",
+        "sim",
+        RuntimeParams(),
+        duration_s=duration_s,
+        speed=200,
+        log_path=tmp_path / "run.jsonl",
+        status_path=tmp_path / "status.json",
+        **kw,
+    )
     loop.perception = perception
     return loop
 
@@ -77,8 +86,22 @@ def test_rest_then_decide_then_hold_then_ease_back_ahead(salience_model, tmp_pat
     yaws = [r["yaw_deg"] for r in recs]
     assert max(abs(b - a) for a, b in zip(yaws, yaws[1:])) <= p.max_speed_deg_s * 0.1 + 1e-6
     rec = recs[40]
-    assert set(rec) >= {"step", "t", "wall", "state", "features", "proba", "class", "target_deg", "yaw_deg",
-                        "head_yaw_rad", "perception_age_s", "robot_connected", "skipped", "latency_ms"}
+    assert set(rec) >= {
+        "step",
+        "t",
+        "wall",
+        "state",
+        "features",
+        "proba",
+        "class",
+        "target_deg",
+        "yaw_deg",
+        "head_yaw_rad",
+        "perception_age_s",
+        "robot_connected",
+        "skipped",
+        "latency_ms",
+    }
     assert set(rec["latency_ms"]) == {"perception", "features", "onnx", "command", "decision"}
     assert len(rec["features"]) == 24 and len(rec["proba"]) == 7 and abs(sum(rec["proba"]) - 1) < 1e-3
     assert loop.robot.trajectory[40][1] == pytest.approx(rec["head_yaw_rad"], abs=1e-6)
@@ -103,15 +126,21 @@ def test_a_model_that_does_not_match_its_card_is_refused(salience_model, tmp_pat
     (copy / "model.onnx").write_bytes(bytes(data))
     with pytest.raises(GazemimicError, match="does not match its model card"):
         build_loop(copy / "model.onnx", f"replay:{SCENARIO2}", "sim", RuntimeParams())
-    assert main(["robot", "--model", str(copy / "model.onnx"), "--perception", f"replay:{SCENARIO2}", "--robot", "sim"]) == 2
+    assert (
+        main(["robot", "--model", str(copy / "model.onnx"), "--perception", f"replay:{SCENARIO2}", "--robot", "sim"])
+        == 2
+    )
 
 
-@pytest.mark.parametrize("perception, robot, message", [
-    ("kinect", "sim", "expected replay:"),
-    ("udp://10.0.0.5:5005", "sim", "--bind"),
-    ("replay:" + str(SCENARIO2), "pepper://x", "expected sim, nao://HOST:PORT or ros2:"),
-    ("replay:" + str(SCENARIO2), "nao://host:port", "port must be a number"),
-])
+@pytest.mark.parametrize(
+    "perception, robot, message",
+    [
+        ("kinect", "sim", "expected replay:"),
+        ("udp://10.0.0.5:5005", "sim", "--bind"),
+        ("replay:" + str(SCENARIO2), "pepper://x", "expected sim, nao://HOST:PORT or ros2:"),
+        ("replay:" + str(SCENARIO2), "nao://host:port", "port must be a number"),
+    ],
+)
 def test_bad_targets_are_one_line_errors(salience_model, perception, robot, message, capsys):
     assert main(["robot", "--model", str(salience_model), "--perception", perception, "--robot", robot]) == 2
     assert message in capsys.readouterr().err
@@ -119,9 +148,31 @@ def test_bad_targets_are_one_line_errors(salience_model, perception, robot, mess
 
 def test_cli_replay_with_sim_and_status(salience_model, tmp_path):
     status = tmp_path / "status.json"
-    rc = main(["--params", str(tmp_path / "absent.yaml"), "robot", "--model", str(salience_model),
-               "--perception", f"replay:{SCENARIO2}", "--robot", "sim", "--duration", "4", "--speed", "40",
-               "--top-k", "2", "--max-speed", "90", "--log", str(tmp_path / "run.jsonl"), "--status-file", str(status)])
+    rc = main(
+        [
+            "--params",
+            str(tmp_path / "absent.yaml"),
+            "robot",
+            "--model",
+            str(salience_model),
+            "--perception",
+            f"replay:{SCENARIO2}",
+            "--robot",
+            "sim",
+            "--duration",
+            "4",
+            "--speed",
+            "40",
+            "--top-k",
+            "2",
+            "--max-speed",
+            "90",
+            "--log",
+            str(tmp_path / "run.jsonl"),
+            "--status-file",
+            str(status),
+        ]
+    )
     assert rc == 0
     recs = read_log(tmp_path / "run.jsonl")
     assert len(recs) == 40
@@ -135,8 +186,18 @@ def test_cli_replay_with_sim_and_status(salience_model, tmp_path):
 def test_health_check(tmp_path, capsys):
     status = tmp_path / "status.json"
     assert health.main([str(status)]) == 1
-    status.write_text(json.dumps({"step": 5, "wall_time": time.time(), "stopped": False, "state": "model",
-                                  "robot": "nao", "robot_connected": False}))
+    status.write_text(
+        json.dumps(
+            {
+                "step": 5,
+                "wall_time": time.time(),
+                "stopped": False,
+                "state": "model",
+                "robot": "nao",
+                "robot_connected": False,
+            }
+        )
+    )
     assert health.main([str(status)]) == 0
     assert health.main([str(status), "--require-robot"]) == 1
     status.write_text(json.dumps({"step": 5, "wall_time": time.time() - 10, "stopped": False}))
@@ -170,9 +231,28 @@ def test_bare_replay_replays_the_scenario_the_card_carries(salience_model, tmp_p
     logs = {}
     for name, spec in (("bare", "replay:"), ("file", f"replay:{SCENARIO2}")):
         logs[name] = tmp_path / f"{name}.jsonl"
-        assert main(["--params", str(tmp_path / "absent.yaml"), "robot", "--model", str(salience_model),
-                     "--perception", spec, "--robot", "sim", "--duration", "5", "--speed", "40",
-                     "--log", str(logs[name])]) == 0
+        assert (
+            main(
+                [
+                    "--params",
+                    str(tmp_path / "absent.yaml"),
+                    "robot",
+                    "--model",
+                    str(salience_model),
+                    "--perception",
+                    spec,
+                    "--robot",
+                    "sim",
+                    "--duration",
+                    "5",
+                    "--speed",
+                    "40",
+                    "--log",
+                    str(logs[name]),
+                ]
+            )
+            == 0
+        )
     bare, file = read_log(logs["bare"]), read_log(logs["file"])
     assert len(bare) == len(file) == 50
     assert [r["features"] for r in bare] == [r["features"] for r in file]
@@ -184,8 +264,26 @@ def test_unpaced_replay_scores_the_same_as_real_time(salience_model, tmp_path):
     from gazemimic.analysis.responses import robot_records
 
     log = tmp_path / "paced.jsonl"
-    assert main(["--params", str(tmp_path / "absent.yaml"), "robot", "--model", str(salience_model),
-                 "--perception", f"replay:{SCENARIO2}", "--robot", "sim", "--speed", "40", "--log", str(log)]) == 0
+    assert (
+        main(
+            [
+                "--params",
+                str(tmp_path / "absent.yaml"),
+                "robot",
+                "--model",
+                str(salience_model),
+                "--perception",
+                f"replay:{SCENARIO2}",
+                "--robot",
+                "sim",
+                "--speed",
+                "40",
+                "--log",
+                str(log),
+            ]
+        )
+        == 0
+    )
     paced = [{"step": r["step"], "yaw_deg": r["yaw_deg"]} for r in read_log(log)]
     unpaced = robot_records(salience_model, SCENARIO2)
     assert len(unpaced) == 1200

@@ -6,19 +6,26 @@ import json
 import math
 
 import pytest
+from fuzz import broken_messages, encode, malformed_packets, valid_messages
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from fuzz import broken_messages, encode, malformed_packets, valid_messages
-from gazemimic.runtime.messages import MAX_MESSAGE_BYTES, JOINTS, KinectFrame, MessageError, parse_message
 from kinect_synth import frame_message
 
+from gazemimic.runtime.messages import JOINTS, MAX_MESSAGE_BYTES, KinectFrame, MessageError, parse_message
+
 EXAMPLE = {
-    "v": 1, "t": 12.345,
-    "bodies": [{"id": 72057594037928001, "tracked": True,
-                "joints": {j: [0.1 * i, 0.2, 2.0] for i, j in enumerate(JOINTS)},
-                "hand_left_state": "open", "hand_right_state": "closed"},
-               {"id": 72057594037928002, "tracked": False}],
+    "v": 1,
+    "t": 12.345,
+    "bodies": [
+        {
+            "id": 72057594037928001,
+            "tracked": True,
+            "joints": {j: [0.1 * i, 0.2, 2.0] for i, j in enumerate(JOINTS)},
+            "hand_left_state": "open",
+            "hand_right_state": "closed",
+        },
+        {"id": 72057594037928002, "tracked": False},
+    ],
     "audio": {"beam_angle_rad": 0.31, "confidence": 0.82},
     "objects": [{"object": "door", "event": "open"}],
 }
@@ -43,21 +50,24 @@ def test_optional_parts_may_be_left_out():
     assert parse_message(b'{"v": 1, "t": 0, "bodies": [], "audio": null, "objects": null, "extra": 1}').audio is None
 
 
-@pytest.mark.parametrize("data, reason", [
-    (b"", "not JSON"),
-    (b"{not json", "not JSON"),
-    (b"\xff\xfe\x00garbage", "not JSON"),
-    (b"[1, 2]", "object expected"),
-    (b'{"v": 2, "t": 0, "bodies": []}', "version"),
-    (b'{"v": true, "t": 0, "bodies": []}', "version"),
-    (b'{"v": 1, "bodies": []}', "required"),
-    (b'{"v": 1, "t": NaN, "bodies": []}', "non-finite"),
-    (b'{"v": 1, "t": 1e999, "bodies": []}', "finite"),
-    (b'{"v": 1, "t": 0, "bodies": [{"id": 1}]}', "required"),
-    (b'{"v": 1, "t": 0, "bodies": [{"id": 1, "tracked": true}]}', "joints"),
-    (b'{"v": 1, "t": 0, "bodies": [], "audio": {"beam_angle_rad": 0.1}}', "audio"),
-    (b'[' * 100000 + b']' * 100000, "bytes"),
-])
+@pytest.mark.parametrize(
+    "data, reason",
+    [
+        (b"", "not JSON"),
+        (b"{not json", "not JSON"),
+        (b"\xff\xfe\x00garbage", "not JSON"),
+        (b"[1, 2]", "object expected"),
+        (b'{"v": 2, "t": 0, "bodies": []}', "version"),
+        (b'{"v": true, "t": 0, "bodies": []}', "version"),
+        (b'{"v": 1, "bodies": []}', "required"),
+        (b'{"v": 1, "t": NaN, "bodies": []}', "non-finite"),
+        (b'{"v": 1, "t": 1e999, "bodies": []}', "finite"),
+        (b'{"v": 1, "t": 0, "bodies": [{"id": 1}]}', "required"),
+        (b'{"v": 1, "t": 0, "bodies": [{"id": 1, "tracked": true}]}', "joints"),
+        (b'{"v": 1, "t": 0, "bodies": [], "audio": {"beam_angle_rad": 0.1}}', "audio"),
+        (b"[" * 100000 + b"]" * 100000, "bytes"),
+    ],
+)
 def test_invalid_messages_name_their_problem(data, reason):
     with pytest.raises(MessageError, match=reason):
         parse_message(data)

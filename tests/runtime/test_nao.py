@@ -6,15 +6,16 @@ import json
 import math
 import signal
 import statistics
+import subprocess
 import time
 
 import pytest
+from rt_helpers import SCENARIO2, read_log, robot_cmd, start_robot, wait_for
 
+from gazemimic.analysis.responses import response_events, share
 from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import scene_state
-from gazemimic.analysis.responses import response_events, share
-from rt_helpers import SCENARIO2, read_log, robot_cmd, start_robot, wait_for
 
 DEFAULTS = RuntimeParams()
 HEAD_YAW_LIMIT_RAD = 2.0857
@@ -25,7 +26,7 @@ MATCH_TOL = 2e-6  # the log rounds head_yaw_rad to 6 decimals
 def _finish(proc, timeout_s: float) -> str:
     try:
         out, _ = proc.communicate(timeout=timeout_s)
-    except Exception:
+    except subprocess.TimeoutExpired:
         proc.kill()
         out, _ = proc.communicate()
         raise AssertionError(f"gazemimic robot did not finish in {timeout_s} s:\n{out[-3000:]}") from None
@@ -45,8 +46,9 @@ def assert_sent_within_limits(sent: list[float], logged: list[float], start_rad:
             j += 1
         assert j < len(logged), f"HeadYaw {a} was never commanded by the loop (after step {j_prev})"
         steps = j - j_prev
-        assert abs(a - prev) <= MAX_STEP_RAD * steps + 1e-5, \
+        assert abs(a - prev) <= MAX_STEP_RAD * steps + 1e-5, (
             f"HeadYaw jumped {math.degrees(abs(a - prev)):.2f} deg in {steps} step(s)"
+        )
         j_prev, prev = j, a
 
 
@@ -54,13 +56,19 @@ def test_replay_of_scenario2_drives_the_standin(salience_model, standin, tmp_pat
     """The whole 120 s of scenario 2 at 20x real time: limits, speed limit, setup and restore, and the
     head turning toward the door and toward speakers."""
     log = tmp_path / "run.jsonl"
-    proc = start_robot(robot_cmd(salience_model, f"replay:{SCENARIO2}", f"nao://127.0.0.1:{standin.port}",
-                                 "--speed", "20", "--log", str(log)), tmp_path)
+    proc = start_robot(
+        robot_cmd(
+            salience_model, f"replay:{SCENARIO2}", f"nao://127.0.0.1:{standin.port}", "--speed", "20", "--log", str(log)
+        ),
+        tmp_path,
+    )
     out = _finish(proc, 90)
     assert proc.returncode == 0, out[-3000:]
     records = read_log(log)
     assert [r["step"] for r in records] == list(range(1200)), "one log line per 0.1 s step of the 120 s scenario"
-    assert all(r["state"] == "filling" and r["yaw_deg"] == 0.0 for r in records[:29]), "the head rests ahead before 30 steps"
+    assert all(r["state"] == "filling" and r["yaw_deg"] == 0.0 for r in records[:29]), (
+        "the head rests ahead before 30 steps"
+    )
     assert all(r["state"] == "model" for r in records[29:])
     yaws = [r["yaw_deg"] for r in records]
     assert max(abs(y) for y in yaws) <= 119.5
@@ -87,8 +95,11 @@ def test_replay_of_scenario2_drives_the_standin(salience_model, standin, tmp_pat
     events = response_events(records, scene_state(load_scenario(SCENARIO2)))
     door, speech = share(events["door_open"]), share(events["speech_onset"])
     (tmp_path / "shares.json").write_text(json.dumps(events, indent=1))
-    print(f"\nturned toward the door within 1.5 s: {door:.0%} of {len(events['door_open'])} openings; "
-          f"toward the speaker within 1.5 s: {share(events['speech_onset']):.0%} of {len(events['speech_onset'])} speech onsets")
+    print(
+        f"\nturned toward the door within 1.5 s: {door:.0%} of {len(events['door_open'])} openings; "
+        f"toward the speaker within 1.5 s: {share(events['speech_onset']):.0%} of {len(events['speech_onset'])} "
+        "speech onsets"
+    )
     missed = [e for e in events["speech_onset"] if e["delay_s"] is None]
     print(f"speech onsets missed: {missed}")
     assert door >= 0.8
@@ -99,8 +110,18 @@ def test_standin_killed_and_restarted_mid_run(salience_model, standin, tmp_path)
     """Real time: the loop keeps its clock while the robot is gone, reconnects, re-does the setup and
     continues from where the (new) robot's head actually is."""
     log = tmp_path / "run.jsonl"
-    proc = start_robot(robot_cmd(salience_model, f"replay:{SCENARIO2}", f"nao://127.0.0.1:{standin.port}",
-                                 "--duration", "8", "--log", str(log)), tmp_path)
+    proc = start_robot(
+        robot_cmd(
+            salience_model,
+            f"replay:{SCENARIO2}",
+            f"nao://127.0.0.1:{standin.port}",
+            "--duration",
+            "8",
+            "--log",
+            str(log),
+        ),
+        tmp_path,
+    )
     lines = lambda: log.read_text().count("\n") if log.exists() else 0  # noqa: E731
     assert wait_for(lambda: lines() >= 30, 20), _finish(proc, 5)
     before = standin.calls(method="setAngles")
@@ -131,15 +152,19 @@ def test_standin_killed_and_restarted_mid_run(salience_model, standin, tmp_path)
     assert len(sent) >= 10, "commands resumed after the reconnection"
     back = connected.index(True, down)
     # after the reconnection the loop continues from the new robot's head (at 0), rate limited
-    assert_sent_within_limits(sent[:-1], [r["head_yaw_rad"] for r in records[back - 1:]], start_rad=0.0)
+    assert_sent_within_limits(sent[:-1], [r["head_yaw_rad"] for r in records[back - 1 :]], start_rad=0.0)
     assert standin.state() == [0.0, 0.0, "solitary", True]
     assert "reconnecting" in out
 
 
 def test_sigterm_leaves_the_head_ahead_and_released(salience_model, standin, tmp_path):
     status = tmp_path / "status.json"
-    proc = start_robot(robot_cmd(salience_model, f"replay:{SCENARIO2}", f"nao://127.0.0.1:{standin.port}",
-                                 "--status-file", str(status)), tmp_path)
+    proc = start_robot(
+        robot_cmd(
+            salience_model, f"replay:{SCENARIO2}", f"nao://127.0.0.1:{standin.port}", "--status-file", str(status)
+        ),
+        tmp_path,
+    )
     # the conversation of w1 (-30 deg) and m1 turns the head left once the window is full (3 s)
     assert wait_for(lambda: abs(standin.state()[0]) > 0.1, 20, 0.2), _finish(proc, 5)
     assert standin.state()[1:] == [1.0, "disabled", False]

@@ -24,10 +24,22 @@ def robot_venv(tmp_path_factory) -> Path:
     src = tmp_path_factory.mktemp("checkout") / "gazemimic"
     # a copy of the checkout's sources, so the build leaves nothing in the work tree
     skip_top = {".venv", ".git", "data", "models", "mlartifacts", "mlflow.db", ".dvc", "build", "reports"}
-    shutil.copytree(REPO, src, ignore=lambda folder, names: [
-        n for n in names if (Path(folder) == REPO and n in skip_top) or n.endswith(".egg-info") or n == "__pycache__"])
-    proc = subprocess.run([str(venv / "bin" / "pip"), "install", "--quiet", "-c", "constraints.txt", ".[runtime]"],
-                          cwd=src, capture_output=True, text=True, timeout=600)
+    shutil.copytree(
+        REPO,
+        src,
+        ignore=lambda folder, names: [
+            n
+            for n in names
+            if (Path(folder) == REPO and n in skip_top) or n.endswith(".egg-info") or n == "__pycache__"
+        ],
+    )
+    proc = subprocess.run(
+        [str(venv / "bin" / "pip"), "install", "--quiet", "-c", "constraints.txt", ".[runtime]"],
+        cwd=src,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     return venv
 
@@ -39,9 +51,11 @@ def _gazemimic(venv: Path, *args: str, cwd: Path) -> subprocess.CompletedProcess
 
 
 def test_the_runtime_extra_brings_no_training_stack(robot_venv):
-    code = ("import importlib.util as u; "
-            "print([m for m in ('torch', 'lightning', 'mlflow', 'pandas') if u.find_spec(m)]); "
-            "import onnxruntime, qi, gazemimic.runtime.app")
+    code = (
+        "import importlib.util as u; "
+        "print([m for m in ('torch', 'lightning', 'mlflow', 'pandas') if u.find_spec(m)]); "
+        "import onnxruntime, qi, gazemimic.runtime.app"
+    )
     proc = subprocess.run([str(robot_venv / "bin" / "python"), "-c", code], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]"
@@ -53,13 +67,35 @@ def test_readme_steps_move_the_head(robot_venv, salience_model, standin, tmp_pat
     for name in ("model.onnx", "model.json"):
         shutil.copy(salience_model.parent / name, model / name)
 
-    sim = _gazemimic(robot_venv, "robot", "--model", "model/model.onnx", "--perception", "replay:", "--robot", "sim",
-                     "--duration", "3", cwd=tmp_path)
+    sim = _gazemimic(
+        robot_venv,
+        "robot",
+        "--model",
+        "model/model.onnx",
+        "--perception",
+        "replay:",
+        "--robot",
+        "sim",
+        "--duration",
+        "3",
+        cwd=tmp_path,
+    )
     assert sim.returncode == 0, sim.stderr[-2000:]
     assert "robot loop done: 30 steps" in sim.stderr
 
-    nao = _gazemimic(robot_venv, "robot", "--model", "model/model.onnx", "--perception", "replay:",
-                     "--robot", f"nao://127.0.0.1:{standin.port}", "--duration", "8", cwd=tmp_path)
+    nao = _gazemimic(
+        robot_venv,
+        "robot",
+        "--model",
+        "model/model.onnx",
+        "--perception",
+        "replay:",
+        "--robot",
+        f"nao://127.0.0.1:{standin.port}",
+        "--duration",
+        "8",
+        cwd=tmp_path,
+    )
     assert nao.returncode == 0, nao.stderr[-2000:]
     yaws = [c[3][1] for c in standin.calls("ALMotion", "setAngles") if c[3][0] == "HeadYaw"]
     assert len(yaws) >= 70, "about one command a step"

@@ -6,10 +6,10 @@ import time
 
 import pytest
 import yaml
+from rt_helpers import SCENARIO2
 
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.perception import ReplaySource
-from rt_helpers import SCENARIO2
 
 
 @pytest.mark.parametrize("changes", [{"step_s": 1e-7}, {"duration_s": 1e9}], ids=["step-too-fine", "duration-too-long"])

@@ -2,7 +2,8 @@
 
 A ROS4HRI stack in another process (tests/runtime/ros2_peer.py: a real rclpy node from the ros-*
 wheels, Fast DDS, in the cached venv of ros2_env.py; or the same over Cyclone DDS) publishes tracked
-bodies, /tf + /tf_static, voices' is_speaking flags and persons' body/voice ids, and records the head commands it receives;
+bodies, /tf + /tf_static, voices' is_speaking flags and persons' body/voice ids, and records the head
+commands it receives;
 `gazemimic robot --perception ros2: --robot ros2:` runs the model between them. Skipped with a reason
 where cyclonedds, unshare/ip or the rclpy venv's prerequisites are missing; GAZEMIMIC_ROS2_TESTS=require
 (.ci/run) turns those skips into failures.
@@ -17,10 +18,10 @@ import subprocess
 import sys
 
 import pytest
+from ros2_helpers import missing, require_cyclonedds, round_trip
 
 from gazemimic.config import RuntimeParams
 from gazemimic.errors import GazemimicError
-from ros2_helpers import missing, require_cyclonedds, round_trip
 
 pytestmark = pytest.mark.ros2
 
@@ -95,8 +96,14 @@ def test_ros2_specs():
     r = parse_robot("ros2:type=joint_state,topic=/head_controller/commands,joint=head_yaw_joint,state=none")
     assert (r.type, r.topic, r.joint, r.state) == ("joint_state", "/head_controller/commands", "head_yaw_joint", "")
     assert parse_robot("ros2:").topic == "/joint_angles"
-    for bad in ("ros2:domain=999", "ros2:frame=a b", "ros2:nonsense=1", "ros2:bodies=//x", "ros2:hfov=0",
-                "ros2:persons=/a b"):
+    for bad in (
+        "ros2:domain=999",
+        "ros2:frame=a b",
+        "ros2:nonsense=1",
+        "ros2:bodies=//x",
+        "ros2:hfov=0",
+        "ros2:persons=/a b",
+    ):
         with pytest.raises(GazemimicError):
             parse_perception(bad)
     for bad in ("ros2:type=joint_state", "ros2:type=twist", "ros2:topic=/a b"):
@@ -159,17 +166,27 @@ def test_skeleton2d_arms_lifted_for_the_rules():
     """A Skeleton2D with the right arm raised and waved drives the Kinect path's waving rule; a
     hanging one gives no action; a missing point falls back to hanging arms."""
     require_cyclonedds()
+    from rt_helpers import SCENARIO2
+
     from gazemimic.data.scenario import ACTION_CODES, load_scenario
     from gazemimic.runtime.messages import Body, KinectFrame
     from gazemimic.runtime.ros2.source import lift_arms, neutral_arms
     from gazemimic.runtime.ros2.types import NormalizedPointOfInterest2D as P
     from gazemimic.runtime.rules import RulesEngine
-    from rt_helpers import SCENARIO2
 
     def skeleton(wrist_r):
         pts = [P(0.0, 0.0, 0.0) for _ in range(18)]
-        for k, xy in {1: (0.5, 0.3), 2: (0.45, 0.32), 3: (0.42, 0.45), 4: (0.42, 0.55), 5: (0.55, 0.32),
-                      6: (0.58, 0.45), 7: (0.58, 0.55), 8: (0.47, 0.6), 11: (0.53, 0.6)}.items():
+        for k, xy in {
+            1: (0.5, 0.3),
+            2: (0.45, 0.32),
+            3: (0.42, 0.45),
+            4: (0.42, 0.55),
+            5: (0.55, 0.32),
+            6: (0.58, 0.45),
+            7: (0.58, 0.55),
+            8: (0.47, 0.6),
+            11: (0.53, 0.6),
+        }.items():
             pts[k] = P(*xy, 0.9)
         pts[3], pts[4] = P(0.40, 0.2, 0.9), P(*wrist_r, 0.9)  # the right arm up (the person's right)
         return pts
@@ -192,15 +209,20 @@ def test_skeleton2d_arms_lifted_for_the_rules():
     assert step.action[[e.id for e in sc.entities].index(slot)] == ACTION_CODES["waving"]
     rules = RulesEngine(sc, DEFAULTS)
     for k in range(30):
-        rules.update(KinectFrame(k / 20, (Body("anna", True, {"head": (0.0, 0.4, 2.0), "spine_base": hip,
-                                                                **neutral_arms(hip)}),)))
+        rules.update(
+            KinectFrame(
+                k / 20, (Body("anna", True, {"head": (0.0, 0.4, 2.0), "spine_base": hip, **neutral_arms(hip)}),)
+            )
+        )
     assert rules.step().action.max() == ACTION_CODES["idle"]
 
 
 def test_ros2_modules_import_no_training_stack():
     require_cyclonedds()
-    code = ("import sys, gazemimic.runtime.ros2.source, gazemimic.runtime.ros2.robot; "
-            "print([m for m in sys.modules if m.split('.')[0] in ('torch', 'lightning', 'mlflow', 'pandas', 'sklearn')])")
+    code = (
+        "import sys, gazemimic.runtime.ros2.source, gazemimic.runtime.ros2.robot; "
+        "print([m for m in sys.modules if m.split('.')[0] in ('torch', 'lightning', 'mlflow', 'pandas', 'sklearn')])"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "[]"
@@ -218,12 +240,20 @@ def test_rclpy_stack_to_joint_angles_turns_toward_the_speaker(salience_model, rc
     """The real thing: an rclpy node publishes ROS4HRI bodies, TF and speaking flags; the runtime runs
     the model and an rclpy subscriber on /joint_angles gets HeadYaw within the limits, toward ben
     (right, HeadYaw < 0) while he speaks, then toward anna (left, HeadYaw > 0), then ahead."""
-    script = {"duration_s": 14, "rate_hz": 10, "robot": "joint_angles", "topic": "/joint_angles", "bodies": BODIES,
-              "speaking": [[4.0, 8.0, "ben"], [8.5, 14.0, "anna"]]}
+    script = {
+        "duration_s": 14,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": BODIES,
+        "speaking": [[4.0, 8.0, "ben"], [8.5, 14.0, "anna"]],
+    }
     r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
     log, peer = r["log"], r["peer"]
-    print(f"\nrclpy peer ({peer['rmw']}) received {len(peer['received'])} JointAnglesWithSpeed; "
-          f"first {peer['received'][:1]}, last {peer['received'][-1:]}")
+    print(
+        f"\nrclpy peer ({peer['rmw']}) received {len(peer['received'])} JointAnglesWithSpeed; "
+        f"first {peer['received'][:1]}, last {peer['received'][-1:]}"
+    )
     assert [x["step"] for x in log] == list(range(len(log))) and log[-1]["skipped"] == 0
     sent = commands(peer, "JointAnglesWithSpeed")
     n = assert_within_limits(sent, log)
@@ -240,9 +270,15 @@ def test_rclpy_person_voice_speaks_for_its_body(salience_model, rclpy_python, tm
     body_id/voice_id latched (published once, before the runtime joins). The head turns toward ben
     while v7 speaks, toward anna while v3 speaks; once p2 leaves /humans/persons/tracked, v3 speaks
     for nobody and the head goes back ahead."""
-    script = {"duration_s": 15, "rate_hz": 10, "robot": "joint_angles", "topic": "/joint_angles", "bodies": BODIES,
-              "persons": {"p1": {"body": "ben", "voice": "v7"}, "p2": {"body": "anna", "voice": "v3", "until": 12.0}},
-              "speaking": [[3.5, 7.5, "v7"], [8.0, 15.0, "v3"]]}
+    script = {
+        "duration_s": 15,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": BODIES,
+        "persons": {"p1": {"body": "ben", "voice": "v7"}, "p2": {"body": "anna", "voice": "v3", "until": 12.0}},
+        "speaking": [[3.5, 7.5, "v7"], [8.0, 15.0, "v3"]],
+    }
     r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
     log, stats = r["log"], r["status"]["perception"]
     print(f"\nperception stats: {json.dumps(stats)}")
@@ -264,12 +300,20 @@ def present_azimuths(rec: dict, names: list[str]) -> list[float]:
 def test_cyclone_head_frame_gives_the_azimuth(salience_model, cyclone, tmp_path):
     """ben's body_<id> is straight ahead, his head_<id> 30 deg right: the head frame is where he is
     (his azimuth feature, and where his voice is heard), so the head turns right while he speaks."""
-    from gazemimic.data.scenario import load_scenario
     from rt_helpers import SCENARIO2
 
+    from gazemimic.data.scenario import load_scenario
+
     bodies = {"anna": BODIES["anna"], "ben": [2.0, 0.0, -0.3]}
-    script = {"duration_s": 10, "rate_hz": 10, "robot": "joint_angles", "topic": "/joint_angles", "bodies": bodies,
-              "heads": {"ben": [1.73, -1.0, 0.3]}, "speaking": [[3.0, 10.0, "ben"]]}
+    script = {
+        "duration_s": 10,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": bodies,
+        "heads": {"ben": [1.73, -1.0, 0.3]},
+        "speaking": [[3.0, 10.0, "ben"]],
+    }
     r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
     log, names = r["log"], load_scenario(SCENARIO2).feature_names
     assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
@@ -281,11 +325,19 @@ def test_cyclone_head_frame_gives_the_azimuth(salience_model, cyclone, tmp_path)
 def test_cyclone_voice_frame_without_a_body_is_a_sound(salience_model, cyclone, tmp_path):
     """v9 has no body but a voice_v9 frame at the door's azimuth (72 deg right, far from anna and ben):
     its speech is a non-human sound there, the door's; v8 speaks with neither and is counted."""
-    from gazemimic.data.scenario import load_scenario
     from rt_helpers import SCENARIO2
 
-    script = {"duration_s": 10, "rate_hz": 10, "robot": "joint_angles", "topic": "/joint_angles", "bodies": BODIES,
-              "voice_frames": {"v9": [1.34, -4.28, 0.0]}, "speaking": [[3.0, 10.0, "v9"], [3.0, 10.0, "v8"]]}
+    from gazemimic.data.scenario import load_scenario
+
+    script = {
+        "duration_s": 10,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": BODIES,
+        "voice_frames": {"v9": [1.34, -4.28, 0.0]},
+        "speaking": [[3.0, 10.0, "v9"], [3.0, 10.0, "v8"]],
+    }
     r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
     log, stats, names = r["log"], r["status"]["perception"], load_scenario(SCENARIO2).feature_names
     assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
@@ -299,15 +351,29 @@ def test_cyclone_voice_frame_without_a_body_is_a_sound(salience_model, cyclone, 
 def test_rclpy_joint_state_and_a_vanishing_stack(salience_model, rclpy_python, tmp_path):
     """sensor_msgs/JointState on a controller topic; the whole ROS4HRI stack stops at 8 s: the head
     holds for silence_timeout_s + silence_hold_s, then eases back ahead, as for UDP."""
-    script = {"duration_s": 14, "rate_hz": 10, "robot": "joint_state", "topic": "/head_controller/commands",
-              "bodies": BODIES, "speaking": [[2.0, 14.0, "ben"]], "stop_at": 8.0}
-    r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script,
-                   robot="ros2:type=joint_state,topic=/head_controller/commands")
+    script = {
+        "duration_s": 14,
+        "rate_hz": 10,
+        "robot": "joint_state",
+        "topic": "/head_controller/commands",
+        "bodies": BODIES,
+        "speaking": [[2.0, 14.0, "ben"]],
+        "stop_at": 8.0,
+    }
+    r = round_trip(
+        tmp_path,
+        model=salience_model,
+        backend="rclpy",
+        peer_python=rclpy_python,
+        script=script,
+        robot="ros2:type=joint_state,topic=/head_controller/commands",
+    )
     log, peer = r["log"], r["peer"]
     sent = commands(peer, "JointState")
     assert_within_limits(sent, log)
-    assert all(m[4] and 0 <= m[4][0] <= math.radians(DEFAULTS.max_speed_deg_s) + 1e-6 for m in peer["received"]), \
+    assert all(m[4] and 0 <= m[4][0] <= math.radians(DEFAULTS.max_speed_deg_s) + 1e-6 for m in peer["received"]), (
         "velocity: what the step needs, at most the speed limit"
+    )
     assert turns(log, 6.0, 8.0) == pytest.approx(RIGHT_BIN, abs=1.0)
     states = [x["state"] for x in log if x["t"] >= 8.0]
     assert "hold" in states and "ease" in states, states
@@ -322,10 +388,19 @@ def test_cyclone_stack_faults_nan_missing_tf_1000_ids_and_a_flood(salience_model
     (200 extra of each per 0.1 s for 4 s): the loop keeps 10 Hz and turns toward the one speaker;
     then the door opens (/gazemimic/stimuli) and the head turns to it, and back when it is off."""
     bodies = {**BODIES, "carl": [3.0, 0.0, -0.3], "dora": [2.0, 0.5, -0.3]}
-    script = {"duration_s": 16, "rate_hz": 10, "robot": "joint_angles", "topic": "/joint_angles", "bodies": bodies,
-              "speaking": [[3.0, 16.0, "anna"]], "nan_body": "carl", "missing_tf": ["dora"], "extra_ids": 1000,
-              "flood": {"from": 5.0, "to": 9.0, "burst": 200},
-              "stimuli": [[10.0, 11.5, "door", "open"], [1.0, 2.0, "door", "nonsense"]]}
+    script = {
+        "duration_s": 16,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": bodies,
+        "speaking": [[3.0, 16.0, "anna"]],
+        "nan_body": "carl",
+        "missing_tf": ["dora"],
+        "extra_ids": 1000,
+        "flood": {"from": 5.0, "to": 9.0, "burst": 200},
+        "stimuli": [[10.0, 11.5, "door", "open"], [1.0, 2.0, "door", "nonsense"]],
+    }
     r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
     log, peer, stats = r["log"], r["peer"], r["status"]["perception"]
     print(f"\nperception stats: {json.dumps(stats)}")
@@ -354,9 +429,10 @@ def test_ros2_spec_errors_name_the_extra(monkeypatch):
     """Without cyclonedds, a ros2: spec says what to install (the plain runtime never imports it)."""
     import builtins
 
+    from rt_helpers import SCENARIO2
+
     from gazemimic.data.scenario import load_scenario
     from gazemimic.runtime.perception import open_perception
-    from rt_helpers import SCENARIO2
 
     real = builtins.__import__
 

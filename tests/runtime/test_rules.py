@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from kinect_synth import render, skeleton
+from rt_helpers import SCENARIO2
 
 from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import ACTION_CODES, load_scenario
@@ -13,8 +15,6 @@ from gazemimic.data.scene import feature_matrix, scene_state
 from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import Audio, Body, KinectFrame
 from gazemimic.runtime.rules import RulesEngine, assign_slots, azimuth_deg, count_reversals, elbow_angle_deg
-from kinect_synth import render, skeleton
-from rt_helpers import SCENARIO2
 
 FPS = 30
 
@@ -109,7 +109,9 @@ def test_moving_is_hip_speed_over_threshold(sc):
     step = feed(RulesEngine(sc), walking(0.6))
     assert entity(step, sc, "w1", "moving") and entity(step, sc, "w1", "action") == ACTION_CODES["walking"]
     rng = np.random.default_rng(1)
-    jitter = [frame(f / FPS, Body(1, True, skeleton(-10.0, 2.5, rng=rng, noise_m=0.01), "open", "open")) for f in range(30)]
+    jitter = [
+        frame(f / FPS, Body(1, True, skeleton(-10.0, 2.5, rng=rng, noise_m=0.01), "open", "open")) for f in range(30)
+    ]
     step = feed(RulesEngine(sc), jitter)  # Kinect jitter alone is not walking
     assert not entity(step, sc, "w1", "moving") and entity(step, sc, "w1", "action") == ACTION_CODES["idle"]
 
@@ -126,12 +128,24 @@ def test_waving_needs_the_hand_above_the_shoulder_swinging(sc):
 
 def test_pointing_extended_arm_and_its_target(sc):
     door = next(e for e in sc.entities if e.id == "door")
-    door_xz = (door.distance_m * math.sin(math.radians(door.azimuth_deg)), door.distance_m * math.cos(math.radians(door.azimuth_deg)))
+    door_xz = (
+        door.distance_m * math.sin(math.radians(door.azimuth_deg)),
+        door.distance_m * math.cos(math.radians(door.azimuth_deg)),
+    )
     step = feed(RulesEngine(sc), [frame(0.0, body(1, 10.0, point_to=door_xz))])
     assert entity(step, sc, "w1", "action") == ACTION_CODES["pointing"]
     assert entity(step, sc, "door", "pointed_at")
     assert not entity(step, sc, "screen", "pointed_at")
-    step = feed(RulesEngine(sc), [frame(0.0, body(1, 10.0), body(2, -40.0, point_to=(2.5 * math.sin(math.radians(10)), 2.5 * math.cos(math.radians(10)))))])
+    step = feed(
+        RulesEngine(sc),
+        [
+            frame(
+                0.0,
+                body(1, 10.0),
+                body(2, -40.0, point_to=(2.5 * math.sin(math.radians(10)), 2.5 * math.cos(math.radians(10)))),
+            )
+        ],
+    )
     assert entity(step, sc, "w2", "pointed_at"), "the person at +10 deg (slot w2) is pointed at by the one at -40 (w1)"
     assert entity(step, sc, "w1", "action") == ACTION_CODES["pointing"]
     step = feed(RulesEngine(sc), [frame(0.0, body(1, 10.0))])  # arms hanging
@@ -164,7 +178,9 @@ def test_speaking_is_a_confident_beam_near_a_body(sc):
     assert entity(step, sc, "w2", "talking") and not entity(step, sc, "w1", "talking")
     step = feed(eng, [frame(p.speaking_hold_s + 0.05, body(1, 10.0), body(2, -30.0))])
     assert not step.talking.any(), "talking ends speaking_hold_s after the last beam"
-    step = feed(RulesEngine(sc, p), [frame(0.0, body(1, 10.0), audio=Audio(math.radians(10.0), p.speaking_confidence - 0.1))])
+    step = feed(
+        RulesEngine(sc, p), [frame(0.0, body(1, 10.0), audio=Audio(math.radians(10.0), p.speaking_confidence - 0.1))]
+    )
     assert not step.talking.any(), "a beam below the confidence threshold is no speech"
 
 
@@ -190,7 +206,9 @@ def test_a_confident_beam_far_from_bodies_is_the_nearest_sounding_object(sc):
 
 def test_object_events_from_other_sensors(sc):
     eng = RulesEngine(sc)
-    step = feed(eng, [frame(0.0, objects=[("door", "open"), ("screen", "news"), ("door", "explode"), ("vase", "fall")])])
+    step = feed(
+        eng, [frame(0.0, objects=[("door", "open"), ("screen", "news"), ("door", "explode"), ("vase", "fall")])]
+    )
     assert step.stimuli[("door", "open")] and step.stimuli[("screen", "news")]
     assert sum(step.stimuli.values()) == 2
     assert eng.counts["unknown_object_events"] == 2
@@ -233,7 +251,7 @@ def test_rendered_scenario2_reproduces_its_scene_matrix(sc):
     np.testing.assert_array_equal(live[:, 16:], truth[:, 16:])  # the eight non-human channels
 
     def people(row):
-        return sorted((tuple(row[4 * p: 4 * p + 4]) for p in range(4) if row[4 * p] > 0.5), key=lambda x: x[1])
+        return sorted((tuple(row[4 * p : 4 * p + 4]) for p in range(4) if row[4 * p] > 0.5), key=lambda x: x[1])
 
     same_count = az_ok = talk_ok = action_ok = n = 0
     for k in range(len(truth)):

@@ -29,8 +29,12 @@ def test_sim_robot_records_clamped_head_yaw():
 
 
 @settings(max_examples=80, deadline=None)
-@given(targets=st.lists(st.floats(-200, 200), min_size=1, max_size=60),
-       hold=st.integers(1, 8), max_speed=st.floats(20, 400), limit=st.floats(10, 119.5))
+@given(
+    targets=st.lists(st.floats(-200, 200), min_size=1, max_size=60),
+    hold=st.integers(1, 8),
+    max_speed=st.floats(20, 400),
+    limit=st.floats(10, 119.5),
+)
 def test_speed_and_yaw_limits_hold_for_any_targets(targets, hold, max_speed, limit):
     s = HeadSmoother(max_speed, limit)
     prev = 0.0
@@ -50,7 +54,7 @@ def test_minimum_jerk_reaches_the_target_smoothly_and_in_time():
     speeds = [(b - a) / DT for a, b in zip([0.0, *yaws], yaws)]
     assert max(speeds) <= 120.0 + 1e-9
     peak = speeds.index(max(speeds))
-    assert all(x <= y + 1e-9 for x, y in zip(speeds[:peak], speeds[1:peak + 1])), "speeds up smoothly"
+    assert all(x <= y + 1e-9 for x, y in zip(speeds[:peak], speeds[1 : peak + 1])), "speeds up smoothly"
     assert speeds[0] < 10 and speeds[int(duration / DT)] < 15, "starts and ends slowly"
 
 

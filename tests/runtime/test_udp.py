@@ -9,13 +9,13 @@ import statistics
 import threading
 import time
 
-from hypothesis import HealthCheck, given, settings
-
 from fuzz import malformed_packets
-from gazemimic.data.scenario import load_scenario
-from gazemimic.data.scene import scene_state
+from hypothesis import HealthCheck, given, settings
 from kinect_synth import frame_message, render
 from rt_helpers import SCENARIO2, free_port, read_log, robot_cmd, start_robot, wait_for
+
+from gazemimic.data.scenario import load_scenario
+from gazemimic.data.scene import scene_state
 
 CALM_S = 2.5  # valid frames only, then the flood
 
@@ -39,8 +39,20 @@ def test_malformed_flood_leaves_the_loop_at_10hz(salience_model, tmp_path):
     frames = [json.dumps(frame_message(f)).encode() for f in render(scene_state(load_scenario(SCENARIO2)))]
     port = free_port(socket.SOCK_DGRAM)
     log, status = tmp_path / "run.jsonl", tmp_path / "status.json"
-    proc = start_robot(robot_cmd(salience_model, f"udp://127.0.0.1:{port}", "sim", "--duration", "6",
-                                 "--log", str(log), "--status-file", str(status)), tmp_path)
+    proc = start_robot(
+        robot_cmd(
+            salience_model,
+            f"udp://127.0.0.1:{port}",
+            "sim",
+            "--duration",
+            "6",
+            "--log",
+            str(log),
+            "--status-file",
+            str(status),
+        ),
+        tmp_path,
+    )
     assert wait_for(status.exists, 20), proc.communicate(timeout=5)[0][-3000:]
     addr = ("127.0.0.1", port)
     stop = threading.Event()
@@ -87,8 +99,11 @@ def test_malformed_flood_leaves_the_loop_at_10hz(salience_model, tmp_path):
     final = json.loads(status.read_text())["perception"]
     assert final["invalid"] >= 1000, final
     assert final["valid"] >= 30, final
-    print(f"\nflood: {sent} malformed datagrams sent, {final['invalid']} counted invalid and dropped, "
-          f"{final['valid']} valid frames used; reasons: {dict(sorted(final['reasons'].items(), key=lambda kv: -kv[1])[:6])}")
+    print(
+        f"\nflood: {sent} malformed datagrams sent, {final['invalid']} counted invalid and dropped, "
+        f"{final['valid']} valid frames used; reasons: "
+        f"{dict(sorted(final['reasons'].items(), key=lambda kv: -kv[1])[:6])}"
+    )
     assert "invalid Kinect message" in out  # the rate-limited log line
     assert out.count("invalid Kinect message") <= 3
 

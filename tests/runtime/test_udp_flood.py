@@ -11,6 +11,8 @@ import socket
 import time
 
 import pytest
+from kinect_synth import frame_message, skeleton
+from rt_helpers import SCENARIO2, read_log
 
 from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import load_scenario
@@ -18,8 +20,6 @@ from gazemimic.runtime import perception
 from gazemimic.runtime.app import build_loop, run_loop
 from gazemimic.runtime.messages import Body, KinectFrame
 from gazemimic.runtime.perception import UdpSource
-from kinect_synth import frame_message, skeleton
-from rt_helpers import SCENARIO2, read_log
 
 FLOOD = 2000
 CAP = 16  # runtime.udp_max_per_step here: far below the backlog whatever the kernel's buffer holds
@@ -139,22 +139,29 @@ class Bridge:
 
 def test_after_a_flood_the_head_holds_a_silence_timeout_after_the_last_packet(salience_model, tmp_path):
     p = RuntimeParams(udp_max_per_step=CAP)
-    loop = build_loop(salience_model, "udp://127.0.0.1:0", "sim", p, duration_s=5.0,
-                      log_path=tmp_path / "run.jsonl", status_path=tmp_path / "status.json")
+    loop = build_loop(
+        salience_model,
+        "udp://127.0.0.1:0",
+        "sim",
+        p,
+        duration_s=5.0,
+        log_path=tmp_path / "run.jsonl",
+        status_path=tmp_path / "status.json",
+    )
     loop.perception = Bridge(loop.perception)
     run_loop(loop, paced=False)
     recs = read_log(tmp_path / "run.jsonl")
     assert [r["step"] for r in recs] == list(range(50))
     k0 = Bridge.FLOOD_AT
     # one frame a step: fresh at every step, the window fills, the model decides
-    assert all(r["perception_age_s"] == 0.0 for r in recs[:k0 + 1])
+    assert all(r["perception_age_s"] == 0.0 for r in recs[: k0 + 1])
     assert recs[k0 - 1]["state"] == "model" and recs[k0]["state"] == "model"
     # the flood's step acts on its newest frame (a person at +20 deg), not on the first of the backlog
     present, az = person(recs[k0]["features"])
     assert present and az == pytest.approx(20.0, abs=1.0)
     # then silence: the age is the time since the last packet's step, and the head holds once it passes
     # the silence timeout (within one step), not after the backlog has been worked through
-    for r in recs[k0 + 1:]:
+    for r in recs[k0 + 1 :]:
         assert r["perception_age_s"] == pytest.approx(r["t"] - recs[k0]["t"], abs=1e-3), r
     hold = [r for r in recs if r["state"] == "hold"]
     assert hold, [r["state"] for r in recs]

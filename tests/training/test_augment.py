@@ -64,7 +64,9 @@ def test_each_fold_balances_from_its_own_training_sources(small_study, repo):
 
 
 def test_stage_writes_counts_and_plot(small_study, repo, params, tmp_path):
-    counts = run_augment(repo / "data/scenarios/scenario1.yaml", small_study / "processed/scenario1/frames.parquet", tmp_path, params)
+    counts = run_augment(
+        repo / "data/scenarios/scenario1.yaml", small_study / "processed/scenario1/frames.parquet", tmp_path, params
+    )
     saved = json.loads((tmp_path / "augment_counts.json").read_text())
     assert saved == counts
     assert saved["balanced"] and len(set(saved["after"])) == 1

@@ -27,7 +27,9 @@ TOP1_TOLERANCE = 0.10
 def _profile(repo: Path, tmp_path: Path, **train) -> Path:
     raw = yaml.safe_load((repo / "params.yaml").read_text())
     raw["windows"]["stride"] = 30
-    raw["cv"].update(k=2, protocols=["time_block"], seeds=1, paper_leaky=False)  # DDP is the subject: one seed, no variant
+    raw["cv"].update(
+        k=2, protocols=["time_block"], seeds=1, paper_leaky=False
+    )  # DDP is the subject: one seed, no variant
     raw["train"].update(max_epochs=3, patience=2, batch_size=64, **train)
     raw["machine"]["progress_bar"] = False
     path = tmp_path / f"params-{train.get('strategy', 'auto')}.yaml"
@@ -37,12 +39,29 @@ def _profile(repo: Path, tmp_path: Path, **train) -> Path:
 
 def _train(repo: Path, tmp_path: Path, study: Path, augmented: Path, name: str, **train) -> tuple[Path, str]:
     out, uri = tmp_path / name, f"sqlite:///{tmp_path / (name + '.db')}"
-    env = {**os.environ, "MLFLOW_TRACKING_URI": uri, "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}"}
+    env = {
+        **os.environ,
+        "MLFLOW_TRACKING_URI": uri,
+        "PATH": f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}",
+    }
     for key in ("RANK", "LOCAL_RANK", "NODE_RANK", "WORLD_SIZE"):
         env.pop(key, None)
-    cmd = ["gazemimic", "--params", str(_profile(repo, tmp_path, **train)), "train",
-           "--scenario", str(repo / "data/scenarios/scenario2.yaml"), "--model", MODEL,
-           "--frames", str(study / "processed/scenario2/frames.parquet"), "--augmented", str(augmented), "--out", str(out)]
+    cmd = [
+        "gazemimic",
+        "--params",
+        str(_profile(repo, tmp_path, **train)),
+        "train",
+        "--scenario",
+        str(repo / "data/scenarios/scenario2.yaml"),
+        "--model",
+        MODEL,
+        "--frames",
+        str(study / "processed/scenario2/frames.parquet"),
+        "--augmented",
+        str(augmented),
+        "--out",
+        str(out),
+    ]
     done = subprocess.run(cmd, env=env, cwd=tmp_path / "work", capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     return out, uri
@@ -53,14 +72,20 @@ def test_ddp_on_two_cpu_processes_tracks_and_writes_once(repo, small_study, tiny
 
     from gazemimic.training.augment import run_augment
 
-    run_augment(repo / "data/scenarios/scenario2.yaml", small_study / "processed/scenario2/frames.parquet",
-                tmp_path / "augment", tiny_params)
+    run_augment(
+        repo / "data/scenarios/scenario2.yaml",
+        small_study / "processed/scenario2/frames.parquet",
+        tmp_path / "augment",
+        tiny_params,
+    )
     augmented = tmp_path / "augment" / "augmented.npz"
     work = tmp_path / "work"  # a git repository: the runs' commit tag is its HEAD
     work.mkdir()
     git = {"cwd": work, "check": True, "capture_output": True}
     subprocess.run(["git", "init", "-q"], **git)
-    subprocess.run(["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "--allow-empty", "-m", "base"], **git)
+    subprocess.run(
+        ["git", "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-q", "--allow-empty", "-m", "base"], **git
+    )
     head = subprocess.run(["git", "rev-parse", "HEAD"], text=True, **git).stdout.strip()
     single, single_uri = _train(repo, tmp_path, small_study, augmented, "single")
     ddp, ddp_uri = _train(repo, tmp_path, small_study, augmented, "ddp", strategy="ddp", devices=2)
@@ -69,8 +94,9 @@ def test_ddp_on_two_cpu_processes_tracks_and_writes_once(repo, small_study, tiny
     client = MlflowClient(tracking_uri=ddp_uri)
     exp = client.get_experiment_by_name("gazemimic-scenario2")
     runs = client.search_runs([exp.experiment_id])
-    assert sorted(r.info.run_name for r in runs) == sorted([f"{MODEL}-time_block", f"{MODEL}-time_block-fold0",
-                                                            f"{MODEL}-time_block-fold1", f"{MODEL}-final"])
+    assert sorted(r.info.run_name for r in runs) == sorted(
+        [f"{MODEL}-time_block", f"{MODEL}-time_block-fold0", f"{MODEL}-time_block-fold1", f"{MODEL}-final"]
+    )
     assert {r.info.status for r in runs} == {"FINISHED"}
     assert {r.data.tags["mlflow.source.git.commit"] for r in runs} == {head}
     # one set of files, written by rank 0: its run ids are the store's (a rank without runs has None)
@@ -103,18 +129,30 @@ def test_a_fit_that_raises_ends_its_runs_failed(repo, small_study, tiny_params, 
 
     uri = f"sqlite:///{tmp_path / 'failed.db'}"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
-    run_augment(repo / "data/scenarios/scenario2.yaml", small_study / "processed/scenario2/frames.parquet",
-                tmp_path / "augment", tiny_params)
+    run_augment(
+        repo / "data/scenarios/scenario2.yaml",
+        small_study / "processed/scenario2/frames.parquet",
+        tmp_path / "augment",
+        tiny_params,
+    )
 
     def broken(*args, **kwargs):
         raise RuntimeError("out of memory (a stand-in for any error inside a fit)")
 
     monkeypatch.setattr(train, "fit_one", broken)
     with pytest.raises(RuntimeError, match="out of memory"):
-        train.run_train(repo / "data/scenarios/scenario2.yaml", small_study / "processed/scenario2/frames.parquet",
-                        tmp_path / "augment" / "augmented.npz", tmp_path / "out", tiny_params, MODEL)
+        train.run_train(
+            repo / "data/scenarios/scenario2.yaml",
+            small_study / "processed/scenario2/frames.parquet",
+            tmp_path / "augment" / "augmented.npz",
+            tmp_path / "out",
+            tiny_params,
+            MODEL,
+        )
     client = MlflowClient(tracking_uri=uri)
     runs = client.search_runs([client.get_experiment_by_name("gazemimic-scenario2").experiment_id])
-    assert {(r.info.run_name, r.info.status) for r in runs} == {(f"{MODEL}-time_block", "FAILED"),
-                                                               (f"{MODEL}-time_block-fold0", "FAILED")}
+    assert {(r.info.run_name, r.info.status) for r in runs} == {
+        (f"{MODEL}-time_block", "FAILED"),
+        (f"{MODEL}-time_block-fold0", "FAILED"),
+    }
     assert not (tmp_path / "out").exists()

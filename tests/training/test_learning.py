@@ -38,7 +38,9 @@ def test_model_learns_easy_attention_and_beats_majority(easy_study, tiny_params,
     X, labels, spec = easy_study
     train_people, test_people = labels[:5], labels[6:]
     arrays = FoldArrays(np.concatenate([X] * 5), train_people.ravel(), X, labels[5])
-    params = tiny_params.model_copy(update={"train": tiny_params.train.model_copy(update={"max_epochs": 15, "patience": 15})})
+    params = tiny_params.model_copy(
+        update={"train": tiny_params.train.model_copy(update={"max_epochs": 15, "patience": 15})}
+    )
     module, scaler, info = fit_one(arrays, model, spec.n_classes, params, seed=3)
     proba = predict_proba(module, scaler.transform(X))
     model_acc = np.mean([topk_accuracy(proba, y, 1) for y in test_people])

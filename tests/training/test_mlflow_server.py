@@ -9,20 +9,26 @@ from gazemimic.training.augment import run_augment
 from gazemimic.training.train import run_train
 
 
-def test_train_and_evaluate_against_a_tracking_server(mlflow_server, small_study, tiny_params, repo, tmp_path, monkeypatch):
+def test_train_and_evaluate_against_a_tracking_server(
+    mlflow_server, small_study, tiny_params, repo, tmp_path, monkeypatch
+):
     from mlflow.tracking import MlflowClient
 
     monkeypatch.setenv("MLFLOW_TRACKING_URI", mlflow_server)
-    params = tiny_params.model_copy(update={
-        "scenarios": ["scenario2"],
-        "cv": tiny_params.cv.model_copy(update={"protocols": ["time_block", "participant"]}),
-        # the server is shared by the session's tests: an experiment of our own keeps the count exact
-        "mlflow": tiny_params.mlflow.model_copy(update={"experiment_prefix": "gazemimic-servertest-"}),
-    })
+    params = tiny_params.model_copy(
+        update={
+            "scenarios": ["scenario2"],
+            "cv": tiny_params.cv.model_copy(update={"protocols": ["time_block", "participant"]}),
+            # the server is shared by the session's tests: an experiment of our own keeps the count exact
+            "mlflow": tiny_params.mlflow.model_copy(update={"experiment_prefix": "gazemimic-servertest-"}),
+        }
+    )
     scenario = repo / "data/scenarios/scenario2.yaml"
     frames = small_study / "processed/scenario2/frames.parquet"
     run_augment(scenario, frames, tmp_path / "aug", params)
-    summary = run_train(scenario, frames, tmp_path / "aug/augmented.npz", tmp_path / "models/scenario2/lstm", params, "lstm")
+    summary = run_train(
+        scenario, frames, tmp_path / "aug/augmented.npz", tmp_path / "models/scenario2/lstm", params, "lstm"
+    )
     assert summary["tracking_uri"] == mlflow_server
     run_evaluate(tmp_path / "models", tmp_path / "reports", params, models=("lstm",))
 

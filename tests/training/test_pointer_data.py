@@ -23,8 +23,22 @@ def _data(labels: np.ndarray) -> TrainingData:
     dense = window_index(participant, step, labels.ravel(), WINDOW, 1)
     X = scene[idx.end_step[:, None] + np.arange(-WINDOW + 1, 1)[None, :]]
     empty = np.zeros(0, np.int64)
-    return TrainingData(X, idx.label, idx.participant, idx.end_step, X[:0], empty, empty, empty,
-                        np.array([100, 200, 300]), N_STEPS, scene, dense.participant, dense.end_step, dense.label)
+    return TrainingData(
+        X,
+        idx.label,
+        idx.participant,
+        idx.end_step,
+        X[:0],
+        empty,
+        empty,
+        empty,
+        np.array([100, 200, 300]),
+        N_STEPS,
+        scene,
+        dense.participant,
+        dense.end_step,
+        dense.label,
+    )
 
 
 @pytest.fixture
@@ -33,8 +47,17 @@ def labels():
 
 
 def _folds(data: TrainingData, protocol: str):
-    return make_folds(protocol, data.participant, data.end_step, data.label, k=3, seed=7, window=WINDOW,
-                      situation_changes=data.situation_changes, n_steps=N_STEPS)
+    return make_folds(
+        protocol,
+        data.participant,
+        data.end_step,
+        data.label,
+        k=3,
+        seed=7,
+        window=WINDOW,
+        situation_changes=data.situation_changes,
+        n_steps=N_STEPS,
+    )
 
 
 def _rows(data: TrainingData, arrays) -> np.ndarray:
@@ -74,8 +97,10 @@ def test_participant_targets_ignore_held_out_participants(labels):
         trained = np.unique(data.participant[fold.train])
         changed = labels.copy()
         changed[PARTICIPANTS.index(trained[0])] = (changed[PARTICIPANTS.index(trained[0])] + 1) % C
-        assert not np.array_equal(pointer_fold_arrays(_data(changed), fold, C, protocol="participant", window=WINDOW)[0].y_train,
-                                  arrays.y_train)
+        assert not np.array_equal(
+            pointer_fold_arrays(_data(changed), fold, C, protocol="participant", window=WINDOW)[0].y_train,
+            arrays.y_train,
+        )
 
 
 def test_window_rows_are_the_folds_own_training_windows(labels):

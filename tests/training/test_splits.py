@@ -35,8 +35,18 @@ def _index(n_participants: int = 12, n_steps: int = N_STEPS, window: int = WINDO
 
 def _folds(protocol, seed=3, k=5, **kw):
     participant, end_step, label = _index()
-    return make_folds(protocol, participant, end_step, label, k=k, seed=seed, window=WINDOW,
-                      situation_changes=CHANGES, n_steps=N_STEPS, **kw)
+    return make_folds(
+        protocol,
+        participant,
+        end_step,
+        label,
+        k=k,
+        seed=seed,
+        window=WINDOW,
+        situation_changes=CHANGES,
+        n_steps=N_STEPS,
+        **kw,
+    )
 
 
 def _min_gap(a: np.ndarray, b: np.ndarray) -> int:

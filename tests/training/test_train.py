@@ -29,8 +29,10 @@ def test_every_original_window_is_tested_once_per_protocol(trained_tiny, scenari
     leaky = {"time_block_paper_leaky"} if model in ("lstm", "transformer") else set()
     assert set(tested["protocol"]) == {"time_block", "participant", "window"} | leaky
     # a fold never trains on what it tests
-    for (protocol, seed, fold), group in preds.groupby(["protocol", "seed", "fold"]):
-        assert not set(group.loc[group["split"] == "train", "window"]) & set(group.loc[group["split"] == "test", "window"])
+    for _, group in preds.groupby(["protocol", "seed", "fold"]):
+        assert not set(group.loc[group["split"] == "train", "window"]) & set(
+            group.loc[group["split"] == "test", "window"]
+        )
 
 
 def test_final_checkpoint_is_self_describing(trained_tiny, repo):
@@ -119,15 +121,25 @@ def test_a_fit_prints_no_dependency_deprecation_warnings(params, recwarn):
     from gazemimic.training.datamodule import FoldArrays
     from gazemimic.training.train import fit_one
 
-    quick = params.model_copy(update={"train": params.train.model_copy(update={"max_epochs": 1}),
-                                      "machine": params.machine.model_copy(update={"progress_bar": False})})
+    quick = params.model_copy(
+        update={
+            "train": params.train.model_copy(update={"max_epochs": 1}),
+            "machine": params.machine.model_copy(update={"progress_bar": False}),
+        }
+    )
     rng = np.random.default_rng(0)
-    arrays = FoldArrays(rng.normal(size=(256, 30, 24)).astype(np.float32), rng.integers(0, 7, 256),
-                        rng.normal(size=(64, 30, 24)).astype(np.float32), rng.integers(0, 7, 64))
+    arrays = FoldArrays(
+        rng.normal(size=(256, 30, 24)).astype(np.float32),
+        rng.integers(0, 7, 256),
+        rng.normal(size=(64, 30, 24)).astype(np.float32),
+        rng.integers(0, 7, 64),
+    )
     warnings.simplefilter("always")
     fit_one(arrays, "lstm", 7, quick, seed=1)
     assert not [w for w in recwarn if "LeafSpec" in str(w.message)]
-    warnings.warn("a warning of our own still shows", UserWarning)  # the filter did not swallow everything
+    warnings.warn(
+        "a warning of our own still shows", UserWarning, stacklevel=1
+    )  # the filter did not swallow everything
     assert any("of our own" in str(w.message) for w in recwarn)
 
 
@@ -135,8 +147,9 @@ def test_a_fit_prints_no_dependency_deprecation_warnings(params, recwarn):
 def test_restore_best_follows_its_mode(mode, best):
     """The pointer's weights come back from its lowest validation loss, the paper networks' from their
     highest validation accuracy."""
-    import torch
     from types import SimpleNamespace
+
+    import torch
 
     from gazemimic.training.module import RestoreBest
 
@@ -145,7 +158,9 @@ def test_restore_best_follows_its_mode(mode, best):
     for epoch, score in enumerate((0.5, 0.9, 0.1)):
         with torch.no_grad():
             net.weight.fill_(float(epoch))
-        trainer = SimpleNamespace(sanity_checking=False, current_epoch=epoch, callback_metrics={"score": torch.tensor(score)})
+        trainer = SimpleNamespace(
+            sanity_checking=False, current_epoch=epoch, callback_metrics={"score": torch.tensor(score)}
+        )
         cb.on_validation_end(trainer, net)
     cb.on_fit_end(None, net)
     assert cb.best_epoch == best and float(net.weight.detach()) == best
@@ -169,11 +184,16 @@ def test_paper_leaky_is_time_block_with_its_leaks(trained_tiny, model):
         assert fold["monitor"] == "val_acc" and fold["val_windows"] == fold["test_windows"]
         assert fold["best_val_acc"] == pytest.approx(fold["test_top1"], abs=1e-4)
     honest_runs = {(f["seed"], f["fold"]): f for f in runs["time_block"]["folds"]}
-    assert all(f["train_windows"] == honest_runs[f["seed"], f["fold"]]["train_windows"] for f in runs["time_block_paper_leaky"]["folds"])
+    assert all(
+        f["train_windows"] == honest_runs[f["seed"], f["fold"]]["train_windows"]
+        for f in runs["time_block_paper_leaky"]["folds"]
+    )
 
 
 def test_the_pointer_gets_no_paper_leaky_variant(trained_tiny):
-    preds = pd.read_parquet(trained_tiny["models"] / "scenario2" / "pointer" / "predictions.parquet", columns=["protocol"])
+    preds = pd.read_parquet(
+        trained_tiny["models"] / "scenario2" / "pointer" / "predictions.parquet", columns=["protocol"]
+    )
     assert "time_block_paper_leaky" not in set(preds["protocol"])
 
 
@@ -183,8 +203,12 @@ def test_a_given_scaler_is_used_as_it_is():
     from gazemimic.training.datamodule import FoldArrays, FoldDataModule
 
     rng = np.random.default_rng(0)
-    arrays = FoldArrays(rng.normal(size=(20, 30, 4)).astype(np.float32), np.zeros(20, np.int64),
-                        rng.normal(size=(5, 30, 4)).astype(np.float32), np.zeros(5, np.int64))
+    arrays = FoldArrays(
+        rng.normal(size=(20, 30, 4)).astype(np.float32),
+        np.zeros(20, np.int64),
+        rng.normal(size=(5, 30, 4)).astype(np.float32),
+        np.zeros(5, np.int64),
+    )
     everything = Scaler.fit(np.concatenate([arrays.X_train, 10 + arrays.X_val]))
     dm = FoldDataModule(arrays, batch_size=4, seed=0, scaler=everything)
     assert dm.scaler is everything

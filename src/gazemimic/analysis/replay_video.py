@@ -95,7 +95,9 @@ def human_gaze(frames_path: Path, n_steps: int) -> tuple[np.ndarray, np.ndarray,
     return mean, sd, n
 
 
-def choose_moments(sc, n: int = N_MOMENTS, delay_s: float = MOMENT_DELAY_S, first_step: int = 0) -> list[tuple[int, str]]:
+def choose_moments(
+    sc, n: int = N_MOMENTS, delay_s: float = MOMENT_DELAY_S, first_step: int = 0
+) -> list[tuple[int, str]]:
     """`n` (step, caption) moments spread over the scenario, each at a stimulus onset + `delay_s`.
 
     Candidates are the distinct onsets of stimuli lasting longer than `delay_s` (all onsets if there are
@@ -187,15 +189,37 @@ def setup_axes(ax, rp: Replay, *, legend: bool = True) -> None:
             ent = st.scenario.entity(ent_id)
             label = _short_label(ent)
             x, y = _xy(st.distance_m[i, 0], st.azimuth_deg[i, 0])
-            ax.text(x, y + OBJECT_ACTIVE_SIZE * 0.75 + 0.04, label, ha="center", va="bottom", fontsize=6,
-                    color="#666666", fontstyle="italic", zorder=5)
+            ax.text(
+                x,
+                y + OBJECT_ACTIVE_SIZE * 0.75 + 0.04,
+                label,
+                ha="center",
+                va="bottom",
+                fontsize=6,
+                color="#666666",
+                fontstyle="italic",
+                zorder=5,
+            )
     if legend:
-        handles = [Patch(color=HUMAN_COLOUR, alpha=0.35, label="humans: mean ± 1 SD"),
-                   Line2D([], [], color=ROBOT_COLOUR, linewidth=2.4, label="robot (commanded)"),
-                   Patch(color=ACTIVE_COLOUR, label="active stimulus")]
+        handles = [
+            Patch(color=HUMAN_COLOUR, alpha=0.35, label="humans: mean ± 1 SD"),
+            Line2D([], [], color=ROBOT_COLOUR, linewidth=2.4, label="robot (commanded)"),
+            Patch(color=ACTIVE_COLOUR, label="active stimulus"),
+        ]
         if rp.attended is not None:
-            handles.append(Line2D([], [], linestyle="none", marker="o", markersize=8, markerfacecolor="none",
-                                  markeredgecolor=ROBOT_COLOUR, markeredgewidth=1.2, label="robot's model attends to"))
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    linestyle="none",
+                    marker="o",
+                    markersize=8,
+                    markerfacecolor="none",
+                    markeredgecolor=ROBOT_COLOUR,
+                    markeredgewidth=1.2,
+                    label="robot's model attends to",
+                )
+            )
         ax.legend(handles=handles, loc="lower left", fontsize=6, frameon=False, borderaxespad=0.1)
 
 
@@ -221,8 +245,18 @@ def draw_step(ax, rp: Replay, step: int, *, caption: str = "") -> list:
     mean, sd, n = rp.human_mean[step], rp.human_sd[step], int(rp.human_n[step])
     if not np.isnan(mean):
         half = float(np.clip(sd, 1.0, MAX_WEDGE_HALF_DEG))
-        add(Wedge((0, 0), r * 0.92, _mpl_angle(mean + half), _mpl_angle(mean - half),
-                  color=HUMAN_COLOUR, alpha=0.18, linewidth=0, zorder=1))
+        add(
+            Wedge(
+                (0, 0),
+                r * 0.92,
+                _mpl_angle(mean + half),
+                _mpl_angle(mean - half),
+                color=HUMAN_COLOUR,
+                alpha=0.18,
+                linewidth=0,
+                zorder=1,
+            )
+        )
         hx, hy = _xy(r * 0.92, mean)
         add(Line2D([0, hx], [0, hy], color=HUMAN_COLOUR, linewidth=1.6, zorder=2))
 
@@ -239,43 +273,102 @@ def draw_step(ax, rp: Replay, step: int, *, caption: str = "") -> list:
             if not st.present[i, step]:
                 continue
             talking = bool(st.talking[i, step])
-            add(Circle((x, y), 0.2, facecolor=colour, edgecolor="black" if talking else "white",
-                       linewidth=2.0 if talking else 0.8, zorder=4))
+            add(
+                Circle(
+                    (x, y),
+                    0.2,
+                    facecolor=colour,
+                    edgecolor="black" if talking else "white",
+                    linewidth=2.0 if talking else 0.8,
+                    zorder=4,
+                )
+            )
             notes = [rp.action_names.get(int(st.action[i, step]), "")] + (["talking"] if talking else [])
             note = ", ".join(s for s in notes if s and s != "idle")
             text(x, y - 0.3, ent.label or ent_id, ha="center", va="top", fontsize=6.5, zorder=5)
             if note:
-                text(x, y - 0.58, note, ha="center", va="top", fontsize=6, color=ACTIVE_COLOUR, fontweight="bold", zorder=5)
+                text(
+                    x,
+                    y - 0.58,
+                    note,
+                    ha="center",
+                    va="top",
+                    fontsize=6,
+                    color=ACTIVE_COLOUR,
+                    fontweight="bold",
+                    zorder=5,
+                )
         else:
             active = [stim for (eid, stim), mask in st.stimuli.items() if eid == ent_id and mask[step]]
             size = OBJECT_ACTIVE_SIZE if active else OBJECT_SIZE
-            add(RegularPolygon((x, y), 4, radius=size, orientation=np.pi / 4,
-                               facecolor=ACTIVE_COLOUR if active else OBJECT_COLOUR,
-                               edgecolor="black" if active else "none", linewidth=0.8, zorder=3))
+            add(
+                RegularPolygon(
+                    (x, y),
+                    4,
+                    radius=size,
+                    orientation=np.pi / 4,
+                    facecolor=ACTIVE_COLOUR if active else OBJECT_COLOUR,
+                    edgecolor="black" if active else "none",
+                    linewidth=0.8,
+                    zorder=3,
+                )
+            )
             if active:
-                text(x, y - size - 0.05, ", ".join(active), ha="center", va="top", fontsize=6.5,
-                     color=ACTIVE_COLOUR, fontweight="bold", zorder=5)
+                text(
+                    x,
+                    y - size - 0.05,
+                    ", ".join(active),
+                    ha="center",
+                    va="top",
+                    fontsize=6.5,
+                    color=ACTIVE_COLOUR,
+                    fontweight="bold",
+                    zorder=5,
+                )
     for ev in pointing:
         i, j = st.index(ev.entity), st.index(ev.target)
         if not st.present[i, step]:
             continue
         p0 = _xy(st.distance_m[i, step], st.azimuth_deg[i, step])
         p1 = _xy(st.distance_m[j, step], st.azimuth_deg[j, step])
-        add(FancyArrowPatch(p0, p1, arrowstyle="-|>", mutation_scale=8, linestyle="--", linewidth=0.9,
-                            color=person_colour.get(ev.entity, "black"), shrinkA=6, shrinkB=8, zorder=3))
+        add(
+            FancyArrowPatch(
+                p0,
+                p1,
+                arrowstyle="-|>",
+                mutation_scale=8,
+                linestyle="--",
+                linewidth=0.9,
+                color=person_colour.get(ev.entity, "black"),
+                shrinkA=6,
+                shrinkB=8,
+                zorder=3,
+            )
+        )
 
     # the robot's commanded gaze
     rx, ry = _xy(r * 0.8, rp.robot_deg[step])
-    add(FancyArrowPatch((0, 0), (rx, ry), arrowstyle="-|>", mutation_scale=14, linewidth=2.4,
-                        color=ROBOT_COLOUR, zorder=6))
+    add(
+        FancyArrowPatch(
+            (0, 0), (rx, ry), arrowstyle="-|>", mutation_scale=14, linewidth=2.4, color=ROBOT_COLOUR, zorder=6
+        )
+    )
     attends = ""
     if rp.attended is not None and rp.attended[step] is not None:
         attends = _draw_attention(ax, rp, step, add, text)
     head = f"t = {time_s:.1f} s  ({caption})" if caption else f"{sc.name}   t = {time_s:5.1f} s"
     text(0.5, 1.0, head, transform=ax.transAxes, ha="center", va="bottom", fontsize=8 if caption else 9)
-    text(1.0, 0.0, f"humans n={n}: {'–' if np.isnan(mean) else f'{mean:+.0f}° ± {min(sd, 180):.0f}°'}\n"
-                   f"robot: {rp.robot_deg[step]:+.0f}°{attends}", transform=ax.transAxes, ha="right", va="bottom",
-         fontsize=6, color="#444444")
+    text(
+        1.0,
+        0.0,
+        f"humans n={n}: {'–' if np.isnan(mean) else f'{mean:+.0f}° ± {min(sd, 180):.0f}°'}\n"
+        f"robot: {rp.robot_deg[step]:+.0f}°{attends}",
+        transform=ax.transAxes,
+        ha="right",
+        va="bottom",
+        fontsize=6,
+        color="#444444",
+    )
     return artists
 
 
@@ -293,8 +386,18 @@ def _draw_attention(ax, rp: Replay, step: int, add, text) -> str:
         name = "?"
     elif who == "ahead":
         name = "ahead"  # the "ahead" mark at the top, boxed in red (a ring there would leave the axes)
-        text(0, r * 1.0, "ahead", ha="center", va="bottom", fontsize=6, color=ROBOT_COLOUR, fontweight="bold", zorder=8,
-             bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "edgecolor": ROBOT_COLOUR, "linestyle": "--"})
+        text(
+            0,
+            r * 1.0,
+            "ahead",
+            ha="center",
+            va="bottom",
+            fontsize=6,
+            color=ROBOT_COLOUR,
+            fontweight="bold",
+            zorder=8,
+            bbox={"boxstyle": "round,pad=0.2", "facecolor": "white", "edgecolor": ROBOT_COLOUR, "linestyle": "--"},
+        )
     elif who in st.entity_ids:
         i = st.index(who)
         name = _short_label(st.scenario.entity(who))
@@ -310,9 +413,18 @@ def _draw_attention(ax, rp: Replay, step: int, add, text) -> str:
     side = 1.0 if yaw >= 0 else -1.0
     bx, by = _xy(r * 0.55, yaw)
     tx, ty = bx + side * 0.16 * np.cos(a), by - side * 0.16 * np.sin(a)
-    text(tx, ty, f"{name}{share}", ha="left" if side > 0 else "right", va="top" if abs(yaw) > 20 else "center",
-         fontsize=6.5, color=ROBOT_COLOUR, fontweight="bold", zorder=8,
-         bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.75})
+    text(
+        tx,
+        ty,
+        f"{name}{share}",
+        ha="left" if side > 0 else "right",
+        va="top" if abs(yaw) > 20 else "center",
+        fontsize=6.5,
+        color=ROBOT_COLOUR,
+        fontweight="bold",
+        zorder=8,
+        bbox={"boxstyle": "round,pad=0.15", "facecolor": "white", "edgecolor": "none", "alpha": 0.75},
+    )
     return f"\nattends: {name}{share}"
 
 
@@ -353,8 +465,10 @@ def _check_output(out: Path) -> str | None:
     if suffix == ".mp4":
         ffmpeg = _ffmpeg_path()
         if ffmpeg is None:
-            raise GazemimicError(f"{out}: writing .mp4 needs ffmpeg, which is not on PATH: install ffmpeg "
-                                 f"(e.g. apt install ffmpeg) or write a GIF instead (--out {out.with_suffix('.gif')})")
+            raise GazemimicError(
+                f"{out}: writing .mp4 needs ffmpeg, which is not on PATH: install ffmpeg "
+                f"(e.g. apt install ffmpeg) or write a GIF instead (--out {out.with_suffix('.gif')})"
+            )
         return ffmpeg
     return None
 
@@ -362,10 +476,18 @@ def _check_output(out: Path) -> str | None:
 def _write_gif(frames, out: Path, frame_s: float) -> int:
     from PIL import Image
 
-    images = [Image.fromarray(rgb).quantize(colors=96, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
-              for rgb in frames]
-    images[0].save(out, save_all=True, append_images=images[1:], duration=max(20, int(round(frame_s * 1000))),
-                   loop=0, optimize=False)
+    images = [
+        Image.fromarray(rgb).quantize(colors=96, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+        for rgb in frames
+    ]
+    images[0].save(
+        out,
+        save_all=True,
+        append_images=images[1:],
+        duration=max(20, int(round(frame_s * 1000))),
+        loop=0,
+        optimize=False,
+    )
     return len(images)
 
 
@@ -374,8 +496,28 @@ def _write_mp4(frames, out: Path, frame_s: float, ffmpeg: str, size: tuple[int, 
     import subprocess
 
     width, height = size
-    cmd = [ffmpeg, "-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgb24", "-s", f"{width}x{height}",
-           "-r", f"{1.0 / frame_s:g}", "-i", "-", "-an", "-c:v", "libx264", "-pix_fmt", "yuv420p", str(out)]
+    cmd = [
+        ffmpeg,
+        "-y",
+        "-loglevel",
+        "error",
+        "-f",
+        "rawvideo",
+        "-pix_fmt",
+        "rgb24",
+        "-s",
+        f"{width}x{height}",
+        "-r",
+        f"{1.0 / frame_s:g}",
+        "-i",
+        "-",
+        "-an",
+        "-c:v",
+        "libx264",
+        "-pix_fmt",
+        "yuv420p",
+        str(out),
+    ]
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
     count = 0
     try:
@@ -387,7 +529,9 @@ def _write_mp4(frames, out: Path, frame_s: float, ffmpeg: str, size: tuple[int, 
         pass
     err = proc.stderr.read().decode(errors="replace").strip()
     if proc.wait() != 0:
-        raise GazemimicError(f"{out}: ffmpeg ({ffmpeg}) failed: {err.splitlines()[-1] if err else f'exit {proc.returncode}'}")
+        raise GazemimicError(
+            f"{out}: ffmpeg ({ffmpeg}) failed: {err.splitlines()[-1] if err else f'exit {proc.returncode}'}"
+        )
     return count
 
 
@@ -404,11 +548,14 @@ def write_strip(rp: Replay, out: Path, moments: list[tuple[int, str]]) -> Path:
     for k, (ax, (step, caption)) in enumerate(zip(axes, moments)):
         setup_axes(ax, rp, legend=k == 0)
         draw_step(ax, rp, step, caption=caption or "evenly spaced")
-    for ax in axes[len(moments):]:
+    for ax in axes[len(moments) :]:
         ax.axis("off")
     attends = "; dashed ring and red label: what the robot's model attends to" if rp.attended is not None else ""
-    fig.suptitle(f"{rp.state.scenario.name}: human gaze (green, mean ± 1 SD) and robot gaze (red), "
-                 f"{MOMENT_DELAY_S:g} s after stimulus onsets{attends}", fontsize=10)
+    fig.suptitle(
+        f"{rp.state.scenario.name}: human gaze (green, mean ± 1 SD) and robot gaze (red), "
+        f"{MOMENT_DELAY_S:g} s after stimulus onsets{attends}",
+        fontsize=10,
+    )
     fig.tight_layout()
     fig.savefig(out, dpi=110, metadata={"gazemimic_steps": ",".join(str(s) for s, _ in moments)})
     plt.close(fig)
@@ -430,13 +577,18 @@ def replay_of(scenario: Path, model: Path, frames: Path, params: RuntimeParams):
     card = verified_card(model)
     trained_on = Scenario.model_validate(card.scenario_spec)  # the scenario the model was trained on
     if trained_on.name != sc.name:
-        raise GazemimicError(f"{model}: the model was trained on scenario '{trained_on.name}', not '{sc.name}' "
-                             f"({scenario})")
+        raise GazemimicError(
+            f"{model}: the model was trained on scenario '{trained_on.name}', not '{sc.name}' ({scenario})"
+        )
     if list(card.feature_names) != trained_on.feature_names:
         raise GazemimicError(f"{model}: its card's feature_names differ from its scenario_spec's features")
     if trained_on != sc:
-        log.warning("%s differs from the scenario the model was trained on (its card): the robot gaze follows the "
-                    "card's scenario, the drawing follows %s", scenario, scenario)
+        log.warning(
+            "%s differs from the scenario the model was trained on (its card): the robot gaze follows the "
+            "card's scenario, the drawing follows %s",
+            scenario,
+            scenario,
+        )
 
     state = scene_state(sc)
     mean, sd, count = human_gaze(frames, state.n_steps)  # before the replay: a bad frames file fails fast
@@ -445,13 +597,31 @@ def replay_of(scenario: Path, model: Path, frames: Path, params: RuntimeParams):
     radius = max(3.0, float(np.max(state.distance_m[state.present])) * 1.12 if state.present.any() else 3.0)
     attended = None if robot.attended is None else robot.attended[:n]
     attended_p = None if robot.attended_p is None else robot.attended_p[:n]
-    rp = Replay(state, robot.target_deg[:n], robot.head_deg[:n], mean, sd, count, list(card.class_edges_deg), radius,
-                {code: name.replace("_", " ") for name, code in ACTION_CODES.items()}, attended, attended_p)
+    rp = Replay(
+        state,
+        robot.target_deg[:n],
+        robot.head_deg[:n],
+        mean,
+        sd,
+        count,
+        list(card.class_edges_deg),
+        radius,
+        {code: name.replace("_", " ") for name, code in ACTION_CODES.items()},
+        attended,
+        attended_p,
+    )
     return rp, card
 
 
-def run_replay_video(scenario: Path, model: Path, frames: Path, out: Path, every: int = 2,
-                     max_speed_deg_s: float | None = None, params_path: Path | None = None) -> Path:
+def run_replay_video(
+    scenario: Path,
+    model: Path,
+    frames: Path,
+    out: Path,
+    every: int = 2,
+    max_speed_deg_s: float | None = None,
+    params_path: Path | None = None,
+) -> Path:
     """Render the replay to `out` (.gif or .mp4) and the 6-moment strip beside it; return `out`.
 
     The robot runs with the `runtime:` section of `params_path` (its defaults without one), its head speed
@@ -492,6 +662,14 @@ def run_replay_video(scenario: Path, model: Path, frames: Path, out: Path, every
         plt.close(fig)
     moments = choose_moments(sc, first_step=card.window - 1)
     strip = write_strip(rp, strip_path_for(out), moments)
-    log.info("%s: %d frames (every %d steps, %.1f s each) -> %s; strip of %d moments -> %s", sc.name, len(steps),
-             every, frame_s, out, len(moments), strip)
+    log.info(
+        "%s: %d frames (every %d steps, %.1f s each) -> %s; strip of %d moments -> %s",
+        sc.name,
+        len(steps),
+        every,
+        frame_s,
+        out,
+        len(moments),
+        strip,
+    )
     return out

@@ -33,8 +33,9 @@ TOLERANCE_DEG = 25.0  # see the module docstring
 WITHIN_S = 1.5
 
 
-def _first_response(yaw_by_step: dict[int, float], onset_s: float, azimuth_at, step_s: float,
-                    within_s: float, tol_deg: float) -> float | None:
+def _first_response(
+    yaw_by_step: dict[int, float], onset_s: float, azimuth_at, step_s: float, within_s: float, tol_deg: float
+) -> float | None:
     k0 = int(round(onset_s / step_s))
     for k in range(k0, k0 + int(round(within_s / step_s)) + 1):
         if k in yaw_by_step and abs(yaw_by_step[k] - azimuth_at(k)) <= tol_deg:
@@ -42,8 +43,9 @@ def _first_response(yaw_by_step: dict[int, float], onset_s: float, azimuth_at, s
     return None
 
 
-def _attention_fields(attended: dict[int, str | None], entity: str, onset_s: float, step_s: float,
-                      within_s: float) -> dict:
+def _attention_fields(
+    attended: dict[int, str | None], entity: str, onset_s: float, step_s: float, within_s: float
+) -> dict:
     """The model's attention after a stimulus onset: the delay until it attended to `entity` (None if
     not within `within_s`), and the entity it attended to most over those steps (None if none)."""
     k0 = int(round(onset_s / step_s))
@@ -54,8 +56,9 @@ def _attention_fields(attended: dict[int, str | None], entity: str, onset_s: flo
     return {"attention_delay_s": delay, "attended": most}
 
 
-def response_events(records: list[dict], state: SceneState, *, within_s: float = WITHIN_S,
-                    tol_deg: float = TOLERANCE_DEG) -> dict[str, list[dict]]:
+def response_events(
+    records: list[dict], state: SceneState, *, within_s: float = WITHIN_S, tol_deg: float = TOLERANCE_DEG
+) -> dict[str, list[dict]]:
     """For every door opening and every speech onset (a person's talking switching on, speak events and
     conversation turns alike): the delay until the commanded yaw came within `tol_deg` of the stimulus'
     azimuth, or None if it did not within `within_s`. Records with an `attended` field (a model with
@@ -70,7 +73,9 @@ def response_events(records: list[dict], state: SceneState, *, within_s: float =
     if door is not None:
         for ev in sc.events:
             if ev.entity == "door" and ev.stimulus == "open":
-                delay = _first_response(yaw, ev.t, lambda k: state.azimuth_deg[door, min(k, last)], step_s, within_s, tol_deg)
+                delay = _first_response(
+                    yaw, ev.t, lambda k: state.azimuth_deg[door, min(k, last)], step_s, within_s, tol_deg
+                )
                 row = {"t": ev.t, "delay_s": delay}
                 if attended is not None:
                     row.update(_attention_fields(attended, "door", ev.t, step_s, within_s))
@@ -81,8 +86,9 @@ def response_events(records: list[dict], state: SceneState, *, within_s: float =
         talk = state.talking[i]
         onsets = list(np.flatnonzero(talk[1:] & ~talk[:-1]) + 1) + ([0] if talk[0] else [])
         for k in sorted(onsets):
-            delay = _first_response(yaw, k * step_s, lambda kk, i=i: state.azimuth_deg[i, min(kk, last)], step_s,
-                                    within_s, tol_deg)
+            delay = _first_response(
+                yaw, k * step_s, lambda kk, i=i: state.azimuth_deg[i, min(kk, last)], step_s, within_s, tol_deg
+            )
             row = {"t": round(float(k * step_s), 3), "entity": ent.id, "delay_s": delay}
             if attended is not None:
                 row.update(_attention_fields(attended, ent.id, k * step_s, step_s, within_s))
@@ -127,8 +133,13 @@ def summarise(events: dict[str, list[dict]], within_s: float = WITHIN_S) -> dict
     out = {}
     for kind, evs in events.items():
         delays = [e["delay_s"] for e in evs if e["delay_s"] is not None]
-        out[kind] = {"events": len(evs), "responded": len(delays), "share": round(share(evs), 4) if evs else None,
-                     "median_delay_s": float(np.median(delays)) if delays else None, "within_s": within_s}
+        out[kind] = {
+            "events": len(evs),
+            "responded": len(delays),
+            "share": round(share(evs), 4) if evs else None,
+            "median_delay_s": float(np.median(delays)) if delays else None,
+            "within_s": within_s,
+        }
         if evs and "attention_delay_s" in evs[0]:  # a model with attention: did it attend to the stimulus?
             attended = sum(e["attention_delay_s"] is not None for e in evs)
             out[kind].update({"attention_responded": attended, "attention_share": round(attended / len(evs), 4)})
@@ -146,11 +157,17 @@ def replay_log(model: Path, scenario: Path | None, params: RuntimeParams) -> lis
 
     with tempfile.TemporaryDirectory(prefix="gazemimic-replay-") as tmp:
         run_log = Path(tmp) / "run.jsonl"
-        loop = build_loop(model, "replay:" if scenario is None else f"replay:{scenario}", "sim", params,
-                          log_path=run_log)
+        loop = build_loop(
+            model, "replay:" if scenario is None else f"replay:{scenario}", "sim", params, log_path=run_log
+        )
         summary = run_loop(loop, paced=False)
-        log.info("%s on %s: %d steps, %d decisions", model, scenario or "its card's scenario", summary.steps,
-                 summary.decisions)
+        log.info(
+            "%s on %s: %d steps, %d decisions",
+            model,
+            scenario or "its card's scenario",
+            summary.steps,
+            summary.decisions,
+        )
         return [json.loads(line) for line in run_log.read_text(encoding="utf-8").splitlines() if line.strip()]
 
 
@@ -171,14 +188,27 @@ def human_shares(frames: Path, state: SceneState, within_s: float, tol_deg: floa
         for kind, evs in response_events(records, state, within_s=within_s, tol_deg=tol_deg).items():
             if evs:
                 per.setdefault(kind, []).append(share(evs))
-    return {kind: {"participants": len(v), "share_mean": round(float(np.mean(v)), 4),
-                   "share_sd": round(float(np.std(v, ddof=1)), 4) if len(v) > 1 else 0.0}
-            for kind, v in per.items()}
+    return {
+        kind: {
+            "participants": len(v),
+            "share_mean": round(float(np.mean(v)), 4),
+            "share_sd": round(float(np.std(v, ddof=1)), 4) if len(v) > 1 else 0.0,
+        }
+        for kind, v in per.items()
+    }
 
 
-def run_responses(scenario: Path, *, log_path: Path | None = None, model: Path | None = None,
-                  frames: Path | None = None, out: Path | None = None, params_path: Path | None = None,
-                  within_s: float = WITHIN_S, tol_deg: float = TOLERANCE_DEG) -> dict:
+def run_responses(
+    scenario: Path,
+    *,
+    log_path: Path | None = None,
+    model: Path | None = None,
+    frames: Path | None = None,
+    out: Path | None = None,
+    params_path: Path | None = None,
+    within_s: float = WITHIN_S,
+    tol_deg: float = TOLERANCE_DEG,
+) -> dict:
     """Score a run log (`log_path`) or a model replayed offline (`model`) against `scenario`'s door
     openings and speech onsets; with `frames`, the human participants' shares beside them."""
     if (log_path is None) == (model is None):
@@ -190,8 +220,7 @@ def run_responses(scenario: Path, *, log_path: Path | None = None, model: Path |
         records, source = read_run_log(log_path), str(log_path)
     last = max(r["step"] for r in records)
     if last < state.n_steps - 1:
-        log.warning("%s: the log covers steps 0-%d of %d; events after it count as missed", source, last,
-                    state.n_steps)
+        log.warning("%s: the log covers steps 0-%d of %d; events after it count as missed", source, last, state.n_steps)
     events = response_events(records, state, within_s=within_s, tol_deg=tol_deg)
     summary = summarise(events, within_s)
     humans = human_shares(frames, state, within_s, tol_deg) if frames is not None else {}
@@ -200,16 +229,26 @@ def run_responses(scenario: Path, *, log_path: Path | None = None, model: Path |
             print(f"{kind}: no such events in {state.scenario.name}")
             continue
         delay = f", median delay {s['median_delay_s']:.1f} s" if s["median_delay_s"] is not None else ""
-        line = (f"{kind}: turned toward it within {within_s:g} s in {s['responded']} of {s['events']} "
-                f"({s['share']:.0%}){delay}")
+        line = (
+            f"{kind}: turned toward it within {within_s:g} s in {s['responded']} of {s['events']} "
+            f"({s['share']:.0%}){delay}"
+        )
         if kind in humans:
             h = humans[kind]
             line += f"; humans {h['share_mean']:.0%} ± {h['share_sd']:.0%} (n={h['participants']})"
         if "attention_share" in s:
-            line += f"; the model attended to it in {s['attention_responded']} of {s['events']} ({s['attention_share']:.0%})"
+            line += (
+                f"; the model attended to it in {s['attention_responded']} of {s['events']} "
+                f"({s['attention_share']:.0%})"
+            )
         print(line)
-    result = {"source": source, "scenario": state.scenario.name, "tolerance_deg": tol_deg, "summary": summary,
-              "humans": humans}
+    result = {
+        "source": source,
+        "scenario": state.scenario.name,
+        "tolerance_deg": tol_deg,
+        "summary": summary,
+        "humans": humans,
+    }
     if out is not None:  # figures only (a DVC metrics file); every event with its delay beside it
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")

@@ -129,8 +129,13 @@ def cronbach_alpha(items: np.ndarray) -> float:
 def alpha_summary(values: np.ndarray) -> dict:
     """Alpha over the respondents with every statement valid, with the counts the report states."""
     complete = ~np.isnan(values).any(axis=1)
-    out = {"alpha": None, "n_complete": int(complete.sum()), "n_respondents": int(len(values)),
-           "k": int(values.shape[1]), "reason": ""}
+    out = {
+        "alpha": None,
+        "n_complete": int(complete.sum()),
+        "n_respondents": int(len(values)),
+        "k": int(values.shape[1]),
+        "reason": "",
+    }
     if values.shape[1] < 2:
         out["reason"] = "alpha needs at least 2 statements"
     elif complete.sum() < 2:
@@ -155,8 +160,10 @@ def _decode(path: Path) -> str:
     except OSError as exc:
         raise GazemimicError(f"{path}: unreadable: {exc}") from None
     if b"\x00" in raw[:8192]:
-        raise GazemimicError(f"{path}: not a CSV file (binary content); expected one row per respondent, "
-                             "one column per statement (S1, S2, ...)")
+        raise GazemimicError(
+            f"{path}: not a CSV file (binary content); expected one row per respondent, "
+            "one column per statement (S1, S2, ...)"
+        )
     for encoding in ("utf-8-sig", "cp1252"):  # Excel on Windows may save CSV as cp1252
         try:
             return raw.decode(encoding)
@@ -209,8 +216,9 @@ def read_survey(path: Path) -> Survey:
     statements, ignored = statement_columns(header, path)
     if not statements:
         shown = ", ".join(repr(h.strip()) for h in header[:8]) + (", ..." if len(header) > 8 else "")
-        raise GazemimicError(f"{path}: no statement columns: expected headers S1, S2, ... (optionally 'S1: text'), "
-                             f"found {shown}")
+        raise GazemimicError(
+            f"{path}: no statement columns: expected headers S1, S2, ... (optionally 'S1: text'), found {shown}"
+        )
     values, lines, malformed = [], [], []
     bad: dict[str, list[tuple[int, str, str]]] = {s.id: [] for s in statements}
     for line, row in rows[1:]:
@@ -246,8 +254,7 @@ def summarise(survey: Survey) -> dict:
     stats = []
     for j, st in enumerate(survey.statements):
         d = describe(survey.values[:, j])
-        stats.append({"id": st.id, "text": st.text, "column": st.column, **d,
-                      "bad_cells": len(survey.bad[st.id])})
+        stats.append({"id": st.id, "text": st.text, "column": st.column, **d, "bad_cells": len(survey.bad[st.id])})
     bad = {}
     for sid, cells in survey.bad.items():
         if cells:
@@ -255,39 +262,70 @@ def summarise(survey: Survey) -> dict:
             for _, reason, _ in cells:
                 reasons[reason] = reasons.get(reason, 0) + 1
             bad[sid] = {"count": len(cells), "reasons": reasons, "first_lines": [c[0] for c in cells[:FIRST_LINES]]}
-    return {"source": str(survey.path), "n_respondents": int(len(survey.values)), "statements": stats,
-            "alpha": alpha_summary(survey.values), "bad_cells": bad, "ignored_columns": survey.ignored_columns,
-            "malformed_rows": [{"line": line, "fields": n} for line, n in survey.malformed_rows]}
+    return {
+        "source": str(survey.path),
+        "n_respondents": int(len(survey.values)),
+        "statements": stats,
+        "alpha": alpha_summary(survey.values),
+        "bad_cells": bad,
+        "ignored_columns": survey.ignored_columns,
+        "malformed_rows": [{"line": line, "fields": n} for line, n in survey.malformed_rows],
+    }
 
 
 def render_markdown(summary: dict, chart_name: str | None) -> str:
     n_resp, stats, alpha = summary["n_respondents"], summary["statements"], summary["alpha"]
-    out = ["# Questionnaire results", "",
-           f"Source: `{Path(summary['source']).name}`: {n_resp} respondents, {len(stats)} statements, "
-           f"5-point Likert scale (1 = {LEVELS[0]} … 5 = {LEVELS[-1]}). Each statement's figures use its valid "
-           "answers only (n); bad cells are listed below and are not counted.", ""]
+    out = [
+        "# Questionnaire results",
+        "",
+        f"Source: `{Path(summary['source']).name}`: {n_resp} respondents, {len(stats)} statements, "
+        f"5-point Likert scale (1 = {LEVELS[0]} … 5 = {LEVELS[-1]}). Each statement's figures use its valid "
+        "answers only (n); bad cells are listed below and are not counted.",
+        "",
+    ]
     has_text = any(s["text"] for s in stats)
-    head = "| | Statement | n | Mean | SD | Median | Agree (4–5) |" if has_text else "| | n | Mean | SD | Median | Agree (4–5) |"
+    head = (
+        "| | Statement | n | Mean | SD | Median | Agree (4–5) |"
+        if has_text
+        else "| | n | Mean | SD | Median | Agree (4–5) |"
+    )
     out += [head, "|---|---|---:|---:|---:|---:|---:|" if has_text else "|---|---:|---:|---:|---:|---:|"]
     for s in stats:
-        cells = [s["id"]] + ([_md_cell(s["text"])] if has_text else []) + [
-            str(s["n"]), _fmt(s["mean"]), _fmt(s["sd"]), _fmt(s["median"], "g"), _fmt(s["agree_pct"], ".0f") + ("%" if s["n"] else "")]
+        cells = (
+            [s["id"]]
+            + ([_md_cell(s["text"])] if has_text else [])
+            + [
+                str(s["n"]),
+                _fmt(s["mean"]),
+                _fmt(s["sd"]),
+                _fmt(s["median"], "g"),
+                _fmt(s["agree_pct"], ".0f") + ("%" if s["n"] else ""),
+            ]
+        )
         out.append("| " + " | ".join(cells) + " |")
     out.append("")
     if alpha["alpha"] is not None:
-        out.append(f"Cronbach's α = {alpha['alpha']:.3f} over the {alpha['k']} statements, computed on the "
-                   f"{alpha['n_complete']} of {alpha['n_respondents']} respondents who answered every statement "
-                   "validly (respondents with any blank or bad cell are left out of α only).")
+        out.append(
+            f"Cronbach's α = {alpha['alpha']:.3f} over the {alpha['k']} statements, computed on the "
+            f"{alpha['n_complete']} of {alpha['n_respondents']} respondents who answered every statement "
+            "validly (respondents with any blank or bad cell are left out of α only)."
+        )
     else:
-        out.append(f"Cronbach's α: not computed ({alpha['reason']}; {alpha['n_complete']} of "
-                   f"{alpha['n_respondents']} respondents answered every statement validly).")
+        out.append(
+            f"Cronbach's α: not computed ({alpha['reason']}; {alpha['n_complete']} of "
+            f"{alpha['n_respondents']} respondents answered every statement validly)."
+        )
     out.append("")
     if chart_name:
         out += [f"![Answers per statement: disagreement left, neutral centred, agreement right]({chart_name})", ""]
     out += ["## Cells left out", ""]
     if summary["bad_cells"]:
-        out += ["Line numbers are CSV lines (the header is line 1).", "",
-                "| Column | Bad cells | Reasons | First lines |", "|---|---:|---|---|"]
+        out += [
+            "Line numbers are CSV lines (the header is line 1).",
+            "",
+            "| Column | Bad cells | Reasons | First lines |",
+            "|---|---:|---|---|",
+        ]
         for sid, b in summary["bad_cells"].items():
             reasons = ", ".join(f"{r}: {n}" for r, n in b["reasons"].items())
             more = ", …" if b["count"] > len(b["first_lines"]) else ""
@@ -296,10 +334,19 @@ def render_markdown(summary: dict, chart_name: str | None) -> str:
         out.append("None: every statement cell is a whole number from 1 to 5.")
     if summary["malformed_rows"]:
         rows = ", ".join(f"line {r['line']} ({r['fields']} fields)" for r in summary["malformed_rows"][:FIRST_LINES])
-        out += ["", f"Rows with more fields than the header, left out entirely: {rows}"
-                + (", …" if len(summary["malformed_rows"]) > FIRST_LINES else "") + "."]
+        out += [
+            "",
+            f"Rows with more fields than the header, left out entirely: {rows}"
+            + (", …" if len(summary["malformed_rows"]) > FIRST_LINES else "")
+            + ".",
+        ]
     if summary["ignored_columns"]:
-        out += ["", "Columns that are not statements (ignored): " + ", ".join(f"`{c}`" for c in summary["ignored_columns"]) + "."]
+        out += [
+            "",
+            "Columns that are not statements (ignored): "
+            + ", ".join(f"`{c}`" for c in summary["ignored_columns"])
+            + ".",
+        ]
     return "\n".join(out) + "\n"
 
 
@@ -324,11 +371,26 @@ def plot_diverging(summary: dict, out: Path) -> Path:
         start = -(pct[0] + pct[1] + pct[2] / 2.0)
         extent = max(extent, -start, start + sum(pct))
         for level, p in enumerate(pct):
-            ax.barh(i, p, left=start, height=0.7, color=COLOURS[level], edgecolor="white", linewidth=0.5,
-                    label=LEVELS[level].capitalize() if i == 0 else None)
+            ax.barh(
+                i,
+                p,
+                left=start,
+                height=0.7,
+                color=COLOURS[level],
+                edgecolor="white",
+                linewidth=0.5,
+                label=LEVELS[level].capitalize() if i == 0 else None,
+            )
             if p >= 8:
-                ax.text(start + p / 2, i, f"{p:.0f}", ha="center", va="center", fontsize=7,
-                        color="white" if level in (0, 4) else "black")
+                ax.text(
+                    start + p / 2,
+                    i,
+                    f"{p:.0f}",
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="white" if level in (0, 4) else "black",
+                )
             start += p
     extent = min(100.0, np.ceil(extent / 10.0) * 10.0 + 5.0)
     ax.set_xlim(-extent, extent)
@@ -363,8 +425,15 @@ def run_survey(csv_path: Path, out: Path) -> dict:
     out.write_text(render_markdown(summary, chart.name), encoding="utf-8")
     summary["markdown"], summary["chart"] = str(out), str(chart)
     a = summary["alpha"]
-    log.info("%s: %d respondents, %d statements; alpha %s (%d complete); %d bad cells -> %s, %s", csv_path,
-             summary["n_respondents"], len(summary["statements"]),
-             f"{a['alpha']:.3f}" if a["alpha"] is not None else "n/a", a["n_complete"],
-             sum(b["count"] for b in summary["bad_cells"].values()), out, chart)
+    log.info(
+        "%s: %d respondents, %d statements; alpha %s (%d complete); %d bad cells -> %s, %s",
+        csv_path,
+        summary["n_respondents"],
+        len(summary["statements"]),
+        f"{a['alpha']:.3f}" if a["alpha"] is not None else "n/a",
+        a["n_complete"],
+        sum(b["count"] for b in summary["bad_cells"].values()),
+        out,
+        chart,
+    )
     return summary

@@ -24,7 +24,9 @@ def wrap180(deg: npt.ArrayLike, *, in_place: bool = False) -> FloatArray:
     is a float64 array the caller no longer needs, wrapped and returned without a copy.
     """
     # a copy unless allowed, so the steps below can work in place (2x faster)
-    out = deg if in_place and isinstance(deg, np.ndarray) and deg.dtype == np.float64 else np.array(deg, dtype=np.float64)
+    out = (
+        deg if in_place and isinstance(deg, np.ndarray) and deg.dtype == np.float64 else np.array(deg, dtype=np.float64)
+    )
     out += 180.0
     np.mod(out, 360.0, out=out)
     out -= 180.0

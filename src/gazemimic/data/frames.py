@@ -83,7 +83,9 @@ class WindowIndex:
     label: np.ndarray  # int, the class at the window's last step
 
 
-def window_index(participant: np.ndarray, step: np.ndarray, label: np.ndarray, window: int, stride: int = 1) -> WindowIndex:
+def window_index(
+    participant: np.ndarray, step: np.ndarray, label: np.ndarray, window: int, stride: int = 1
+) -> WindowIndex:
     """Windows ending at every `stride`-th step, skipping those that touch a missing step.
 
     End steps are window-1, window-1+stride, ... for every participant alike, so windows of different
@@ -107,12 +109,16 @@ def window_index(participant: np.ndarray, step: np.ndarray, label: np.ndarray, w
         labels.append(dense[end])
     if not parts:
         return WindowIndex(np.array([], dtype=object), np.array([], dtype=np.int64), np.array([], dtype=np.int64))
-    return WindowIndex(np.concatenate(parts), np.concatenate(ends).astype(np.int64), np.concatenate(labels).astype(np.int64))
+    return WindowIndex(
+        np.concatenate(parts), np.concatenate(ends).astype(np.int64), np.concatenate(labels).astype(np.int64)
+    )
 
 
 def frames_window_index(frames, window: int, stride: int = 1) -> WindowIndex:
     """`window_index` over a frames table (pandas)."""
-    return window_index(frames["participant"].to_numpy(), frames["step"].to_numpy(), frames["label"].to_numpy(), window, stride)
+    return window_index(
+        frames["participant"].to_numpy(), frames["step"].to_numpy(), frames["label"].to_numpy(), window, stride
+    )
 
 
 def window_features(scene: np.ndarray, end_step: np.ndarray, window: int) -> np.ndarray:
@@ -125,7 +131,9 @@ def window_features(scene: np.ndarray, end_step: np.ndarray, window: int) -> np.
     return scene[np.asarray(end_step)[:, None] + offsets[None, :]]
 
 
-def windows(frames, scenario: Scenario, window: int = 30, stride: int = 1) -> tuple[np.ndarray, np.ndarray, WindowIndex]:
+def windows(
+    frames, scenario: Scenario, window: int = 30, stride: int = 1
+) -> tuple[np.ndarray, np.ndarray, WindowIndex]:
     """(X (N, window, 24), y (N,), index) for a frames table (pandas) of one scenario."""
     idx = frames_window_index(frames, window, stride)
     scene = feature_matrix(scene_state(scenario))
@@ -143,16 +151,19 @@ def participant_yaw(frames_path: Path, n_steps: int) -> np.ndarray:
         raise GazemimicError(f"{frames_path}: frames file not found (run the frames stage first)")
     try:
         frames = pd.read_parquet(frames_path, columns=["participant", "step", "yaw_deg"])
-    except Exception as exc:  # pyarrow: missing columns or not a Parquet file
-        raise GazemimicError(f"{frames_path}: not a frames table with columns participant, step, yaw_deg "
-                             f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
+    except Exception as exc:  # noqa: BLE001 - pyarrow: missing columns or not a Parquet file
+        raise GazemimicError(
+            f"{frames_path}: not a frames table with columns participant, step, yaw_deg "
+            f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+        ) from None
     step = frames["step"].to_numpy()
     inside = (step >= 0) & (step < n_steps)
     if not inside.any():
         raise GazemimicError(f"{frames_path}: no step in 0..{n_steps - 1}: the frames belong to another scenario")
     if not inside.all():
-        log.warning("%s: %d rows with steps beyond the scenario's %d are ignored", frames_path,
-                    int((~inside).sum()), n_steps)
+        log.warning(
+            "%s: %d rows with steps beyond the scenario's %d are ignored", frames_path, int((~inside).sum()), n_steps
+        )
     frames = frames[inside]
     pid, rows = np.unique(frames["participant"].astype(str).to_numpy(), return_inverse=True)
     yaw = np.full((len(pid), n_steps), np.nan)
@@ -180,7 +191,9 @@ def build_frames(samples, sc: Scenario, spec: LabelSpec, max_gap_s: float, min_c
         yaw = resample_circular(g["time_s"].to_numpy(), g["yaw_deg"].to_numpy(), grid, max_gap_s)
         coverage = float(np.mean(~np.isnan(yaw)))
         if coverage < min_coverage:
-            excluded[str(pid)] = f"covers {coverage:.1%} of the scenario's steps, below frames.min_coverage {min_coverage:.0%}"
+            excluded[str(pid)] = (
+                f"covers {coverage:.1%} of the scenario's steps, below frames.min_coverage {min_coverage:.0%}"
+            )
             continue
         kept.append(ParticipantFrames(str(pid), yaw, coverage))
     return kept, excluded
@@ -277,6 +290,11 @@ def run_frames(scenario_path: Path, samples_path: Path, output: Path, params: Pa
     _plot_classes(output / "class_distribution.png", counts, spec, f"{sc.name}: class distribution before augmentation")
     log.info(
         "%s: %d participants kept, %d excluded, %d windows, class counts %s, consensus ceiling %.3f",
-        sc.name, len(kept), len(excluded), n_windows, counts.tolist(), ceiling,
+        sc.name,
+        len(kept),
+        len(excluded),
+        n_windows,
+        counts.tolist(),
+        ceiling,
     )
     return summary

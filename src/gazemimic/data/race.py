@@ -185,8 +185,15 @@ def evidence(state: SceneState) -> Evidence:
             sound[i] = np.maximum(sound[i], mask)
         if "visual" in modalities:
             visual[i] = np.maximum(visual[i], mask)
-    return Evidence(person_cues, state.pointed_at.astype(float), sound, visual, onsets(state) & present, present.copy(),
-                    state.is_person.copy())
+    return Evidence(
+        person_cues,
+        state.pointed_at.astype(float),
+        sound,
+        visual,
+        onsets(state) & present,
+        present.copy(),
+        state.is_person.copy(),
+    )
 
 
 def drive(ev: Evidence, tr: RaceTraits, step_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -194,7 +201,11 @@ def drive(ev: Evidence, tr: RaceTraits, step_s: float) -> tuple[np.ndarray, np.n
     pulses (an exponential kernel run forward over the onsets)."""
     people = 0.6 + 0.8 * tr.prefers_people
     objects = 1.4 - 0.8 * tr.prefers_people
-    ongoing = np.where(ev.is_person[:, None], people * ev.person, objects * 0.7 * (tr.sound_weight * ev.sound + tr.visual_weight * ev.visual))
+    ongoing = np.where(
+        ev.is_person[:, None],
+        people * ev.person,
+        objects * 0.7 * (tr.sound_weight * ev.sound + tr.visual_weight * ev.visual),
+    )
     ongoing = (ongoing + 1.1 * ev.pointed) * ev.present
     pulses = np.zeros_like(ongoing)
     decay = float(_exp(-step_s / tr.onset_tau_s))
@@ -209,7 +220,9 @@ def drive(ev: Evidence, tr: RaceTraits, step_s: float) -> tuple[np.ndarray, np.n
 # --- the race -----------------------------------------------------------------------------------------
 
 
-def lca_step(x: np.ndarray, rho: np.ndarray, leak: float, inhibition: float, gain: float, noise: np.ndarray) -> np.ndarray:
+def lca_step(
+    x: np.ndarray, rho: np.ndarray, leak: float, inhibition: float, gain: float, noise: np.ndarray
+) -> np.ndarray:
     """One Euler step of the leaky competing accumulators, in place (and returned): `gain` = dt / tau,
     `noise` already scaled by noise_sd * sqrt(dt / tau); activations stay >= 0."""
     x += (rho - leak * x - inhibition * (x.sum() - x)) * gain + noise

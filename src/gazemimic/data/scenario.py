@@ -32,7 +32,15 @@ MIN_STEP_S = 1e-3
 PERSON_STIMULI = ("stand", "enter", "exit", "walk", "speak", "wave", "arms_crossed", "point", "converse")
 
 # The person action code of the predecessor code; the `action` feature is code / max code in [0, 1].
-ACTION_CODES = {"idle": 0, "walking": 1, "waving": 2, "arms_crossed": 3, "conversation": 4, "entering": 5, "pointing": 6}
+ACTION_CODES = {
+    "idle": 0,
+    "walking": 1,
+    "waving": 2,
+    "arms_crossed": 3,
+    "conversation": 4,
+    "entering": 5,
+    "pointing": 6,
+}
 MAX_ACTION_CODE = max(ACTION_CODES.values())
 
 FeatureKind = Literal["present", "azimuth", "near", "action", "talking", "pointed_at", "moving", "stimulus"]
@@ -142,7 +150,9 @@ def _event_problem(ev: Event, entities: dict[str, Entity], sc: Scenario) -> str 
             if not ev.with_:
                 return "a 'converse' event needs 'with' (the other speakers)"
             if ev.turn_s < sc.step_s - 1e-9:
-                return f"turn_s {ev.turn_s:g} is shorter than one step ({sc.step_s:g} s): turns would fall between steps"
+                return (
+                    f"turn_s {ev.turn_s:g} is shorter than one step ({sc.step_s:g} s): turns would fall between steps"
+                )
             for other in ev.with_:
                 if entities.get(other) is None or entities[other].kind != "person":
                     return f"'with' names '{other}', which is not a person of this scenario"
@@ -156,8 +166,10 @@ def check_scenario(sc: Scenario, source: object) -> None:
     steps = sc.duration_s / sc.step_s
     # first, so that no stage allocates its (entities x steps) arrays for a scenario it will refuse
     if steps > MAX_STEPS:
-        raise GazemimicError(f"{source}: duration_s {sc.duration_s:g} / step_s {sc.step_s:g} = {steps:.4g} steps, "
-                             f"more than the {MAX_STEPS:,} a scenario may have (shorten duration_s or raise step_s)")
+        raise GazemimicError(
+            f"{source}: duration_s {sc.duration_s:g} / step_s {sc.step_s:g} = {steps:.4g} steps, "
+            f"more than the {MAX_STEPS:,} a scenario may have (shorten duration_s or raise step_s)"
+        )
     entities: dict[str, Entity] = {}
     for i, ent in enumerate(sc.entities):
         if ent.id in entities:
@@ -168,7 +180,9 @@ def check_scenario(sc: Scenario, source: object) -> None:
         if problem:
             raise GazemimicError(f"{source}: {_where(i, ev)}: {problem}")
     if len(sc.features) != N_FEATURES:
-        raise GazemimicError(f"{source}: features: {len(sc.features)} feature columns, the models take exactly {N_FEATURES}")
+        raise GazemimicError(
+            f"{source}: features: {len(sc.features)} feature columns, the models take exactly {N_FEATURES}"
+        )
     seen: set[str] = set()
     for i, feat in enumerate(sc.features):
         where = f"{source}: features[{i}] ({feat.name})"
@@ -181,11 +195,17 @@ def check_scenario(sc: Scenario, source: object) -> None:
         if feat.kind == "stimulus":
             unknown = [s for s in feat.stimuli if s not in ent.stimuli] if ent.kind == "object" else feat.stimuli
             if not feat.stimuli or unknown:
-                raise GazemimicError(f"{where}: a 'stimulus' feature needs stimuli declared by object '{ent.id}', got {feat.stimuli}")
+                raise GazemimicError(
+                    f"{where}: a 'stimulus' feature needs stimuli declared by object '{ent.id}', got {feat.stimuli}"
+                )
         elif ent.kind != "person" and feat.kind != "pointed_at":
-            raise GazemimicError(f"{where}: kind '{feat.kind}' applies to persons; objects take 'stimulus' or 'pointed_at'")
+            raise GazemimicError(
+                f"{where}: kind '{feat.kind}' applies to persons; objects take 'stimulus' or 'pointed_at'"
+            )
     if abs(steps - round(steps)) > 1e-6:
-        raise GazemimicError(f"{source}: duration_s {sc.duration_s:g} is not a whole number of steps of {sc.step_s:g} s")
+        raise GazemimicError(
+            f"{source}: duration_s {sc.duration_s:g} is not a whole number of steps of {sc.step_s:g} s"
+        )
 
 
 def _where(i: int, ev: Event) -> str:

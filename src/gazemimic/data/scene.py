@@ -18,8 +18,15 @@ from gazemimic.errors import GazemimicError
 # When two actions overlap, the code shows the more conspicuous one (the runtime's rules use the same order,
 # so that a live action code means what it meant in training).
 ACTION_PRIORITY = ("pointing", "waving", "entering", "walking", "conversation", "arms_crossed")
-_STIMULUS_ACTION = {"point": "pointing", "wave": "waving", "enter": "entering", "exit": "entering",
-                    "walk": "walking", "converse": "conversation", "arms_crossed": "arms_crossed"}
+_STIMULUS_ACTION = {
+    "point": "pointing",
+    "wave": "waving",
+    "enter": "entering",
+    "exit": "entering",
+    "walk": "walking",
+    "converse": "conversation",
+    "arms_crossed": "arms_crossed",
+}
 _MOTION = ("enter", "walk", "exit")
 
 
@@ -125,14 +132,20 @@ def event_warnings(sc: Scenario) -> list[tuple[int, str]]:
         for who in (ev.entity, *ev.with_):
             absent = int(np.count_nonzero(~present[who][win])) if who in present else 0
             if absent:
-                out.append((i, f"person '{who}' is absent for {absent} of its {int(win.sum())} steps "
-                               "(see its enter/exit events): not shown there"))
+                out.append(
+                    (
+                        i,
+                        f"person '{who}' is absent for {absent} of its {int(win.sum())} steps "
+                        "(see its enter/exit events): not shown there",
+                    )
+                )
         if ev.entity in objects:
             still_on = [(j, other, w) for j, other, w in on[ev.entity] if other.end > ev.t + 1e-9]
             for j, other, w in still_on:
                 if other.stimulus != ev.stimulus and (w & win).any():
-                    out.append((i, f"object '{ev.entity}' shows '{ev.stimulus}' while events[{j}] shows "
-                                   f"'{other.stimulus}'"))
+                    out.append(
+                        (i, f"object '{ev.entity}' shows '{ev.stimulus}' while events[{j}] shows '{other.stimulus}'")
+                    )
                     break
             on[ev.entity] = [*still_on, (i, ev, win)]
     return out
@@ -195,8 +208,20 @@ def scene_state(sc: Scenario) -> SceneState:
             action[i] = np.where(masks[ent.id][name], ACTION_CODES[name], action[i])
 
     talking &= present
-    return SceneState(sc, times, ids, np.array([e.kind == "person" for e in sc.entities]), present, azimuth,
-                      distance, action, talking, pointed, moving, stimuli)
+    return SceneState(
+        sc,
+        times,
+        ids,
+        np.array([e.kind == "person" for e in sc.entities]),
+        present,
+        azimuth,
+        distance,
+        action,
+        talking,
+        pointed,
+        moving,
+        stimuli,
+    )
 
 
 def feature_matrix(state: SceneState) -> np.ndarray:

@@ -371,7 +371,13 @@ def log_bytes(rec: Recording, *, drop_yaw: bool = False) -> bytes:
     import pyarrow as pa
     import pyarrow.csv as pacsv
 
-    cols = {"time_s": rec.time_s, "yaw_deg": rec.yaw, "pitch_deg": rec.pitch, "roll_deg": rec.roll, "tracked": rec.tracked}
+    cols = {
+        "time_s": rec.time_s,
+        "yaw_deg": rec.yaw,
+        "pitch_deg": rec.pitch,
+        "roll_deg": rec.roll,
+        "tracked": rec.tracked,
+    }
     if drop_yaw:
         del cols["yaw_deg"]
     sink = pa.BufferOutputStream()
@@ -414,8 +420,15 @@ def check_behaviour(behaviour: str) -> str:
     return behaviour
 
 
-def run_simulate(scenario_path: Path, out: Path, *, participants: int, seed: int, damaged_files: bool = True,
-                 behaviour: str = "salience") -> Path:
+def run_simulate(
+    scenario_path: Path,
+    out: Path,
+    *,
+    participants: int,
+    seed: int,
+    damaged_files: bool = True,
+    behaviour: str = "salience",
+) -> Path:
     import pyarrow as pa
     import pyarrow.parquet as pq
     from tqdm import tqdm
@@ -437,8 +450,14 @@ def run_simulate(scenario_path: Path, out: Path, *, participants: int, seed: int
     damaged = choose_damage(ids, seed, key) if damaged_files else {}
     truth_cols: dict[str, list] = {"participant": [], "step": [], "time_s": [], "target": [], "yaw_deg": []}
     names = [*state.entity_ids, "rest"]
-    log.info("simulating %d participants of %s (%d steps), seed %d, behaviour %s", participants, sc.name, state.n_steps,
-             seed, behaviour)
+    log.info(
+        "simulating %d participants of %s (%d steps), seed %d, behaviour %s",
+        participants,
+        sc.name,
+        state.n_steps,
+        seed,
+        behaviour,
+    )
     for i in tqdm(range(participants), desc=f"simulate {sc.name}", unit="participant", leave=False):
         rng = np.random.default_rng([seed, key, i])
         tr = draw_traits(rng, i)
@@ -457,8 +476,14 @@ def run_simulate(scenario_path: Path, out: Path, *, participants: int, seed: int
         if kind == "truncated_last_line":
             data = truncate_last_line(data)
         (out / f"{tr.participant}.csv").write_bytes(data)
-        meta = {"participant": tr.participant, "age": tr.age, "sex": tr.sex, "headset": "Quest 2",
-                "refresh_rate_hz": tr.refresh_rate_hz, "scenario": sc.name}
+        meta = {
+            "participant": tr.participant,
+            "age": tr.age,
+            "sex": tr.sex,
+            "headset": "Quest 2",
+            "refresh_rate_hz": tr.refresh_rate_hz,
+            "scenario": sc.name,
+        }
         (out / f"{tr.participant}.json").write_text(json.dumps(meta, indent=2) + "\n")
         truth_cols["participant"] += [tr.participant] * state.n_steps
         truth_cols["step"].append(np.arange(state.n_steps, dtype=np.int32))
@@ -466,18 +491,30 @@ def run_simulate(scenario_path: Path, out: Path, *, participants: int, seed: int
         truth_cols["target"] += [names[t] for t in target]
         truth_cols["yaw_deg"].append(yaw)
         log.debug("%s: %s", tr.participant, asdict(tr))
-    table = pa.table({
-        "participant": truth_cols["participant"],
-        "step": np.concatenate(truth_cols["step"]),
-        "time_s": np.concatenate(truth_cols["time_s"]),
-        "target": truth_cols["target"],
-        "yaw_deg": np.concatenate(truth_cols["yaw_deg"]),
-    })
+    table = pa.table(
+        {
+            "participant": truth_cols["participant"],
+            "step": np.concatenate(truth_cols["step"]),
+            "time_s": np.concatenate(truth_cols["time_s"]),
+            "target": truth_cols["target"],
+            "yaw_deg": np.concatenate(truth_cols["yaw_deg"]),
+        }
+    )
     pq.write_table(table, out / "truth.parquet")
-    study = {"scenario": sc.name, "participants": participants, "seed": seed, "log_columns": list(LOG_COLUMNS),
-             "damaged": dict(sorted(damaged.items()))}
+    study = {
+        "scenario": sc.name,
+        "participants": participants,
+        "seed": seed,
+        "log_columns": list(LOG_COLUMNS),
+        "damaged": dict(sorted(damaged.items())),
+    }
     if behaviour != "salience":  # no key = salience: a default study's study.json stays as it always was
         study["behaviour"] = behaviour
     (out / "study.json").write_text(json.dumps(study, indent=2) + "\n")
-    log.info("wrote %d logs to %s (damaged: %s)", participants, out, ", ".join(f"{k} {v}" for k, v in sorted(damaged.items())) or "none")
+    log.info(
+        "wrote %d logs to %s (damaged: %s)",
+        participants,
+        out,
+        ", ".join(f"{k} {v}" for k, v in sorted(damaged.items())) or "none",
+    )
     return out

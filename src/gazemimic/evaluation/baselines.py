@@ -39,7 +39,9 @@ def majority_scores(train_labels: np.ndarray, n_test: int, n_classes: int) -> np
     return np.tile(freq, (n_test, 1))
 
 
-def lookup_scores(train_end_step: np.ndarray, train_label: np.ndarray, test_end_step: np.ndarray, n_classes: int) -> np.ndarray:
+def lookup_scores(
+    train_end_step: np.ndarray, train_label: np.ndarray, test_end_step: np.ndarray, n_classes: int
+) -> np.ndarray:
     """(N_test, C): class counts of the training windows ending at each test window's step.
 
     Top-1 is then the training participants' modal class at that step (ties: lower class). A row
@@ -72,7 +74,9 @@ def ceiling(test_end_step: np.ndarray, test_label: np.ndarray, n_classes: int, k
     return topk_accuracy(ceiling_scores(test_end_step, test_label, n_classes), test_label, k)
 
 
-def heuristic_yaw(state: SceneState, test_end_step: np.ndarray, *, window: int = 30, onset_horizon_s: float = 2.0) -> np.ndarray:
+def heuristic_yaw(
+    state: SceneState, test_end_step: np.ndarray, *, window: int = 30, onset_horizon_s: float = 2.0
+) -> np.ndarray:
     """(N,) the azimuth (deg) the hand rule looks at, at each test window's last step.
 
     The rule, in order:

@@ -26,8 +26,16 @@ from gazemimic.evaluation.report import PROTOCOL_TITLES, _fmt, results_markdown,
 log = logging.getLogger("gazemimic.evaluate")
 
 TOPK = (1, 2, 3)
-__all__ = ["PROTOCOL_TITLES", "evaluate_model", "evaluate_one", "fold_metrics", "results_markdown", "run_evaluate", "summarise",
-           "summarise_seeds"]
+__all__ = [
+    "PROTOCOL_TITLES",
+    "evaluate_model",
+    "evaluate_one",
+    "fold_metrics",
+    "results_markdown",
+    "run_evaluate",
+    "summarise",
+    "summarise_seeds",
+]
 
 
 def _scores(split, n_classes: int) -> np.ndarray:
@@ -119,7 +127,9 @@ def _plot_confusion(path: Path, conf: np.ndarray, title: str) -> None:
     im = ax.imshow(share, cmap="Blues", vmin=0, vmax=1)
     for (i, j), v in np.ndenumerate(conf):
         ax.text(j, i, str(v), ha="center", va="center", fontsize=7, color="white" if share[i, j] > 0.6 else "black")
-    ax.set(xlabel="predicted class", ylabel="actual class", title=title, xticks=range(len(conf)), yticks=range(len(conf)))
+    ax.set(
+        xlabel="predicted class", ylabel="actual class", title=title, xticks=range(len(conf)), yticks=range(len(conf))
+    )
     fig.colorbar(im, ax=ax, fraction=0.046, label="share of the actual class")
     fig.tight_layout()
     fig.savefig(path)
@@ -144,17 +154,25 @@ def evaluate_model(model_dir: Path, state, spec, params: Params, model: str | No
     for protocol in [*params.cv.protocols, *leaky]:
         mine = preds[preds["protocol"] == protocol]
         if mine.empty:
-            raise GazemimicError(f"{preds_path}: no predictions for protocol '{protocol}' (params cv.protocols or "
-                                 "cv.paper_leaky changed: rerun train)")
+            raise GazemimicError(
+                f"{preds_path}: no predictions for protocol '{protocol}' (params cv.protocols or "
+                "cv.paper_leaky changed: rerun train)"
+            )
         if "seed" not in mine.columns:
-            raise GazemimicError(f"{preds_path}: predictions without a seed column (written by an older train: rerun train)")
+            raise GazemimicError(
+                f"{preds_path}: predictions without a seed column (written by an older train: rerun train)"
+            )
         per_run: dict[tuple[int, int], dict] = {}
         total = np.zeros((spec.n_classes, spec.n_classes), dtype=np.int64)
         for (seed, fold), group in mine.groupby(["seed", "fold"], sort=True):
-            m, conf = fold_metrics(group[group["split"] == "test"], group[group["split"] == "train"], state, spec, window)
+            m, conf = fold_metrics(
+                group[group["split"] == "test"], group[group["split"] == "train"], state, spec, window
+            )
             per_run[int(seed), int(fold)] = m
             total += conf
-            fold_rows.append({"protocol": protocol, "seed": int(seed), "fold": int(fold), **{k: round(v, 4) for k, v in m.items()}})
+            fold_rows.append(
+                {"protocol": protocol, "seed": int(seed), "fold": int(fold), **{k: round(v, 4) for k, v in m.items()}}
+            )
         summary = summarise_seeds(per_run)
         result["protocols"][protocol] = {**summary, "per_run": per_run}
         confusions[protocol] = total
@@ -165,8 +183,8 @@ def evaluate_model(model_dir: Path, state, spec, params: Params, model: str | No
 def _log_to_mlflow(model_dir: Path, result: dict, fold_pngs: dict[str, Path]) -> dict:
     """Fold metrics into the fold runs, summaries and confusion plots into the parent runs of the model's
     training; returns the handoff's `mlflow` entry (where results.md goes later: `report.run_report`)."""
-    from gazemimic.export.registry import safe_uri
     from gazemimic import tracking
+    from gazemimic.export.registry import safe_uri
 
     train_path = model_dir / "train.json"
     try:
@@ -202,8 +220,9 @@ def _log_to_mlflow(model_dir: Path, result: dict, fold_pngs: dict[str, Path]) ->
     return info
 
 
-def evaluate_one(models_dir: Path, reports_dir: Path, params: Params, scenario: str, model: str, *,
-                 state=None, spec=None) -> dict:
+def evaluate_one(
+    models_dir: Path, reports_dir: Path, params: Params, scenario: str, model: str, *, state=None, spec=None
+) -> dict:
     """Score models_dir/<scenario>/<model>: metrics.json, folds.csv, confusion.csv, confusion_<protocol>.png
     beside its predictions, the scores logged into its MLflow runs, and reports/scores/<scenario>-<model>.json
     (the handoff of the `results` stage). Returns the evaluation result."""
@@ -229,34 +248,63 @@ def evaluate_one(models_dir: Path, reports_dir: Path, params: Params, scenario: 
     leaky = summaries.pop(PAPER_LEAKY_PROTOCOL, None)
     extra = {PAPER_LEAKY_KEY: {"protocol": "time_block", **leaky}} if leaky is not None else {}
     metrics = {
-        "scenario": scenario, "model": model, "default_protocol": params.cv.default, "seeds": default["seeds"],
-        "test_top1": default["test_top1"]["mean"], "test_top2": default["test_top2"]["mean"],
-        "test_top3": default["test_top3"]["mean"], "ceiling_top1": default["ceiling_top1"]["mean"],
+        "scenario": scenario,
+        "model": model,
+        "default_protocol": params.cv.default,
+        "seeds": default["seeds"],
+        "test_top1": default["test_top1"]["mean"],
+        "test_top2": default["test_top2"]["mean"],
+        "test_top3": default["test_top3"]["mean"],
+        "ceiling_top1": default["ceiling_top1"]["mean"],
         "top1_of_ceiling": default["top1_of_ceiling"]["mean"],
         "protocols": summaries,
         **extra,
     }
     (model_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
     pd.DataFrame(fold_rows).to_csv(model_dir / "folds.csv", index=False)
-    preds = pd.read_parquet(model_dir / "predictions.parquet", columns=["protocol", "split", "label", *[f"p{c}" for c in range(spec.n_classes)]])
+    preds = pd.read_parquet(
+        model_dir / "predictions.parquet",
+        columns=["protocol", "split", "label", *[f"p{c}" for c in range(spec.n_classes)]],
+    )
     test = preds[(preds["protocol"] == params.cv.default) & (preds["split"] == "test")]
-    pd.DataFrame({"actual": test["label"].to_numpy(), "predicted": _scores(test, spec.n_classes).argmax(axis=1)}).to_csv(
-        model_dir / "confusion.csv", index=False)
+    pd.DataFrame(
+        {"actual": test["label"].to_numpy(), "predicted": _scores(test, spec.n_classes).argmax(axis=1)}
+    ).to_csv(model_dir / "confusion.csv", index=False)
     pngs = {}
     for protocol, conf in confusions.items():
         pngs[protocol] = model_dir / f"confusion_{protocol}.png"
         _plot_confusion(pngs[protocol], conf, f"{scenario} {model}: {protocol} (test, all folds)")
-    log.info("%s/%s %s: test top-1 %s, ceiling %s", scenario, model, params.cv.default,
-             _fmt(default["test_top1"]), _fmt(default["ceiling_top1"]))
+    log.info(
+        "%s/%s %s: test top-1 %s, ceiling %s",
+        scenario,
+        model,
+        params.cv.default,
+        _fmt(default["test_top1"]),
+        _fmt(default["ceiling_top1"]),
+    )
     mlflow_info = _log_to_mlflow(model_dir, result, pngs)
     handoff = scores_path(reports_dir, scenario, model)
     handoff.parent.mkdir(parents=True, exist_ok=True)
-    handoff.write_text(json.dumps({"scenario": scenario, "model": model, "default_protocol": params.cv.default,
-                                   "protocols": summaries, **extra, "mlflow": mlflow_info}, indent=2) + "\n")
+    handoff.write_text(
+        json.dumps(
+            {
+                "scenario": scenario,
+                "model": model,
+                "default_protocol": params.cv.default,
+                "protocols": summaries,
+                **extra,
+                "mlflow": mlflow_info,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
     return result
 
 
-def run_evaluate(models_dir: Path, reports_dir: Path, params: Params, models: tuple[str, ...] | list[str] | None = None) -> dict:
+def run_evaluate(
+    models_dir: Path, reports_dir: Path, params: Params, models: tuple[str, ...] | list[str] | None = None
+) -> dict:
     """Every scenario of params x every model (default params.models): `evaluate_one` each, then
     reports/results.md (`report.run_report`). Returns {scenario: {model: result}}."""
     from gazemimic.data.scenario import load_scenario
@@ -267,7 +315,8 @@ def run_evaluate(models_dir: Path, reports_dir: Path, params: Params, models: tu
     for scenario in params.scenarios:
         state = scene_state(load_scenario(Path(params.data.scenarios_dir) / f"{scenario}.yaml"))
         spec = params.label_spec(scenario)
-        all_results[scenario] = {m: evaluate_one(models_dir, reports_dir, params, scenario, m, state=state, spec=spec)
-                                 for m in models}
+        all_results[scenario] = {
+            m: evaluate_one(models_dir, reports_dir, params, scenario, m, state=state, spec=spec) for m in models
+        }
     print(run_report(reports_dir, params, models))
     return all_results

@@ -26,7 +26,9 @@ def topk_accuracy(scores: np.ndarray, labels: np.ndarray, k: int) -> float:
     if k < 1:
         raise ValueError(f"k must be at least 1, got {k}")
     if np.isnan(scores).any():
-        raise ValueError("scores contain NaN: drop the rows the predictor cannot score (see baselines.lookup_available)")
+        raise ValueError(
+            "scores contain NaN: drop the rows the predictor cannot score (see baselines.lookup_available)"
+        )
     n, c = scores.shape
     if n == 0:
         return float("nan")

@@ -51,13 +51,17 @@ def _seed_sd(summary: dict) -> str:
 def results_markdown(all_results: dict, params: Params) -> str:
     """The tables: all_results = {scenario: {model: {"protocols": {protocol: summary}}}}, in that order."""
     models = list(dict.fromkeys(m for per_model in all_results.values() for m in per_model))
-    profile = (f"Profile: window stride {params.windows.stride}, {params.cv.k} folds, at most {params.train.max_epochs} "
-               f"epochs (patience {params.train.patience}), batch {params.train.batch_size}")
+    profile = (
+        f"Profile: window stride {params.windows.stride}, {params.cv.k} folds, at most {params.train.max_epochs} "
+        f"epochs (patience {params.train.patience}), batch {params.train.batch_size}"
+    )
     if "pointer" in models:
         p = params.train.pointer
-        profile += (f"; the Pointer trains on one soft-target row per step with its own settings: at most "
-                    f"{p.max_epochs} epochs (patience {p.patience}, on {p.monitor}), batch {p.batch_size}, lr {p.lr:g}, scorer "
-                    f"width {p.hidden}")
+        profile += (
+            f"; the Pointer trains on one soft-target row per step with its own settings: at most "
+            f"{p.max_epochs} epochs (patience {p.patience}, on {p.monitor}), batch {p.batch_size}, lr {p.lr:g}, scorer "
+            f"width {p.hidden}"
+        )
     lines = [
         "# Results",
         "",
@@ -74,26 +78,42 @@ def results_markdown(all_results: dict, params: Params) -> str:
     ]
     if params.cv.seeds > 1:
         one = [display_name(m) for m in models if m in params.cv.one_seed]
-        lines += ["", f"`{params.cv.default}`: {params.cv.seeds} training seeds per fold"
-                  + (f", except {' and '.join(one)} (one seed: the training budget, `cv.one_seed`)." if one else ".")]
+        lines += [
+            "",
+            f"`{params.cv.default}`: {params.cv.seeds} training seeds per fold"
+            + (f", except {' and '.join(one)} (one seed: the training budget, `cv.one_seed`)." if one else "."),
+        ]
     for scenario, per_model in all_results.items():
-        lines += ["", f"## {scenario}", "",
-                  "| Neural network | Protocol | Train/Test | Top 1 | Top 1 seed SD | Top 2 | Top 3 | Majority top 1 | Lookup top 1 | Heuristic top 1 | Ceiling top 1 | Ceiling top 3 | of ceiling |",
-                  "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        lines += [
+            "",
+            f"## {scenario}",
+            "",
+            "| Neural network | Protocol | Train/Test | Top 1 | Top 1 seed SD | Top 2 | Top 3 | Majority top 1 | "
+            "Lookup top 1 | Heuristic top 1 | Ceiling top 1 | Ceiling top 3 | of ceiling |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for model, res in per_model.items():
             for protocol in params.cv.protocols:
                 r = res["protocols"][protocol]
-                lines.append(f"| {display_name(model)} | {protocol} | Train | {_fmt(r['train_top1'])} | | {_fmt(r['train_top2'])} | "
-                             f"{_fmt(r['train_top3'])} | | | | | | |")
                 lines.append(
-                    f"| | | Test | {_fmt(r['test_top1'])} | {_seed_sd(r)} | {_fmt(r['test_top2'])} | {_fmt(r['test_top3'])} | "
+                    f"| {display_name(model)} | {protocol} | Train | {_fmt(r['train_top1'])} | | "
+                    f"{_fmt(r['train_top2'])} | "
+                    f"{_fmt(r['train_top3'])} | | | | | | |"
+                )
+                lines.append(
+                    f"| | | Test | {_fmt(r['test_top1'])} | {_seed_sd(r)} | {_fmt(r['test_top2'])} | "
+                    f"{_fmt(r['test_top3'])} | "
                     f"{_fmt(r['majority_top1'])} | {_fmt(r['lookup_top1'])} | {_fmt(r['heuristic_top1'])} | "
                     f"{_fmt(r['ceiling_top1'])} | {_fmt(r['ceiling_top3'])} | {_fmt(r['top1_of_ceiling'], pct=False)} |"
                 )
     lines += _leaky_lines(all_results)
-    lines += ["", "Protocols: " + "; ".join(f"`{p}` = {PROTOCOL_TITLES[p]}" for p in params.cv.protocols) + ".",
-              "The paper reports (test top-1): scenario 1 LSTM 67.64%, Transformer 70.40%; scenario 2 LSTM 72.04%, "
-              "Transformer 71.59% — on its private recordings, under its own folds.", ""]
+    lines += [
+        "",
+        "Protocols: " + "; ".join(f"`{p}` = {PROTOCOL_TITLES[p]}" for p in params.cv.protocols) + ".",
+        "The paper reports (test top-1): scenario 1 LSTM 67.64%, Transformer 70.40%; scenario 2 LSTM 72.04%, "
+        "Transformer 71.59% — on its private recordings, under its own folds.",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -103,26 +123,45 @@ def _points(entry: dict) -> float:
 
 def _leaky_lines(all_results: dict) -> list[str]:
     """The paper-leaky rows, in a table of their own, and how many points the leaks add."""
-    leaky = {(s, m): res for s, per_model in all_results.items() for m, res in per_model.items() if PAPER_LEAKY_KEY in res}
+    leaky = {
+        (s, m): res for s, per_model in all_results.items() for m, res in per_model.items() if PAPER_LEAKY_KEY in res
+    }
     if not leaky:
         return []
-    lines = ["", "## The paper's protocol, leaks included (`time_block (paper-leaky)`; not comparable with the rows above)", "",
-             "What the predecessor code does, for the paper's networks: the same `time_block` folds, training parts, seeds and",
-             "epochs as the honest rows, but the scaler fitted on every window before splitting, and early stopping with the",
-             "best weights restored on the *test* block's accuracy (params.yaml `cv.paper_leaky`). The registry never promotes",
-             "on these scores.", "",
-             "| Scenario | Neural network | Protocol | Top 1 | Top 1 seed SD | Top 2 | Top 3 | Heuristic top 1 | Ceiling top 1 | of ceiling |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "",
+        "## The paper's protocol, leaks included (`time_block (paper-leaky)`; not comparable with the rows above)",
+        "",
+        "What the predecessor code does, for the paper's networks: the same `time_block` folds, training parts, "
+        "seeds and",
+        "epochs as the honest rows, but the scaler fitted on every window before splitting, and early stopping with "
+        "the",
+        "best weights restored on the *test* block's accuracy (params.yaml `cv.paper_leaky`). The registry never "
+        "promotes",
+        "on these scores.",
+        "",
+        "| Scenario | Neural network | Protocol | Top 1 | Top 1 seed SD | Top 2 | Top 3 | Heuristic top 1 | Ceiling "
+        "top 1 | of ceiling |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     gains = []
     for (scenario, model), res in leaky.items():
         r, honest = res[PAPER_LEAKY_KEY], res["protocols"]["time_block"]
-        lines.append(f"| {scenario} | {display_name(model)} | time_block (paper-leaky) | {_fmt(r['test_top1'])} | {_seed_sd(r)} | "
-                     f"{_fmt(r['test_top2'])} | {_fmt(r['test_top3'])} | {_fmt(r['heuristic_top1'])} | "
-                     f"{_fmt(r['ceiling_top1'])} | {_fmt(r['top1_of_ceiling'], pct=False)} |")
+        lines.append(
+            f"| {scenario} | {display_name(model)} | time_block (paper-leaky) | {_fmt(r['test_top1'])} | "
+            f"{_seed_sd(r)} | "
+            f"{_fmt(r['test_top2'])} | {_fmt(r['test_top3'])} | {_fmt(r['heuristic_top1'])} | "
+            f"{_fmt(r['ceiling_top1'])} | {_fmt(r['top1_of_ceiling'], pct=False)} |"
+        )
         gain = _points(r["test_top1"]) - _points(honest["test_top1"])
-        gains.append(f"{scenario} {display_name(model)} {gain:+.1f} ({_points(honest['test_top1']):.1f} -> "
-                     f"{_points(r['test_top1']):.1f}; heuristic {_points(honest['heuristic_top1']):.1f})")
-    lines += ["", "The two leaks add, in test top-1 points over the honest `time_block` rows: " + "; ".join(gains) + "."]
+        gains.append(
+            f"{scenario} {display_name(model)} {gain:+.1f} ({_points(honest['test_top1']):.1f} -> "
+            f"{_points(r['test_top1']):.1f}; heuristic {_points(honest['heuristic_top1']):.1f})"
+        )
+    lines += [
+        "",
+        "The two leaks add, in test top-1 points over the honest `time_block` rows: " + "; ".join(gains) + ".",
+    ]
     return lines
 
 
@@ -140,11 +179,15 @@ def load_scores(reports_dir: Path, params: Params, models: tuple[str, ...] | lis
             if not isinstance(scores, dict) or not isinstance(scores.get("protocols"), dict):
                 raise GazemimicError(f"{path}: not a scores file of gazemimic evaluate ({rerun})")
             if (scores.get("scenario"), scores.get("model")) != (scenario, model):
-                raise GazemimicError(f"{path}: holds the scores of {scores.get('scenario')}/{scores.get('model')}, "
-                                     f"not {scenario}/{model} ({rerun})")
+                raise GazemimicError(
+                    f"{path}: holds the scores of {scores.get('scenario')}/{scores.get('model')}, "
+                    f"not {scenario}/{model} ({rerun})"
+                )
             for protocol in params.cv.protocols:
                 if protocol not in scores["protocols"]:
-                    raise GazemimicError(f"{path}: no scores for protocol '{protocol}' (params cv.protocols changed: {rerun})")
+                    raise GazemimicError(
+                        f"{path}: no scores for protocol '{protocol}' (params cv.protocols changed: {rerun})"
+                    )
             if params.cv.runs_paper_leaky(model) and not isinstance(scores.get(PAPER_LEAKY_KEY), dict):
                 raise GazemimicError(f"{path}: no paper-leaky scores (params cv.paper_leaky changed: {rerun})")
             if not params.cv.runs_paper_leaky(model):
@@ -163,8 +206,12 @@ def runs_reachable(client, uri: str, run_id: str, where: str) -> bool:
     except MlflowException as exc:
         if getattr(exc, "error_code", "") != "RESOURCE_DOES_NOT_EXIST":
             raise GazemimicError(f"{where}: MLflow at {uri}: {str(exc).splitlines()[0]}") from None
-        log.warning("%s: its training runs are not in %s (trained against another tracking store): the scores "
-                    "are in metrics.json but not logged to MLflow", where, uri)
+        log.warning(
+            "%s: its training runs are not in %s (trained against another tracking store): the scores "
+            "are in metrics.json but not logged to MLflow",
+            where,
+            uri,
+        )
         return False
     return True
 
@@ -172,8 +219,8 @@ def runs_reachable(client, uri: str, run_id: str, where: str) -> bool:
 def _with_credentials(stored: str) -> str:
     """The handoff's tracking URI (written without credentials), or this process's own
     MLFLOW_TRACKING_URI when that is the same store (it may carry user:password@)."""
-    from gazemimic.export.registry import safe_uri
     from gazemimic import tracking
+    from gazemimic.export.registry import safe_uri
 
     current = tracking.tracking_uri()
     return current if safe_uri(current) == stored else stored
@@ -189,7 +236,9 @@ def _log_report(scores: dict, results_md: Path, params: Params) -> None:
     if not info.get("logged") or not parents:
         return  # its evaluate stage already said why (no runs, or not in this tracking store)
     client = tracking.client(_with_credentials(info["tracking_uri"]))
-    if not runs_reachable(client, info["tracking_uri"], next(iter(parents.values())), f"{scores['scenario']}/{scores['model']}"):
+    if not runs_reachable(
+        client, info["tracking_uri"], next(iter(parents.values())), f"{scores['scenario']}/{scores['model']}"
+    ):
         return
     for parent in parents.values():
         client.log_artifact(parent, str(results_md))

@@ -60,8 +60,9 @@ def robustness_cv(params: Params):
 # --- the stage -----------------------------------------------------------------------------------------
 
 
-def cross_validate(sc, frames_path: Path, augmented_path: Path, params: Params, model_name: str,
-                   protocol: str = PROTOCOL) -> list[dict]:
+def cross_validate(
+    sc, frames_path: Path, augmented_path: Path, params: Params, model_name: str, protocol: str = PROTOCOL
+) -> list[dict]:
     """The `train` stage's folds of one protocol for one model, without MLflow and without a final fit:
     the same training parts, seeds and fits (`gazemimic.training.train`), so the same predictions.
     Returns the prediction rows (`train.write_predictions` writes them)."""
@@ -70,34 +71,66 @@ def cross_validate(sc, frames_path: Path, augmented_path: Path, params: Params, 
     from gazemimic.models import LAYOUT_MODELS, PointerLayout
     from gazemimic.training.module import predict_proba
     from gazemimic.training.splits import make_folds
-    from gazemimic.training.train import (_prediction_rows, fit_one, fit_seed, fold_arrays, load_training_data,
-                                          pointer_fold_arrays, training_seeds)
+    from gazemimic.training.train import (
+        _prediction_rows,
+        fit_one,
+        fit_seed,
+        fold_arrays,
+        load_training_data,
+        pointer_fold_arrays,
+        training_seeds,
+    )
 
     spec = params.label_spec(sc.name)
     n_classes = spec.n_classes
     cv = params.cv
     window = params.windows.length
     data = load_training_data(sc, frames_path, augmented_path, params)
-    folds = make_folds(protocol, data.participant, data.end_step, data.label, k=cv.k, seed=cv.seed, window=window,
-                       val_fraction=cv.val_fraction, situation_changes=data.situation_changes, n_steps=data.n_steps)
+    folds = make_folds(
+        protocol,
+        data.participant,
+        data.end_step,
+        data.label,
+        k=cv.k,
+        seed=cv.seed,
+        window=window,
+        val_fraction=cv.val_fraction,
+        situation_changes=data.situation_changes,
+        n_steps=data.n_steps,
+    )
     layout = PointerLayout.from_scenario(sc, spec.edges).to_dict() if model_name in LAYOUT_MODELS else None
     n_seeds = training_seeds(robustness_cv(params), protocol, model_name)
     rows: list[dict] = []
     todo = [(s, fold) for s in range(n_seeds) for fold in folds]
-    for s, fold in tqdm(todo, desc=f"robustness {sc.name}/{model_name}", unit="fold", leave=False,
-                        disable=not params.machine.progress_bar):
+    for s, fold in tqdm(
+        todo,
+        desc=f"robustness {sc.name}/{model_name}",
+        unit="fold",
+        leave=False,
+        disable=not params.machine.progress_bar,
+    ):
         if layout is not None:
             arrays, _ = pointer_fold_arrays(data, fold, n_classes, protocol=protocol, window=window)
         else:
             arrays, _ = fold_arrays(data, fold, n_classes, seed=cv.seed + fold.index, protocol=protocol, window=window)
-        module, scaler, info = fit_one(arrays, model_name, n_classes, params, seed=fit_seed(params, fold.index, s),
-                                       layout=layout)
+        module, scaler, info = fit_one(
+            arrays, model_name, n_classes, params, seed=fit_seed(params, fold.index, s), layout=layout
+        )
         for split, idx in (("test", fold.test), ("train", fold.train)):
             proba = predict_proba(module, scaler.transform(data.X[idx]))
             rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
         acc = float(np.mean(rows[-2]["proba"].argmax(axis=1) == data.label[fold.test]))
-        log.info("robustness %s/%s %s fold %d seed %d: test top-1 %.3f (%d epochs, %.0f s)", sc.name, model_name,
-                 protocol, fold.index, s, acc, info["epochs"], info["seconds"])
+        log.info(
+            "robustness %s/%s %s fold %d seed %d: test top-1 %.3f (%d epochs, %.0f s)",
+            sc.name,
+            model_name,
+            protocol,
+            fold.index,
+            s,
+            acc,
+            info["epochs"],
+            info["seconds"],
+        )
     return rows
 
 
@@ -117,11 +150,15 @@ def run_robustness(scenario_path: Path, behaviour: str, data_dir: Path, out_dir:
 
     check_behaviour(behaviour)
     if behaviour == SALIENCE:
-        raise GazemimicError("robustness --behaviour salience: the main pipeline's study is the salience one; "
-                             "name another account of attention (race)")
+        raise GazemimicError(
+            "robustness --behaviour salience: the main pipeline's study is the salience one; "
+            "name another account of attention (race)"
+        )
     if PROTOCOL not in params.cv.protocols:
-        raise GazemimicError(f"robustness: cv.protocols {params.cv.protocols} has no {PROTOCOL}: the salience scores "
-                             f"to compare with are the main pipeline's {PROTOCOL} ones")
+        raise GazemimicError(
+            f"robustness: cv.protocols {params.cv.protocols} has no {PROTOCOL}: the salience scores "
+            f"to compare with are the main pipeline's {PROTOCOL} ones"
+        )
     rp = params.robustness
     sc = load_scenario(scenario_path)
     spec = params.label_spec(sc.name)
@@ -129,11 +166,23 @@ def run_robustness(scenario_path: Path, behaviour: str, data_dir: Path, out_dir:
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     started = time.perf_counter()
     raw, interim, processed, augment = (data_dir / n for n in ("raw", "interim", "processed", "augment"))
-    run_simulate(scenario_path, raw, participants=participants, seed=rp.seed, damaged_files=params.simulate.damaged_files,
-                 behaviour=behaviour)
+    run_simulate(
+        scenario_path,
+        raw,
+        participants=participants,
+        seed=rp.seed,
+        damaged_files=params.simulate.damaged_files,
+        behaviour=behaviour,
+    )
     ing = params.ingest
-    run_ingest(raw, interim, ing.profile(), max_bad_fraction=ing.max_bad_fraction, max_drop_fraction=ing.max_drop_fraction,
-               max_file_mb=ing.max_file_mb)
+    run_ingest(
+        raw,
+        interim,
+        ing.profile(),
+        max_bad_fraction=ing.max_bad_fraction,
+        max_drop_fraction=ing.max_drop_fraction,
+        max_file_mb=ing.max_file_mb,
+    )
     frames_summary = run_frames(scenario_path, interim / "samples.parquet", processed, params)
     run_augment(scenario_path, processed / "frames.parquet", augment, params)
     data_s = time.perf_counter() - started
@@ -142,11 +191,16 @@ def run_robustness(scenario_path: Path, behaviour: str, data_dir: Path, out_dir:
     scoring = protocol_params(params)
     counts = np.asarray(frames_summary["class_counts"], dtype=float)
     result: dict = {
-        "scenario": sc.name, "behaviour": behaviour, "seed": rp.seed, "participants": participants,
-        "participants_kept": len(frames_summary["participants_kept"]), "protocol": PROTOCOL,
+        "scenario": sc.name,
+        "behaviour": behaviour,
+        "seed": rp.seed,
+        "participants": participants,
+        "participants_kept": len(frames_summary["participants_kept"]),
+        "protocol": PROTOCOL,
         "consensus_ceiling": frames_summary["consensus_ceiling"],
         "class_shares": [round(float(c), 4) for c in counts / counts.sum()],
-        "models": {}, "seconds": {"data": round(data_s, 1)},
+        "models": {},
+        "seconds": {"data": round(data_s, 1)},
     }
     for model in rp.models:
         t0 = time.perf_counter()
@@ -159,9 +213,17 @@ def run_robustness(scenario_path: Path, behaviour: str, data_dir: Path, out_dir:
         result["models"][model] = summary
         _write_folds(model_dir / "folds.csv", fold_rows)
         result["seconds"][model] = round(time.perf_counter() - t0, 1)
-        log.info("robustness %s (%s) %s %s: test top-1 %.3f (heuristic %.3f, ceiling %.3f), %.0f s", sc.name, behaviour,
-                 model, PROTOCOL, summary["test_top1"]["mean"], summary["heuristic_top1"]["mean"],
-                 summary["ceiling_top1"]["mean"], result["seconds"][model])
+        log.info(
+            "robustness %s (%s) %s %s: test top-1 %.3f (heuristic %.3f, ceiling %.3f), %.0f s",
+            sc.name,
+            behaviour,
+            model,
+            PROTOCOL,
+            summary["test_top1"]["mean"],
+            summary["heuristic_top1"]["mean"],
+            summary["ceiling_top1"]["mean"],
+            result["seconds"][model],
+        )
     result["seconds"]["total"] = round(time.perf_counter() - started, 1)
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / SCORES).write_text(json.dumps(result, indent=2) + "\n")
@@ -189,10 +251,13 @@ def behaviour_row(models: dict[str, dict], extra: dict | None = None) -> dict:
     if not models:
         raise GazemimicError("robustness: no model scores to report")
     first = next(iter(models.values()))
-    row = {"models": {m: _entry(s, "test_top1") for m, s in models.items()},
-           "seeds": {m: int(s.get("seeds", 1)) for m, s in models.items()},
-           "heuristic_top1": _entry(first, "heuristic_top1"), "ceiling_top1": _entry(first, "ceiling_top1"),
-           "margins": {}}
+    row = {
+        "models": {m: _entry(s, "test_top1") for m, s in models.items()},
+        "seeds": {m: int(s.get("seeds", 1)) for m, s in models.items()},
+        "heuristic_top1": _entry(first, "heuristic_top1"),
+        "ceiling_top1": _entry(first, "ceiling_top1"),
+        "margins": {},
+    }
     if "pointer" in models:
         pointer = row["models"]["pointer"]["mean"]
         row["margins"]["pointer_minus_heuristic"] = _diff(pointer, row["heuristic_top1"]["mean"])
@@ -230,7 +295,9 @@ def salience_scores(scores_dir: Path, scenario: str, models: list[str]) -> dict[
         scores = read_json(path, what="scores", missing="not found", hint=hint)
         try:
             if (scores["scenario"], scores["model"]) != (scenario, model):
-                raise GazemimicError(f"{path}: holds {scores['scenario']}/{scores['model']}, not {scenario}/{model} ({hint})")
+                raise GazemimicError(
+                    f"{path}: holds {scores['scenario']}/{scores['model']}, not {scenario}/{model} ({hint})"
+                )
             out[model] = scores["protocols"][PROTOCOL]
         except (KeyError, TypeError):
             raise GazemimicError(f"{path}: no {PROTOCOL} scores of gazemimic evaluate ({hint})") from None
@@ -246,7 +313,9 @@ def behaviour_scores(robust_dir: Path, scenario: str, behaviour: str, models: li
         missing = [m for m in models if m not in scores["models"]]
         if missing or (scores["scenario"], scores["behaviour"]) != (scenario, behaviour):
             raise GazemimicError(f"{path}: not the {scenario}/{behaviour} study of models {models} ({hint})")
-        info = {k: scores[k] for k in ("seed", "participants", "participants_kept", "consensus_ceiling", "class_shares")}
+        info = {
+            k: scores[k] for k in ("seed", "participants", "participants_kept", "consensus_ceiling", "class_shares")
+        }
         return {m: scores["models"][m] for m in models}, info
     except (KeyError, TypeError):
         raise GazemimicError(f"{path}: not a robustness scores file ({hint})") from None
@@ -312,9 +381,15 @@ def robustness_markdown(table: dict, params: Params) -> str:
     margin_keys = []
     if "pointer" in models:
         margin_keys = ["pointer_minus_heuristic", *[f"pointer_minus_{m}" for m in models if m != "pointer"]]
-    head = ["scenario", "participants choose by", *[display_name(m) for m in models], "heuristic", "ceiling",
-            *(["pointer of ceiling"] if "pointer" in models else []),
-            *[f"pointer − {_short(k.split('_minus_')[1])}" for k in margin_keys]]
+    head = [
+        "scenario",
+        "participants choose by",
+        *[display_name(m) for m in models],
+        "heuristic",
+        "ceiling",
+        *(["pointer of ceiling"] if "pointer" in models else []),
+        *[f"pointer − {_short(k.split('_minus_')[1])}" for k in margin_keys],
+    ]
     others = ", ".join(f"`{b}`" for b in params.robustness.behaviours)
     lines = [
         "# Robustness: the scores under another account of human attention",
@@ -330,7 +405,8 @@ def robustness_markdown(table: dict, params: Params) -> str:
         "folds (seeds: SD of the seeds' means); the stimulus heuristic and the consensus ceiling on the same",
         "folds; margins in top-1 points (differences of the means over the same folds). Training seeds per fold:",
         f"`salience` the main pipeline's (`cv.seeds` {params.cv.seeds}), the others `robustness.seeds` "
-        f"({'the same' if params.robustness.seeds is None else params.robustness.seeds}); `cv.one_seed` models keep one.",
+        f"({'the same' if params.robustness.seeds is None else params.robustness.seeds}); `cv.one_seed` models keep "
+        "one.",
         "",
         "| " + " | ".join(head) + " |",
         "|" + "---|" * len(head),
@@ -338,35 +414,61 @@ def robustness_markdown(table: dict, params: Params) -> str:
     for scenario, rows in table.items():
         for behaviour in behaviours:
             r = rows[behaviour]
-            cells = [scenario, f"`{behaviour}`", *[_pct(r["models"][m], r["seeds"][m]) for m in models],
-                     _pct({"mean": r["heuristic_top1"]["mean"], "sd": r["heuristic_top1"]["sd"]}),
-                     _pct({"mean": r["ceiling_top1"]["mean"], "sd": r["ceiling_top1"]["sd"]})]
+            cells = [
+                scenario,
+                f"`{behaviour}`",
+                *[_pct(r["models"][m], r["seeds"][m]) for m in models],
+                _pct({"mean": r["heuristic_top1"]["mean"], "sd": r["heuristic_top1"]["sd"]}),
+                _pct({"mean": r["ceiling_top1"]["mean"], "sd": r["ceiling_top1"]["sd"]}),
+            ]
             if "pointer" in models:
                 p, c = r["models"]["pointer"]["mean"], r["ceiling_top1"]["mean"]
                 cells.append("n/a" if p is None or not c else f"{p / c:.2f}")
             cells += [_pts(r["margins"].get(k)) for k in margin_keys]
             lines.append("| " + " | ".join(cells) + " |")
-    lines += ["", "## Which conclusions hold under both accounts", "",
-              "Each conclusion of the `salience` scores, and whether the other accounts give the same one (the same",
-              "sign of the difference; differences in top-1 points).", "",
-              "| scenario | difference | " + " | ".join(f"`{b}`" for b in behaviours) + " | conclusion under `salience` | holds |",
-              "|" + "---|" * (4 + len(behaviours))]
+    lines += [
+        "",
+        "## Which conclusions hold under both accounts",
+        "",
+        "Each conclusion of the `salience` scores, and whether the other accounts give the same one (the same",
+        "sign of the difference; differences in top-1 points).",
+        "",
+        "| scenario | difference | "
+        + " | ".join(f"`{b}`" for b in behaviours)
+        + " | conclusion under `salience` | holds |",
+        "|" + "---|" * (4 + len(behaviours)),
+    ]
     for scenario, rows in table.items():
         per = {b: comparisons(rows[b]) for b in behaviours}
         for key in per[SALIENCE]:
             values = [per[b].get(key) for b in behaviours]
             known = [v for v in values if v is not None]
-            holds = "n/a" if len(known) < len(values) else ("yes" if all(v > 0 for v in known) or all(v < 0 for v in known) else "**no**")
+            holds = (
+                "n/a"
+                if len(known) < len(values)
+                else ("yes" if all(v > 0 for v in known) or all(v < 0 for v in known) else "**no**")
+            )
             a, b = key.split("_minus_")
-            lines.append(f"| {scenario} | {_short(a)} − {_short(b)} | " + " | ".join(_pts(v) for v in values)
-                         + f" | {conclusion(key, per[SALIENCE][key])} | {holds} |")
+            lines.append(
+                f"| {scenario} | {_short(a)} − {_short(b)} | "
+                + " | ".join(_pts(v) for v in values)
+                + f" | {conclusion(key, per[SALIENCE][key])} | {holds} |"
+            )
     studies = [(s, b, rows[b]["study"]) for s, rows in table.items() for b in behaviours if "study" in rows[b]]
     if studies:
-        lines += ["", "The robustness studies (frames stage of each: `data/robustness/<scenario>-<behaviour>/processed/summary.json`):", ""]
+        lines += [
+            "",
+            "The robustness studies (frames stage of each: "
+            "`data/robustness/<scenario>-<behaviour>/processed/summary.json`):",
+            "",
+        ]
         for s, b, st in studies:
             shares = ", ".join(f"{100 * x:.1f}" for x in st["class_shares"])
-            lines.append(f"- {s} `{b}`: {st['participants_kept']} of {st['participants']} participants kept (seed {st['seed']}), "
-                         f"consensus ceiling {st['consensus_ceiling']:.3f}, class shares (%) {shares}")
+            lines.append(
+                f"- {s} `{b}`: {st['participants_kept']} of {st['participants']} participants kept (seed "
+                f"{st['seed']}), "
+                f"consensus ceiling {st['consensus_ceiling']:.3f}, class shares (%) {shares}"
+            )
     lines.append("")
     return "\n".join(lines)
 
@@ -395,8 +497,10 @@ def run_robustness_report(robust_dir: Path, scores_dir: Path, report: Path, metr
     report.parent.mkdir(parents=True, exist_ok=True)
     metrics.parent.mkdir(parents=True, exist_ok=True)
     if not params.robustness.behaviours:
-        md = ("# Robustness\n\nNo other account of attention is configured (`robustness.behaviours: []` in params.yaml): "
-              "every score comes from the salience simulator alone.\n")
+        md = (
+            "# Robustness\n\nNo other account of attention is configured (`robustness.behaviours: []` in params.yaml): "
+            "every score comes from the salience simulator alone.\n"
+        )
         out: dict = {}
     else:
         table = robustness_table(Path(scores_dir), Path(robust_dir), params)

@@ -61,14 +61,31 @@ def run_transfer(checkpoint: Path, scenario_path: Path, frames_path: Path, out_d
     state = scene_state(sc)
     X = window_features(feature_matrix(state), idx.end_step, win.length).astype(np.float32)
     proba = onnx_model.onnx_proba(open_session(result["onnx"], batch=True), X, onnx_model.BATCH)
-    scores = score_windows(proba, idx.label, baselines.heuristic_scores(state, idx.end_step, spec, window=win.length),
-                           baselines.ceiling_scores(idx.end_step, idx.label, spec.n_classes))
-    summary = {"trained_on": result["trained_on"], "targeted_to": sc.name, "in_sample": result["trained_on"] == sc.name,
-               "participants": int(len(np.unique(idx.participant))), "onnx_sha256": result["onnx_sha256"],
-               "parity_max_abs_diff": result["max_abs_diff"], **scores}
+    scores = score_windows(
+        proba,
+        idx.label,
+        baselines.heuristic_scores(state, idx.end_step, spec, window=win.length),
+        baselines.ceiling_scores(idx.end_step, idx.label, spec.n_classes),
+    )
+    summary = {
+        "trained_on": result["trained_on"],
+        "targeted_to": sc.name,
+        "in_sample": result["trained_on"] == sc.name,
+        "participants": int(len(np.unique(idx.participant))),
+        "onnx_sha256": result["onnx_sha256"],
+        "parity_max_abs_diff": result["max_abs_diff"],
+        **scores,
+    }
     (Path(out_dir) / "transfer.json").write_text(json.dumps(summary, indent=2) + "\n")
-    log.info("pointer of %s on %s: top-1 %.3f (heuristic %.3f, ceiling %.3f) over %d windows", summary["trained_on"],
-             sc.name, scores["test_top1"], scores["heuristic_top1"], scores["ceiling_top1"], scores["windows"])
+    log.info(
+        "pointer of %s on %s: top-1 %.3f (heuristic %.3f, ceiling %.3f) over %d windows",
+        summary["trained_on"],
+        sc.name,
+        scores["test_top1"],
+        scores["heuristic_top1"],
+        scores["ceiling_top1"],
+        scores["windows"],
+    )
     return summary
 
 
@@ -76,20 +93,32 @@ def transfer_markdown(rows: list[dict]) -> str:
     def pct(v) -> str:
         return "n/a" if v is None else f"{100 * v:.1f}"
 
-    lines = ["# Transfer: a pointer trained on one study, re-targeted to another room", "",
-             "Top-k accuracy (%) on every window of the target study (its participants and its room were never",
-             "seen in training), beside the stimulus heuristic and the consensus ceiling on the same windows. The",
-             "model is re-targeted from the target's scenario file alone (`gazemimic retarget`), without retraining.",
-             "", "| trained on | targeted to | windows | Top 1 | Top 2 | Top 3 | Heuristic top 1 | Ceiling top 1 | of ceiling | margin over heuristic |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = [
+        "# Transfer: a pointer trained on one study, re-targeted to another room",
+        "",
+        "Top-k accuracy (%) on every window of the target study (its participants and its room were never",
+        "seen in training), beside the stimulus heuristic and the consensus ceiling on the same windows. The",
+        "model is re-targeted from the target's scenario file alone (`gazemimic retarget`), without retraining.",
+        "",
+        "| trained on | targeted to | windows | Top 1 | Top 2 | Top 3 | Heuristic top 1 | Ceiling top 1 | of ceiling "
+        "| margin over heuristic |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
     for r in rows:
         note = " (in sample)" if r["in_sample"] else ""
-        lines.append(f"| {r['trained_on']} | {r['targeted_to']}{note} | {r['windows']} | {pct(r['test_top1'])} | {pct(r['test_top2'])} | "
-                     f"{pct(r['test_top3'])} | {pct(r['heuristic_top1'])} | {pct(r['ceiling_top1'])} | "
-                     f"{'n/a' if r['top1_of_ceiling'] is None else format(r['top1_of_ceiling'], '.2f')} | "
-                     f"{100 * (r['test_top1'] - r['heuristic_top1']):+.1f} |")
-    lines += ["", "In sample: re-targeted to its own study's room, i.e. its own exported model scored on the windows it",
-              "was trained on (a check of re-targeting, not a transfer score).", ""]
+        lines.append(
+            f"| {r['trained_on']} | {r['targeted_to']}{note} | {r['windows']} | {pct(r['test_top1'])} | "
+            f"{pct(r['test_top2'])} | "
+            f"{pct(r['test_top3'])} | {pct(r['heuristic_top1'])} | {pct(r['ceiling_top1'])} | "
+            f"{'n/a' if r['top1_of_ceiling'] is None else format(r['top1_of_ceiling'], '.2f')} | "
+            f"{100 * (r['test_top1'] - r['heuristic_top1']):+.1f} |"
+        )
+    lines += [
+        "",
+        "In sample: re-targeted to its own study's room, i.e. its own exported model scored on the windows it",
+        "was trained on (a check of re-targeting, not a transfer score).",
+        "",
+    ]
     return "\n".join(lines)
 
 
@@ -104,9 +133,22 @@ def run_transfer_report(transfer_dir: Path, report: Path, metrics: Path, params:
             rows.append(read_json(path, what="transfer result", missing="not found", hint="run dvc repro transfer"))
     if missing:
         raise GazemimicError(f"transfer results not found: {', '.join(missing)} (run dvc repro transfer)")
-    out = {f"{r['trained_on']}-{r['targeted_to']}": {k: r[k] for k in ("test_top1", "test_top2", "test_top3", "heuristic_top1",
-                                                                     "ceiling_top1", "top1_of_ceiling", "windows", "in_sample")}
-           for r in rows}
+    out = {
+        f"{r['trained_on']}-{r['targeted_to']}": {
+            k: r[k]
+            for k in (
+                "test_top1",
+                "test_top2",
+                "test_top3",
+                "heuristic_top1",
+                "ceiling_top1",
+                "top1_of_ceiling",
+                "windows",
+                "in_sample",
+            )
+        }
+        for r in rows
+    }
     report.parent.mkdir(parents=True, exist_ok=True)
     md = transfer_markdown(rows)
     report.write_text(md)

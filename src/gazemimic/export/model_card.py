@@ -35,11 +35,13 @@ def embedded_card(onnx_path: Path) -> ModelCard:
         raise GazemimicError(f"{onnx_path}: model file not found")
     try:
         sess = open_session(onnx_path, batch=True)
-    except Exception as exc:  # onnxruntime raises its own exception types for unreadable files
+    except Exception as exc:  # noqa: BLE001 - onnxruntime raises its own types for unreadable files
         raise GazemimicError(f"{onnx_path}: not a loadable ONNX model: {str(exc).splitlines()[0][:300]}") from None
     raw = sess.get_modelmeta().custom_metadata_map.get(METADATA_KEY)
     if raw is None:
-        raise GazemimicError(f"{onnx_path}: no model.json beside it and no '{METADATA_KEY}' in its metadata: not a gazemimic export")
+        raise GazemimicError(
+            f"{onnx_path}: no model.json beside it and no '{METADATA_KEY}' in its metadata: not a gazemimic export"
+        )
     try:
         data = json.loads(raw)
     except ValueError as exc:
@@ -53,7 +55,9 @@ def load_card(onnx_path: Path) -> tuple[ModelCard, str]:
     beside = card_path_for(onnx_path)
     if beside.exists():
         return verified_card(onnx_path, beside), f"{beside.name} (sha256 of {onnx_path.name} verified)"
-    return embedded_card(onnx_path), "the card embedded in the ONNX metadata (no model.json beside it: sha256 not verified)"
+    return embedded_card(
+        onnx_path
+    ), "the card embedded in the ONNX metadata (no model.json beside it: sha256 not verified)"
 
 
 def _num(value, digits: int = 3) -> str:
@@ -79,7 +83,9 @@ def registration(onnx_path: Path, onnx_sha256: str) -> dict:
     try:
         pulled = json.loads(onnx_path.with_name("pulled.json").read_text())
         if pulled.get("onnx_sha256") in (None, onnx_sha256) and pulled.get("version"):
-            return {k: str(pulled[k]) for k in ("registered_model", "version", "run_id", "tracking_uri") if pulled.get(k)}
+            return {
+                k: str(pulled[k]) for k in ("registered_model", "version", "run_id", "tracking_uri") if pulled.get(k)
+            }
     except (OSError, ValueError, AttributeError):
         pass
     try:
@@ -87,8 +93,12 @@ def registration(onnx_path: Path, onnx_sha256: str) -> dict:
         for sc in (registry.get("scenarios") or {}).values():
             for v in sc.get("versions") or []:
                 if v.get("onnx_sha256") == onnx_sha256 and v.get("version"):
-                    return {"registered_model": str(sc.get("registered_model", "")), "version": str(v["version"]),
-                            "run_id": str(v.get("run_id") or ""), "tracking_uri": str(registry.get("tracking_uri") or "")}
+                    return {
+                        "registered_model": str(sc.get("registered_model", "")),
+                        "version": str(v["version"]),
+                        "run_id": str(v.get("run_id") or ""),
+                        "tracking_uri": str(registry.get("tracking_uri") or ""),
+                    }
     except (OSError, ValueError, AttributeError, TypeError):
         pass
     return {}
@@ -101,21 +111,28 @@ def lineage_lines(card: ModelCard, md5: str = "", registered: dict | None = None
     lines = ["## Lineage", "", "| | |", "|---|---|"]
     if registered:
         where = f" at {registered['tracking_uri']}" if registered.get("tracking_uri") else ""
-        lines.append(f"| registered as | `{registered.get('registered_model', '?')}` version {registered.get('version', '?')}"
-                     f"{where} (its run `{registered.get('run_id') or '?'}`) |")
+        lines.append(
+            f"| registered as | `{registered.get('registered_model', '?')}` version {registered.get('version', '?')}"
+            f"{where} (its run `{registered.get('run_id') or '?'}`) |"
+        )
     lines += [
-        f"| training run | `{run}` (the MLflow final-fit run that made these weights) |" if run else
-        "| training run | not recorded in this card (exported before cards named it: see train.json runs.final.run_id) |",
+        f"| training run | `{run}` (the MLflow final-fit run that made these weights) |"
+        if run
+        else "| training run | not recorded in this card (exported before cards named it: see train.json "
+        "runs.final.run_id) |",
         f"| trained at | git commit `{card.git_commit or '?'}` |",
     ]
     if md5:
-        lines.append(f"| dvc.lock | model.onnx md5 `{md5}`: the first commit of `git log --all --reverse -S {md5} -- dvc.lock` "
-                     f"is the one whose dvc.lock recorded it (stage export@{card.scenario}-{card.model}) |")
+        lines.append(
+            f"| dvc.lock | model.onnx md5 `{md5}`: the first commit of `git log --all --reverse -S {md5} -- dvc.lock` "
+            f"is the one whose dvc.lock recorded it (stage export@{card.scenario}-{card.model}) |"
+        )
     return lines
 
 
-def card_markdown(card: ModelCard, source: str = "", parity: dict | None = None, *, md5: str = "",
-                  registered: dict | None = None) -> str:
+def card_markdown(
+    card: ModelCard, source: str = "", parity: dict | None = None, *, md5: str = "", registered: dict | None = None
+) -> str:
     n = card.n_classes
     default = (card.params.get("cv") or {}).get("default", "time_block")
     edges = card.class_edges_deg
@@ -133,7 +150,8 @@ def card_markdown(card: ModelCard, source: str = "", parity: dict | None = None,
         "",
         "| | |",
         "|---|---|",
-        f"| input | `{card.input_name}`: float32 (batch, {card.window}, {len(card.feature_names)}), the scene matrix's raw "
+        f"| input | `{card.input_name}`: float32 (batch, {card.window}, {len(card.feature_names)}), the scene "
+        "matrix's raw "
         "feature columns in the order below (the training scaler is folded into the graph: do not standardise) |",
         f"| output | `{card.output_name}`: float32 (batch, {n}), class probabilities (softmax applied) |",
         f"| ONNX | opset {card.opset}, {card.exporter} exporter, batch axis dynamic |",
@@ -141,7 +159,8 @@ def card_markdown(card: ModelCard, source: str = "", parity: dict | None = None,
         f"| package | gazemimic {card.package_version or '?'}, trained at commit `{card.git_commit or '?'}` |",
         "| training data | " + (", ".join(f"{k} `{v}`" for k, v in card.training_data.items()) or "–") + " |",
         "",
-        "Classes (yaw in the viewer's frame, degrees, + = right; yaw beyond the outer edges falls in the outer classes):",
+        "Classes (yaw in the viewer's frame, degrees, + = right; yaw beyond the outer edges falls in the outer "
+        "classes):",
         "",
         "| class | from | to | centre |",
         "|---|---|---|---|",
@@ -166,7 +185,8 @@ def card_markdown(card: ModelCard, source: str = "", parity: dict | None = None,
         "same step, so the model can at best predict the population's most common head direction. People disagree; the "
         "consensus ceiling (the modal class share of the held-out participants at each step) bounds what any "
         "scene-only model can reach.",
-        f"- **One scenario.** The 24 columns are tied to `{card.scenario}`'s entities and their places; another room or "
+        f"- **One scenario.** The 24 columns are tied to `{card.scenario}`'s entities and their places; another room "
+        "or "
         "layout needs a new scenario file and a new model.",
         f"- Yaw is quantised into {n} classes; pitch is not modelled. Trained on the study's participants "
         "(simulated unless the lab pointed the pipeline at its own logs: see training data).",
@@ -174,9 +194,11 @@ def card_markdown(card: ModelCard, source: str = "", parity: dict | None = None,
     if card.cv_results:
         ceiling = card.cv_results.get(default, {})
         if ceiling:
-            lines.append(f"- Under the default protocol (`{default}`) the model reaches top-1 {_num(ceiling.get('test_top1'))} "
-                         f"against a consensus ceiling of {_num(ceiling.get('ceiling_top1'))} "
-                         f"({_num(_mean(ceiling.get('top1_of_ceiling')), 2)} of the ceiling).")
+            lines.append(
+                f"- Under the default protocol (`{default}`) the model reaches top-1 {_num(ceiling.get('test_top1'))} "
+                f"against a consensus ceiling of {_num(ceiling.get('ceiling_top1'))} "
+                f"({_num(_mean(ceiling.get('top1_of_ceiling')), 2)} of the ceiling)."
+            )
         lines += [
             "",
             "## Cross-validated results",
@@ -188,16 +210,24 @@ def card_markdown(card: ModelCard, source: str = "", parity: dict | None = None,
         ]
         for protocol, r in card.cv_results.items():
             mark = " *" if protocol == default else ""
-            lines.append(f"| {PROTOCOL_TITLES.get(protocol, protocol)}{mark} | {r.get('folds', '–')} | {_num(r.get('test_top1'))} | "
-                         f"{_num(r.get('test_top2'))} | {_num(r.get('test_top3'))} | {_num(r.get('ceiling_top1'))} | "
-                         f"{_num(_mean(r.get('top1_of_ceiling')), 2)} |")
+            lines.append(
+                f"| {PROTOCOL_TITLES.get(protocol, protocol)}{mark} | {r.get('folds', '–')} | "
+                f"{_num(r.get('test_top1'))} | "
+                f"{_num(r.get('test_top2'))} | {_num(r.get('test_top3'))} | {_num(r.get('ceiling_top1'))} | "
+                f"{_num(_mean(r.get('top1_of_ceiling')), 2)} |"
+            )
     else:
         lines.append("- No cross-validated results in this card (the evaluate stage had not run when it was exported).")
     if parity:
-        lines += ["", "## Export parity", "",
-                  f"onnxruntime vs PyTorch: max |Δ proba| {parity.get('max_abs_diff', float('nan')):.2e} "
-                  f"(limit {parity.get('atol', 1e-5):g}), {parity.get('top1_mismatches', '?')} top-1 changes, over "
-                  + ", ".join(f"{s['windows']} {name}" for name, s in parity.get("sets", {}).items()) + " windows."]
+        lines += [
+            "",
+            "## Export parity",
+            "",
+            f"onnxruntime vs PyTorch: max |Δ proba| {parity.get('max_abs_diff', float('nan')):.2e} "
+            f"(limit {parity.get('atol', 1e-5):g}), {parity.get('top1_mismatches', '?')} top-1 changes, over "
+            + ", ".join(f"{s['windows']} {name}" for name, s in parity.get("sets", {}).items())
+            + " windows.",
+        ]
     if card.params:
         lines += ["", "## Training parameters", "", "```json", json.dumps(card.params, indent=2, sort_keys=True), "```"]
     return "\n".join(line for line in lines) + "\n"
@@ -216,5 +246,10 @@ def render(onnx_path: Path) -> str:
             parity = None
         if parity and parity.get("onnx_sha256") not in (None, card.onnx_sha256):
             parity = None  # figures of another export
-    return card_markdown(card, source, parity, md5=tracking.file_md5(onnx_path),
-                         registered=registration(onnx_path, card.onnx_sha256 or sha256_file(onnx_path)))
+    return card_markdown(
+        card,
+        source,
+        parity,
+        md5=tracking.file_md5(onnx_path),
+        registered=registration(onnx_path, card.onnx_sha256 or sha256_file(onnx_path)),
+    )

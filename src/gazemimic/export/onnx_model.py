@@ -81,8 +81,15 @@ def export_proba_model(net: nn.Module, scaler, path: Path, *, exporter: Exporter
     model = ProbaModel(net, scaler.mean, scaler.std).eval()
     extra = (ATTENTION_NAME,) if has_attention(net) else ()
     with _quiet_exporters():
-        return export_onnx(model, path, exporter=exporter, output_name=OUTPUT_NAME, extra_outputs=extra, window=window,
-                           n_features=n_features)
+        return export_onnx(
+            model,
+            path,
+            exporter=exporter,
+            output_name=OUTPUT_NAME,
+            extra_outputs=extra,
+            window=window,
+            n_features=n_features,
+        )
 
 
 def embed_metadata(path: Path, props: Mapping[str, str], doc_string: str = "") -> None:
@@ -113,15 +120,21 @@ def check_graph(path: Path, *, window: int, n_features: int, attention: bool = F
     inputs = [i for i in proto.graph.input if i.name not in {t.name for t in proto.graph.initializer}]
     outputs = [OUTPUT_NAME, ATTENTION_NAME] if attention else [OUTPUT_NAME]
     if [i.name for i in inputs] != [INPUT_NAME] or [o.name for o in proto.graph.output] != outputs:
-        raise ValueError(f"{path}: graph takes {[i.name for i in inputs]} and gives {[o.name for o in proto.graph.output]}, "
-                         f"expected [{INPUT_NAME!r}] -> {outputs}")
+        raise ValueError(
+            f"{path}: graph takes {[i.name for i in inputs]} and gives {[o.name for o in proto.graph.output]}, "
+            f"expected [{INPUT_NAME!r}] -> {outputs}"
+        )
     dims = inputs[0].type.tensor_type.shape.dim
     shape = [d.dim_param or d.dim_value for d in dims]
     if len(shape) != 3 or not dims[0].dim_param or shape[1:] != [window, n_features]:
         raise ValueError(f"{path}: input shape {shape}, expected [batch, {window}, {n_features}] with a dynamic batch")
     if opset < 17:
         raise ValueError(f"{path}: opset {opset} < 17")
-    return {"opset": opset, "input_shape": shape, "output_batch": proto.graph.output[0].type.tensor_type.shape.dim[0].dim_param}
+    return {
+        "opset": opset,
+        "input_shape": shape,
+        "output_batch": proto.graph.output[0].type.tensor_type.shape.dim[0].dim_param,
+    }
 
 
 @torch.no_grad()
@@ -137,8 +150,10 @@ def reference_proba(net: nn.Module, scaler, X: np.ndarray, batch_size: int = 409
 @torch.no_grad()
 def reference_attention(net: nn.Module, scaler, X: np.ndarray, batch_size: int = 4096) -> np.ndarray:
     """The pointer's attention on the training-time path (numpy scaling, then the torch network)."""
-    out = [net.attention(torch.from_numpy(scaler.transform(X[s : s + batch_size]))).numpy()
-           for s in range(0, len(X), batch_size)]
+    out = [
+        net.attention(torch.from_numpy(scaler.transform(X[s : s + batch_size]))).numpy()
+        for s in range(0, len(X), batch_size)
+    ]
     return np.concatenate(out)
 
 
@@ -157,8 +172,14 @@ def random_windows(scaler, n: int, window: int, seed: int = 0) -> np.ndarray:
     return (z * scaler.std + scaler.mean).astype(np.float32)
 
 
-def set_parity(got_batched: np.ndarray, got_single: np.ndarray, want: np.ndarray, *, atol: float = PARITY_ATOL,
-               margin: float = TOP1_MARGIN) -> dict:
+def set_parity(
+    got_batched: np.ndarray,
+    got_single: np.ndarray,
+    want: np.ndarray,
+    *,
+    atol: float = PARITY_ATOL,
+    margin: float = TOP1_MARGIN,
+) -> dict:
     """Parity figures of one window set: onnxruntime at a large batch and at batch 1 vs torch."""
     diff = float(np.max(np.abs(got_batched - want))) if len(want) else 0.0
     diff_single = float(np.max(np.abs(got_single - want[: len(got_single)]))) if len(got_single) else 0.0
@@ -166,7 +187,9 @@ def set_parity(got_batched: np.ndarray, got_single: np.ndarray, want: np.ndarray
     decided = (top2[:, 1] - top2[:, 0]) > margin
     mismatched = decided & (got_batched.argmax(axis=1) != want.argmax(axis=1))
     if len(got_single):
-        mismatched[: len(got_single)] |= decided[: len(got_single)] & (got_single.argmax(axis=1) != want[: len(got_single)].argmax(axis=1))
+        mismatched[: len(got_single)] |= decided[: len(got_single)] & (
+            got_single.argmax(axis=1) != want[: len(got_single)].argmax(axis=1)
+        )
     max_diff = max(diff, diff_single)
     return {
         "windows": int(len(want)),
@@ -190,7 +213,9 @@ def parity(path: Path, net: nn.Module, scaler, sets: Mapping[str, np.ndarray]) -
         single = onnx_proba(sess, X[:N_SINGLE], 1)
         out["sets"][name] = set_parity(got, single, want)
         if has_attention(net):  # what the robot says it attends to must match too
-            att = float(np.max(np.abs(onnx_proba(sess, X, BATCH, ATTENTION_NAME) - reference_attention(net, scaler, X))))
+            att = float(
+                np.max(np.abs(onnx_proba(sess, X, BATCH, ATTENTION_NAME) - reference_attention(net, scaler, X)))
+            )
             out["sets"][name]["attention_max_abs_diff"] = att
             out["sets"][name]["passed"] = out["sets"][name]["passed"] and att <= PARITY_ATOL
     out["max_abs_diff"] = max((s["max_abs_diff"] for s in out["sets"].values()), default=0.0)
@@ -199,8 +224,17 @@ def parity(path: Path, net: nn.Module, scaler, sets: Mapping[str, np.ndarray]) -
     return out
 
 
-def export_with_parity(net: nn.Module, scaler, path: Path, sets: Mapping[str, np.ndarray], *, exporters: list[Exporter],
-                       window: int, n_features: int, metadata=None) -> tuple[str, dict, list[dict]]:
+def export_with_parity(
+    net: nn.Module,
+    scaler,
+    path: Path,
+    sets: Mapping[str, np.ndarray],
+    *,
+    exporters: list[Exporter],
+    window: int,
+    n_features: int,
+    metadata=None,
+) -> tuple[str, dict, list[dict]]:
     """Export with the first of `exporters` whose graph passes parity; write it to `path`.
 
     `metadata(exporter, opset) -> (props, doc_string)` gives the metadata_props embedded before the
@@ -217,7 +251,7 @@ def export_with_parity(net: nn.Module, scaler, path: Path, sets: Mapping[str, np
                     props, doc = metadata(exporter, DEFAULT_OPSET[exporter])
                     embed_metadata(candidate, props, doc)
                 graph = check_graph(candidate, window=window, n_features=n_features, attention=has_attention(net))
-            except Exception as exc:  # an exporter that cannot export this model is one failed attempt
+            except Exception as exc:  # noqa: BLE001 - an exporter that cannot export this model: one failed attempt
                 attempts.append({"exporter": exporter, "error": f"{type(exc).__name__}: {exc}"[:2000], "passed": False})
                 continue
             result = parity(candidate, net, scaler, sets)

@@ -221,32 +221,43 @@ def training_run_id(card, model_dir: Path) -> str:
 def _lineage(card, onnx_path: Path, model_dir: Path) -> dict[str, str]:
     from gazemimic import tracking
 
-    return {"training_run_id": training_run_id(card, model_dir), "training_git_commit": card.git_commit or "",
-            "onnx_md5": tracking.file_md5(onnx_path)}
+    return {
+        "training_run_id": training_run_id(card, model_dir),
+        "training_git_commit": card.git_commit or "",
+        "onnx_md5": tracking.file_md5(onnx_path),
+    }
 
 
 def _description(card, lineage: dict[str, str], experiment: dict | None) -> str:
-    text = (f"gazemimic {card.scenario}/{card.model}: the weights of training run {lineage['training_run_id'] or '(unknown)'} "
-            f"(final fit) at git commit {lineage['training_git_commit'] or '(unknown)'}; model.onnx sha256 "
-            f"{card.onnx_sha256}, md5 {lineage['onnx_md5']} (what dvc.lock records for export@{card.scenario}-{card.model}: "
-            f"the first commit of git log --all --reverse -S {lineage['onnx_md5']} -- dvc.lock)")
+    text = (
+        f"gazemimic {card.scenario}/{card.model}: the weights of training run "
+        f"{lineage['training_run_id'] or '(unknown)'} "
+        f"(final fit) at git commit {lineage['training_git_commit'] or '(unknown)'}; model.onnx sha256 "
+        f"{card.onnx_sha256}, md5 {lineage['onnx_md5']} (what dvc.lock records for "
+        f"export@{card.scenario}-{card.model}: "
+        f"the first commit of git log --all --reverse -S {lineage['onnx_md5']} -- dvc.lock)"
+    )
     if experiment:
-        text += f"; registered by DVC experiment {experiment.get('name') or '?'} (baseline {experiment.get('baseline_rev') or '?'})"
+        name, baseline = experiment.get("name") or "?", experiment.get("baseline_rev") or "?"
+        text += f"; registered by DVC experiment {name} (baseline {baseline})"
     return text
 
 
-def _register_one(client, exp_id: str, name: str, export: Export, params: Params, existing: list,
-                  experiment: dict | None = None) -> dict:
+def _register_one(
+    client, exp_id: str, name: str, export: Export, params: Params, existing: list, experiment: dict | None = None
+) -> dict:
     import mlflow
     import onnx
 
-    from gazemimic.runtime.card import sha256_file, verified_card
     from gazemimic import tracking
+    from gazemimic.runtime.card import sha256_file, verified_card
 
     onnx_path, card_path, model_dir = export.onnx, export.card, export.onnx.parent
     card = verified_card(onnx_path, card_path)  # a local file that does not match its card is not registered
     if (card.scenario, card.model) != (export.scenario, export.model):
-        raise GazemimicError(f"{onnx_path}: its card is for {card.scenario}/{card.model}, not {export.scenario}/{export.model}")
+        raise GazemimicError(
+            f"{onnx_path}: its card is for {card.scenario}/{card.model}, not {export.scenario}/{export.model}"
+        )
     metrics_path = model_dir / "metrics.json"
     try:
         metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else {}
@@ -256,8 +267,16 @@ def _register_one(client, exp_id: str, name: str, export: Export, params: Params
     value = metric_value(metrics, key)
     card_sha = sha256_file(card_path)
     lineage = _lineage(card, onnx_path, model_dir)
-    entry = {"model": card.model, "onnx": str(onnx_path), "onnx_sha256": card.onnx_sha256, "card_sha256": card_sha,
-             "promote_metric": key, "value": value, "exporter": card.exporter, **lineage}
+    entry = {
+        "model": card.model,
+        "onnx": str(onnx_path),
+        "onnx_sha256": card.onnx_sha256,
+        "card_sha256": card_sha,
+        "promote_metric": key,
+        "value": value,
+        "exporter": card.exporter,
+        **lineage,
+    }
     for mv in existing:
         if mv.tags.get("onnx_sha256") == card.onnx_sha256:
             # what the version itself records wins (it was registered from these very files)
@@ -268,15 +287,35 @@ def _register_one(client, exp_id: str, name: str, export: Export, params: Params
     proto = onnx.load(str(onnx_path))
     if hashlib.sha256(proto.SerializeToString()).hexdigest() != card.onnx_sha256:
         # mlflow re-serialises the model; a file it would not reproduce byte for byte could never be pulled
-        raise GazemimicError(f"{onnx_path}: its protobuf does not re-serialise to the same bytes; re-export it with gazemimic export")
-    tags = {"model": card.model, "scenario": card.scenario, "exporter": card.exporter, "opset": str(card.opset),
-            "onnx_sha256": card.onnx_sha256, "card_sha256": card_sha, "git_commit": card.git_commit,
-            "training_run_id": lineage["training_run_id"], "onnx_md5": lineage["onnx_md5"],
-            "promote_metric": key, f"promote.{key}": _tag_value(value), **_scores(metrics)}
+        raise GazemimicError(
+            f"{onnx_path}: its protobuf does not re-serialise to the same bytes; re-export it with gazemimic export"
+        )
+    tags = {
+        "model": card.model,
+        "scenario": card.scenario,
+        "exporter": card.exporter,
+        "opset": str(card.opset),
+        "onnx_sha256": card.onnx_sha256,
+        "card_sha256": card_sha,
+        "git_commit": card.git_commit,
+        "training_run_id": lineage["training_run_id"],
+        "onnx_md5": lineage["onnx_md5"],
+        "promote_metric": key,
+        f"promote.{key}": _tag_value(value),
+        **_scores(metrics),
+    }
     here = tracking.git_commit()
-    run_tags = {"model": card.model, "scenario": card.scenario, "kind": "register",
-                "training_run_id": lineage["training_run_id"], "training.git_commit": lineage["training_git_commit"],
-                "git_commit": here, "onnx_sha256": card.onnx_sha256, "card_sha256": card_sha, "onnx_md5": lineage["onnx_md5"]}
+    run_tags = {
+        "model": card.model,
+        "scenario": card.scenario,
+        "kind": "register",
+        "training_run_id": lineage["training_run_id"],
+        "training.git_commit": lineage["training_git_commit"],
+        "git_commit": here,
+        "onnx_sha256": card.onnx_sha256,
+        "card_sha256": card_sha,
+        "onnx_md5": lineage["onnx_md5"],
+    }
     if tracking.commit_sha(here):  # MLflow's own tag: the commit of the code this run ran (never "-dirty")
         run_tags["mlflow.source.git.commit"] = tracking.commit_sha(here)
     if experiment:
@@ -284,8 +323,15 @@ def _register_one(client, exp_id: str, name: str, export: Export, params: Params
     tags = {k: v for k, v in tags.items() if v != ""}
     run_tags = {k: v for k, v in run_tags.items() if v != ""}
     with mlflow.start_run(experiment_id=exp_id, run_name=f"{card.model}-register", tags=run_tags) as run:
-        mlflow.log_params({"model": card.model, "exporter": card.exporter, "opset": card.opset,
-                           "onnx_sha256": card.onnx_sha256, "promote_metric": key})
+        mlflow.log_params(
+            {
+                "model": card.model,
+                "exporter": card.exporter,
+                "opset": card.opset,
+                "onnx_sha256": card.onnx_sha256,
+                "promote_metric": key,
+            }
+        )
         if value is not None:
             mlflow.log_metric(key, value)
         info = mlflow.onnx.log_model(
@@ -324,8 +370,9 @@ def _aliases(client, name: str) -> dict[str, str | None]:
     return {a: (str(mv.version) if mv is not None else None) for a, mv in found.items()}
 
 
-def _decide(client, name: str, entries: list[dict], params: Params, say: Callable[[str], None],
-            experiment: dict | None = None) -> dict:
+def _decide(
+    client, name: str, entries: list[dict], params: Params, say: Callable[[str], None], experiment: dict | None = None
+) -> dict:
     """Move `challenger` and maybe `champion` of `name`; returns {aliases_before, aliases, decisions}.
     `experiment` (a DVC experiment's {name, baseline_rev}): challenger at most, and only past the current one."""
     key, min_gain = params.registry.promote_metric, params.registry.min_gain
@@ -349,8 +396,10 @@ def _decide(client, name: str, entries: list[dict], params: Params, say: Callabl
         _decide_in_experiment(client, name, best, others, key, experiment, note)
         return {"aliases_before": before, "aliases": _aliases(client, name), "decisions": decisions}
     client.set_registered_model_alias(name, "challenger", best["version"])
-    note(f"challenger -> version {best['version']} ({best['model']}, {key} {best['value']:.4f})"
-         + (f"; best of the new versions (others: {others})" if others else ""))
+    note(
+        f"challenger -> version {best['version']} ({best['model']}, {key} {best['value']:.4f})"
+        + (f"; best of the new versions (others: {others})" if others else "")
+    )
 
     champion = _alias_version(client, name, "champion")
     if champion is None:
@@ -364,16 +413,21 @@ def _decide(client, name: str, entries: list[dict], params: Params, say: Callabl
             note(f"champion stays version {champion.version}: it has no recorded '{key}' to compare with")
         elif best["value"] - current >= min_gain - EPS:
             client.set_registered_model_alias(name, "champion", best["version"])
-            note(f"champion -> version {best['version']}: {key} {best['value']:.4f} beats version {champion.version}'s "
-                 f"{current:.4f} by {best['value'] - current:+.4f} (min_gain {min_gain:g})")
+            note(
+                f"champion -> version {best['version']}: {key} {best['value']:.4f} beats version {champion.version}'s "
+                f"{current:.4f} by {best['value'] - current:+.4f} (min_gain {min_gain:g})"
+            )
         else:
-            note(f"champion stays version {champion.version} ({key} {current:.4f}): version {best['version']}'s "
-                 f"{best['value']:.4f} is {best['value'] - current:+.4f}, short of min_gain {min_gain:g}")
+            note(
+                f"champion stays version {champion.version} ({key} {current:.4f}): version {best['version']}'s "
+                f"{best['value']:.4f} is {best['value'] - current:+.4f}, short of min_gain {min_gain:g}"
+            )
     return {"aliases_before": before, "aliases": _aliases(client, name), "decisions": decisions}
 
 
-def _decide_in_experiment(client, name: str, best: dict, others: str, key: str, experiment: dict,
-                          note: Callable[[str], None]) -> None:
+def _decide_in_experiment(
+    client, name: str, best: dict, others: str, key: str, experiment: dict, note: Callable[[str], None]
+) -> None:
     """A DVC experiment's registration: the champion stays; the challenger moves to the best new
     version only when that beats the current challenger's recorded value (or there is none)."""
     exp = f"DVC experiment {experiment.get('name') or '?'}"
@@ -383,9 +437,13 @@ def _decide_in_experiment(client, name: str, best: dict, others: str, key: str, 
     if challenger is not None and str(challenger.version) == best["version"]:
         note(f"challenger stays version {challenger.version}: it is the best new version itself")
     elif challenger is None or current is None or best["value"] > current + EPS:
-        was = ("there was none" if challenger is None else
-               f"it beats version {challenger.version}'s {current:.4f}" if current is not None else
-               f"version {challenger.version} has no recorded '{key}'")
+        was = (
+            "there was none"
+            if challenger is None
+            else f"it beats version {challenger.version}'s {current:.4f}"
+            if current is not None
+            else f"version {challenger.version} has no recorded '{key}'"
+        )
         client.set_registered_model_alias(name, "challenger", best["version"])
         note(f"challenger -> {mine}: {was}" + (f"; best of the new versions (others: {others})" if others else ""))
     else:
@@ -394,8 +452,10 @@ def _decide_in_experiment(client, name: str, best: dict, others: str, key: str, 
     if champion is None:
         note(f"no champion, and {exp} makes none: run dvc repro outside an experiment, or gazemimic register --promote")
     else:
-        note(f"champion stays version {champion.version}: {exp} registers as challenger at most "
-             "(gazemimic register --promote makes the challenger champion)")
+        note(
+            f"champion stays version {champion.version}: {exp} registers as challenger at most "
+            "(gazemimic register --promote makes the challenger champion)"
+        )
 
 
 @dataclass(frozen=True)
@@ -426,24 +486,38 @@ def checked_export(manifests_dir: Path, scenario: str, model: str) -> Export:
     path = manifest_path(manifests_dir, scenario, model)
     rerun = f"run dvc repro export@{scenario}-{model}"
     manifest = read_json(path, what="export manifest", missing=f"no export manifest for {scenario}/{model}", hint=rerun)
-    lacking = [k for k in MANIFEST_KEYS if not (isinstance(manifest, dict) and isinstance(manifest.get(k), str) and manifest[k])]
+    lacking = [
+        k
+        for k in MANIFEST_KEYS
+        if not (isinstance(manifest, dict) and isinstance(manifest.get(k), str) and manifest[k])
+    ]
     if lacking:
         raise GazemimicError(f"{path}: not an export manifest (no {', '.join(lacking)}; {rerun})")
     if (manifest["scenario"], manifest["model"]) != (scenario, model):
-        raise GazemimicError(f"{path}: the manifest of {manifest['scenario']}/{manifest['model']}, not {scenario}/{model} ({rerun})")
+        raise GazemimicError(
+            f"{path}: the manifest of {manifest['scenario']}/{manifest['model']}, not {scenario}/{model} ({rerun})"
+        )
     files = {"onnx": Path(manifest["onnx"]), "card": Path(manifest["card"])}
     for key, file in files.items():
         if not file.exists():
             raise GazemimicError(f"{file}: not found, named by its export manifest {path} ({rerun})")
         actual, recorded = sha256_file(file), manifest[f"{key}_sha256"]
         if actual != recorded:
-            raise GazemimicError(f"{file}: stale: sha256 {actual} is not the {recorded} of its export "
-                                 f"manifest {path} (changed after the export: {rerun})")
+            raise GazemimicError(
+                f"{file}: stale: sha256 {actual} is not the {recorded} of its export "
+                f"manifest {path} (changed after the export: {rerun})"
+            )
     return Export(scenario, model, files["onnx"], files["card"])
 
 
-def run_register(models_dir: Path, params: Params, *, manifests: Path | None = None,
-                 echo: Callable[[str], None] = print, skip_unchanged: bool = False) -> dict:
+def run_register(
+    models_dir: Path,
+    params: Params,
+    *,
+    manifests: Path | None = None,
+    echo: Callable[[str], None] = print,
+    skip_unchanged: bool = False,
+) -> dict:
     """Register the exported model of every scenario of params x model of params.models; write
     models_dir/registry.json. Returns its content.
 
@@ -453,8 +527,9 @@ def run_register(models_dir: Path, params: Params, *, manifests: Path | None = N
     records these very exports registered in this store under the same rule (and the same kind of
     run: a DVC experiment or not), do nothing (MLflow is not asked) and leave the file as it is."""
     with _no_progress_bars():
-        return _run_register(Path(models_dir), params, echo, Path(manifests) if manifests is not None else None,
-                             skip_unchanged)
+        return _run_register(
+            Path(models_dir), params, echo, Path(manifests) if manifests is not None else None, skip_unchanged
+        )
 
 
 def _exports(models_dir: Path, params: Params, manifests: Path | None) -> dict[str, tuple[list[Export], list[str]]]:
@@ -464,8 +539,10 @@ def _exports(models_dir: Path, params: Params, manifests: Path | None) -> dict[s
         if manifests is not None:
             out[scenario] = ([checked_export(manifests, scenario, m) for m in params.models], [])
             continue
-        found = [Export(scenario, m, models_dir / scenario / m / "model.onnx", models_dir / scenario / m / "model.json")
-                 for m in params.models]
+        found = [
+            Export(scenario, m, models_dir / scenario / m / "model.onnx", models_dir / scenario / m / "model.json")
+            for m in params.models
+        ]
         out[scenario] = ([e for e in found if e.onnx.exists()], [e.model for e in found if not e.onnx.exists()])
     return out
 
@@ -474,30 +551,42 @@ def _mode(experiment: dict | None) -> str:
     return "experiment" if experiment else "main"
 
 
-def _already_recorded(path: Path, params: Params, uri: str, experiment: dict | None,
-                      exports: dict[str, tuple[list[Export], list[str]]]) -> dict | None:
+def _already_recorded(
+    path: Path, params: Params, uri: str, experiment: dict | None, exports: dict[str, tuple[list[Export], list[str]]]
+) -> dict | None:
     """registry.json's content when it records exactly these exports (model, sha256 of model.onnx and
     of model.json) as registered in this store under this rule and mode; else None."""
     from gazemimic.runtime.card import sha256_file
 
     try:
         recorded = json.loads(path.read_text())
-        if (recorded.get("tracking_uri") != safe_uri(uri) or recorded.get("mode") != _mode(experiment)
-                or recorded.get("promote_metric") != params.registry.promote_metric
-                or recorded.get("min_gain") != params.registry.min_gain):
+        if (
+            recorded.get("tracking_uri") != safe_uri(uri)
+            or recorded.get("mode") != _mode(experiment)
+            or recorded.get("promote_metric") != params.registry.promote_metric
+            or recorded.get("min_gain") != params.registry.min_gain
+        ):
             return None
-        wanted = {s: ([(e.model, sha256_file(e.onnx), sha256_file(e.card)) for e in todo], missing)
-                  for s, (todo, missing) in exports.items() if todo}
-        have = {s: ([(v["model"], v["onnx_sha256"], v["card_sha256"]) for v in r["versions"] if v.get("version")],
-                    r.get("missing_models", []))
-                for s, r in (recorded.get("scenarios") or {}).items()}
+        wanted = {
+            s: ([(e.model, sha256_file(e.onnx), sha256_file(e.card)) for e in todo], missing)
+            for s, (todo, missing) in exports.items()
+            if todo
+        }
+        have = {
+            s: (
+                [(v["model"], v["onnx_sha256"], v["card_sha256"]) for v in r["versions"] if v.get("version")],
+                r.get("missing_models", []),
+            )
+            for s, r in (recorded.get("scenarios") or {}).items()
+        }
     except (OSError, ValueError, KeyError, TypeError, AttributeError):
         return None
     return recorded if wanted and wanted == have else None
 
 
-def _run_register(models_dir: Path, params: Params, echo: Callable[[str], None], manifests: Path | None,
-                  skip_unchanged: bool = False) -> dict:
+def _run_register(
+    models_dir: Path, params: Params, echo: Callable[[str], None], manifests: Path | None, skip_unchanged: bool = False
+) -> dict:
     from gazemimic import tracking
 
     exports = _exports(models_dir, params, manifests)  # stale exports are refused before MLflow is touched
@@ -507,25 +596,41 @@ def _run_register(models_dir: Path, params: Params, echo: Callable[[str], None],
         recorded = _already_recorded(models_dir / "registry.json", params, uri, experiment, exports)
         if recorded is not None:
             n = sum(len(r["versions"]) for r in recorded["scenarios"].values())
-            echo(f"register: {models_dir / 'registry.json'} already records these {n} exports as registered at "
-                 f"{safe_uri(uri)} ({_mode(experiment)}): nothing to do (aliases as recorded: "
-                 + "; ".join(f"{r['registered_model']} {r['aliases']}" for r in recorded["scenarios"].values())
-                 + "; dvc repro -f register asks the store again)")
+            echo(
+                f"register: {models_dir / 'registry.json'} already records these {n} exports as registered at "
+                f"{safe_uri(uri)} ({_mode(experiment)}): nothing to do (aliases as recorded: "
+                + "; ".join(f"{r['registered_model']} {r['aliases']}" for r in recorded["scenarios"].values())
+                + "; dvc repro -f register asks the store again)"
+            )
             return recorded
     with _using(uri):
         return _register_all(models_dir, params, echo, uri, _client(uri), exports, experiment)
 
 
-def _register_all(models_dir: Path, params: Params, echo: Callable[[str], None], uri: str, client,
-                  exports: dict[str, tuple[list[Export], list[str]]], experiment: dict | None = None) -> dict:
+def _register_all(
+    models_dir: Path,
+    params: Params,
+    echo: Callable[[str], None],
+    uri: str,
+    client,
+    exports: dict[str, tuple[list[Export], list[str]]],
+    experiment: dict | None = None,
+) -> dict:
     from gazemimic import tracking
 
-    out: dict = {"tracking_uri": safe_uri(uri), "promote_metric": params.registry.promote_metric,
-                 "min_gain": params.registry.min_gain, "mode": _mode(experiment), "experiment": experiment,
-                 "scenarios": {}}
+    out: dict = {
+        "tracking_uri": safe_uri(uri),
+        "promote_metric": params.registry.promote_metric,
+        "min_gain": params.registry.min_gain,
+        "mode": _mode(experiment),
+        "experiment": experiment,
+        "scenarios": {},
+    }
     if experiment:
-        echo(f"register: in DVC experiment {experiment.get('name') or '?'}: versions take 'challenger' at most, "
-             "the champion stays (gazemimic register --promote moves it)")
+        echo(
+            f"register: in DVC experiment {experiment.get('name') or '?'}: versions take 'challenger' at most, "
+            "the champion stays (gazemimic register --promote moves it)"
+        )
     found = 0
     for scenario in params.scenarios:
         todo, missing = exports[scenario]
@@ -540,20 +645,36 @@ def _register_all(models_dir: Path, params: Params, echo: Callable[[str], None],
         for export in todo:
             entry = _register_one(client, exp_id, name, export, params, existing, experiment)
             entries.append(entry)
-            echo(f"{name}: {'registered' if entry['new'] else 'already registered'} {entry['model']} as version "
-                 f"{entry['version']} ({entry['promote_metric']} {_tag_value(entry['value']) or 'n/a'}, "
-                 f"sha256 {entry['onnx_sha256'][:12]}, training run {entry.get('training_run_id') or 'unknown'})")
+            echo(
+                f"{name}: {'registered' if entry['new'] else 'already registered'} {entry['model']} as version "
+                f"{entry['version']} ({entry['promote_metric']} {_tag_value(entry['value']) or 'n/a'}, "
+                f"sha256 {entry['onnx_sha256'][:12]}, training run {entry.get('training_run_id') or 'unknown'})"
+            )
         decision = _decide(client, name, entries, params, echo, experiment)
-        out["scenarios"][scenario] = {"registered_model": name, "versions": entries, "missing_models": missing, **decision}
+        out["scenarios"][scenario] = {
+            "registered_model": name,
+            "versions": entries,
+            "missing_models": missing,
+            **decision,
+        }
     if not found:
-        raise GazemimicError(f"{models_dir}: no exported models (model.onnx) for scenarios {params.scenarios}: run gazemimic export first")
+        raise GazemimicError(
+            f"{models_dir}: no exported models (model.onnx) for scenarios {params.scenarios}: run gazemimic export "
+            "first"
+        )
     models_dir.mkdir(parents=True, exist_ok=True)
     (models_dir / "registry.json").write_text(json.dumps(out, indent=2) + "\n")
     return out
 
 
-def promote(params: Params, *, scenarios: list[str] | None = None, version: str | None = None,
-            models_dir: Path | None = None, echo: Callable[[str], None] = print) -> dict:
+def promote(
+    params: Params,
+    *,
+    scenarios: list[str] | None = None,
+    version: str | None = None,
+    models_dir: Path | None = None,
+    echo: Callable[[str], None] = print,
+) -> dict:
     """`gazemimic register --promote`: make a version the champion of its registered model, by hand
     (no min_gain rule: a person decided). The version is `version`, else the scenario's challenger
     (e.g. the best of a queue of DVC experiments). models_dir/registry.json, when it records this store
@@ -578,14 +699,24 @@ def promote(params: Params, *, scenarios: list[str] | None = None, version: str 
             decision = f"champion stays version {target.version}: it is the champion already"
         else:
             client.set_registered_model_alias(name, "champion", str(target.version))
-            was = "there was none" if champion is None else (
-                f"was version {champion.version} ({champion.tags.get('model', '?')}, {key} "
-                f"{_tag_value(_recorded(champion, key)) or 'n/a'})")
+            was = (
+                "there was none"
+                if champion is None
+                else (
+                    f"was version {champion.version} ({champion.tags.get('model', '?')}, {key} "
+                    f"{_tag_value(_recorded(champion, key)) or 'n/a'})"
+                )
+            )
             decision = f"champion -> {what}: promoted by gazemimic register --promote ({was})"
         echo(f"{name}: {decision}")
-        out[scenario] = {"registered_model": name, "version": str(target.version),
-                         "was": str(champion.version) if champion is not None else None, "decision": decision,
-                         "run_id": target.run_id, "training_run_id": target.tags.get("training_run_id", "")}
+        out[scenario] = {
+            "registered_model": name,
+            "version": str(target.version),
+            "was": str(champion.version) if champion is not None else None,
+            "decision": decision,
+            "run_id": target.run_id,
+            "training_run_id": target.tags.get("training_run_id", ""),
+        }
         if models_dir is not None:
             _record_promotion(Path(models_dir) / "registry.json", scenario, uri, _aliases(client, name), decision, echo)
     return out
@@ -597,8 +728,9 @@ def _promotion_target(client, name: str, version: str | None, uri: str):
     if version is None:
         target = _alias_version(client, name, "challenger")
         if target is None:
-            raise GazemimicError(f"{name}: no challenger at {safe_uri(uri)} to promote (gazemimic register first, "
-                                 "or --version N)")
+            raise GazemimicError(
+                f"{name}: no challenger at {safe_uri(uri)} to promote (gazemimic register first, or --version N)"
+            )
         return target
     try:
         return client.get_model_version(name, str(version))
@@ -606,8 +738,9 @@ def _promotion_target(client, name: str, version: str | None, uri: str):
         raise GazemimicError(f"{name}: no version {version} at {safe_uri(uri)}") from None
 
 
-def _record_promotion(path: Path, scenario: str, uri: str, aliases: dict, decision: str,
-                      echo: Callable[[str], None]) -> None:
+def _record_promotion(
+    path: Path, scenario: str, uri: str, aliases: dict, decision: str, echo: Callable[[str], None]
+) -> None:
     if not path.exists():
         return
     try:
@@ -662,8 +795,10 @@ def _check_store(uri: str) -> None:
     scheme = urlsplit(uri).scheme.lower()
     if scheme not in PULL_SCHEMES:
         # a database server or a plugin store could hold the call for as long as its driver likes
-        raise GazemimicError(f"MLFLOW_TRACKING_URI {safe_uri(uri)}: not a store pull-model reads "
-                             "(sqlite:///PATH, http://HOST:PORT or https://HOST:PORT)")
+        raise GazemimicError(
+            f"MLFLOW_TRACKING_URI {safe_uri(uri)}: not a store pull-model reads "
+            "(sqlite:///PATH, http://HOST:PORT or https://HOST:PORT)"
+        )
     if scheme == "sqlite":
         _check_sqlite(uri)
 
@@ -682,16 +817,19 @@ def _check_sqlite(uri: str) -> None:
         raise GazemimicError(f"MLFLOW_TRACKING_URI {uri}: names no sqlite file (sqlite:///PATH)")
     path = Path(database).absolute()
     if not path.is_file():
-        raise GazemimicError(f"no registry at {path}: run gazemimic register first, or set MLFLOW_TRACKING_URI "
-                             "to the tracking server")
+        raise GazemimicError(
+            f"no registry at {path}: run gazemimic register first, or set MLFLOW_TRACKING_URI to the tracking server"
+        )
     try:
         with closing(sqlite3.connect(f"{path.as_uri()}?mode=ro", uri=True)) as con:
             tables = {row[0] for row in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
     except sqlite3.Error as exc:
         raise GazemimicError(f"{path}: not a readable sqlite store ({exc})") from None
     if not REGISTRY_TABLES <= tables:
-        raise GazemimicError(f"{path}: not an MLflow model registry (no registered models in it): run gazemimic "
-                             "register first, or set MLFLOW_TRACKING_URI to the tracking server")
+        raise GazemimicError(
+            f"{path}: not an MLflow model registry (no registered models in it): run gazemimic "
+            "register first, or set MLFLOW_TRACKING_URI to the tracking server"
+        )
 
 
 @contextmanager
@@ -712,8 +850,9 @@ def _http_budget(uri: str, timeout: float):
     def step(what: str) -> None:
         left = deadline - time.monotonic()
         if left <= 0:
-            raise GazemimicError(f"{safe_uri(uri)}: the MLflow server gave no answer within {timeout:g} s "
-                                 f"(before {what}; --timeout)")
+            raise GazemimicError(
+                f"{safe_uri(uri)}: the MLflow server gave no answer within {timeout:g} s (before {what}; --timeout)"
+            )
         os.environ["MLFLOW_HTTP_REQUEST_TIMEOUT"] = str(math.ceil(left))  # MLflow takes whole seconds
 
     os.environ["MLFLOW_HTTP_REQUEST_MAX_RETRIES"] = "0"
@@ -748,7 +887,9 @@ def _unreachable(exc: BaseException, uri: str, timeout: float) -> str | None:
     return f"cannot reach the MLflow server at {safe_uri(uri)} ({reason}): is it running? (MLFLOW_TRACKING_URI)"
 
 
-def _pull_model(scenario: str, alias: str, out_dir: Path, uri: str, timeout: float, step: Callable[[str], None]) -> Path:
+def _pull_model(
+    scenario: str, alias: str, out_dir: Path, uri: str, timeout: float, step: Callable[[str], None]
+) -> Path:
     import mlflow
     from mlflow.exceptions import MlflowException
 
@@ -761,8 +902,10 @@ def _pull_model(scenario: str, alias: str, out_dir: Path, uri: str, timeout: flo
         mv = client.get_model_version_by_alias(name, alias)
     except MlflowException as exc:
         first = str(exc).strip().splitlines()[0][:200] if str(exc).strip() else type(exc).__name__
-        raise GazemimicError(_unreachable(exc, uri, timeout)
-                             or f"{name}@{alias}: no such registered model version at {safe_uri(uri)} ({first})") from None
+        raise GazemimicError(
+            _unreachable(exc, uri, timeout)
+            or f"{name}@{alias}: no such registered model version at {safe_uri(uri)} ({first})"
+        ) from None
     where = f"{name}@{alias} (version {mv.version})"
     with tempfile.TemporaryDirectory(prefix="gazemimic-pull-") as tmp:
         try:
@@ -771,17 +914,23 @@ def _pull_model(scenario: str, alias: str, out_dir: Path, uri: str, timeout: flo
             step("the download")
             local = Path(mlflow.artifacts.download_artifacts(artifact_uri=source, dst_path=tmp, tracking_uri=uri))
         except (MlflowException, OSError) as exc:
-            raise GazemimicError(_unreachable(exc, uri, timeout)
-                                 or f"{where}: download failed: {str(exc).strip().splitlines()[0][:300]}") from None
+            raise GazemimicError(
+                _unreachable(exc, uri, timeout) or f"{where}: download failed: {str(exc).strip().splitlines()[0][:300]}"
+            ) from None
         onnx_path, card_path = local / "model.onnx", local / CARD_IN_MODEL
         if not card_path.exists():  # a version logged without the card inside: the run's model.json
             try:
                 step("the model card's download")
-                card_path = Path(mlflow.artifacts.download_artifacts(run_id=mv.run_id, artifact_path="model.json",
-                                                                     dst_path=str(Path(tmp) / "run"), tracking_uri=uri))
+                card_path = Path(
+                    mlflow.artifacts.download_artifacts(
+                        run_id=mv.run_id, artifact_path="model.json", dst_path=str(Path(tmp) / "run"), tracking_uri=uri
+                    )
+                )
             except (MlflowException, OSError) as exc:
-                raise GazemimicError(_unreachable(exc, uri, timeout)
-                                     or f"{where}: no model card (model.json) in the registered model or its run") from None
+                raise GazemimicError(
+                    _unreachable(exc, uri, timeout)
+                    or f"{where}: no model card (model.json) in the registered model or its run"
+                ) from None
         if not onnx_path.exists():
             raise GazemimicError(f"{where}: the registered model has no model.onnx")
         try:
@@ -791,10 +940,19 @@ def _pull_model(scenario: str, alias: str, out_dir: Path, uri: str, timeout: flo
             raise GazemimicError(f"{where}: {text}") from None
         tagged = mv.tags.get("onnx_sha256")
         if tagged and tagged != card.onnx_sha256:
-            raise GazemimicError(f"{where}: the card's sha256 {card.onnx_sha256} is not the registered {tagged}: "
-                                 "the model and its card were replaced; refusing it")
-        provenance = {"registered_model": name, "alias": alias, "version": str(mv.version), "run_id": mv.run_id,
-                      "tracking_uri": safe_uri(uri), "model": card.model, "onnx_sha256": card.onnx_sha256}
+            raise GazemimicError(
+                f"{where}: the card's sha256 {card.onnx_sha256} is not the registered {tagged}: "
+                "the model and its card were replaced; refusing it"
+            )
+        provenance = {
+            "registered_model": name,
+            "alias": alias,
+            "version": str(mv.version),
+            "run_id": mv.run_id,
+            "tracking_uri": safe_uri(uri),
+            "model": card.model,
+            "onnx_sha256": card.onnx_sha256,
+        }
         try:  # out_dir was checked up front; this is for what changed since (a full disk, a folder in the way)
             out_dir.mkdir(parents=True, exist_ok=True)
             for src, dst in ((onnx_path, out_dir / "model.onnx"), (card_path, out_dir / "model.json")):

@@ -30,27 +30,42 @@ def retarget_network(net, ckpt: Checkpoint, sc, edges: list[float]) -> tuple[Any
     from gazemimic.models.pointer import retarget_state
 
     if ckpt.model not in LAYOUT_MODELS or ckpt.layout is None:
-        raise GazemimicError(f"retarget needs a pointer checkpoint; this one is a {ckpt.model} (the paper's networks "
-                             "read anonymous columns and cannot be re-targeted)")
+        raise GazemimicError(
+            f"retarget needs a pointer checkpoint; this one is a {ckpt.model} (the paper's networks "
+            "read anonymous columns and cannot be re-targeted)"
+        )
     source = PointerLayout.from_dict(ckpt.layout)
     target = PointerLayout.from_scenario(sc, edges)
-    new = build_model("pointer", target.n_classes, n_features=len(sc.features), window=ckpt.window,
-                      layout=target, hidden=ckpt.hidden)
+    new = build_model(
+        "pointer", target.n_classes, n_features=len(sc.features), window=ckpt.window, layout=target, hidden=ckpt.hidden
+    )
     missing, unexpected = new.load_state_dict(retarget_state(net.state_dict(), source, target), strict=False)
     learned = {n for n, _ in new.named_parameters()}
     if unexpected or learned & set(missing):
-        raise GazemimicError(f"retarget: parameters that do not carry over: missing {sorted(learned & set(missing))}, "
-                             f"unexpected {sorted(unexpected)}")
+        raise GazemimicError(
+            f"retarget: parameters that do not carry over: missing {sorted(learned & set(missing))}, "
+            f"unexpected {sorted(unexpected)}"
+        )
     new.eval()
     centres = [(a + b) / 2 for a, b in zip(edges, edges[1:])]
-    out = dataclasses.replace(ckpt, scenario=sc.name, trained_on=ckpt.training_study, n_classes=target.n_classes,
-                              state_dict=new.state_dict(), feature_names=list(sc.feature_names), step_s=float(sc.step_s),
-                              class_edges_deg=[float(e) for e in edges], class_centres_deg=centres,
-                              layout=target.to_dict())
+    out = dataclasses.replace(
+        ckpt,
+        scenario=sc.name,
+        trained_on=ckpt.training_study,
+        n_classes=target.n_classes,
+        state_dict=new.state_dict(),
+        feature_names=list(sc.feature_names),
+        step_s=float(sc.step_s),
+        class_edges_deg=[float(e) for e in edges],
+        class_centres_deg=centres,
+        layout=target.to_dict(),
+    )
     return new, out
 
 
-def run_retarget(checkpoint: Path, scenario_path: Path, out_dir: Path, params: Params, *, exporter: str | None = None) -> dict:
+def run_retarget(
+    checkpoint: Path, scenario_path: Path, out_dir: Path, params: Params, *, exporter: str | None = None
+) -> dict:
     from gazemimic.data.scenario import load_scenario
     from gazemimic.export.stage import export_network
     from gazemimic.models.checkpoint import Checkpoint
@@ -60,6 +75,8 @@ def run_retarget(checkpoint: Path, scenario_path: Path, out_dir: Path, params: P
     sc = load_scenario(scenario_path)
     edges = params.label_spec(sc.name).edges
     new, new_ckpt = retarget_network(net, ckpt, sc, edges)
-    result = export_network(new, new_ckpt, sc, Path(out_dir), exporter=exporter, source=f"{checkpoint} -> {scenario_path}")
+    result = export_network(
+        new, new_ckpt, sc, Path(out_dir), exporter=exporter, source=f"{checkpoint} -> {scenario_path}"
+    )
     log.info("%s (trained on %s) re-targeted to %s -> %s", checkpoint, new_ckpt.trained_on, sc.name, result["onnx"])
     return {**result, "trained_on": new_ckpt.trained_on, "targeted_to": sc.name}

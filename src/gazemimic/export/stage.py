@@ -13,7 +13,6 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
-
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -44,21 +43,41 @@ def held_out_windows(ckpt: Checkpoint, sc, frames_path: Path) -> tuple[np.ndarra
     idx = frames_window_index(frames, window, stride)
     if len(idx.label) == 0:
         raise GazemimicError(f"{frames_path}: no complete windows of {window} steps")
-    fold = final_split(p["cv"]["default"], idx.participant, idx.end_step, idx.label, seed=int(p["cv"]["seed"]),
-                       window=window, val_fraction=float(p["cv"]["val_fraction"]), n_steps=sc.n_steps)
+    fold = final_split(
+        p["cv"]["default"],
+        idx.participant,
+        idx.end_step,
+        idx.label,
+        seed=int(p["cv"]["seed"]),
+        window=window,
+        val_fraction=float(p["cv"]["val_fraction"]),
+        n_steps=sc.n_steps,
+    )
     scene = feature_matrix(scene_state(sc))
     md5 = tracking.file_md5(frames_path)
     trained_on = ckpt.provenance.get("data.frames_md5", "")
     if trained_on and md5 != trained_on:
-        log.warning("%s is not the frames file the model was trained on (md5 %s, trained on %s): its final "
-                    "validation windows are rebuilt from this file", frames_path, md5, trained_on)
-    info = {"frames": str(frames_path), "frames_md5": md5, "same_frames_as_training": md5 == trained_on,
-            "protocol": p["cv"]["default"], "windows_in_frames": int(len(idx.label))}
+        log.warning(
+            "%s is not the frames file the model was trained on (md5 %s, trained on %s): its final "
+            "validation windows are rebuilt from this file",
+            frames_path,
+            md5,
+            trained_on,
+        )
+    info = {
+        "frames": str(frames_path),
+        "frames_md5": md5,
+        "same_frames_as_training": md5 == trained_on,
+        "protocol": p["cv"]["default"],
+        "windows_in_frames": int(len(idx.label)),
+    }
     fitted = ckpt.fit.get("val_windows")
     if fitted is not None:  # the final fit recorded how many validation windows it had: the rebuild must agree
         info["matches_final_fit"] = int(fitted) == len(fold.val)
         if md5 == trained_on and not info["matches_final_fit"]:
-            log.warning("%s: rebuilt %d held-out windows, but the final fit validated on %d", frames_path, len(fold.val), fitted)
+            log.warning(
+                "%s: rebuilt %d held-out windows, but the final fit validated on %d", frames_path, len(fold.val), fitted
+            )
     return window_features(scene, idx.end_step[fold.val], window).astype(np.float32), idx.label[fold.val], info
 
 
@@ -107,8 +126,15 @@ def build_card(ckpt: Checkpoint, sc, *, exporter: str, opset: int, cv_results: d
     )
 
 
-def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Params, *, exporter: str | None = None,
-               manifest: Path | None = None) -> dict:
+def run_export(
+    checkpoint: Path,
+    frames: Path | None,
+    out_dir: Path,
+    params: Params,
+    *,
+    exporter: str | None = None,
+    manifest: Path | None = None,
+) -> dict:
     """Export `checkpoint` to out_dir/model.onnx with its card (model.json) and parity.json.
 
     `exporter` overrides the model's default (`onnx_model.DEFAULT_EXPORTER`); the other exporter is
@@ -124,16 +150,37 @@ def run_export(checkpoint: Path, frames: Path | None, out_dir: Path, params: Par
     scenario_path = Path(params.data.scenarios_dir) / f"{ckpt.scenario}.yaml"
     sc = load_scenario(scenario_path)
     if sc.feature_names != list(ckpt.feature_names):
-        raise GazemimicError(f"{scenario_path}: feature columns differ from those {checkpoint} was trained on "
-                             "(the scenario file changed after training: rerun train)")
+        raise GazemimicError(
+            f"{scenario_path}: feature columns differ from those {checkpoint} was trained on "
+            "(the scenario file changed after training: rerun train)"
+        )
     if float(sc.step_s) != ckpt.step_s:
         raise GazemimicError(f"{scenario_path}: step_s {sc.step_s} differs from the checkpoint's {ckpt.step_s}")
-    return export_network(net, ckpt, sc, out_dir, frames=frames, exporter=exporter, manifest=manifest,
-                          cv_results=_cv_results(checkpoint.parent), source=str(checkpoint))
+    return export_network(
+        net,
+        ckpt,
+        sc,
+        out_dir,
+        frames=frames,
+        exporter=exporter,
+        manifest=manifest,
+        cv_results=_cv_results(checkpoint.parent),
+        source=str(checkpoint),
+    )
 
 
-def export_network(net, ckpt: Checkpoint, sc, out_dir: Path, *, frames: Path | None = None, exporter: str | None = None,
-                   manifest: Path | None = None, cv_results: dict | None = None, source: str = "") -> dict:
+def export_network(
+    net,
+    ckpt: Checkpoint,
+    sc,
+    out_dir: Path,
+    *,
+    frames: Path | None = None,
+    exporter: str | None = None,
+    manifest: Path | None = None,
+    cv_results: dict | None = None,
+    source: str = "",
+) -> dict:
     """The export proper, for a network and its checkpoint (a trained one, or one re-targeted)."""
     from gazemimic.data.frames import window_features
     from gazemimic.data.scene import feature_matrix, scene_state
@@ -153,7 +200,9 @@ def export_network(net, ckpt: Checkpoint, sc, out_dir: Path, *, frames: Path | N
     stride = int(ckpt.params["windows"]["stride"])
     scene = feature_matrix(scene_state(sc))
     sets["scene"] = window_features(scene, np.arange(window - 1, len(scene), stride), window).astype(np.float32)
-    sets["random"] = onnx_model.random_windows(scaler, onnx_model.N_RANDOM, window, seed=int(ckpt.params["train"]["seed"]))
+    sets["random"] = onnx_model.random_windows(
+        scaler, onnx_model.N_RANDOM, window, seed=int(ckpt.params["train"]["seed"])
+    )
 
     first = exporter or onnx_model.DEFAULT_EXPORTER[ckpt.model]
     if first not in onnx_model.OTHER_EXPORTER:
@@ -162,20 +211,33 @@ def export_network(net, ckpt: Checkpoint, sc, out_dir: Path, *, frames: Path | N
 
     def metadata(exp: str, opset: int):
         card = build_card(ckpt, sc, exporter=exp, opset=opset, cv_results=cv_results)
-        return {METADATA_KEY: card.without_hash().to_json()}, f"gazemimic {card.scenario} {card.model}: raw scene windows -> class probabilities"
+        return {
+            METADATA_KEY: card.without_hash().to_json()
+        }, f"gazemimic {card.scenario} {card.model}: raw scene windows -> class probabilities"
 
     out_dir.mkdir(parents=True, exist_ok=True)
     onnx_path, card_path, parity_path = out_dir / "model.onnx", out_dir / "model.json", out_dir / "parity.json"
     for stale in (onnx_path, card_path):
         stale.unlink(missing_ok=True)  # a failed export must not leave the previous model beside its new parity.json
-    used, result, attempts = onnx_model.export_with_parity(net, scaler, onnx_path, sets, exporters=exporters,
-                                                          window=window, n_features=n_features, metadata=metadata)
+    used, result, attempts = onnx_model.export_with_parity(
+        net, scaler, onnx_path, sets, exporters=exporters, window=window, n_features=n_features, metadata=metadata
+    )
     report = {
-        "checkpoint": source, "scenario": ckpt.scenario, "model": ckpt.model,
-        "exporter": used or None, "default_exporter": first, "passed": bool(used),
-        "opset": result.get("opset"), "atol": onnx_model.PARITY_ATOL, "top1_margin": onnx_model.TOP1_MARGIN,
-        "max_abs_diff": result.get("max_abs_diff"), "top1_mismatches": result.get("top1_mismatches"),
-        "sets": result.get("sets", {}), "held_out": held_info, "scene_stride": stride, "attempts": attempts,
+        "checkpoint": source,
+        "scenario": ckpt.scenario,
+        "model": ckpt.model,
+        "exporter": used or None,
+        "default_exporter": first,
+        "passed": bool(used),
+        "opset": result.get("opset"),
+        "atol": onnx_model.PARITY_ATOL,
+        "top1_margin": onnx_model.TOP1_MARGIN,
+        "max_abs_diff": result.get("max_abs_diff"),
+        "top1_mismatches": result.get("top1_mismatches"),
+        "sets": result.get("sets", {}),
+        "held_out": held_info,
+        "scene_stride": stride,
+        "attempts": attempts,
     }
     if used and labels is not None and len(labels):
         proba = onnx_model.onnx_proba(open_session(onnx_path, batch=True), sets["held_out"], onnx_model.BATCH)
@@ -183,8 +245,11 @@ def export_network(net, ckpt: Checkpoint, sc, out_dir: Path, *, frames: Path | N
     if not used:
         parity_path.write_text(json.dumps(report, indent=2) + "\n")
         why = "; ".join(
-            a.get("error") or f"{a['exporter']}: max |delta proba| {a['max_abs_diff']:.2e} (limit {onnx_model.PARITY_ATOL:g}), "
-            f"{a['top1_mismatches']} top-1 changes" for a in attempts)
+            a.get("error")
+            or f"{a['exporter']}: max |delta proba| {a['max_abs_diff']:.2e} (limit {onnx_model.PARITY_ATOL:g}), "
+            f"{a['top1_mismatches']} top-1 changes"
+            for a in attempts
+        )
         raise GazemimicError(f"{source}: ONNX export failed parity with every exporter ({why}); see {parity_path}")
 
     sha = sha256_file(onnx_path)
@@ -197,12 +262,28 @@ def export_network(net, ckpt: Checkpoint, sc, out_dir: Path, *, frames: Path | N
     parity_path.write_text(json.dumps(report, indent=2) + "\n")
     if manifest is not None:
         write_manifest(Path(manifest), card, onnx_path, card_path, onnx_sha256=sha)
-    log.info("%s/%s: exported with %s (opset %s), max |delta proba| %.2e over %s windows, %d top-1 changes -> %s",
-             card.scenario, card.model, used, card.opset, report["max_abs_diff"],
-             " + ".join(f"{s['windows']} {n}" for n, s in report["sets"].items()), report["top1_mismatches"], onnx_path)
-    return {"onnx": str(onnx_path), "card": str(card_path), "parity": str(parity_path), "exporter": used,
-            "opset": card.opset, "onnx_sha256": sha, "max_abs_diff": report["max_abs_diff"],
-            "top1_mismatches": report["top1_mismatches"], "sets": {n: s["windows"] for n, s in report["sets"].items()}}
+    log.info(
+        "%s/%s: exported with %s (opset %s), max |delta proba| %.2e over %s windows, %d top-1 changes -> %s",
+        card.scenario,
+        card.model,
+        used,
+        card.opset,
+        report["max_abs_diff"],
+        " + ".join(f"{s['windows']} {n}" for n, s in report["sets"].items()),
+        report["top1_mismatches"],
+        onnx_path,
+    )
+    return {
+        "onnx": str(onnx_path),
+        "card": str(card_path),
+        "parity": str(parity_path),
+        "exporter": used,
+        "opset": card.opset,
+        "onnx_sha256": sha,
+        "max_abs_diff": report["max_abs_diff"],
+        "top1_mismatches": report["top1_mismatches"],
+        "sets": {n: s["windows"] for n, s in report["sets"].items()},
+    }
 
 
 def write_manifest(path: Path, card, onnx_path: Path, card_path: Path, *, onnx_sha256: str | None = None) -> None:
@@ -211,6 +292,17 @@ def write_manifest(path: Path, card, onnx_path: Path, card_path: Path, *, onnx_s
     from gazemimic.runtime.card import sha256_file
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"scenario": card.scenario, "model": card.model, "onnx": str(onnx_path), "card": str(card_path),
-                                "onnx_sha256": onnx_sha256 or sha256_file(onnx_path), "card_sha256": sha256_file(card_path)},
-                               indent=2) + "\n")
+    path.write_text(
+        json.dumps(
+            {
+                "scenario": card.scenario,
+                "model": card.model,
+                "onnx": str(onnx_path),
+                "card": str(card_path),
+                "onnx_sha256": onnx_sha256 or sha256_file(onnx_path),
+                "card_sha256": sha256_file(card_path),
+            },
+            indent=2,
+        )
+        + "\n"
+    )

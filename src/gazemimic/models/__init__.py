@@ -34,8 +34,15 @@ __all__ = [
 ]
 
 
-def build_model(name: ModelName, n_classes: int, *, n_features: int = 24, window: int = 30,
-                layout: PointerLayout | dict | None = None, hidden: int = 16) -> nn.Module:
+def build_model(
+    name: ModelName,
+    n_classes: int,
+    *,
+    n_features: int = 24,
+    window: int = 30,
+    layout: PointerLayout | dict | None = None,
+    hidden: int = 16,
+) -> nn.Module:
     """A freshly initialised model; seed with ``torch.manual_seed`` first for a reproducible one.
 
     `window` only shapes the Transformer (its positional embeddings) and the pointer (its recency

@@ -81,8 +81,14 @@ class Checkpoint:
         """The network with these weights, in eval mode."""
         from gazemimic.models import build_model
 
-        net = build_model(self.model, self.n_classes, n_features=len(self.feature_names), window=self.window,
-                          layout=self.layout, hidden=self.hidden)
+        net = build_model(
+            self.model,
+            self.n_classes,
+            n_features=len(self.feature_names),
+            window=self.window,
+            layout=self.layout,
+            hidden=self.hidden,
+        )
         net.load_state_dict(self.state_dict)
         return net.eval()
 
@@ -98,13 +104,24 @@ class Checkpoint:
         if d.get("format") != FORMAT:
             raise GazemimicError(f"{source}: not a gazemimic checkpoint")
         try:
-            return cls(model=str(d["model"]), n_classes=int(d["n_classes"]), state_dict=d["state_dict"],
-                       scaler=Scaler.from_dict(d["scaler"]), class_edges_deg=[float(e) for e in d["class_edges_deg"]],
-                       class_centres_deg=[float(c) for c in d["class_centres_deg"]],
-                       feature_names=[str(f) for f in d["feature_names"]], window=int(d["window"]),
-                       step_s=float(d["step_s"]), scenario=str(d["scenario"]), params=d.get("params") or {},
-                       fit=d.get("fit") or {}, provenance=d.get("provenance") or {}, layout=d.get("layout"),
-                       hidden=int(d.get("hidden") or DEFAULT_HIDDEN), trained_on=str(d.get("trained_on") or ""))
+            return cls(
+                model=str(d["model"]),
+                n_classes=int(d["n_classes"]),
+                state_dict=d["state_dict"],
+                scaler=Scaler.from_dict(d["scaler"]),
+                class_edges_deg=[float(e) for e in d["class_edges_deg"]],
+                class_centres_deg=[float(c) for c in d["class_centres_deg"]],
+                feature_names=[str(f) for f in d["feature_names"]],
+                window=int(d["window"]),
+                step_s=float(d["step_s"]),
+                scenario=str(d["scenario"]),
+                params=d.get("params") or {},
+                fit=d.get("fit") or {},
+                provenance=d.get("provenance") or {},
+                layout=d.get("layout"),
+                hidden=int(d.get("hidden") or DEFAULT_HIDDEN),
+                trained_on=str(d.get("trained_on") or ""),
+            )
         except (KeyError, TypeError, ValueError) as exc:
             raise GazemimicError(f"{source}: incomplete gazemimic checkpoint ({type(exc).__name__}: {exc})") from None
 
@@ -123,7 +140,9 @@ class Checkpoint:
         try:  # plain values only: a checkpoint that needs pickled objects is not one of ours
             raw = torch.load(path, map_location="cpu", weights_only=True)
         except Exception as exc:  # noqa: BLE001 - torch raises UnpicklingError, RuntimeError or EOFError here
-            raise GazemimicError(f"{path}: not a readable gazemimic checkpoint ({str(exc).splitlines()[0][:200]})") from None
+            raise GazemimicError(
+                f"{path}: not a readable gazemimic checkpoint ({str(exc).splitlines()[0][:200]})"
+            ) from None
         if not isinstance(raw, dict):
             raise GazemimicError(f"{path}: not a gazemimic checkpoint")
         return cls.from_dict(raw, source=str(path))

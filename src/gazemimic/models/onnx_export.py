@@ -78,4 +78,3 @@ def export_onnx(
             )
             program.save(str(path))
     return path
-

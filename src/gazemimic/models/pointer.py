@@ -86,9 +86,15 @@ class PointerLayout:
             columns.append((ids.index(feat.entity), feat.kind))
             mods = sorted({m for s in feat.stimuli for m in ent.stimuli.get(s, [])}) if ent.kind == "object" else []
             modalities.append(tuple(mods))
-        return cls(ids, tuple(e.kind == "person" for e in sc.entities),
-                   tuple(float(e.azimuth_deg) if e.kind == "object" else 0.0 for e in sc.entities),
-                   tuple(columns), tuple(modalities), tuple(float(b) for b in class_edges_deg), float(sc.step_s))
+        return cls(
+            ids,
+            tuple(e.kind == "person" for e in sc.entities),
+            tuple(float(e.azimuth_deg) if e.kind == "object" else 0.0 for e in sc.entities),
+            tuple(columns),
+            tuple(modalities),
+            tuple(float(b) for b in class_edges_deg),
+            float(sc.step_s),
+        )
 
     @property
     def n_entities(self) -> int:
@@ -104,23 +110,39 @@ class PointerLayout:
         for i, eid in enumerate(self.entity_ids):
             cols = [j for j, (e, _) in enumerate(self.columns) if e == i]
             mods = sorted({m for j in cols for m in self.modalities[j]})
-            ents.append({"id": eid, "kind": "person" if self.is_person[i] else "object",
-                         "azimuth_deg": None if self.is_person[i] else self.object_azimuth_deg[i],
-                         "direction": "azimuth column" if self.is_person[i] else "fixed (scenario file)",
-                         "modalities": mods, "columns": cols})
-        return {"entities": ents, "attention": [*self.entity_ids, AHEAD],
-                "columns": [{"entity": self.entity_ids[e], "kind": k, "modalities": list(m)}
-                            for (e, k), m in zip(self.columns, self.modalities)],
-                "class_edges_deg": list(self.class_edges_deg), "step_s": self.step_s}
+            ents.append(
+                {
+                    "id": eid,
+                    "kind": "person" if self.is_person[i] else "object",
+                    "azimuth_deg": None if self.is_person[i] else self.object_azimuth_deg[i],
+                    "direction": "azimuth column" if self.is_person[i] else "fixed (scenario file)",
+                    "modalities": mods,
+                    "columns": cols,
+                }
+            )
+        return {
+            "entities": ents,
+            "attention": [*self.entity_ids, AHEAD],
+            "columns": [
+                {"entity": self.entity_ids[e], "kind": k, "modalities": list(m)}
+                for (e, k), m in zip(self.columns, self.modalities)
+            ],
+            "class_edges_deg": list(self.class_edges_deg),
+            "step_s": self.step_s,
+        }
 
     @classmethod
     def from_dict(cls, d: dict) -> PointerLayout:
         ids = tuple(e["id"] for e in d["entities"])
-        return cls(ids, tuple(e["kind"] == "person" for e in d["entities"]),
-                   tuple(float(e["azimuth_deg"] or 0.0) for e in d["entities"]),
-                   tuple((ids.index(c["entity"]), c["kind"]) for c in d["columns"]),
-                   tuple(tuple(c["modalities"]) for c in d["columns"]),
-                   tuple(float(b) for b in d["class_edges_deg"]), float(d["step_s"]))
+        return cls(
+            ids,
+            tuple(e["kind"] == "person" for e in d["entities"]),
+            tuple(float(e["azimuth_deg"] or 0.0) for e in d["entities"]),
+            tuple((ids.index(c["entity"]), c["kind"]) for c in d["columns"]),
+            tuple(tuple(c["modalities"]) for c in d["columns"]),
+            tuple(float(b) for b in d["class_edges_deg"]),
+            float(d["step_s"]),
+        )
 
 
 def _selection(layout: PointerLayout, n_features: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -147,8 +169,15 @@ def _selection(layout: PointerLayout, n_features: int) -> tuple[torch.Tensor, to
 class EntityPointer(nn.Module):
     """x (B, T, F) raw scene features -> log class probabilities (B, C); see the module docstring."""
 
-    def __init__(self, layout: PointerLayout, *, n_features: int = 24, window: int = 30, hidden: int = 16,
-                 entity_bias: bool = True) -> None:
+    def __init__(
+        self,
+        layout: PointerLayout,
+        *,
+        n_features: int = 24,
+        window: int = 30,
+        hidden: int = 16,
+        entity_bias: bool = True,
+    ) -> None:
         super().__init__()
         if len(layout.columns) != n_features:
             raise ValueError(f"the layout maps {len(layout.columns)} columns, the input has {n_features}")
@@ -179,12 +208,14 @@ class EntityPointer(nn.Module):
         level[2:, :-1] -= decay[:, 1:]
         self.register_buffer("level_weights", level, persistent=False)
         self.register_buffer("step_decay", decay[:, 1:].contiguous(), persistent=False)
-        self.register_buffer("lag_steps", torch.tensor([max(window - 1 - lag, 0) for lag in AZIMUTH_LAGS]),
-                             persistent=False)
+        self.register_buffer(
+            "lag_steps", torch.tensor([max(window - 1 - lag, 0) for lag in AZIMUTH_LAGS]), persistent=False
+        )
         edges = torch.tensor(layout.class_edges_deg[1:-1], dtype=torch.float32)
         self.register_buffer("inner_edges", edges)
-        self.scorer = nn.Sequential(nn.Linear(N_SCORER_IN, hidden), nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(),
-                                    nn.Linear(hidden, 1))
+        self.scorer = nn.Sequential(
+            nn.Linear(N_SCORER_IN, hidden), nn.SiLU(), nn.Linear(hidden, hidden), nn.SiLU(), nn.Linear(hidden, 1)
+        )
         self.ahead = nn.Sequential(nn.Linear(N_SCORER_IN, hidden), nn.SiLU(), nn.Linear(hidden, 1))
         self.entity_bias = nn.Parameter(torch.zeros(layout.n_entities), requires_grad=entity_bias)
         self.log_gain = nn.Parameter(torch.full((2,), math.log(0.85)))  # objects, persons
@@ -221,8 +252,11 @@ class EntityPointer(nn.Module):
     def recall(self, x: torch.Tensor) -> torch.Tensor:
         """(B, C) the memory's log-probability correction for raw windows x (zero for unseen ones)."""
         flat = x.reshape(x.shape[0], -1)
-        d2 = (flat.square().sum(1, keepdim=True) + self.memory_x.square().sum(1).unsqueeze(0)
-              - 2.0 * flat @ self.memory_x.T).clamp_min(0.0)
+        d2 = (
+            flat.square().sum(1, keepdim=True)
+            + self.memory_x.square().sum(1).unsqueeze(0)
+            - 2.0 * flat @ self.memory_x.T
+        ).clamp_min(0.0)
         k = torch.exp(-d2 / MEMORY_BANDWIDTH)
         return (k / (MEMORY_FLOOR + k.sum(1, keepdim=True))) @ self.memory_delta
 
@@ -290,7 +324,9 @@ class EntityPointer(nn.Module):
         """(B, C): the attended directions (gain, spread) integrated over the class edges."""
         gain = torch.exp(self.log_gain[0]) * (1.0 - self.is_person) + torch.exp(self.log_gain[1]) * self.is_person
         direction = torch.cat([az * gain, torch.zeros_like(az[:, :1])], dim=-1)  # (B, E + 1), ahead = 0
-        spread = torch.exp(self.log_spread) * (1.0 + torch.nn.functional.softplus(self.spread_slope) * direction.abs() / 90.0)
+        spread = torch.exp(self.log_spread) * (
+            1.0 + torch.nn.functional.softplus(self.spread_slope) * direction.abs() / 90.0
+        )
         z = (self.inner_edges.reshape(1, 1, -1) - direction.unsqueeze(-1)) / spread.unsqueeze(-1)  # (B, E+1, C-1)
         cdf = 0.5 * (1.0 + torch.erf(z / math.sqrt(2.0)))
         ones, zeros = torch.ones_like(cdf[..., :1]), torch.zeros_like(cdf[..., :1])

@@ -53,9 +53,7 @@ class KerasMultiHeadSelfAttention(nn.Module):
         for proj in (self.query, self.key, self.value):
             _glorot_uniform_(proj.weight, fan_in=self.num_heads * d_model, fan_out=self.key_dim * d_model)
             nn.init.zeros_(proj.bias)
-        _glorot_uniform_(
-            self.output.weight, fan_in=self.key_dim * self.num_heads, fan_out=d_model * self.num_heads
-        )
+        _glorot_uniform_(self.output.weight, fan_in=self.key_dim * self.num_heads, fan_out=d_model * self.num_heads)
         nn.init.zeros_(self.output.bias)
 
     def _split_heads(self, x: torch.Tensor) -> torch.Tensor:

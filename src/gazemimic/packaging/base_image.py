@@ -39,8 +39,15 @@ SUITE = "bookworm"
 DEFAULT_MIRROR = "http://deb.debian.org/debian"
 PACKAGES = ("python3", "python3-venv", "python3-pip", "ca-certificates")
 PEP668_MARKER = "usr/lib/python3.11/EXTERNALLY-MANAGED"
-TRIM = ("var/cache/apt", "var/lib/apt/lists", "usr/share/doc", "usr/share/man", "usr/share/info", "usr/share/locale",
-        "var/log")
+TRIM = (
+    "var/cache/apt",
+    "var/lib/apt/lists",
+    "usr/share/doc",
+    "usr/share/man",
+    "usr/share/info",
+    "usr/share/locale",
+    "var/log",
+)
 CHANGES = ('CMD ["python3"]', "ENV LANG=C.UTF-8")
 REGISTRY_TIMEOUT_S = 5.0
 
@@ -82,10 +89,14 @@ def registry_answers(ref: str, timeout: float = REGISTRY_TIMEOUT_S) -> tuple[boo
 def debian_mirror(sources_dir: Path = Path("/etc/apt")) -> str:
     """The host's Debian mirror (deb822 .sources or sources.list), else deb.debian.org."""
     candidates = []
-    for path in sorted((sources_dir / "sources.list.d").glob("*.sources")) if (sources_dir / "sources.list.d").is_dir() else []:
+    for path in (
+        sorted((sources_dir / "sources.list.d").glob("*.sources")) if (sources_dir / "sources.list.d").is_dir() else []
+    ):
         text = path.read_text(encoding="utf-8", errors="replace")
         for block in re.split(r"\n\s*\n", text):
-            if re.search(rf"^Suites:.*\b{SUITE}\b", block, re.M) and not re.search(r"^Enabled:\s*no", block, re.M | re.I):
+            if re.search(rf"^Suites:.*\b{SUITE}\b", block, re.M) and not re.search(
+                r"^Enabled:\s*no", block, re.M | re.I
+            ):
                 m = re.search(r"^URIs:\s*(\S+)", block, re.M)
                 if m and "security" not in m.group(1):
                     candidates.append(m.group(1))
@@ -101,8 +112,9 @@ def debian_mirror(sources_dir: Path = Path("/etc/apt")) -> str:
     return candidates[0].rstrip("/") if candidates else DEFAULT_MIRROR
 
 
-def debootstrap_cmd(rootfs: Path, mirror: str = DEFAULT_MIRROR, suite: str = SUITE,
-                    packages: tuple[str, ...] = PACKAGES) -> list[str]:
+def debootstrap_cmd(
+    rootfs: Path, mirror: str = DEFAULT_MIRROR, suite: str = SUITE, packages: tuple[str, ...] = PACKAGES
+) -> list[str]:
     return ["debootstrap", "--variant=minbase", f"--include={','.join(packages)}", suite, str(rootfs), mirror]
 
 
@@ -122,8 +134,18 @@ def trim_rootfs(rootfs: Path) -> None:
 def pack_rootfs(rootfs: Path, tar_path: Path) -> None:
     """rootfs as a tarball with numeric owners; /dev, /proc and /sys left empty (the runtime mounts them)."""
     part = tar_path.with_name(tar_path.name + ".part")
-    argv = ["tar", "--numeric-owner", "--exclude=./dev/*", "--exclude=./proc/*", "--exclude=./sys/*",
-            "-C", str(rootfs), "-cf", str(part), "."]
+    argv = [
+        "tar",
+        "--numeric-owner",
+        "--exclude=./dev/*",
+        "--exclude=./proc/*",
+        "--exclude=./sys/*",
+        "-C",
+        str(rootfs),
+        "-cf",
+        str(part),
+        ".",
+    ]
     rc, out, err = run(argv, 600)
     if rc != 0:
         part.unlink(missing_ok=True)
@@ -133,11 +155,15 @@ def pack_rootfs(rootfs: Path, tar_path: Path) -> None:
 
 def make_rootfs(rootfs: Path, mirror: str, echo: Callable[[str], None]) -> None:
     if not shutil.which("debootstrap"):
-        raise GazemimicError("debootstrap is not installed (as root: apt-get install -y debootstrap); "
-                             f"or set package.base_image to an image the builder can pull, e.g. {DEFAULT_BASE}")
+        raise GazemimicError(
+            "debootstrap is not installed (as root: apt-get install -y debootstrap); "
+            f"or set package.base_image to an image the builder can pull, e.g. {DEFAULT_BASE}"
+        )
     if hasattr(os, "geteuid") and os.geteuid() != 0:
-        raise GazemimicError("debootstrap needs root: run gazemimic base-image as root, "
-                             f"or set package.base_image to an image the builder can pull, e.g. {DEFAULT_BASE}")
+        raise GazemimicError(
+            "debootstrap needs root: run gazemimic base-image as root, "
+            f"or set package.base_image to an image the builder can pull, e.g. {DEFAULT_BASE}"
+        )
     if rootfs.exists():
         shutil.rmtree(rootfs)
     argv = debootstrap_cmd(rootfs, mirror)
@@ -145,13 +171,23 @@ def make_rootfs(rootfs: Path, mirror: str, echo: Callable[[str], None]) -> None:
     log_path = rootfs.with_name("debootstrap.log")
     rc = stream(argv, log_path)
     if rc != 0:
-        raise GazemimicError(f"debootstrap of {SUITE} from {mirror} failed (rc {rc}: "
-                             f"{last_line(log_path.read_text(errors='replace'))}); full log: {log_path}")
+        raise GazemimicError(
+            f"debootstrap of {SUITE} from {mirror} failed (rc {rc}: "
+            f"{last_line(log_path.read_text(errors='replace'))}); full log: {log_path}"
+        )
     trim_rootfs(rootfs)
 
 
-def make_base_image(builder: Builder, out_dir: Path, *, ref: str = LOCAL_BASE, mirror: str | None = None,
-                    rebuild: bool = False, runner: Runner = run, echo: Callable[[str], None] = print) -> dict:
+def make_base_image(
+    builder: Builder,
+    out_dir: Path,
+    *,
+    ref: str = LOCAL_BASE,
+    mirror: str | None = None,
+    rebuild: bool = False,
+    runner: Runner = run,
+    echo: Callable[[str], None] = print,
+) -> dict:
     """Make (or reuse) the local Debian base `ref` in builder's store; returns its description, also
     written to out_dir/base-image.json.
 
@@ -174,18 +210,34 @@ def make_base_image(builder: Builder, out_dir: Path, *, ref: str = LOCAL_BASE, m
         echo(f"base image: {tar_path} exists: imported without debootstrap")
     for argv in builder.import_cmds(tar_path, ref, CHANGES, work=f"gazemimic-base-import-{os.getpid()}"):
         check(argv, f"{builder.name} import of {tar_path}", timeout=600, runner=runner)
-    info = {"ref": ref, "made": True, "builder": builder.name, "suite": SUITE, "mirror": mirror,
-            "packages": list(PACKAGES), "tarball": str(tar_path), "tarball_bytes": tar_path.stat().st_size,
-            "seconds": round(time.monotonic() - t0, 1)}
+    info = {
+        "ref": ref,
+        "made": True,
+        "builder": builder.name,
+        "suite": SUITE,
+        "mirror": mirror,
+        "packages": list(PACKAGES),
+        "tarball": str(tar_path),
+        "tarball_bytes": tar_path.stat().st_size,
+        "seconds": round(time.monotonic() - t0, 1),
+    }
     info_path.write_text(json.dumps(info, indent=2) + "\n")
-    echo(f"base image: {ref} imported into {builder.name}'s store ({info['tarball_bytes'] / 1e6:.0f} MB, "
-         f"{info['seconds']:.0f} s)")
+    echo(
+        f"base image: {ref} imported into {builder.name}'s store ({info['tarball_bytes'] / 1e6:.0f} MB, "
+        f"{info['seconds']:.0f} s)"
+    )
     return info
 
 
-def resolve_base_image(setting: str, builder: Builder, base_dir: Path, *, runner: Runner = run,
-                       answers: Callable[[str], tuple[bool, str]] = registry_answers,
-                       echo: Callable[[str], None] = print) -> tuple[str, str]:
+def resolve_base_image(
+    setting: str,
+    builder: Builder,
+    base_dir: Path,
+    *,
+    runner: Runner = run,
+    answers: Callable[[str], tuple[bool, str]] = registry_answers,
+    echo: Callable[[str], None] = print,
+) -> tuple[str, str]:
     """(image reference, how it was chosen) for package.base_image."""
     setting = (setting or "auto").strip()
     if setting == "auto":
@@ -200,8 +252,10 @@ def resolve_base_image(setting: str, builder: Builder, base_dir: Path, *, runner
     if is_local_ref(setting):
         if not image_exists(builder, setting, runner):
             if not setting.startswith("localhost/gazemimic-base:"):  # LOCAL_BASE or another tag of it
-                raise GazemimicError(f"package.base_image {setting}: not in {builder.name}'s store, and a localhost/ "
-                                     "image is never pulled")
+                raise GazemimicError(
+                    f"package.base_image {setting}: not in {builder.name}'s store, and a localhost/ "
+                    "image is never pulled"
+                )
             make_base_image(builder, base_dir, ref=setting, runner=runner, echo=echo)
         return setting, "params"
     return setting, "params"

@@ -32,8 +32,10 @@ from pathlib import Path
 from gazemimic.errors import GazemimicError
 
 ORDER = ("docker", "podman", "buildah")
-INSTALL_HINT = ("install one: as root on Debian/Ubuntu `apt-get install -y buildah podman runc debootstrap`, "
-                "or start the docker daemon")
+INSTALL_HINT = (
+    "install one: as root on Debian/Ubuntu `apt-get install -y buildah podman runc debootstrap`, "
+    "or start the docker daemon"
+)
 NOFILE_MAX = 1_048_576
 NPROC_MAX = 32_768
 PROBE_TIMEOUT_S = 20
@@ -66,7 +68,10 @@ def host_ulimits() -> tuple[tuple[str, int], ...]:
     except ImportError:  # not POSIX
         return ()
     out = []
-    for name, rlimit, cap in (("nofile", resource.RLIMIT_NOFILE, NOFILE_MAX), ("nproc", resource.RLIMIT_NPROC, NPROC_MAX)):
+    for name, rlimit, cap in (
+        ("nofile", resource.RLIMIT_NOFILE, NOFILE_MAX),
+        ("nproc", resource.RLIMIT_NPROC, NPROC_MAX),
+    ):
         hard = resource.getrlimit(rlimit)[1]
         out.append((name, cap if hard == resource.RLIM_INFINITY else min(hard, cap)))
     return tuple(out)
@@ -175,11 +180,14 @@ class Builder:
         buildah's `rmi --prune` cannot, so nothing is pruned there."""
         if self.name == "buildah":
             return []
-        return [[*self.base(), "image", "prune", "--force", "--filter", f"label={label}"]
-                for label in ("io.gazemimic.build-stage", "org.opencontainers.image.title=gazemimic-runtime")]
+        return [
+            [*self.base(), "image", "prune", "--force", "--filter", f"label={label}"]
+            for label in ("io.gazemimic.build-stage", "org.opencontainers.image.title=gazemimic-runtime")
+        ]
 
-    def import_cmds(self, tarball: Path, ref: str, changes: Sequence[str] = (),
-                    work: str = "gazemimic-base-import") -> list[list[str]]:
+    def import_cmds(
+        self, tarball: Path, ref: str, changes: Sequence[str] = (), work: str = "gazemimic-base-import"
+    ) -> list[list[str]]:
         """Commands that make image `ref` from a root filesystem tarball; `changes` are Dockerfile
         lines (CMD, ENV, LABEL), as `docker import --change` takes them. buildah works in a
         container named `work` (removed by its commit)."""
@@ -203,9 +211,21 @@ class Builder:
         cmds.append([*self.base(), "commit", "--rm", "--format", "docker", work, ref])
         return cmds
 
-    def run_cmd(self, ref: str, args: Sequence[str] = (), *, name: str | None = None, network: str | None = None,
-                detach: bool = False, remove: bool = True, volumes: Sequence[str] = (), env: Mapping[str, str] | None = None,
-                entrypoint: str | None = None, user: str | None = None, extra: Sequence[str] = ()) -> list[str]:
+    def run_cmd(
+        self,
+        ref: str,
+        args: Sequence[str] = (),
+        *,
+        name: str | None = None,
+        network: str | None = None,
+        detach: bool = False,
+        remove: bool = True,
+        volumes: Sequence[str] = (),
+        env: Mapping[str, str] | None = None,
+        entrypoint: str | None = None,
+        user: str | None = None,
+        extra: Sequence[str] = (),
+    ) -> list[str]:
         """`run` of an image (docker and podman; buildah runs no images, use podman beside it)."""
         if self.name == "buildah":
             raise GazemimicError("buildah runs no images: use podman (same storage) to run one")
@@ -251,15 +271,23 @@ class Builder:
         if self.name == "buildah":
             docker = data.get("Docker") or {}
             cfg = docker.get("config") or {}
-            return {"id": "sha256:" + data["FromImageID"] if data.get("FromImageID") else None, "size": None,
-                    "healthcheck": (cfg.get("Healthcheck") or {}).get("Test"), "labels": cfg.get("Labels") or {},
-                    "user": cfg.get("User", "")}
+            return {
+                "id": "sha256:" + data["FromImageID"] if data.get("FromImageID") else None,
+                "size": None,
+                "healthcheck": (cfg.get("Healthcheck") or {}).get("Test"),
+                "labels": cfg.get("Labels") or {},
+                "user": cfg.get("User", ""),
+            }
         cfg = data.get("Config") or {}
         image_id = data.get("Id", "")
         health = data.get("Healthcheck") or cfg.get("Healthcheck") or {}  # podman: top level; docker: in Config
-        return {"id": image_id if image_id.startswith("sha256:") else f"sha256:{image_id}", "size": data.get("Size"),
-                "healthcheck": health.get("Test"), "labels": cfg.get("Labels") or data.get("Labels") or {},
-                "user": cfg.get("User", "")}
+        return {
+            "id": image_id if image_id.startswith("sha256:") else f"sha256:{image_id}",
+            "size": data.get("Size"),
+            "healthcheck": health.get("Test"),
+            "labels": cfg.get("Labels") or data.get("Labels") or {},
+            "user": cfg.get("User", ""),
+        }
 
 
 # --- detection ---------------------------------------------------------------------------------------
@@ -269,18 +297,29 @@ def _is_root() -> bool:
     return hasattr(os, "geteuid") and os.geteuid() == 0
 
 
-def configured(name: str, which: Callable[[str], str | None] | None = None, env: Mapping[str, str] | None = None) -> Builder:
+def configured(
+    name: str, which: Callable[[str], str | None] | None = None, env: Mapping[str, str] | None = None
+) -> Builder:
     """The builder `name` with this host's runtime, storage driver and ulimits settings (not probed)."""
     which = which or shutil.which
     env = os.environ if env is None else env
     runtime = env.get("GAZEMIMIC_OCI_RUNTIME") or ("runc" if which("runc") else None)
-    return Builder(name, exe=which(name) or name, storage_driver=env.get("GAZEMIMIC_STORAGE_DRIVER") or None,
-                   runtime=runtime if name != "docker" else None,
-                   ulimits=host_ulimits() if name != "docker" else ())
+    return Builder(
+        name,
+        exe=which(name) or name,
+        storage_driver=env.get("GAZEMIMIC_STORAGE_DRIVER") or None,
+        runtime=runtime if name != "docker" else None,
+        ulimits=host_ulimits() if name != "docker" else (),
+    )
 
 
-def probe(name: str, *, which: Callable[[str], str | None] | None = None, runner: Runner = run,
-          env: Mapping[str, str] | None = None) -> tuple[Builder | None, str]:
+def probe(
+    name: str,
+    *,
+    which: Callable[[str], str | None] | None = None,
+    runner: Runner = run,
+    env: Mapping[str, str] | None = None,
+) -> tuple[Builder | None, str]:
     """(the working builder, "") or (None, why it does not work)."""
     which = which or shutil.which
     if not which(name):
@@ -303,8 +342,13 @@ def probe(name: str, *, which: Callable[[str], str | None] | None = None, runner
     return None, reason
 
 
-def find_builder(order: Sequence[str] = ORDER, *, which: Callable[[str], str | None] | None = None,
-                 runner: Runner = run, env: Mapping[str, str] | None = None) -> Builder:
+def find_builder(
+    order: Sequence[str] = ORDER,
+    *,
+    which: Callable[[str], str | None] | None = None,
+    runner: Runner = run,
+    env: Mapping[str, str] | None = None,
+) -> Builder:
     """The first builder of `order` that works (GAZEMIMIC_BUILDER: that one only); else GazemimicError
     with one line naming each builder tried and why it failed."""
     env = os.environ if env is None else env
@@ -337,8 +381,12 @@ def image_exists(builder: Builder, ref: str, runner: Runner = run) -> bool:
     return runner(builder.exists_cmd(ref), 60)[0] == 0
 
 
-def stream(argv: Sequence[str], log_path: Path, env_extra: Mapping[str, str] | None = None,
-           echo: Callable[[str], None] | None = None) -> int:
+def stream(
+    argv: Sequence[str],
+    log_path: Path,
+    env_extra: Mapping[str, str] | None = None,
+    echo: Callable[[str], None] | None = None,
+) -> int:
     """Run argv with its output into log_path (and each line to echo); returns the exit code."""
     env = {**os.environ, **(env_extra or {})}
     log_path.parent.mkdir(parents=True, exist_ok=True)
@@ -346,8 +394,15 @@ def stream(argv: Sequence[str], log_path: Path, env_extra: Mapping[str, str] | N
         log.write("$ " + " ".join(argv) + "\n")
         log.flush()
         try:
-            proc = subprocess.Popen(list(argv), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-                                    stdin=subprocess.DEVNULL, errors="replace")
+            proc = subprocess.Popen(
+                list(argv),
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+                env=env,
+                stdin=subprocess.DEVNULL,
+                errors="replace",
+            )
         except FileNotFoundError as exc:
             log.write(f"{exc}\n")
             return 127
@@ -390,10 +445,16 @@ def oci_archive_info(archive: Path) -> dict:
             config = json.loads(read("blobs/" + config_digest.replace(":", "/"))).get("config") or {}
         except (KeyError, ValueError):
             config = {}
-        return {"oci": True, "manifest_digest": desc["digest"], "manifest_media_type": desc.get("mediaType", ""),
-                "config_digest": config_digest, "layers": len(layers),
-                "layer_bytes": sum(int(layer.get("size", 0)) for layer in layers),
-                "labels": config.get("Labels") or {}, "healthcheck": (config.get("Healthcheck") or {}).get("Test")}
+        return {
+            "oci": True,
+            "manifest_digest": desc["digest"],
+            "manifest_media_type": desc.get("mediaType", ""),
+            "config_digest": config_digest,
+            "layers": len(layers),
+            "layer_bytes": sum(int(layer.get("size", 0)) for layer in layers),
+            "labels": config.get("Labels") or {},
+            "healthcheck": (config.get("Healthcheck") or {}).get("Test"),
+        }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -402,9 +463,11 @@ def main(argv: list[str] | None = None) -> int:
     except GazemimicError as exc:
         print(exc, file=sys.stderr)
         return 1
-    extras = [f"storage {builder.storage_driver}" if builder.storage_driver else "",
-              f"runtime {builder.runtime}" if builder.runtime else "",
-              " ".join(f"{n}={v}" for n, v in builder.ulimits)]
+    extras = [
+        f"storage {builder.storage_driver}" if builder.storage_driver else "",
+        f"runtime {builder.runtime}" if builder.runtime else "",
+        " ".join(f"{n}={v}" for n, v in builder.ulimits),
+    ]
     print(f"{builder.name} ({builder.exe}{'; ' if any(extras) else ''}{'; '.join(e for e in extras if e)})")
     return 0
 

@@ -28,14 +28,17 @@ def parse_extras(value: str | Iterable[str]) -> tuple[str, ...]:
         raise GazemimicError(f"{text!r}: expected a comma list of extras without empty names, e.g. runtime,ros2")
     unknown = [name for name in names if name not in IMAGE_EXTRAS]
     if unknown:
-        raise GazemimicError(f"{text!r}: {', '.join(unknown)}: not {'an extra' if len(unknown) == 1 else 'extras'} of "
-                             f"the runtime image (its extras: {', '.join(IMAGE_EXTRAS)}; runtime required)")
+        raise GazemimicError(
+            f"{text!r}: {', '.join(unknown)}: not {'an extra' if len(unknown) == 1 else 'extras'} of "
+            f"the runtime image (its extras: {', '.join(IMAGE_EXTRAS)}; runtime required)"
+        )
     twice = sorted({name for name in names if names.count(name) > 1})
     if twice:
         raise GazemimicError(f"{text!r}: {', '.join(twice)} given twice")
     if "runtime" not in names:
-        raise GazemimicError(f"{text!r}: runtime is required (the robot runtime itself: onnxruntime, libqi), "
-                             "e.g. runtime,ros2")
+        raise GazemimicError(
+            f"{text!r}: runtime is required (the robot runtime itself: onnxruntime, libqi), e.g. runtime,ros2"
+        )
     return tuple(name for name in IMAGE_EXTRAS if name in names)
 
 

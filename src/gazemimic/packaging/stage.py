@@ -97,8 +97,9 @@ class ModelChoice:
     registry: dict = field(default_factory=dict)
 
 
-def _verified(onnx: Path, scenario: str, source: str, version: str | None = None,
-              registry: dict | None = None) -> ModelChoice:
+def _verified(
+    onnx: Path, scenario: str, source: str, version: str | None = None, registry: dict | None = None
+) -> ModelChoice:
     from gazemimic.runtime.card import verified_card
 
     card = verified_card(onnx)
@@ -132,11 +133,13 @@ def image_labels(choice: ModelChoice) -> dict[str, str]:
     """The image's lineage labels: the registered version and its run, the training run and its commit
     (each only when known)."""
     card = choice.card
-    labels = {LABEL_REGISTERED_MODEL: choice.registry.get("registered_model", ""),
-              LABEL_VERSION: choice.registry.get("version", ""),
-              LABEL_VERSION_RUN: choice.registry.get("run_id", ""),
-              LABEL_TRAINING_RUN: getattr(card, "training_run_id", "") or "",
-              LABEL_TRAINING_COMMIT: getattr(card, "git_commit", "") or ""}
+    labels = {
+        LABEL_REGISTERED_MODEL: choice.registry.get("registered_model", ""),
+        LABEL_VERSION: choice.registry.get("version", ""),
+        LABEL_VERSION_RUN: choice.registry.get("run_id", ""),
+        LABEL_TRAINING_RUN: getattr(card, "training_run_id", "") or "",
+        LABEL_TRAINING_COMMIT: getattr(card, "git_commit", "") or "",
+    }
     return {k: v for k, v in labels.items() if v}
 
 
@@ -154,8 +157,9 @@ def champion_entry(registry: dict, scenario: str, where: object = "models/regist
     return {"version": str(version), "registered_model": sc.get("registered_model", "")}
 
 
-def select_model(models_dir: Path, scenario: str, model: str, work_dir: Path,
-                 pull: Callable[[str, str, Path], Path] | None = None) -> ModelChoice:
+def select_model(
+    models_dir: Path, scenario: str, model: str, work_dir: Path, pull: Callable[[str, str, Path], Path] | None = None
+) -> ModelChoice:
     """The model to package; its card's sha256 is checked (GazemimicError, one line, otherwise)."""
     models_dir = Path(models_dir)
     if model != "champion":
@@ -164,7 +168,9 @@ def select_model(models_dir: Path, scenario: str, model: str, work_dir: Path,
             raise GazemimicError(f"{onnx}: not found (run gazemimic export for {scenario}/{model})")
         from gazemimic.runtime.card import sha256_file
 
-        return _verified(onnx, scenario, str(onnx.parent), registry=_registered_as(models_dir, scenario, sha256_file(onnx)))
+        return _verified(
+            onnx, scenario, str(onnx.parent), registry=_registered_as(models_dir, scenario, sha256_file(onnx))
+        )
     if pull is None:
         from gazemimic.export.registry import pull_model as pull  # imports MLflow only when it is called
     reg_path = models_dir / "registry.json"
@@ -173,8 +179,10 @@ def select_model(models_dir: Path, scenario: str, model: str, work_dir: Path,
         pulled = _pulled(onnx)
         return _verified(onnx, scenario, "champion (pulled from the MLflow registry)", registry=pulled)
     if not reg_path.exists():
-        raise GazemimicError(f"{reg_path}: not found: run gazemimic register first, or set package.model (or --model) "
-                             f"to a model name (lstm, transformer, pointer) to package {models_dir / scenario}/<model>/")
+        raise GazemimicError(
+            f"{reg_path}: not found: run gazemimic register first, or set package.model (or --model) "
+            f"to a model name (lstm, transformer, pointer) to package {models_dir / scenario}/<model>/"
+        )
     try:
         registry = json.loads(reg_path.read_text(encoding="utf-8"))
     except ValueError as exc:
@@ -190,8 +198,13 @@ def select_model(models_dir: Path, scenario: str, model: str, work_dir: Path,
         if sha256_file(local) == entry["onnx_sha256"]:
             return _verified(local, scenario, f"champion v{version} ({local.parent})", version, registry=entry)
     onnx = pull(scenario, "champion", Path(work_dir) / "champion")
-    return _verified(onnx, scenario, f"champion v{version} (pulled from the MLflow registry)", version,
-                     registry={**entry, **_pulled(onnx)})
+    return _verified(
+        onnx,
+        scenario,
+        f"champion v{version} (pulled from the MLflow registry)",
+        version,
+        registry={**entry, **_pulled(onnx)},
+    )
 
 
 # --- pip and CA settings for the build -------------------------------------------------------------------
@@ -238,8 +251,12 @@ def pip_conf_for_build(settings: Mapping[str, str]) -> tuple[str, list[str]]:
     return ("[global]\n" + "\n".join(lines) + "\n") if lines else "", kept
 
 
-def host_ca_bundle(settings: Mapping[str, str], env: Mapping[str, str] | None = None,
-                   local_ca_dir: Path = LOCAL_CA_DIR, system_bundle: Path = SYSTEM_BUNDLE) -> Path | None:
+def host_ca_bundle(
+    settings: Mapping[str, str],
+    env: Mapping[str, str] | None = None,
+    local_ca_dir: Path = LOCAL_CA_DIR,
+    system_bundle: Path = SYSTEM_BUNDLE,
+) -> Path | None:
     """The CA bundle pip uses here when it is not the default one: pip's `cert`, else the usual
     environment variables, else the system bundle when extra CAs were added to it (update-ca-certificates
     from /usr/local/share/ca-certificates). None: nothing extra to trust."""
@@ -264,9 +281,15 @@ def source_root(explicit: Path | None = None) -> Path:
     """Where Dockerfile, pyproject.toml and src/ are: explicit, the working directory, or the source
     tree this package was installed from (editable install)."""
     for candidate in (explicit, Path.cwd(), Path(__file__).resolve().parents[3]):
-        if candidate is not None and (Path(candidate) / "Dockerfile").is_file() and (Path(candidate) / "src" / "gazemimic").is_dir():
+        if (
+            candidate is not None
+            and (Path(candidate) / "Dockerfile").is_file()
+            and (Path(candidate) / "src" / "gazemimic").is_dir()
+        ):
             return Path(candidate)
-    raise GazemimicError("no Dockerfile with src/gazemimic beside it here or in the source tree: run from the repository root")
+    raise GazemimicError(
+        "no Dockerfile with src/gazemimic beside it here or in the source tree: run from the repository root"
+    )
 
 
 def stage_context(root: Path, model: Path, dest: Path) -> Path:
@@ -288,7 +311,7 @@ def stage_context(root: Path, model: Path, dest: Path) -> Path:
 
 def image_tag(prefix: str, version: str, scenario: str, extras: Sequence[str] = DEFAULT_EXTRAS) -> str:
     """`<prefix>:<version>-<scenario>`, with `-ros2` (`variant_suffix`) for a variant beyond the default."""
-    tag = re.sub(r"[^A-Za-z0-9_.-]", "-", f"{version}-{scenario}")[:128 - len(variant_suffix(extras))]
+    tag = re.sub(r"[^A-Za-z0-9_.-]", "-", f"{version}-{scenario}")[: 128 - len(variant_suffix(extras))]
     return f"{prefix}:{tag}{variant_suffix(extras)}"
 
 
@@ -306,14 +329,32 @@ def check_out_dir(out_dir: Path, extras: Sequence[str]) -> None:
         return
     if theirs != tuple(extras):
         ours = extras_arg(extras)
-        raise GazemimicError(f"{out_dir}: its image.json is of the {extras_arg(theirs)} image, not {ours}: give the "
-                             f"{ours} image an out folder of its own (e.g. --out build/image{variant_suffix(extras)})")
+        raise GazemimicError(
+            f"{out_dir}: its image.json is of the {extras_arg(theirs)} image, not {ours}: give the "
+            f"{ours} image an out folder of its own (e.g. --out build/image{variant_suffix(extras)})"
+        )
 
 
-def build_args(*, base_image: str, card, version: str, commit: str, env: Mapping[str, str] | None = None,
-               builder: Builder | None = None, extras: Sequence[str] = DEFAULT_EXTRAS) -> dict[str, str]:
-    args = {"BASE_IMAGE": base_image, "MODEL_DIR": "model", "MODEL_SHA256": card.onnx_sha256, "SCENARIO": card.scenario,
-            "MODEL_NAME": card.model, "VERSION": version, "GIT_COMMIT": commit, "EXTRAS": extras_arg(extras)}
+def build_args(
+    *,
+    base_image: str,
+    card,
+    version: str,
+    commit: str,
+    env: Mapping[str, str] | None = None,
+    builder: Builder | None = None,
+    extras: Sequence[str] = DEFAULT_EXTRAS,
+) -> dict[str, str]:
+    args = {
+        "BASE_IMAGE": base_image,
+        "MODEL_DIR": "model",
+        "MODEL_SHA256": card.onnx_sha256,
+        "SCENARIO": card.scenario,
+        "MODEL_NAME": card.model,
+        "VERSION": version,
+        "GIT_COMMIT": commit,
+        "EXTRAS": extras_arg(extras),
+    }
     env = os.environ if env is None else env
     if builder is not None and builder.name == "docker":  # podman/buildah pass the host's proxy variables themselves
         args.update({v: env[v] for v in PROXY_VARS if env.get(v)})
@@ -333,11 +374,22 @@ def prune_dangling(builder: Builder, runner: Runner = run) -> int:
     return removed
 
 
-def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, model: str | None = None,
-                models_dir: Path = Path("models"), base_image: str | None = None, base_dir: Path = Path("build/base"),
-                tag_prefix: str | None = None, source: Path | None = None, builder: Builder | None = None,
-                extras: str | Sequence[str] = DEFAULT_EXTRAS, runner: Runner = run,
-                echo: Callable[[str], None] = print) -> dict:
+def run_package(
+    params: Params,
+    out_dir: Path,
+    *,
+    scenario: str | None = None,
+    model: str | None = None,
+    models_dir: Path = Path("models"),
+    base_image: str | None = None,
+    base_dir: Path = Path("build/base"),
+    tag_prefix: str | None = None,
+    source: Path | None = None,
+    builder: Builder | None = None,
+    extras: str | Sequence[str] = DEFAULT_EXTRAS,
+    runner: Runner = run,
+    echo: Callable[[str], None] = print,
+) -> dict:
     """Build, save and describe the runtime image (with `extras`, e.g. "runtime,ros2"); returns image.json's content."""
     from gazemimic import __version__
 
@@ -354,9 +406,14 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         tmp = Path(tmp)
         choice = select_model(models_dir, scenario, model, tmp)
         card = choice.card
-        echo(f"package: {scenario}/{card.model} from {choice.source}, sha256 {card.onnx_sha256[:12]}, extras "
-             f"{extras_arg(extras)}")
-        echo("package: lineage labels " + (", ".join(f"{k}={v}" for k, v in image_labels(choice).items()) or "none known"))
+        echo(
+            f"package: {scenario}/{card.model} from {choice.source}, sha256 {card.onnx_sha256[:12]}, extras "
+            f"{extras_arg(extras)}"
+        )
+        echo(
+            "package: lineage labels "
+            + (", ".join(f"{k}={v}" for k, v in image_labels(choice).items()) or "none known")
+        )
         builder = builder or find_builder(runner=runner)
         echo(f"package: builder {builder.name}")
         base, how = resolve_base_image(base_image or pkg.base_image, builder, Path(base_dir), runner=runner, echo=echo)
@@ -375,18 +432,27 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         commit = tracking.commit_sha(tracking.git_commit(root))  # the image's revision label: a commit, not a state
         tag = image_tag(tag_prefix or pkg.tag_prefix, __version__, scenario, extras)
         labels = image_labels(choice)
-        spec = BuildSpec(context=context, tag=tag,
-                         build_args=build_args(base_image=base, card=card, version=__version__, commit=commit, builder=builder,
-                                               extras=extras),
-                         secrets={SECRET_CA: ca or empty, SECRET_PIP: pip_conf},
-                         network=os.environ.get("GAZEMIMIC_BUILD_NETWORK") or None, labels=labels)
-        echo(f"package: building {tag} (CA bundle {'secret from ' + str(ca) if ca else 'none extra'}; pip settings "
-             f"{', '.join(pip_keys) if pip_keys else 'pip defaults'}); output in {out_dir / 'build.log'}")
+        spec = BuildSpec(
+            context=context,
+            tag=tag,
+            build_args=build_args(
+                base_image=base, card=card, version=__version__, commit=commit, builder=builder, extras=extras
+            ),
+            secrets={SECRET_CA: ca or empty, SECRET_PIP: pip_conf},
+            network=os.environ.get("GAZEMIMIC_BUILD_NETWORK") or None,
+            labels=labels,
+        )
+        echo(
+            f"package: building {tag} (CA bundle {'secret from ' + str(ca) if ca else 'none extra'}; pip settings "
+            f"{', '.join(pip_keys) if pip_keys else 'pip defaults'}); output in {out_dir / 'build.log'}"
+        )
         t_build = time.monotonic()
         rc = stream(builder.build_cmd(spec), out_dir / "build.log", builder.build_env())
         if rc != 0:
             tail = last_line((out_dir / "build.log").read_text(errors="replace"))
-            raise GazemimicError(f"{builder.name} build of {tag} failed (rc {rc}: {tail}); full log: {out_dir / 'build.log'}")
+            raise GazemimicError(
+                f"{builder.name} build of {tag} failed (rc {rc}: {tail}); full log: {out_dir / 'build.log'}"
+            )
         build_s = time.monotonic() - t_build
 
     archive = out_dir / archive_name(scenario, extras)
@@ -394,8 +460,9 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
     part.unlink(missing_ok=True)
     check(builder.save_cmd(tag, part), f"{builder.name} save of {tag}", timeout=900, runner=runner)
     os.replace(part, archive)
-    inspected = builder.parse_inspect(check(builder.inspect_cmd(tag), f"{builder.name} inspect of {tag}", timeout=120,
-                                            runner=runner))
+    inspected = builder.parse_inspect(
+        check(builder.inspect_cmd(tag), f"{builder.name} inspect of {tag}", timeout=120, runner=runner)
+    )
     layout = oci_archive_info(archive)
     pruned = prune_dangling(builder, runner)
     size = inspected.get("size")
@@ -418,9 +485,14 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         "model_source": choice.source,
         "registry_version": choice.registry_version,
         # image -> registered version (and its run) -> training run -> its commit (-> dvc.lock)
-        "lineage": {"registered_model": choice.registry.get("registered_model"), "version": choice.registry.get("version"),
-                    "run_id": choice.registry.get("run_id"), "training_run_id": getattr(card, "training_run_id", "") or None,
-                    "training_git_commit": card.git_commit or None, "revision": commit or None},
+        "lineage": {
+            "registered_model": choice.registry.get("registered_model"),
+            "version": choice.registry.get("version"),
+            "run_id": choice.registry.get("run_id"),
+            "training_run_id": getattr(card, "training_run_id", "") or None,
+            "training_git_commit": card.git_commit or None,
+            "revision": commit or None,
+        },
         "model_sha256": card.onnx_sha256,
         "version": __version__,
         "git_commit": commit,
@@ -437,11 +509,15 @@ def run_package(params: Params, out_dir: Path, *, scenario: str | None = None, m
         "total_seconds": round(time.monotonic() - t0, 1),
     }
     (out_dir / "image.json").write_text(json.dumps(info, indent=2) + "\n")
-    echo(f"package: {tag} {info['size_mb']} MB ({builder.name}), digest {info['digest'][:19]}…, archive {archive} "
-         f"({info['archive_bytes'] / 1e6:.0f} MB) in {info['total_seconds']:.0f} s")
+    echo(
+        f"package: {tag} {info['size_mb']} MB ({builder.name}), digest {info['digest'][:19]}…, archive {archive} "
+        f"({info['archive_bytes'] / 1e6:.0f} MB) in {info['total_seconds']:.0f} s"
+    )
     if info["healthcheck"] and not info["archive_healthcheck"]:
-        echo(f"package: the OCI archive keeps no HEALTHCHECK (OCI configs have no such field); after loading it, "
-             f"run with --health-cmd '{info['health_cmd_label']}' (its {HEALTH_LABEL} label)")
+        echo(
+            f"package: the OCI archive keeps no HEALTHCHECK (OCI configs have no such field); after loading it, "
+            f"run with --health-cmd '{info['health_cmd_label']}' (its {HEALTH_LABEL} label)"
+        )
     if size and size / 1e6 > MAX_IMAGE_MB:
         log.warning("image %s is %.0f MB, over the %d MB target", tag, size / 1e6, MAX_IMAGE_MB)
     return info

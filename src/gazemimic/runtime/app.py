@@ -1,7 +1,7 @@
 """`gazemimic robot`: wire a verified model, a perception source and a robot target into the loop.
 
-Imports numpy, onnxruntime, qi (for nao:// only), cyclonedds (for ros2: only), pydantic/pyyaml and the standard library — never
-torch, Lightning, MLflow or pandas (tests/runtime/test_imports.py checks it).
+Imports numpy, onnxruntime, qi (for nao:// only), cyclonedds (for ros2: only), pydantic/pyyaml and the
+standard library — never torch, Lightning, MLflow or pandas (tests/runtime/test_imports.py checks it).
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from gazemimic.config import RuntimeParams, read_yaml, validation_message
 from gazemimic.data.scenario import Scenario, check_scenario
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import ModelCard, verified_card
+from gazemimic.runtime.endpoints import parse_endpoint
 from gazemimic.runtime.loop import Decider, LoopSummary, RobotLoop
 from gazemimic.runtime.perception import open_perception
-from gazemimic.runtime.endpoints import parse_endpoint
 from gazemimic.runtime.robots import DEFAULT_NAO_PORT, NaoRobot, SimRobot
 
 log = logging.getLogger("gazemimic.robot")
@@ -57,8 +57,9 @@ def open_robot(spec: str, params: RuntimeParams, max_speed_deg_s: float | None =
     if spec == "sim":
         return SimRobot(params.max_yaw_deg)
     if spec.startswith("nao://"):
-        host, port = parse_endpoint(spec, "nao", option="--robot", example="nao://192.168.1.10:9559",
-                                    default_port=DEFAULT_NAO_PORT)
+        host, port = parse_endpoint(
+            spec, "nao", option="--robot", example="nao://192.168.1.10:9559", default_port=DEFAULT_NAO_PORT
+        )
         try:
             return NaoRobot(host, port, params, max_speed_deg_s=max_speed_deg_s)
         except ImportError:
@@ -75,16 +76,35 @@ def open_robot(spec: str, params: RuntimeParams, max_speed_deg_s: float | None =
     raise GazemimicError(f"--robot {spec}: expected sim, nao://HOST:PORT or ros2:[KEY=VALUE,...]")
 
 
-def build_loop(model: Path, perception: str, robot: str, params: RuntimeParams, *, hz: float | None = None,
-               duration_s: float | None = None, top_k: int = 1, log_path: Path | None = None,
-               max_speed_deg_s: float | None = None, bind: str | None = None, status_path: Path | None = None,
-               speed: float = 1.0, stop: threading.Event | None = None, keep_timings: bool = False) -> RobotLoop:
+def build_loop(
+    model: Path,
+    perception: str,
+    robot: str,
+    params: RuntimeParams,
+    *,
+    hz: float | None = None,
+    duration_s: float | None = None,
+    top_k: int = 1,
+    log_path: Path | None = None,
+    max_speed_deg_s: float | None = None,
+    bind: str | None = None,
+    status_path: Path | None = None,
+    speed: float = 1.0,
+    stop: threading.Event | None = None,
+    keep_timings: bool = False,
+) -> RobotLoop:
     card = verified_card(Path(model))  # sha256 checked before onnxruntime sees the file
     sc = card_scenario(card)
     hz = hz or params.hz
     if abs(hz * card.step_s - 1.0) > 1e-6:
-        log.warning("--hz %g differs from the model's %g Hz (step_s %g): the window then spans %.1f s, not %.1f s",
-                    hz, 1 / card.step_s, card.step_s, card.window / hz, card.window * card.step_s)
+        log.warning(
+            "--hz %g differs from the model's %g Hz (step_s %g): the window then spans %.1f s, not %.1f s",
+            hz,
+            1 / card.step_s,
+            card.step_s,
+            card.window / hz,
+            card.window * card.step_s,
+        )
     decider = Decider(Path(model), card, top_k=top_k, top_k_min_ratio=params.top_k_min_ratio)
     source = open_perception(perception, sc, card.feature_names, params, bind)
     if speed != 1.0 and source.name != "replay":
@@ -95,9 +115,21 @@ def build_loop(model: Path, perception: str, robot: str, params: RuntimeParams, 
     except GazemimicError:
         source.close()
         raise
-    return RobotLoop(card, decider, source, target, params, step_s=1.0 / hz, speed=speed, duration_s=duration_s,
-                     max_speed_deg_s=max_speed_deg_s, log_path=log_path, status_path=status_path, stop=stop,
-                     keep_timings=keep_timings)
+    return RobotLoop(
+        card,
+        decider,
+        source,
+        target,
+        params,
+        step_s=1.0 / hz,
+        speed=speed,
+        duration_s=duration_s,
+        max_speed_deg_s=max_speed_deg_s,
+        log_path=log_path,
+        status_path=status_path,
+        stop=stop,
+        keep_timings=keep_timings,
+    )
 
 
 def run_loop(loop: RobotLoop, paced: bool = True) -> LoopSummary:
@@ -153,13 +185,37 @@ def run_robot(opts: RobotOptions) -> int:
         if opts.max_speed_deg_s <= 0:
             raise GazemimicError("--max-speed must be positive")
         params = params.model_copy(update={"max_speed_deg_s": float(opts.max_speed_deg_s)})
-    loop = build_loop(opts.model, opts.perception, opts.robot, params, hz=opts.hz, duration_s=opts.duration_s,
-                      top_k=opts.top_k, log_path=opts.log_path, max_speed_deg_s=opts.max_speed_deg_s, bind=opts.bind,
-                      status_path=opts.status_path, speed=opts.speed)
-    log.info("robot loop: %s -> %s at %g Hz (x%g), model %s", opts.perception, opts.robot, 1 / loop.step_s,
-             loop.speed, opts.model)
+    loop = build_loop(
+        opts.model,
+        opts.perception,
+        opts.robot,
+        params,
+        hz=opts.hz,
+        duration_s=opts.duration_s,
+        top_k=opts.top_k,
+        log_path=opts.log_path,
+        max_speed_deg_s=opts.max_speed_deg_s,
+        bind=opts.bind,
+        status_path=opts.status_path,
+        speed=opts.speed,
+    )
+    log.info(
+        "robot loop: %s -> %s at %g Hz (x%g), model %s",
+        opts.perception,
+        opts.robot,
+        1 / loop.step_s,
+        loop.speed,
+        opts.model,
+    )
     summary = run_loop(loop)
     stats = loop.robot.stats()
-    log.info("robot loop done: %d steps (%d skipped, max %.1f ms late), %d decisions, stopped by %s; robot %s",
-             summary.steps, summary.skipped, summary.max_late_ms, summary.decisions, summary.stopped_by, stats)
+    log.info(
+        "robot loop done: %d steps (%d skipped, max %.1f ms late), %d decisions, stopped by %s; robot %s",
+        summary.steps,
+        summary.skipped,
+        summary.max_late_ms,
+        summary.decisions,
+        summary.stopped_by,
+        stats,
+    )
     return 0

@@ -58,7 +58,9 @@ class CardCheck(BaseModel):
         if any(b <= a for a, b in zip(e, e[1:])):
             raise ValueError("class_edges_deg must increase strictly")
         if len(e) != len(c) + 1:
-            raise ValueError(f"class_edges_deg has {len(e)} entries, class_centres_deg {len(c)}: edges must be one more")
+            raise ValueError(
+                f"class_edges_deg has {len(e)} entries, class_centres_deg {len(c)}: edges must be one more"
+            )
         outside = [k for k, centre in enumerate(c) if not e[k] <= centre <= e[k + 1]]
         if outside:
             raise ValueError(f"class_centres_deg[{outside[0]}] = {c[outside[0]]:g} lies outside its class's edges")
@@ -162,7 +164,11 @@ def sha256_file(path: Path) -> str:
 
 
 def card_path_for(onnx_path: Path) -> Path:
-    return Path(onnx_path).with_name("model.json") if Path(onnx_path).name == "model.onnx" else Path(onnx_path).with_suffix(".json")
+    return (
+        Path(onnx_path).with_name("model.json")
+        if Path(onnx_path).name == "model.onnx"
+        else Path(onnx_path).with_suffix(".json")
+    )
 
 
 def verified_card(onnx_path: Path, card_path: Path | None = None) -> ModelCard:

@@ -11,8 +11,16 @@ from gazemimic.errors import GazemimicError
 MAX_PORT = 65535
 
 
-def parse_endpoint(spec: str, scheme: str, *, example: str, option: str = "", default_port: int | None = None,
-                   default_host: str | None = None, any_port: bool = False) -> tuple[str, int]:
+def parse_endpoint(
+    spec: str,
+    scheme: str,
+    *,
+    example: str,
+    option: str = "",
+    default_port: int | None = None,
+    default_host: str | None = None,
+    any_port: bool = False,
+) -> tuple[str, int]:
     """`scheme://HOST:PORT` -> (HOST, PORT); an IPv6 HOST may be bracketed (`[::1]:5005`, brackets dropped).
 
     `default_port` stands in for a missing `:PORT`, `default_host` for an empty HOST (without them both are
@@ -24,11 +32,11 @@ def parse_endpoint(spec: str, scheme: str, *, example: str, option: str = "", de
     prefix = f"{scheme}://"
     if not spec.startswith(prefix):
         raise GazemimicError(usage)
-    rest = spec[len(prefix):]
+    rest = spec[len(prefix) :]
     port: str | None
     if rest.startswith("[") and "]" in rest:
         close = rest.index("]")
-        host, tail = rest[1:close], rest[close + 1:]
+        host, tail = rest[1:close], rest[close + 1 :]
         if tail and not tail.startswith(":"):
             raise GazemimicError(usage)
         port = tail[1:] if tail else None

@@ -27,12 +27,23 @@ class FeatureBuilder:
         self.is_person = np.array([e.kind == "person" for e in scenario.entities])
         n = len(self.entity_ids)
         self._state = SceneState(
-            scenario=scenario, time_s=np.zeros(1), entity_ids=self.entity_ids, is_person=self.is_person,
-            present=np.zeros((n, 1), dtype=bool), azimuth_deg=np.zeros((n, 1)), distance_m=np.zeros((n, 1)),
-            action=np.zeros((n, 1), dtype=np.int8), talking=np.zeros((n, 1), dtype=bool),
-            pointed_at=np.zeros((n, 1), dtype=bool), moving=np.zeros((n, 1), dtype=bool),
-            stimuli={(e.id, stim): np.zeros(1, dtype=bool) for e in scenario.entities if e.kind == "object"
-                     for stim in e.stimuli},
+            scenario=scenario,
+            time_s=np.zeros(1),
+            entity_ids=self.entity_ids,
+            is_person=self.is_person,
+            present=np.zeros((n, 1), dtype=bool),
+            azimuth_deg=np.zeros((n, 1)),
+            distance_m=np.zeros((n, 1)),
+            action=np.zeros((n, 1), dtype=np.int8),
+            talking=np.zeros((n, 1), dtype=bool),
+            pointed_at=np.zeros((n, 1), dtype=bool),
+            moving=np.zeros((n, 1), dtype=bool),
+            stimuli={
+                (e.id, stim): np.zeros(1, dtype=bool)
+                for e in scenario.entities
+                if e.kind == "object"
+                for stim in e.stimuli
+            },
         )
 
     def state(self, step: EntityStep) -> SceneState:

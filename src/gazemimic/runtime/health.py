@@ -28,8 +28,10 @@ def check(path: str, max_age_s: float = 3.0, require_robot: bool = False) -> tup
         return False, f"last step {age:.1f} s ago (step {status.get('step')})"
     if require_robot and not status.get("robot_connected"):
         return False, f"robot {status.get('robot')} disconnected (loop at step {status.get('step')})"
-    return True, (f"ok: step {status.get('step')}, {age:.2f} s ago, state {status.get('state')}, "
-                  f"robot connected {status.get('robot_connected')}")
+    return True, (
+        f"ok: step {status.get('step')}, {age:.2f} s ago, state {status.get('state')}, "
+        f"robot connected {status.get('robot_connected')}"
+    )
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -136,9 +136,13 @@ def _body(body: Mapping[str, Any]) -> dict | None:
             joints[name] = pos
     if len(joints) < len(JOINTS):
         return {"id": body_id, "tracked": False}
-    return {"id": body_id, "tracked": True, "joints": {name: joints[name] for name in JOINTS},
-            "hand_left_state": hand_state(body.get("hand_left_state", 0)),
-            "hand_right_state": hand_state(body.get("hand_right_state", 0))}
+    return {
+        "id": body_id,
+        "tracked": True,
+        "joints": {name: joints[name] for name in JOINTS},
+        "hand_left_state": hand_state(body.get("hand_left_state", 0)),
+        "hand_right_state": hand_state(body.get("hand_right_state", 0)),
+    }
 
 
 def _depth(body: dict) -> tuple[int, float]:
@@ -149,8 +153,13 @@ def _name(value: Any) -> str:
     return str(value)[:MAX_NAME_CHARS]
 
 
-def frame_to_message(t: float, bodies: list[dict], beam_angle_rad: float | None, beam_confidence: float | None,
-                     objects: Iterable[Mapping[str, Any]] = ()) -> dict:
+def frame_to_message(
+    t: float,
+    bodies: list[dict],
+    beam_angle_rad: float | None,
+    beam_confidence: float | None,
+    objects: Iterable[Mapping[str, Any]] = (),
+) -> dict:
     """One Kinect reading -> a schema-v1 message (see the module docstring for every convention).
 
     `bodies`: dicts with `id` (TrackingId), `tracked`, `joints` ({name or JointType value: (x, y, z) in
@@ -199,6 +208,7 @@ def _install_shims() -> None:
 
     try:
         import numpy.distutils.system_info  # noqa: F401
+
         return
     except ImportError:
         pass
@@ -226,8 +236,10 @@ def _import_pykinect():
     try:
         from pykinect2 import PyKinectV2
     except AssertionError as exc:
-        raise GazemimicError(f"pykinect2 failed its struct-size check ({exc}): the PyPI release 0.1.0 does not import on "
-                             "64-bit Python; install pykinect2 from its GitHub repository (docs/kinect_bridge.md)") from None
+        raise GazemimicError(
+            f"pykinect2 failed its struct-size check ({exc}): the PyPI release 0.1.0 does not import on "
+            "64-bit Python; install pykinect2 from its GitHub repository (docs/kinect_bridge.md)"
+        ) from None
     except OSError as exc:
         raise GazemimicError(f"Kinect20.dll not loadable ({exc}): install the Kinect for Windows SDK 2.0") from None
     except ImportError as exc:
@@ -254,8 +266,10 @@ class KinectSource:
         sensor = ctypes.POINTER(k.IKinectSensor)()
         hr = ctypes.windll.kinect20.GetDefaultKinectSensor(ctypes.byref(sensor))
         if hr != 0 or not sensor:
-            raise GazemimicError(f"no Kinect sensor (GetDefaultKinectSensor returned {hr:#x}): is the Kinect v2 "
-                                 "plugged in (USB 3) and does the SDK's Kinect Configuration Verifier pass?")
+            raise GazemimicError(
+                f"no Kinect sensor (GetDefaultKinectSensor returned {hr:#x}): is the Kinect v2 "
+                "plugged in (USB 3) and does the SDK's Kinect Configuration Verifier pass?"
+            )
         sensor.Open()
         self._sensor = sensor
         source = sensor.BodyFrameSource
@@ -266,7 +280,7 @@ class KinectSource:
             audio = sensor.AudioSource
             self._audio_reader = audio.OpenReader()  # an open reader keeps the audio pipeline (and the beam) running
             self._beam = audio.AudioBeams.OpenAudioBeam(0)
-        except Exception as exc:  # comtypes.COMError and friends: run without audio rather than not at all
+        except Exception as exc:  # noqa: BLE001 - comtypes.COMError and friends: run on without audio
             log.warning("no Kinect audio beam (%s): sending audio null", exc)
         self._bodies: list[dict] = []
         self._bodies_at = float("-inf")
@@ -276,7 +290,7 @@ class KinectSource:
         k, ctypes = self._k, self._ctypes
         try:
             frame = self._body_reader.AcquireLatestFrame()
-        except Exception:  # COMError E_PENDING: no body frame since the last call
+        except Exception:  # noqa: BLE001 - COMError E_PENDING: no body frame since the last call
             return None
         if not frame:
             return None
@@ -294,8 +308,15 @@ class KinectSource:
                 j = joints[jt]
                 tracked = j.TrackingState != TRACKING_STATE_NOT_TRACKED
                 points[name] = (j.Position.x, j.Position.y, j.Position.z) if tracked else (math.nan,) * 3
-            bodies.append({"id": int(body.TrackingId), "tracked": True, "joints": points,
-                           "hand_left_state": int(body.HandLeftState), "hand_right_state": int(body.HandRightState)})
+            bodies.append(
+                {
+                    "id": int(body.TrackingId),
+                    "tracked": True,
+                    "joints": points,
+                    "hand_left_state": int(body.HandLeftState),
+                    "hand_right_state": int(body.HandRightState),
+                }
+            )
         return bodies
 
     def read(self) -> dict:
@@ -309,15 +330,20 @@ class KinectSource:
         if self._beam is not None:
             try:
                 angle, confidence = float(self._beam.BeamAngle), float(self._beam.BeamAngleConfidence)
-            except Exception:
+            except Exception:  # noqa: BLE001 - COMError: no beam reading this time
                 angle = confidence = None
-        return {"t": now - self._start, "bodies": self._bodies, "beam_angle_rad": angle,
-                "beam_confidence": confidence, "objects": []}
+        return {
+            "t": now - self._start,
+            "bodies": self._bodies,
+            "beam_angle_rad": angle,
+            "beam_confidence": confidence,
+            "objects": [],
+        }
 
     def close(self) -> None:
         try:
             self._sensor.Close()
-        except Exception:
+        except Exception:  # noqa: BLE001 - closing a sensor that is already gone
             pass
 
 

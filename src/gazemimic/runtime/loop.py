@@ -59,22 +59,27 @@ class Decider:
         inputs = {i.name: i for i in self.session.get_inputs()}
         outputs = [o.name for o in self.session.get_outputs()]
         if card.input_name not in inputs or card.output_name not in outputs:
-            raise GazemimicError(f"{onnx_path}: expected input '{card.input_name}' and output '{card.output_name}', "
-                                 f"the model has {list(inputs)} -> {outputs}")
+            raise GazemimicError(
+                f"{onnx_path}: expected input '{card.input_name}' and output '{card.output_name}', "
+                f"the model has {list(inputs)} -> {outputs}"
+            )
         # the pointer's second output: what it attends to (entities, then "ahead"); "" for the others
         self.attention_name = card.attention_output or None
         self.attention_names = list(card.attention_names)
         if self.attention_name is not None:
             if self.attention_name not in outputs:
-                raise GazemimicError(f"{onnx_path}: its card names the attention output '{self.attention_name}', "
-                                     f"the model has {outputs}")
+                raise GazemimicError(
+                    f"{onnx_path}: its card names the attention output '{self.attention_name}', the model has {outputs}"
+                )
             if not self.attention_names:
                 raise GazemimicError(f"{onnx_path}: its card names an attention output but no attention_names")
         self._outputs = [card.output_name] + ([self.attention_name] if self.attention_name else [])
         shape = inputs[card.input_name].shape
         fixed_ok = lambda dim, want: not isinstance(dim, int) or dim == want  # noqa: E731 - symbolic dims pass
         if len(shape) != 3 or not fixed_ok(shape[1], card.window) or not fixed_ok(shape[2], len(card.feature_names)):
-            raise GazemimicError(f"{onnx_path}: input shape {shape}, the card says (batch, {card.window}, {len(card.feature_names)})")
+            raise GazemimicError(
+                f"{onnx_path}: input shape {shape}, the card says (batch, {card.window}, {len(card.feature_names)})"
+            )
         self.input_name, self.output_name = card.input_name, card.output_name
         self.centres = np.asarray(card.class_centres_deg, dtype=np.float64)
         if top_k < 1:
@@ -85,10 +90,14 @@ class Decider:
         for _ in range(3):  # onnxruntime allocates on its first runs: not in the first real decision
             out, att = self.infer(warm)
         if out.shape != (len(self.centres),):
-            raise GazemimicError(f"{onnx_path}: {out.shape[0]} outputs per window, the card has {len(self.centres)} classes")
+            raise GazemimicError(
+                f"{onnx_path}: {out.shape[0]} outputs per window, the card has {len(self.centres)} classes"
+            )
         if att is not None and att.shape != (len(self.attention_names),):
-            raise GazemimicError(f"{onnx_path}: attention of shape {att.shape} per window, its card names "
-                                 f"{len(self.attention_names)} entities (attention_names)")
+            raise GazemimicError(
+                f"{onnx_path}: attention of shape {att.shape} per window, its card names "
+                f"{len(self.attention_names)} entities (attention_names)"
+            )
 
     @property
     def has_attention(self) -> bool:
@@ -169,10 +178,23 @@ def _r(x: float | None, nd: int = 4):
 
 
 class RobotLoop:
-    def __init__(self, card: ModelCard, decider: Decider, perception, robot, params: RuntimeParams | None = None, *,
-                 step_s: float | None = None, speed: float = 1.0, duration_s: float | None = None,
-                 max_speed_deg_s: float | None = None, log_path: Path | None = None, status_path: Path | None = None,
-                 stop: threading.Event | None = None, keep_timings: bool = False):
+    def __init__(
+        self,
+        card: ModelCard,
+        decider: Decider,
+        perception,
+        robot,
+        params: RuntimeParams | None = None,
+        *,
+        step_s: float | None = None,
+        speed: float = 1.0,
+        duration_s: float | None = None,
+        max_speed_deg_s: float | None = None,
+        log_path: Path | None = None,
+        status_path: Path | None = None,
+        stop: threading.Event | None = None,
+        keep_timings: bool = False,
+    ):
         self.card = card
         self.p = params or RuntimeParams()
         self.decider = decider
@@ -183,8 +205,12 @@ class RobotLoop:
             raise GazemimicError("--speed must be positive")
         self.speed = float(speed)
         self.duration_s = duration_s
-        self.smoother = HeadSmoother(max_speed_deg_s or self.p.max_speed_deg_s, self.p.max_yaw_deg,
-                                     min_move_s=self.p.min_move_s, deadband_deg=self.p.deadband_deg)
+        self.smoother = HeadSmoother(
+            max_speed_deg_s or self.p.max_speed_deg_s,
+            self.p.max_yaw_deg,
+            min_move_s=self.p.min_move_s,
+            deadband_deg=self.p.deadband_deg,
+        )
         self.ring = RingBuffer(card.window, len(card.feature_names))
         self.log_path = Path(log_path) if log_path else None
         self.status = StatusWriter(status_path)
@@ -246,17 +272,27 @@ class RobotLoop:
             self.timings.append((late_s, decision_s, t3 - t2))
         if out is not None:
             rec = {
-                "step": k, "t": round(t, 3), "wall": round(time.time(), 4), "late_ms": round(late_s * 1e3, 3),
+                "step": k,
+                "t": round(t, 3),
+                "wall": round(time.time(), 4),
+                "late_ms": round(late_s * 1e3, 3),
                 "state": state,
                 "features": [round(float(v), 4) for v in feats] if feats is not None else None,
                 "proba": [round(float(v), 5) for v in proba] if proba is not None else None,
-                "class": cls, "target_deg": round(self._target, 3), "yaw_deg": round(yaw, 4),
+                "class": cls,
+                "target_deg": round(self._target, 3),
+                "yaw_deg": round(yaw, 4),
                 "head_yaw_rad": round(viewer_to_robot_rad(yaw), 6),
-                "perception_age_s": _r(age, 3), "robot_connected": bool(getattr(self.robot, "connected", True)),
+                "perception_age_s": _r(age, 3),
+                "robot_connected": bool(getattr(self.robot, "connected", True)),
                 "skipped": self.summary.skipped,
-                "latency_ms": {"perception": round((t1 - t0) * 1e3, 4), "features": round((t2 - t1) * 1e3, 4),
-                               "onnx": round((t3 - t2) * 1e3, 4) if proba is not None else None,
-                               "command": round((t4 - t3) * 1e3, 4), "decision": round(decision_s * 1e3, 4)},
+                "latency_ms": {
+                    "perception": round((t1 - t0) * 1e3, 4),
+                    "features": round((t2 - t1) * 1e3, 4),
+                    "onnx": round((t3 - t2) * 1e3, 4) if proba is not None else None,
+                    "command": round((t4 - t3) * 1e3, 4),
+                    "decision": round(decision_s * 1e3, 4),
+                },
             }
             if self.decider.has_attention:  # the pointer: what it attends to (null before a decision)
                 name, p_att = self.decider.attended(attention) if proba is not None else (None, None)
@@ -270,10 +306,19 @@ class RobotLoop:
         stats = {}
         if hasattr(self.perception, "stats"):
             stats = self.perception.stats()
-        return {"pid": os.getpid(), "step": k, "t": round(t, 3), "wall_time": time.time(), "state": state,
-                "stopped": stopped, "skipped": self.summary.skipped, "perception_age_s": _r(age, 3),
-                "robot": self.robot.name, "robot_connected": bool(getattr(self.robot, "connected", True)),
-                "perception": stats}
+        return {
+            "pid": os.getpid(),
+            "step": k,
+            "t": round(t, 3),
+            "wall_time": time.time(),
+            "state": state,
+            "stopped": stopped,
+            "skipped": self.summary.skipped,
+            "perception_age_s": _r(age, 3),
+            "robot": self.robot.name,
+            "robot_connected": bool(getattr(self.robot, "connected", True)),
+            "perception": stats,
+        }
 
     # --- the clock ---
 

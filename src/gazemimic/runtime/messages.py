@@ -19,7 +19,16 @@ SCHEMA_VERSION = 1
 # more and the listener drops more.
 MAX_MESSAGE_BYTES = 65_000
 MAX_BODIES = 6
-JOINTS = ("head", "spine_base", "shoulder_left", "shoulder_right", "elbow_left", "elbow_right", "hand_left", "hand_right")
+JOINTS = (
+    "head",
+    "spine_base",
+    "shoulder_left",
+    "shoulder_right",
+    "elbow_left",
+    "elbow_right",
+    "hand_left",
+    "hand_right",
+)
 HAND_STATES = ("open", "closed", "lasso", "unknown", "not_tracked")
 MAX_OBJECT_EVENTS = 32
 MAX_NAME_CHARS = 64
@@ -163,4 +172,3 @@ def parse_message(data: bytes) -> KinectFrame:
             raise MessageError(f"objects[{i}]: an object expected")
         objects.append((_name(ev.get("object"), f"objects[{i}].object"), _name(ev.get("event"), f"objects[{i}].event")))
     return KinectFrame(t, bodies, audio, tuple(objects))
-

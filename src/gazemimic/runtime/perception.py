@@ -57,7 +57,9 @@ class ReplaySource:
     def __init__(self, scenario: Scenario | str | Path, feature_names: list[str] | None = None):
         self.sc = scenario if isinstance(scenario, Scenario) else load_scenario(Path(scenario))
         if feature_names is not None:
-            _check_features(self.sc, feature_names, f"replay:{scenario if not isinstance(scenario, Scenario) else self.sc.name}")
+            _check_features(
+                self.sc, feature_names, f"replay:{scenario if not isinstance(scenario, Scenario) else self.sc.name}"
+            )
         self.state = scene_state(self.sc)
         self.matrix = feature_matrix(self.state)
         self.step_s = self.sc.step_s
@@ -108,8 +110,15 @@ class UdpSource(RulesFedSource):
     name = "udp"
     finished = False
 
-    def __init__(self, host: str, port: int, scenario: Scenario, params: RuntimeParams | None = None,
-                 *, max_bytes: int = MAX_MESSAGE_BYTES):
+    def __init__(
+        self,
+        host: str,
+        port: int,
+        scenario: Scenario,
+        params: RuntimeParams | None = None,
+        *,
+        max_bytes: int = MAX_MESSAGE_BYTES,
+    ):
         self.p = params or RuntimeParams()
         self.rules = RulesEngine(scenario, self.p)
         self.builder = FeatureBuilder(scenario)
@@ -145,8 +154,12 @@ class UdpSource(RulesFedSource):
         self._last_reason = reason
         now = time.monotonic()
         if now - self._last_log >= INVALID_LOG_INTERVAL_S:
-            log.warning("dropped %d invalid Kinect message(s) (%d in all); last: %s",
-                        self._invalid_since_log, self.invalid, reason)
+            log.warning(
+                "dropped %d invalid Kinect message(s) (%d in all); last: %s",
+                self._invalid_since_log,
+                self.invalid,
+                reason,
+            )
             self._last_log, self._invalid_since_log = now, 0
 
     def poll(self, t: float) -> None:
@@ -199,14 +212,24 @@ class UdpSource(RulesFedSource):
         self._stale_since_log += n
         now = time.monotonic()
         if now - self._last_stale_log >= INVALID_LOG_INTERVAL_S:
-            log.warning("skipped %d stale Kinect message(s) (%d in all): more were queued in one step than "
-                        "runtime.udp_max_per_step (%d) or %.0f ms allow; acting on the newest",
-                        self._stale_since_log, self.stale, self.p.udp_max_per_step, DRAIN_BUDGET_S * 1e3)
+            log.warning(
+                "skipped %d stale Kinect message(s) (%d in all): more were queued in one step than "
+                "runtime.udp_max_per_step (%d) or %.0f ms allow; acting on the newest",
+                self._stale_since_log,
+                self.stale,
+                self.p.udp_max_per_step,
+                DRAIN_BUDGET_S * 1e3,
+            )
             self._last_stale_log, self._stale_since_log = now, 0
 
     def stats(self) -> dict:
-        return {"valid": self.valid, "invalid": self.invalid, "stale": self.stale, "reasons": dict(self.reasons),
-                **{f"rules_{k}": v for k, v in self.rules.counts.items()}}
+        return {
+            "valid": self.valid,
+            "invalid": self.invalid,
+            "stale": self.stale,
+            "reasons": dict(self.reasons),
+            **{f"rules_{k}": v for k, v in self.rules.counts.items()},
+        }
 
     def close(self) -> None:
         self.sock.close()
@@ -214,22 +237,26 @@ class UdpSource(RulesFedSource):
 
 def listen_address(spec: str, bind: str | None) -> tuple[str, int]:
     """(address, port) the listener of `--perception udp://HOST:PORT` binds: loopback unless `bind`."""
-    host, port = parse_endpoint(spec, "udp", option="--perception", example="udp://127.0.0.1:5005",
-                                default_host="127.0.0.1", any_port=True)
+    host, port = parse_endpoint(
+        spec, "udp", option="--perception", example="udp://127.0.0.1:5005", default_host="127.0.0.1", any_port=True
+    )
     if bind:
         return bind, port
     if host not in LOOPBACK:
-        raise GazemimicError(f"--perception {spec}: the listener binds loopback only unless --bind names the "
-                             f"address to listen on (e.g. --bind {host} or --bind 0.0.0.0)")
+        raise GazemimicError(
+            f"--perception {spec}: the listener binds loopback only unless --bind names the "
+            f"address to listen on (e.g. --bind {host} or --bind 0.0.0.0)"
+        )
     return host if host in ("::1",) else "127.0.0.1", port
 
 
-def open_perception(spec: str, scenario: Scenario, feature_names: list[str], params: RuntimeParams,
-                    bind: str | None = None):
+def open_perception(
+    spec: str, scenario: Scenario, feature_names: list[str], params: RuntimeParams, bind: str | None = None
+):
     if spec in ("replay", "replay:"):
         return ReplaySource(scenario, feature_names)
     if spec.startswith("replay:"):
-        return ReplaySource(spec[len("replay:"):], feature_names)
+        return ReplaySource(spec[len("replay:") :], feature_names)
     if spec.startswith("udp://"):
         host, port = listen_address(spec, bind)
         return UdpSource(host, port, scenario, params)
@@ -240,6 +267,10 @@ def open_perception(spec: str, scenario: Scenario, feature_names: list[str], par
         try:  # the ros2 extra (cyclonedds): imported for a ros2: spec only
             from gazemimic.runtime.ros2.source import Ros2Source
         except ImportError as exc:
-            raise GazemimicError(f"--perception ros2: needs Cyclone DDS ({exc}): pip install 'gazemimic[ros2]'") from None
+            raise GazemimicError(
+                f"--perception ros2: needs Cyclone DDS ({exc}): pip install 'gazemimic[ros2]'"
+            ) from None
         return Ros2Source(options, scenario, params)
-    raise GazemimicError(f"--perception {spec}: expected replay:, replay:SCENARIO.yaml, udp://HOST:PORT or ros2:[KEY=VALUE,...]")
+    raise GazemimicError(
+        f"--perception {spec}: expected replay:, replay:SCENARIO.yaml, udp://HOST:PORT or ros2:[KEY=VALUE,...]"
+    )

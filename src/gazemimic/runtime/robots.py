@@ -70,7 +70,9 @@ class SimRobot:
 class NaoRobot:
     name = "nao"
 
-    def __init__(self, host: str, port: int, params: RuntimeParams | None = None, *, max_speed_deg_s: float | None = None):
+    def __init__(
+        self, host: str, port: int, params: RuntimeParams | None = None, *, max_speed_deg_s: float | None = None
+    ):
         import qi  # the runtime extra; imported here so that `sim` runs without libqi
 
         qi.logging.setLevel(qi.logging.ERROR)  # libqi's own info/warning chatter (ours goes through `logging`)
@@ -119,8 +121,13 @@ class NaoRobot:
         return yaw
 
     def stats(self) -> dict:
-        return {"sent": self.sent, "connections": self.connections, "stale": self.stale,
-                "connected": self.connected, "last_error": self.last_error}
+        return {
+            "sent": self.sent,
+            "connections": self.connections,
+            "stale": self.stale,
+            "connected": self.connected,
+            "last_error": self.last_error,
+        }
 
     # --- the worker ---
 
@@ -192,8 +199,12 @@ class NaoRobot:
             self._mail = None
         self.connections += 1
         self.connected = True
-        log.info("connected to NAO at %s (autonomous life was %s); head yaw %.1f deg",
-                 self.url, self._saved.get("life", "n/a"), math.degrees(yaw))
+        log.info(
+            "connected to NAO at %s (autonomous life was %s); head yaw %.1f deg",
+            self.url,
+            self._saved.get("life", "n/a"),
+            math.degrees(yaw),
+        )
 
     def _drop(self, reason: str) -> None:
         if self.connected:
@@ -220,8 +231,13 @@ class NaoRobot:
                     self._drop(str(exc))
                     failures += 1
                     if failures == 1 or failures % 10 == 0:
-                        log.warning("NAO at %s: %s (attempt %d; retrying every <= %.1f s)",
-                                    self.url, exc, failures, self.p.reconnect_max_s)
+                        log.warning(
+                            "NAO at %s: %s (attempt %d; retrying every <= %.1f s)",
+                            self.url,
+                            exc,
+                            failures,
+                            self.p.reconnect_max_s,
+                        )
                     self._stop.wait(backoff)
                     backoff = min(backoff * 2, self.p.reconnect_max_s)
                 continue

@@ -189,11 +189,19 @@ class RulesEngine:
             if e.kind == "person" and e.id not in self.person_slots:
                 self.person_slots.append(e.id)
         self.objects = [e for e in scenario.entities if e.kind == "object"]
-        self.object_xz = {e.id: (e.distance_m * math.sin(math.radians(e.azimuth_deg)),
-                                 e.distance_m * math.cos(math.radians(e.azimuth_deg))) for e in self.objects}
+        self.object_xz = {
+            e.id: (
+                e.distance_m * math.sin(math.radians(e.azimuth_deg)),
+                e.distance_m * math.cos(math.radians(e.azimuth_deg)),
+            )
+            for e in self.objects
+        }
         # the first stimulus with a sound of each object that has one
-        self.sound_stimulus = {e.id: next(s for s, mods in e.stimuli.items() if "sound" in mods)
-                               for e in self.objects if any("sound" in m for m in e.stimuli.values())}
+        self.sound_stimulus = {
+            e.id: next(s for s, mods in e.stimuli.items() if "sound" in mods)
+            for e in self.objects
+            if any("sound" in m for m in e.stimuli.values())
+        }
         self.stimulus_keys = [(e.id, s) for e in self.objects for s in e.stimuli]
         self._stimulus_set = set(self.stimulus_keys)
         self.counts = {"frames": 0, "out_of_order": 0, "resets": 0, "unknown_object_events": 0}
@@ -248,8 +256,9 @@ class RulesEngine:
                 while dq and dq[0][0] < t - horizon:
                     dq.popleft()
 
-        self._slots = assign_slots(self._slots, {i: tr.az for i, tr in self._tracks.items()},
-                                   len(self.person_slots), p.slot_hysteresis_deg)
+        self._slots = assign_slots(
+            self._slots, {i: tr.az for i, tr in self._tracks.items()}, len(self.person_slots), p.slot_hysteresis_deg
+        )
 
         if frame.audio is not None and frame.audio.confidence >= p.speaking_confidence:
             self._hear(math.degrees(frame.audio.beam_angle_rad), t)
@@ -332,8 +341,11 @@ class RulesEngine:
 
     def _classify(self, t: float) -> None:
         p = self.p
-        spoke_recently = {i for i, tr in self._tracks.items()
-                          if i in self._slots and tr.last_spoke is not None and t - tr.last_spoke <= p.conversation_window_s}
+        spoke_recently = {
+            i
+            for i, tr in self._tracks.items()
+            if i in self._slots and tr.last_spoke is not None and t - tr.last_spoke <= p.conversation_window_s
+        }
         self._pointed = set()
         self._actions = {}
         for body, tr in self._tracks.items():
@@ -359,8 +371,10 @@ class RulesEngine:
                 "entering": abs(tr.first_az) >= p.entering_edge_deg and t - tr.first_t <= p.entering_s,
                 "walking": moving,
                 "conversation": body in spoke_recently and len(spoke_recently) >= 2,
-                "arms_crossed": (_norm(_sub(j["hand_left"], j["elbow_right"])) < ARMS_CROSSED_REACH_M
-                                 and _norm(_sub(j["hand_right"], j["elbow_left"])) < ARMS_CROSSED_REACH_M),
+                "arms_crossed": (
+                    _norm(_sub(j["hand_left"], j["elbow_right"])) < ARMS_CROSSED_REACH_M
+                    and _norm(_sub(j["hand_right"], j["elbow_left"])) < ARMS_CROSSED_REACH_M
+                ),
             }
             code = next((ACTION_CODES[name] for name in ACTION_PRIORITY if flags[name]), ACTION_CODES["idle"])
             talking = tr.last_spoke is not None and t - tr.last_spoke <= p.speaking_hold_s

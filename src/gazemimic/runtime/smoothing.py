@@ -31,8 +31,15 @@ def clamp(value: float, limit: float) -> float:
 
 
 class HeadSmoother:
-    def __init__(self, max_speed_deg_s: float, max_yaw_deg: float = NAO_HEAD_YAW_LIMIT_DEG, *,
-                 min_move_s: float = 0.3, deadband_deg: float = 2.0, yaw_deg: float = 0.0):
+    def __init__(
+        self,
+        max_speed_deg_s: float,
+        max_yaw_deg: float = NAO_HEAD_YAW_LIMIT_DEG,
+        *,
+        min_move_s: float = 0.3,
+        deadband_deg: float = 2.0,
+        yaw_deg: float = 0.0,
+    ):
         if max_speed_deg_s <= 0:
             raise ValueError("max_speed_deg_s must be positive")
         self.max_speed = float(max_speed_deg_s)

@@ -73,7 +73,12 @@ def make_pool(
         sources = np.repeat(np.flatnonzero(idx.label == c), per_source)
         parts.append((sources, _nonzero_shifts(rng, len(sources), max_shift)))
     if not parts:
-        return AugmentedPool(np.zeros((0, window, scene.shape[1]), np.float32), np.zeros(0, np.int64), np.array([], dtype=object), np.zeros(0, np.int64))
+        return AugmentedPool(
+            np.zeros((0, window, scene.shape[1]), np.float32),
+            np.zeros(0, np.int64),
+            np.array([], dtype=object),
+            np.zeros(0, np.int64),
+        )
     sources = np.concatenate([p[0] for p in parts])
     shifts = np.concatenate([p[1] for p in parts])
     # a shifted window must still lie inside the scenario
@@ -141,8 +146,16 @@ def run_augment(scenario_path: Path, frames_path: Path, output: Path, params) ->
     frames = pd.read_parquet(frames_path, columns=["participant", "step", "label"])
     idx = frames_window_index(frames, win.length, win.stride)
     scene = feature_matrix(scene_state(sc))
-    pool = make_pool(scene, idx, spec.n_classes, window=win.length, max_shift=aug.max_shift,
-                     noise_std=aug.noise_std, pool_factor=aug.pool_factor, seed=aug.seed)
+    pool = make_pool(
+        scene,
+        idx,
+        spec.n_classes,
+        window=win.length,
+        max_shift=aug.max_shift,
+        noise_std=aug.noise_std,
+        pool_factor=aug.pool_factor,
+        seed=aug.seed,
+    )
     before = np.bincount(idx.label, minlength=spec.n_classes)
     picked = balance(idx.label, pool.label, spec.n_classes, aug.seed)
     after = before + np.bincount(pool.label[picked], minlength=spec.n_classes)
@@ -159,9 +172,17 @@ def run_augment(scenario_path: Path, frames_path: Path, output: Path, params) ->
         "absent_classes": [int(c) for c in np.flatnonzero(before == 0)],
     }
     (output / "augment_counts.json").write_text(json.dumps(counts, indent=2) + "\n")
-    _plot_counts(output / "augment_classes.png", before, after, f"{sc.name}: class counts before and after augmentation")
-    log.info("%s: %d original windows, %d augmented in the pool; class counts %s -> %s",
-             sc.name, len(idx.label), len(pool.label), before.tolist(), after.tolist())
+    _plot_counts(
+        output / "augment_classes.png", before, after, f"{sc.name}: class counts before and after augmentation"
+    )
+    log.info(
+        "%s: %d original windows, %d augmented in the pool; class counts %s -> %s",
+        sc.name,
+        len(idx.label),
+        len(pool.label),
+        before.tolist(),
+        after.tolist(),
+    )
     if counts["absent_classes"]:
         log.warning("%s: classes %s have no windows and cannot be augmented", sc.name, counts["absent_classes"])
     return counts

@@ -1,4 +1,4 @@
-"""Fold data for Lightning: arrays in memory, a scaler (models/checkpoint.py) fitted on the fold's training part only."""
+"""Fold data for Lightning: arrays in memory, a scaler (models/checkpoint.py) fitted on the fold's training part."""
 
 from __future__ import annotations
 
@@ -25,8 +25,9 @@ class FoldArrays:
 
 
 class FoldDataModule(L.LightningDataModule):
-    def __init__(self, arrays: FoldArrays, *, batch_size: int, seed: int, scale: bool = True,
-                 scaler: Scaler | None = None) -> None:
+    def __init__(
+        self, arrays: FoldArrays, *, batch_size: int, seed: int, scale: bool = True, scaler: Scaler | None = None
+    ) -> None:
         """`scaler` given: used as it is instead of one fitted here (only the paper-leaky variant does,
         with one fitted on every window)."""
         super().__init__()

@@ -18,8 +18,17 @@ from gazemimic.models import build_model
 class GazeClassifier(L.LightningModule):
     """Cross-entropy on logits, plus the Keras-style L1/L2 kernel penalty where the network has one."""
 
-    def __init__(self, model: str, n_classes: int, *, lr: float = 1e-3, window: int = 30, n_features: int = 24,
-                 layout: dict | None = None, hidden: int = 16) -> None:
+    def __init__(
+        self,
+        model: str,
+        n_classes: int,
+        *,
+        lr: float = 1e-3,
+        window: int = 30,
+        n_features: int = 24,
+        layout: dict | None = None,
+        hidden: int = 16,
+    ) -> None:
         super().__init__()
         self.save_hyperparameters()
         self.net = build_model(model, n_classes, n_features=n_features, window=window, layout=layout, hidden=hidden)

@@ -111,7 +111,9 @@ def final_split(
         order = _shuffled_participants(participant, seed)
         n_val = _val_count(val_fraction, len(order))
         if n_val >= len(order):
-            raise GazemimicError(f"the participant protocol needs at least 2 participants for a final fit, got {len(order)}")
+            raise GazemimicError(
+                f"the participant protocol needs at least 2 participants for a final fit, got {len(order)}"
+            )
         in_val = np.isin(participant, order[:n_val])
         return _fold(-1, everything[~in_val], everything[in_val], _EMPTY, final=True)
     val = _stratified_sample(everything, label[everything], val_fraction, np.random.default_rng([seed, 0]))
@@ -215,7 +217,9 @@ def _time_block_folds(
         val_block = _val_block(test_block, lo, hi, length, window, k)
         in_test = _in_interval(end_step, *test_block)
         in_val = _in_interval(end_step, *val_block)
-        purged = _in_interval(end_step, *_purge_zone(test_block, window)) | _in_interval(end_step, *_purge_zone(val_block, window))
+        purged = _in_interval(end_step, *_purge_zone(test_block, window)) | _in_interval(
+            end_step, *_purge_zone(val_block, window)
+        )
         folds.append(_fold(f, everything[~in_test & ~in_val & ~purged], everything[in_val], everything[in_test]))
     return folds
 
@@ -250,7 +254,10 @@ def _timeline(end_step: np.ndarray, window: int, n_steps: int | None) -> tuple[i
         return int(end_step.min()), int(end_step.max()) + 1
     lo, hi = window - 1, int(n_steps)
     if end_step.min() < lo or end_step.max() >= hi:
-        raise GazemimicError(f"window end steps {end_step.min()}..{end_step.max()} fall outside {lo}..{hi - 1} (n_steps={n_steps}, window={window})")
+        raise GazemimicError(
+            f"window end steps {end_step.min()}..{end_step.max()} fall outside {lo}..{hi - 1} (n_steps={n_steps}, "
+            f"window={window})"
+        )
     return lo, hi
 
 
@@ -285,7 +292,7 @@ def _participant_folds(participant: np.ndarray, k: int, seed: int, val_fraction:
     for f in range(k):
         # the training participants in shuffled order, starting right after the test group, so the
         # validation people are the next group's first (the seed's shuffle decides, no second draw)
-        rest = np.concatenate(groups[f + 1:] + groups[:f])
+        rest = np.concatenate(groups[f + 1 :] + groups[:f])
         n_val = min(_val_count(val_fraction, len(rest)), len(rest) - 1)
         in_test = np.isin(participant, groups[f])
         in_val = np.isin(participant, rest[:n_val])
@@ -330,7 +337,9 @@ def _stratified_fold_ids(label: np.ndarray, k: int, rng: np.random.Generator) ->
     return fold_of
 
 
-def _stratified_sample(indices: np.ndarray, labels: np.ndarray, fraction: float, rng: np.random.Generator) -> np.ndarray:
+def _stratified_sample(
+    indices: np.ndarray, labels: np.ndarray, fraction: float, rng: np.random.Generator
+) -> np.ndarray:
     """Sorted sample of about `fraction` of `indices`, per class rounded, at least one and never all.
 
     Own code rather than train_test_split(stratify=...), which refuses classes with a single member.
@@ -353,13 +362,28 @@ _EMPTY = np.zeros(0, dtype=np.int64)
 
 
 def _check(
-    protocol: str, participant: np.ndarray, end_step: np.ndarray, label: np.ndarray, seed: int, window: int, val_fraction: float
+    protocol: str,
+    participant: np.ndarray,
+    end_step: np.ndarray,
+    label: np.ndarray,
+    seed: int,
+    window: int,
+    val_fraction: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if protocol not in PROTOCOLS:
         raise GazemimicError(f"unknown split protocol {protocol!r}; expected one of {', '.join(PROTOCOLS)}")
-    participant, end_step, label = np.asarray(participant), np.asarray(end_step, dtype=np.int64), np.asarray(label, dtype=np.int64)
-    if not (participant.ndim == end_step.ndim == label.ndim == 1) or not (len(participant) == len(end_step) == len(label)):
-        raise ValueError(f"participant, end_step and label must be 1-D of one length, got shapes {participant.shape}, {end_step.shape}, {label.shape}")
+    participant, end_step, label = (
+        np.asarray(participant),
+        np.asarray(end_step, dtype=np.int64),
+        np.asarray(label, dtype=np.int64),
+    )
+    if not (participant.ndim == end_step.ndim == label.ndim == 1) or not (
+        len(participant) == len(end_step) == len(label)
+    ):
+        raise ValueError(
+            f"participant, end_step and label must be 1-D of one length, got shapes {participant.shape}, "
+            f"{end_step.shape}, {label.shape}"
+        )
     if len(end_step) == 0:
         raise GazemimicError("no windows to split")
     if window < 1:
@@ -377,5 +401,7 @@ def _fold(index: int, train: np.ndarray, val: np.ndarray, test: np.ndarray, *, f
     for name, part in parts.items():
         if len(part) == 0 and not (final and name == "test"):
             what = "the final split" if final else f"fold {index}"
-            raise GazemimicError(f"{what} has no {name} windows: too few windows for these split settings (k, window, val_fraction)")
+            raise GazemimicError(
+                f"{what} has no {name} windows: too few windows for these split settings (k, window, val_fraction)"
+            )
     return Fold(index, *(np.sort(np.asarray(p, dtype=np.int64)) for p in parts.values()))

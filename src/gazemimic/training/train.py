@@ -80,12 +80,27 @@ def load_training_data(scenario, frames_path: Path, augmented_path: Path, params
     try:
         source = np.array([position[k] for k in pool.source_key], dtype=np.int64)
     except KeyError as exc:
-        raise GazemimicError(f"{augmented_path}: augmented window from {exc.args[0]}, which is not an original window "
-                             "of these frames (stale augment output: run dvc repro augment)") from None
+        raise GazemimicError(
+            f"{augmented_path}: augmented window from {exc.args[0]}, which is not an original window "
+            "of these frames (stale augment output: run dvc repro augment)"
+        ) from None
     dense = frames_window_index(frames, win.length, 1)
-    return TrainingData(window_features(scene, idx.end_step, win.length), idx.label, idx.participant, idx.end_step,
-                        pool.X, pool.label, source, idx.end_step[source] + pool.shift, situation_changes(scenario),
-                        scenario.n_steps, scene, dense.participant, dense.end_step, dense.label)
+    return TrainingData(
+        window_features(scene, idx.end_step, win.length),
+        idx.label,
+        idx.participant,
+        idx.end_step,
+        pool.X,
+        pool.label,
+        source,
+        idx.end_step[source] + pool.shift,
+        situation_changes(scenario),
+        scenario.n_steps,
+        scene,
+        dense.participant,
+        dense.end_step,
+        dense.label,
+    )
 
 
 def fold_arrays(data: TrainingData, fold, n_classes: int, seed: int, *, protocol: str, window: int):
@@ -194,8 +209,17 @@ def mlflow_run(client, exp_id: str, name: str, tags: dict[str, str], params: dic
     client.set_terminated(run_id, "FINISHED")
 
 
-def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: int, logger=None, layout: dict | None = None,
-            scaler=None):
+def fit_one(
+    arrays,
+    model_name: str,
+    n_classes: int,
+    params: Params,
+    *,
+    seed: int,
+    logger=None,
+    layout: dict | None = None,
+    scaler=None,
+):
     """One Lightning fit; returns (module with the best validation weights, scaler, info). `scaler`:
     a fitted one to use instead of fitting on the training part (the paper-leaky variant only)."""
     import lightning as L
@@ -214,8 +238,15 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
     pointer = model_name in LAYOUT_MODELS
     # the pointer has its own fit settings; the paper's networks keep the shared ones
     fit = tp.pointer if pointer else tp
-    module = GazeClassifier(model_name, n_classes, lr=fit.lr, window=arrays.X_train.shape[1], n_features=arrays.X_train.shape[2],
-                            layout=layout, hidden=tp.pointer.hidden)
+    module = GazeClassifier(
+        model_name,
+        n_classes,
+        lr=fit.lr,
+        window=arrays.X_train.shape[1],
+        n_features=arrays.X_train.shape[2],
+        layout=layout,
+        hidden=tp.pointer.hidden,
+    )
     monitor = tp.pointer.monitor if pointer else "val_acc"
     mode = "min" if monitor == "val_loss" else "max"
     best = RestoreBest(monitor, mode=mode)
@@ -235,8 +266,9 @@ def fit_one(arrays, model_name: str, n_classes: int, params: Params, *, seed: in
         log_every_n_steps=1,
     )
     # batch_size is the global batch: each of the world's processes takes its share
-    dm = FoldDataModule(arrays, batch_size=max(1, fit.batch_size // trainer.world_size), seed=seed, scale=not pointer,
-                        scaler=scaler)
+    dm = FoldDataModule(
+        arrays, batch_size=max(1, fit.batch_size // trainer.world_size), seed=seed, scale=not pointer, scaler=scaler
+    )
     started = time.perf_counter()
     with _dependency_warnings_quiet():
         trainer.fit(module, datamodule=dm)
@@ -312,8 +344,9 @@ class _Run:
         stopping watches and whose best epoch's weights are restored (no validation part is used)."""
         from gazemimic.training.datamodule import FoldArrays
 
-        arrays, n_aug = fold_arrays(self.data, fold, self.n_classes, seed=seed, protocol="time_block",
-                                    window=self.params.windows.length)
+        arrays, n_aug = fold_arrays(
+            self.data, fold, self.n_classes, seed=seed, protocol="time_block", window=self.params.windows.length
+        )
         return FoldArrays(arrays.X_train, arrays.y_train, self.data.X[fold.test], self.data.label[fold.test]), n_aug
 
     def logger(self, run_id: str | None):
@@ -331,46 +364,77 @@ def cross_validate(run: _Run, protocol: str, fold_protocol: str, part, scaler, r
     from gazemimic.training.splits import make_folds
 
     data, cv = run.data, run.params.cv
-    folds = make_folds(fold_protocol, data.participant, data.end_step, data.label, k=cv.k, seed=cv.seed,
-                       window=run.params.windows.length, val_fraction=cv.val_fraction,
-                       situation_changes=data.situation_changes, n_steps=data.n_steps)
+    folds = make_folds(
+        fold_protocol,
+        data.participant,
+        data.end_step,
+        data.label,
+        k=cv.k,
+        seed=cv.seed,
+        window=run.params.windows.length,
+        val_fraction=cv.val_fraction,
+        situation_changes=data.situation_changes,
+        n_steps=data.n_steps,
+    )
     # same folds and seeds as the honest protocol it copies
     n_seeds = training_seeds(cv, fold_protocol, run.model_name)
     tags = {"model": run.model_name, "protocol": protocol, "scenario": run.scenario, **run.source}
     record: dict = {"parent": None, "seeds": n_seeds, "folds": []}
-    with mlflow_run(run.client, run.exp_id, f"{run.model_name}-{protocol}", {**tags, "kind": "cv"},
-                    {**run.run_params, "protocol": protocol, "seeds": str(n_seeds)}) as parent:
+    with mlflow_run(
+        run.client,
+        run.exp_id,
+        f"{run.model_name}-{protocol}",
+        {**tags, "kind": "cv"},
+        {**run.run_params, "protocol": protocol, "seeds": str(n_seeds)},
+    ) as parent:
         record["parent"] = parent
         todo = [(s, fold) for s in range(n_seeds) for fold in folds]
         bars = run.params.machine.progress_bar and run.lead
-        for s, fold in tqdm(todo, desc=f"{run.scenario}/{run.model_name} {protocol}", unit="fold", leave=True,
-                            disable=not bars):
+        for s, fold in tqdm(
+            todo, desc=f"{run.scenario}/{run.model_name} {protocol}", unit="fold", leave=True, disable=not bars
+        ):
             name = f"{run.model_name}-{protocol}-fold{fold.index}" + (f"-seed{s}" if s else "")
             child_tags = {**tags, "mlflow.parentRunId": parent, "fold": str(fold.index), "seed": str(s), "kind": "fold"}
             with mlflow_run(run.client, run.exp_id, name, child_tags) as child:
                 # the training part is the fold's whatever the seed: only the fit's seed varies
                 arrays, n_aug = part(fold, seed=cv.seed + fold.index, protocol=fold_protocol)
-                module, fitted, info = fit_one(arrays, run.model_name, run.n_classes, run.params,
-                                               seed=fit_seed(run.params, fold.index, s), logger=run.logger(child),
-                                               layout=run.layout, scaler=scaler)
+                module, fitted, info = fit_one(
+                    arrays,
+                    run.model_name,
+                    run.n_classes,
+                    run.params,
+                    seed=fit_seed(run.params, fold.index, s),
+                    logger=run.logger(child),
+                    layout=run.layout,
+                    scaler=scaler,
+                )
             for split, idx in (("test", fold.test), ("train", fold.train)):
                 proba = predict_proba(module, fitted.transform(data.X[idx]))
                 rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
             test_acc = float(np.mean(rows[-2]["proba"].argmax(axis=1) == data.label[fold.test]))
-            info.update(fold=fold.index, seed=s, run_id=child, augmented=n_aug, test_windows=int(len(fold.test)),
-                        test_top1=round(test_acc, 4))
+            info.update(
+                fold=fold.index,
+                seed=s,
+                run_id=child,
+                augmented=n_aug,
+                test_windows=int(len(fold.test)),
+                test_top1=round(test_acc, 4),
+            )
             record["folds"].append(info)
             if run.lead:
                 seed_note = f" (seed {s})" if n_seeds > 1 else ""
-                tqdm.write(f"{run.scenario}/{run.model_name} {protocol} fold {fold.index}{seed_note}: test top-1 "
-                           f"{test_acc:.3f}, best {info['monitor']} {info['best_' + info['monitor']]:.3f} at epoch "
-                           f"{info['best_epoch']}, {info['epochs']} epochs, {info['seconds']:.0f} s",
-                           file=sys.stderr)  # beside the bars
+                tqdm.write(
+                    f"{run.scenario}/{run.model_name} {protocol} fold {fold.index}{seed_note}: test top-1 "
+                    f"{test_acc:.3f}, best {info['monitor']} {info['best_' + info['monitor']]:.3f} at epoch "
+                    f"{info['best_epoch']}, {info['epochs']} epochs, {info['seconds']:.0f} s",
+                    file=sys.stderr,
+                )  # beside the bars
     return record
 
 
-def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_dir: Path, params: Params,
-              model_name: str) -> dict:
+def run_train(
+    scenario_path: Path, frames_path: Path, augmented_path: Path, out_dir: Path, params: Params, model_name: str
+) -> dict:
     from gazemimic import tracking
     from gazemimic.data.scenario import load_scenario
     from gazemimic.models import LAYOUT_MODELS, PointerLayout
@@ -399,13 +463,31 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
         section_params.update(tracking.flatten(section, getattr(params, section).model_dump()))
     section_params["labels.edges"] = str(spec.edges)
     layout = PointerLayout.from_scenario(sc, spec.edges).to_dict() if model_name in LAYOUT_MODELS else None
-    run = _Run(data=data, params=params, model_name=model_name, n_classes=spec.n_classes, scenario=sc.name,
-               layout=layout, lead=lead, client=client, uri=uri, exp_id=exp_id,
-               source={"mlflow.source.git.commit": sha} if sha else {},  # MLflow's tag takes a commit, not a state
-               run_params={**section_params, **provenance})
+    run = _Run(
+        data=data,
+        params=params,
+        model_name=model_name,
+        n_classes=spec.n_classes,
+        scenario=sc.name,
+        layout=layout,
+        lead=lead,
+        client=client,
+        uri=uri,
+        exp_id=exp_id,
+        source={"mlflow.source.git.commit": sha} if sha else {},  # MLflow's tag takes a commit, not a state
+        run_params={**section_params, **provenance},
+    )
     if lead:
-        log.info("%s/%s: %d windows (%d augmented in the pool), protocols %s, %d folds, tracking %s",
-                 sc.name, model_name, len(data.label), len(data.pool_label), cv.protocols, cv.k, uri)
+        log.info(
+            "%s/%s: %d windows (%d augmented in the pool), protocols %s, %d folds, tracking %s",
+            sc.name,
+            model_name,
+            len(data.label),
+            len(data.pool_label),
+            cv.protocols,
+            cv.k,
+            uri,
+        )
 
     # (protocol, folds protocol, training part, scaler): the honest protocols, then the paper-leaky variant,
     # whose scaler is fitted on every window before any split (the predecessor code's other leak)
@@ -413,28 +495,57 @@ def run_train(scenario_path: Path, frames_path: Path, augmented_path: Path, out_
     if cv.runs_paper_leaky(model_name):
         plan.append((PAPER_LEAKY_PROTOCOL, "time_block", run.leaky_part, Scaler.fit(data.X)))
     rows: list[dict] = []
-    runs = {protocol: cross_validate(run, protocol, fold_protocol, part, scaler, rows)
-            for protocol, fold_protocol, part, scaler in plan}
+    runs = {
+        protocol: cross_validate(run, protocol, fold_protocol, part, scaler, rows)
+        for protocol, fold_protocol, part, scaler in plan
+    }
 
     # the final model: all windows, validation carved per the default protocol
-    fold = final_split(cv.default, data.participant, data.end_step, data.label, seed=cv.seed,
-                       window=params.windows.length, val_fraction=cv.val_fraction, n_steps=data.n_steps)
-    with mlflow_run(client, exp_id, f"{model_name}-final",
-                    {"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final", **run.source},
-                    {**run.run_params, "protocol": cv.default}) as final:
+    fold = final_split(
+        cv.default,
+        data.participant,
+        data.end_step,
+        data.label,
+        seed=cv.seed,
+        window=params.windows.length,
+        val_fraction=cv.val_fraction,
+        n_steps=data.n_steps,
+    )
+    with mlflow_run(
+        client,
+        exp_id,
+        f"{model_name}-final",
+        {"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final", **run.source},
+        {**run.run_params, "protocol": cv.default},
+    ) as final:
         arrays, n_aug = run.training_part(fold, seed=cv.seed, protocol=cv.default)
-        module, scaler, info = fit_one(arrays, model_name, spec.n_classes, params, seed=params.train.seed,
-                                       logger=run.logger(final), layout=layout)
+        module, scaler, info = fit_one(
+            arrays, model_name, spec.n_classes, params, seed=params.train.seed, logger=run.logger(final), layout=layout
+        )
     info.update(run_id=final, augmented=n_aug)
     runs["final"] = info
-    summary = {"scenario": sc.name, "model": model_name, "tracking_uri": uri, "experiment_id": exp_id,
-               "provenance": provenance, "runs": runs}
+    summary = {
+        "scenario": sc.name,
+        "model": model_name,
+        "tracking_uri": uri,
+        "experiment_id": exp_id,
+        "provenance": provenance,
+        "runs": runs,
+    }
     if not lead:
         return summary
-    log.info("%s/%s final fit: best %s %.3f at epoch %s", sc.name, model_name, info["monitor"],
-             info["best_" + info["monitor"]], info["best_epoch"])
+    log.info(
+        "%s/%s final fit: best %s %.3f at epoch %s",
+        sc.name,
+        model_name,
+        info["monitor"],
+        info["best_" + info["monitor"]],
+        info["best_epoch"],
+    )
     out_dir.mkdir(parents=True, exist_ok=True)
-    final_checkpoint(module, scaler, sc, spec, params, model_name, info, provenance, layout=layout).save(out_dir / "model.ckpt")
+    final_checkpoint(module, scaler, sc, spec, params, model_name, info, provenance, layout=layout).save(
+        out_dir / "model.ckpt"
+    )
     write_predictions(out_dir / "predictions.parquet", rows, spec.n_classes)
     (out_dir / "train.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
@@ -452,13 +563,35 @@ def write_predictions(path: Path, rows: list[dict], n_classes: int) -> None:
     pd.concat(frames, ignore_index=True).to_parquet(path, index=False)
 
 
-def final_checkpoint(module, scaler, sc, spec, params: Params, model_name: str, info: dict, provenance: dict,
-                     *, layout: dict | None = None):
+def final_checkpoint(
+    module,
+    scaler,
+    sc,
+    spec,
+    params: Params,
+    model_name: str,
+    info: dict,
+    provenance: dict,
+    *,
+    layout: dict | None = None,
+):
     """The final fit as the checkpoint `export` and `retarget` read (models/checkpoint.py)."""
     from gazemimic.models.checkpoint import Checkpoint
 
-    return Checkpoint(model=model_name, n_classes=spec.n_classes, state_dict=module.net.state_dict(), scaler=scaler,
-                      class_edges_deg=spec.edges, class_centres_deg=spec.centres, feature_names=sc.feature_names,
-                      window=params.windows.length, step_s=sc.step_s, scenario=sc.name,
-                      params={s: getattr(params, s).model_dump() for s in ("windows", "augment", "cv", "train")},
-                      fit=info, provenance=provenance, layout=layout, hidden=params.train.pointer.hidden)
+    return Checkpoint(
+        model=model_name,
+        n_classes=spec.n_classes,
+        state_dict=module.net.state_dict(),
+        scaler=scaler,
+        class_edges_deg=spec.edges,
+        class_centres_deg=spec.centres,
+        feature_names=sc.feature_names,
+        window=params.windows.length,
+        step_s=sc.step_s,
+        scenario=sc.name,
+        params={s: getattr(params, s).model_dump() for s in ("windows", "augment", "cv", "train")},
+        fit=info,
+        provenance=provenance,
+        layout=layout,
+        hidden=params.train.pointer.hidden,
+    )

@@ -51,8 +51,13 @@ class InputEntry:
         return quarantined_report(self.name, participant, self.problem or "", self.status)
 
 
-_NOT_REGULAR = ((stat.S_ISDIR, "a folder"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"),
-                (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"))
+_NOT_REGULAR = (
+    (stat.S_ISDIR, "a folder"),
+    (stat.S_ISFIFO, "a FIFO"),
+    (stat.S_ISSOCK, "a socket"),
+    (stat.S_ISCHR, "a character device"),
+    (stat.S_ISBLK, "a block device"),
+)
 
 
 def input_entry(path: Path, root: Path) -> InputEntry:
@@ -65,8 +70,13 @@ def input_entry(path: Path, root: Path) -> InputEntry:
             if not target.exists():
                 return InputEntry(path, name, "a dangling symbolic link", "skipped", False)
             if not target.is_relative_to(root):
-                return InputEntry(path, name, f"a symbolic link to {display_name(str(target))}, outside the input "
-                                              "folder: not read", "quarantined", False)
+                return InputEntry(
+                    path,
+                    name,
+                    f"a symbolic link to {display_name(str(target))}, outside the input folder: not read",
+                    "quarantined",
+                    False,
+                )
             st = target.stat()
     except OSError as exc:
         return InputEntry(path, name, f"cannot inspect: {exc.strerror or exc}", "skipped", False)
@@ -75,8 +85,12 @@ def input_entry(path: Path, root: Path) -> InputEntry:
         return InputEntry(path, name, f"{kind or 'not a regular file'}, not a log file", "skipped", False)
     pid = participant_id(path.name)
     if not SAFE_PARTICIPANT.fullmatch(pid):
-        return InputEntry(path, name, f"participant id '{display_name(pid)}' is not safe: an id is 1-64 ASCII letters, "
-                                      "digits, '_', '.' or '-', starting with a letter or digit (rename the file)")
+        return InputEntry(
+            path,
+            name,
+            f"participant id '{display_name(pid)}' is not safe: an id is 1-64 ASCII letters, "
+            "digits, '_', '.' or '-', starting with a letter or digit (rename the file)",
+        )
     return InputEntry(path, name)
 
 

@@ -68,8 +68,9 @@ def field_kinds(fields: Sequence[str], profile: FormatProfile) -> dict[str, str]
     return {name: kind(name) for name in fields}
 
 
-def read_table(layout: Layout, columns: dict[str, int], types: dict[str, pa.DataType]
-               ) -> tuple[pa.Table, list[InvalidRow]]:
+def read_table(
+    layout: Layout, columns: dict[str, int], types: dict[str, pa.DataType]
+) -> tuple[pa.Table, list[InvalidRow]]:
     """Parse the data rows with pyarrow, one row per physical line; rows with the wrong field count are
     handed back as InvalidRow (with their line number) instead of in the table.
 
@@ -165,8 +166,9 @@ def _text_field(raw: pa.ChunkedArray, kind: str) -> ParsedField:
     return ParsedField(values, bad, raw if bad.any() else None, kind)
 
 
-def read_fields(layout: Layout, columns: dict[str, int], kinds: dict[str, str]
-                ) -> tuple[pa.Table, list[InvalidRow], set[str]]:
+def read_fields(
+    layout: Layout, columns: dict[str, int], kinds: dict[str, str]
+) -> tuple[pa.Table, list[InvalidRow], set[str]]:
     """Read the mapped columns: typed (fast), or as text where a value does not convert. pyarrow fails the
     whole read naming the column, so the file is read again with that column as binary text (converted
     per block later, and per row only in a block that does not convert), the others still typed.
@@ -194,8 +196,9 @@ def read_fields(layout: Layout, columns: dict[str, int], kinds: dict[str, str]
 _FAILED_COLUMN = re.compile(r"CSV column #(\d+)")
 
 
-def convert_fields(columns: dict[str, pa.ChunkedArray], kinds: dict[str, str], as_text: set[str]
-                   ) -> dict[str, ParsedField]:
+def convert_fields(
+    columns: dict[str, pa.ChunkedArray], kinds: dict[str, str], as_text: set[str]
+) -> dict[str, ParsedField]:
     """Each column to numpy. Columns are taken out of `columns` one by one, so each one's Arrow memory is
     released before the next is converted."""
     parsed = {}
@@ -237,8 +240,9 @@ def physical_lines(first: int, n_table: int, invalid: Sequence[InvalidRow]) -> n
         return every_line
     lines = every_line[~np.isin(every_line, [r.line for r in invalid])]
     if lines.size != n_table:
-        raise AssertionError(f"{n_table} parsed rows do not match {every_line.size} lines minus {len(invalid)} "
-                             "set aside")
+        raise AssertionError(
+            f"{n_table} parsed rows do not match {every_line.size} lines minus {len(invalid)} set aside"
+        )
     return lines
 
 
@@ -251,8 +255,9 @@ def blank_overlong_lines(layout: Layout) -> tuple[Layout, dict[int, int]]:
     ends = np.concatenate([newlines, [len(data)]])
     long = np.flatnonzero(ends - starts > MAX_LINE_BYTES)
     if long.size and long[0] + 1 < layout.first_data_line:
-        raise Unusable(f"line {long[0] + 1} ({ends[long[0]] - starts[long[0]]} bytes) is too long for a header or "
-                       "preamble")
+        raise Unusable(
+            f"line {long[0] + 1} ({ends[long[0]] - starts[long[0]]} bytes) is too long for a header or preamble"
+        )
     pieces, pos = [], 0
     for i in long.tolist():
         pieces.append(data[pos : starts[i]])

@@ -48,8 +48,9 @@ class _Drops:
     def alive(self) -> npt.NDArray[np.intp]:
         return np.flatnonzero(self.code == _KEPT)
 
-    def mark(self, rows: npt.NDArray[np.intp], rule: int,
-             explain: Callable[[int], tuple[int, str | None, str]]) -> None:
+    def mark(
+        self, rows: npt.NDArray[np.intp], rule: int, explain: Callable[[int], tuple[int, str | None, str]]
+    ) -> None:
         """Drop table rows `rows` (all still kept) under `rule`; explain(i) -> (line, field, reason)."""
         if rows.size == 0:
             return
@@ -154,9 +155,11 @@ def mark_time_order(drops: _Drops, time: np.ndarray, unit: str, lines: np.ndarra
         rows, t, seconds = rows[~glitch], t[~glitch], seconds[~glitch]
     restart = find_restart(seconds)
     if restart is not None:
-        raise Restarted(f"logger restart at row {int(lines[rows[restart]])}: time went back from "
-                        f"{seconds[restart - 1]:.6g} s to {seconds[restart]:.6g} s and went on from there; the two "
-                        "parts cannot be placed on one timeline (split the file there, one part per file)")
+        raise Restarted(
+            f"logger restart at row {int(lines[rows[restart]])}: time went back from "
+            f"{seconds[restart - 1]:.6g} s to {seconds[restart]:.6g} s and went on from there; the two "
+            "parts cannot be placed on one timeline (split the file there, one part per file)"
+        )
     if t.size < 2 or bool(np.all(t[1:] > t[:-1])):
         return
     prev_max = np.maximum.accumulate(t)[:-1]
@@ -207,8 +210,11 @@ def mark_tracking_lost(
         off_norm = np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE
         norm_at = dict(zip(rows[off_norm].tolist(), norm[off_norm].tolist()))
         tol = QUATERNION_NORM_TOLERANCE
-        drops.mark(rows[off_norm], _TRACKING,
-                   lambda i: (int(lines[i]), None, f"quaternion norm {norm_at[i]:.6g} is off 1 by more than {tol:g}"))
+        drops.mark(
+            rows[off_norm],
+            _TRACKING,
+            lambda i: (int(lines[i]), None, f"quaternion norm {norm_at[i]:.6g} is off 1 by more than {tol:g}"),
+        )
     rows = drops.alive()
     if rows.size < 2:
         return
@@ -283,30 +289,38 @@ def radians_warning(fields: dict[str, ParsedField], rows: np.ndarray | slice, pr
         return None
     lo, hi = float(yaw.min()), float(yaw.max())
     if -2 * math.pi - 1e-9 <= lo and hi <= 2 * math.pi + 1e-9 and hi - lo >= 0.5:
-        return (f"looks like radians: every yaw lies within +-2 pi ({lo:.3g} to {hi:.3g}) with a spread radians "
-                "have, but the profile says angle_unit: deg")
+        return (
+            f"looks like radians: every yaw lies within +-2 pi ({lo:.3g} to {hi:.3g}) with a spread radians "
+            "have, but the profile says angle_unit: deg"
+        )
     return None
 
 
-def degraded_reason(dropped: dict[str, int], rows_read: int, max_drop_fraction: float, time: ParsedField,
-                    kept_time: np.ndarray) -> str | None:
+def degraded_reason(
+    dropped: dict[str, int], rows_read: int, max_drop_fraction: float, time: ParsedField, kept_time: np.ndarray
+) -> str | None:
     """Why a file that keeps rows is still suspect: it lost more than max_drop_fraction of them."""
     lost = sum(dropped.values())
     if rows_read == 0 or lost <= max_drop_fraction * rows_read:
         return None
     top = max(dropped, key=lambda rule: dropped[rule])
-    reason = (f"lost {lost} of {rows_read} rows ({lost / rows_read:.0%}, more than ingest.max_drop_fraction "
-              f"{max_drop_fraction:g}), most to {top} ({dropped[top]})")
+    reason = (
+        f"lost {lost} of {rows_read} rows ({lost / rows_read:.0%}, more than ingest.max_drop_fraction "
+        f"{max_drop_fraction:g}), most to {top} ({dropped[top]})"
+    )
     if top == "duplicate_timestamp" and time.kind == "float" and kept_time.size:
         step = float(np.spacing(np.abs(kept_time).max()))
         if step >= 1e-3:
-            reason += (f": times near {np.abs(kept_time).max():.3g} have a float64 resolution of {step:.3g} "
-                       "(log times from the session start, or an integer unit: ns, dotnet_ticks)")
+            reason += (
+                f": times near {np.abs(kept_time).max():.3g} have a float64 resolution of {step:.3g} "
+                "(log times from the session start, or an integer unit: ns, dotnet_ticks)"
+            )
     return reason
 
 
-def clean_log(parsed: ParsedLog, file_name: str, profile: FormatProfile, *,
-              max_drop_fraction: float | None = None) -> tuple[pa.Table | None, FileReport]:
+def clean_log(
+    parsed: ParsedLog, file_name: str, profile: FormatProfile, *, max_drop_fraction: float | None = None
+) -> tuple[pa.Table | None, FileReport]:
     """The cleaning rules on a parsed log, then the samples table and the report (see `ingest_bytes`)."""
     participant = participant_id(file_name)
     mapped = profile.columns.mapped()
@@ -319,14 +333,16 @@ def clean_log(parsed: ParsedLog, file_name: str, profile: FormatProfile, *,
     unterminated_last = last_line if parsed.unterminated else None
     labels = {name: _column_label(name, mapped) for name in fields}
     gone = [InvalidRow(line, 0, "") for line in vanished]
-    invalid_codes, invalid_examples = classify_invalid_rows([*invalid, *gone], unterminated_last, parsed.n_fields,
-                                                            parsed.overlong)
+    invalid_codes, invalid_examples = classify_invalid_rows(
+        [*invalid, *gone], unterminated_last, parsed.n_fields, parsed.overlong
+    )
 
     drops = _Drops(np.zeros(n_table, dtype=np.int8))
     if parsed.overlong:  # a blanked line reads as a row of empty fields: rule 1, not 3
         blanked = np.flatnonzero(np.isin(lines, list(parsed.overlong)))
-        drops.mark(blanked, _OVERLONG,
-                   lambda i: (int(lines[i]), None, _overlong_reason(parsed.overlong[int(lines[i])])))
+        drops.mark(
+            blanked, _OVERLONG, lambda i: (int(lines[i]), None, _overlong_reason(parsed.overlong[int(lines[i])]))
+        )
     last_in_table = unterminated_last if n_table and lines[-1] == unterminated_last else None
     mark_unparseable(drops, fields, lines, last_in_table, labels)
     time = fields["time"].values
@@ -354,11 +370,15 @@ def clean_log(parsed: ParsedLog, file_name: str, profile: FormatProfile, *,
     rows = slice(0, kept.size)
     warnings = [w for w in (radians_warning(fields, rows, profile),) if w]
     kept_time = time[rows]
-    degraded = (None if max_drop_fraction is None
-                else degraded_reason(dropped, rows_read, max_drop_fraction, fields["time"], kept_time))
+    degraded = (
+        None
+        if max_drop_fraction is None
+        else degraded_reason(dropped, rows_read, max_drop_fraction, fields["time"], kept_time)
+    )
     seconds = time_seconds(kept_time, profile.time_unit, 0 if profile.time_origin == "first_sample" else None)
     yaw, pitch, roll = orientation_degrees(fields, rows, profile)
     table = samples_table(participant, seconds, yaw, pitch, roll, lines)
     status = "degraded" if degraded else "ok"
-    return table, FileReport(file_name, participant, status, degraded, rows_read, int(kept.size), dropped, examples,
-                             warnings)
+    return table, FileReport(
+        file_name, participant, status, degraded, rows_read, int(kept.size), dropped, examples, warnings
+    )

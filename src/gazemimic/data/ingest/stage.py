@@ -32,8 +32,9 @@ REPORT_FILE = "ingest_report.json"
 QUARANTINE_DIR = "quarantine"
 
 
-def ingest_bytes(data: bytes, file_name: str, profile: FormatProfile, *,
-                 max_drop_fraction: float | None = None) -> tuple[pa.Table | None, FileReport]:
+def ingest_bytes(
+    data: bytes, file_name: str, profile: FormatProfile, *, max_drop_fraction: float | None = None
+) -> tuple[pa.Table | None, FileReport]:
     """Clean one log's (decompressed) bytes: the kept rows as a samples table, and the file's report.
 
     The table is None when the file is quarantined (its reason is in the report). The table's
@@ -47,8 +48,9 @@ def ingest_bytes(data: bytes, file_name: str, profile: FormatProfile, *,
     return clean_log(parsed, file_name, profile, max_drop_fraction=max_drop_fraction)
 
 
-def ingest_file(path: Path, profile: FormatProfile, *, max_drop_fraction: float | None = None,
-                max_bytes: int | None = None) -> tuple[pa.Table | None, FileReport]:
+def ingest_file(
+    path: Path, profile: FormatProfile, *, max_drop_fraction: float | None = None, max_bytes: int | None = None
+) -> tuple[pa.Table | None, FileReport]:
     """Read and clean one log file (see `ingest_bytes`). The file's bytes live only while it is parsed."""
     try:
         parsed = parse_log(lambda: read_source(path, max_bytes), profile)
@@ -94,8 +96,9 @@ def _log_file(rep: FileReport) -> None:
         return
     drops = ", ".join(f"{rule} {n}" for rule, n in rep.dropped.items() if n)
     detail = f" ({drops})" if drops else ""
-    log.info("%s: %d rows read, %d kept, %d dropped%s", rep.file, rep.rows_read, rep.rows_kept, rep.rows_dropped,
-             detail)
+    log.info(
+        "%s: %d rows read, %d kept, %d dropped%s", rep.file, rep.rows_read, rep.rows_kept, rep.rows_dropped, detail
+    )
     if rep.status != "ok":
         log.warning("%s: %s: %s", rep.file, rep.status, rep.reason)
     for warning in rep.warnings:
@@ -158,8 +161,15 @@ def quarantine_copies(entries: Sequence[InputEntry], reports: list[FileReport], 
             rep.reason = f"{rep.reason} (not copied to {QUARANTINE_DIR}/: {exc.strerror or exc})"
 
 
-def run_ingest(input_dir: Path, output_dir: Path, profile: FormatProfile, *, max_bad_fraction: float,
-               max_drop_fraction: float = 1.0, max_file_mb: float | None = None) -> None:
+def run_ingest(
+    input_dir: Path,
+    output_dir: Path,
+    profile: FormatProfile,
+    *,
+    max_bad_fraction: float,
+    max_drop_fraction: float = 1.0,
+    max_file_mb: float | None = None,
+) -> None:
     """The stage: every log in `input_dir` -> output_dir/samples.parquet, ingest_report.json, quarantine/.
 
     Raises GazemimicError (after writing the report) when no file is usable or too many are quarantined;
@@ -216,5 +226,11 @@ def run_ingest(input_dir: Path, output_dir: Path, profile: FormatProfile, *, max
     t = totals(reports)
     log.info(
         "%s: %d rows from %d files (%d degraded, %d quarantined, %d skipped) -> %s",
-        input_dir, t["rows_kept"], t["ok"] + t["degraded"], t["degraded"], t["quarantined"], t["skipped"], samples_path,
+        input_dir,
+        t["rows_kept"],
+        t["ok"] + t["degraded"],
+        t["degraded"],
+        t["quarantined"],
+        t["skipped"],
+        samples_path,
     )

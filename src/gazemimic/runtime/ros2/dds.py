@@ -17,8 +17,10 @@ log = logging.getLogger("gazemimic.ros2")
 
 # Fast DDS 3.x (ROS 2 Kilted) announces type objects that Cyclone refuses for types with sequences or
 # arrays, so their endpoints would never match; 1.15 tells Cyclone to ignore type information.
-COMPAT_XML = ("<CycloneDDS><Domain Id=\"any\"><Compatibility><IgnoreTypeInformation>1.15"
-              "</IgnoreTypeInformation></Compatibility></Domain></CycloneDDS>")
+COMPAT_XML = (
+    '<CycloneDDS><Domain Id="any"><Compatibility><IgnoreTypeInformation>1.15'
+    "</IgnoreTypeInformation></Compatibility></Domain></CycloneDDS>"
+)
 
 _lock = threading.Lock()
 _participants: dict[int, list] = {}  # domain -> [participant, Domain, users]
@@ -43,8 +45,9 @@ def acquire(domain: int, config: str = "") -> DomainParticipant:
                 dom = Domain(domain, _config(config))
                 dp = DomainParticipant(domain)
             except Exception as exc:  # noqa: BLE001 - cyclonedds.core.DDSException and friends
-                raise GazemimicError(f"ros2: cannot join DDS domain {domain}: {exc} "
-                                     "(check CYCLONEDDS_URI / config=)") from None
+                raise GazemimicError(
+                    f"ros2: cannot join DDS domain {domain}: {exc} (check CYCLONEDDS_URI / config=)"
+                ) from None
             entry = _participants[domain] = [dp, dom, 0]
             log.info("joined ROS 2 domain %d (Cyclone DDS)", domain)
         entry[2] += 1
@@ -69,12 +72,20 @@ def reader_qos(depth: int, *, latched: bool = False) -> Qos:
     """Best effort matches both reliable and best-effort (sensor data) publishers; /tf_static and
     other latched topics need reliable + transient local to get what was published before we joined."""
     if latched:
-        return Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.TransientLocal,
-                   Policy.History.KeepLast(depth), XCDR1)
+        return Qos(
+            Policy.Reliability.Reliable(duration(seconds=1)),
+            Policy.Durability.TransientLocal,
+            Policy.History.KeepLast(depth),
+            XCDR1,
+        )
     return Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(depth), XCDR1)
 
 
 def writer_qos(depth: int = 10) -> Qos:
     """ROS 2's default: reliable, volatile, keep last 10."""
-    return Qos(Policy.Reliability.Reliable(duration(milliseconds=100)), Policy.Durability.Volatile,
-               Policy.History.KeepLast(depth), XCDR1)
+    return Qos(
+        Policy.Reliability.Reliable(duration(milliseconds=100)),
+        Policy.Durability.Volatile,
+        Policy.History.KeepLast(depth),
+        XCDR1,
+    )

@@ -10,7 +10,7 @@ first, so that their readers are not churned by a long list), ids checked agains
 from __future__ import annotations
 
 import re
-from typing import Callable
+from collections.abc import Callable
 
 ID_RE = re.compile(r"^[A-Za-z0-9_]{1,64}$")  # a ROS4HRI id: it becomes part of topic and frame names
 MAX_PERSONS = 8
@@ -22,7 +22,7 @@ Count = Callable[[str, str], None]
 def valid_ids(ids, limit: int, count: Count, what: str) -> list[str]:
     """The first `limit` ids of an IdsList (tracked bodies, voices, persons) that are ROS4HRI ids, each
     once; the rest counted as `<what>_ids_over_limit` and `bad_or_duplicate_<what>_ids`."""
-    ids = list(ids[:limit + 1])
+    ids = list(ids[: limit + 1])
     if len(ids) > limit:
         count(f"{what}_ids_over_limit", "")
         ids = ids[:limit]
@@ -46,7 +46,7 @@ class Persons:
         kept += [p for p in ids if p not in set(kept)]
         if len(kept) > self.max_persons:
             self._count("persons_over_limit", f"{len(kept)} tracked persons")
-            kept = kept[:self.max_persons]
+            kept = kept[: self.max_persons]
         self.tracked = kept
         for gone in [p for p in self._ids if p not in set(kept)]:
             del self._ids[gone]

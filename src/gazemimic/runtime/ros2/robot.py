@@ -116,8 +116,13 @@ class Ros2Robot:
         return yaw
 
     def stats(self) -> dict:
-        return {"sent": self.sent, "connected": self.connected, "connections": self.connections,
-                "topic": self.spec.topic, "type": self.kind.__name__}
+        return {
+            "sent": self.sent,
+            "connected": self.connected,
+            "connections": self.connections,
+            "topic": self.spec.topic,
+            "type": self.kind.__name__,
+        }
 
     def close(self) -> None:
         """The head back ahead: rate limited steps to 0, then 0 (delivered, or 1 s given to it)."""

@@ -68,8 +68,17 @@ LOG_INTERVAL_S = 5.0
 HEAD_ABOVE_BODY_M = 0.6  # head height over body_<id> (the waist) when no head_<id> frame is published
 # neutral arms (Kinect camera space: x right, y up, z forward), relative to body_<id>
 SHOULDER_UP_M, SHOULDER_HALF_M, ELBOW_DROP_M, HAND_DROP_M = 0.5, 0.2, 0.3, 0.55
-SK = {"neck": 1, "shoulder_right": 2, "elbow_right": 3, "hand_right": 4, "shoulder_left": 5, "elbow_left": 6,
-      "hand_left": 7, "hip_right": 8, "hip_left": 11}
+SK = {
+    "neck": 1,
+    "shoulder_right": 2,
+    "elbow_right": 3,
+    "hand_right": 4,
+    "shoulder_left": 5,
+    "elbow_left": 6,
+    "hand_left": 7,
+    "hip_right": 8,
+    "hip_left": 11,
+}
 ARMS = ("shoulder_left", "shoulder_right", "elbow_left", "elbow_right", "hand_left", "hand_right")
 
 
@@ -151,8 +160,12 @@ class Ros2Source(RulesFedSource):
         self._logged[reason] += 1
         now = time.monotonic()
         if now - self._last_log >= LOG_INTERVAL_S:
-            log.warning("ros2: ignored %s (in all %s)%s", dict(self._logged), dict(self.counts),
-                        f"; last: {detail}" if detail else "")
+            log.warning(
+                "ros2: ignored %s (in all %s)%s",
+                dict(self._logged),
+                dict(self.counts),
+                f"; last: {detail}" if detail else "",
+            )
             self._last_log, self._logged = now, Counter()
 
     # --- one step ---
@@ -174,8 +187,9 @@ class Ros2Source(RulesFedSource):
                     transforms = transforms[:MAX_TRANSFORMS_PER_MSG]
                 for ts in transforms:
                     tr, q = ts.transform.translation, ts.transform.rotation
-                    if not self.tf.set(ts.header.frame_id, ts.child_frame_id, (tr.x, tr.y, tr.z),
-                                       (q.x, q.y, q.z, q.w), now, static):
+                    if not self.tf.set(
+                        ts.header.frame_id, ts.child_frame_id, (tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w), now, static
+                    ):
                         self._count("invalid_transform", f"{ts.header.frame_id} -> {ts.child_frame_id}")
         voice_lists = self._take(self.r_voices, 10)
         if voice_lists:
@@ -212,9 +226,14 @@ class Ros2Source(RulesFedSource):
             raw = json.loads(data) if len(data) <= 4096 else None
         except ValueError:
             raw = None
-        if (not isinstance(raw, dict) or not isinstance(raw.get("entity"), str) or not isinstance(raw.get("stimulus"), str)
-                or not isinstance(raw.get("on"), bool)
-                or not 0 < len(raw["entity"]) <= MAX_NAME_CHARS or not 0 < len(raw["stimulus"]) <= MAX_NAME_CHARS):
+        if (
+            not isinstance(raw, dict)
+            or not isinstance(raw.get("entity"), str)
+            or not isinstance(raw.get("stimulus"), str)
+            or not isinstance(raw.get("on"), bool)
+            or not 0 < len(raw["entity"]) <= MAX_NAME_CHARS
+            or not 0 < len(raw["stimulus"]) <= MAX_NAME_CHARS
+        ):
             self._count("bad_stimulus", data[:80])
             return
         key = (raw["entity"], raw["stimulus"])
@@ -235,13 +254,27 @@ class Ros2Source(RulesFedSource):
         want_voice = list(dict.fromkeys([*self._kept, *theirs, *sorted(self.voices)]))[:MAX_VOICES]
         want_person = [(p, f) for p in self.persons.tracked[:MAX_PERSONS] for f in FIELDS]
         budget = NEW_READERS_PER_STEP
-        budget -= _sync(self._voice_readers, want_voice, self._speaking.pop,
-                        lambda i: self._reader(f"{spec.voices}/{i}/is_speaking", Bool, 5, per_id=True), budget)
-        budget -= _sync(self._person_readers, want_person, lambda _k, _d: None,
-                        lambda k: self._reader(f"{spec.persons}/{k[0]}/{k[1]}", String, 1, latched=True, per_id=True),
-                        budget)
-        _sync(self._skeleton_readers, self._kept, self._skeletons.pop,
-              lambda i: self._reader(f"{spec.bodies}/{i}/skeleton2d", Skeleton2D, 5, per_id=True), budget)
+        budget -= _sync(
+            self._voice_readers,
+            want_voice,
+            self._speaking.pop,
+            lambda i: self._reader(f"{spec.voices}/{i}/is_speaking", Bool, 5, per_id=True),
+            budget,
+        )
+        budget -= _sync(
+            self._person_readers,
+            want_person,
+            lambda _k, _d: None,
+            lambda k: self._reader(f"{spec.persons}/{k[0]}/{k[1]}", String, 1, latched=True, per_id=True),
+            budget,
+        )
+        _sync(
+            self._skeleton_readers,
+            self._kept,
+            self._skeletons.pop,
+            lambda i: self._reader(f"{spec.bodies}/{i}/skeleton2d", Skeleton2D, 5, per_id=True),
+            budget,
+        )
 
     # --- ROS4HRI -> one Kinect-style frame ---
 
@@ -261,7 +294,9 @@ class Ros2Source(RulesFedSource):
                 self.counts["bodies_without_tf"] += 1
                 continue
             located[i] = hip
-        chosen = sorted(located, key=lambda i: (i not in kept, abs(math.atan2(located[i][0], located[i][2]))))[:MAX_BODIES]
+        chosen = sorted(located, key=lambda i: (i not in kept, abs(math.atan2(located[i][0], located[i][2]))))[
+            :MAX_BODIES
+        ]
         if len(located) > MAX_BODIES:
             self.counts["bodies_over_limit"] += len(located) - MAX_BODIES
         self._kept = chosen
@@ -317,17 +352,31 @@ class Ros2Source(RulesFedSource):
     # --- the loop's side ---
 
     def stats(self) -> dict:
-        return {**{k: int(v) for k, v in self.counts.items()}, "tracked": len(self.tracked), "kept": list(self._kept),
-                "persons": len(self.persons.tracked), "voice_bodies": dict(self._voice_body),
-                **{f"tf_{k}": v for k, v in self.tf.counts.items()},
-                **{f"rules_{k}": v for k, v in self.rules.counts.items()}}
+        return {
+            **{k: int(v) for k, v in self.counts.items()},
+            "tracked": len(self.tracked),
+            "kept": list(self._kept),
+            "persons": len(self.persons.tracked),
+            "voice_bodies": dict(self._voice_body),
+            **{f"tf_{k}": v for k, v in self.tf.counts.items()},
+            **{f"rules_{k}": v for k, v in self.rules.counts.items()},
+        }
 
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
-        for name in ("r_tracked", "r_tf", "r_tf_static", "r_voices", "r_persons", "r_stimuli",
-                     "_skeleton_readers", "_voice_readers", "_person_readers"):
+        for name in (
+            "r_tracked",
+            "r_tf",
+            "r_tf_static",
+            "r_voices",
+            "r_persons",
+            "r_stimuli",
+            "_skeleton_readers",
+            "_voice_readers",
+            "_person_readers",
+        ):
             self.__dict__.pop(name, None)
         self._topics = {}
         dds.release(self.spec.domain)
@@ -362,9 +411,14 @@ def neutral_arms(hip) -> dict:
     """Arms hanging at the sides of a body at `hip` (Kinect camera space): no action from them."""
     _d, at = _across(hip)
     shoulder_l, shoulder_r = at(hip, -SHOULDER_HALF_M, SHOULDER_UP_M), at(hip, SHOULDER_HALF_M, SHOULDER_UP_M)
-    return {"shoulder_left": shoulder_l, "shoulder_right": shoulder_r,
-            "elbow_left": at(shoulder_l, 0.0, -ELBOW_DROP_M), "elbow_right": at(shoulder_r, 0.0, -ELBOW_DROP_M),
-            "hand_left": at(shoulder_l, 0.0, -HAND_DROP_M), "hand_right": at(shoulder_r, 0.0, -HAND_DROP_M)}
+    return {
+        "shoulder_left": shoulder_l,
+        "shoulder_right": shoulder_r,
+        "elbow_left": at(shoulder_l, 0.0, -ELBOW_DROP_M),
+        "elbow_right": at(shoulder_r, 0.0, -ELBOW_DROP_M),
+        "hand_left": at(shoulder_l, 0.0, -HAND_DROP_M),
+        "hand_right": at(shoulder_r, 0.0, -HAND_DROP_M),
+    }
 
 
 def lift_arms(points, hip, hfov_deg: float, vfov_deg: float) -> dict | None:
@@ -375,8 +429,13 @@ def lift_arms(points, hip, hfov_deg: float, vfov_deg: float) -> dict | None:
 
     def ok(k):
         q = points[SK[k]]
-        return (math.isfinite(q.x) and math.isfinite(q.y) and -0.5 <= q.x <= 1.5 and -0.5 <= q.y <= 1.5
-                and not (q.x == 0 and q.y == 0))
+        return (
+            math.isfinite(q.x)
+            and math.isfinite(q.y)
+            and -0.5 <= q.x <= 1.5
+            and -0.5 <= q.y <= 1.5
+            and not (q.x == 0 and q.y == 0)
+        )
 
     hips = ok("hip_left") and ok("hip_right")
     if not all(ok(k) for k in ARMS) or not (hips or ok("neck")):

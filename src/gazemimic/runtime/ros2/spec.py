@@ -23,13 +23,15 @@ def is_ros2(spec: str) -> bool:
 
 
 def _pairs(spec: str, flag: str, allowed: set[str]) -> dict[str, str]:
-    rest = spec[len("ros2:"):] if spec.startswith("ros2:") else ""
+    rest = spec[len("ros2:") :] if spec.startswith("ros2:") else ""
     out: dict[str, str] = {}
     for item in filter(None, (s.strip() for s in rest.split(","))):
         key, sep, value = item.partition("=")
         key = key.strip()
         if not sep or key not in allowed:
-            raise GazemimicError(f"{flag} {spec}: '{item}' is not KEY=VALUE with KEY one of {', '.join(sorted(allowed))}")
+            raise GazemimicError(
+                f"{flag} {spec}: '{item}' is not KEY=VALUE with KEY one of {', '.join(sorted(allowed))}"
+            )
         out[key] = value.strip()
     return out
 
@@ -78,21 +80,40 @@ class PerceptionSpec:
 
 def parse_perception(spec: str) -> PerceptionSpec:
     flag = "--perception " + spec
-    kv = _pairs(spec, "--perception", {"domain", "frame", "head_frame", "bodies", "voices", "persons",
-                                       "stimuli", "tf_timeout", "skeleton_timeout", "hfov", "vfov", "config"})
+    kv = _pairs(
+        spec,
+        "--perception",
+        {
+            "domain",
+            "frame",
+            "head_frame",
+            "bodies",
+            "voices",
+            "persons",
+            "stimuli",
+            "tf_timeout",
+            "skeleton_timeout",
+            "hfov",
+            "vfov",
+            "config",
+        },
+    )
     frame = kv.get("frame", kv.get("head_frame", PerceptionSpec.frame)).lstrip("/")
     if not FRAME_RE.match(frame):
         raise GazemimicError(f"{flag}: frame={frame!r} is not a TF frame id")
     return PerceptionSpec(
-        domain=_domain(kv.get("domain"), flag), frame=frame,
+        domain=_domain(kv.get("domain"), flag),
+        frame=frame,
         bodies=_topic(kv.get("bodies", PerceptionSpec.bodies), flag, "bodies"),
         voices=_topic(kv.get("voices", PerceptionSpec.voices), flag, "voices"),
         persons=_topic(kv.get("persons", PerceptionSpec.persons), flag, "persons"),
         stimuli=_topic(kv.get("stimuli", PerceptionSpec.stimuli), flag, "stimuli"),
         tf_timeout_s=_positive(kv.get("tf_timeout", "0.5"), flag, "tf_timeout", 60),
         skeleton_timeout_s=_positive(kv.get("skeleton_timeout", "0.5"), flag, "skeleton_timeout", 60),
-        hfov_deg=_positive(kv.get("hfov", "60"), flag, "hfov", 179), vfov_deg=_positive(kv.get("vfov", "45"), flag, "vfov", 179),
-        config=kv.get("config", ""))
+        hfov_deg=_positive(kv.get("hfov", "60"), flag, "hfov", 179),
+        vfov_deg=_positive(kv.get("vfov", "45"), flag, "vfov", 179),
+        config=kv.get("config", ""),
+    )
 
 
 ROBOT_TYPES = ("joint_angles", "joint_state")
@@ -115,11 +136,18 @@ def parse_robot(spec: str) -> RobotSpec:
     if kind not in ROBOT_TYPES:
         raise GazemimicError(f"{flag}: type={kind!r}, expected one of {', '.join(ROBOT_TYPES)}")
     if kind == "joint_state" and "topic" not in kv:
-        raise GazemimicError(f"{flag}: type=joint_state needs topic=... (the head controller's JointState command topic)")
+        raise GazemimicError(
+            f"{flag}: type=joint_state needs topic=... (the head controller's JointState command topic)"
+        )
     joint = kv.get("joint", "HeadYaw")
     if not re.match(r"^[A-Za-z0-9_./-]{1,64}$", joint):
         raise GazemimicError(f"{flag}: joint={joint!r} is not a joint name")
     state = kv.get("state", "/joint_states")
-    return RobotSpec(domain=_domain(kv.get("domain"), flag), type=kind,
-                     topic=_topic(kv.get("topic", "/joint_angles"), flag, "topic"), joint=joint,
-                     state="" if state in ("", "none") else _topic(state, flag, "state"), config=kv.get("config", ""))
+    return RobotSpec(
+        domain=_domain(kv.get("domain"), flag),
+        type=kind,
+        topic=_topic(kv.get("topic", "/joint_angles"), flag, "topic"),
+        joint=joint,
+        state="" if state in ("", "none") else _topic(state, flag, "state"),
+        config=kv.get("config", ""),
+    )

@@ -37,8 +37,14 @@ class TfBuffer:
         parent, child = _clean(parent), _clean(child)
         t = tuple(float(v) for v in translation)
         q = tuple(float(v) for v in rotation)
-        if (not parent or not child or parent == child or len(child) > 256 or len(parent) > 256
-                or not all(math.isfinite(v) for v in t + q)):
+        if (
+            not parent
+            or not child
+            or parent == child
+            or len(child) > 256
+            or len(parent) > 256
+            or not all(math.isfinite(v) for v in t + q)
+        ):
             self.counts["invalid"] += 1
             return False
         n = math.sqrt(sum(v * v for v in q))

@@ -55,7 +55,8 @@ SKELETON_POINTS = 18  # OpenPose COCO order (hri_msgs/Skeleton2D constants)
 class Skeleton2D(IdlStruct, typename="hri_msgs::msg::dds_::Skeleton2D_"):
     header: Header = field(default_factory=Header)
     skeleton: array[NormalizedPointOfInterest2D, SKELETON_POINTS] = field(
-        default_factory=lambda: [NormalizedPointOfInterest2D() for _ in range(SKELETON_POINTS)])
+        default_factory=lambda: [NormalizedPointOfInterest2D() for _ in range(SKELETON_POINTS)]
+    )
 
 
 @dataclass
