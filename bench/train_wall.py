@@ -1,13 +1,20 @@
-"""Training wall time in `make repro`: the pointer against the LSTM, from the train stages' own records.
+"""Training wall time in `make repro`: the pointer against the LSTM.
 
-Every fit's wall time is in models/<scenario>/<model>/train.json (`seconds`, measured around
-`Trainer.fit`), written by the same `dvc repro` on the same machine, so the two sides are measured in
-one run. Prints, per scenario and model, the fits and their seconds per protocol, and the
-pointer/LSTM ratio, once over what both models run (the honest protocols and the final fit) and once
-with the LSTM's paper-leaky variant counted too (which the pointer does not run). Target (issue #10):
-the pointer costs no more wall time than the LSTM, ratio <= 1.00 on what both run.
+Two ways, both printing per scenario and model the fits and their seconds per protocol, and the
+pointer/LSTM ratio over what both models run (the honest protocols and the final fit; the LSTM's
+paper-leaky variant, which the pointer does not run, is counted apart). Target (issue #10): the
+pointer costs no more wall time than the LSTM, ratio <= 1.00 on what both run.
+
+- From the train stages' own records (default): every fit's wall time is in
+  models/<scenario>/<model>/train.json (`seconds`, measured around `Trainer.fit`), written by one
+  `dvc repro` on one machine. On a machine whose load changes during the run, the two models trained
+  at different times saw different loads.
+- `--fit`: the fits themselves, here and now, the LSTM's and the pointer's of each fold one after
+  the other (the same folds, seeds and settings as the train stage, from params.yaml and the frames
+  and augment outputs), so both sides see the same load. No MLflow, nothing written.
 
     .venv/bin/python bench/train_wall.py [--models models] [--scenarios scenario1 scenario2]
+    .venv/bin/python bench/train_wall.py --fit [--scenarios scenario2] [--params params.yaml]
 """
 
 from __future__ import annotations
@@ -31,19 +38,127 @@ def fit_seconds(train_json: Path) -> dict[str, tuple[int, float]]:
     return out
 
 
+def fit_side_by_side(scenario: str, params_path: Path) -> dict[str, dict[str, tuple[int, float]]]:
+    """{model: {protocol or "final": (fits, seconds)}}: every fit of the train stage for the LSTM and the
+    pointer, the two models' fits of each fold back to back."""
+    from gazemimic.config import PAPER_LEAKY_PROTOCOL, load_params
+    from gazemimic.data.scenario import load_scenario
+    from gazemimic.models import PointerLayout
+    from gazemimic.models.checkpoint import Scaler
+    from gazemimic.training.splits import final_split, make_folds
+    from gazemimic.training.train import (
+        fit_one,
+        fit_seed,
+        fold_arrays,
+        load_training_data,
+        pointer_fold_arrays,
+        training_seeds,
+    )
+
+    params = load_params(params_path)
+    params = params.model_copy(update={"machine": params.machine.model_copy(update={"progress_bar": False})})
+    sc = load_scenario(ROOT / params.data.scenarios_dir / f"{scenario}.yaml")
+    spec = params.label_spec(scenario)
+    processed = ROOT / params.data.processed_dir / scenario
+    data = load_training_data(sc, processed / "frames.parquet", processed / "augment" / "augmented.npz", params)
+    cv, window = params.cv, params.windows.length
+    layout = PointerLayout.from_scenario(sc, spec.edges).to_dict()
+    out: dict[str, dict[str, tuple[int, float]]] = {"lstm": {}, "pointer": {}}
+
+    def part(model: str, fold, protocol: str):
+        if model == "pointer":
+            return pointer_fold_arrays(data, fold, spec.n_classes, protocol=protocol, window=window)[0]
+        return fold_arrays(data, fold, spec.n_classes, seed=cv.seed + fold.index, protocol=protocol, window=window)[0]
+
+    def layout_of(model: str) -> dict | None:
+        return layout if model == "pointer" else None
+
+    def add(model: str, name: str, seconds: float) -> None:
+        n, total = out[model].get(name, (0, 0.0))
+        out[model][name] = (n + 1, total + seconds)
+
+    split_kw = dict(window=window, val_fraction=cv.val_fraction, n_steps=data.n_steps)
+    for protocol in cv.protocols:
+        folds = make_folds(
+            protocol,
+            data.participant,
+            data.end_step,
+            data.label,
+            k=cv.k,
+            seed=cv.seed,
+            situation_changes=data.situation_changes,
+            **split_kw,
+        )
+        for fold in folds:
+            for model in ("lstm", "pointer"):
+                for s in range(training_seeds(cv, protocol, model)):
+                    _, _, info = fit_one(
+                        part(model, fold, protocol),
+                        model,
+                        spec.n_classes,
+                        params,
+                        seed=fit_seed(params, fold.index, s),
+                        layout=layout_of(model),
+                    )
+                    add(model, protocol, info["seconds"])
+            print(
+                f"{scenario} {protocol} fold {fold.index}: lstm {out['lstm'][protocol][1]:.0f} s, "
+                f"pointer {out['pointer'][protocol][1]:.0f} s so far",
+                file=sys.stderr,
+            )
+    if cv.runs_paper_leaky("lstm"):
+        from gazemimic.training.datamodule import FoldArrays
+
+        leaky_scaler = Scaler.fit(data.X)
+        for fold in make_folds(
+            "time_block",
+            data.participant,
+            data.end_step,
+            data.label,
+            k=cv.k,
+            seed=cv.seed,
+            situation_changes=data.situation_changes,
+            **split_kw,
+        ):
+            honest = part("lstm", fold, "time_block")
+            arrays = FoldArrays(honest.X_train, honest.y_train, data.X[fold.test], data.label[fold.test])
+            for s in range(training_seeds(cv, "time_block", "lstm")):
+                _, _, info = fit_one(
+                    arrays, "lstm", spec.n_classes, params, seed=fit_seed(params, fold.index, s), scaler=leaky_scaler
+                )
+                add("lstm", PAPER_LEAKY_PROTOCOL, info["seconds"])
+    fold = final_split(cv.default, data.participant, data.end_step, data.label, seed=cv.seed, **split_kw)
+    for model in ("lstm", "pointer"):
+        _, _, info = fit_one(
+            part(model, fold, cv.default),
+            model,
+            spec.n_classes,
+            params,
+            seed=params.train.seed,
+            layout=layout_of(model),
+        )
+        add(model, "final", info["seconds"])
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--models", type=Path, default=ROOT / "models")
     ap.add_argument("--scenarios", nargs="+", default=["scenario1", "scenario2"])
+    ap.add_argument(
+        "--fit", action="store_true", help="fit both models here, fold by fold, instead of reading train.json"
+    )
+    ap.add_argument("--params", type=Path, default=ROOT / "params.yaml")
     args = ap.parse_args(argv)
     totals = {"lstm": [0.0, 0.0], "pointer": [0.0, 0.0]}  # [shared protocols + final, all]
     for scenario in args.scenarios:
+        fitted = fit_side_by_side(scenario, args.params) if args.fit else None
         for model in totals:
             path = args.models / scenario / model / "train.json"
-            if not path.exists():
+            if fitted is None and not path.exists():
                 print(f"{path}: not found (run dvc repro train@{scenario}-{model})", file=sys.stderr)
                 return 1
-            per = fit_seconds(path)
+            per = fitted[model] if fitted is not None else fit_seconds(path)
             shared = sum(s for name, (_, s) in per.items() if name != LEAKY)
             totals[model][0] += shared
             totals[model][1] += sum(s for _, s in per.values())
