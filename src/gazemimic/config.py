@@ -389,7 +389,7 @@ class Params(_Section):
                 raise ValueError(f"{name} lists an entry twice: {values}")
         if self.replay.model not in self.models:
             raise ValueError(f"replay.model '{self.replay.model}' must be one of models {self.models}")
-        untrained = [m for m in self.transfer.models if m not in self.models]
+        untrained: list[str] = [m for m in self.transfer.models if m not in self.models]
         if untrained:
             raise ValueError(
                 f"transfer.models {untrained} must also be in models {self.models} (set transfer.models: [])"

@@ -134,6 +134,7 @@ def render(state: SceneState, fps: float = 30.0, seed: int = 7, noise_m: float =
                     None,
                 )
                 if ev is not None:
+                    assert ev.target is not None  # a point event has one (checked when the scenario is loaded)
                     target = xz_of[state.index(ev.target)]
             joints = skeleton(
                 state.azimuth_deg[i, k],

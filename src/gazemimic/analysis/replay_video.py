@@ -32,12 +32,16 @@ import shutil
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from gazemimic.config import RuntimeParams
 from gazemimic.data.frames import circular_mean_sd, participant_yaw
 from gazemimic.errors import GazemimicError
+
+if TYPE_CHECKING:
+    from gazemimic.data.scene import SceneState
 
 log = logging.getLogger("gazemimic.replay_video")
 
@@ -134,7 +138,7 @@ def choose_moments(
 
 @dataclass
 class Replay:
-    state: object  # SceneState of the scenario file (what is drawn)
+    state: SceneState  # of the scenario file (what is drawn)
     target_deg: np.ndarray
     robot_deg: np.ndarray
     human_mean: np.ndarray
@@ -263,7 +267,7 @@ def draw_step(ax, rp: Replay, step: int, *, caption: str = "") -> list:
     # entities
     time_s = st.time_s[step]
     pointing = [ev for ev in sc.events if ev.stimulus == "point" and ev.t - 1e-9 <= time_s < ev.end - 1e-9]
-    person_colour = {}
+    person_colour: dict[str, str] = {}
     for i, ent_id in enumerate(st.entity_ids):
         ent = sc.entity(ent_id)
         x, y = _xy(st.distance_m[i, step], st.azimuth_deg[i, step])
@@ -326,6 +330,7 @@ def draw_step(ax, rp: Replay, step: int, *, caption: str = "") -> list:
                     zorder=5,
                 )
     for ev in pointing:
+        assert ev.target is not None  # a point event has one (checked when the scenario is loaded)
         i, j = st.index(ev.entity), st.index(ev.target)
         if not st.present[i, step]:
             continue
@@ -380,6 +385,7 @@ def _draw_attention(ax, rp: Replay, step: int, add, text) -> str:
 
     st = rp.state
     r = rp.radius_m
+    assert rp.attended is not None  # the caller draws attention only for a model with it
     who, p = rp.attended[step], float(rp.attended_p[step]) if rp.attended_p is not None else float("nan")
     share = "" if np.isnan(p) else f" {p:.0%}"
     if who == "?":
@@ -519,6 +525,7 @@ def _write_mp4(frames, out: Path, frame_s: float, ffmpeg: str, size: tuple[int, 
         str(out),
     ]
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stderr=subprocess.PIPE)
+    assert proc.stdin is not None and proc.stderr is not None  # both PIPE
     count = 0
     try:
         for rgb in frames:

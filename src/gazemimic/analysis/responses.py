@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -76,7 +77,7 @@ def response_events(
                 delay = _first_response(
                     yaw, ev.t, lambda k: state.azimuth_deg[door, min(k, last)], step_s, within_s, tol_deg
                 )
-                row = {"t": ev.t, "delay_s": delay}
+                row: dict[str, Any] = {"t": ev.t, "delay_s": delay}
                 if attended is not None:
                     row.update(_attention_fields(attended, "door", ev.t, step_s, within_s))
                 out["door_open"].append(row)
@@ -102,7 +103,7 @@ def share(events: list[dict]) -> float:
 
 def _record(rec: dict) -> dict:
     """The fields of a run-log record the scores read."""
-    record = {"step": int(rec["step"]), "yaw_deg": float(rec["yaw_deg"])}
+    record: dict[str, Any] = {"step": int(rec["step"]), "yaw_deg": float(rec["yaw_deg"])}
     if "attended" in rec:  # a model with attention (the pointer)
         record["attended"] = None if rec["attended"] is None else str(rec["attended"])
     return record
@@ -217,6 +218,7 @@ def run_responses(
     if model is not None:
         records, source = robot_records(model, scenario, params_path), str(model)
     else:
+        assert log_path is not None  # exactly one of log_path and model, checked above
         records, source = read_run_log(log_path), str(log_path)
     last = max(r["step"] for r in records)
     if last < state.n_steps - 1:

@@ -22,6 +22,7 @@ import re
 import textwrap
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -129,7 +130,7 @@ def cronbach_alpha(items: np.ndarray) -> float:
 def alpha_summary(values: np.ndarray) -> dict:
     """Alpha over the respondents with every statement valid, with the counts the report states."""
     complete = ~np.isnan(values).any(axis=1)
-    out = {
+    out: dict[str, Any] = {
         "alpha": None,
         "n_complete": int(complete.sum()),
         "n_respondents": int(len(values)),

@@ -78,6 +78,7 @@ checked by `tests/data/test_simulate_race.py` on studies of the default size; th
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
@@ -240,7 +241,8 @@ def attend(state: SceneState, ev: Evidence, tr: RaceTraits, rng: np.random.Gener
     ongoing, pulses = drive(ev, tr, step)
     rest_input = tr.rest_drive + BOREDOM_GAIN * tr.boredom * np.arange(n_t) / n_t
     noise = rng.standard_normal((n_t, SUBSTEPS, n_e + 1)) * (tr.noise_sd * np.sqrt(gain))
-    dwell_draws = rng.gamma(DWELL_SHAPE, tr.dwell_s / DWELL_SHAPE, size=n_t)  # at most one dwell per step
+    # n_t (from an untyped shape) would pick numpy's scalar overload
+    dwell_draws = cast(np.ndarray, rng.gamma(DWELL_SHAPE, tr.dwell_s / DWELL_SHAPE, size=n_t))  # <= 1 dwell a step
     glance_draws = np.clip(tr.rest_deg + tr.glance_sd_deg * rng.standard_normal(n_t), -85.0, 85.0)
     hab_decay = float(_exp(-step / tr.habituation_s))
     floor = tr.habituation_floor

@@ -171,6 +171,7 @@ def check_scenario(sc: Scenario, source: object) -> None:
             f"more than the {MAX_STEPS:,} a scenario may have (shorten duration_s or raise step_s)"
         )
     entities: dict[str, Entity] = {}
+    ent: Entity | None  # the features' loop below looks its entity up
     for i, ent in enumerate(sc.entities):
         if ent.id in entities:
             raise GazemimicError(f"{source}: entities[{i}]: duplicate entity id '{ent.id}'")

@@ -201,6 +201,7 @@ def scene_state(sc: Scenario) -> SceneState:
                 for k, member in enumerate(members):
                     talking[ids.index(member)] |= win & (speaker == k)
             elif ev.stimulus == "point":
+                assert ev.target is not None  # a point event has one (checked when the scenario is loaded)
                 pointed[ids.index(ev.target)] |= win
     for i, ent in enumerate(sc.entities):
         # lowest priority first, so the more conspicuous action overwrites

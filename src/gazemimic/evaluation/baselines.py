@@ -16,6 +16,8 @@ free. All are pure and vectorised.
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 
 from gazemimic.config import LabelSpec
@@ -57,7 +59,8 @@ def lookup_scores(
 
 def lookup_available(scores: np.ndarray) -> np.ndarray:
     """(N,) bool: rows a predictor could score (no NaN); pass `scores[mask]` to topk_accuracy."""
-    return ~np.isnan(np.asarray(scores, dtype=np.float64)).any(axis=1)
+    # any(axis=1) of a 2-D array is an array; numpy's stubs also allow a scalar
+    return cast(np.ndarray, ~np.isnan(np.asarray(scores, dtype=np.float64)).any(axis=1))
 
 
 def ceiling_scores(test_end_step: np.ndarray, test_label: np.ndarray, n_classes: int) -> np.ndarray:

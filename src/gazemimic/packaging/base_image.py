@@ -27,6 +27,7 @@ import urllib.error
 import urllib.request
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from gazemimic.errors import GazemimicError
 from gazemimic.packaging.builders import Builder, Runner, check, image_exists, last_line, run, stream
@@ -210,7 +211,7 @@ def make_base_image(
         echo(f"base image: {tar_path} exists: imported without debootstrap")
     for argv in builder.import_cmds(tar_path, ref, CHANGES, work=f"gazemimic-base-import-{os.getpid()}"):
         check(argv, f"{builder.name} import of {tar_path}", timeout=600, runner=runner)
-    info = {
+    info: dict[str, Any] = {
         "ref": ref,
         "made": True,
         "builder": builder.name,

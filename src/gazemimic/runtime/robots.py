@@ -17,6 +17,7 @@ import logging
 import math
 import threading
 import time
+from typing import Any
 
 from gazemimic.config import RuntimeParams
 from gazemimic.runtime.smoothing import NAO_HEAD_YAW_LIMIT_DEG, clamp, robot_to_viewer_deg, viewer_to_robot_rad
@@ -89,10 +90,11 @@ class NaoRobot:
         self._gen = 0  # bumped on every (re)connection; commands of an older generation are stale
         self._loop_gen = 0
         self._resync: float | None = None
-        self._session = None
-        self._motion = None
-        self._life = None
-        self._awareness = None
+        # qi session and service proxies: untyped, their methods resolved at run time
+        self._session: Any = None
+        self._motion: Any = None
+        self._life: Any = None
+        self._awareness: Any = None
         self._saved: dict = {}  # autonomous life state and basic awareness as found on the first connection
         self.connected = False
         self.connections = 0

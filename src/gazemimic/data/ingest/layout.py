@@ -123,7 +123,7 @@ def find_layout(data: bytes, profile: FormatProfile) -> Layout:
     start = _offset_after_lines(data, profile.skip_rows)
     if start >= len(data):
         raise Unusable(f"empty file: nothing after the {profile.skip_rows} skipped lines (profile skip_rows)")
-    delimiter = profile.delimiter
+    delimiter: str = profile.delimiter
     if delimiter == "auto":
         delimiter = sniff_delimiter(_sample_lines(data, start))
     if delimiter == " ":

@@ -7,7 +7,7 @@ import math
 import re
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import numpy.typing as npt
@@ -142,7 +142,7 @@ def _text_chunk(chunk: pa.Array, kind: str) -> tuple[np.ndarray, npt.NDArray[np.
         return _numbers(pa.array(values), kind)
     if kind == "int":
         ok = np.array([t is not None and _INTEGER_TEXT.fullmatch(t) is not None for t in texts], dtype=bool)
-        return np.array([int(t) if good else 0 for t, good in zip(texts, ok)], dtype=np.int64), ~ok
+        return np.array([int(cast(str, t)) if good else 0 for t, good in zip(texts, ok)], dtype=np.int64), ~ok
     lowered = [None if t is None else t.lower() for t in texts]
     ok = np.array([t in _TRUE_TEXT or t in _FALSE_TEXT for t in lowered], dtype=bool)
     return np.array([t in _TRUE_TEXT for t in lowered], dtype=bool), ~ok
