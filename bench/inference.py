@@ -24,8 +24,12 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from gazemimic.models import ModelName
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -56,12 +60,14 @@ def _model(name: str, scenario: str, models_dir: Path, tmp: Path):
 
             sc = load_scenario(ROOT / "data" / "scenarios" / f"{scenario}.yaml")
             layout = PointerLayout.from_scenario(sc, load_params(ROOT / "params.yaml").label_spec(scenario).edges)
-            net = build_model(name, layout.n_classes, layout=layout).eval()
+            net = build_model(cast("ModelName", name), layout.n_classes, layout=layout).eval()
             every = torch.from_numpy(_windows(scenario, stride=1))
-            net.build_memory(every, torch.full((len(every), layout.n_classes), 1.0 / layout.n_classes))
+            net.build_memory(  # type: ignore[operator]  # the pointer's method, not nn.Module's
+                every, torch.full((len(every), layout.n_classes), 1.0 / layout.n_classes)
+            )
             scaler = Scaler.identity(24)  # the pointer reads raw features
         else:
-            net = build_model(name, 7).eval()
+            net = build_model(cast("ModelName", name), 7).eval()
             scaler = Scaler(rng.uniform(-0.5, 0.5, 24).astype(np.float32), rng.uniform(0.5, 2.0, 24).astype(np.float32))
         exporter = onnx_model.DEFAULT_EXPORTER[name]
         onnx_path = onnx_model.export_proba_model(

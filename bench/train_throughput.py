@@ -15,6 +15,10 @@ import resource
 import subprocess
 import sys
 import time
+from typing import TYPE_CHECKING, cast
+
+if TYPE_CHECKING:
+    from gazemimic.models import ModelName
 
 
 def _data(n: int, n_classes: int, seed: int = 0):
@@ -63,7 +67,7 @@ def run_plain(model: str, n: int, epochs: int, batch_size: int) -> float:
 
     X, y = _data(n, 7)
     torch.manual_seed(0)
-    net = build_model(model, 7)
+    net = build_model(cast("ModelName", model), 7)  # argparse's choices: a ModelName
     opt = torch.optim.Adam(net.parameters(), lr=1e-3)
     loss_fn = torch.nn.CrossEntropyLoss()
     loader = DataLoader(
@@ -79,7 +83,7 @@ def run_plain(model: str, n: int, epochs: int, batch_size: int) -> float:
             opt.zero_grad()
             loss = loss_fn(net(xb), yb)
             if hasattr(net, "regularization_loss"):
-                loss = loss + net.regularization_loss()
+                loss = loss + net.regularization_loss()  # type: ignore[operator]  # the LSTM's, hasattr above
             loss.backward()
             opt.step()
     return n * epochs / (time.perf_counter() - started)

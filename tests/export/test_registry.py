@@ -15,6 +15,7 @@ from __future__ import annotations
 import json
 import shutil
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pytest
@@ -49,7 +50,7 @@ def variants(tmp_path_factory, reg_params, repo) -> dict[str, Path]:
     from gazemimic.data.scenario import load_scenario
     from gazemimic.export import onnx_model
     from gazemimic.export.stage import run_export
-    from gazemimic.models import build_model
+    from gazemimic.models import ModelName, build_model
     from gazemimic.models.checkpoint import Scaler
     from gazemimic.training.train import final_checkpoint
 
@@ -67,7 +68,7 @@ def variants(tmp_path_factory, reg_params, repo) -> dict[str, Path]:
     ):
         torch.manual_seed(seed)
         holder = type("Module", (), {})()
-        holder.net = build_model(model, spec.n_classes)
+        holder.net = build_model(cast(ModelName, model), spec.n_classes)
         rng = np.random.default_rng(seed)
         scaler = Scaler(rng.uniform(-1, 1, 24).astype(np.float32), rng.uniform(0.5, 2, 24).astype(np.float32))
         d = root / key
@@ -142,6 +143,7 @@ def promotion_rounds(tmp_path: Path, variants, reg_params: Params, capsys, repo:
         0.48
     )
     assert float(mv.tags["promote.test_top1"]) == 0.5 and mv.tags["exporter"] == "legacy"
+    assert mv.run_id is not None  # registered from the run that logged the ONNX model
     assert {"model.json", "parity.json"} <= {a.path for a in client.list_artifacts(mv.run_id)}
 
     # worse (lstm) and better by less than min_gain (transformer): challenger moves, champion stays

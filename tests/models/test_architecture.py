@@ -5,13 +5,14 @@ from __future__ import annotations
 import copy
 import io
 import math
+from typing import Any
 
 import pytest
 import torch
 from torch import nn
 
 from gazemimic.errors import GazemimicError
-from gazemimic.models import MODEL_NAMES, BiLSTMClassifier, TransformerClassifier, build_model
+from gazemimic.models import MODEL_NAMES, BiLSTMClassifier, ModelName, TransformerClassifier, build_model
 from tests.conftest import REPO
 
 WINDOW, FEATURES = 30, 24
@@ -35,7 +36,8 @@ def _layout(n_classes: int):
     return PointerLayout.from_scenario(load_scenario(REPO / "data" / "scenarios" / f"{name}.yaml"), edges)
 
 
-def _seeded(name: str, n_classes: int = 6, seed: int = 0) -> nn.Module:
+# Any: the tests probe the named model's own parts, which build_model's nn.Module does not declare
+def _seeded(name: ModelName, n_classes: int = 6, seed: int = 0) -> Any:
     torch.manual_seed(seed)
     return build_model(name, n_classes, layout=_layout(n_classes) if name == "pointer" else None)
 
@@ -59,7 +61,7 @@ def test_build_model_classes_and_errors() -> None:
 @pytest.mark.parametrize("name", MODEL_NAMES)
 @pytest.mark.parametrize("n_classes", [6, 7])
 @pytest.mark.parametrize("train", [True, False])
-def test_output_shape(name: str, n_classes: int, train: bool) -> None:
+def test_output_shape(name: ModelName, n_classes: int, train: bool) -> None:
     model = _seeded(name, n_classes).train(train)
     for batch in (1, 5):
         out = model(_x(batch))
@@ -69,7 +71,7 @@ def test_output_shape(name: str, n_classes: int, train: bool) -> None:
 
 
 @pytest.mark.parametrize("name", MODEL_NAMES)
-def test_seeded_build_and_eval_are_deterministic(name: str) -> None:
+def test_seeded_build_and_eval_are_deterministic(name: ModelName) -> None:
     a, b = _seeded(name).eval(), _seeded(name).eval()
     for (ka, va), (kb, vb) in zip(a.state_dict().items(), b.state_dict().items(), strict=True):
         assert ka == kb and torch.equal(va, vb)
@@ -82,7 +84,7 @@ def test_seeded_build_and_eval_are_deterministic(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", MODEL_NAMES)
-def test_train_mode_is_reproducible_under_a_seed(name: str) -> None:
+def test_train_mode_is_reproducible_under_a_seed(name: ModelName) -> None:
     model = _seeded(name).train()
     x = _x(4)
     torch.manual_seed(3)
@@ -102,7 +104,7 @@ def test_lstm_dropout_is_active_only_in_training() -> None:
 
 
 @pytest.mark.parametrize("name", MODEL_NAMES)
-def test_permuting_the_batch_permutes_the_output(name: str) -> None:
+def test_permuting_the_batch_permutes_the_output(name: ModelName) -> None:
     model = _seeded(name).eval()
     x = _x(6)
     perm = torch.tensor([3, 0, 5, 1, 4, 2])
@@ -210,7 +212,7 @@ def test_lstm_matches_a_keras_reference() -> None:
     x = _x(2).double()
     model = copy.deepcopy(model).double()
 
-    def bidir(lstm: nn.LSTM, seq: torch.Tensor) -> torch.Tensor:
+    def bidir(lstm: Any, seq: torch.Tensor) -> torch.Tensor:  # an nn.LSTM: its weights are set by name
         fwd = _reference_lstm(seq, lstm.weight_ih_l0, lstm.weight_hh_l0, lstm.bias_ih_l0)
         bwd = _reference_lstm(
             seq.flip(1), lstm.weight_ih_l0_reverse, lstm.weight_hh_l0_reverse, lstm.bias_ih_l0_reverse

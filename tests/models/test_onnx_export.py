@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 
-from gazemimic.models import build_model
+from gazemimic.models import ModelName, build_model
 from gazemimic.models.onnx_export import INPUT_NAME, export_onnx
 from gazemimic.runtime.onnx_session import open_session
 
@@ -47,7 +47,7 @@ pytestmark = pytest.mark.usefixtures("torch_one_thread")
 
 
 @pytest.mark.parametrize(("exporter", "name", "n_classes"), CASES)
-def test_onnx_matches_torch(tmp_path: Path, exporter: str, name: str, n_classes: int) -> None:
+def test_onnx_matches_torch(tmp_path: Path, exporter: str, name: ModelName, n_classes: int) -> None:
     torch.manual_seed(0)
     model = build_model(name, n_classes).eval()
     path = tmp_path / "model.onnx"

@@ -2,14 +2,14 @@
 
 import pytest
 
-from gazemimic.models import MODEL_NAMES, build_model, trainable_params
+from gazemimic.models import MODEL_NAMES, ModelName, build_model, trainable_params
 
 
 @pytest.mark.parametrize(
     ("name", "n_classes", "expected"),
     [("lstm", 6, 41_702), ("lstm", 7, 41_735), ("transformer", 6, 121_238), ("transformer", 7, 121_263)],
 )
-def test_trainable_params_match_the_paper(name: str, n_classes: int, expected: int) -> None:
+def test_trainable_params_match_the_paper(name: ModelName, n_classes: int, expected: int) -> None:
     model = build_model(name, n_classes)
     assert trainable_params(model) == expected
     # No frozen parameters hide behind the count: the zero LSTM recurrent bias is a buffer.

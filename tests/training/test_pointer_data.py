@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gazemimic.data.frames import window_index
-from gazemimic.training.splits import make_folds
+from gazemimic.training.splits import Protocol, make_folds
 from gazemimic.training.train import TrainingData, pointer_fold_arrays, soft_targets
 
 WINDOW, STRIDE, N_STEPS, C = 10, 5, 400, 4
@@ -46,7 +46,7 @@ def labels():
     return np.random.default_rng(1).integers(0, C, size=(len(PARTICIPANTS), N_STEPS))
 
 
-def _folds(data: TrainingData, protocol: str):
+def _folds(data: TrainingData, protocol: Protocol):
     return make_folds(
         protocol,
         data.participant,

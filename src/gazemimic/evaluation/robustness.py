@@ -24,15 +24,19 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
 from gazemimic.config import Params, read_json
 from gazemimic.errors import GazemimicError
 
+if TYPE_CHECKING:
+    from gazemimic.training.splits import Protocol as SplitProtocol
+
 log = logging.getLogger("gazemimic.robustness")
 
-PROTOCOL = "time_block"
+PROTOCOL: Final = "time_block"
 SALIENCE = "salience"
 SCORES = "scores.json"
 
@@ -61,7 +65,7 @@ def robustness_cv(params: Params):
 
 
 def cross_validate(
-    sc, frames_path: Path, augmented_path: Path, params: Params, model_name: str, protocol: str = PROTOCOL
+    sc, frames_path: Path, augmented_path: Path, params: Params, model_name: str, protocol: SplitProtocol = PROTOCOL
 ) -> list[dict]:
     """The `train` stage's folds of one protocol for one model, without MLflow and without a final fit:
     the same training parts, seeds and fits (`gazemimic.training.train`), so the same predictions.
@@ -251,7 +255,7 @@ def behaviour_row(models: dict[str, dict], extra: dict | None = None) -> dict:
     if not models:
         raise GazemimicError("robustness: no model scores to report")
     first = next(iter(models.values()))
-    row = {
+    row: dict[str, Any] = {
         "models": {m: _entry(s, "test_top1") for m, s in models.items()},
         "seeds": {m: int(s.get("seeds", 1)) for m, s in models.items()},
         "heuristic_top1": _entry(first, "heuristic_top1"),
@@ -323,7 +327,7 @@ def behaviour_scores(robust_dir: Path, scenario: str, behaviour: str, models: li
 
 def robustness_table(scores_dir: Path, robust_dir: Path, params: Params) -> dict:
     """{scenario: {behaviour: row}} with salience first, for every scenario of params."""
-    models = list(params.robustness.models)
+    models: list[str] = list(params.robustness.models)
     table: dict = {}
     for scenario in params.scenarios:
         table[scenario] = {SALIENCE: behaviour_row(salience_scores(scores_dir, scenario, models))}

@@ -48,6 +48,9 @@ class ProbaModel(nn.Module):
     """proba = softmax(net((x - mean) / std)) for raw windows x (B, T, F); with the pointer also its
     attention (one scoring pass: proba is the softmax of the same log-probabilities training sees)."""
 
+    mean: torch.Tensor  # buffers: nn.Module's __getattr__ types them as Tensor | Module
+    std: torch.Tensor
+
     def __init__(self, net: nn.Module, mean, std) -> None:
         super().__init__()
         self.net = net
@@ -57,7 +60,7 @@ class ProbaModel(nn.Module):
     def forward(self, x: torch.Tensor):
         z = (x - self.mean) / self.std
         if has_attention(self.net):
-            logits, attention = self.net.logits_and_attention(z)
+            logits, attention = self.net.logits_and_attention(z)  # type: ignore[operator]  # the pointer's method
             return torch.softmax(logits, dim=-1), attention
         return torch.softmax(self.net(z), dim=-1)
 
@@ -151,7 +154,9 @@ def reference_proba(net: nn.Module, scaler, X: np.ndarray, batch_size: int = 409
 def reference_attention(net: nn.Module, scaler, X: np.ndarray, batch_size: int = 4096) -> np.ndarray:
     """The pointer's attention on the training-time path (numpy scaling, then the torch network)."""
     out = [
-        net.attention(torch.from_numpy(scaler.transform(X[s : s + batch_size]))).numpy()
+        net.attention(  # type: ignore[operator]  # the pointer's method, not nn.Module's
+            torch.from_numpy(scaler.transform(X[s : s + batch_size]))
+        ).numpy()
         for s in range(0, len(X), batch_size)
     ]
     return np.concatenate(out)

@@ -15,6 +15,8 @@ The paper's model was built in Keras. Two Keras details matter for a faithful po
 
 from __future__ import annotations
 
+from typing import cast
+
 import torch
 from torch import nn
 
@@ -36,6 +38,7 @@ def _drop_recurrent_bias(lstm: nn.LSTM) -> None:
     for name in list(lstm._flat_weights_names):
         if name.startswith("bias_hh"):
             old = lstm._parameters.pop(name)
+            assert old is not None  # a flat-weight name is a parameter of the LSTM (torch's dict also allows None)
             lstm.register_buffer(name, torch.zeros_like(old.detach()))
     lstm._init_flat_weights()
 
@@ -116,11 +119,13 @@ class BiLSTMClassifier(nn.Module):
         ``bias_regularizer``; the paper names only "L1 & L2 regularizers", which we read as the
         kernel regulariser, so the recurrent kernels and biases are not penalised.
         """
-        return [self.lstm2.weight_ih_l0, self.lstm2.weight_ih_l0_reverse]
+        # nn.LSTM sets its weights by name: nn.Module's __getattr__ types them as Tensor | Module
+        return [cast(torch.Tensor, self.lstm2.weight_ih_l0), cast(torch.Tensor, self.lstm2.weight_ih_l0_reverse)]
 
     def regularization_loss(self) -> torch.Tensor:
         """Keras L1L2: ``l1 * sum|W| + l2 * sum W**2`` over :meth:`regularized_weights` (no 1/2)."""
         weights = self.regularized_weights()
         l1 = sum(w.abs().sum() for w in weights)
         l2 = sum(w.square().sum() for w in weights)
-        return self.l1 * l1 + self.l2 * l2
+        # a Tensor: `weights` is never empty, so neither sum is its start value 0
+        return cast(torch.Tensor, self.l1 * l1 + self.l2 * l2)

@@ -76,5 +76,6 @@ def export_onnx(
                 output_names=outputs,
                 dynamic_shapes={INPUT_NAME: {0: torch.export.Dim("batch")}},
             )
+            assert program is not None  # a dynamo export without `f` returns its program
             program.save(str(path))
     return path

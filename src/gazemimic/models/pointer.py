@@ -169,6 +169,21 @@ def _selection(layout: PointerLayout, n_features: int) -> tuple[torch.Tensor, to
 class EntityPointer(nn.Module):
     """x (B, T, F) raw scene features -> log class probabilities (B, C); see the module docstring."""
 
+    # the buffers registered in __init__: nn.Module's __getattr__ types them as Tensor | Module
+    sel: torch.Tensor
+    action_col: torch.Tensor
+    azimuth_col: torch.Tensor
+    action_codes: torch.Tensor
+    read_bias: torch.Tensor
+    is_person: torch.Tensor
+    object_az: torch.Tensor
+    level_weights: torch.Tensor
+    step_decay: torch.Tensor
+    lag_steps: torch.Tensor
+    inner_edges: torch.Tensor
+    memory_x: torch.Tensor
+    memory_delta: torch.Tensor
+
     def __init__(
         self,
         layout: PointerLayout,

@@ -7,12 +7,13 @@ cross-entropy takes either, and accuracy compares with the target's top class.
 from __future__ import annotations
 
 import copy
+from typing import cast
 
 import lightning as L
 import torch
 from torch import nn
 
-from gazemimic.models import build_model
+from gazemimic.models import ModelName, build_model
 
 
 class GazeClassifier(L.LightningModule):
@@ -31,7 +32,10 @@ class GazeClassifier(L.LightningModule):
     ) -> None:
         super().__init__()
         self.save_hyperparameters()
-        self.net = build_model(model, n_classes, n_features=n_features, window=window, layout=layout, hidden=hidden)
+        # a str from params or a checkpoint's hyperparameters: build_model refuses one that is no ModelName
+        self.net = build_model(
+            cast(ModelName, model), n_classes, n_features=n_features, window=window, layout=layout, hidden=hidden
+        )
         self.loss = nn.CrossEntropyLoss()
         self._epoch_totals: dict[str, torch.Tensor] = {}  # stage -> (loss * n, correct, n) so far this epoch
 
@@ -43,7 +47,7 @@ class GazeClassifier(L.LightningModule):
         logits = self(x)
         loss = self.loss(logits, y)
         if stage == "train" and hasattr(self.net, "regularization_loss"):
-            loss = loss + self.net.regularization_loss()
+            loss = loss + self.net.regularization_loss()  # type: ignore[operator]  # the LSTM's, hasattr above
         target = y.argmax(dim=1) if y.ndim == 2 else y
         correct = (logits.argmax(dim=1) == target).sum()
         # summed here, logged once an epoch: Lightning's self.log costs ~2 ms a call, more than a
@@ -101,10 +105,10 @@ class RestoreBest(L.Callback):
     def on_validation_end(self, trainer: L.Trainer, pl_module: L.LightningModule) -> None:
         if trainer.sanity_checking:
             return
-        score = trainer.callback_metrics.get(self.monitor)
-        if score is None:
+        metric = trainer.callback_metrics.get(self.monitor)
+        if metric is None:
             return
-        score = float(score)
+        score = float(metric)
         if self.best_score is None or (score > self.best_score if self.mode == "max" else score < self.best_score):
             self.best_score, self.best_epoch = score, trainer.current_epoch
             self._state = copy.deepcopy(pl_module.state_dict())

@@ -27,14 +27,19 @@ import os
 import sys
 import time
 import warnings
+from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from gazemimic.config import PAPER_LEAKY_PROTOCOL, Params
 from gazemimic.errors import GazemimicError
+
+if TYPE_CHECKING:
+    from gazemimic.training.splits import Protocol as SplitProtocol
 
 log = logging.getLogger("gazemimic.train")
 
@@ -273,7 +278,9 @@ def fit_one(
     with _dependency_warnings_quiet():
         trainer.fit(module, datamodule=dm)
     if pointer:  # after the best weights are back: the memory holds what these weights get wrong where seen
-        module.net.build_memory(torch.from_numpy(dm.scaler.transform(arrays.X_train)), torch.from_numpy(arrays.y_train))
+        module.net.build_memory(  # type: ignore[operator]  # the pointer's method, not nn.Module's
+            torch.from_numpy(dm.scaler.transform(arrays.X_train)), torch.from_numpy(arrays.y_train)
+        )
     seconds = time.perf_counter() - started
     info = {
         "epochs": int(trainer.current_epoch),
@@ -287,7 +294,7 @@ def fit_one(
         "world_size": int(trainer.world_size),
     }
     if pointer:
-        info["memory_windows"] = int(module.net.memory_x.shape[0])
+        info["memory_windows"] = int(module.net.memory_x.shape[0])  # type: ignore[index]  # the pointer's buffer
     return module.cpu(), dm.scaler, info
 
 
@@ -355,7 +362,7 @@ class _Run:
         return MLFlowLogger(tracking_uri=self.uri, run_id=run_id) if run_id is not None else None
 
 
-def cross_validate(run: _Run, protocol: str, fold_protocol: str, part, scaler, rows: list[dict]) -> dict:
+def cross_validate(run: _Run, protocol: str, fold_protocol: SplitProtocol, part, scaler, rows: list[dict]) -> dict:
     """One protocol's folds (times its training seeds), each fit in its own MLflow child run under one
     parent run; appends the test and training predictions to `rows`; returns train.json's record."""
     from tqdm import tqdm
@@ -491,11 +498,13 @@ def run_train(
 
     # (protocol, folds protocol, training part, scaler): the honest protocols, then the paper-leaky variant,
     # whose scaler is fitted on every window before any split (the predecessor code's other leak)
-    plan = [(p, p, run.training_part, None) for p in cv.protocols]
+    plan: list[tuple[str, SplitProtocol, Callable[..., Any], Scaler | None]] = [
+        (p, p, run.training_part, None) for p in cv.protocols
+    ]
     if cv.runs_paper_leaky(model_name):
         plan.append((PAPER_LEAKY_PROTOCOL, "time_block", run.leaky_part, Scaler.fit(data.X)))
     rows: list[dict] = []
-    runs = {
+    runs: dict[str, dict] = {
         protocol: cross_validate(run, protocol, fold_protocol, part, scaler, rows)
         for protocol, fold_protocol, part, scaler in plan
     }
