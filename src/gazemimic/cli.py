@@ -12,6 +12,7 @@ import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from gazemimic import __version__
 from gazemimic.errors import GazemimicError
@@ -50,7 +51,7 @@ def number(kind: type, *, low: float | None = None, high: float | None = None, l
     return parse
 
 
-POSITIVE = {"low": 0.0, "low_open": True}
+POSITIVE: dict[str, Any] = {"low": 0.0, "low_open": True}  # number()'s keywords: a float and a bool
 
 
 def _params(args: argparse.Namespace):

@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -42,7 +43,7 @@ def _scores(split, n_classes: int) -> np.ndarray:
     return split[[f"p{c}" for c in range(n_classes)]].to_numpy()
 
 
-def fold_metrics(test, train, state, spec, window: int) -> dict:
+def fold_metrics(test, train, state, spec, window: int) -> tuple[dict[str, float], np.ndarray]:
     """Model, baseline and ceiling scores of one fold (test/train: prediction rows of that fold)."""
     from gazemimic.evaluation import baselines, metrics
 
@@ -78,7 +79,7 @@ def summarise(per_fold: list[dict]) -> dict:
     from gazemimic.evaluation.metrics import mean_sd
 
     keys = per_fold[0].keys()
-    out = {}
+    out: dict[str, dict[str, float | None]] = {}
     for key in keys:
         values = np.array([f[key] for f in per_fold], dtype=float)
         if np.isnan(values).all():
@@ -136,7 +137,9 @@ def _plot_confusion(path: Path, conf: np.ndarray, title: str) -> None:
     plt.close(fig)
 
 
-def evaluate_model(model_dir: Path, state, spec, params: Params, model: str | None = None) -> dict:
+def evaluate_model(
+    model_dir: Path, state, spec, params: Params, model: str | None = None
+) -> tuple[dict, list[dict], dict[str, np.ndarray]]:
     """Every protocol's fold scores of one model's predictions (and, for the paper's networks under
     `cv.paper_leaky`, the paper-leaky variant's as the protocol `time_block_paper_leaky`)."""
     import pandas as pd
@@ -195,7 +198,11 @@ def _log_to_mlflow(model_dir: Path, result: dict, fold_pngs: dict[str, Path]) ->
     runs = {p: r for p, r in train_runs.items() if p != "final" and p in result["protocols"]}
     # no credentials in the handoff (reports/ is shared, e.g. as a CI artifact): `report` takes them
     # from its own MLFLOW_TRACKING_URI when that names the same store
-    info = {"tracking_uri": safe_uri(uri), "parents": {p: r["parent"] for p, r in runs.items()}, "logged": False}
+    info: dict[str, Any] = {
+        "tracking_uri": safe_uri(uri),
+        "parents": {p: r["parent"] for p, r in runs.items()},
+        "logged": False,
+    }
     if not runs:
         return info
     client = tracking.client(uri)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ TOPK = (1, 2, 3)
 def score_windows(proba: np.ndarray, labels: np.ndarray, heuristic: np.ndarray, ceiling: np.ndarray) -> dict:
     from gazemimic.evaluation.metrics import topk_accuracy
 
-    out = {"windows": int(len(labels))}
+    out: dict[str, Any] = {"windows": int(len(labels))}
     for k in TOPK:
         out[f"test_top{k}"] = round(topk_accuracy(proba, labels, k), 4)
         out[f"heuristic_top{k}"] = round(topk_accuracy(heuristic, labels, k), 4)

@@ -107,7 +107,7 @@ def _using(uri: str):
     try:
         yield
     finally:
-        mlflow.set_tracking_uri(old_tracking)
+        mlflow.set_tracking_uri(old_tracking)  # type: ignore[arg-type]  # None (none was set) unsets it
         registry_utils._registry_uri = old_registry
         for key, value in old_env.items():
             if value is None:
@@ -534,7 +534,7 @@ def run_register(
 
 def _exports(models_dir: Path, params: Params, manifests: Path | None) -> dict[str, tuple[list[Export], list[str]]]:
     """{scenario: (exports to register in params.models order, models without an export)}."""
-    out = {}
+    out: dict[str, tuple[list[Export], list[str]]] = {}
     for scenario in params.scenarios:
         if manifests is not None:
             out[scenario] = ([checked_export(manifests, scenario, m) for m in params.models], [])
@@ -866,7 +866,7 @@ def _http_budget(uri: str, timeout: float):
                 os.environ[key] = value
 
 
-def _unreachable(exc: BaseException, uri: str, timeout: float) -> str | None:
+def _unreachable(exc: BaseException | None, uri: str, timeout: float) -> str | None:
     """The one line for a request that got no answer, found in the chain under MLflow's exception; else None."""
     import requests
     from urllib3.exceptions import NewConnectionError
@@ -876,7 +876,8 @@ def _unreachable(exc: BaseException, uri: str, timeout: float) -> str | None:
     while exc is not None and exc not in chain:
         chain.append(exc)
         exc = exc.__cause__ or exc.__context__
-    refused = [e for e in chain if isinstance(e, NewConnectionError)]  # (urllib3 makes it a TimeoutError too)
+    # (urllib3 makes it a TimeoutError too)
+    refused: list[BaseException] = [e for e in chain if isinstance(e, NewConnectionError)]
     if not refused and any(isinstance(e, (NoAnswer, requests.exceptions.Timeout)) for e in chain):
         return f"{safe_uri(uri)}: the MLflow server gave no answer within {timeout:g} s (--timeout)"
     failed = refused or [e for e in chain if isinstance(e, requests.exceptions.ConnectionError)]

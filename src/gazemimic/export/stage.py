@@ -13,7 +13,7 @@ from __future__ import annotations
 import json
 import logging
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
@@ -23,6 +23,7 @@ from gazemimic.errors import GazemimicError
 
 if TYPE_CHECKING:  # importing gazemimic.models imports torch
     from gazemimic.models.checkpoint import Checkpoint
+    from gazemimic.models.onnx_export import Exporter
 
 log = logging.getLogger("gazemimic.export")
 
@@ -207,7 +208,7 @@ def export_network(
     first = exporter or onnx_model.DEFAULT_EXPORTER[ckpt.model]
     if first not in onnx_model.OTHER_EXPORTER:
         raise GazemimicError(f"unknown exporter {first!r}; expected 'legacy' or 'dynamo'")
-    exporters = [first, onnx_model.OTHER_EXPORTER[first]]
+    exporters = [cast("Exporter", first), onnx_model.OTHER_EXPORTER[first]]  # an Exporter: checked above
 
     def metadata(exp: str, opset: int):
         card = build_card(ckpt, sc, exporter=exp, opset=opset, cv_results=cv_results)

@@ -44,6 +44,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gazemimic import tracking
 from gazemimic.config import Params
@@ -61,6 +62,9 @@ from gazemimic.packaging.builders import (
     stream,
 )
 from gazemimic.packaging.extras import DEFAULT_EXTRAS, extras_arg, parse_extras, variant_suffix
+
+if TYPE_CHECKING:
+    from gazemimic.runtime.card import ModelCard
 
 log = logging.getLogger("gazemimic.package")
 
@@ -90,7 +94,7 @@ LABEL_TRAINING_COMMIT = "io.gazemimic.training.git_commit"
 @dataclass(frozen=True)
 class ModelChoice:
     onnx: Path
-    card: object  # gazemimic.runtime.card.ModelCard
+    card: ModelCard
     source: str  # for image.json: where it came from
     registry_version: str | None = None
     # the registered version it is: {registered_model, version, run_id} (empty: not known to be one)
@@ -172,7 +176,9 @@ def select_model(
             onnx, scenario, str(onnx.parent), registry=_registered_as(models_dir, scenario, sha256_file(onnx))
         )
     if pull is None:
-        from gazemimic.export.registry import pull_model as pull  # imports MLflow only when it is called
+        from gazemimic.export.registry import pull_model  # imports MLflow only when it is called
+
+        pull = pull_model
     reg_path = models_dir / "registry.json"
     if not reg_path.exists() and os.environ.get("MLFLOW_TRACKING_URI"):  # e.g. CI: the registry itself
         onnx = pull(scenario, "champion", Path(work_dir) / "champion")
@@ -402,8 +408,8 @@ def run_package(
     out_dir.mkdir(parents=True, exist_ok=True)
     root = source_root(source)
     t0 = time.monotonic()
-    with tempfile.TemporaryDirectory(prefix="gazemimic-package-") as tmp:
-        tmp = Path(tmp)
+    with tempfile.TemporaryDirectory(prefix="gazemimic-package-") as tmp_name:
+        tmp = Path(tmp_name)
         choice = select_model(models_dir, scenario, model, tmp)
         card = choice.card
         echo(

@@ -182,7 +182,7 @@ def frame_to_message(
         angle, conf = float(beam_angle_rad), float(beam_confidence)
         if math.isfinite(angle) and math.isfinite(conf) and abs(angle) <= math.pi:
             audio = {"beam_angle_rad": round(-angle, 4) + 0.0, "confidence": round(min(max(conf, 0.0), 1.0), 3)}
-    events = []
+    events: list[dict[str, str]] = []
     for obj in objects:
         name, event = _name(obj.get("object") or ""), _name(obj.get("event") or "")
         if name and event and len(events) < MAX_OBJECTS:
@@ -215,8 +215,9 @@ def _install_shims() -> None:
     if "numpy.distutils.system_info" not in sys.modules:
         distutils = types.ModuleType("numpy.distutils")
         system_info = types.ModuleType("numpy.distutils.system_info")
-        system_info.platform_bits = struct.calcsize("P") * 8
-        distutils.system_info = system_info
+        # a stand-in module: ModuleType declares none of the attributes we give it
+        system_info.platform_bits = struct.calcsize("P") * 8  # type: ignore[attr-defined]
+        distutils.system_info = system_info  # type: ignore[attr-defined]
         sys.modules["numpy.distutils"] = distutils
         sys.modules["numpy.distutils.system_info"] = system_info
 
@@ -264,7 +265,8 @@ class KinectSource:
         self._k = k = _import_pykinect()
         self._ctypes = ctypes
         sensor = ctypes.POINTER(k.IKinectSensor)()
-        hr = ctypes.windll.kinect20.GetDefaultKinectSensor(ctypes.byref(sensor))
+        # ctypes.windll exists on Windows only, which mypy's platform is not
+        hr = ctypes.windll.kinect20.GetDefaultKinectSensor(ctypes.byref(sensor))  # type: ignore[attr-defined]
         if hr != 0 or not sensor:
             raise GazemimicError(
                 f"no Kinect sensor (GetDefaultKinectSensor returned {hr:#x}): is the Kinect v2 "
