@@ -100,7 +100,7 @@ def _mentions(path: str, name: str) -> bool:
     return False
 
 
-CASES = [
+CASES: list[tuple[list[str], list[str] | None, list[str] | None]] = [
     (["scenario2"], None, None),  # the repository's models list
     (["scenario2"], ["lstm"], None),
     (["scenario1", "scenario2"], ["lstm", "transformer"], None),

@@ -13,6 +13,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import cast
 
 import pytest
 import yaml
@@ -24,11 +25,11 @@ BIN = Path(sys.executable).parent
 
 
 def _workflow(name: str) -> dict:
-    return yaml.safe_load((WORKFLOWS / name).read_text())
+    return cast(dict, yaml.safe_load((WORKFLOWS / name).read_text()))  # a workflow file is a mapping
 
 
 def _triggers(wf: dict) -> dict:
-    return wf.get("on", wf.get(True))  # PyYAML reads the bare key `on` as True
+    return cast(dict, wf.get("on", wf.get(True)))  # PyYAML reads the bare key `on` as True
 
 
 def _steps_running(job: dict) -> list[str]:
@@ -291,6 +292,10 @@ echo https://github.example/lab/gazemimic/pull/7
 
 
 class Trace:
+    # set by the fixture that commits and pushes the baseline
+    base: str
+    work: Path
+
     def __init__(self, tmp: Path, env: dict):
         self.tmp, self.env = tmp, env
         self.origin = tmp / "origin.git"

@@ -217,8 +217,8 @@ def test_quaternion_norm_off_is_tracking_lost(tmp_path: Path) -> None:
         rows.append(f"{0.1 * i:.2f}," + ",".join(repr(c) for c in q))
     text = "t,qx,qy,qz,qw\n" + "\n".join(rows) + "\n"
     report, samples = ingest(tmp_path, {"Q.csv": text, "R.csv": text}, QUATERNION)
-    q = file_entry(report, "Q.csv")
-    assert q["dropped"] == only(tracking_lost=2)
+    entry = file_entry(report, "Q.csv")
+    assert entry["dropped"] == only(tracking_lost=2)
     assert rows_of(samples, "Q") == [2, 3, 4, 5, 7, 9, 10, 11]
     yaws = [y for p, y in zip(samples["participant"], samples["yaw_deg"]) if p == "Q"]
     np.testing.assert_allclose(yaws, [0, 10, 20, 30, 50, 70, 80, 90], atol=1e-9)
@@ -263,7 +263,7 @@ def test_file_time_origin_and_unmapped_pitch_roll_are_zero(tmp_path: Path) -> No
 
 
 def test_csv_gz_and_txt_are_read_and_other_files_ignored(tmp_path: Path) -> None:
-    files = {
+    files: dict[str, str | bytes] = {
         "P01.csv.gz": gzip.compress(good_log(6).encode()),
         "P02.txt": good_log(4),
         "P03.csv": good_log(2),

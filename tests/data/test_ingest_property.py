@@ -111,6 +111,7 @@ def test_any_layout_round_trips(v: dict) -> None:
     data, profile, expected_t = write_log(v)
     table, report = ingest_bytes(data, "P01.csv", profile)
     assert report.status == "ok", report.reason
+    assert table is not None  # an "ok" file has its table
     n = len(v["yaws"])
     assert (report.rows_read, report.rows_kept) == (n, n), report.dropped
     s = table.to_pydict()

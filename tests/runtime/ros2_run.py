@@ -33,6 +33,7 @@ def main() -> int:
         env=peer_env,
         cwd=out,
     )
+    assert peer.stdout is not None  # stdout=PIPE
     line = peer.stdout.readline()
     if not line.startswith("ready"):
         peer.kill()
@@ -64,7 +65,7 @@ def main() -> int:
         cwd=out,
     )
     deadline = time.monotonic() + cfg["script"]["duration_s"] + 40
-    rcs = {}
+    rcs: dict[str, int | str] = {}
     for name, proc in (("robot", robot), ("peer", peer)):
         try:
             rcs[name] = proc.wait(timeout=max(1.0, deadline - time.monotonic()))

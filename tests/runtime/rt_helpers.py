@@ -41,6 +41,7 @@ class StandIn:
             stderr=log,
             text=True,
         )
+        assert self.proc.stdout is not None  # stdout=PIPE
         deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             line = self.proc.stdout.readline()

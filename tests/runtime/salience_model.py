@@ -16,8 +16,12 @@ from __future__ import annotations
 import sys
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import yaml
+
+if TYPE_CHECKING:  # importing gazemimic.models imports torch
+    from gazemimic.models.onnx_export import Exporter
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = REPO / "data" / "scenarios" / "scenario2.yaml"
@@ -90,7 +94,7 @@ def build_module(scenario, edges):
     return Salience().eval()
 
 
-def build(out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, exporter: str = "legacy") -> Path:
+def build(out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, exporter: Exporter = "legacy") -> Path:
     """Write out_dir/model.onnx and its card out_dir/model.json; returns the ONNX path."""
     from gazemimic.data.scenario import load_scenario
     from gazemimic.models.onnx_export import export_onnx
