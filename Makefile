@@ -37,10 +37,12 @@ repro: $(STAMP) builder
 test: $(STAMP) lint
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m pytest $(PYTEST_ARGS)
 
-# ruff's rules and format (pyproject.toml [tool.ruff]) over everything the tests cover
+# ruff's rules and format and mypy's types (pyproject.toml [tool.ruff], [tool.mypy]) over everything
+# the tests cover
 lint: $(STAMP)
 	$(BIN)/ruff check src tests bench
 	$(BIN)/ruff format --check src tests bench
+	$(BIN)/mypy
 
 bench: $(STAMP)
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python bench/ingest.py

@@ -23,6 +23,7 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 LEAKY = "time_block_paper_leaky"
@@ -77,7 +78,7 @@ def fit_side_by_side(scenario: str, params_path: Path) -> dict[str, dict[str, tu
         n, total = out[model].get(name, (0, 0.0))
         out[model][name] = (n + 1, total + seconds)
 
-    split_kw = dict(window=window, val_fraction=cv.val_fraction, n_steps=data.n_steps)
+    split_kw: dict[str, Any] = dict(window=window, val_fraction=cv.val_fraction, n_steps=data.n_steps)
     for protocol in cv.protocols:
         folds = make_folds(
             protocol,
