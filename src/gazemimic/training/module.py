@@ -47,7 +47,7 @@ class GazeClassifier(L.LightningModule):
         logits = self(x)
         loss = self.loss(logits, y)
         if stage == "train" and hasattr(self.net, "regularization_loss"):
-            loss = loss + self.net.regularization_loss()  # type: ignore[operator]  # the LSTM's, hasattr above
+            loss = loss + self.net.regularization_loss()  # type: ignore[operator]  # hasattr above
         target = y.argmax(dim=1) if y.ndim == 2 else y
         correct = (logits.argmax(dim=1) == target).sum()
         # summed here, logged once an epoch: Lightning's self.log costs ~2 ms a call, more than a
@@ -64,8 +64,9 @@ class GazeClassifier(L.LightningModule):
         # val_acc everywhere and every rank stops and restores alike: the batch-weighted means over
         # every rank's windows
         loss_sum, correct, n = self.trainer.strategy.reduce(total, reduce_op="sum")
-        self.log(f"{stage}_loss", loss_sum / n, prog_bar=stage == "val")
-        self.log(f"{stage}_acc", correct / n, prog_bar=True)
+        # the same value on every rank by now: sync_dist only keeps Lightning from warning about it
+        self.log(f"{stage}_loss", loss_sum / n, prog_bar=stage == "val", sync_dist=True)
+        self.log(f"{stage}_acc", correct / n, prog_bar=True, sync_dist=True)
 
     def on_train_epoch_start(self) -> None:
         self._epoch_totals.pop("train", None)
