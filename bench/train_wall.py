@@ -23,7 +23,6 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 LEAKY = "time_block_paper_leaky"
@@ -46,13 +45,14 @@ def fit_side_by_side(scenario: str, params_path: Path) -> dict[str, dict[str, tu
     from gazemimic.data.scenario import load_scenario
     from gazemimic.models import PointerLayout
     from gazemimic.models.checkpoint import Scaler
-    from gazemimic.training.splits import final_split, make_folds
     from gazemimic.training.train import (
+        data_folds,
+        final_fold,
         fit_one,
         fit_seed,
-        fold_arrays,
+        leaky_part,
         load_training_data,
-        pointer_fold_arrays,
+        training_part,
         training_seeds,
     )
 
@@ -62,14 +62,13 @@ def fit_side_by_side(scenario: str, params_path: Path) -> dict[str, dict[str, tu
     spec = params.label_spec(scenario)
     processed = ROOT / params.data.processed_dir / scenario
     data = load_training_data(sc, processed / "frames.parquet", processed / "augment" / "augmented.npz", params)
-    cv, window = params.cv, params.windows.length
+    cv = params.cv
     layout = PointerLayout.from_scenario(sc, spec.edges).to_dict()
     out: dict[str, dict[str, tuple[int, float]]] = {"lstm": {}, "pointer": {}}
 
-    def part(model: str, fold, protocol: str):
-        if model == "pointer":
-            return pointer_fold_arrays(data, fold, spec.n_classes, protocol=protocol, window=window)[0]
-        return fold_arrays(data, fold, spec.n_classes, seed=cv.seed + fold.index, protocol=protocol, window=window)[0]
+    def part(model: str, fold, protocol: str, seed: int):
+        pointer = model == "pointer"
+        return training_part(data, fold, spec.n_classes, params, pointer=pointer, seed=seed, protocol=protocol)[0]
 
     def layout_of(model: str) -> dict | None:
         return layout if model == "pointer" else None
@@ -78,23 +77,13 @@ def fit_side_by_side(scenario: str, params_path: Path) -> dict[str, dict[str, tu
         n, total = out[model].get(name, (0, 0.0))
         out[model][name] = (n + 1, total + seconds)
 
-    split_kw: dict[str, Any] = dict(window=window, val_fraction=cv.val_fraction, n_steps=data.n_steps)
     for protocol in cv.protocols:
-        folds = make_folds(
-            protocol,
-            data.participant,
-            data.end_step,
-            data.label,
-            k=cv.k,
-            seed=cv.seed,
-            situation_changes=data.situation_changes,
-            **split_kw,
-        )
-        for fold in folds:
+        for fold in data_folds(data, protocol, params):
             for model in ("lstm", "pointer"):
+                arrays = part(model, fold, protocol, cv.seed + fold.index)
                 for s in range(training_seeds(cv, protocol, model)):
                     _, _, info = fit_one(
-                        part(model, fold, protocol),
+                        arrays,
                         model,
                         spec.n_classes,
                         params,
@@ -108,30 +97,19 @@ def fit_side_by_side(scenario: str, params_path: Path) -> dict[str, dict[str, tu
                 file=sys.stderr,
             )
     if cv.runs_paper_leaky("lstm"):
-        from gazemimic.training.datamodule import FoldArrays
-
         leaky_scaler = Scaler.fit(data.X)
-        for fold in make_folds(
-            "time_block",
-            data.participant,
-            data.end_step,
-            data.label,
-            k=cv.k,
-            seed=cv.seed,
-            situation_changes=data.situation_changes,
-            **split_kw,
-        ):
-            honest = part("lstm", fold, "time_block")
-            arrays = FoldArrays(honest.X_train, honest.y_train, data.X[fold.test], data.label[fold.test])
+        for fold in data_folds(data, "time_block", params):
+            arrays, _ = leaky_part(data, fold, spec.n_classes, params, seed=cv.seed + fold.index)
             for s in range(training_seeds(cv, "time_block", "lstm")):
                 _, _, info = fit_one(
                     arrays, "lstm", spec.n_classes, params, seed=fit_seed(params, fold.index, s), scaler=leaky_scaler
                 )
                 add("lstm", PAPER_LEAKY_PROTOCOL, info["seconds"])
-    fold = final_split(cv.default, data.participant, data.end_step, data.label, seed=cv.seed, **split_kw)
+    fold = final_fold(data, params)
     for model in ("lstm", "pointer"):
+        # the final fit's training part is drawn with cv.seed, as the train stage draws it
         _, _, info = fit_one(
-            part(model, fold, cv.default),
+            part(model, fold, cv.default, cv.seed),
             model,
             spec.n_classes,
             params,

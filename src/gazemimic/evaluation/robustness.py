@@ -74,34 +74,21 @@ def cross_validate(
 
     from gazemimic.models import LAYOUT_MODELS, PointerLayout
     from gazemimic.training.module import predict_proba
-    from gazemimic.training.splits import make_folds
     from gazemimic.training.train import (
         _prediction_rows,
+        data_folds,
         fit_one,
         fit_seed,
-        fold_arrays,
         load_training_data,
-        pointer_fold_arrays,
+        training_part,
         training_seeds,
     )
 
     spec = params.label_spec(sc.name)
     n_classes = spec.n_classes
     cv = params.cv
-    window = params.windows.length
     data = load_training_data(sc, frames_path, augmented_path, params)
-    folds = make_folds(
-        protocol,
-        data.participant,
-        data.end_step,
-        data.label,
-        k=cv.k,
-        seed=cv.seed,
-        window=window,
-        val_fraction=cv.val_fraction,
-        situation_changes=data.situation_changes,
-        n_steps=data.n_steps,
-    )
+    folds = data_folds(data, protocol, params)
     layout = PointerLayout.from_scenario(sc, spec.edges).to_dict() if model_name in LAYOUT_MODELS else None
     n_seeds = training_seeds(robustness_cv(params), protocol, model_name)
     rows: list[dict] = []
@@ -113,10 +100,9 @@ def cross_validate(
         leave=False,
         disable=not params.machine.progress_bar,
     ):
-        if layout is not None:
-            arrays, _ = pointer_fold_arrays(data, fold, n_classes, protocol=protocol, window=window)
-        else:
-            arrays, _ = fold_arrays(data, fold, n_classes, seed=cv.seed + fold.index, protocol=protocol, window=window)
+        arrays, _ = training_part(
+            data, fold, n_classes, params, pointer=layout is not None, seed=cv.seed + fold.index, protocol=protocol
+        )
         module, scaler, info = fit_one(
             arrays, model_name, n_classes, params, seed=fit_seed(params, fold.index, s), layout=layout
         )

@@ -164,6 +164,60 @@ def pointer_fold_arrays(data: TrainingData, fold, n_classes: int, *, protocol: s
     return FoldArrays(X, target.astype(np.float32), data.X[fold.val], data.label[fold.val]), 0
 
 
+def data_folds(data: TrainingData, protocol: SplitProtocol, params: Params):
+    """The folds of `protocol` over these windows, cut as every stage that cross-validates cuts them."""
+    from gazemimic.training.splits import make_folds
+
+    cv = params.cv
+    return make_folds(
+        protocol,
+        data.participant,
+        data.end_step,
+        data.label,
+        k=cv.k,
+        seed=cv.seed,
+        window=params.windows.length,
+        val_fraction=cv.val_fraction,
+        situation_changes=data.situation_changes,
+        n_steps=data.n_steps,
+    )
+
+
+def final_fold(data: TrainingData, params: Params):
+    """The final fit's split: all windows, validation carved per the default protocol."""
+    from gazemimic.training.splits import final_split
+
+    cv = params.cv
+    return final_split(
+        cv.default,
+        data.participant,
+        data.end_step,
+        data.label,
+        seed=cv.seed,
+        window=params.windows.length,
+        val_fraction=cv.val_fraction,
+        n_steps=data.n_steps,
+    )
+
+
+def training_part(data: TrainingData, fold, n_classes: int, params: Params, *, pointer: bool, seed: int, protocol: str):
+    """(arrays, augmented copies drawn) of a fold's training part: the pointer's soft targets or the
+    paper's networks' balanced windows."""
+    window = params.windows.length
+    if pointer:
+        return pointer_fold_arrays(data, fold, n_classes, protocol=protocol, window=window)
+    return fold_arrays(data, fold, n_classes, seed=seed, protocol=protocol, window=window)
+
+
+def leaky_part(data: TrainingData, fold, n_classes: int, params: Params, *, seed: int):
+    """The predecessor code's protocol: the same training part, but the *test* block is what early
+    stopping watches and whose best epoch's weights are restored (no validation part is used)."""
+    from gazemimic.training.datamodule import FoldArrays
+
+    arrays, n_aug = fold_arrays(data, fold, n_classes, seed=seed, protocol="time_block", window=params.windows.length)
+    return FoldArrays(arrays.X_train, arrays.y_train, data.X[fold.test], data.label[fold.test]), n_aug
+
+
 def _quiet_lightning() -> None:
     for name in ("lightning.pytorch.utilities.rank_zero", "lightning.pytorch.accelerators.cuda", "lightning.fabric"):
         logging.getLogger(name).setLevel(logging.WARNING)
@@ -341,20 +395,13 @@ class _Run:
     run_params: dict[str, str]  # the sections' params and the provenance, logged on each parent run
 
     def training_part(self, fold, *, seed: int, protocol: str):
-        window = self.params.windows.length
-        if self.layout is not None:
-            return pointer_fold_arrays(self.data, fold, self.n_classes, protocol=protocol, window=window)
-        return fold_arrays(self.data, fold, self.n_classes, seed=seed, protocol=protocol, window=window)
+        pointer = self.layout is not None
+        return training_part(
+            self.data, fold, self.n_classes, self.params, pointer=pointer, seed=seed, protocol=protocol
+        )
 
     def leaky_part(self, fold, *, seed: int, protocol: str):
-        """The predecessor code's protocol: the same training part, but the *test* block is what early
-        stopping watches and whose best epoch's weights are restored (no validation part is used)."""
-        from gazemimic.training.datamodule import FoldArrays
-
-        arrays, n_aug = fold_arrays(
-            self.data, fold, self.n_classes, seed=seed, protocol="time_block", window=self.params.windows.length
-        )
-        return FoldArrays(arrays.X_train, arrays.y_train, self.data.X[fold.test], self.data.label[fold.test]), n_aug
+        return leaky_part(self.data, fold, self.n_classes, self.params, seed=seed)
 
     def logger(self, run_id: str | None):
         from lightning.pytorch.loggers import MLFlowLogger
@@ -368,21 +415,9 @@ def cross_validate(run: _Run, protocol: str, fold_protocol: SplitProtocol, part,
     from tqdm import tqdm
 
     from gazemimic.training.module import predict_proba
-    from gazemimic.training.splits import make_folds
 
     data, cv = run.data, run.params.cv
-    folds = make_folds(
-        fold_protocol,
-        data.participant,
-        data.end_step,
-        data.label,
-        k=cv.k,
-        seed=cv.seed,
-        window=run.params.windows.length,
-        val_fraction=cv.val_fraction,
-        situation_changes=data.situation_changes,
-        n_steps=data.n_steps,
-    )
+    folds = data_folds(data, fold_protocol, run.params)
     # same folds and seeds as the honest protocol it copies
     n_seeds = training_seeds(cv, fold_protocol, run.model_name)
     tags = {"model": run.model_name, "protocol": protocol, "scenario": run.scenario, **run.source}
@@ -446,7 +481,6 @@ def run_train(
     from gazemimic.data.scenario import load_scenario
     from gazemimic.models import LAYOUT_MODELS, PointerLayout
     from gazemimic.models.checkpoint import Scaler
-    from gazemimic.training.splits import final_split
 
     sc = load_scenario(scenario_path)
     spec = params.label_spec(sc.name)
@@ -510,16 +544,7 @@ def run_train(
     }
 
     # the final model: all windows, validation carved per the default protocol
-    fold = final_split(
-        cv.default,
-        data.participant,
-        data.end_step,
-        data.label,
-        seed=cv.seed,
-        window=params.windows.length,
-        val_fraction=cv.val_fraction,
-        n_steps=data.n_steps,
-    )
+    fold = final_fold(data, params)
     with mlflow_run(
         client,
         exp_id,
