@@ -67,8 +67,10 @@ ingest:
     time_origin: first_sample
     yaw_offset_deg: 0
 
-# How a run uses this machine and what it prints, never what it computes: no stage tracks this
-# section, so changing it reruns nothing.
+# How a run uses this machine and what it prints: no stage tracks this section, so changing it reruns
+# nothing. The thread count is not bit-neutral: torch sums in another order on another count (the
+# trained weights differ in their last bits, measured for the LSTM and the Transformer), so a run
+# reproduces another's metrics exactly only on the same count.
 machine:
   # torch intra-op threads on CPU (0 = torch's default, one per core). 1: the models are small, and
   # torch's OpenMP threads spin-wait for each other, so one other busy process on the 2 cores makes

@@ -1,10 +1,21 @@
-"""Training throughput: our Lightning training step vs a minimal hand-written PyTorch loop.
+"""Training throughput: what this CPU can do, what the paper's networks get of it, and at what precision.
 
-Same model, same data, same batch size, in the same run; each variant runs in its own subprocess so
-its peak RSS is its own. Prints samples/s for both, the ratio Lightning / hand loop (target >= 0.8)
-and peak RSS, for both models.
+Three tables from one run, every figure measured here and now (the machines are noisy):
 
-    .venv/bin/python bench/train_throughput.py [--windows 4096] [--epochs 3] [--batch-size 128]
+1. The machine: its SIMD/matrix flags and the measured matmul peak of a plain ``torch.mm`` loop
+   (square 512 x 512, `--threads` torch threads) in fp32 and bf16.
+2. Per model, our Lightning training step vs a minimal hand-written PyTorch loop: same model, data and
+   batch size, each variant in its own subprocess so its peak RSS is its own. Prints windows/s for
+   both, the ratio Lightning / hand loop (target >= 0.8), peak RSS, the matmul FLOPs of one training
+   window (forward + backward, counted by ``torch.utils.flop_counter.FlopCounterMode`` over a real
+   step, not estimated) and the share of the fp32 peak the Lightning step achieves.
+3. Precision (with `--scenario` outputs of the pipeline on disk): the same short fixed run (the
+   first time_block fold of the scenario, its training part cut to `--precision-windows`, fixed
+   epochs, no early stopping) in fp32 and under bf16 autocast (the loss and softmax stay fp32),
+   side by side: windows/s and test top-1 on the fold's held-out block.
+
+    .venv/bin/python bench/train_throughput.py [--windows 4096] [--epochs 3] [--batch-size 128] [--threads 1]
+        [--scenario scenario2] [--precision-windows 1024] [--precision-epochs 3]
 """
 
 from __future__ import annotations
@@ -15,10 +26,13 @@ import resource
 import subprocess
 import sys
 import time
+from pathlib import Path
 from typing import TYPE_CHECKING, cast
 
 if TYPE_CHECKING:
     from gazemimic.models import ModelName
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def _data(n: int, n_classes: int, seed: int = 0):
@@ -28,6 +42,58 @@ def _data(n: int, n_classes: int, seed: int = 0):
     X = rng.normal(size=(n, 30, 24)).astype("float32")
     y = rng.integers(0, n_classes, n)
     return X, y
+
+
+CPU_FLAGS = ("avx2", "avx512f", "avx512_bf16", "avx512_vnni", "amx_bf16", "amx_int8", "amx_tile")
+
+
+def cpu_description() -> str:
+    """The CPU's model name and which of the flags that decide fp32/bf16 speed it has."""
+    model, flags = "unknown CPU", set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name":
+                model = value.strip()
+            elif key.strip() == "flags":
+                flags = set(value.split())
+                break
+    except OSError:
+        pass
+    have = " ".join(f"{flag}{'+' if flag in flags else '-'}" for flag in CPU_FLAGS)
+    return f"{model}; {have}"
+
+
+def matmul_peak(dtype_name: str, threads: int, n: int = 512, seconds: float = 1.0) -> float:
+    """GFLOP/s of a plain ``torch.mm`` loop on square n x n matrices (2 n^3 FLOPs a product)."""
+    import torch
+
+    torch.set_num_threads(threads)
+    dtype = getattr(torch, dtype_name)
+    a, b = torch.randn(n, n).to(dtype), torch.randn(n, n).to(dtype)
+    torch.mm(a, b)
+    reps, started = 0, time.perf_counter()
+    while True:
+        torch.mm(a, b)
+        reps += 1
+        elapsed = time.perf_counter() - started
+        if elapsed >= seconds:
+            return 2 * n**3 * reps / elapsed / 1e9
+
+
+def step_flops_per_window(model: str, batch_size: int) -> float:
+    """Matmul FLOPs of one training window, forward + backward, counted over one real training step."""
+    import torch
+    from torch.utils.flop_counter import FlopCounterMode
+
+    from gazemimic.models import build_model
+
+    X, y = _data(batch_size, 7)
+    net = build_model(cast("ModelName", model), 7)
+    with FlopCounterMode(display=False) as counter:
+        loss = torch.nn.functional.cross_entropy(net(torch.from_numpy(X)), torch.from_numpy(y))
+        loss.backward()
+    return counter.get_total_flops() / batch_size
 
 
 def run_lightning(model: str, n: int, epochs: int, batch_size: int) -> float:
@@ -89,11 +155,101 @@ def run_plain(model: str, n: int, epochs: int, batch_size: int) -> float:
     return n * epochs / (time.perf_counter() - started)
 
 
+def precision_fold(scenario: str, params_path: Path, n_windows: int):
+    """(X_train, y_train, X_test, y_test, lr, seed), scaled: the first time_block fold of the pipeline's
+    data, its balanced training part cut to a seeded `n_windows`, scored on the fold's held-out block."""
+    import numpy as np
+
+    from gazemimic.config import load_params
+    from gazemimic.data.scenario import load_scenario
+    from gazemimic.models.checkpoint import Scaler
+    from gazemimic.training.train import data_folds, load_training_data, training_part
+
+    params = load_params(params_path)
+    sc = load_scenario(ROOT / params.data.scenarios_dir / f"{scenario}.yaml")
+    spec = params.label_spec(scenario)
+    processed = ROOT / params.data.processed_dir / scenario
+    data = load_training_data(sc, processed / "frames.parquet", processed / "augment" / "augmented.npz", params)
+    fold = data_folds(data, "time_block", params)[0]
+    arrays, _ = training_part(
+        data, fold, spec.n_classes, params, pointer=False, seed=params.cv.seed, protocol="time_block"
+    )
+    keep = np.random.default_rng(params.train.seed).permutation(len(arrays.y_train))[:n_windows]
+    scaler = Scaler.fit(arrays.X_train[keep])
+    return (
+        scaler.transform(arrays.X_train[keep]).astype(np.float32),
+        arrays.y_train[keep],
+        scaler.transform(data.X[fold.test]).astype(np.float32),
+        data.label[fold.test],
+        spec.n_classes,
+        params.train.lr,
+        params.train.seed,
+    )
+
+
+def run_precision(model: str, precision: str, args: argparse.Namespace) -> dict:
+    """A fixed hand-loop fit under `precision` ("fp32" or "bf16" autocast): windows/s and test top-1."""
+    import torch
+    from torch.utils.data import DataLoader, TensorDataset
+
+    from gazemimic.models import build_model
+
+    X, y, X_test, y_test, n_classes, lr, seed = precision_fold(args.scenario, args.params, args.precision_windows)
+    torch.manual_seed(seed)
+    net = build_model(cast("ModelName", model), n_classes)
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
+    loader = DataLoader(
+        TensorDataset(torch.from_numpy(X), torch.from_numpy(y)),
+        batch_size=args.batch_size,
+        shuffle=True,
+        generator=torch.Generator().manual_seed(seed),
+    )
+    bf16 = precision == "bf16"
+    net.train()
+    started = time.perf_counter()
+    for _ in range(args.precision_epochs):
+        for xb, yb in loader:
+            opt.zero_grad()
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                logits = net(xb)
+            loss = torch.nn.functional.cross_entropy(logits.float(), yb)  # the loss stays fp32
+            if hasattr(net, "regularization_loss"):
+                loss = loss + net.regularization_loss()  # type: ignore[operator]  # the LSTM's, hasattr above
+            loss.backward()
+            opt.step()
+    rate = len(y) * args.precision_epochs / (time.perf_counter() - started)
+    net.eval()
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+        pred = net(torch.from_numpy(X_test)).float().argmax(dim=1).numpy()
+    return {"samples_per_s": rate, "test_top1": float((pred == y_test).mean()), "test_windows": len(y_test)}
+
+
 def child(args: argparse.Namespace) -> None:
+    import torch
+
+    torch.set_num_threads(args.threads)
+    if args.variant == "peak":
+        print(json.dumps({"gflops": matmul_peak(args.model, args.threads)}))
+        return
+    if args.variant in ("fp32", "bf16"):
+        print(json.dumps(run_precision(args.model, args.variant, args)))
+        return
     fn = run_lightning if args.variant == "lightning" else run_plain
     rate = fn(args.model, args.windows, args.epochs, args.batch_size)
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps({"samples_per_s": rate, "peak_rss_mib": peak_mib}))
+
+
+def _in_child(args: argparse.Namespace, variant: str, model: str) -> dict:
+    """Run one variant in a fresh interpreter (its own RSS, no state shared between variants)."""
+    command = [sys.executable, __file__, "--variant", variant, "--model", model]
+    for option in ("windows", "epochs", "batch_size", "threads", "scenario", "precision_windows", "precision_epochs"):
+        command += [f"--{option.replace('_', '-')}", str(getattr(args, option))]
+    command += ["--params", str(args.params)]
+    out = subprocess.run(command, capture_output=True, text=True, check=False)
+    if out.returncode != 0:
+        sys.exit(f"{variant} {model} failed:\n{out.stderr.strip()}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
 
 
 def main() -> None:
@@ -101,49 +257,62 @@ def main() -> None:
     parser.add_argument("--windows", type=int, default=4096)
     parser.add_argument("--epochs", type=int, default=3)
     parser.add_argument("--batch-size", type=int, default=128)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (params.yaml machine.threads: 1)")
     parser.add_argument("--rounds", type=int, default=2, help="alternate the variants this many times, keep the best")
-    parser.add_argument("--variant", choices=["lightning", "plain"], help=argparse.SUPPRESS)
-    parser.add_argument("--model", choices=["lstm", "transformer"], help=argparse.SUPPRESS)
+    parser.add_argument("--scenario", default="scenario2", help="whose pipeline outputs the precision run trains on")
+    parser.add_argument("--params", type=Path, default=ROOT / "params.yaml")
+    parser.add_argument("--precision-windows", type=int, default=1024)
+    parser.add_argument("--precision-epochs", type=int, default=3)
+    parser.add_argument("--variant", choices=["lightning", "plain", "peak", "fp32", "bf16"], help=argparse.SUPPRESS)
+    parser.add_argument("--model", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.variant:
         child(args)
         return
+    print(f"CPU: {cpu_description()}; torch threads {args.threads}")
+    peak = {dtype: _in_child(args, "peak", dtype)["gflops"] for dtype in ("float32", "bfloat16")}
     print(
-        f"{args.windows} windows x {args.epochs} epochs, batch {args.batch_size}, best of {args.rounds} alternating "
+        f"matmul peak (torch.mm 512x512): fp32 {peak['float32']:.1f} GFLOP/s, bf16 {peak['bfloat16']:.1f} GFLOP/s "
+        f"(bf16/fp32 {peak['bfloat16'] / peak['float32']:.2f})"
+    )
+    print(
+        f"\n{args.windows} windows x {args.epochs} epochs, batch {args.batch_size}, best of {args.rounds} alternating "
         "rounds"
     )
-    print(f"{'model':<12} {'lightning/s':>12} {'hand loop/s':>12} {'ratio':>7} {'RSS L (MiB)':>12} {'RSS hand':>9}")
+    print(
+        f"{'model':<12} {'lightning/s':>12} {'hand loop/s':>12} {'ratio':>7} {'RSS L (MiB)':>12} {'RSS hand':>9} "
+        f"{'MFLOP/window':>13} {'GFLOP/s':>8} {'of fp32 peak':>13}"
+    )
     for model in ("lstm", "transformer"):
         best: dict[str, dict] = {}
         for _ in range(args.rounds):
             for variant in ("lightning", "plain"):
-                out = subprocess.run(
-                    [
-                        sys.executable,
-                        __file__,
-                        "--variant",
-                        variant,
-                        "--model",
-                        model,
-                        "--windows",
-                        str(args.windows),
-                        "--epochs",
-                        str(args.epochs),
-                        "--batch-size",
-                        str(args.batch_size),
-                    ],
-                    capture_output=True,
-                    text=True,
-                    check=True,
-                )
-                result = json.loads(out.stdout.strip().splitlines()[-1])
+                result = _in_child(args, variant, model)
                 if variant not in best or result["samples_per_s"] > best[variant]["samples_per_s"]:
                     best[variant] = result
         light, plain = best["lightning"], best["plain"]
+        flops = step_flops_per_window(model, args.batch_size)
+        achieved = light["samples_per_s"] * flops / 1e9
         print(
             f"{model:<12} {light['samples_per_s']:>12.0f} {plain['samples_per_s']:>12.0f} "
             f"{light['samples_per_s'] / plain['samples_per_s']:>7.2f} {light['peak_rss_mib']:>12.0f} "
-            f"{plain['peak_rss_mib']:>9.0f}"
+            f"{plain['peak_rss_mib']:>9.0f} {flops / 1e6:>13.2f} {achieved:>8.1f} {achieved / peak['float32']:>13.1%}"
+        )
+    processed = ROOT / "data" / "processed" / args.scenario / "augment" / "augmented.npz"
+    if not processed.exists():
+        print(f"\nprecision run skipped: {processed} not found (dvc repro augment@{args.scenario})")
+        return
+    print(
+        f"\nprecision: {args.scenario} time_block fold 0, {args.precision_windows} training windows x "
+        f"{args.precision_epochs} epochs, batch {args.batch_size}, hand loop"
+    )
+    print(f"{'model':<12} {'fp32 w/s':>9} {'bf16 w/s':>9} {'bf16/fp32':>10} {'fp32 top-1':>11} {'bf16 top-1':>11}")
+    for model in ("lstm", "transformer"):
+        fp32, bf16 = (_in_child(args, precision, model) for precision in ("fp32", "bf16"))
+        print(
+            f"{model:<12} {fp32['samples_per_s']:>9.0f} {bf16['samples_per_s']:>9.0f} "
+            f"{bf16['samples_per_s'] / fp32['samples_per_s']:>10.2f} {fp32['test_top1']:>11.1%} "
+            f"{bf16['test_top1']:>11.1%}  ({fp32['test_windows']} test windows)"
         )
 
 

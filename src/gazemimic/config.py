@@ -219,8 +219,9 @@ class TrainParams(_Section):
 
 
 class MachineParams(_Section):
-    """How a run uses this machine and what it prints, never what it computes: no stage tracks this
-    section, so changing it reruns nothing (DVC would retrain every model for a progress bar)."""
+    """How a run uses this machine and what it prints: no stage tracks this section, so changing it
+    reruns nothing (DVC would retrain every model for a progress bar). `threads` is not bit-neutral
+    (torch sums in another order on another count): exact reproduction needs the same count."""
 
     threads: int = Field(0, ge=0, le=1024, description="torch intra-op threads on CPU; 0 = torch's default")
     progress_bar: bool = True
