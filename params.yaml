@@ -77,6 +77,11 @@ machine:
   # 2 threads catastrophic (measured, one fit side by side, scenario2 time_block fold 0, while another
   # training ran: LSTM 10 s with 1 thread against 286 s with 2, the pointer 26 s against 338 s).
   threads: 1
+  # A stage's fits (folds, seeds, the final fit) run side by side in this many worker processes, each
+  # with `threads` torch threads: 0 = one per CPU core, 1 = one after another in the stage's process.
+  # A fit gives the same bits in either (seeded on its own, same thread count), so this changes the
+  # wall time only; see gazemimic/training/fits.py
+  processes: 0
   progress_bar: true
 
 frames:

@@ -107,7 +107,8 @@ def tiny_training_params(params: Params, **train) -> Params:
                     **train,
                 }
             ),
-            "machine": params.machine.model_copy(update={"progress_bar": False}),
+            # fits in the test's own process: monkeypatched training code reaches them (test_fits.py runs workers)
+            "machine": params.machine.model_copy(update={"progress_bar": False, "processes": 1}),
         }
     )
 

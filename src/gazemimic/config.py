@@ -224,6 +224,13 @@ class MachineParams(_Section):
     (torch sums in another order on another count): exact reproduction needs the same count."""
 
     threads: int = Field(0, ge=0, le=1024, description="torch intra-op threads on CPU; 0 = torch's default")
+    processes: int = Field(
+        1,
+        ge=0,
+        le=256,
+        description="a stage's fits run side by side in this many worker processes (0 = one per CPU core; "
+        "1 = one after another in the stage's own process); see gazemimic/training/fits.py",
+    )
     progress_bar: bool = True
 
 

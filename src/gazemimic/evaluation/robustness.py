@@ -68,16 +68,18 @@ def cross_validate(
     sc, frames_path: Path, augmented_path: Path, params: Params, model_name: str, protocol: SplitProtocol = PROTOCOL
 ) -> list[dict]:
     """The `train` stage's folds of one protocol for one model, without MLflow and without a final fit:
-    the same training parts, seeds and fits (`gazemimic.training.train`), so the same predictions.
-    Returns the prediction rows (`train.write_predictions` writes them)."""
+    the same training parts, seeds and fits (`gazemimic.training.train`, side by side in
+    `machine.processes` workers as there), so the same predictions. Returns the prediction rows
+    (`train.write_predictions` writes them)."""
+    from functools import partial
+
     from tqdm import tqdm
 
     from gazemimic.models import LAYOUT_MODELS, PointerLayout
-    from gazemimic.training.module import predict_proba
+    from gazemimic.training.fits import FitJob, FitPool, processes_for, take
     from gazemimic.training.train import (
         _prediction_rows,
         data_folds,
-        fit_one,
         fit_seed,
         load_training_data,
         training_part,
@@ -91,36 +93,41 @@ def cross_validate(
     folds = data_folds(data, protocol, params)
     layout = PointerLayout.from_scenario(sc, spec.edges).to_dict() if model_name in LAYOUT_MODELS else None
     n_seeds = training_seeds(robustness_cv(params), protocol, model_name)
-    rows: list[dict] = []
     todo = [(s, fold) for s in range(n_seeds) for fold in folds]
-    for s, fold in tqdm(
-        todo,
-        desc=f"robustness {sc.name}/{model_name}",
-        unit="fold",
-        leave=False,
-        disable=not params.machine.progress_bar,
-    ):
+
+    def job(s: int, fold) -> FitJob:
         arrays, _ = training_part(
             data, fold, n_classes, params, pointer=layout is not None, seed=cv.seed + fold.index, protocol=protocol
         )
-        module, scaler, info = fit_one(
-            arrays, model_name, n_classes, params, seed=fit_seed(params, fold.index, s), layout=layout
-        )
-        for split, idx in (("test", fold.test), ("train", fold.train)):
-            proba = predict_proba(module, scaler.transform(data.X[idx]))
-            rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
-        acc = float(np.mean(rows[-2]["proba"].argmax(axis=1) == data.label[fold.test]))
-        log.info(
-            "robustness %s/%s %s fold %d seed %d: test top-1 %.3f (%d epochs, %.0f s)",
-            sc.name,
-            model_name,
-            protocol,
-            fold.index,
-            s,
-            acc,
-            info["epochs"],
-            info["seconds"],
-        )
+        seed = fit_seed(params, fold.index, s)
+        predict = (data.X[fold.test], data.X[fold.train])
+        return FitJob(arrays, model_name, n_classes, params, seed, layout=layout, predict=predict)
+
+    rows: list[dict] = []
+    with FitPool(params, processes_for(params, len(todo))) as pool:
+        handles = pool.stream([partial(job, s, fold) for s, fold in todo])
+        for s, fold in tqdm(
+            todo,
+            desc=f"robustness {sc.name}/{model_name}",
+            unit="fold",
+            leave=False,
+            disable=not params.machine.progress_bar,
+        ):
+            result = take(next(handles))
+            for split, idx, proba in (("test", fold.test, result.proba[0]), ("train", fold.train, result.proba[1])):
+                rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
+            acc = float(np.mean(result.proba[0].argmax(axis=1) == data.label[fold.test]))
+            log.info(
+                "robustness %s/%s %s fold %d seed %d: test top-1 %.3f (%d epochs, %.0f s)",
+                sc.name,
+                model_name,
+                protocol,
+                fold.index,
+                s,
+                acc,
+                result.info["epochs"],
+                result.info["seconds"],
+            )
     return rows
 
 

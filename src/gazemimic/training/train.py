@@ -3,8 +3,10 @@
 For one (scenario, model): each protocol's folds are fit with Lightning (validation carved from the
 training part, early stopping on validation top-1, best weights restored) and predict their own test
 windows and training windows; `evaluate` turns those predictions into scores. MLflow gets a parent run
-per protocol with a child run per fold (Lightning logs its epoch curves into that child run, so there
-is one run per fold, not two). The final model is fit on all windows and saved with its scaler. A run
+per protocol with a child run per fold (holding the epoch curves Lightning logged during that fit, so
+there is one run per fold, not two). The final model is fit on all windows and saved with its scaler.
+The fits run side by side in `machine.processes` worker processes (training/fits.py), with the same
+bits and the same records as one after another. A run
 is ended FINISHED, or FAILED (KILLED on an interrupt) when its part raises; each carries MLflow's
 `mlflow.source.git.commit` tag.
 
@@ -27,9 +29,10 @@ import os
 import sys
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -37,6 +40,7 @@ import numpy as np
 
 from gazemimic.config import PAPER_LEAKY_PROTOCOL, Params
 from gazemimic.errors import GazemimicError
+from gazemimic.training.fits import FitJob, FitPool, processes_for, replay, take
 
 if TYPE_CHECKING:
     from gazemimic.training.splits import Protocol as SplitProtocol
@@ -403,23 +407,40 @@ class _Run:
     def leaky_part(self, fold, *, seed: int, protocol: str):
         return leaky_part(self.data, fold, self.n_classes, self.params, seed=seed)
 
-    def logger(self, run_id: str | None):
-        from lightning.pytorch.loggers import MLFlowLogger
 
-        return MLFlowLogger(tracking_uri=self.uri, run_id=run_id) if run_id is not None else None
+def fold_fits(run: _Run, fold_protocol: SplitProtocol) -> list[tuple[int, Any]]:
+    """(seed index, fold) of one protocol's fits, in the order they run and are recorded."""
+    folds = data_folds(run.data, fold_protocol, run.params)
+    return [(s, fold) for s in range(training_seeds(run.params.cv, fold_protocol, run.model_name)) for fold in folds]
 
 
-def cross_validate(run: _Run, protocol: str, fold_protocol: SplitProtocol, part, scaler, rows: list[dict]) -> dict:
-    """One protocol's folds (times its training seeds), each fit in its own MLflow child run under one
-    parent run; appends the test and training predictions to `rows`; returns train.json's record."""
+def fold_job(run: _Run, part, scaler, fold_protocol: SplitProtocol, s: int, fold) -> FitJob:
+    """One fold's fit: its training part (the fold's whatever the seed: only the fit's seed varies),
+    predicting its test and training windows."""
+    arrays, n_aug = part(fold, seed=run.params.cv.seed + fold.index, protocol=fold_protocol)
+    return FitJob(
+        arrays,
+        run.model_name,
+        run.n_classes,
+        run.params,
+        fit_seed(run.params, fold.index, s),
+        layout=run.layout,
+        scaler=scaler,
+        predict=(run.data.X[fold.test], run.data.X[fold.train]),
+        augmented=n_aug,
+    )
+
+
+def cross_validate(
+    run: _Run, protocol: str, fits: list[tuple[int, Any]], handles: Iterator[Any], rows: list[dict]
+) -> dict:
+    """One protocol's fits (`fold_fits`), each recorded in its own MLflow child run under one parent
+    run as its result is taken from `handles` (the pool's stream); appends the test and training
+    predictions to `rows`; returns train.json's record."""
     from tqdm import tqdm
 
-    from gazemimic.training.module import predict_proba
-
-    data, cv = run.data, run.params.cv
-    folds = data_folds(data, fold_protocol, run.params)
-    # same folds and seeds as the honest protocol it copies
-    n_seeds = training_seeds(cv, fold_protocol, run.model_name)
+    data = run.data
+    n_seeds = 1 + max(s for s, _ in fits)
     tags = {"model": run.model_name, "protocol": protocol, "scenario": run.scenario, **run.source}
     record: dict = {"parent": None, "seeds": n_seeds, "folds": []}
     with mlflow_run(
@@ -430,35 +451,24 @@ def cross_validate(run: _Run, protocol: str, fold_protocol: SplitProtocol, part,
         {**run.run_params, "protocol": protocol, "seeds": str(n_seeds)},
     ) as parent:
         record["parent"] = parent
-        todo = [(s, fold) for s in range(n_seeds) for fold in folds]
         bars = run.params.machine.progress_bar and run.lead
         for s, fold in tqdm(
-            todo, desc=f"{run.scenario}/{run.model_name} {protocol}", unit="fold", leave=True, disable=not bars
+            fits, desc=f"{run.scenario}/{run.model_name} {protocol}", unit="fold", leave=True, disable=not bars
         ):
             name = f"{run.model_name}-{protocol}-fold{fold.index}" + (f"-seed{s}" if s else "")
             child_tags = {**tags, "mlflow.parentRunId": parent, "fold": str(fold.index), "seed": str(s), "kind": "fold"}
             with mlflow_run(run.client, run.exp_id, name, child_tags) as child:
-                # the training part is the fold's whatever the seed: only the fit's seed varies
-                arrays, n_aug = part(fold, seed=cv.seed + fold.index, protocol=fold_protocol)
-                module, fitted, info = fit_one(
-                    arrays,
-                    run.model_name,
-                    run.n_classes,
-                    run.params,
-                    seed=fit_seed(run.params, fold.index, s),
-                    logger=run.logger(child),
-                    layout=run.layout,
-                    scaler=scaler,
-                )
-            for split, idx in (("test", fold.test), ("train", fold.train)):
-                proba = predict_proba(module, fitted.transform(data.X[idx]))
+                result = take(next(handles))
+                replay(run.client, child, result)
+            info = result.info
+            for split, idx, proba in (("test", fold.test, result.proba[0]), ("train", fold.train, result.proba[1])):
                 rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
-            test_acc = float(np.mean(rows[-2]["proba"].argmax(axis=1) == data.label[fold.test]))
+            test_acc = float(np.mean(result.proba[0].argmax(axis=1) == data.label[fold.test]))
             info.update(
                 fold=fold.index,
                 seed=s,
                 run_id=child,
-                augmented=n_aug,
+                augmented=result.augmented,
                 test_windows=int(len(fold.test)),
                 test_top1=round(test_acc, 4),
             )
@@ -537,26 +547,47 @@ def run_train(
     ]
     if cv.runs_paper_leaky(model_name):
         plan.append((PAPER_LEAKY_PROTOCOL, "time_block", run.leaky_part, Scaler.fit(data.X)))
-    rows: list[dict] = []
-    runs: dict[str, dict] = {
-        protocol: cross_validate(run, protocol, fold_protocol, part, scaler, rows)
-        for protocol, fold_protocol, part, scaler in plan
-    }
-
-    # the final model: all windows, validation carved per the default protocol
+    fits = {protocol: fold_fits(run, fold_protocol) for protocol, fold_protocol, _, _ in plan}
     fold = final_fold(data, params)
-    with mlflow_run(
-        client,
-        exp_id,
-        f"{model_name}-final",
-        {"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final", **run.source},
-        {**run.run_params, "protocol": cv.default},
-    ) as final:
+
+    def final_job() -> FitJob:
         arrays, n_aug = run.training_part(fold, seed=cv.seed, protocol=cv.default)
-        module, scaler, info = fit_one(
-            arrays, model_name, spec.n_classes, params, seed=params.train.seed, logger=run.logger(final), layout=layout
+        return FitJob(
+            arrays,
+            model_name,
+            spec.n_classes,
+            params,
+            params.train.seed,
+            layout=layout,
+            keep_module=True,
+            augmented=n_aug,
         )
-    info.update(run_id=final, augmented=n_aug)
+
+    # every fit in the order it is recorded: the protocols' folds, then the final fit
+    jobs: list[Callable[[], FitJob]] = [
+        partial(fold_job, run, part, scaler, fold_protocol, s, f)
+        for protocol, fold_protocol, part, scaler in plan
+        for s, f in fits[protocol]
+    ]
+    jobs.append(final_job)
+    rows: list[dict] = []
+    with FitPool(params, processes_for(params, len(jobs))) as pool:
+        handles = pool.stream(jobs)
+        runs: dict[str, dict] = {
+            protocol: cross_validate(run, protocol, fits[protocol], handles, rows) for protocol, _, _, _ in plan
+        }
+        # the final model: all windows, validation carved per the default protocol
+        with mlflow_run(
+            client,
+            exp_id,
+            f"{model_name}-final",
+            {"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final", **run.source},
+            {**run.run_params, "protocol": cv.default},
+        ) as final:
+            result = take(next(handles))
+            replay(client, final, result)
+    module, scaler, info = result.module, result.scaler, result.info
+    info.update(run_id=final, augmented=result.augmented)
     runs["final"] = info
     summary = {
         "scenario": sc.name,
