@@ -45,7 +45,7 @@ class InvalidRow:
 
 @dataclass(frozen=True)
 class ParsedField:
-    values: np.ndarray  # float64, int64 or bool; the value for a bad row is meaningless
+    values: np.ndarray  # float64, int64 or bool, often a read-only view; the value for a bad row is meaningless
     bad: npt.NDArray[np.bool_]
     # what was read, typed (fast path) or binary text (fallback), to explain bad rows; None when no row
     # is bad, so a clean file's parsed columns are freed once they are numpy arrays
@@ -105,26 +105,74 @@ def read_table(
 
 
 def _numbers(raw: pa.ChunkedArray | pa.Array, kind: str) -> tuple[np.ndarray, npt.NDArray[np.bool_]]:
-    """(values, bad) of a typed column: nulls, non-finite floats and implausible angles are bad."""
+    """(values, bad) of a typed column: nulls, non-finite floats and implausible angles are bad.
+
+    A null is NaN in a float column, 0 in an int one and False in a bool one. The values of a column
+    without nulls in one block are a read-only view of its Arrow memory: nothing writes to them."""
+    values, valid = _column_values(raw, kind)
+    if valid is not None:
+        values = values.copy()  # the nulls are filled in below, never in Arrow memory (rare: empty fields)
     if kind in ("float", "angle"):
-        values = _float_values(raw)
+        if valid is not None:
+            values[~valid] = np.nan
+        limit = MAX_ABS_ANGLE if kind == "angle" else math.inf
+        if values.size and -limit < values.min() and values.max() < limit:  # NaN fails both
+            return values, np.zeros(values.size, dtype=bool)  # the usual column: no bad value, two passes
         bad = ~np.isfinite(values)
         if kind == "angle":
             with np.errstate(invalid="ignore"):
                 bad |= np.abs(values) > MAX_ABS_ANGLE  # 1e308 is no pose; wrapping would make it look like one
         return values, bad
-    missing = pc.is_null(raw).to_numpy(zero_copy_only=False)
-    fill: Any = 0 if kind == "int" else False
-    # writable: the cleaning moves kept rows to the front in place (a zero-copy view of Arrow memory is not)
-    return np.require(pc.fill_null(raw, fill).to_numpy(zero_copy_only=False), requirements="W"), missing
+    if valid is None:
+        return values, np.zeros(values.size, dtype=bool)
+    if kind == "int":
+        values[~valid] = 0
+    else:
+        values &= valid
+    return values, ~valid
 
 
-def _float_values(raw: pa.ChunkedArray | pa.Array) -> npt.NDArray[np.float64]:
-    """One float64 copy of a column (nulls as NaN): each block is viewed, not copied, on the way."""
+_NUMPY_TYPES = {"float": np.float64, "angle": np.float64, "int": np.int64}
+
+
+def _column_values(raw: pa.ChunkedArray | pa.Array, kind: str) -> tuple[np.ndarray, npt.NDArray[np.bool_] | None]:
+    """(values, valid) of a typed column, read straight from its Arrow buffers: the values (meaningless
+    where null; a view of Arrow memory for one block), `valid` None when there is no null.
+
+    Not Array.to_numpy: each call goes through pyarrow's pandas conversion, which costs a pandas import
+    (0.7 s) the first time and a null fill and copy per block after."""
     chunks = raw.chunks if isinstance(raw, pa.ChunkedArray) else [raw]
-    if len(chunks) == 1:
-        return chunks[0].to_numpy(zero_copy_only=False).astype(np.float64)
-    return np.concatenate([c.to_numpy(zero_copy_only=False) for c in chunks]).astype(np.float64, copy=False)
+    parts = [_chunk_values(c, kind) for c in chunks]
+    if len(parts) == 1:
+        return parts[0]
+    dtype = _NUMPY_TYPES.get(kind, np.bool_)
+    values = np.concatenate([v for v, _ in parts]) if parts else np.zeros(0, dtype=dtype)
+    if all(m is None for _, m in parts):
+        return values, None
+    return values, np.concatenate([np.ones(v.size, dtype=bool) if m is None else m for v, m in parts])
+
+
+def _chunk_values(chunk: pa.Array, kind: str) -> tuple[np.ndarray, npt.NDArray[np.bool_] | None]:
+    """One block's values (a read-only view of Arrow memory, unpacked for bool) and validity (None: no null)."""
+    n, offset = len(chunk), chunk.offset
+    validity, data = chunk.buffers()[:2]
+    dtype = np.dtype(_NUMPY_TYPES.get(kind, np.bool_))
+    if n == 0 or data is None:  # no rows, or (in principle) no values buffer
+        values = np.zeros(n, dtype=dtype)
+    elif kind == "bool":
+        values = _unpack_bits(data, offset, n)
+    else:
+        values = np.frombuffer(data, dtype=dtype, count=n, offset=offset * dtype.itemsize)
+        values.flags.writeable = False  # Arrow's memory, which `raw` may still show in a report
+    return values, (_unpack_bits(validity, offset, n) if chunk.null_count else None)
+
+
+def _unpack_bits(bitmap: pa.Buffer, offset: int, n: int) -> npt.NDArray[np.bool_]:
+    """An Arrow bitmap (least significant bit first) as n bools, a new array."""
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    bits = np.unpackbits(np.frombuffer(bitmap, dtype=np.uint8), count=offset + n, bitorder="little")
+    return bits[offset:].view(np.bool_)
 
 
 def _typed_field(raw: pa.ChunkedArray, kind: str) -> ParsedField:
@@ -199,8 +247,9 @@ _FAILED_COLUMN = re.compile(r"CSV column #(\d+)")
 def convert_fields(
     columns: dict[str, pa.ChunkedArray], kinds: dict[str, str], as_text: set[str]
 ) -> dict[str, ParsedField]:
-    """Each column to numpy. Columns are taken out of `columns` one by one, so each one's Arrow memory is
-    released before the next is converted."""
+    """Each column to numpy. Columns are taken out of `columns` one by one, so the Arrow memory of one that
+    is copied (several blocks, nulls, bools, text) is released before the next is converted; a column in
+    one block without nulls stays in its Arrow memory, viewed."""
     parsed = {}
     for name, kind in kinds.items():
         column = columns.pop(name)

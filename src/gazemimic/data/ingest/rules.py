@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import numpy.typing as npt
@@ -363,9 +363,14 @@ def clean_log(
         reason = f"no usable rows: all {rows_read} rows dropped ({why})"
         return None, FileReport(file_name, participant, "quarantined", reason, rows_read, 0, dropped, examples)
 
-    if kept.size < n_table:  # the kept rows moved to the front of each column, in place: views from here on
-        for f in fields.values():
-            f.values[: kept.size] = f.values[kept]
+    if kept.size < n_table:  # the kept rows moved to the front of each column used below: views from here on
+        for name in ("time", *orientation):
+            f = fields[name]
+            if f.values.flags.writeable:  # its own copy: moved in place, no second column
+                f.values[: kept.size] = f.values[kept]
+            else:  # a read-only view of Arrow memory (see parse._numbers): the kept rows replace it
+                fields[name] = replace(f, values=f.values[kept])
+        time = fields["time"].values
         lines = lines[kept]
     rows = slice(0, kept.size)
     warnings = [w for w in (radians_warning(fields, rows, profile),) if w]
