@@ -199,12 +199,14 @@ def mark_tracking_lost(
     labels: dict[str, str],
 ) -> None:
     """Rule 5 on the rows still kept: the tracker's own flag, an impossible quaternion, a frozen pose."""
+    rows = drops.alive()  # kept up to date below as rows are dropped, rather than recomputed
     if "tracked" in fields:
-        rows = drops.alive()
-        off = rows[~_pick(fields["tracked"].values, rows)]
+        on = _pick(fields["tracked"].values, rows)
+        off = rows[~on]
         drops.mark(off, _TRACKING, lambda i: (int(lines[i]), labels["tracked"], "tracked is false"))
+        if off.size:
+            rows = rows[on]
     if "qw" in fields:
-        rows = drops.alive()
         q = [_pick(fields[c].values, rows) for c in ("qx", "qy", "qz", "qw")]
         norm = quaternion_norm(*q)
         off_norm = np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE
@@ -215,7 +217,8 @@ def mark_tracking_lost(
             _TRACKING,
             lambda i: (int(lines[i]), None, f"quaternion norm {norm_at[i]:.6g} is off 1 by more than {tol:g}"),
         )
-    rows = drops.alive()
+        if norm_at:
+            rows = rows[~off_norm]
     if rows.size < 2:
         return
     # Bit-for-bit: a live tracker's float output never repeats exactly; a lost one repeats its last pose.
@@ -354,10 +357,13 @@ def clean_log(
     orientation = ("qx", "qy", "qz", "qw") if profile.columns.uses_quaternion else euler
     mark_tracking_lost(drops, fields, time, profile.time_unit, lines, orientation, labels)
 
-    counts = np.bincount(drops.code, minlength=len(RULES) + 1) + np.bincount(invalid_codes, minlength=len(RULES) + 1)
+    keep = drops.code == _KEPT
+    lost = np.concatenate([drops.code[~keep], invalid_codes])  # few: bincount casts its input to intp
+    counts = np.bincount(lost, minlength=len(RULES) + 1)
     dropped = {rule: int(counts[i + 1]) for i, rule in enumerate(RULES)}
     examples = merge_examples(invalid_examples, drops.examples)
-    kept = drops.alive()
+    kept = np.flatnonzero(keep)
+    del keep, lost
     if kept.size == 0:
         why = ", ".join(f"{rule} {n}" for rule, n in dropped.items() if n)
         reason = f"no usable rows: all {rows_read} rows dropped ({why})"
