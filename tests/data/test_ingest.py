@@ -7,6 +7,8 @@ import json
 import logging
 import math
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -453,6 +455,26 @@ def test_real_fixture_bytes_in_a_function_call() -> None:
     data = (REAL / "quest2_center_eye_traj1.txt").read_bytes()
     table, rep = ingest_bytes(data, "traj1.txt", load_format_profile(QUEST2_PROFILE))
     assert table is not None and table.num_rows == rep.rows_kept == 9874
+
+
+def test_ingest_of_logs_that_parse_does_not_import_pandas(tmp_path: Path) -> None:
+    """pyarrow's Array.to_numpy, pa.array and pa.scalar import pandas (0.7 s) on first use; the stage needs
+    none for logs that parse (only the text fallback for a value that does not is pandas')."""
+    src = tmp_path / "in"
+    src.mkdir()
+    (src / "P01.csv").write_text(good_log(300))
+    lines = good_log(300).splitlines()
+    lines[5] = ",".join(lines[5].split(",")[:4] + [""])  # an empty field: a null in a typed column
+    (src / "P02.csv").write_text("\n".join(lines) + "\n")
+    code = (
+        "import sys; from pathlib import Path; from gazemimic.cli import main; "
+        f"main(['--params', {str(REPO / 'params.yaml')!r}, 'ingest', '--input', {str(src)!r}, "
+        f"'--output', {str(tmp_path / 'out')!r}]); print('pandas' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip().splitlines()[-1] == "False"
+    assert pq.read_table(tmp_path / "out" / "samples.parquet").num_rows == 599
 
 
 # --- the CLI ---------------------------------------------------------------------------------------------------

@@ -57,19 +57,41 @@ def orientation_degrees(
     return yaw, pitch, roll
 
 
+def _arrow(values: np.ndarray, dtype: type[np.generic], arrow_type: pa.DataType) -> pa.Array:
+    """A numpy array as an Arrow array of its memory (as pa.array does, without its pandas import)."""
+    values = np.ascontiguousarray(values, dtype=dtype)
+    return pa.Array.from_buffers(arrow_type, values.size, [None, pa.py_buffer(values)])
+
+
+def _participant_column(participant: str, n: int) -> pa.DictionaryArray:
+    data = participant.encode()
+    offsets = np.array([0, len(data)], dtype=np.int32)
+    dictionary = pa.Array.from_buffers(pa.string(), 1, [None, pa.py_buffer(offsets), pa.py_buffer(data)])
+    return pa.DictionaryArray.from_arrays(_arrow(np.zeros(n, dtype=np.int32), np.int32, pa.int32()), dictionary)
+
+
+def _all_true(n: int) -> pa.Array:
+    bits = np.full((n + 7) // 8, 0xFF, dtype=np.uint8)
+    if n % 8:
+        bits[-1] = (1 << n % 8) - 1  # the last byte's spare bits 0, as pa.repeat leaves them
+    return pa.Array.from_buffers(pa.bool_(), n, [None, pa.py_buffer(bits)])
+
+
 def samples_table(
     participant: str, seconds: np.ndarray, yaw: np.ndarray, pitch: np.ndarray, roll: np.ndarray, lines: np.ndarray
 ) -> pa.Table:
+    """The samples of one file, each column the numpy array's memory. Built from buffers: pa.array and
+    pa.scalar import pandas (0.7 s) on their first call, and the stage needs no pandas otherwise."""
     n = len(seconds)
     return pa.Table.from_arrays(
         [
-            pa.DictionaryArray.from_arrays(pa.array(np.zeros(n, dtype=np.int32)), pa.array([participant], pa.string())),
-            pa.array(seconds, pa.float64()),
-            pa.array(yaw, pa.float64()),
-            pa.array(pitch, pa.float64()),
-            pa.array(roll, pa.float64()),
-            pa.repeat(pa.scalar(True), n),
-            pa.array(lines, pa.int64()),
+            _participant_column(participant, n),
+            _arrow(seconds, np.float64, pa.float64()),
+            _arrow(yaw, np.float64, pa.float64()),
+            _arrow(pitch, np.float64, pa.float64()),
+            _arrow(roll, np.float64, pa.float64()),
+            _all_true(n),
+            _arrow(lines, np.int64, pa.int64()),
         ],
         schema=SAMPLES_TABLE_SCHEMA,
     )
