@@ -223,8 +223,9 @@ def mark_tracking_lost(
         return
     # Bit-for-bit: a live tracker's float output never repeats exactly; a lost one repeats its last pose.
     same = np.ones(rows.size - 1, dtype=bool)
+    alive = slice(None) if rows.size == drops.code.size else drops.code == _KEPT  # a mask picks cheaper than rows
     for name in orientation:
-        b = _bits(_pick(fields[name].values, rows))
+        b = _bits(fields[name].values[alive])
         same &= b[1:] == b[:-1]
         if not same.any():
             return  # usually after the first component already
@@ -358,27 +359,29 @@ def clean_log(
     mark_tracking_lost(drops, fields, time, profile.time_unit, lines, orientation, labels)
 
     keep = drops.code == _KEPT
+    n_kept = int(np.count_nonzero(keep))
     lost = np.concatenate([drops.code[~keep], invalid_codes])  # few: bincount casts its input to intp
     counts = np.bincount(lost, minlength=len(RULES) + 1)
     dropped = {rule: int(counts[i + 1]) for i, rule in enumerate(RULES)}
     examples = merge_examples(invalid_examples, drops.examples)
-    kept = np.flatnonzero(keep)
-    del keep, lost
-    if kept.size == 0:
+    if n_kept == 0:
         why = ", ".join(f"{rule} {n}" for rule, n in dropped.items() if n)
         reason = f"no usable rows: all {rows_read} rows dropped ({why})"
         return None, FileReport(file_name, participant, "quarantined", reason, rows_read, 0, dropped, examples)
 
-    if kept.size < n_table:  # the kept rows moved to the front of each column used below: views from here on
+    # The kept rows moved to the front of each column used below (picked by mask, which numpy does with
+    # fewer instructions than an index array's gather): views from here on.
+    if n_kept < n_table:
         for name in ("time", *orientation):
             f = fields[name]
             if f.values.flags.writeable:  # its own copy: moved in place, no second column
-                f.values[: kept.size] = f.values[kept]
+                f.values[:n_kept] = f.values[keep]
             else:  # a read-only view of Arrow memory (see parse._numbers): the kept rows replace it
-                fields[name] = replace(f, values=f.values[kept])
+                fields[name] = replace(f, values=f.values[keep])
         time = fields["time"].values
-        lines = lines[kept]
-    rows = slice(0, kept.size)
+        lines = lines[keep]
+    del keep, lost
+    rows = slice(0, n_kept)
     warnings = [w for w in (radians_warning(fields, rows, profile),) if w]
     kept_time = time[rows]
     degraded = (
@@ -390,6 +393,4 @@ def clean_log(
     yaw, pitch, roll = orientation_degrees(fields, rows, profile)
     table = samples_table(participant, seconds, yaw, pitch, roll, lines)
     status = "degraded" if degraded else "ok"
-    return table, FileReport(
-        file_name, participant, status, degraded, rows_read, int(kept.size), dropped, examples, warnings
-    )
+    return table, FileReport(file_name, participant, status, degraded, rows_read, n_kept, dropped, examples, warnings)
