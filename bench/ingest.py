@@ -6,7 +6,11 @@ Writes a study in the default simulated format (header time_s,yaw_deg,pitch_deg,
 Quest 2 at ~72 Hz; Unity euler angles in [0, 360) with 4 decimals) to a temporary folder, then times
 (best of --repeat) our ingest of the folder, validation and the Parquet write included, and
 pandas.read_csv of every file (parsing only). Prints rows/s for both and the ratio ingest / pandas;
-the target is >= 1.0.
+the target is >= 1.5 (issue #15). Beside each side's wall time it prints its CPU time (the whole
+process, every thread: the ingest parses files on up to two threads while a third writes Parquet,
+pandas parses on one) and how many cores other processes kept busy meanwhile (from /proc/stat),
+and the load average before and after, so a reader can tell whether the machine's cores were free:
+on a 2-core machine with one core taken by something else the ingest's CPU time is its wall time.
 
 Then memory: one log of --memory-rows rows (~50 MB), clean, with one bad value (the per-column text
 fallback) and gzipped, each ingested in a fresh process after a warm-up ingest of a small file, so the
@@ -20,11 +24,13 @@ import argparse
 import gzip
 import logging
 import os
+import resource
 import subprocess
 import sys
 import tempfile
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -122,17 +128,49 @@ def memory(tmp: Path, rows: int) -> None:
         print(f"  {name:14s} peak RSS +{extra / 1e6:6.1f} MB = {extra / size:.2f}x the file  (target < 4x)")
 
 
-def best_of(repeat: int, fn: Callable[[], object]) -> tuple[float, float]:
-    """(wall seconds, CPU seconds of this process) of the fastest of `repeat` runs.
+@dataclass(frozen=True)
+class Timing:
+    wall_s: float
+    cpu_s: float  # this process's CPU time, every thread
+    others_cores: float | None  # cores kept busy by other processes meanwhile (None: no /proc/stat)
 
-    The CPU time tells a parallel run on a busy machine (wall close to CPU) from one with idle cores.
-    """
+    def describe(self) -> str:
+        others = "" if self.others_cores is None else f", other processes {self.others_cores:.2f} cores"
+        return f"{self.wall_s:.3f} s ({self.cpu_s:.3f} s CPU = {self.cpu_s / self.wall_s:.2f} cores{others})"
+
+
+def _busy_cpu_s() -> float | None:
+    """CPU seconds the whole machine has spent busy (not idle or waiting for I/O), from /proc/stat."""
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    idle = fields[3] + (fields[4] if len(fields) > 4 else 0)
+    return (sum(fields[:8]) - idle) / os.sysconf("SC_CLK_TCK")  # user..steal; guest is already in user
+
+
+def _process_cpu_s() -> float:
+    """This process's user + system CPU time, every thread (what time.process_time counts)."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+def best_of(repeat: int, fn: Callable[[], object]) -> Timing:
+    """The fastest of `repeat` runs: its wall time, this process's CPU time, and how many cores the rest
+    of the machine kept busy meanwhile (whole-machine busy time less ours; /proc/stat ticks are 10 ms)."""
     runs = []
     for _ in range(repeat):
-        wall, cpu = time.perf_counter(), time.process_time()
+        busy, cpu, wall = _busy_cpu_s(), _process_cpu_s(), time.perf_counter()
         fn()
-        runs.append((time.perf_counter() - wall, time.process_time() - cpu))
-    return min(runs)
+        wall, cpu, busy_end = time.perf_counter() - wall, _process_cpu_s() - cpu, _busy_cpu_s()
+        others = None if busy is None or busy_end is None else max(0.0, (busy_end - busy - cpu) / wall)
+        runs.append(Timing(wall, cpu, others))
+    return min(runs, key=lambda t: t.wall_s)
+
+
+def _load() -> str:
+    return "{:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -161,14 +199,18 @@ def main(argv: list[str] | None = None) -> int:
             for p in paths:
                 pd.read_csv(p)
 
-        t_ours, cpu_ours = best_of(args.repeat, ours)
-        t_pandas, cpu_pandas = best_of(args.repeat, bare_pandas)
-    print(f"cores: {os.cpu_count()}, load average {os.getloadavg()[0]:.2f}")
-    print(f"ingest (validate + Parquet): {t_ours:.3f} s ({cpu_ours:.3f} s CPU)  {args.rows / t_ours:,.0f} rows/s")
+        load_before = _load()
+        ours_t = best_of(args.repeat, ours)
+        pandas_t = best_of(args.repeat, bare_pandas)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    print(f"cores: {cores}, load average (1, 5, 15 min) {load_before} before, {_load()} after")
+    print(f"ingest (validate + Parquet):  {ours_t.describe()}  {args.rows / ours_t.wall_s:,.0f} rows/s")
+    print(f"pandas.read_csv (parse only): {pandas_t.describe()}  {args.rows / pandas_t.wall_s:,.0f} rows/s")
     print(
-        f"pandas.read_csv (parse only): {t_pandas:.3f} s ({cpu_pandas:.3f} s CPU)  {args.rows / t_pandas:,.0f} rows/s"
+        f"ratio ingest / pandas (rows/s): {pandas_t.wall_s / ours_t.wall_s:.2f}  (target >= 1.5); "
+        f"CPU time ingest {ours_t.cpu_s:.3f} s, pandas {pandas_t.cpu_s:.3f} s "
+        f"(CPU ratio {pandas_t.cpu_s / ours_t.cpu_s:.2f}); load average {_load()}"
     )
-    print(f"ratio ingest / pandas (rows/s): {t_pandas / t_ours:.2f}  (target >= 1.0)")
     with tempfile.TemporaryDirectory(prefix="gazemimic-bench-mem-") as tmp:
         memory(Path(tmp), args.memory_rows)
     return 0
