@@ -116,9 +116,10 @@ augment:
   seed: 7
 
 # --- training -------------------------------------------------------------------------------------
-# The default profile is sized so that `make repro` (both scenarios, both models, three protocols,
-# final fits) finishes in under 60 minutes on a 2-core CPU, where the LSTM trains at ~3,000 and the
-# Transformer at ~700 windows/s: stride 15, 4 folds (13 fits per scenario and model), at most 10
+# The default profile is sized so that `make repro` (both scenarios, the three models, three protocols,
+# final fits, robustness) finishes in under 60 minutes on a 2-core CPU (43 min 53 s from a clean clone,
+# measured, fits two at a time: machine.processes), where the LSTM trains at ~3,000 and the
+# Transformer at ~1,000 windows/s a core: stride 15, 4 folds (13 fits per scenario and model), at most 10
 # epochs with patience 3, batch 128. The paper profile (every window, 10 folds, 100 epochs, patience 10, Keras's batch 32) is one
 # command on a GPU machine:
 #   dvc exp run -S windows.stride=1 -S cv.k=10 -S train.max_epochs=100 -S train.patience=10 \
