@@ -93,7 +93,22 @@ def step_flops_per_window(model: str, batch_size: int) -> float:
     with FlopCounterMode(display=False) as counter:
         loss = torch.nn.functional.cross_entropy(net(torch.from_numpy(X)), torch.from_numpy(y))
         loss.backward()
-    return counter.get_total_flops() / batch_size
+    return (counter.get_total_flops() + recurrent_flops(net, X.shape[1], batch_size)) / batch_size
+
+
+def recurrent_flops(net, steps: int, batch_size: int) -> int:
+    """The matmul FLOPs of the nn.LSTM layers, which FlopCounterMode does not see (torch runs them as
+    one fused op): counted from each layer's weight shapes, as it counts a matmul (2 FLOPs a
+    multiply-add, the backward twice the forward: the gradients of the input and of the weights)."""
+    import torch
+
+    total = 0
+    for layer in net.modules():
+        if isinstance(layer, torch.nn.LSTM):
+            for name, weight in layer.named_parameters():
+                if name.startswith("weight_"):  # weight_ih_l*, weight_hh_l* (and _reverse): (4H, in) each
+                    total += 2 * weight.shape[0] * weight.shape[1] * steps * batch_size
+    return 3 * total  # forward + backward
 
 
 def run_lightning(model: str, n: int, epochs: int, batch_size: int) -> float:
@@ -248,8 +263,14 @@ def _in_child(args: argparse.Namespace, variant: str, model: str) -> dict:
     command += ["--params", str(args.params)]
     out = subprocess.run(command, capture_output=True, text=True, check=False)
     if out.returncode != 0:
-        sys.exit(f"{variant} {model} failed:\n{out.stderr.strip()}")
+        raise ChildFailed(f"{variant} {model}", out.stderr.strip())
     return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+class ChildFailed(RuntimeError):
+    def __init__(self, what: str, stderr: str) -> None:
+        self.last_line = stderr.splitlines()[-1] if stderr else "no output"
+        super().__init__(f"{what} failed:\n{stderr}")
 
 
 def main() -> None:
@@ -308,7 +329,15 @@ def main() -> None:
     )
     print(f"{'model':<12} {'fp32 w/s':>9} {'bf16 w/s':>9} {'bf16/fp32':>10} {'fp32 top-1':>11} {'bf16 top-1':>11}")
     for model in ("lstm", "transformer"):
-        fp32, bf16 = (_in_child(args, precision, model) for precision in ("fp32", "bf16"))
+        fp32 = _in_child(args, "fp32", model)
+        try:
+            bf16 = _in_child(args, "bf16", model)
+        except ChildFailed as e:  # e.g. oneDNN has no bf16 LSTM primitive for this CPU
+            print(
+                f"{model:<12} {fp32['samples_per_s']:>9.0f} {'n/a':>9} {'n/a':>10} {fp32['test_top1']:>11.1%} "
+                f"{'n/a':>11}  (bf16 failed: {e.last_line})"
+            )
+            continue
         print(
             f"{model:<12} {fp32['samples_per_s']:>9.0f} {bf16['samples_per_s']:>9.0f} "
             f"{bf16['samples_per_s'] / fp32['samples_per_s']:>10.2f} {fp32['test_top1']:>11.1%} "
@@ -317,4 +346,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except ChildFailed as e:
+        sys.exit(str(e))
