@@ -140,39 +140,49 @@ def run_lightning(model: str, n: int, epochs: int, batch_size: int) -> float:
     return n * epochs / (time.perf_counter() - started)
 
 
-def run_plain(model: str, n: int, epochs: int, batch_size: int) -> float:
+def hand_fit(
+    model: str, n_classes: int, X, y, *, epochs: int, batch_size: int, lr: float, seed: int, bf16: bool = False
+):
+    """(network, training windows/s) of a minimal hand-written PyTorch loop: Adam, shuffled batches, the
+    LSTM's regularisation, under bf16 autocast when asked (the loss stays fp32)."""
     import torch
     from torch.utils.data import DataLoader, TensorDataset
 
     from gazemimic.models import build_model
 
-    X, y = _data(n, 7)
-    torch.manual_seed(0)
-    net = build_model(cast("ModelName", model), 7)  # argparse's choices: a ModelName
-    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
-    loss_fn = torch.nn.CrossEntropyLoss()
+    torch.manual_seed(seed)
+    net = build_model(cast("ModelName", model), n_classes)  # argparse's choices: a ModelName
+    opt = torch.optim.Adam(net.parameters(), lr=lr)
     loader = DataLoader(
         TensorDataset(torch.from_numpy(X), torch.from_numpy(y)),
         batch_size=batch_size,
         shuffle=True,
-        generator=torch.Generator().manual_seed(0),
+        generator=torch.Generator().manual_seed(seed),
     )
     net.train()
     started = time.perf_counter()
     for _ in range(epochs):
         for xb, yb in loader:
             opt.zero_grad()
-            loss = loss_fn(net(xb), yb)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                logits = net(xb)
+            loss = torch.nn.functional.cross_entropy(logits.float(), yb)
             if hasattr(net, "regularization_loss"):
                 loss = loss + net.regularization_loss()  # type: ignore[operator]  # the LSTM's, hasattr above
             loss.backward()
             opt.step()
-    return n * epochs / (time.perf_counter() - started)
+    return net, len(y) * epochs / (time.perf_counter() - started)
+
+
+def run_plain(model: str, n: int, epochs: int, batch_size: int) -> float:
+    X, y = _data(n, 7)
+    return hand_fit(model, 7, X, y, epochs=epochs, batch_size=batch_size, lr=1e-3, seed=0)[1]
 
 
 def precision_fold(scenario: str, params_path: Path, n_windows: int):
-    """(X_train, y_train, X_test, y_test, lr, seed), scaled: the first time_block fold of the pipeline's
-    data, its balanced training part cut to a seeded `n_windows`, scored on the fold's held-out block."""
+    """(X_train, y_train, X_test, y_test, n_classes, lr, seed), windows scaled: the first time_block fold
+    of the pipeline's data, its balanced training part cut to a seeded `n_windows`, scored on the fold's
+    held-out block."""
     import numpy as np
 
     from gazemimic.config import load_params
@@ -205,34 +215,12 @@ def precision_fold(scenario: str, params_path: Path, n_windows: int):
 def run_precision(model: str, precision: str, args: argparse.Namespace) -> dict:
     """A fixed hand-loop fit under `precision` ("fp32" or "bf16" autocast): windows/s and test top-1."""
     import torch
-    from torch.utils.data import DataLoader, TensorDataset
-
-    from gazemimic.models import build_model
 
     X, y, X_test, y_test, n_classes, lr, seed = precision_fold(args.scenario, args.params, args.precision_windows)
-    torch.manual_seed(seed)
-    net = build_model(cast("ModelName", model), n_classes)
-    opt = torch.optim.Adam(net.parameters(), lr=lr)
-    loader = DataLoader(
-        TensorDataset(torch.from_numpy(X), torch.from_numpy(y)),
-        batch_size=args.batch_size,
-        shuffle=True,
-        generator=torch.Generator().manual_seed(seed),
-    )
     bf16 = precision == "bf16"
-    net.train()
-    started = time.perf_counter()
-    for _ in range(args.precision_epochs):
-        for xb, yb in loader:
-            opt.zero_grad()
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                logits = net(xb)
-            loss = torch.nn.functional.cross_entropy(logits.float(), yb)  # the loss stays fp32
-            if hasattr(net, "regularization_loss"):
-                loss = loss + net.regularization_loss()  # type: ignore[operator]  # the LSTM's, hasattr above
-            loss.backward()
-            opt.step()
-    rate = len(y) * args.precision_epochs / (time.perf_counter() - started)
+    net, rate = hand_fit(
+        model, n_classes, X, y, epochs=args.precision_epochs, batch_size=args.batch_size, lr=lr, seed=seed, bf16=bf16
+    )
     net.eval()
     with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
         pred = net(torch.from_numpy(X_test)).float().argmax(dim=1).numpy()
