@@ -420,9 +420,10 @@ def test_cyclone_stack_faults_nan_missing_tf_1000_ids_and_a_flood(salience_model
     assert stats["tf_invalid"] > 0, "the NaN body's transforms were refused"
     assert stats["bodies_without_tf"] > 1000, "carl, dora and the 1,000 ids without TF are not seen"
     assert sorted(stats["kept"]) == ["anna", "ben"] and stats["tracked"] == 1004
-    # the peer publishes as fast as its CPU lets it (1,200 on a 2-core machine with half its time stolen):
-    # >= 1,000 in the 4 s is still 25 extra scenes for every step of the loop
-    assert peer["flooded"] >= 1000, f"the flood: {peer['flooded']} extra scenes (tracked list + TF each)"
+    # the peer publishes as fast as its CPU lets it, which the rest of the test suite shares: 1,200 on a
+    # 2-core machine with half its time stolen, 800 in CI beside pytest's other work. The floor is what
+    # makes it a flood for the loop: at least 10 extra scenes (tracked list + TF) for each of its 40 steps
+    assert peer["flooded"] >= 400, f"the flood: {peer['flooded']} extra scenes (tracked list + TF each)"
 
 
 def test_ros2_spec_errors_name_the_extra(monkeypatch):
