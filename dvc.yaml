@@ -44,7 +44,7 @@ stages:
       params:
         - frames
         - windows.length
-        - labels.${item}
+        - labels
       outs:
         - ${data.processed_dir}/${item}/frames.parquet
       metrics:
@@ -66,7 +66,7 @@ stages:
       params:
         - windows
         - augment
-        - labels.${item}
+        - labels
       outs:
         - ${data.processed_dir}/${item}/augment/augmented.npz
       metrics:
@@ -96,7 +96,7 @@ stages:
       - cv
       - train
       - mlflow
-      - labels.${item.scenario}
+      - labels
     outs:
       - models/${item.scenario}/${item.model}/model.ckpt
       - models/${item.scenario}/${item.model}/predictions.parquet
@@ -123,7 +123,7 @@ stages:
       - cv.protocols
       - cv.default
       - cv.paper_leaky
-      - labels.${item.scenario}
+      - labels
     outs:
       - reports/scores/${item.scenario}-${item.model}.json
     metrics:
@@ -262,7 +262,7 @@ stages:
       - src/gazemimic/models/pointer.py
     params:
       - windows
-      - labels.${item.to}
+      - labels
     outs:
       - models/transfer/${item.from}-${item.to}
 
@@ -314,7 +314,7 @@ stages:
       - augment
       - cv
       - train
-      - labels.${item.scenario}
+      - labels
     outs:
       - data/robustness/${item.scenario}-${item.behaviour}
       - models/robustness/${item.scenario}-${item.behaviour}

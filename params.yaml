@@ -95,13 +95,9 @@ windows:
   # every situation of a few seconds while cutting training time fifteenfold (the paper profile: 1).
   stride: 15
 
-labels:
-  # Class edges in degrees (signed, 0 = ahead, + = right). Yaw beyond the outer edges falls in the
-  # outer classes. The paper gives the class counts (6 and 7) but not the edges: these are ours.
-  scenario1:
-    edges: [-90, -60, -30, 0, 30, 60, 90]
-  scenario2:
-    edges: [-90, -64, -38, -13, 13, 38, 64, 90]
+# Overrides of a scenario's gaze classes, e.g. `scenario1: {edges: [-90, -45, 0, 45, 90]}`. A scenario
+# file gives its own (`class_edges_deg`): a new room needs its file and its name in `scenarios`, no more.
+labels: {}
 
 augment:
   # Class balancing, as the paper did. Every original window of a class that is rarer than the

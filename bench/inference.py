@@ -59,7 +59,7 @@ def _model(name: str, scenario: str, models_dir: Path, tmp: Path):
             from gazemimic.models import PointerLayout
 
             sc = load_scenario(ROOT / "data" / "scenarios" / f"{scenario}.yaml")
-            layout = PointerLayout.from_scenario(sc, load_params(ROOT / "params.yaml").label_spec(scenario).edges)
+            layout = PointerLayout.from_scenario(sc, load_params(ROOT / "params.yaml").label_spec(sc).edges)
             net = build_model(cast("ModelName", name), layout.n_classes, layout=layout).eval()
             every = torch.from_numpy(_windows(scenario, stride=1))
             net.build_memory(  # type: ignore[operator]  # the pointer's method, not nn.Module's

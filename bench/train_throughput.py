@@ -192,7 +192,7 @@ def precision_fold(scenario: str, params_path: Path, n_windows: int):
 
     params = load_params(params_path)
     sc = load_scenario(ROOT / params.data.scenarios_dir / f"{scenario}.yaml")
-    spec = params.label_spec(scenario)
+    spec = params.label_spec(sc)
     processed = ROOT / params.data.processed_dir / scenario
     data = load_training_data(sc, processed / "frames.parquet", processed / "augment" / "augmented.npz", params)
     fold = data_folds(data, "time_block", params)[0]

@@ -59,7 +59,7 @@ def fit_side_by_side(scenario: str, params_path: Path) -> dict[str, dict[str, tu
     params = load_params(params_path)
     params = params.model_copy(update={"machine": params.machine.model_copy(update={"progress_bar": False})})
     sc = load_scenario(ROOT / params.data.scenarios_dir / f"{scenario}.yaml")
-    spec = params.label_spec(scenario)
+    spec = params.label_spec(sc)
     processed = ROOT / params.data.processed_dir / scenario
     data = load_training_data(sc, processed / "frames.parquet", processed / "augment" / "augmented.npz", params)
     cv = params.cv

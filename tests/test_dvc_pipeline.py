@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 
 import pytest
@@ -300,11 +301,13 @@ def test_lineage_from_the_image_back_to_the_training_run_commit_and_dvc_lock(tin
 
 
 def _third_room() -> str:
-    """scenario2's people and objects in a mirrored room (every azimuth negated), its first 30 s only."""
+    """scenario2's people and objects in a mirrored room (every azimuth negated), its first 30 s only, with
+    its own gaze classes."""
     from tests.conftest import REPO
 
     room = yaml.safe_load((REPO / "data/scenarios/scenario2.yaml").read_text())
     room.update(name="scenario3", description="a lab's own room: scenario 2 mirrored, 30 s", duration_s=30.0)
+    room["class_edges_deg"] = THIRD_ROOM_EDGES
     for ent in room["entities"]:
         ent["azimuth_deg"] = -ent["azimuth_deg"]
     room["events"] = [ev for ev in room["events"] if ev["t"] + ev.get("duration_s", 0.0) <= 30.0]
@@ -315,36 +318,39 @@ def _third_room() -> str:
     return yaml.safe_dump(room, sort_keys=False)
 
 
+THIRD_ROOM_EDGES = [-90, -45, -15, 15, 45, 90]
+
+
 @pytest.mark.slow
-def test_a_new_room_runs_through_dvc_repro_with_its_scenario_file_and_params_lines(repo_copy, venv_env):
-    """A third scenario (another room: other directions, another timeline) added as a file in data/scenarios plus its
-    name in `scenarios`, its class edges in `labels` and `package.scenario`: `dvc repro` simulates, trains, exports and
-    scores it, and the graph names no stage of the other scenarios."""
+def test_a_new_room_runs_through_dvc_repro_with_its_scenario_file_and_one_params_line(repo_copy, venv_env):
+    """A third scenario (another room: other directions, another timeline, its own classes) added as a file in
+    data/scenarios plus its name in `scenarios`, the one line of params a lab changes: `dvc repro` simulates,
+    trains, scores and exports it, with the class edges of its file, and runs nothing of the other rooms."""
     from tests.conftest import with_models
 
     (repo_copy / "data/scenarios/scenario3.yaml").write_text(_third_room())
-    raw = with_models(yaml.safe_load((repo_copy / "params.yaml").read_text()), ["lstm", "pointer"])
-    raw["scenarios"] = ["scenario3"]  # the lines a lab adds: its room, its classes, the room the image is for
-    raw["labels"]["scenario3"] = {"edges": [-90, -45, -15, 15, 45, 90]}
-    raw["package"]["scenario"] = "scenario3"
-    raw["simulate"]["participants"] = 9
-    raw["windows"]["stride"] = 30
-    raw["cv"].update(k=2, protocols=[raw["cv"]["default"]], seeds=1)
-    raw["train"].update(max_epochs=1, patience=1, batch_size=64)
-    raw["train"]["pointer"].update(max_epochs=4, patience=2)
-    raw["machine"]["progress_bar"] = False
+    tiny = with_models(yaml.safe_load((repo_copy / "params.yaml").read_text()), ["lstm", "pointer"])
+    tiny["simulate"]["participants"] = 9
+    tiny["windows"]["stride"] = 30
+    tiny["cv"].update(k=2, protocols=[tiny["cv"]["default"]], seeds=1)
+    tiny["train"].update(max_epochs=1, patience=1, batch_size=64)
+    tiny["train"]["pointer"].update(max_epochs=4, patience=2)
+    tiny["machine"]["progress_bar"] = False
+    raw = {**tiny, "scenarios": [*tiny["scenarios"], "scenario3"]}  # the line a lab adds
+    assert [k for k in raw if raw[k] != tiny[k]] == ["scenarios"]
     (repo_copy / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     env = {k: v for k, v in venv_env.items() if k not in ("MLFLOW_TRACKING_URI", "DVC_ROOT")}
     _run(["git", "init", "-q"], repo_copy, env)
 
     stages = _run(["dvc", "stage", "list"], repo_copy, env)
     assert "train@scenario3-pointer" in stages and "export@scenario3-lstm" in stages
-    assert "scenario1" not in stages and "scenario2" not in stages
-    _run(["dvc", "repro", "results", "export@scenario3-lstm", "export@scenario3-pointer"], repo_copy, env)
+    targets = [f"{kind}@scenario3-{m}" for kind in ("evaluate", "export") for m in ("lstm", "pointer")]
+    ran = re.findall(r"Running stage '([^']+)'", _run(["dvc", "repro", *targets], repo_copy, env))
+    assert "train@scenario3-lstm" in ran and all("scenario3" in name for name in ran), ran
 
-    results = (repo_copy / "reports/results.md").read_text()
-    assert "scenario3" in results and "scenario1" not in results
     for model in ("lstm", "pointer"):
+        scores = json.loads((repo_copy / f"reports/scores/scenario3-{model}.json").read_text())
+        assert scores["scenario"] == "scenario3" and scores["model"] == model
         card = json.loads((repo_copy / f"models/scenario3/{model}/model.json").read_text())
-        assert card["scenario"] == "scenario3" and card["class_edges_deg"] == [-90, -45, -15, 15, 45, 90]
-    assert "Running stage" not in _run(["dvc", "repro", "results"], repo_copy, env)
+        assert card["scenario"] == "scenario3" and card["class_edges_deg"] == THIRD_ROOM_EDGES
+    assert "Running stage" not in _run(["dvc", "repro", *targets], repo_copy, env)

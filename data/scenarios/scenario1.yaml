@@ -33,6 +33,10 @@ description: '3D animation: three identical characters and non-human stimuli, 48
 duration_s: 240.0
 step_s: 0.1
 near_m: 2.5
+# The gaze classes: their edges in degrees; yaw beyond the outer edges falls in the outer classes. The
+# paper gives the class count (6) but not the edges: these are ours. params.yaml `labels.scenario1.edges`
+# overrides them.
+class_edges_deg: [-90, -60, -30, 0, 30, 60, 90]
 entities:
   - {id: c1, kind: person, label: character 1 (left), azimuth_deg: -40.0, distance_m: 2.0}
   - {id: c2, kind: person, label: character 2 (centre), azimuth_deg: 18.0, distance_m: 3.5}

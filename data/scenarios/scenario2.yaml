@@ -26,6 +26,10 @@ description: '360-degree video: two women and two men in the lab, with non-human
 duration_s: 120.0
 step_s: 0.1
 near_m: 2.5
+# The gaze classes: their edges in degrees; yaw beyond the outer edges falls in the outer classes. The
+# paper gives the class count (7) but not the edges: these are ours. params.yaml `labels.scenario2.edges`
+# overrides them.
+class_edges_deg: [-90, -64, -38, -13, 13, 38, 64, 90]
 entities:
   - {id: w1, kind: person, label: woman 1, azimuth_deg: -30.0, distance_m: 2.0, present: true}
   - {id: w2, kind: person, label: woman 2, azimuth_deg: 75.0, distance_m: 4.5, present: false}

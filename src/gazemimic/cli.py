@@ -187,10 +187,10 @@ def _cmd_model_info(args: argparse.Namespace) -> None:
         from gazemimic.data.scenario import load_scenario
 
         sc = load_scenario(args.scenario)
-        edges = load_params(args.params).label_spec(sc.name).edges
+        edges = load_params(args.params).label_spec(sc).edges
         layout = PointerLayout.from_scenario(sc, edges)
         if classes is not None and classes != layout.n_classes:
-            raise GazemimicError(f"--classes {classes}: params.yaml's labels.{sc.name} give {layout.n_classes} classes")
+            raise GazemimicError(f"--classes {classes}: {args.scenario}'s class edges give {layout.n_classes} classes")
         classes = layout.n_classes
     elif classes is None:
         raise GazemimicError(f"model-info --model {args.model}: --classes is required")
@@ -551,7 +551,7 @@ def build_parser() -> argparse.ArgumentParser:
         "lay a trained pointer out on another room's scenario file (no retraining): ONNX + card",
     )
     p.add_argument("--model", required=True, help="the pointer's model.ckpt (from the train stage)")
-    _scenario_option(p, "the room's scenario YAML (its class edges come from params.yaml labels)")
+    _scenario_option(p, "the room's scenario YAML (its class_edges_deg, or labels.<room> in params.yaml)")
     p.add_argument("--out", required=True, help="output folder (model.onnx, model.json, parity.json)")
     p.add_argument("--exporter", choices=["legacy", "dynamo"], help="override the default ONNX exporter")
 

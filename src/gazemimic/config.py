@@ -6,13 +6,17 @@ error naming the key instead of a silently ignored setting.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import yaml
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from gazemimic.errors import GazemimicError
+
+if TYPE_CHECKING:
+    from gazemimic.data.scenario import Scenario
 
 DEFAULT_PARAMS = Path("params.yaml")
 # the paper's two networks: the only ones its predecessor code's (leaky) protocol is reproduced for
@@ -148,14 +152,26 @@ class AugmentParams(_Section):
     seed: int = 7
 
 
+def edges_problem(edges: list[float]) -> str | None:
+    """Why `edges` cannot be class edges (None when they can): the one rule for params.yaml `labels` and a
+    scenario file's `class_edges_deg`."""
+    if len(edges) < 3:
+        return f"needs at least 3 angles (2 classes), got {len(edges)}"
+    if not all(math.isfinite(e) and -180 <= e <= 180 for e in edges):
+        return f"angles are finite degrees in [-180, 180], got {edges}"
+    if any(b <= a for a, b in zip(edges, edges[1:])):
+        return f"angles must increase strictly, got {edges}"
+    return None
+
+
 class LabelSpec(_Section):
     edges: list[float]
 
     @model_validator(mode="after")
     def _increasing(self) -> LabelSpec:
-        e = self.edges
-        if len(e) < 3 or any(b <= a for a, b in zip(e, e[1:])):
-            raise ValueError("edges must be at least 3 strictly increasing angles in degrees")
+        problem = edges_problem(self.edges)
+        if problem:
+            raise ValueError(f"edges {problem}")
         return self
 
     @property
@@ -385,7 +401,7 @@ class Params(_Section):
     machine: MachineParams = MachineParams()
     mlflow: MlflowParams = MlflowParams()
     registry: RegistryParams = RegistryParams()
-    labels: dict[str, LabelSpec]
+    labels: dict[str, LabelSpec] = {}  # overrides of a scenario file's class_edges_deg
     runtime: RuntimeParams = RuntimeParams()
     package: PackageParams = PackageParams()
 
@@ -416,16 +432,23 @@ class Params(_Section):
                 f"package.scenario '{self.package.scenario}' must be one of scenarios {self.scenarios}: "
                 "the scenario whose model goes into the runtime image"
             )
-        missing = [s for s in self.scenarios if s not in self.labels]
-        if missing:
-            raise ValueError(f"labels has no class edges for {missing}: every scenario needs labels.<name>.edges")
+        stray = [s for s in self.labels if s not in self.scenarios]
+        if stray:
+            raise ValueError(f"labels overrides the class edges of {stray}, not in scenarios {self.scenarios}")
         return self
 
-    def label_spec(self, scenario: str) -> LabelSpec:
-        try:
-            return self.labels[scenario]
-        except KeyError:
-            raise GazemimicError(f"params.yaml: labels.{scenario}: no class edges for scenario '{scenario}'") from None
+    def label_spec(self, scenario: Scenario) -> LabelSpec:
+        """The scenario's class edges: `labels.<name>` in params.yaml where it is given, else the scenario
+        file's `class_edges_deg` (a room's classes are part of the room; params may override them)."""
+        override = self.labels.get(scenario.name)
+        if override is not None:
+            return override
+        if scenario.class_edges_deg is None:
+            raise GazemimicError(
+                f"scenario '{scenario.name}': no class edges: give class_edges_deg in its scenario file "
+                f"(or labels.{scenario.name}.edges in params.yaml)"
+            )
+        return LabelSpec(edges=list(scenario.class_edges_deg))
 
 
 # --- loading ------------------------------------------------------------------------------------

@@ -94,16 +94,24 @@ def experiment_id(mlflow_client, name: str) -> str:
     return mlflow_client.create_experiment(name, artifact_location=location)
 
 
+# every tracked path of the repository but DVC's lock files (pathspecs relative to the top, from any sub-folder)
+_SOURCE = (":/", ":(top,exclude,glob)**/dvc.lock")
+
+
 def git_commit(root: Path | None = None) -> str:
     """HEAD of the repository at `root` (the working directory's by default), with "-dirty" when
-    tracked files differ from it; "" outside git (or without git)."""
+    tracked files other than dvc.lock differ from it; "" outside git (or without git). dvc.lock is DVC's
+    record of the run in progress (rewritten as each stage ends), not a source of it."""
     where = ["-C", str(root)] if root is not None else []
     try:
         out = subprocess.run(["git", *where, "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
         if out.returncode != 0:
             return ""
         dirty = subprocess.run(
-            ["git", *where, "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=10
+            ["git", *where, "status", "--porcelain", "--untracked-files=no", "--", *_SOURCE],
+            capture_output=True,
+            text=True,
+            timeout=10,
         )
     except (OSError, subprocess.SubprocessError):
         return ""

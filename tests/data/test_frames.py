@@ -91,7 +91,7 @@ def test_frames_schema_and_invariants(default_study, repo, params, name):
     frames = pd.read_parquet(default_study / f"processed/{name}/frames.parquet")
     assert list(frames.columns) == ["participant", "step", "time_s", "yaw_deg", "label", *sc.feature_names]
     assert frames["yaw_deg"].dtype == np.float64 and frames["label"].dtype == np.int8
-    spec = params.label_spec(name)
+    spec = params.label_spec(sc)
     valid = frames["label"] != MISSING
     assert frames.loc[valid, "label"].between(0, spec.n_classes - 1).all()
     assert (frames["yaw_deg"].isna() == ~valid).all()

@@ -175,6 +175,8 @@ def _set_first(key: str, value, section: str):
         (lambda d: d["events"][3].update(to_deg=True), "events.3.to_deg"),
         (lambda d: d.update(step_s=True), "step_s"),
         (lambda d: d.update(near_m=float("inf")), "near_m"),
+        (lambda d: d["class_edges_deg"].__setitem__(2, float("nan")), "class_edges_deg.2"),
+        (lambda d: d["class_edges_deg"].__setitem__(0, True), "class_edges_deg.0"),
     ],
     ids=[
         "azimuth-true",
@@ -188,12 +190,31 @@ def _set_first(key: str, value, section: str):
         "to-deg-true",
         "step-true",
         "near-inf",
+        "edge-nan",
+        "edge-true",
     ],
 )
 def test_numbers_are_numbers(tmp_path, repo, mutate, field):
     """#12 case 12: `azimuth_deg: true` was read as 1 deg; a boolean, a string or a non-finite number is refused."""
     path = _write_bad(tmp_path, repo, mutate)
     with pytest.raises(GazemimicError, match=rf"^{path}: {field.replace('.', '[.]')}: "):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize(
+    ("edges", "why"),
+    [
+        ([-90, 0], "at least 3 angles"),
+        ([-90, 0, 0, 90], "increase strictly"),
+        ([90, 0, -90], "increase strictly"),
+        ([-200, 0, 90], r"\[-180, 180\]"),
+    ],
+    ids=["two", "repeated", "decreasing", "beyond-180"],
+)
+def test_class_edges_are_increasing_angles(tmp_path, repo, edges, why):
+    """A room's gaze classes are a scenario file's `class_edges_deg`: one line naming the file and the field."""
+    path = _write_bad(tmp_path, repo, lambda d: d.update(class_edges_deg=edges))
+    with pytest.raises(GazemimicError, match=rf"^{path}: class_edges_deg: .*{why}"):
         load_scenario(path)
 
 

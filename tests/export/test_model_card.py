@@ -56,7 +56,7 @@ def lstm_checkpoint(model_dir: Path, params, repo: Path, *, fit: dict, git_commi
         update={"data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")})}
     )
     sc = load_scenario(repo / "data/scenarios/scenario2.yaml")
-    spec = params.label_spec("scenario2")
+    spec = params.label_spec(sc)
     torch.manual_seed(0)
     holder = type("Module", (), {})()
     holder.net = build_model("lstm", spec.n_classes)

@@ -54,7 +54,7 @@ def make_checkpoint(
     from gazemimic.training.train import final_checkpoint
 
     sc = load_scenario(repo / f"data/scenarios/{scenario}.yaml")
-    spec = params.label_spec(scenario)
+    spec = params.label_spec(sc)
     torch.manual_seed(seed)
     module = GazeClassifier(model, spec.n_classes)
     rng = np.random.default_rng(seed)

@@ -56,7 +56,7 @@ def variants(tmp_path_factory, reg_params, repo) -> dict[str, Path]:
 
     root = tmp_path_factory.mktemp("variants")
     sc = load_scenario(repo / "data/scenarios/scenario2.yaml")
-    spec = reg_params.label_spec("scenario2")
+    spec = reg_params.label_spec(sc)
     out = {}
     patch = pytest.MonkeyPatch()
     patch.setattr(onnx_model, "N_RANDOM", 100)  # parity is tested in test_onnx_model; these only need to exist

@@ -61,7 +61,7 @@ def test_retarget_to_another_room_lays_the_model_out_on_its_entities(trained_tin
     assert card.trained_on == "scenario2" and card.targeted_to == card.scenario == "scenario1"
     assert card.feature_names == sc1.feature_names
     assert card.attention_names == [e.id for e in sc1.entities] + ["ahead"]
-    assert card.class_edges_deg == params.label_spec("scenario1").edges
+    assert card.class_edges_deg == params.label_spec(sc1).edges
     proba, attention = _outputs(result["onnx"], _scene_windows("scenario1"))
     assert proba.shape[1] == 6 and attention.shape[1] == len(sc1.entities) + 1
     np.testing.assert_allclose(proba.sum(axis=1), 1.0, atol=1e-5)

@@ -32,8 +32,8 @@ def _layout(n_classes: int):
     from gazemimic.models import PointerLayout
 
     name = {6: "scenario1", 7: "scenario2"}[n_classes]
-    edges = load_params(REPO / "params.yaml").label_spec(name).edges
-    return PointerLayout.from_scenario(load_scenario(REPO / "data" / "scenarios" / f"{name}.yaml"), edges)
+    sc = load_scenario(REPO / "data" / "scenarios" / f"{name}.yaml")
+    return PointerLayout.from_scenario(sc, load_params(REPO / "params.yaml").label_spec(sc).edges)
 
 
 # Any: the tests probe the named model's own parts, which build_model's nn.Module does not declare

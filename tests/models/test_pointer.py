@@ -22,7 +22,7 @@ def _scenario(name: str = "scenario2") -> Scenario:
 
 
 def _edges(params, name: str = "scenario2") -> list[float]:
-    return params.label_spec(name).edges
+    return params.label_spec(_scenario(name)).edges
 
 
 def _windows(sc: Scenario, stride: int = 1) -> np.ndarray:
@@ -43,7 +43,7 @@ def _moved_object(sc: Scenario, entity: str, azimuth_deg: float) -> Scenario:
 def taught(params):
     """A pointer taught the stimulus heuristic's choice on every scenario-2 window (learnable from the cues)."""
     sc = _scenario()
-    spec = params.label_spec("scenario2")
+    spec = params.label_spec(sc)
     state = scene_state(sc)
     steps = np.arange(WINDOW - 1, sc.n_steps, 2)
     target = label_yaw(heuristic_yaw(state, steps, window=WINDOW), spec).astype(np.int64)

@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # importing gazemimic.models imports torch
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = REPO / "data" / "scenarios" / "scenario2.yaml"
-# params.yaml labels.scenario2.edges (copied, so that the test model does not depend on the file)
+# scenario2.yaml class_edges_deg (copied, so that the test model does not depend on the file)
 EDGES_SCENARIO2 = [-90.0, -64.0, -38.0, -13.0, 13.0, 38.0, 64.0, 90.0]
 
 PERSON_WEIGHTS = {"talking": 3.0, "action": 2.0, "pointed_at": 1.5}  # action: code / 6, so pointing 2.0

@@ -242,7 +242,7 @@ def run_frames(scenario_path: Path, samples_path: Path, output: Path, params: Pa
     import pandas as pd
 
     sc = load_scenario(scenario_path)
-    spec = params.label_spec(sc.name)
+    spec = params.label_spec(sc)
     try:
         samples = pd.read_parquet(samples_path)
     except (OSError, ValueError) as exc:

@@ -12,9 +12,18 @@ import numbers
 from pathlib import Path
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictBool, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictBool,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
-from gazemimic.config import read_yaml, validation_message
+from gazemimic.config import edges_problem, read_yaml, validation_message
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.scenario")
@@ -114,6 +123,16 @@ class Scenario(_Model):
     entities: list[Entity]
     events: list[Event]
     features: list[Feature]
+    # the gaze classes' edges in degrees, outer classes open-ended; params.yaml `labels` may override them
+    class_edges_deg: list[Number] | None = None
+
+    @field_validator("class_edges_deg")
+    @classmethod
+    def _class_edges(cls, edges: list[float] | None) -> list[float] | None:
+        problem = None if edges is None else edges_problem(edges)
+        if problem:
+            raise ValueError(problem)
+        return edges
 
     @property
     def n_steps(self) -> int:

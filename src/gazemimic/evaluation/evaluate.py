@@ -238,13 +238,13 @@ def evaluate_one(
     from gazemimic.data.scenario import load_scenario
     from gazemimic.data.scene import scene_state
 
-    if spec is None:
-        spec = params.label_spec(scenario)
-    if state is None:
+    if spec is None or state is None:
         scenario_file = Path(params.data.scenarios_dir) / f"{scenario}.yaml"
         if not scenario_file.exists():
             raise GazemimicError(f"{scenario_file}: not found (scenario '{scenario}' in params data.scenarios_dir)")
-        state = scene_state(load_scenario(scenario_file))
+        sc = load_scenario(scenario_file)
+        spec = spec if spec is not None else params.label_spec(sc)
+        state = state if state is not None else scene_state(sc)
     model_dir = Path(models_dir) / scenario / model
     result, fold_rows, confusions = evaluate_model(model_dir, state, spec, params, model)
     if not (model_dir / "train.json").exists():
@@ -320,8 +320,8 @@ def run_evaluate(
     models = list(params.models if models is None else models)
     all_results: dict = {}
     for scenario in params.scenarios:
-        state = scene_state(load_scenario(Path(params.data.scenarios_dir) / f"{scenario}.yaml"))
-        spec = params.label_spec(scenario)
+        sc = load_scenario(Path(params.data.scenarios_dir) / f"{scenario}.yaml")
+        state, spec = scene_state(sc), params.label_spec(sc)
         all_results[scenario] = {
             m: evaluate_one(models_dir, reports_dir, params, scenario, m, state=state, spec=spec) for m in models
         }

@@ -86,7 +86,7 @@ def cross_validate(
         training_seeds,
     )
 
-    spec = params.label_spec(sc.name)
+    spec = params.label_spec(sc)
     n_classes = spec.n_classes
     cv = params.cv
     data = load_training_data(sc, frames_path, augmented_path, params)
@@ -158,7 +158,7 @@ def run_robustness(scenario_path: Path, behaviour: str, data_dir: Path, out_dir:
         )
     rp = params.robustness
     sc = load_scenario(scenario_path)
-    spec = params.label_spec(sc.name)
+    spec = params.label_spec(sc)
     participants = rp.participants if rp.participants is not None else params.simulate.participants
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     started = time.perf_counter()

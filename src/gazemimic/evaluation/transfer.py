@@ -50,7 +50,7 @@ def run_transfer(checkpoint: Path, scenario_path: Path, frames_path: Path, out_d
     from gazemimic.runtime.onnx_session import open_session
 
     sc = load_scenario(scenario_path)
-    spec = params.label_spec(sc.name)
+    spec = params.label_spec(sc)
     if not Path(frames_path).exists():
         raise GazemimicError(f"{frames_path}: not found (run the frames stage of {sc.name} first)")
     result = run_retarget(Path(checkpoint), Path(scenario_path), Path(out_dir), params)

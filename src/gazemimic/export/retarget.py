@@ -73,7 +73,7 @@ def run_retarget(
     ckpt = Checkpoint.load(Path(checkpoint))
     net = ckpt.network()
     sc = load_scenario(scenario_path)
-    edges = params.label_spec(sc.name).edges
+    edges = params.label_spec(sc).edges
     new, new_ckpt = retarget_network(net, ckpt, sc, edges)
     result = export_network(
         new, new_ckpt, sc, Path(out_dir), exporter=exporter, source=f"{checkpoint} -> {scenario_path}"

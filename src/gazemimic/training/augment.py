@@ -140,7 +140,7 @@ def run_augment(scenario_path: Path, frames_path: Path, output: Path, params) ->
     from gazemimic.data.scene import feature_matrix, scene_state
 
     sc = load_scenario(scenario_path)
-    spec = params.label_spec(sc.name)
+    spec = params.label_spec(sc)
     aug = params.augment
     win = params.windows
     frames = pd.read_parquet(frames_path, columns=["participant", "step", "label"])

@@ -393,7 +393,6 @@ class _Run:
     layout: dict | None  # the pointer's entity layout (None for the paper's networks)
     lead: bool  # global rank 0: the one process that tracks and writes (see the module doc)
     client: object | None  # MlflowClient on the lead rank, None elsewhere
-    uri: str
     exp_id: str
     source: dict[str, str]  # MLflow's git tag, when the commit is known
     run_params: dict[str, str]  # the sections' params and the provenance, logged on each parent run
@@ -493,7 +492,7 @@ def run_train(
     from gazemimic.models.checkpoint import Scaler
 
     sc = load_scenario(scenario_path)
-    spec = params.label_spec(sc.name)
+    spec = params.label_spec(sc)
     data = load_training_data(sc, frames_path, augmented_path, params)
     cv = params.cv
     uri = tracking.tracking_uri()
@@ -523,7 +522,6 @@ def run_train(
         layout=layout,
         lead=lead,
         client=client,
-        uri=uri,
         exp_id=exp_id,
         source={"mlflow.source.git.commit": sha} if sha else {},  # MLflow's tag takes a commit, not a state
         run_params={**section_params, **provenance},

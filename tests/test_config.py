@@ -1,0 +1,51 @@
+"""params.yaml's `labels`: overrides of the class edges a scenario file gives, checked like every number."""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+from pydantic import ValidationError
+
+from gazemimic.config import Params
+from gazemimic.data.scenario import load_scenario
+from gazemimic.errors import GazemimicError
+
+
+@pytest.fixture
+def raw(repo) -> dict:
+    return yaml.safe_load((repo / "params.yaml").read_text())
+
+
+@pytest.fixture
+def scenario2(repo):
+    return load_scenario(repo / "data/scenarios/scenario2.yaml")
+
+
+def test_the_scenario_file_gives_the_classes_unless_params_overrides_them(raw, scenario2):
+    assert raw["labels"] == {}, "the repository's rooms keep their classes in their files"
+    assert Params.model_validate(raw).label_spec(scenario2).edges == scenario2.class_edges_deg
+    assert scenario2.class_edges_deg is not None and len(scenario2.class_edges_deg) == 8  # 7 classes, the paper's
+    override = Params.model_validate({**raw, "labels": {"scenario2": {"edges": [-90, -30, 30, 90]}}})
+    assert override.label_spec(scenario2).edges == [-90, -30, 30, 90]
+    assert override.label_spec(scenario2).n_classes == 3
+
+
+def test_a_room_without_classes_names_both_places_to_give_them(raw, scenario2):
+    bare = scenario2.model_copy(update={"class_edges_deg": None})
+    with pytest.raises(GazemimicError, match=r"class_edges_deg in its scenario file .*labels\.scenario2\.edges"):
+        Params.model_validate(raw).label_spec(bare)
+
+
+@pytest.mark.parametrize(
+    "edges",
+    [[float("nan"), 0, 90], [-90, float("inf"), 90], [-90, 0], [0, 0, 90], [-90, 0, 270]],
+    ids=["nan", "inf", "two", "repeated", "beyond-180"],
+)
+def test_label_overrides_refuse_edges_that_are_no_classes(raw, edges):
+    with pytest.raises(ValidationError, match=r"labels\.scenario2\.edges|labels\.scenario2"):
+        Params.model_validate({**raw, "labels": {"scenario2": {"edges": edges}}})
+
+
+def test_an_override_for_a_room_not_in_scenarios_is_a_typo(raw):
+    with pytest.raises(ValidationError, match=r"'scenaro2'.*not in scenarios"):
+        Params.model_validate({**raw, "labels": {"scenaro2": {"edges": [-90, 0, 90]}}})
