@@ -14,8 +14,12 @@ Three tables from one run, every figure measured here and now (the machines are 
    epochs, no early stopping) in fp32 and under bf16 autocast (the loss and softmax stay fp32),
    side by side: windows/s and test top-1 on the fold's held-out block.
 
+4. With `--compile`: the hand loop eager and under ``torch.compile`` (inductor): steady windows/s, the
+   first step's time in a cold and in a warm-cache process, and the seconds it would save or cost over
+   the fits of one `make repro` (counted from the pipeline's train.json files).
+
     .venv/bin/python bench/train_throughput.py [--windows 4096] [--epochs 3] [--batch-size 128] [--threads 1]
-        [--scenario scenario2] [--precision-windows 1024] [--precision-epochs 3]
+        [--scenario scenario2] [--precision-windows 1024] [--precision-epochs 3] [--compile]
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 if TYPE_CHECKING:
     from gazemimic.models import ModelName
@@ -140,11 +144,28 @@ def run_lightning(model: str, n: int, epochs: int, batch_size: int) -> float:
     return n * epochs / (time.perf_counter() - started)
 
 
+class HandFit(NamedTuple):
+    net: Any
+    samples_per_s: float  # every step, the first one included
+    first_step_s: float  # the first step alone: where torch.compile compiles
+    steady_samples_per_s: float  # every step after the first
+
+
 def hand_fit(
-    model: str, n_classes: int, X, y, *, epochs: int, batch_size: int, lr: float, seed: int, bf16: bool = False
-):
-    """(network, training windows/s) of a minimal hand-written PyTorch loop: Adam, shuffled batches, the
-    LSTM's regularisation, under bf16 autocast when asked (the loss stays fp32)."""
+    model: str,
+    n_classes: int,
+    X,
+    y,
+    *,
+    epochs: int,
+    batch_size: int,
+    lr: float,
+    seed: int,
+    bf16: bool = False,
+    compiled: bool = False,
+) -> HandFit:
+    """A minimal hand-written PyTorch loop: Adam, shuffled batches, the LSTM's regularisation, under bf16
+    autocast when asked (the loss stays fp32), the network under `torch.compile` when asked."""
     import torch
     from torch.utils.data import DataLoader, TensorDataset
 
@@ -152,6 +173,7 @@ def hand_fit(
 
     torch.manual_seed(seed)
     net = build_model(cast("ModelName", model), n_classes)  # argparse's choices: a ModelName
+    forward = torch.compile(net) if compiled else net
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     loader = DataLoader(
         TensorDataset(torch.from_numpy(X), torch.from_numpy(y)),
@@ -161,22 +183,46 @@ def hand_fit(
     )
     net.train()
     started = time.perf_counter()
+    first = 0.0
     for _ in range(epochs):
         for xb, yb in loader:
             opt.zero_grad()
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
-                logits = net(xb)
+                logits = forward(xb)
             loss = torch.nn.functional.cross_entropy(logits.float(), yb)
             if hasattr(net, "regularization_loss"):
                 loss = loss + net.regularization_loss()  # type: ignore[operator]  # the LSTM's, hasattr above
             loss.backward()
             opt.step()
-    return net, len(y) * epochs / (time.perf_counter() - started)
+            if not first:
+                first = time.perf_counter() - started
+    elapsed = time.perf_counter() - started
+    steps = len(y) * epochs
+    return HandFit(net, steps / elapsed, first, (steps - min(batch_size, len(y))) / (elapsed - first))
 
 
 def run_plain(model: str, n: int, epochs: int, batch_size: int) -> float:
     X, y = _data(n, 7)
-    return hand_fit(model, 7, X, y, epochs=epochs, batch_size=batch_size, lr=1e-3, seed=0)[1]
+    return hand_fit(model, 7, X, y, epochs=epochs, batch_size=batch_size, lr=1e-3, seed=0).samples_per_s
+
+
+def run_compile(model: str, n: int, epochs: int, batch_size: int, compiled: bool) -> dict:
+    """The hand loop eager or under torch.compile (inductor): its first step and its steady rate."""
+    X, y = _data(n, 7)
+    fit = hand_fit(model, 7, X, y, epochs=epochs, batch_size=batch_size, lr=1e-3, seed=0, compiled=compiled)
+    return {"first_step_s": fit.first_step_s, "steady_samples_per_s": fit.steady_samples_per_s}
+
+
+def repro_training(models_dir: Path) -> dict[str, tuple[int, int]]:
+    """{model: (fits, training windows x epochs)} of every fit the last `dvc repro` ran (its train.json files):
+    what a compile would have to pay back in one `make repro`."""
+    totals: dict[str, tuple[int, int]] = {}
+    for path in sorted(models_dir.glob("*/*/train.json")):
+        record = json.loads(path.read_text())
+        fits = [f for run in record["runs"].values() for f in run.get("folds", [run])]
+        n, windows = totals.get(record["model"], (0, 0))
+        totals[record["model"]] = (n + len(fits), windows + sum(f["epochs"] * f["train_windows"] for f in fits))
+    return totals
 
 
 def precision_fold(scenario: str, params_path: Path, n_windows: int):
@@ -218,7 +264,7 @@ def run_precision(model: str, precision: str, args: argparse.Namespace) -> dict:
 
     X, y, X_test, y_test, n_classes, lr, seed = precision_fold(args.scenario, args.params, args.precision_windows)
     bf16 = precision == "bf16"
-    net, rate = hand_fit(
+    net, rate, _, _ = hand_fit(
         model, n_classes, X, y, epochs=args.precision_epochs, batch_size=args.batch_size, lr=lr, seed=seed, bf16=bf16
     )
     net.eval()
@@ -237,19 +283,24 @@ def child(args: argparse.Namespace) -> None:
     if args.variant in ("fp32", "bf16"):
         print(json.dumps(run_precision(args.model, args.variant, args)))
         return
+    if args.variant in ("eager", "compiled"):
+        print(
+            json.dumps(run_compile(args.model, args.windows, args.epochs, args.batch_size, args.variant == "compiled"))
+        )
+        return
     fn = run_lightning if args.variant == "lightning" else run_plain
     rate = fn(args.model, args.windows, args.epochs, args.batch_size)
     peak_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps({"samples_per_s": rate, "peak_rss_mib": peak_mib}))
 
 
-def _in_child(args: argparse.Namespace, variant: str, model: str) -> dict:
-    """Run one variant in a fresh interpreter (its own RSS, no state shared between variants)."""
+def _in_child(args: argparse.Namespace, variant: str, model: str, env: dict[str, str] | None = None) -> dict:
+    """Run one variant in a fresh interpreter (its own RSS, no state shared between variants but `env`'s)."""
     command = [sys.executable, __file__, "--variant", variant, "--model", model]
     for option in ("windows", "epochs", "batch_size", "threads", "scenario", "precision_windows", "precision_epochs"):
         command += [f"--{option.replace('_', '-')}", str(getattr(args, option))]
     command += ["--params", str(args.params)]
-    out = subprocess.run(command, capture_output=True, text=True, check=False)
+    out = subprocess.run(command, capture_output=True, text=True, check=False, env=env)
     if out.returncode != 0:
         raise ChildFailed(f"{variant} {model}", out.stderr.strip())
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -259,6 +310,43 @@ class ChildFailed(RuntimeError):
     def __init__(self, what: str, stderr: str) -> None:
         self.last_line = stderr.splitlines()[-1] if stderr else "no output"
         super().__init__(f"{what} failed:\n{stderr}")
+
+
+def compile_table(args: argparse.Namespace) -> None:
+    """torch.compile against eager in the hand loop, and whether it pays back its compile time within one
+    `make repro`: every fit runs in a fresh worker process, so each pays a compile, the first one cold and
+    the others from inductor's on-disk cache (measured here: a cold and a warm process on one cache dir)."""
+    import os
+    import tempfile
+
+    repro = repro_training(ROOT / "models")
+    print(f"\ntorch.compile (inductor), hand loop, {args.windows} windows x {args.epochs} epochs")
+    print(
+        f"{'model':<12} {'eager w/s':>10} {'compiled w/s':>13} {'ratio':>6} {'eager 1st step':>15} {'cold 1st':>9} "
+        f"{'warm 1st':>9} {'fits':>5} {'net s in one make repro':>24}"
+    )
+    for model in ("lstm", "transformer"):
+        eager = _in_child(args, "eager", model)
+        with tempfile.TemporaryDirectory() as cache:
+            env = {**os.environ, "TORCHINDUCTOR_CACHE_DIR": cache}
+            try:
+                cold = _in_child(args, "compiled", model, env)
+                warm = _in_child(args, "compiled", model, env)
+            except ChildFailed as e:
+                print(f"{model:<12} {eager['steady_samples_per_s']:>10.0f}  (torch.compile failed: {e.last_line})")
+                continue
+        rate_e, rate_c = eager["steady_samples_per_s"], min(cold["steady_samples_per_s"], warm["steady_samples_per_s"])
+        fits, windows = repro.get(model, (0, 0))
+        # one cold compile, then a warm one per further fit, against the steady time saved on every window
+        cost = (cold["first_step_s"] - eager["first_step_s"]) + max(fits - 1, 0) * (
+            warm["first_step_s"] - eager["first_step_s"]
+        )
+        saved = windows / rate_e - windows / rate_c
+        net = f"{saved - cost:+.0f} (saves {saved:.0f}, costs {cost:.0f})" if fits else "n/a (no train.json)"
+        print(
+            f"{model:<12} {rate_e:>10.0f} {rate_c:>13.0f} {rate_c / rate_e:>6.2f} {eager['first_step_s']:>14.2f}s "
+            f"{cold['first_step_s']:>8.1f}s {warm['first_step_s']:>8.1f}s {fits:>5} {net:>24}"
+        )
 
 
 def main() -> None:
@@ -272,7 +360,10 @@ def main() -> None:
     parser.add_argument("--params", type=Path, default=ROOT / "params.yaml")
     parser.add_argument("--precision-windows", type=int, default=1024)
     parser.add_argument("--precision-epochs", type=int, default=3)
-    parser.add_argument("--variant", choices=["lightning", "plain", "peak", "fp32", "bf16"], help=argparse.SUPPRESS)
+    parser.add_argument("--compile", action="store_true", help="also measure torch.compile (inductor) in the hand loop")
+    parser.add_argument(
+        "--variant", choices=["lightning", "plain", "peak", "fp32", "bf16", "eager", "compiled"], help=argparse.SUPPRESS
+    )
     parser.add_argument("--model", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.variant:
@@ -307,6 +398,8 @@ def main() -> None:
             f"{light['samples_per_s'] / plain['samples_per_s']:>7.2f} {light['peak_rss_mib']:>12.0f} "
             f"{plain['peak_rss_mib']:>9.0f} {flops / 1e6:>13.2f} {achieved:>8.1f} {achieved / peak['float32']:>13.1%}"
         )
+    if args.compile:
+        compile_table(args)
     processed = ROOT / "data" / "processed" / args.scenario / "augment" / "augmented.npz"
     if not processed.exists():
         print(f"\nprecision run skipped: {processed} not found (dvc repro augment@{args.scenario})")
