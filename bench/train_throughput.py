@@ -19,7 +19,7 @@ Three tables from one run, every figure measured here and now (the machines are 
    the fits of one `make repro` (counted from the pipeline's train.json files).
 
     .venv/bin/python bench/train_throughput.py [--windows 4096] [--epochs 3] [--batch-size 128] [--threads 1]
-        [--scenario scenario2] [--precision-windows 1024] [--precision-epochs 3] [--compile]
+        [--scenario scenario2] [--precision-windows 1024] [--precision-epochs 3] [--compile | --compile-only]
 """
 
 from __future__ import annotations
@@ -361,6 +361,7 @@ def main() -> None:
     parser.add_argument("--precision-windows", type=int, default=1024)
     parser.add_argument("--precision-epochs", type=int, default=3)
     parser.add_argument("--compile", action="store_true", help="also measure torch.compile (inductor) in the hand loop")
+    parser.add_argument("--compile-only", action="store_true", help="the machine's line and the torch.compile table")
     parser.add_argument(
         "--variant", choices=["lightning", "plain", "peak", "fp32", "bf16", "eager", "compiled"], help=argparse.SUPPRESS
     )
@@ -370,6 +371,9 @@ def main() -> None:
         child(args)
         return
     print(f"CPU: {cpu_description()}; torch threads {args.threads}")
+    if args.compile_only:
+        compile_table(args)
+        return
     peak = {dtype: _in_child(args, "peak", dtype)["gflops"] for dtype in ("float32", "bfloat16")}
     print(
         f"matmul peak (torch.mm 512x512): fp32 {peak['float32']:.1f} GFLOP/s, bf16 {peak['bfloat16']:.1f} GFLOP/s "
