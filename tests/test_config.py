@@ -37,12 +37,18 @@ def test_a_room_without_classes_names_both_places_to_give_them(raw, scenario2):
 
 
 @pytest.mark.parametrize(
-    "edges",
-    [[float("nan"), 0, 90], [-90, float("inf"), 90], [-90, 0], [0, 0, 90], [-90, 0, 270]],
+    ("edges", "why"),
+    [
+        ([float("nan"), 0, 90], "finite"),
+        ([-90, float("inf"), 90], "finite"),
+        ([-90, 0], "at least 3"),
+        ([0, 0, 90], "increase strictly"),
+        ([-90, 0, 270], "finite degrees in"),
+    ],
     ids=["nan", "inf", "two", "repeated", "beyond-180"],
 )
-def test_label_overrides_refuse_edges_that_are_no_classes(raw, edges):
-    with pytest.raises(ValidationError, match=r"labels\.scenario2\.edges|labels\.scenario2"):
+def test_label_overrides_refuse_edges_that_are_no_classes(raw, edges, why):
+    with pytest.raises(ValidationError, match=rf"labels\.scenario2\s+Value error, edges .*{why}"):
         Params.model_validate({**raw, "labels": {"scenario2": {"edges": edges}}})
 
 
