@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 import yaml
 from pydantic import ValidationError
@@ -37,18 +39,19 @@ def test_a_room_without_classes_names_both_places_to_give_them(raw, scenario2):
 
 
 @pytest.mark.parametrize(
-    ("edges", "why"),
+    ("edges", "where", "why"),
     [
-        ([float("nan"), 0, 90], "finite"),
-        ([-90, float("inf"), 90], "finite"),
-        ([-90, 0], "at least 3"),
-        ([0, 0, 90], "increase strictly"),
-        ([-90, 0, 270], "finite degrees in"),
+        ([float("nan"), 0, 90], ".edges.0", "Input should be a finite number"),
+        ([-90, float("inf"), 90], ".edges.1", "Input should be a finite number"),
+        ([-90, True, 90], ".edges.1", "Value error, a number is required, not true/false"),
+        ([-90, 0], "", "Value error, edges .*at least 3"),
+        ([0, 0, 90], "", "Value error, edges .*increase strictly"),
+        ([-90, 0, 270], "", "Value error, edges .*finite degrees in"),
     ],
-    ids=["nan", "inf", "two", "repeated", "beyond-180"],
+    ids=["nan", "inf", "true", "two", "repeated", "beyond-180"],
 )
-def test_label_overrides_refuse_edges_that_are_no_classes(raw, edges, why):
-    with pytest.raises(ValidationError, match=rf"labels\.scenario2\s+Value error, edges .*{why}"):
+def test_label_overrides_refuse_edges_that_are_no_classes(raw, edges, where, why):
+    with pytest.raises(ValidationError, match=rf"labels\.scenario2{re.escape(where)}\s+{why}"):
         Params.model_validate({**raw, "labels": {"scenario2": {"edges": edges}}})
 
 

@@ -6,7 +6,6 @@ error naming the key instead of a silently ignored setting.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
@@ -157,7 +156,7 @@ def edges_problem(edges: list[float]) -> str | None:
     scenario file's `class_edges_deg`."""
     if len(edges) < 3:
         return f"needs at least 3 angles (2 classes), got {len(edges)}"
-    if not all(math.isfinite(e) and -180 <= e <= 180 for e in edges):
+    if not all(-180 <= e <= 180 for e in edges):  # false for NaN and the infinities too
         return f"angles are finite degrees in [-180, 180], got {edges}"
     if any(b <= a for a, b in zip(edges, edges[1:])):
         return f"angles must increase strictly, got {edges}"
@@ -165,7 +164,7 @@ def edges_problem(edges: list[float]) -> str | None:
 
 
 class LabelSpec(_Section):
-    edges: list[float]
+    edges: list[FiniteNumber]
 
     @model_validator(mode="after")
     def _increasing(self) -> LabelSpec:
