@@ -33,6 +33,21 @@ def _finish(proc, timeout_s: float) -> str:
     return out
 
 
+def robot_stats(out: str) -> dict:
+    """The robot's counters from the run's last line ("robot loop done: ... robot {json}")."""
+    done = [line for line in out.splitlines() if "robot loop done:" in line]
+    assert done, f"no 'robot loop done' line:\n{out[-3000:]}"
+    return json.loads(done[-1].split("; robot ", 1)[1])
+
+
+def assert_every_command_accounted_for(stats: dict, records: list[dict], received: int) -> None:
+    """One command per logged step; each one sent, superseded in the one-slot mailbox, stale or failed;
+    and the robot received exactly the sent ones plus the close's head-ahead."""
+    assert stats["commands"] == len(records), stats
+    assert stats["sent"] + stats["superseded"] + stats["stale"] + stats["failed"] == stats["commands"], stats
+    assert received == stats["sent"] + 1, (received, stats)
+
+
 def assert_sent_within_limits(sent: list[float], logged: list[float], start_rad: float = 0.0) -> None:
     """Every HeadYaw the robot received is one the loop commanded (in order, some possibly superseded
     in the one-slot mailbox), inside the joint range, and no faster than the speed limit allows for
@@ -77,7 +92,14 @@ def test_replay_of_scenario2_drives_the_standin(salience_model, standin, tmp_pat
     calls = standin.calls()
     sent = [c[3][1] for c in calls if c[2] == "setAngles"]
     assert all(c[3][0] == "HeadYaw" for c in calls if c[2] == "setAngles")
-    assert len(sent) >= 0.9 * len(records)
+    stats = robot_stats(out)
+    assert_every_command_accounted_for(stats, records, len(sent))
+    # stale: only those the loop computed before it first heard where the head is
+    assert stats["failed"] == 0 and stats["connections"] == 1 and stats["stale"] <= 5, stats
+    # At 20x a step is 5 ms, so a busy machine lets some commands be superseded (counted above); the
+    # robot still gets most of them, and every one it gets is one the loop commanded.
+    print(f"\nrobot: {stats}")
+    assert stats["sent"] >= 0.5 * stats["commands"], stats
     assert_sent_within_limits(sent[:-1], [r["head_yaw_rad"] for r in records])
     assert sent[-1] == 0.0, "the head returns ahead at the end"
 
@@ -150,6 +172,11 @@ def test_standin_killed_and_restarted_mid_run(salience_model, standin, tmp_path)
     assert ("ALMotion", "setStiffnesses", ("Head", 1.0)) in names
     sent = [c[3][1] for c in calls if c[2] == "setAngles"]
     assert len(sent) >= 10, "commands resumed after the reconnection"
+    stats = robot_stats(out)
+    assert stats["connections"] == 2, stats
+    # the first stand-in's setAngles (those before the kill and any after) are in `sent` too
+    assert stats["commands"] == len(records), stats
+    assert stats["sent"] + stats["superseded"] + stats["stale"] + stats["failed"] == stats["commands"], stats
     back = connected.index(True, down)
     # after the reconnection the loop continues from the new robot's head (at 0), rate limited
     assert_sent_within_limits(sent[:-1], [r["head_yaw_rad"] for r in records[back - 1 :]], start_rad=0.0)

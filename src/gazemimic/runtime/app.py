@@ -6,6 +6,7 @@ standard library — never torch, Lightning, MLflow or pandas (tests/runtime/tes
 
 from __future__ import annotations
 
+import json
 import logging
 import signal
 import threading
@@ -216,6 +217,6 @@ def run_robot(opts: RobotOptions) -> int:
         summary.max_late_ms,
         summary.decisions,
         summary.stopped_by,
-        stats,
+        json.dumps(stats),  # one JSON object, for whoever reads the log with a program
     )
     return 0

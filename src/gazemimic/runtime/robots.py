@@ -9,6 +9,10 @@ connection, reconnects with exponential backoff (re-doing the setup: autonomous 
 awareness off, head stiff), reads where the head actually is and tells the loop to continue from
 there (`take_resync`), so that the first command after a reconnect is rate limited from the head's
 real position too.
+
+Every command the loop hands over is accounted for in `stats()`: `commands` = `sent` + `superseded`
+(a newer one took its slot before the worker sent it: the robot always gets the latest yaw, never a
+backlog) + `stale` (computed before a reconnection) + `failed` (the connection broke while sending it).
 """
 
 from __future__ import annotations
@@ -98,8 +102,11 @@ class NaoRobot:
         self._saved: dict = {}  # autonomous life state and basic awareness as found on the first connection
         self.connected = False
         self.connections = 0
+        self.commands = 0
         self.sent = 0
+        self.superseded = 0
         self.stale = 0
+        self.failed = 0
         self.last_error = ""
         self._thread = threading.Thread(target=self._run, name="nao-robot", daemon=True)
 
@@ -111,7 +118,10 @@ class NaoRobot:
     def command(self, yaw_deg: float, t: float, period_s: float) -> None:
         rad = clamp(viewer_to_robot_rad(yaw_deg), self.limit_rad)
         with self._lock:
+            if self._mail is not None:
+                self.superseded += 1
             self._mail = (rad, t, period_s, self._loop_gen)
+            self.commands += 1
         self._wake.set()
 
     def take_resync(self) -> float | None:
@@ -124,9 +134,12 @@ class NaoRobot:
 
     def stats(self) -> dict:
         return {
+            "commands": self.commands,
             "sent": self.sent,
-            "connections": self.connections,
+            "superseded": self.superseded,
             "stale": self.stale,
+            "failed": self.failed,
+            "connections": self.connections,
             "connected": self.connected,
             "last_error": self.last_error,
         }
@@ -198,6 +211,8 @@ class NaoRobot:
         with self._lock:
             self._gen += 1
             self._resync = robot_to_viewer_deg(yaw)
+            if self._mail is not None:  # computed before the loop knew where this head is
+                self.stale += 1
             self._mail = None
         self.connections += 1
         self.connected = True
@@ -262,6 +277,8 @@ class NaoRobot:
                 self._last_sent = rad
                 self.sent += 1
             except Exception as exc:  # noqa: BLE001
+                if mail is not None:
+                    self.failed += 1
                 self._drop(str(exc))
 
     # --- shutdown ---
@@ -272,6 +289,10 @@ class NaoRobot:
         self._wake.set()
         if self._thread.is_alive():
             self._thread.join(timeout=CONNECT_TIMEOUT_S + 1.0)
+        with self._lock:
+            if self._mail is not None:  # the head-ahead below takes its place
+                self.superseded += 1
+                self._mail = None
         if self._motion is None:
             try:  # one quick try, so that the head is not left turned
                 self._connect()
