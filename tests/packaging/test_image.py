@@ -114,7 +114,7 @@ def test_replay_on_the_sim_robot_without_network(packaged, tmp_path):
 
 
 def test_drives_the_standin_naoqi_over_loopback(packaged, tmp_path):
-    from rt_helpers import StandIn, free_port
+    from rt_helpers import StandIn, assert_every_command_accounted_for, free_port, robot_stats
 
     runner = packaged["_runner"]
     standin = StandIn(free_port(), tmp_path)
@@ -133,7 +133,10 @@ def test_drives_the_standin_naoqi_over_loopback(packaged, tmp_path):
         assert "robot loop done: 200 steps" in text
         calls = standin.calls()
         moves = [c for c in calls if c[2] == "setAngles"]
-        assert len(moves) >= 150 and all(c[3][0] == "HeadYaw" for c in moves)
+        assert all(c[3][0] == "HeadYaw" for c in moves)
+        stats = robot_stats(text)
+        assert_every_command_accounted_for(stats, 200, len(moves))
+        assert stats["failed"] == 0 and stats["sent"] >= 100, stats  # 5x: a 20 ms step, some superseded
         assert any(abs(c[3][1]) > 0.05 for c in moves), "the head turned at least once"
         assert moves[-1][3][1] == 0.0, "the head returns ahead at the end"
         setup = [(c[1], c[2], tuple(c[3])) for c in calls[: calls.index(moves[0])]]

@@ -107,6 +107,21 @@ def start_robot(cmd: list[str], cwd: Path) -> subprocess.Popen:
     return subprocess.Popen(cmd, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
 
 
+def robot_stats(out: str) -> dict:
+    """The robot's counters from the run's last line ("robot loop done: ... robot {json}")."""
+    done = [line for line in out.splitlines() if "robot loop done:" in line]
+    assert done, f"no 'robot loop done' line:\n{out[-3000:]}"
+    return json.loads(done[-1].split("; robot ", 1)[1])
+
+
+def assert_every_command_accounted_for(stats: dict, steps: int, received: int) -> None:
+    """One command per loop step; each one sent, superseded in the one-slot mailbox, stale or failed;
+    and the robot received exactly the sent ones plus the close's head-ahead."""
+    assert stats["commands"] == steps, stats
+    assert stats["sent"] + stats["superseded"] + stats["stale"] + stats["failed"] == stats["commands"], stats
+    assert received == stats["sent"] + 1, (received, stats)
+
+
 def read_log(path: Path) -> list[dict]:
     return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
 

@@ -10,7 +10,15 @@ import subprocess
 import time
 
 import pytest
-from rt_helpers import SCENARIO2, read_log, robot_cmd, start_robot, wait_for
+from rt_helpers import (
+    SCENARIO2,
+    assert_every_command_accounted_for,
+    read_log,
+    robot_cmd,
+    robot_stats,
+    start_robot,
+    wait_for,
+)
 
 from gazemimic.analysis.responses import response_events, share
 from gazemimic.config import RuntimeParams
@@ -31,21 +39,6 @@ def _finish(proc, timeout_s: float) -> str:
         out, _ = proc.communicate()
         raise AssertionError(f"gazemimic robot did not finish in {timeout_s} s:\n{out[-3000:]}") from None
     return out
-
-
-def robot_stats(out: str) -> dict:
-    """The robot's counters from the run's last line ("robot loop done: ... robot {json}")."""
-    done = [line for line in out.splitlines() if "robot loop done:" in line]
-    assert done, f"no 'robot loop done' line:\n{out[-3000:]}"
-    return json.loads(done[-1].split("; robot ", 1)[1])
-
-
-def assert_every_command_accounted_for(stats: dict, records: list[dict], received: int) -> None:
-    """One command per logged step; each one sent, superseded in the one-slot mailbox, stale or failed;
-    and the robot received exactly the sent ones plus the close's head-ahead."""
-    assert stats["commands"] == len(records), stats
-    assert stats["sent"] + stats["superseded"] + stats["stale"] + stats["failed"] == stats["commands"], stats
-    assert received == stats["sent"] + 1, (received, stats)
 
 
 def assert_sent_within_limits(sent: list[float], logged: list[float], start_rad: float = 0.0) -> None:
@@ -93,7 +86,7 @@ def test_replay_of_scenario2_drives_the_standin(salience_model, standin, tmp_pat
     sent = [c[3][1] for c in calls if c[2] == "setAngles"]
     assert all(c[3][0] == "HeadYaw" for c in calls if c[2] == "setAngles")
     stats = robot_stats(out)
-    assert_every_command_accounted_for(stats, records, len(sent))
+    assert_every_command_accounted_for(stats, len(records), len(sent))
     # stale: only those the loop computed before it first heard where the head is
     assert stats["failed"] == 0 and stats["connections"] == 1 and stats["stale"] <= 5, stats
     # At 20x a step is 5 ms, so a busy machine lets some commands be superseded (counted above); the
