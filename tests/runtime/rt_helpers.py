@@ -114,12 +114,14 @@ def robot_stats(out: str) -> dict:
     return json.loads(done[-1].split("; robot ", 1)[1])
 
 
-def assert_every_command_accounted_for(stats: dict, steps: int, received: int) -> None:
+def assert_every_command_accounted_for(stats: dict, steps: int, received: int | None) -> None:
     """One command per loop step; each one sent, superseded in the one-slot mailbox, stale or failed;
-    and the robot received exactly the sent ones plus the close's head-ahead."""
+    and the robot received exactly the sent ones plus the close's head-ahead (`received`: the
+    setAngles one robot recorded; None where two stand-ins shared the run)."""
     assert stats["commands"] == steps, stats
     assert stats["sent"] + stats["superseded"] + stats["stale"] + stats["failed"] == stats["commands"], stats
-    assert received == stats["sent"] + 1, (received, stats)
+    if received is not None:
+        assert received == stats["sent"] + 1, (received, stats)
 
 
 def read_log(path: Path) -> list[dict]:

@@ -167,9 +167,8 @@ def test_standin_killed_and_restarted_mid_run(salience_model, standin, tmp_path)
     assert len(sent) >= 10, "commands resumed after the reconnection"
     stats = robot_stats(out)
     assert stats["connections"] == 2, stats
-    # the first stand-in's setAngles (those before the kill and any after) are in `sent` too
-    assert stats["commands"] == len(records), stats
-    assert stats["sent"] + stats["superseded"] + stats["stale"] + stats["failed"] == stats["commands"], stats
+    # the first stand-in got some of `sent` (those before the kill), the restarted one the rest
+    assert_every_command_accounted_for(stats, len(records), None)
     back = connected.index(True, down)
     # after the reconnection the loop continues from the new robot's head (at 0), rate limited
     assert_sent_within_limits(sent[:-1], [r["head_yaw_rad"] for r in records[back - 1 :]], start_rad=0.0)
