@@ -240,8 +240,8 @@ def test_the_cli_takes_the_behaviour_from_params_or_the_flag(tmp_path, repo, cap
 def test_the_behaviour_lists_agree():
     from typing import get_args
 
-    from gazemimic.cli import BEHAVIOUR_CHOICES
     from gazemimic.config import SimulateParams
     from gazemimic.data.simulate import BEHAVIOURS
+    from gazemimic.stages.options import BEHAVIOUR_CHOICES
 
     assert BEHAVIOURS == BEHAVIOUR_CHOICES == get_args(SimulateParams.model_fields["behaviour"].annotation)
