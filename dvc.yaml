@@ -1,5 +1,7 @@
 # The gazemimic pipeline. Each stage is one `gazemimic` subcommand; settings come from params.yaml
-# and each stage declares only the params sections it reads.
+# and each stage declares only the params sections it reads. A stage's `- src/...` deps are the code
+# its command runs (the import closure of its gazemimic.stages module; package adds what its image
+# ships), written by scripts/dvc-code-deps and held to the code by tests/test_dvc_deps.py.
 stages:
   simulate:
     foreach: ${scenarios}
@@ -7,10 +9,18 @@ stages:
       cmd: gazemimic simulate --scenario ${data.scenarios_dir}/${item}.yaml --out data/raw/sim/${item}
       deps:
         - ${data.scenarios_dir}/${item}.yaml
-        - src/gazemimic/data/simulate.py
+        - src/gazemimic/__init__.py
+        - src/gazemimic/cli.py
+        - src/gazemimic/config.py
+        - src/gazemimic/data/__init__.py
         - src/gazemimic/data/race.py
-        - src/gazemimic/data/scene.py
         - src/gazemimic/data/scenario.py
+        - src/gazemimic/data/scene.py
+        - src/gazemimic/data/simulate.py
+        - src/gazemimic/errors.py
+        - src/gazemimic/stages/__init__.py
+        - src/gazemimic/stages/options.py
+        - src/gazemimic/stages/simulate.py
       params:
         - simulate
       outs:
@@ -22,8 +32,16 @@ stages:
       cmd: gazemimic ingest --input ${data.raw_dir}/${item} --output ${data.interim_dir}/${item}
       deps:
         - ${data.raw_dir}/${item}
-        - src/gazemimic/data/ingest
+        - src/gazemimic/__init__.py
+        - src/gazemimic/cli.py
+        - src/gazemimic/config.py
+        - src/gazemimic/data/__init__.py
         - src/gazemimic/data/angles.py
+        - src/gazemimic/data/ingest
+        - src/gazemimic/errors.py
+        - src/gazemimic/stages/__init__.py
+        - src/gazemimic/stages/ingest.py
+        - src/gazemimic/stages/options.py
       params:
         - ingest
       outs:
@@ -38,9 +56,18 @@ stages:
       deps:
         - ${data.scenarios_dir}/${item}.yaml
         - ${data.interim_dir}/${item}/samples.parquet
+        - src/gazemimic/__init__.py
+        - src/gazemimic/cli.py
+        - src/gazemimic/config.py
+        - src/gazemimic/data/__init__.py
+        - src/gazemimic/data/angles.py
         - src/gazemimic/data/frames.py
-        - src/gazemimic/data/scene.py
         - src/gazemimic/data/scenario.py
+        - src/gazemimic/data/scene.py
+        - src/gazemimic/errors.py
+        - src/gazemimic/stages/__init__.py
+        - src/gazemimic/stages/frames.py
+        - src/gazemimic/stages/options.py
       params:
         - frames
         - windows.length
@@ -62,6 +89,19 @@ stages:
       deps:
         - ${data.scenarios_dir}/${item}.yaml
         - ${data.processed_dir}/${item}/frames.parquet
+        - src/gazemimic/__init__.py
+        - src/gazemimic/cli.py
+        - src/gazemimic/config.py
+        - src/gazemimic/data/__init__.py
+        - src/gazemimic/data/angles.py
+        - src/gazemimic/data/frames.py
+        - src/gazemimic/data/scenario.py
+        - src/gazemimic/data/scene.py
+        - src/gazemimic/errors.py
+        - src/gazemimic/stages/__init__.py
+        - src/gazemimic/stages/augment.py
+        - src/gazemimic/stages/options.py
+        - src/gazemimic/training/__init__.py
         - src/gazemimic/training/augment.py
       params:
         - windows
@@ -87,9 +127,25 @@ stages:
       - ${data.scenarios_dir}/${item.scenario}.yaml
       - ${data.processed_dir}/${item.scenario}/frames.parquet
       - ${data.processed_dir}/${item.scenario}/augment/augmented.npz
-      - src/gazemimic/training
-      - src/gazemimic/models
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/models/__init__.py
+      - src/gazemimic/models/checkpoint.py
+      - src/gazemimic/models/lstm.py
+      - src/gazemimic/models/pointer.py
+      - src/gazemimic/models/transformer.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/train.py
       - src/gazemimic/tracking.py
+      - src/gazemimic/training
     params:
       - windows
       - augment
@@ -114,10 +170,28 @@ stages:
       - models/${item.scenario}/${item.model}/predictions.parquet
       - models/${item.scenario}/${item.model}/train.json
       - ${data.scenarios_dir}/${item.scenario}.yaml
-      - src/gazemimic/evaluation/evaluate.py
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/evaluation/__init__.py
       - src/gazemimic/evaluation/baselines.py
+      - src/gazemimic/evaluation/evaluate.py
       - src/gazemimic/evaluation/metrics.py
       - src/gazemimic/evaluation/report.py
+      - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/registry.py
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/evaluate.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/tracking.py
     params:
       - windows.length
       - cv.protocols
@@ -145,7 +219,23 @@ stages:
     cmd: gazemimic report --reports reports
     deps:
       - reports/scores
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/evaluation/__init__.py
       - src/gazemimic/evaluation/report.py
+      - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/registry.py
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/report.py
+      - src/gazemimic/tracking.py
     params:
       - scenarios
       - models
@@ -176,11 +266,28 @@ stages:
       - models/${item.scenario}/${item.model}/metrics.json
       - ${data.processed_dir}/${item.scenario}/frames.parquet
       - ${data.scenarios_dir}/${item.scenario}.yaml
-      - src/gazemimic/export
-      - src/gazemimic/models/onnx_export.py
-      - src/gazemimic/models/checkpoint.py
-      - src/gazemimic/tracking.py
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/stage.py
+      - src/gazemimic/models
+      - src/gazemimic/runtime/__init__.py
       - src/gazemimic/runtime/card.py
+      - src/gazemimic/runtime/onnx_session.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/export.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/tracking.py
+      - src/gazemimic/training/__init__.py
+      - src/gazemimic/training/splits.py
     outs:
       - models/${item.scenario}/${item.model}/model.onnx
       - models/${item.scenario}/${item.model}/model.json
@@ -205,8 +312,33 @@ stages:
       - models/${item.scenario}/${item.model}/model.json
       - ${data.scenarios_dir}/${item.scenario}.yaml
       - ${data.processed_dir}/${item.scenario}/frames.parquet
+      - src/gazemimic/__init__.py
+      - src/gazemimic/analysis/__init__.py
       - src/gazemimic/analysis/responses.py
-      - src/gazemimic/runtime
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/app.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/runtime/endpoints.py
+      - src/gazemimic/runtime/features.py
+      - src/gazemimic/runtime/loop.py
+      - src/gazemimic/runtime/messages.py
+      - src/gazemimic/runtime/onnx_session.py
+      - src/gazemimic/runtime/perception.py
+      - src/gazemimic/runtime/robots.py
+      - src/gazemimic/runtime/ros2
+      - src/gazemimic/runtime/rules.py
+      - src/gazemimic/runtime/smoothing.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/responses.py
     params:
       - runtime
     outs:
@@ -229,9 +361,34 @@ stages:
         - models/${item}/${replay.model}/model.json
         - ${data.scenarios_dir}/${item}.yaml
         - ${data.processed_dir}/${item}/frames.parquet
+        - src/gazemimic/__init__.py
+        - src/gazemimic/analysis/__init__.py
         - src/gazemimic/analysis/replay_video.py
         - src/gazemimic/analysis/responses.py
-        - src/gazemimic/runtime
+        - src/gazemimic/cli.py
+        - src/gazemimic/config.py
+        - src/gazemimic/data/__init__.py
+        - src/gazemimic/data/angles.py
+        - src/gazemimic/data/frames.py
+        - src/gazemimic/data/scenario.py
+        - src/gazemimic/data/scene.py
+        - src/gazemimic/errors.py
+        - src/gazemimic/runtime/__init__.py
+        - src/gazemimic/runtime/app.py
+        - src/gazemimic/runtime/card.py
+        - src/gazemimic/runtime/endpoints.py
+        - src/gazemimic/runtime/features.py
+        - src/gazemimic/runtime/loop.py
+        - src/gazemimic/runtime/messages.py
+        - src/gazemimic/runtime/onnx_session.py
+        - src/gazemimic/runtime/perception.py
+        - src/gazemimic/runtime/robots.py
+        - src/gazemimic/runtime/ros2
+        - src/gazemimic/runtime/rules.py
+        - src/gazemimic/runtime/smoothing.py
+        - src/gazemimic/stages/__init__.py
+        - src/gazemimic/stages/options.py
+        - src/gazemimic/stages/replay_video.py
       params:
         - runtime
       outs:
@@ -255,11 +412,33 @@ stages:
       - models/${item.from}/${item.model}/model.ckpt
       - ${data.scenarios_dir}/${item.to}.yaml
       - ${data.processed_dir}/${item.to}/frames.parquet
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/evaluation/__init__.py
+      - src/gazemimic/evaluation/baselines.py
+      - src/gazemimic/evaluation/metrics.py
       - src/gazemimic/evaluation/transfer.py
+      - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/onnx_model.py
       - src/gazemimic/export/retarget.py
       - src/gazemimic/export/stage.py
-      - src/gazemimic/export/onnx_model.py
-      - src/gazemimic/models/pointer.py
+      - src/gazemimic/models
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/runtime/onnx_session.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/transfer.py
+      - src/gazemimic/tracking.py
+      - src/gazemimic/training/__init__.py
+      - src/gazemimic/training/splits.py
     params:
       - windows
       - labels
@@ -273,7 +452,33 @@ stages:
       cmd: gazemimic transfer-report --dir models/transfer --report reports/transfer.md --metrics models/transfer.json
       deps:
         - models/transfer
+        - src/gazemimic/__init__.py
+        - src/gazemimic/cli.py
+        - src/gazemimic/config.py
+        - src/gazemimic/data/__init__.py
+        - src/gazemimic/data/angles.py
+        - src/gazemimic/data/frames.py
+        - src/gazemimic/data/scenario.py
+        - src/gazemimic/data/scene.py
+        - src/gazemimic/errors.py
+        - src/gazemimic/evaluation/__init__.py
+        - src/gazemimic/evaluation/baselines.py
+        - src/gazemimic/evaluation/metrics.py
         - src/gazemimic/evaluation/transfer.py
+        - src/gazemimic/export/__init__.py
+        - src/gazemimic/export/onnx_model.py
+        - src/gazemimic/export/retarget.py
+        - src/gazemimic/export/stage.py
+        - src/gazemimic/models
+        - src/gazemimic/runtime/__init__.py
+        - src/gazemimic/runtime/card.py
+        - src/gazemimic/runtime/onnx_session.py
+        - src/gazemimic/stages/__init__.py
+        - src/gazemimic/stages/options.py
+        - src/gazemimic/stages/transfer_report.py
+        - src/gazemimic/tracking.py
+        - src/gazemimic/training/__init__.py
+        - src/gazemimic/training/splits.py
       params:
         - scenarios
       outs:
@@ -293,14 +498,31 @@ stages:
       --data data/robustness/${item.scenario}-${item.behaviour} --out models/robustness/${item.scenario}-${item.behaviour}
     deps:
       - ${data.scenarios_dir}/${item.scenario}.yaml
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
       - src/gazemimic/data
-      - src/gazemimic/training
-      - src/gazemimic/models
-      - src/gazemimic/evaluation/robustness.py
-      - src/gazemimic/evaluation/evaluate.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/evaluation/__init__.py
       - src/gazemimic/evaluation/baselines.py
+      - src/gazemimic/evaluation/evaluate.py
       - src/gazemimic/evaluation/metrics.py
       - src/gazemimic/evaluation/report.py
+      - src/gazemimic/evaluation/robustness.py
+      - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/registry.py
+      - src/gazemimic/models/__init__.py
+      - src/gazemimic/models/checkpoint.py
+      - src/gazemimic/models/lstm.py
+      - src/gazemimic/models/pointer.py
+      - src/gazemimic/models/transformer.py
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/robustness.py
+      - src/gazemimic/tracking.py
+      - src/gazemimic/training
     params:
       - simulate.participants
       - simulate.damaged_files
@@ -330,7 +552,31 @@ stages:
       deps:
         - models/robustness
         - reports/scores
+        - src/gazemimic/__init__.py
+        - src/gazemimic/cli.py
+        - src/gazemimic/config.py
+        - src/gazemimic/data
+        - src/gazemimic/errors.py
+        - src/gazemimic/evaluation/__init__.py
+        - src/gazemimic/evaluation/baselines.py
+        - src/gazemimic/evaluation/evaluate.py
+        - src/gazemimic/evaluation/metrics.py
+        - src/gazemimic/evaluation/report.py
         - src/gazemimic/evaluation/robustness.py
+        - src/gazemimic/export/__init__.py
+        - src/gazemimic/export/registry.py
+        - src/gazemimic/models/__init__.py
+        - src/gazemimic/models/checkpoint.py
+        - src/gazemimic/models/lstm.py
+        - src/gazemimic/models/pointer.py
+        - src/gazemimic/models/transformer.py
+        - src/gazemimic/runtime/__init__.py
+        - src/gazemimic/runtime/card.py
+        - src/gazemimic/stages/__init__.py
+        - src/gazemimic/stages/options.py
+        - src/gazemimic/stages/robustness_report.py
+        - src/gazemimic/tracking.py
+        - src/gazemimic/training
       params:
         - scenarios
         - robustness
@@ -350,7 +596,21 @@ stages:
     always_changed: true
     deps:
       - models/exports
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/export/__init__.py
       - src/gazemimic/export/registry.py
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/register.py
+      - src/gazemimic/tracking.py
     params:
       - scenarios
       - models
@@ -367,8 +627,37 @@ stages:
       - .dockerignore
       - pyproject.toml
       - constraints.txt
-      - README.md
-      - src/gazemimic
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/registry.py
+      - src/gazemimic/imports.py
+      - src/gazemimic/packaging
+      - src/gazemimic/py.typed
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/app.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/runtime/endpoints.py
+      - src/gazemimic/runtime/features.py
+      - src/gazemimic/runtime/health.py
+      - src/gazemimic/runtime/loop.py
+      - src/gazemimic/runtime/messages.py
+      - src/gazemimic/runtime/onnx_session.py
+      - src/gazemimic/runtime/perception.py
+      - src/gazemimic/runtime/robots.py
+      - src/gazemimic/runtime/ros2
+      - src/gazemimic/runtime/rules.py
+      - src/gazemimic/runtime/smoothing.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/package.py
+      - src/gazemimic/stages/robot.py
+      - src/gazemimic/tracking.py
       - models/registry.json
     params:
       - package

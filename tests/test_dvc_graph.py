@@ -264,10 +264,9 @@ with open(os.environ["FAKE_LOG"], "a") as log:
 """
 
 
-def test_dvc_repro_reruns_the_aggregates_only_when_a_handoff_changes(tmp_path):
-    """`dvc repro` for real, every command a stand-in that writes its stage's outputs."""
-    root = _pipeline_copy(tmp_path / "repo", ["scenario2"], ["lstm", "transformer"], with_src=True)
-    stages, _ = _load(root)
+def _stand_in_env(tmp_path: Path, root: Path, stages: dict) -> tuple[dict[str, str], Path]:
+    """The environment in which `dvc repro` in `root` runs a stand-in `gazemimic` that writes each stage's
+    outputs (and the files other stages read from its folders), and the log of the stages it ran."""
     plan = {}
     all_deps = [d for stage in stages.values() for d in _paths(stage)[0]]
     for name, stage in stages.items():
@@ -295,6 +294,14 @@ def test_dvc_repro_reruns_the_aggregates_only_when_a_handoff_changes(tmp_path):
         DVC_NO_ANALYTICS="1",
     )
     env.pop("FAKE_ROUND", None)
+    return env, log
+
+
+def test_dvc_repro_reruns_the_aggregates_only_when_a_handoff_changes(tmp_path):
+    """`dvc repro` for real, every command a stand-in that writes its stage's outputs."""
+    root = _pipeline_copy(tmp_path / "repo", ["scenario2"], ["lstm", "transformer"], with_src=True)
+    stages, _ = _load(root)
+    env, log = _stand_in_env(tmp_path, root, stages)
 
     def repro(*args: str, round_: str | None = None) -> list[str]:
         before = log.read_text().splitlines() if log.exists() else []

@@ -46,9 +46,16 @@ COMMANDS: dict[str, str] = {
 }
 
 
-def stage_module(command: str) -> ModuleType:
-    """The module that implements `command` (HELP, add_arguments, run)."""
-    return importlib.import_module(f"gazemimic.stages.{COMMANDS[command]}")
+def stage_module(command: str) -> ModuleType | None:
+    """The module that implements `command` (HELP, add_arguments, run); None where this installation
+    does not ship it (the runtime image ships only what `gazemimic robot` runs)."""
+    name = f"gazemimic.stages.{COMMANDS[command]}"
+    try:
+        return importlib.import_module(name)
+    except ModuleNotFoundError as exc:
+        if exc.name != name:
+            raise
+        return None
 
 
 def _global_options(parser: argparse.ArgumentParser) -> None:
@@ -58,12 +65,14 @@ def _global_options(parser: argparse.ArgumentParser) -> None:
 
 
 def build_parser(commands: list[str] | None = None) -> argparse.ArgumentParser:
-    """The parser of `commands` (default: every subcommand)."""
+    """The parser of `commands` (default: every subcommand this installation ships)."""
     parser = argparse.ArgumentParser(prog="gazemimic", description=__doc__.splitlines()[0])
     _global_options(parser)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for name in commands if commands is not None else COMMANDS:
         module = stage_module(name)
+        if module is None:
+            continue
         p = sub.add_parser(name, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(handler=module.run)
@@ -80,7 +89,7 @@ def _command_of(argv: list[str]) -> str | None:
     except SystemExit:  # a malformed global option: the full parser says so
         return None
     first = rest[0] if rest else None
-    return first if first in COMMANDS else None
+    return first if first in COMMANDS and stage_module(first) is not None else None
 
 
 def main(argv: list[str] | None = None) -> int:

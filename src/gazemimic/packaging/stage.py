@@ -10,8 +10,11 @@
 2. the builder: docker (daemon answering), else podman, else buildah (`builders.find_builder`).
 3. the base: `package.base_image` (`base_image.resolve_base_image`; auto = python:3.11-slim when a
    registry answers, else the local Debian base, made once).
-4. a build context of its own (Dockerfile, .dockerignore, pyproject.toml, README.md, constraints.txt,
-   src/, model/): nothing else of the working tree goes in.
+4. a build context of its own (Dockerfile, .dockerignore, pyproject.toml, constraints.txt, the runtime's
+   code, model/): nothing else of the working tree goes in. The code is the import closure of what the
+   image runs (`IMAGE_MODULES`, `gazemimic.imports`), and README.md is a short text of its own (the
+   wheel's metadata needs one): so a README or training edit changes neither the image nor the dvc
+   stage's deps, which list exactly these files.
 5. build, tagged `<package.tag_prefix>:<version>-<scenario>`, with the host's CA bundle and pip index
    settings as build secrets (`pip_build_settings`), never as layers or build args;
 6. `<out>/<scenario>.oci.tar` (OCI image layout) and `<out>/image.json` (tag, digest, size, builder,
@@ -49,6 +52,7 @@ from typing import TYPE_CHECKING
 from gazemimic import tracking
 from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
+from gazemimic.imports import closure
 from gazemimic.packaging.base_image import resolve_base_image
 from gazemimic.packaging.builders import (
     Builder,
@@ -69,6 +73,21 @@ if TYPE_CHECKING:
 log = logging.getLogger("gazemimic.package")
 
 CONTEXT_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "README.md", "constraints.txt")
+COPIED_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "constraints.txt")  # README.md is written
+# what the image runs: `gazemimic robot` (its ENTRYPOINT), the HEALTHCHECK and the Dockerfile's model check
+IMAGE_MODULES = (
+    "gazemimic.cli",
+    "gazemimic.stages.robot",
+    "gazemimic.runtime.health",
+    "gazemimic.runtime.app",
+    "gazemimic.runtime.card",
+)
+IMAGE_DATA = ("gazemimic/py.typed",)
+IMAGE_README = """# gazemimic runtime
+
+The robot side of gazemimic: `gazemimic robot` (perception -> ONNX gaze model -> head commands) and its
+health check, with one exported model. Built by `gazemimic package`; the project's README says the rest.
+"""
 MAX_IMAGE_MB = 400
 HEALTH_LABEL = "io.gazemimic.healthcheck"  # the Dockerfile's label holding the HEALTHCHECK command
 PROXY_VARS = ("HTTP_PROXY", "HTTPS_PROXY", "NO_PROXY", "http_proxy", "https_proxy", "no_proxy")
@@ -298,17 +317,28 @@ def source_root(explicit: Path | None = None) -> Path:
     )
 
 
+def image_sources(src: Path) -> list[Path]:
+    """The files under `src` (the folder holding gazemimic/) that the image ships: the import closure
+    of `IMAGE_MODULES`, and the package data."""
+    files = set(closure(IMAGE_MODULES, src).values()) | {src / rel for rel in IMAGE_DATA}
+    return sorted(files)
+
+
 def stage_context(root: Path, model: Path, dest: Path) -> Path:
     """A build context of its own: the files the Dockerfile copies, and the model as model/."""
     dest.mkdir(parents=True, exist_ok=True)
-    for name in CONTEXT_FILES:
+    for name in COPIED_FILES:
         src = root / name
         if not src.is_file():
             if name == ".dockerignore":
                 continue
             raise GazemimicError(f"{src}: not found (the Dockerfile needs it)")
         shutil.copy2(src, dest / name)
-    shutil.copytree(root / "src", dest / "src", ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info"))
+    (dest / "README.md").write_text(IMAGE_README, encoding="utf-8")
+    for path in image_sources(root / "src"):
+        target = dest / path.relative_to(root)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(path, target)
     (dest / "model").mkdir()
     shutil.copy2(model, dest / "model" / "model.onnx")
     shutil.copy2(model.with_name("model.json"), dest / "model" / "model.json")
