@@ -193,6 +193,7 @@ stages:
       - src/gazemimic/stages/options.py
       - src/gazemimic/tracking.py
     params:
+      - data.scenarios_dir
       - windows.length
       - cv.protocols
       - cv.default
@@ -288,6 +289,8 @@ stages:
       - src/gazemimic/tracking.py
       - src/gazemimic/training/__init__.py
       - src/gazemimic/training/splits.py
+    params:
+      - data.scenarios_dir
     outs:
       - models/${item.scenario}/${item.model}/model.onnx
       - models/${item.scenario}/${item.model}/model.json
@@ -580,6 +583,7 @@ stages:
       params:
         - scenarios
         - robustness
+        - cv.seeds
       outs:
         - reports/robustness.md
       metrics:

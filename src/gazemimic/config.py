@@ -6,11 +6,22 @@ error naming the key instead of a silently ignored setting.
 
 from __future__ import annotations
 
+import json
+import os
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import yaml
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from gazemimic.errors import GazemimicError
 
@@ -25,8 +36,65 @@ PAPER_LEAKY_KEY = "paper_leaky"
 PAPER_LEAKY_PROTOCOL = "time_block_paper_leaky"  # its `protocol` value in predictions.parquet
 
 
+# A file that collects which params keys a run reads (one JSON line per key and DVC stage): how
+# tests/test_dvc_params.py holds each stage's `params:` in dvc.yaml to what its code reads.
+TRACE_ENV = "GAZEMIMIC_PARAMS_TRACE"
+
+
+class ParamsTrace:
+    """The keys read so far, appended to the trace file as they are first read (from every process a
+    stage runs: it pickles along with the params into a fit's worker)."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        self.stage = os.environ.get("DVC_STAGE", "")
+        self.seen: set[str] = set()
+
+    def read(self, key: str) -> None:
+        if key in self.seen:
+            return
+        self.seen.add(key)
+        with open(self.path, "a", encoding="utf-8") as out:  # one short line: O_APPEND keeps it whole
+            out.write(json.dumps({"stage": self.stage, "key": key}) + "\n")
+
+
 class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
+    _trace: ParamsTrace | None = PrivateAttr(None)
+    _trace_key: str = PrivateAttr("")
+
+    def __getattribute__(self, name: str) -> Any:
+        value = object.__getattribute__(self, name)
+        if name[0] == "_":
+            return value
+        private = object.__getattribute__(self, "__pydantic_private__")
+        trace = private.get("_trace") if private else None
+        if trace is not None and name in type(self).model_fields:
+            key = f"{private['_trace_key']}.{name}".lstrip(".")
+            if isinstance(value, _Section):  # a section is read where its own fields are
+                value.trace_into(trace, key)
+            else:
+                trace.read(key)
+        return value
+
+    def trace_into(self, trace: ParamsTrace, key: str) -> None:
+        private = object.__getattribute__(self, "__pydantic_private__")
+        if private is not None and private.get("_trace") is not trace:
+            private["_trace"], private["_trace_key"] = trace, key
+
+    def model_dump(self, *args: Any, **kwargs: Any) -> dict[str, Any]:
+        private = object.__getattribute__(self, "__pydantic_private__") or {}
+        if private.get("_trace") is not None:  # every field at once: the whole section is read
+            private["_trace"].read(private["_trace_key"] or "*")
+        return super().model_dump(*args, **kwargs)
+
+
+def traced(section: _Section, key: str = "") -> Any:
+    """`section` (params.yaml's `key`) recording its reads when GAZEMIMIC_PARAMS_TRACE names a file."""
+    path = os.environ.get(TRACE_ENV)
+    if path:
+        section.trace_into(ParamsTrace(path), key)
+    return section
 
 
 def _not_a_bool(value: Any) -> Any:
@@ -496,9 +564,10 @@ def load_params(path: Path | str = DEFAULT_PARAMS) -> Params:
     if not isinstance(raw, dict):
         raise GazemimicError(f"{path}: expected a mapping of sections at the top level")
     try:
-        return Params.model_validate(raw)
+        params = Params.model_validate(raw)
     except ValidationError as exc:
         raise GazemimicError(validation_message(path, exc)) from None
+    return traced(params)
 
 
 def load_format_profile(path: Path | str) -> FormatProfile:

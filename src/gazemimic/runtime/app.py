@@ -15,7 +15,7 @@ from pathlib import Path
 
 from pydantic import ValidationError
 
-from gazemimic.config import RuntimeParams, read_yaml, validation_message
+from gazemimic.config import RuntimeParams, read_yaml, traced, validation_message
 from gazemimic.data.scenario import Scenario, check_scenario
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import ModelCard, verified_card
@@ -36,9 +36,10 @@ def load_runtime_params(path: Path | str | None) -> RuntimeParams:
     raw = read_yaml(Path(path))
     section = (raw or {}).get("runtime") if isinstance(raw, dict) else None
     try:
-        return RuntimeParams.model_validate(section or {})
+        params = RuntimeParams.model_validate(section or {})
     except ValidationError as exc:
         raise GazemimicError(validation_message(f"{path}: runtime", exc)) from None
+    return traced(params, "runtime")
 
 
 def card_scenario(card: ModelCard) -> Scenario:

@@ -1,0 +1,141 @@
+"""Each stage declares exactly the params.yaml sections its code reads (issue #25 §1).
+
+The whole graph runs once for real (`dvc repro`, every stage, on a tiny profile of a 30 s room that
+takes every branch that reads a setting: two seeds, all three models, a transfer, a robustness study) with
+GAZEMIMIC_PARAMS_TRACE set: the typed params record each key a stage's code reads (`config.ParamsTrace`,
+from every process of the stage). Then, per stage of dvc.yaml: every key read is declared (the key or a
+section above it), and every declared key or section is read (itself or a key below it).
+`machine` is read but never declared, on purpose (config.MachineParams: threads, processes and progress
+bars rerun nothing).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from collections import defaultdict
+
+import pytest
+import yaml
+
+from tests.conftest import REPO
+from tests.test_dvc_graph import _load
+
+UNTRACKED = ("machine",)
+ROOM = "tinyroom"
+
+
+def _tiny_room() -> str:
+    room = yaml.safe_load((REPO / "data/scenarios/scenario2.yaml").read_text())
+    room.update(name=ROOM, description="scenario 2's first 30 s", duration_s=30.0)
+    room["events"] = [ev for ev in room["events"] if ev["t"] + ev.get("duration_s", 0.0) <= 30.0]
+    return yaml.safe_dump(room, sort_keys=False)
+
+
+def _run(cmd: list[str], cwd, env) -> str:
+    out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=1500)
+    assert out.returncode == 0, f"{' '.join(cmd)} failed:\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}"
+    return out.stdout + out.stderr
+
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.fixture(scope="module")
+def traced_pipeline(tmp_path_factory, venv_env):
+    """A git + DVC copy of the project with one 30 s room after a whole `dvc repro` (the image too where a
+    builder works), and the params keys each stage read."""
+    import shutil
+
+    from gazemimic.errors import GazemimicError
+    from gazemimic.packaging.base_image import LOCAL_BASE
+    from gazemimic.packaging.builders import find_builder
+
+    root = tmp_path_factory.mktemp("traced") / "repo"
+    root.mkdir()
+    for item in ("dvc.yaml", ".dvcignore", "Dockerfile", ".dockerignore", "pyproject.toml", "constraints.txt"):
+        shutil.copy2(REPO / item, root / item)
+    for item in ("data/formats", "src"):
+        shutil.copytree(REPO / item, root / item, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc"))
+    (root / "data/scenarios").mkdir(parents=True)
+    (root / f"data/scenarios/{ROOM}.yaml").write_text(_tiny_room())
+    raw = yaml.safe_load((REPO / "params.yaml").read_text())
+    raw["scenarios"] = [ROOM]
+    raw["simulate"]["participants"] = 9
+    raw["windows"]["stride"] = 30
+    # two seeds: what reads cv.one_seed and cv.default's seed count runs only with more than one
+    raw["cv"].update(k=2, protocols=[raw["cv"]["default"]], seeds=2, paper_leaky=False)
+    raw["train"].update(max_epochs=1, patience=1, batch_size=64)
+    raw["train"]["pointer"].update(max_epochs=2, patience=1)
+    raw["machine"].update(progress_bar=False, processes=1)
+    raw["package"].update(
+        scenario=ROOM,
+        tag_prefix=f"localhost/gazemimic-params-test-{os.getpid()}",
+        base_image=os.environ.get("GAZEMIMIC_TEST_BASE_IMAGE") or LOCAL_BASE,
+    )
+    (root / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
+    trace = root.parent / "trace.jsonl"
+    env = {k: v for k, v in venv_env.items() if k not in ("MLFLOW_TRACKING_URI", "DVC_ROOT", "DVC_STAGE")}
+    env.update(GAZEMIMIC_PARAMS_TRACE=str(trace), DVC_NO_ANALYTICS="1")
+    _run(["git", "init", "-q"], root, env)
+    _run(["dvc", "init", "-q"], root, env)
+    stages, _ = _load(root)
+    try:
+        builder = find_builder()
+    except GazemimicError as exc:
+        if os.environ.get("GAZEMIMIC_IMAGE_TESTS") == "require":
+            pytest.fail(f"GAZEMIMIC_IMAGE_TESTS=require: {exc}")
+        builder = None
+    targets = [n for n in stages if builder is not None or n != "package"]
+    _run(["dvc", "repro", *targets], root, env)
+    if builder is not None:
+        from gazemimic.packaging.builders import run
+
+        tag = json.loads((root / "models/image/image.json").read_text())["tag"]
+        run(builder.remove_cmd(tag), 120)
+    reads: dict[str, set[str]] = defaultdict(set)
+    for line in trace.read_text().splitlines():
+        row = json.loads(line)
+        reads[row["stage"]].add(row["key"])
+    return {"root": root, "stages": {n: stages[n] for n in targets}, "reads": reads}
+
+
+def _covers(outer: str, inner: str) -> bool:
+    """Whether declaring `outer` declares `inner` (the same key, or a section above it)."""
+    return inner == outer or inner.startswith(f"{outer}.")
+
+
+def _templates(found: dict) -> dict[str, tuple[set[str], set[str]]]:
+    """stage template (train, frames, ...) -> (keys it declares, keys its instances read)."""
+    out: dict[str, tuple[set[str], set[str]]] = {}
+    for name, stage in found["stages"].items():
+        template = name.split("@")[0]
+        declared = {str(p) for d in stage.deps if d.def_path == "params.yaml" for p in d.params}
+        read = {k for k in found["reads"].get(name, set()) if k.split(".")[0] not in UNTRACKED}
+        old = out.get(template, (set(), set()))
+        out[template] = (old[0] | declared, old[1] | read)
+    return out
+
+
+def test_every_stage_ran_and_read_its_params(traced_pipeline):
+    assert set(traced_pipeline["stages"]) <= set(traced_pipeline["reads"]) | {"register", "package"}
+    assert "*" not in set().union(*traced_pipeline["reads"].values()), "a whole Params dumped: say which keys"
+
+
+def test_every_key_a_stage_reads_is_declared(traced_pipeline):
+    wrong = []
+    for template, (declared, read) in sorted(_templates(traced_pipeline).items()):
+        missing = sorted(k for k in read if not any(_covers(d, k) for d in declared))
+        if missing:
+            wrong.append(f"{template}: reads {missing} but does not declare them (declares {sorted(declared)})")
+    assert not wrong, "\n".join(wrong)
+
+
+def test_every_declared_key_is_read(traced_pipeline):
+    wrong = []
+    for template, (declared, read) in sorted(_templates(traced_pipeline).items()):
+        unread = sorted(d for d in declared if not any(_covers(d, k) or _covers(k, d) for k in read))
+        if unread:
+            wrong.append(f"{template}: declares {unread} but never reads them (reads {sorted(read)})")
+    assert not wrong, "\n".join(wrong)
