@@ -134,3 +134,17 @@ def test_windows_for_training(frames_s2, repo):
     np.testing.assert_array_equal(X[k], scene[idx.end_step[k] - 29 : idx.end_step[k] + 1])
     row = frames_s2[(frames_s2["participant"] == idx.participant[k]) & (frames_s2["step"] == idx.end_step[k])]
     assert int(row["label"].iloc[0]) == y[k]
+
+
+def test_frames_scene_is_the_scene_matrix_the_frames_stage_joined(small_study, repo):
+    from gazemimic.data.frames import frames_scene
+
+    s2 = load_scenario(repo / "data/scenarios/scenario2.yaml")
+    path = small_study / "processed/scenario2/frames.parquet"
+    scene = frames_scene(path, s2)
+    assert scene.dtype == np.float32
+    np.testing.assert_array_equal(scene, feature_matrix(scene_state(s2)))
+    # another room's frames are one line naming the file, never a silent mix of two rooms
+    with pytest.raises(GazemimicError, match="frames of another scenario|feature columns") as exc:
+        frames_scene(small_study / "processed/scenario1/frames.parquet", s2)
+    assert "scenario1/frames.parquet" in str(exc.value) and "\n" not in str(exc.value)

@@ -64,3 +64,28 @@ def test_ring_buffer_keeps_the_last_window_oldest_first():
     assert ring.batch().shape == (1, 3, 2) and ring.batch().dtype == np.float32
     ring.clear()
     assert not ring.full and ring.count == 0
+
+
+@pytest.mark.parametrize("name", ["scenario1", "scenario2"])
+def test_live_features_are_those_the_frames_stage_wrote(small_study, name):
+    """What the robot builds step by step is what the models were trained on: the scene frames.parquet
+    carries (the one source the stages after `frames` read)."""
+    from gazemimic.data.frames import frames_scene
+
+    sc = load_scenario(REPO / "data" / "scenarios" / f"{name}.yaml")
+    written = frames_scene(small_study / "processed" / name / "frames.parquet", sc)
+    state = scene_state(sc)
+    builder = FeatureBuilder(sc)
+    for k in range(0, state.n_steps, 5):
+        step = EntityStep(
+            float(state.time_s[k]),
+            state.present[:, k],
+            state.azimuth_deg[:, k],
+            state.distance_m[:, k],
+            state.action[:, k],
+            state.talking[:, k],
+            state.pointed_at[:, k],
+            state.moving[:, k],
+            {key: bool(mask[k]) for key, mask in state.stimuli.items()},
+        )
+        np.testing.assert_array_equal(builder.build(step), written[k])

@@ -143,6 +143,32 @@ def windows(
 # --- reading a frames table -------------------------------------------------------------------------------
 
 
+def frames_scene(frames_path: Path, scenario: Scenario) -> np.ndarray:
+    """The scene matrix (n_steps, F) that the frames stage joined into `frames_path`: the stages after it
+    (augment, train, export, transfer) read it here rather than computing it again from the scenario
+    file, so that what they feed a model is what `frames` wrote. Every participant's rows carry the same
+    scene, so the first participant's are read."""
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    names = list(scenario.feature_names)
+    try:
+        first = pq.read_table(frames_path, columns=["participant"]).column(0)[0].as_py()
+        table = pd.read_parquet(frames_path, columns=["step", *names], filters=[("participant", "==", first)])
+    except (OSError, ValueError, KeyError, IndexError) as exc:  # pyarrow: missing columns, not Parquet
+        raise GazemimicError(
+            f"{frames_path}: not a frames table of {scenario.name} with its {len(names)} feature columns "
+            f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}; run its frames stage)"
+        ) from None
+    steps = table["step"].to_numpy()
+    if not np.array_equal(steps, np.arange(scenario.n_steps)):
+        raise GazemimicError(
+            f"{frames_path}: participant {first} has {len(steps)} steps, not {scenario.name}'s "
+            f"0..{scenario.n_steps - 1} (frames of another scenario: run its frames stage)"
+        )
+    return table[names].to_numpy()
+
+
 def participant_yaw(frames_path: Path, n_steps: int) -> np.ndarray:
     """Yaw in deg of a frames.parquet as participants (sorted by id) x steps, NaN where a step is missing."""
     import pandas as pd

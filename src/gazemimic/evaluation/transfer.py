@@ -41,9 +41,9 @@ def score_windows(proba: np.ndarray, labels: np.ndarray, heuristic: np.ndarray, 
 def run_transfer(checkpoint: Path, scenario_path: Path, frames_path: Path, out_dir: Path, params: Params) -> dict:
     import pandas as pd
 
-    from gazemimic.data.frames import frames_window_index, window_features
+    from gazemimic.data.frames import frames_scene, frames_window_index, window_features
     from gazemimic.data.scenario import load_scenario
-    from gazemimic.data.scene import feature_matrix, scene_state
+    from gazemimic.data.scene import scene_state
     from gazemimic.evaluation import baselines
     from gazemimic.export import onnx_model
     from gazemimic.export.retarget import run_retarget
@@ -60,7 +60,7 @@ def run_transfer(checkpoint: Path, scenario_path: Path, frames_path: Path, out_d
     if len(idx.label) == 0:
         raise GazemimicError(f"{frames_path}: no complete windows of {win.length} steps")
     state = scene_state(sc)
-    X = window_features(feature_matrix(state), idx.end_step, win.length).astype(np.float32)
+    X = window_features(frames_scene(Path(frames_path), sc), idx.end_step, win.length).astype(np.float32)
     proba = onnx_model.onnx_proba(open_session(result["onnx"], batch=True), X, onnx_model.BATCH)
     scores = score_windows(
         proba,

@@ -32,8 +32,7 @@ def held_out_windows(ckpt: Checkpoint, sc, frames_path: Path) -> tuple[np.ndarra
     """(X raw, labels, info) of the final fit's validation part, rebuilt like `gazemimic.training.train`."""
     import pandas as pd
 
-    from gazemimic.data.frames import frames_window_index, window_features
-    from gazemimic.data.scene import feature_matrix, scene_state
+    from gazemimic.data.frames import frames_scene, frames_window_index, window_features
     from gazemimic.training.splits import final_split
 
     if not frames_path.exists():
@@ -54,7 +53,7 @@ def held_out_windows(ckpt: Checkpoint, sc, frames_path: Path) -> tuple[np.ndarra
         val_fraction=float(p["cv"]["val_fraction"]),
         n_steps=sc.n_steps,
     )
-    scene = feature_matrix(scene_state(sc))
+    scene = frames_scene(frames_path, sc)
     md5 = tracking.file_md5(frames_path)
     trained_on = ckpt.provenance.get("data.frames_md5", "")
     if trained_on and md5 != trained_on:
@@ -183,7 +182,7 @@ def export_network(
     source: str = "",
 ) -> dict:
     """The export proper, for a network and its checkpoint (a trained one, or one re-targeted)."""
-    from gazemimic.data.frames import window_features
+    from gazemimic.data.frames import frames_scene, window_features
     from gazemimic.data.scene import feature_matrix, scene_state
     from gazemimic.export import onnx_model
     from gazemimic.runtime.card import METADATA_KEY, sha256_file
@@ -199,7 +198,8 @@ def export_network(
     if frames is not None:
         sets["held_out"], labels, held_info = held_out_windows(ckpt, sc, Path(frames))
     stride = int(ckpt.params["windows"]["stride"])
-    scene = feature_matrix(scene_state(sc))
+    # the study's scene as frames wrote it; a room with no study (retarget) has only its scenario file
+    scene = frames_scene(Path(frames), sc) if frames is not None else feature_matrix(scene_state(sc))
     sets["scene"] = window_features(scene, np.arange(window - 1, len(scene), stride), window).astype(np.float32)
     sets["random"] = onnx_model.random_windows(
         scaler, onnx_model.N_RANDOM, window, seed=int(ckpt.params["train"]["seed"])

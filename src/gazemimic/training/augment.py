@@ -135,9 +135,8 @@ def _plot_counts(path: Path, before: np.ndarray, after: np.ndarray, title: str) 
 def run_augment(scenario_path: Path, frames_path: Path, output: Path, params) -> dict:
     import pandas as pd
 
-    from gazemimic.data.frames import frames_window_index
+    from gazemimic.data.frames import frames_scene, frames_window_index
     from gazemimic.data.scenario import load_scenario
-    from gazemimic.data.scene import feature_matrix, scene_state
 
     sc = load_scenario(scenario_path)
     spec = params.label_spec(sc)
@@ -145,7 +144,7 @@ def run_augment(scenario_path: Path, frames_path: Path, output: Path, params) ->
     win = params.windows
     frames = pd.read_parquet(frames_path, columns=["participant", "step", "label"])
     idx = frames_window_index(frames, win.length, win.stride)
-    scene = feature_matrix(scene_state(sc))
+    scene = frames_scene(frames_path, sc)
     pool = make_pool(
         scene,
         idx,

@@ -72,8 +72,7 @@ class TrainingData:
 def load_training_data(scenario, frames_path: Path, augmented_path: Path, params: Params) -> TrainingData:
     import pandas as pd
 
-    from gazemimic.data.frames import frames_window_index, window_features
-    from gazemimic.data.scene import feature_matrix, scene_state
+    from gazemimic.data.frames import frames_scene, frames_window_index, window_features
     from gazemimic.training.augment import AugmentedPool, window_keys
     from gazemimic.training.splits import situation_changes
 
@@ -83,7 +82,7 @@ def load_training_data(scenario, frames_path: Path, augmented_path: Path, params
     frames = pd.read_parquet(frames_path, columns=["participant", "step", "label"])
     win = params.windows
     idx = frames_window_index(frames, win.length, win.stride)
-    scene = feature_matrix(scene_state(scenario))
+    scene = frames_scene(frames_path, scenario)
     pool = AugmentedPool.load(augmented_path)
     position = {k: i for i, k in enumerate(window_keys(idx))}
     try:
