@@ -13,10 +13,12 @@ stages:
         - src/gazemimic/cli.py
         - src/gazemimic/config.py
         - src/gazemimic/data/__init__.py
+        - src/gazemimic/data/portable.py
         - src/gazemimic/data/race.py
         - src/gazemimic/data/scenario.py
         - src/gazemimic/data/scene.py
         - src/gazemimic/data/simulate.py
+        - src/gazemimic/data/timeline.py
         - src/gazemimic/errors.py
         - src/gazemimic/stages/__init__.py
         - src/gazemimic/stages/options.py
@@ -64,6 +66,7 @@ stages:
         - src/gazemimic/data/frames.py
         - src/gazemimic/data/scenario.py
         - src/gazemimic/data/scene.py
+        - src/gazemimic/data/timeline.py
         - src/gazemimic/errors.py
         - src/gazemimic/stages/__init__.py
         - src/gazemimic/stages/frames.py
@@ -97,6 +100,7 @@ stages:
         - src/gazemimic/data/frames.py
         - src/gazemimic/data/scenario.py
         - src/gazemimic/data/scene.py
+        - src/gazemimic/data/timeline.py
         - src/gazemimic/errors.py
         - src/gazemimic/stages/__init__.py
         - src/gazemimic/stages/augment.py
@@ -135,6 +139,7 @@ stages:
       - src/gazemimic/data/frames.py
       - src/gazemimic/data/scenario.py
       - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/models/__init__.py
       - src/gazemimic/models/checkpoint.py
@@ -178,6 +183,7 @@ stages:
       - src/gazemimic/data/frames.py
       - src/gazemimic/data/scenario.py
       - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/evaluation/__init__.py
       - src/gazemimic/evaluation/baselines.py
@@ -226,6 +232,7 @@ stages:
       - src/gazemimic/data/__init__.py
       - src/gazemimic/data/scenario.py
       - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/evaluation/__init__.py
       - src/gazemimic/evaluation/report.py
@@ -275,6 +282,7 @@ stages:
       - src/gazemimic/data/frames.py
       - src/gazemimic/data/scenario.py
       - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/export/__init__.py
       - src/gazemimic/export/onnx_model.py
@@ -325,6 +333,7 @@ stages:
       - src/gazemimic/data/frames.py
       - src/gazemimic/data/scenario.py
       - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/runtime/__init__.py
       - src/gazemimic/runtime/app.py
@@ -339,6 +348,7 @@ stages:
       - src/gazemimic/runtime/ros2
       - src/gazemimic/runtime/rules.py
       - src/gazemimic/runtime/smoothing.py
+      - src/gazemimic/runtime/sources.py
       - src/gazemimic/stages/__init__.py
       - src/gazemimic/stages/options.py
       - src/gazemimic/stages/responses.py
@@ -375,6 +385,7 @@ stages:
         - src/gazemimic/data/frames.py
         - src/gazemimic/data/scenario.py
         - src/gazemimic/data/scene.py
+        - src/gazemimic/data/timeline.py
         - src/gazemimic/errors.py
         - src/gazemimic/runtime/__init__.py
         - src/gazemimic/runtime/app.py
@@ -389,6 +400,7 @@ stages:
         - src/gazemimic/runtime/ros2
         - src/gazemimic/runtime/rules.py
         - src/gazemimic/runtime/smoothing.py
+        - src/gazemimic/runtime/sources.py
         - src/gazemimic/stages/__init__.py
         - src/gazemimic/stages/options.py
         - src/gazemimic/stages/replay_video.py
@@ -423,6 +435,7 @@ stages:
       - src/gazemimic/data/frames.py
       - src/gazemimic/data/scenario.py
       - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/evaluation/__init__.py
       - src/gazemimic/evaluation/baselines.py
@@ -463,6 +476,7 @@ stages:
         - src/gazemimic/data/frames.py
         - src/gazemimic/data/scenario.py
         - src/gazemimic/data/scene.py
+        - src/gazemimic/data/timeline.py
         - src/gazemimic/errors.py
         - src/gazemimic/evaluation/__init__.py
         - src/gazemimic/evaluation/baselines.py
@@ -490,8 +504,137 @@ stages:
         - models/transfer.json
 
   # the models again on a study simulated under another account of attention (robustness.behaviours:
-  # race), with its own seed: simulate, ingest, frames, augment and the time_block folds of
-  # robustness.models with the train stage's settings, in-process (no MLflow runs, no final fit)
+  # race), with its own seed (robustness.seed): the main study's own commands, one stage each, under
+  # data/robustness/<scenario>-<behaviour>/, then the time_block folds of robustness.models with the
+  # train stage's settings, in-process (no MLflow runs, no final fit)
+  robustness-simulate:
+    matrix:
+      scenario: ${scenarios}
+      behaviour: ${robustness.behaviours}
+    cmd: >-
+      gazemimic simulate --scenario ${data.scenarios_dir}/${item.scenario}.yaml --behaviour ${item.behaviour}
+      --study robustness --out data/robustness/${item.scenario}-${item.behaviour}/raw
+    deps:
+      - ${data.scenarios_dir}/${item.scenario}.yaml
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/portable.py
+      - src/gazemimic/data/race.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/data/simulate.py
+      - src/gazemimic/data/timeline.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/simulate.py
+    params:
+      - simulate.participants
+      - simulate.damaged_files
+      - robustness.seed
+      - robustness.participants
+    outs:
+      - data/robustness/${item.scenario}-${item.behaviour}/raw
+
+  robustness-ingest:
+    matrix:
+      scenario: ${scenarios}
+      behaviour: ${robustness.behaviours}
+    cmd: >-
+      gazemimic ingest --input data/robustness/${item.scenario}-${item.behaviour}/raw
+      --output data/robustness/${item.scenario}-${item.behaviour}/interim
+    deps:
+      - data/robustness/${item.scenario}-${item.behaviour}/raw
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/ingest
+      - src/gazemimic/errors.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/ingest.py
+      - src/gazemimic/stages/options.py
+    params:
+      - ingest
+    outs:
+      - data/robustness/${item.scenario}-${item.behaviour}/interim
+
+  robustness-frames:
+    matrix:
+      scenario: ${scenarios}
+      behaviour: ${robustness.behaviours}
+    cmd: >-
+      gazemimic frames --scenario ${data.scenarios_dir}/${item.scenario}.yaml
+      --samples data/robustness/${item.scenario}-${item.behaviour}/interim/samples.parquet
+      --output data/robustness/${item.scenario}-${item.behaviour}/processed
+    deps:
+      - ${data.scenarios_dir}/${item.scenario}.yaml
+      - data/robustness/${item.scenario}-${item.behaviour}/interim/samples.parquet
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/frames.py
+      - src/gazemimic/stages/options.py
+    params:
+      - frames
+      - windows.length
+      - labels
+    outs:
+      - data/robustness/${item.scenario}-${item.behaviour}/processed/frames.parquet
+    metrics:
+      - data/robustness/${item.scenario}-${item.behaviour}/processed/summary.json
+    plots:
+      - data/robustness/${item.scenario}-${item.behaviour}/processed/yaw_mean_sd.png
+      - data/robustness/${item.scenario}-${item.behaviour}/processed/class_distribution.png
+
+  robustness-augment:
+    matrix:
+      scenario: ${scenarios}
+      behaviour: ${robustness.behaviours}
+    cmd: >-
+      gazemimic augment --scenario ${data.scenarios_dir}/${item.scenario}.yaml
+      --frames data/robustness/${item.scenario}-${item.behaviour}/processed/frames.parquet
+      --output data/robustness/${item.scenario}-${item.behaviour}/augment
+    deps:
+      - ${data.scenarios_dir}/${item.scenario}.yaml
+      - data/robustness/${item.scenario}-${item.behaviour}/processed/frames.parquet
+      - src/gazemimic/__init__.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/augment.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/training/__init__.py
+      - src/gazemimic/training/augment.py
+    params:
+      - windows
+      - augment
+      - labels
+    outs:
+      - data/robustness/${item.scenario}-${item.behaviour}/augment/augmented.npz
+    metrics:
+      - data/robustness/${item.scenario}-${item.behaviour}/augment/augment_counts.json
+    plots:
+      - data/robustness/${item.scenario}-${item.behaviour}/augment/augment_classes.png
+
   robustness:
     matrix:
       scenario: ${scenarios}
@@ -501,10 +644,21 @@ stages:
       --data data/robustness/${item.scenario}-${item.behaviour} --out models/robustness/${item.scenario}-${item.behaviour}
     deps:
       - ${data.scenarios_dir}/${item.scenario}.yaml
+      - data/robustness/${item.scenario}-${item.behaviour}/processed/frames.parquet
+      - data/robustness/${item.scenario}-${item.behaviour}/processed/summary.json
+      - data/robustness/${item.scenario}-${item.behaviour}/augment/augmented.npz
       - src/gazemimic/__init__.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
-      - src/gazemimic/data
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/portable.py
+      - src/gazemimic/data/race.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/data/simulate.py
+      - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/evaluation/__init__.py
       - src/gazemimic/evaluation/baselines.py
@@ -528,20 +682,15 @@ stages:
       - src/gazemimic/training
     params:
       - simulate.participants
-      - simulate.damaged_files
       - robustness.seed
       - robustness.participants
       - robustness.seeds
       - robustness.models
-      - ingest
-      - frames
       - windows
-      - augment
       - cv
       - train
       - labels
     outs:
-      - data/robustness/${item.scenario}-${item.behaviour}
       - models/robustness/${item.scenario}-${item.behaviour}
 
   # per scenario, the salience scores of the main pipeline (the evaluate stages' handoffs) beside the
@@ -558,7 +707,15 @@ stages:
         - src/gazemimic/__init__.py
         - src/gazemimic/cli.py
         - src/gazemimic/config.py
-        - src/gazemimic/data
+        - src/gazemimic/data/__init__.py
+        - src/gazemimic/data/angles.py
+        - src/gazemimic/data/frames.py
+        - src/gazemimic/data/portable.py
+        - src/gazemimic/data/race.py
+        - src/gazemimic/data/scenario.py
+        - src/gazemimic/data/scene.py
+        - src/gazemimic/data/simulate.py
+        - src/gazemimic/data/timeline.py
         - src/gazemimic/errors.py
         - src/gazemimic/evaluation/__init__.py
         - src/gazemimic/evaluation/baselines.py
@@ -606,6 +763,7 @@ stages:
       - src/gazemimic/data/__init__.py
       - src/gazemimic/data/scenario.py
       - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/export/__init__.py
       - src/gazemimic/export/registry.py
@@ -637,6 +795,7 @@ stages:
       - src/gazemimic/data/__init__.py
       - src/gazemimic/data/scenario.py
       - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/export/__init__.py
       - src/gazemimic/export/registry.py
@@ -657,6 +816,7 @@ stages:
       - src/gazemimic/runtime/ros2
       - src/gazemimic/runtime/rules.py
       - src/gazemimic/runtime/smoothing.py
+      - src/gazemimic/runtime/sources.py
       - src/gazemimic/stages/__init__.py
       - src/gazemimic/stages/options.py
       - src/gazemimic/stages/package.py

@@ -45,10 +45,10 @@ def fit_side_by_side(scenario: str, params_path: Path) -> dict[str, dict[str, tu
     from gazemimic.data.scenario import load_scenario
     from gazemimic.models import PointerLayout
     from gazemimic.models.checkpoint import Scaler
+    from gazemimic.training.fit import fit_one
     from gazemimic.training.train import (
         data_folds,
         final_fold,
-        fit_one,
         fit_seed,
         leaky_part,
         load_training_data,

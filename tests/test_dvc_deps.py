@@ -19,8 +19,7 @@ from pathlib import Path
 import pytest
 
 from gazemimic.cli import COMMANDS
-from gazemimic.imports import files_under, shortest_listing, stage_code
-from gazemimic.packaging.stage import image_sources
+from gazemimic.imports import files_under, image_sources, shortest_listing, stage_code
 from tests.test_dvc_graph import _load, _paths, _pipeline_copy, _stand_in_env
 
 REPO = Path(__file__).resolve().parents[1]

@@ -166,21 +166,36 @@ def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models, beh
         {f"transfer@pointer-{a}-{b}" for a, b in product(scenarios, scenarios)} if "pointer" in models else set()
     )
     assert ("transfer-report@pointer" in stages) == ("pointer" in models)
-    # the robustness studies: one per scenario and other behaviour, then one report beside the salience
-    # scores of the evaluate stages (none of it when robustness.behaviours is [])
+    # the robustness studies: per scenario and other behaviour, the main study's own stages (simulate,
+    # ingest, frames, augment) under data/robustness/<s>-<b>/ and the folds, then one report beside the
+    # salience scores of the evaluate stages (none of it when robustness.behaviours is [])
     robust = {n for n in stages if n.startswith("robustness@")}
     assert robust == {f"robustness@{s}-{b}" for s, b in product(scenarios, behaviours)}
+    steps = ("simulate", "ingest", "frames", "augment")
+    for step in steps:
+        assert {n for n in stages if n.startswith(f"robustness-{step}@")} == {
+            f"robustness-{step}@{s}-{b}" for s, b in product(scenarios, behaviours)
+        }
     assert {n for n in stages if n.startswith("robustness-report@")} == {f"robustness-report@{b}" for b in behaviours}
     for b in behaviours:
         assert upstream[f"robustness-report@{b}"] == robust | {f"evaluate@{s}-{m}" for s, m in pairs}
         assert {"models/robustness", "reports/scores"} <= set(_paths(stages[f"robustness-report@{b}"])[0])
         assert set(_paths(stages[f"robustness-report@{b}"])[1]) == {"reports/robustness.md", "models/robustness.json"}
         for s in scenarios:
-            assert set(_paths(stages[f"robustness@{s}-{b}"])[1]) == {
-                f"data/robustness/{s}-{b}",
-                f"models/robustness/{s}-{b}",
-            }
-            assert upstream[f"robustness@{s}-{b}"] == set()  # it simulates its own study
+            assert set(_paths(stages[f"robustness@{s}-{b}"])[1]) == {f"models/robustness/{s}-{b}"}
+            # a chain of its own: it reads nothing of the main study
+            assert upstream[f"robustness@{s}-{b}"] == {f"robustness-frames@{s}-{b}", f"robustness-augment@{s}-{b}"}
+            assert upstream[f"robustness-augment@{s}-{b}"] == {f"robustness-frames@{s}-{b}"}
+            assert upstream[f"robustness-frames@{s}-{b}"] == {f"robustness-ingest@{s}-{b}"}
+            assert upstream[f"robustness-ingest@{s}-{b}"] == {f"robustness-simulate@{s}-{b}"}
+            assert upstream[f"robustness-simulate@{s}-{b}"] == set()
+            # the same commands as the main study's stages, on the study's own folders
+            for step in steps:
+                main, other = stages[f"{step}@{s}"].cmd.split(), stages[f"robustness-{step}@{s}-{b}"].cmd.split()
+                assert main[:2] == other[:2]
+                assert all(
+                    p.startswith(f"data/robustness/{s}-{b}/") for p in _paths(stages[f"robustness-{step}@{s}-{b}"])[1]
+                )
     assert set(robust_models) <= set(models)
 
 
@@ -219,7 +234,12 @@ def test_stage_commands_match_the_cli_and_the_handoff_paths(tmp_path):
     # the robustness study writes where its report reads, from the scores folder the evaluate stages write
     args = parse("robustness@scenario2-race")
     assert (args.command, args.behaviour, args.scenario) == ("robustness", "race", "data/scenarios/scenario2.yaml")
-    assert {args.data, args.out} == set(_paths(stages["robustness@scenario2-race"])[1])
+    assert {args.out} == set(_paths(stages["robustness@scenario2-race"])[1])
+    assert {f"{args.data}/processed/frames.parquet", f"{args.data}/augment/augmented.npz"} <= set(
+        _paths(stages["robustness@scenario2-race"])[0]
+    )
+    sim = parse("robustness-simulate@scenario2-race")
+    assert (sim.study, sim.behaviour, sim.out) == ("robustness", "race", f"{args.data}/raw")
     args = parse("robustness-report@race")
     assert (
         args.command == "robustness-report"
@@ -230,10 +250,12 @@ def test_stage_commands_match_the_cli_and_the_handoff_paths(tmp_path):
         and args.scores in _paths(stages["robustness-report@race"])[0]
     )
     assert {args.report, args.metrics} == set(_paths(stages["robustness-report@race"])[1])
-    params = {p for d in stages["robustness@scenario2-race"].deps if d.def_path == "params.yaml" for p in d.params}
+    chain = [n for n in stages if n.startswith("robustness") and n.endswith("@scenario2-race")]
+    params = {p for n in chain for d in stages[n].deps if d.def_path == "params.yaml" for p in d.params}
     from gazemimic.config import RobustnessParams
 
-    # every setting the study reads (behaviours is the matrix itself)
+    # every setting the study's stages read, together (behaviours is the matrix itself;
+    # tests/test_dvc_params.py holds each stage to exactly its own)
     assert {f"robustness.{f}" for f in RobustnessParams.model_fields if f != "behaviours"} <= params
     assert {
         "cv",

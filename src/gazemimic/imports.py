@@ -1,10 +1,11 @@
 """The static import closure of `gazemimic` modules: which source files a command runs.
 
 `dvc.yaml` lists a stage's code as the closure of its `gazemimic.stages` module (held to it by
-tests/test_dvc_deps.py), and the runtime image ships the closure of what it runs (`IMAGE_MODULES` in
-`gazemimic.packaging.stage`). Every `import` counts, at module level or inside a function (a lazy import
-runs when its function does), except those under `if TYPE_CHECKING:`, which never run. Only the
-standard library here: the package stage and the tests call it.
+tests/test_dvc_deps.py), and the runtime image ships the closure of what it runs (`IMAGE_MODULES`:
+`gazemimic package` copies `image_sources` into its build context). Every `import` counts, at module
+level or inside a function (a lazy import runs when its function does), except those under
+`if TYPE_CHECKING:`, which never run. Only the standard library here: the package stage and the tests
+call it.
 """
 
 from __future__ import annotations
@@ -15,6 +16,16 @@ from pathlib import Path
 
 PACKAGE = "gazemimic"
 SRC = Path(__file__).resolve().parents[1]  # the folder that holds gazemimic/
+# what the runtime image runs: `gazemimic robot` (its ENTRYPOINT), the HEALTHCHECK and the Dockerfile's
+# model check
+IMAGE_MODULES = (
+    "gazemimic.cli",
+    "gazemimic.stages.robot",
+    "gazemimic.runtime.health",
+    "gazemimic.runtime.app",
+    "gazemimic.runtime.card",
+)
+IMAGE_DATA = ("gazemimic/py.typed",)
 
 
 def module_file(module: str, src: Path = SRC) -> Path | None:
@@ -124,12 +135,17 @@ def shortest_listing(files: set[str], root: Path) -> list[str]:
     return sorted(out)
 
 
+def image_sources(src: Path = SRC) -> list[Path]:
+    """The files under `src` (the folder holding gazemimic/) that the runtime image ships: the import
+    closure of `IMAGE_MODULES`, and the package data."""
+    files = set(closure(IMAGE_MODULES, src).values()) | {src / rel for rel in IMAGE_DATA}
+    return sorted(files)
+
+
 def stage_code(command: str, image: bool = False, src: Path = SRC) -> set[Path]:
     """The code a dvc stage running `gazemimic COMMAND` depends on; with `image`, also what the runtime
     image it builds ships (the `package` stage)."""
     files = command_files(command, src)
     if image:
-        from gazemimic.packaging.stage import image_sources
-
         files |= set(image_sources(src))
     return files

@@ -224,7 +224,8 @@ def test_same_bytes_when_transcendental_functions_are_one_ulp_off(study, tmp_pat
 
 
 def test_cpu_independent_sin_and_exp_are_accurate():
-    from gazemimic.data.simulate import _exp, _sin
+    from gazemimic.data.portable import exp as _exp
+    from gazemimic.data.portable import sin as _sin
 
     x = np.linspace(-300.0, 300.0, 200_001)
     assert np.max(np.abs(_sin(x) - np.sin(x))) < 1e-13

@@ -180,10 +180,31 @@ def tiny_robustness(tmp_path_factory, tiny_params, repo):
             "machine": tiny_params.machine.model_copy(update={"threads": 1}),
         }
     )
+    from gazemimic.data.frames import run_frames
+    from gazemimic.data.ingest import run_ingest
+    from gazemimic.data.simulate import run_simulate
+    from gazemimic.training.augment import run_augment
+
     root = tmp_path_factory.mktemp("robustness")
+    scenario, data = repo / "data/scenarios/scenario2.yaml", root / "data"
     threads = torch.get_num_threads()
     try:
-        result = run_robustness(repo / "data/scenarios/scenario2.yaml", "race", root / "data", root / "models", params)
+        # what the robustness-simulate, -ingest, -frames and -augment stages run
+        run_simulate(
+            scenario, data / "raw", participants=6, seed=params.robustness.seed, damaged_files=True, behaviour="race"
+        )
+        ing = params.ingest
+        run_ingest(
+            data / "raw",
+            data / "interim",
+            ing.profile(),
+            max_bad_fraction=ing.max_bad_fraction,
+            max_drop_fraction=ing.max_drop_fraction,
+            max_file_mb=ing.max_file_mb,
+        )
+        run_frames(scenario, data / "interim/samples.parquet", data / "processed", params)
+        run_augment(scenario, data / "processed/frames.parquet", data / "augment", params)
+        result = run_robustness(scenario, "race", data, root / "models", params)
         yield {"root": root, "result": result, "params": params}
     finally:
         torch.set_num_threads(threads)

@@ -24,6 +24,7 @@ from gazemimic.runtime.onnx_session import open_session
 pytestmark = pytest.mark.filterwarnings("ignore")
 
 SCENARIO_CLASSES = {"scenario1": 6, "scenario2": 7}
+REPO = Path(__file__).resolve().parents[2]
 SCENARIO_STEPS = {"scenario1": 2400, "scenario2": 1200}
 
 
@@ -74,14 +75,20 @@ def make_checkpoint(
     return path
 
 
-def synthetic_frames(path: Path, scenario_steps: int, n_classes: int, participants: int = 4) -> Path:
-    """A frames table (participant, step, label) with a gap, like the frames stage writes."""
+def synthetic_frames(path: Path, scenario: str, n_classes: int, participants: int = 4) -> Path:
+    """A frames table (participant, step, label and the scenario's scene features) with a gap, like the
+    frames stage writes."""
     import pandas as pd
 
+    from gazemimic.data.scenario import load_scenario
+    from gazemimic.data.scene import feature_matrix, scene_state
+
+    sc = load_scenario(REPO / "data" / "scenarios" / f"{scenario}.yaml")
+    scene = feature_matrix(scene_state(sc))
     rng = np.random.default_rng(3)
     rows = []
     for p in range(participants):
-        steps = np.arange(scenario_steps)
+        steps = np.arange(sc.n_steps)
         if p == 1:
             steps = steps[(steps < 300) | (steps > 360)]  # a tracking gap: windows touching it are skipped
         rows.append(
@@ -90,6 +97,7 @@ def synthetic_frames(path: Path, scenario_steps: int, n_classes: int, participan
                     "participant": f"P{p + 1:02d}",
                     "step": steps,
                     "label": rng.integers(0, n_classes, len(steps)).astype(np.int16),
+                    **{name: scene[steps, j] for j, name in enumerate(sc.feature_names)},
                 }
             )
         )
@@ -108,9 +116,7 @@ def test_export_parity_both_models_both_class_counts(tmp_path, export_params, re
     from gazemimic.tracking import file_md5
 
     n_classes = SCENARIO_CLASSES[scenario]
-    frames = (
-        synthetic_frames(tmp_path / "frames.parquet", SCENARIO_STEPS[scenario], n_classes) if model == "lstm" else None
-    )
+    frames = synthetic_frames(tmp_path / "frames.parquet", scenario, n_classes) if model == "lstm" else None
     fit = None
     if frames is not None:
         # the final fit's own validation windows, carved from the frames as gazemimic.training.train does

@@ -6,7 +6,7 @@ import pytest
 
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.endpoints import parse_endpoint
-from gazemimic.runtime.perception import listen_address
+from gazemimic.runtime.sources import listen_address
 
 
 @pytest.mark.parametrize(

@@ -139,7 +139,9 @@ def test_a_fit_that_raises_ends_its_runs_failed(repo, small_study, tiny_params, 
     def broken(*args, **kwargs):
         raise RuntimeError("out of memory (a stand-in for any error inside a fit)")
 
-    monkeypatch.setattr(train, "fit_one", broken)
+    from gazemimic.training import fit
+
+    monkeypatch.setattr(fit, "fit_one", broken)
     with pytest.raises(RuntimeError, match="out of memory"):
         train.run_train(
             repo / "data/scenarios/scenario2.yaml",

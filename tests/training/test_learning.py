@@ -12,8 +12,8 @@ from gazemimic.data.scene import feature_matrix, scene_state
 from gazemimic.evaluation.baselines import heuristic_yaw, majority_scores
 from gazemimic.evaluation.metrics import topk_accuracy
 from gazemimic.training.datamodule import FoldArrays
+from gazemimic.training.fit import fit_one
 from gazemimic.training.module import predict_proba
-from gazemimic.training.train import fit_one
 
 
 @pytest.fixture(scope="module")

@@ -119,7 +119,7 @@ def test_a_fit_prints_no_dependency_deprecation_warnings(params, recwarn):
     import warnings
 
     from gazemimic.training.datamodule import FoldArrays
-    from gazemimic.training.train import fit_one
+    from gazemimic.training.fit import fit_one
 
     quick = params.model_copy(
         update={

@@ -82,9 +82,9 @@ from typing import cast
 
 import numpy as np
 
+from gazemimic.data.portable import exp as _exp  # not np.exp: its last bit depends on the CPU (portable.py)
 from gazemimic.data.scenario import ACTION_CODES
-from gazemimic.data.scene import SceneState
-from gazemimic.data.simulate import _exp, onsets  # _exp, not np.exp: its last bit depends on the CPU (see simulate.py)
+from gazemimic.data.scene import SceneState, onsets
 
 REST = -1  # as in gazemimic.data.simulate
 TAU_S = 0.1  # accumulator time constant

@@ -24,6 +24,7 @@ from pydantic import (
 )
 
 from gazemimic.config import edges_problem, read_yaml, validation_message
+from gazemimic.data.timeline import event_warnings
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.scenario")
@@ -233,10 +234,7 @@ def _where(i: int, ev: Event) -> str:
 
 
 def warn_scenario(sc: Scenario, source: object) -> None:
-    """One WARNING per event that is valid but likely a slip (scene.event_warnings says which and why)."""
-    # scene_state is the one interpretation of events (scene imports this module, hence the late import)
-    from gazemimic.data.scene import event_warnings
-
+    """One WARNING per event that is valid but likely a slip (timeline.event_warnings says which and why)."""
     for i, why in event_warnings(sc):
         log.warning("%s: %s: %s", source, _where(i, sc.events[i]), why)
 

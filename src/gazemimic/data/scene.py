@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gazemimic.data.scenario import ACTION_CODES, MAX_ACTION_CODE, Entity, Event, Scenario, load_scenario
+from gazemimic.data.scenario import ACTION_CODES, MAX_ACTION_CODE, Event, Scenario, load_scenario
+from gazemimic.data.timeline import MOTION, presence, step_times, window_mask
 from gazemimic.errors import GazemimicError
 
 # When two actions overlap, the code shows the more conspicuous one (the runtime's rules use the same order,
@@ -27,7 +28,6 @@ _STIMULUS_ACTION = {
     "converse": "conversation",
     "arms_crossed": "arms_crossed",
 }
-_MOTION = ("enter", "walk", "exit")
 
 
 @dataclass(frozen=True)
@@ -63,15 +63,6 @@ class SceneState:
         return out
 
 
-def _times(sc: Scenario) -> np.ndarray:
-    return np.round(np.arange(sc.n_steps) * sc.step_s, 6)
-
-
-def _window(times: np.ndarray, start: float, end: float) -> np.ndarray:
-    # Half-open [start, end) on the step grid; the epsilon keeps 0.1-step float sums on the right side.
-    return (times >= start - 1e-9) & (times < end - 1e-9)
-
-
 def _motion_track(times: np.ndarray, initial: float, events: list[Event], value_of) -> tuple[np.ndarray, np.ndarray]:
     """Piecewise-linear position from motion events (sorted by onset); returns (track, moving)."""
     track = np.full(len(times), initial, dtype=np.float64)
@@ -85,7 +76,7 @@ def _motion_track(times: np.ndarray, initial: float, events: list[Event], value_
         frac = np.clip((times - ev.t) / ev.duration_s, 0.0, 1.0)
         track[after] = (src + (dst - src) * frac)[after]
         if dst != src:
-            moving |= _window(times, ev.t, ev.end)
+            moving |= window_mask(times, ev.t, ev.end)
     return track, moving
 
 
@@ -98,61 +89,8 @@ def _distances(ev: Event, current: float) -> tuple[float, float]:
     return current, ev.to_distance_m if ev.to_distance_m is not None else current
 
 
-def _presence(times: np.ndarray, ent: Entity, motion: list[Event]) -> np.ndarray:
-    """(n_steps,) bool for a person, from its initial `present` and its motion events (sorted by onset)."""
-    present = np.full(len(times), ent.present, dtype=bool)
-    for ev in motion:
-        if ev.stimulus == "enter":
-            present[times >= ev.t - 1e-9] = True
-        elif ev.stimulus == "exit":
-            present[times >= ev.end - 1e-9] = False
-    return present
-
-
-def _motion_events(sc: Scenario, entity_id: str) -> list[Event]:
-    return [ev for ev in sorted(sc.events, key=lambda e: e.t) if ev.entity == entity_id and ev.stimulus in _MOTION]
-
-
-def event_warnings(sc: Scenario) -> list[tuple[int, str]]:
-    """(index, reason) for each event that is valid but likely a slip, in onset order: one that covers no
-    step, one of a person while that person is absent (absent persons read zero), or an object showing
-    two of its stimuli at once (a door that opens and closes)."""
-    times = _times(sc)
-    present = {e.id: _presence(times, e, _motion_events(sc, e.id)) for e in sc.entities if e.kind == "person"}
-    objects = {e.id for e in sc.entities if e.kind == "object"}
-    on: dict[str, list[tuple[int, Event, np.ndarray]]] = {o: [] for o in objects}  # object events still on
-    out = []
-    for i, ev in sorted(enumerate(sc.events), key=lambda pair: pair[1].t):
-        win = _window(times, ev.t, ev.end)
-        if not win.any():
-            # a motion still moves the person (a jump); anything else is simply never on
-            if ev.stimulus not in _MOTION:
-                out.append((i, f"duration_s {ev.duration_s:g} covers no step of {sc.step_s:g} s: it is never on"))
-            continue
-        for who in (ev.entity, *ev.with_):
-            absent = int(np.count_nonzero(~present[who][win])) if who in present else 0
-            if absent:
-                out.append(
-                    (
-                        i,
-                        f"person '{who}' is absent for {absent} of its {int(win.sum())} steps "
-                        "(see its enter/exit events): not shown there",
-                    )
-                )
-        if ev.entity in objects:
-            still_on = [(j, other, w) for j, other, w in on[ev.entity] if other.end > ev.t + 1e-9]
-            for j, other, w in still_on:
-                if other.stimulus != ev.stimulus and (w & win).any():
-                    out.append(
-                        (i, f"object '{ev.entity}' shows '{ev.stimulus}' while events[{j}] shows '{other.stimulus}'")
-                    )
-                    break
-            on[ev.entity] = [*still_on, (i, ev, win)]
-    return out
-
-
 def scene_state(sc: Scenario) -> SceneState:
-    times = _times(sc)
+    times = step_times(sc)
     ids = [e.id for e in sc.entities]
     n_e, n_t = len(ids), len(times)
     by_entity: dict[str, list[Event]] = {i: [] for i in ids}
@@ -178,15 +116,15 @@ def scene_state(sc: Scenario) -> SceneState:
             for stim in ent.stimuli:
                 stimuli[(ent.id, stim)] = np.zeros(n_t, dtype=bool)
             for ev in events:
-                stimuli[(ent.id, ev.stimulus)] |= _window(times, ev.t, ev.end)
+                stimuli[(ent.id, ev.stimulus)] |= window_mask(times, ev.t, ev.end)
             continue
-        motion = [ev for ev in events if ev.stimulus in _MOTION]
+        motion = [ev for ev in events if ev.stimulus in MOTION]
         azimuth[i], moving[i] = _motion_track(times, ent.azimuth_deg, motion, _azimuths)
         distance[i], moving_d = _motion_track(times, ent.distance_m, motion, _distances)
         moving[i] |= moving_d
-        present[i] = _presence(times, ent, motion)
+        present[i] = presence(times, ent, motion)
         for ev in events:
-            win = _window(times, ev.t, ev.end)
+            win = window_mask(times, ev.t, ev.end)
             if ev.stimulus in _STIMULUS_ACTION:
                 masks[ent.id][_STIMULUS_ACTION[ev.stimulus]] |= win
             if ev.stimulus == "speak":
@@ -195,7 +133,7 @@ def scene_state(sc: Scenario) -> SceneState:
                 members = [ent.id, *ev.with_]
                 for other in ev.with_:
                     masks[other]["conversation"] |= win
-                # turn k is [t + k turn_s, t + (k+1) turn_s) with _window's epsilon; one pass, not one per
+                # turn k is [t + k turn_s, t + (k+1) turn_s) with window_mask's epsilon; one pass, not one per
                 # turn, so a long conversation of short turns stays linear in the steps
                 speaker = np.floor((times - ev.t + 1e-9) / ev.turn_s).astype(np.int64) % len(members)
                 for k, member in enumerate(members):
@@ -223,6 +161,23 @@ def scene_state(sc: Scenario) -> SceneState:
         moving,
         stimuli,
     )
+
+
+def _rising(mask: np.ndarray) -> np.ndarray:
+    prev = np.concatenate([np.zeros_like(mask[..., :1]), mask[..., :-1]], axis=-1)
+    return mask & ~prev
+
+
+def onsets(state: SceneState) -> np.ndarray:
+    """(E, T) bool: something about the entity started at this step (a person talks, is pointed at,
+    appears, starts an action or moving; an object stimulus comes on). Both accounts of attention
+    (the salience in simulate.py, the race in race.py) react to the same onsets."""
+    person = state.is_person[:, None]
+    starts = _rising(state.talking) | _rising(state.pointed_at) | _rising(state.present & person)
+    starts |= _rising(state.action != 0) | _rising(state.moving)
+    for (ent, _stim), mask in state.stimuli.items():
+        starts[state.index(ent)] |= _rising(mask)
+    return starts
 
 
 def feature_matrix(state: SceneState) -> np.ndarray:

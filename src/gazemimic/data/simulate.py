@@ -9,7 +9,7 @@ session. The recording then looks like a Unity logger on a Quest 2: 72/90/120 Hz
 frames, sensor noise, a heading offset, euler angles in [0, 360), and a few deterministically damaged
 files. Same seed, same bytes, on every CPU: numpy picks its sin/exp/power kernels by CPU (AVX-512,
 AVX2, baseline), and they may differ in the last bit, so the study computes its few transcendental
-values with `_sin` and `_exp` below, which use only the IEEE 754 operations that every CPU rounds alike.
+values with `sin` and `exp` of `data/portable.py`, which use only the IEEE 754 operations that every CPU rounds alike.
 
 That choice (`simulate.behaviour: salience`, the default) is one account of human attention: a
 softmax over salience re-drawn whenever something changes, with a drawn latency. `behaviour: race`
@@ -22,15 +22,16 @@ from __future__ import annotations
 
 import json
 import logging
-import math
 import zlib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 
+from gazemimic.data.portable import exp as _exp
+from gazemimic.data.portable import sin as _sin
 from gazemimic.data.scenario import ACTION_CODES, load_scenario
-from gazemimic.data.scene import SceneState, scene_state
+from gazemimic.data.scene import SceneState, onsets, scene_state
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.simulate")
@@ -63,38 +64,6 @@ class Traits:
     rest_deg: float  # idle resting direction
     heading_offset_deg: float  # headset not quite straight on the head / recentring
     boredom: float  # growth of off-target glances and latency over the session
-
-
-# --- CPU-independent maths -------------------------------------------------------------------------------
-# Only + - * and rint (each correctly rounded by IEEE 754, so the same bits on every CPU), never np.sin or
-# np.exp, whose SIMD kernels differ by an ulp between CPUs (issue #11: truth.parquet differed).
-
-_SIN_TAYLOR = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(11))  # 1, -1/3!, 1/5!, ..., 1/21!
-_EXP_TAYLOR = tuple(1.0 / math.factorial(k) for k in range(15))  # 1, 1, 1/2!, ..., 1/14!
-_LN2 = 0.6931471805599453  # the double nearest ln 2, written out rather than asked of a libm
-
-
-def _horner(coeffs: tuple[float, ...], x: np.ndarray) -> np.ndarray:
-    out = np.full_like(x, coeffs[-1])
-    for c in reversed(coeffs[:-1]):
-        out = out * x + c  # two ufunc calls, never fused into an FMA
-    return out
-
-
-def _sin(x) -> np.ndarray:
-    """sin(x) within 1e-13 for |x| < 300 (1e-12 for |x| < 1e4: the range reduction), bit-identical on every CPU."""
-    x = np.asarray(x, dtype=np.float64)
-    r = x - np.rint(x / (2 * math.pi)) * (2 * math.pi)  # [-pi, pi]
-    r = np.where(r > math.pi / 2, math.pi - r, np.where(r < -math.pi / 2, -math.pi - r, r))  # sin(pi - r) = sin r
-    return r * _horner(_SIN_TAYLOR, r * r)  # |r| <= pi/2: the x^23 term is < 1e-17
-
-
-def _exp(x) -> np.ndarray:
-    """exp(x) within 1e-13 (relative) for |x| <= 700, bit-identical on every CPU."""
-    x = np.clip(np.asarray(x, dtype=np.float64), -700.0, 700.0)
-    k = np.rint(x / _LN2)
-    r = x - k * _LN2  # |r| <= ln2 / 2: the r^15 term is < 1e-18
-    return np.ldexp(_horner(_EXP_TAYLOR, r), k.astype(np.int32))  # exact scaling by 2^k
 
 
 def _scenario_key(name: str) -> int:
@@ -131,23 +100,6 @@ class Salience:
     onset: np.ndarray  # a decaying boost after something about the entity starts
     is_onset: np.ndarray  # (E, T) bool: something started at this step
     is_person: np.ndarray  # (E,)
-
-
-def _rising(mask: np.ndarray) -> np.ndarray:
-    prev = np.concatenate([np.zeros_like(mask[..., :1]), mask[..., :-1]], axis=-1)
-    return mask & ~prev
-
-
-def onsets(state: SceneState) -> np.ndarray:
-    """(E, T) bool: something about the entity started at this step (a person talks, is pointed at,
-    appears, starts an action or moving; an object stimulus comes on). Both accounts of attention
-    (`salience` here, the race in race.py) react to the same onsets."""
-    person = state.is_person[:, None]
-    starts = _rising(state.talking) | _rising(state.pointed_at) | _rising(state.present & person)
-    starts |= _rising(state.action != 0) | _rising(state.moving)
-    for (ent, _stim), mask in state.stimuli.items():
-        starts[state.index(ent)] |= _rising(mask)
-    return starts
 
 
 def salience(state: SceneState, onset_tau_s: float = 0.7) -> Salience:

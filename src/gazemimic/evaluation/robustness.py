@@ -2,14 +2,16 @@
 
 Every score of the main pipeline comes from one simulator, whose participants choose an entity by a
 softmax over salience (`simulate.behaviour: salience`); the entity pointer is shaped like that choice.
-`run_robustness` (stage `robustness@<scenario>-<behaviour>`) simulates a study of the scenario under
-another account (`race`, `gazemimic.data.race`) with its own seed, then runs the main pipeline's own
-code on it in-process: ingest, frames (its `summary.json` carries the consensus ceiling), augment, and
-the cross-validation of each model of `robustness.models` under ``time_block`` only, with the folds,
-training seeds (`cv.seeds`) and fit settings of the main pipeline's `train` stage (no MLflow runs, no
-final fit: nothing is exported or registered from it). The fold predictions are scored by the
-`evaluate` stage's own `evaluate_model`, beside the stimulus heuristic and the consensus ceiling of the
-same folds, into `models/robustness/<scenario>-<behaviour>/scores.json`.
+A study of the scenario under another account (`race`, `gazemimic.data.race`), with its own seed, is
+made by the main pipeline's own stage commands, each a DVC stage of its own under
+data/robustness/<scenario>-<behaviour>/: `robustness-simulate` (`gazemimic simulate --study robustness`),
+`robustness-ingest`, `robustness-frames` (its `summary.json` carries the consensus ceiling) and
+`robustness-augment`. `run_robustness` (stage `robustness@<scenario>-<behaviour>`) then cross-validates
+each model of `robustness.models` on it under ``time_block`` only, with the folds, training seeds
+(`cv.seeds`) and fit settings of the main pipeline's `train` stage (no MLflow runs, no final fit:
+nothing is exported or registered from it). The fold predictions are scored by the `evaluate` stage's
+own `evaluate_model`, beside the stimulus heuristic and the consensus ceiling of the same folds, into
+`models/robustness/<scenario>-<behaviour>/scores.json`.
 
 `run_robustness_report` (stage `robustness-report@<behaviour>`) puts, per scenario, the salience scores
 of the main pipeline (`reports/scores/<scenario>-<model>.json`, the evaluate stages' handoffs) beside
@@ -132,17 +134,15 @@ def cross_validate(
 
 
 def run_robustness(scenario_path: Path, behaviour: str, data_dir: Path, out_dir: Path, params: Params) -> dict:
-    """simulate (`behaviour`, robustness.seed) -> ingest -> frames -> augment under data_dir, then every
-    model of robustness.models cross-validated under time_block and scored into out_dir/scores.json."""
+    """Every model of robustness.models cross-validated under time_block on the `behaviour` study under
+    data_dir (processed/frames.parquet and summary.json, augment/augmented.npz: the robustness-* stages'),
+    and scored into out_dir/scores.json."""
     import time
 
-    from gazemimic.data.frames import run_frames
-    from gazemimic.data.ingest import run_ingest
     from gazemimic.data.scenario import load_scenario
     from gazemimic.data.scene import scene_state
-    from gazemimic.data.simulate import check_behaviour, run_simulate
+    from gazemimic.data.simulate import check_behaviour
     from gazemimic.evaluation.evaluate import evaluate_model
-    from gazemimic.training.augment import run_augment
     from gazemimic.training.train import write_predictions
 
     check_behaviour(behaviour)
@@ -162,27 +162,13 @@ def run_robustness(scenario_path: Path, behaviour: str, data_dir: Path, out_dir:
     participants = rp.participants if rp.participants is not None else params.simulate.participants
     data_dir, out_dir = Path(data_dir), Path(out_dir)
     started = time.perf_counter()
-    raw, interim, processed, augment = (data_dir / n for n in ("raw", "interim", "processed", "augment"))
-    run_simulate(
-        scenario_path,
-        raw,
-        participants=participants,
-        seed=rp.seed,
-        damaged_files=params.simulate.damaged_files,
-        behaviour=behaviour,
+    processed, augment = data_dir / "processed", data_dir / "augment"
+    frames_summary = read_json(
+        processed / "summary.json",
+        what="frames summary",
+        missing="not found",
+        hint=f"run dvc repro robustness-frames@{sc.name}-{behaviour}",
     )
-    ing = params.ingest
-    run_ingest(
-        raw,
-        interim,
-        ing.profile(),
-        max_bad_fraction=ing.max_bad_fraction,
-        max_drop_fraction=ing.max_drop_fraction,
-        max_file_mb=ing.max_file_mb,
-    )
-    frames_summary = run_frames(scenario_path, interim / "samples.parquet", processed, params)
-    run_augment(scenario_path, processed / "frames.parquet", augment, params)
-    data_s = time.perf_counter() - started
 
     state = scene_state(sc)
     scoring = protocol_params(params)
@@ -197,7 +183,7 @@ def run_robustness(scenario_path: Path, behaviour: str, data_dir: Path, out_dir:
         "consensus_ceiling": frames_summary["consensus_ceiling"],
         "class_shares": [round(float(c), 4) for c in counts / counts.sum()],
         "models": {},
-        "seconds": {"data": round(data_s, 1)},
+        "seconds": {},
     }
     for model in rp.models:
         t0 = time.perf_counter()

@@ -52,7 +52,7 @@ from typing import TYPE_CHECKING
 from gazemimic import tracking
 from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
-from gazemimic.imports import closure
+from gazemimic.imports import image_sources
 from gazemimic.packaging.base_image import resolve_base_image
 from gazemimic.packaging.builders import (
     Builder,
@@ -74,15 +74,6 @@ log = logging.getLogger("gazemimic.package")
 
 CONTEXT_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "README.md", "constraints.txt")
 COPIED_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "constraints.txt")  # README.md is written
-# what the image runs: `gazemimic robot` (its ENTRYPOINT), the HEALTHCHECK and the Dockerfile's model check
-IMAGE_MODULES = (
-    "gazemimic.cli",
-    "gazemimic.stages.robot",
-    "gazemimic.runtime.health",
-    "gazemimic.runtime.app",
-    "gazemimic.runtime.card",
-)
-IMAGE_DATA = ("gazemimic/py.typed",)
 IMAGE_README = """# gazemimic runtime
 
 The robot side of gazemimic: `gazemimic robot` (perception -> ONNX gaze model -> head commands) and its
@@ -315,13 +306,6 @@ def source_root(explicit: Path | None = None) -> Path:
     raise GazemimicError(
         "no Dockerfile with src/gazemimic beside it here or in the source tree: run from the repository root"
     )
-
-
-def image_sources(src: Path) -> list[Path]:
-    """The files under `src` (the folder holding gazemimic/) that the image ships: the import closure
-    of `IMAGE_MODULES`, and the package data."""
-    files = set(closure(IMAGE_MODULES, src).values()) | {src / rel for rel in IMAGE_DATA}
-    return sorted(files)
 
 
 def stage_context(root: Path, model: Path, dest: Path) -> Path:

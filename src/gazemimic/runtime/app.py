@@ -21,8 +21,8 @@ from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import ModelCard, verified_card
 from gazemimic.runtime.endpoints import parse_endpoint
 from gazemimic.runtime.loop import Decider, LoopSummary, RobotLoop
-from gazemimic.runtime.perception import open_perception
 from gazemimic.runtime.robots import DEFAULT_NAO_PORT, NaoRobot, SimRobot
+from gazemimic.runtime.sources import open_perception
 
 log = logging.getLogger("gazemimic.robot")
 

@@ -8,6 +8,8 @@
 * `ros2:[KEY=VALUE,...]` (`gazemimic.runtime.ros2.source.Ros2Source`, the `ros2` extra): ROS4HRI
   bodies, TF and voices over DDS, turned into the same frames for the same rules (docs/ros2.md).
 
+`gazemimic.runtime.sources.open_perception` picks one by its `--perception` spec.
+
 The loop calls `poll(t)` once per step (t = loop time in seconds), then reads `features()` and
 `last_update` (the loop time of the last perception, for the silence timeout). A source never blocks.
 """
@@ -26,7 +28,6 @@ from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import Scenario, load_scenario
 from gazemimic.data.scene import feature_matrix, scene_state
 from gazemimic.errors import GazemimicError
-from gazemimic.runtime.endpoints import parse_endpoint
 from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import MAX_MESSAGE_BYTES, MessageError, parse_message
 from gazemimic.runtime.rules import RulesEngine
@@ -233,44 +234,3 @@ class UdpSource(RulesFedSource):
 
     def close(self) -> None:
         self.sock.close()
-
-
-def listen_address(spec: str, bind: str | None) -> tuple[str, int]:
-    """(address, port) the listener of `--perception udp://HOST:PORT` binds: loopback unless `bind`."""
-    host, port = parse_endpoint(
-        spec, "udp", option="--perception", example="udp://127.0.0.1:5005", default_host="127.0.0.1", any_port=True
-    )
-    if bind:
-        return bind, port
-    if host not in LOOPBACK:
-        raise GazemimicError(
-            f"--perception {spec}: the listener binds loopback only unless --bind names the "
-            f"address to listen on (e.g. --bind {host} or --bind 0.0.0.0)"
-        )
-    return host if host in ("::1",) else "127.0.0.1", port
-
-
-def open_perception(
-    spec: str, scenario: Scenario, feature_names: list[str], params: RuntimeParams, bind: str | None = None
-):
-    if spec in ("replay", "replay:"):
-        return ReplaySource(scenario, feature_names)
-    if spec.startswith("replay:"):
-        return ReplaySource(spec[len("replay:") :], feature_names)
-    if spec.startswith("udp://"):
-        host, port = listen_address(spec, bind)
-        return UdpSource(host, port, scenario, params)
-    if spec == "ros2" or spec.startswith("ros2:"):
-        from gazemimic.runtime.ros2.spec import parse_perception
-
-        options = parse_perception(spec)
-        try:  # the ros2 extra (cyclonedds): imported for a ros2: spec only
-            from gazemimic.runtime.ros2.source import Ros2Source
-        except ImportError as exc:
-            raise GazemimicError(
-                f"--perception ros2: needs Cyclone DDS ({exc}): pip install 'gazemimic[ros2]'"
-            ) from None
-        return Ros2Source(options, scenario, params)
-    raise GazemimicError(
-        f"--perception {spec}: expected replay:, replay:SCENARIO.yaml, udp://HOST:PORT or ros2:[KEY=VALUE,...]"
-    )

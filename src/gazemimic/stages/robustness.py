@@ -1,4 +1,5 @@
-"""`gazemimic robustness`: a study simulated under another account of attention, cross-validated again."""
+"""`gazemimic robustness`: the models cross-validated again on a study simulated under another account of
+attention (made by the robustness-simulate, -ingest, -frames and -augment stages)."""
 
 from __future__ import annotations
 
@@ -8,8 +9,8 @@ from pathlib import Path
 from gazemimic.stages.options import BEHAVIOUR_CHOICES, params, scenario_option
 
 HELP = (
-    "simulate a study under another account of attention and cross-validate "
-    "params robustness.models on it under time_block (no MLflow, no final fit)"
+    "cross-validate params robustness.models under time_block on a study simulated under another "
+    "account of attention (no MLflow, no final fit)"
 )
 
 
@@ -24,8 +25,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--data",
         required=True,
-        help="folder for the study's raw/, interim/, processed/ (summary.json with the "
-        "consensus ceiling) and augment/, e.g. data/robustness/scenario2-race",
+        help="the study's folder: its processed/ (frames.parquet, summary.json with the consensus ceiling) "
+        "and augment/ (augmented.npz), e.g. data/robustness/scenario2-race",
     )
     p.add_argument(
         "--out",

@@ -6,7 +6,7 @@ thread on the same fit buys little (measured: the LSTM gains nothing, the Transf
 quiet machine) and spins badly when anything else runs. Two fits on two cores, one thread each, use the
 whole machine.
 
-Nothing a fit computes depends on where it runs: it is seeded on its own (`fit_one`), its data are
+Nothing a fit computes depends on where it runs: it is seeded on its own (`fit.fit_one`), its data are
 its fold's, and every process runs the same torch thread count, so a fit in a worker gives the same
 bits as the same fit in the stage's process (tests/training/test_fits.py compares the two). The
 results are handed back in submission order, so train.json, predictions.parquet and the MLflow runs
@@ -45,7 +45,7 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class FitJob:
-    """One fit (`train.fit_one`'s arguments) and the raw windows to predict with its best weights."""
+    """One fit (`fit.fit_one`'s arguments) and the raw windows to predict with its best weights."""
 
     arrays: FoldArrays
     model_name: str
@@ -137,11 +137,11 @@ def _recorder():
 
 def run_fit(job: FitJob) -> FitResult:
     """One fit and its predictions, in whichever process calls it."""
-    from gazemimic.training import train
+    from gazemimic.training import fit
     from gazemimic.training.module import predict_proba
 
     recorder = _recorder()
-    module, scaler, info = train.fit_one(
+    module, scaler, info = fit.fit_one(
         job.arrays,
         job.model_name,
         job.n_classes,

@@ -27,8 +27,6 @@ import json
 import logging
 import os
 import sys
-import time
-import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -221,20 +219,6 @@ def leaky_part(data: TrainingData, fold, n_classes: int, params: Params, *, seed
     return FoldArrays(arrays.X_train, arrays.y_train, data.X[fold.test], data.label[fold.test]), n_aug
 
 
-def _quiet_lightning() -> None:
-    for name in ("lightning.pytorch.utilities.rank_zero", "lightning.pytorch.accelerators.cuda", "lightning.fabric"):
-        logging.getLogger(name).setLevel(logging.WARNING)
-
-
-@contextmanager
-def _dependency_warnings_quiet():
-    """Lightning's own use of a torch API torch deprecated (`isinstance(treespec, LeafSpec)`) warns in
-    every fit: nothing a user of this pipeline can act on. Filtered only where it comes from, only here."""
-    with warnings.catch_warnings():
-        warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*")
-        yield
-
-
 def world_rank(num_nodes: int = 1) -> int:
     """This process's global rank, before the first fit: Lightning's DDP launcher starts the other ranks
     as copies of this command with RANK, or NODE_RANK/LOCAL_RANK/WORLD_SIZE, in their environment."""
@@ -269,90 +253,6 @@ def mlflow_run(client, exp_id: str, name: str, tags: dict[str, str], params: dic
         client.set_terminated(run_id, "FAILED")
         raise
     client.set_terminated(run_id, "FINISHED")
-
-
-def fit_one(
-    arrays,
-    model_name: str,
-    n_classes: int,
-    params: Params,
-    *,
-    seed: int,
-    logger=None,
-    layout: dict | None = None,
-    scaler=None,
-):
-    """One Lightning fit; returns (module with the best validation weights, scaler, info). `scaler`:
-    a fitted one to use instead of fitting on the training part (the paper-leaky variant only)."""
-    import lightning as L
-    import torch
-    from lightning.pytorch.callbacks import EarlyStopping
-
-    from gazemimic.models import LAYOUT_MODELS
-    from gazemimic.training.datamodule import FoldDataModule
-    from gazemimic.training.module import GazeClassifier, RestoreBest
-
-    tp = params.train
-    _quiet_lightning()
-    if params.machine.threads:
-        torch.set_num_threads(params.machine.threads)
-    L.seed_everything(seed, workers=True, verbose=False)
-    pointer = model_name in LAYOUT_MODELS
-    # the pointer has its own fit settings; the paper's networks keep the shared ones
-    fit = tp.pointer if pointer else tp
-    module = GazeClassifier(
-        model_name,
-        n_classes,
-        lr=fit.lr,
-        window=arrays.X_train.shape[1],
-        n_features=arrays.X_train.shape[2],
-        layout=layout,
-        hidden=tp.pointer.hidden,
-    )
-    monitor = tp.pointer.monitor if pointer else "val_acc"
-    mode = "min" if monitor == "val_loss" else "max"
-    best = RestoreBest(monitor, mode=mode)
-    trainer = L.Trainer(
-        max_epochs=fit.max_epochs,
-        accelerator=tp.accelerator,
-        devices=tp.devices,
-        strategy=tp.strategy,
-        num_nodes=tp.num_nodes,
-        callbacks=[best, EarlyStopping(monitor=monitor, mode=mode, patience=fit.patience)],
-        logger=logger if logger is not None else False,
-        enable_checkpointing=False,
-        enable_model_summary=False,
-        enable_progress_bar=params.machine.progress_bar,
-        num_sanity_val_steps=0,
-        deterministic=True,
-        log_every_n_steps=1,
-    )
-    # batch_size is the global batch: each of the world's processes takes its share
-    dm = FoldDataModule(
-        arrays, batch_size=max(1, fit.batch_size // trainer.world_size), seed=seed, scale=not pointer, scaler=scaler
-    )
-    started = time.perf_counter()
-    with _dependency_warnings_quiet():
-        trainer.fit(module, datamodule=dm)
-    if pointer:  # after the best weights are back: the memory holds what these weights get wrong where seen
-        module.net.build_memory(  # type: ignore[operator]  # the pointer's method, not nn.Module's
-            torch.from_numpy(dm.scaler.transform(arrays.X_train)), torch.from_numpy(arrays.y_train)
-        )
-    seconds = time.perf_counter() - started
-    info = {
-        "epochs": int(trainer.current_epoch),
-        "best_epoch": best.best_epoch,
-        "monitor": monitor,
-        f"best_{monitor}": best.best_score,
-        "seconds": round(seconds, 2),
-        "train_windows": int(len(arrays.y_train)),
-        "val_windows": int(len(arrays.y_val)),
-        "samples_per_s": round(len(arrays.y_train) * max(trainer.current_epoch, 1) / seconds, 1),
-        "world_size": int(trainer.world_size),
-    }
-    if pointer:
-        info["memory_windows"] = int(module.net.memory_x.shape[0])  # type: ignore[index]  # the pointer's buffer
-    return module.cpu(), dm.scaler, info
 
 
 def training_seeds(cv, protocol: str, model_name: str) -> int:
