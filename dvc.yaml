@@ -10,6 +10,7 @@ stages:
       deps:
         - ${data.scenarios_dir}/${item}.yaml
         - src/gazemimic/__init__.py
+        - src/gazemimic/artifacts.py
         - src/gazemimic/cli.py
         - src/gazemimic/config.py
         - src/gazemimic/data/__init__.py
@@ -35,6 +36,7 @@ stages:
       deps:
         - ${data.raw_dir}/${item}
         - src/gazemimic/__init__.py
+        - src/gazemimic/artifacts.py
         - src/gazemimic/cli.py
         - src/gazemimic/config.py
         - src/gazemimic/data/__init__.py
@@ -59,6 +61,7 @@ stages:
         - ${data.scenarios_dir}/${item}.yaml
         - ${data.interim_dir}/${item}/samples.parquet
         - src/gazemimic/__init__.py
+        - src/gazemimic/artifacts.py
         - src/gazemimic/cli.py
         - src/gazemimic/config.py
         - src/gazemimic/data/__init__.py
@@ -93,6 +96,7 @@ stages:
         - ${data.scenarios_dir}/${item}.yaml
         - ${data.processed_dir}/${item}/frames.parquet
         - src/gazemimic/__init__.py
+        - src/gazemimic/artifacts.py
         - src/gazemimic/cli.py
         - src/gazemimic/config.py
         - src/gazemimic/data/__init__.py
@@ -132,6 +136,7 @@ stages:
       - ${data.processed_dir}/${item.scenario}/frames.parquet
       - ${data.processed_dir}/${item.scenario}/augment/augmented.npz
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -176,6 +181,7 @@ stages:
       - models/${item.scenario}/${item.model}/train.json
       - ${data.scenarios_dir}/${item.scenario}.yaml
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -190,10 +196,6 @@ stages:
       - src/gazemimic/evaluation/evaluate.py
       - src/gazemimic/evaluation/metrics.py
       - src/gazemimic/evaluation/report.py
-      - src/gazemimic/export/__init__.py
-      - src/gazemimic/export/registry.py
-      - src/gazemimic/runtime/__init__.py
-      - src/gazemimic/runtime/card.py
       - src/gazemimic/stages/__init__.py
       - src/gazemimic/stages/evaluate.py
       - src/gazemimic/stages/options.py
@@ -229,17 +231,9 @@ stages:
       - src/gazemimic/__init__.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
-      - src/gazemimic/data/__init__.py
-      - src/gazemimic/data/scenario.py
-      - src/gazemimic/data/scene.py
-      - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/evaluation/__init__.py
       - src/gazemimic/evaluation/report.py
-      - src/gazemimic/export/__init__.py
-      - src/gazemimic/export/registry.py
-      - src/gazemimic/runtime/__init__.py
-      - src/gazemimic/runtime/card.py
       - src/gazemimic/stages/__init__.py
       - src/gazemimic/stages/options.py
       - src/gazemimic/stages/report.py
@@ -275,6 +269,7 @@ stages:
       - ${data.processed_dir}/${item.scenario}/frames.parquet
       - ${data.scenarios_dir}/${item.scenario}.yaml
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -326,6 +321,7 @@ stages:
       - src/gazemimic/__init__.py
       - src/gazemimic/analysis/__init__.py
       - src/gazemimic/analysis/responses.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -378,6 +374,7 @@ stages:
         - src/gazemimic/analysis/__init__.py
         - src/gazemimic/analysis/replay_video.py
         - src/gazemimic/analysis/responses.py
+        - src/gazemimic/artifacts.py
         - src/gazemimic/cli.py
         - src/gazemimic/config.py
         - src/gazemimic/data/__init__.py
@@ -428,6 +425,7 @@ stages:
       - ${data.scenarios_dir}/${item.to}.yaml
       - ${data.processed_dir}/${item.to}/frames.parquet
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -469,6 +467,7 @@ stages:
       deps:
         - models/transfer
         - src/gazemimic/__init__.py
+        - src/gazemimic/artifacts.py
         - src/gazemimic/cli.py
         - src/gazemimic/config.py
         - src/gazemimic/data/__init__.py
@@ -517,6 +516,7 @@ stages:
     deps:
       - ${data.scenarios_dir}/${item.scenario}.yaml
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -548,6 +548,7 @@ stages:
     deps:
       - data/robustness/${item.scenario}-${item.behaviour}/raw
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -574,6 +575,7 @@ stages:
       - ${data.scenarios_dir}/${item.scenario}.yaml
       - data/robustness/${item.scenario}-${item.behaviour}/interim/samples.parquet
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -610,6 +612,7 @@ stages:
       - ${data.scenarios_dir}/${item.scenario}.yaml
       - data/robustness/${item.scenario}-${item.behaviour}/processed/frames.parquet
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -648,6 +651,7 @@ stages:
       - data/robustness/${item.scenario}-${item.behaviour}/processed/summary.json
       - data/robustness/${item.scenario}-${item.behaviour}/augment/augmented.npz
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -666,15 +670,11 @@ stages:
       - src/gazemimic/evaluation/metrics.py
       - src/gazemimic/evaluation/report.py
       - src/gazemimic/evaluation/robustness.py
-      - src/gazemimic/export/__init__.py
-      - src/gazemimic/export/registry.py
       - src/gazemimic/models/__init__.py
       - src/gazemimic/models/checkpoint.py
       - src/gazemimic/models/lstm.py
       - src/gazemimic/models/pointer.py
       - src/gazemimic/models/transformer.py
-      - src/gazemimic/runtime/__init__.py
-      - src/gazemimic/runtime/card.py
       - src/gazemimic/stages/__init__.py
       - src/gazemimic/stages/options.py
       - src/gazemimic/stages/robustness.py
@@ -705,6 +705,7 @@ stages:
         - models/robustness
         - reports/scores
         - src/gazemimic/__init__.py
+        - src/gazemimic/artifacts.py
         - src/gazemimic/cli.py
         - src/gazemimic/config.py
         - src/gazemimic/data/__init__.py
@@ -723,15 +724,11 @@ stages:
         - src/gazemimic/evaluation/metrics.py
         - src/gazemimic/evaluation/report.py
         - src/gazemimic/evaluation/robustness.py
-        - src/gazemimic/export/__init__.py
-        - src/gazemimic/export/registry.py
         - src/gazemimic/models/__init__.py
         - src/gazemimic/models/checkpoint.py
         - src/gazemimic/models/lstm.py
         - src/gazemimic/models/pointer.py
         - src/gazemimic/models/transformer.py
-        - src/gazemimic/runtime/__init__.py
-        - src/gazemimic/runtime/card.py
         - src/gazemimic/stages/__init__.py
         - src/gazemimic/stages/options.py
         - src/gazemimic/stages/robustness_report.py
@@ -758,6 +755,7 @@ stages:
     deps:
       - models/exports
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -766,6 +764,8 @@ stages:
       - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/promote.py
+      - src/gazemimic/export/register.py
       - src/gazemimic/export/registry.py
       - src/gazemimic/runtime/__init__.py
       - src/gazemimic/runtime/card.py
@@ -790,6 +790,7 @@ stages:
       - pyproject.toml
       - constraints.txt
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/data/__init__.py
@@ -798,6 +799,7 @@ stages:
       - src/gazemimic/data/timeline.py
       - src/gazemimic/errors.py
       - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/pull.py
       - src/gazemimic/export/registry.py
       - src/gazemimic/imports.py
       - src/gazemimic/packaging

@@ -24,7 +24,7 @@ import yaml
 
 from gazemimic.cli import build_parser
 from gazemimic.evaluation.report import scores_path
-from gazemimic.export.registry import manifest_path
+from gazemimic.export.register import manifest_path
 from tests.conftest import with_models
 
 REPO = Path(__file__).resolve().parents[1]

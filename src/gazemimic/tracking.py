@@ -18,8 +18,10 @@ import hashlib
 import os
 import re
 import subprocess
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlsplit, urlunsplit
 
 DEFAULT_TRACKING_URI = "sqlite:///mlflow.db"  # relative: resolved against project_root()
 LOCAL_ARTIFACTS = Path("mlartifacts")  # the sqlite store's artifacts, under project_root()
@@ -161,3 +163,63 @@ def log_metrics(mlflow_client, run_id: str, metrics: dict[str, float], step: int
     items = [Metric(k, float(v), now, step) for k, v in metrics.items() if v == v]  # NaN has no place in MLflow
     for start in range(0, len(items), 500):
         mlflow_client.log_batch(run_id, metrics=items[start : start + 500])
+
+
+# --- MLflow plumbing: the registry stages' (register, promote, pull) and the score logging's ---
+
+
+@contextmanager
+def no_progress_bars():
+    """MLflow draws a progress bar per artifact download (on stderr): not for one-line CLI output.
+    A user's own MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR wins."""
+    key = "MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR"
+    if key in os.environ:
+        yield
+        return
+    os.environ[key] = "false"
+    try:
+        yield
+    finally:
+        os.environ.pop(key, None)
+
+
+@contextmanager
+def using_uri(uri: str):
+    """Point MLflow's process-wide tracking and registry URIs (which `mlflow.onnx.log_model` reads) at
+    `uri`, and put back what was there before, so that a later MLFLOW_TRACKING_URI still counts."""
+    import mlflow
+    from mlflow.tracking._model_registry import utils as registry_utils
+    from mlflow.tracking._tracking_service import utils as tracking_utils
+
+    old_tracking = getattr(tracking_utils, "_tracking_uri", None)
+    old_registry = getattr(registry_utils, "_registry_uri", None)
+    # the setters also write (and unset) these environment variables
+    old_env = {k: os.environ.get(k) for k in ("MLFLOW_TRACKING_URI", "MLFLOW_REGISTRY_URI")}
+    mlflow.set_tracking_uri(uri)
+    mlflow.set_registry_uri(uri)
+    try:
+        yield
+    finally:
+        mlflow.set_tracking_uri(old_tracking)  # type: ignore[arg-type]  # None (none was set) unsets it
+        registry_utils._registry_uri = old_registry
+        for key, value in old_env.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+def registry_client(uri: str):
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(tracking_uri=uri, registry_uri=uri)  # the registry lives in the tracking store
+
+
+def safe_uri(uri: str) -> str:
+    """The tracking URI without credentials (user:password@host), for logs and registry.json."""
+    parts = urlsplit(uri)
+    if parts.username or parts.password:
+        host = parts.hostname or ""
+        netloc = f"{host}:{parts.port}" if parts.port else host
+        return urlunsplit(parts._replace(netloc=netloc))
+    return uri

@@ -81,7 +81,8 @@ def test_an_experiment_takes_challenger_at_most_and_promote_moves_the_champion(
 ):
     from mlflow.tracking import MlflowClient
 
-    from gazemimic.export.registry import promote, run_register
+    from gazemimic.export.promote import promote
+    from gazemimic.export.register import run_register
 
     monkeypatch.chdir(tmp_path)
     for key in ("DVC_ROOT", *tracking.EXPERIMENT_ENV):

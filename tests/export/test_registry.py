@@ -120,7 +120,7 @@ def sha(variants, key) -> str:
 def promotion_rounds(tmp_path: Path, variants, reg_params: Params, capsys, repo: Path, *, again: bool = True) -> None:
     from mlflow.tracking import MlflowClient
 
-    from gazemimic.export.registry import run_register
+    from gazemimic.export.register import run_register
     from gazemimic.tracking import tracking_uri
 
     client = MlflowClient(tracking_uri=tracking_uri(), registry_uri=tracking_uri())
@@ -178,7 +178,7 @@ def promotion_rounds(tmp_path: Path, variants, reg_params: Params, capsys, repo:
 
 
 def test_promotion_and_pull_with_sqlite(tmp_path, monkeypatch, variants, reg_params, capsys, repo):
-    from gazemimic.export.registry import pull_model
+    from gazemimic.export.pull import pull_model
 
     monkeypatch.chdir(tmp_path)  # the sqlite store's artifacts go to ./mlartifacts
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
@@ -262,7 +262,7 @@ def write_manifest(manifests: Path, scenario: str, model: str, model_dir: Path, 
 
 
 def test_manifest_check_refuses_stale_missing_and_foreign_exports(tmp_path, variants, monkeypatch):
-    from gazemimic.export.registry import checked_export
+    from gazemimic.export.register import checked_export
 
     models = build_round(tmp_path / "models", {"lstm": ("lstm0", 0.5), "transformer": ("tr1", 0.4)}, variants)
     manifests = tmp_path / "models" / "exports"
@@ -320,7 +320,7 @@ def test_manifest_check_refuses_stale_missing_and_foreign_exports(tmp_path, vari
 def test_the_export_stage_manifest_passes_the_check(tmp_path, variants):
     """The manifest `gazemimic export --manifest` writes is what register reads."""
     from gazemimic.export import stage
-    from gazemimic.export.registry import checked_export
+    from gazemimic.export.register import checked_export
 
     if not hasattr(stage, "write_manifest"):
         pytest.skip("gazemimic export has no --manifest yet")
@@ -339,7 +339,7 @@ def test_register_with_manifests_takes_params_models_and_refuses_a_stale_one_fir
 ):
     from mlflow.tracking import MlflowClient
 
-    from gazemimic.export.registry import run_register
+    from gazemimic.export.register import run_register
 
     monkeypatch.chdir(tmp_path)
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
@@ -397,7 +397,7 @@ def test_register_with_manifests_takes_params_models_and_refuses_a_stale_one_fir
 
 
 def test_register_without_manifests_takes_the_exported_models_of_params(tmp_path, monkeypatch, variants, reg_params):
-    from gazemimic.export.registry import run_register
+    from gazemimic.export.register import run_register
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")

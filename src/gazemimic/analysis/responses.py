@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from gazemimic.artifacts import write_json
 from gazemimic.config import RuntimeParams
 from gazemimic.data.frames import participant_yaw
 from gazemimic.data.scenario import load_scenario
@@ -253,8 +254,8 @@ def run_responses(
     }
     if out is not None:  # figures only (a DVC metrics file); every event with its delay beside it
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(result, indent=1) + "\n", encoding="utf-8")
-        events_path(out).write_text(json.dumps(events, indent=1) + "\n", encoding="utf-8")
+        write_json(out, result, indent=1)
+        write_json(events_path(out), events, indent=1)
     return result
 
 

@@ -7,13 +7,13 @@ window that touches a missing step is never used for training.
 
 from __future__ import annotations
 
-import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from gazemimic.artifacts import write_json
 from gazemimic.config import LabelSpec, Params
 from gazemimic.data.angles import wrap180
 from gazemimic.data.scenario import Scenario, load_scenario
@@ -311,7 +311,7 @@ def run_frames(scenario_path: Path, samples_path: Path, output: Path, params: Pa
         "windows": n_windows,
         "consensus_ceiling": round(ceiling, 4),
     }
-    (output / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(output / "summary.json", summary)
     _plot_mean_sd(output / "yaw_mean_sd.png", state, yaw, f"{sc.name}: head yaw of {len(kept)} participants")
     _plot_classes(output / "class_distribution.png", counts, spec, f"{sc.name}: class distribution before augmentation")
     log.info(

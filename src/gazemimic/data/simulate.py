@@ -20,7 +20,6 @@ stages (`reports/robustness.md`) train and score the models on both.
 
 from __future__ import annotations
 
-import json
 import logging
 import zlib
 from dataclasses import asdict, dataclass
@@ -28,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gazemimic.artifacts import write_json
 from gazemimic.data.portable import exp as _exp
 from gazemimic.data.portable import sin as _sin
 from gazemimic.data.scenario import ACTION_CODES, load_scenario
@@ -436,7 +436,7 @@ def run_simulate(
             "refresh_rate_hz": tr.refresh_rate_hz,
             "scenario": sc.name,
         }
-        (out / f"{tr.participant}.json").write_text(json.dumps(meta, indent=2) + "\n")
+        write_json(out / f"{tr.participant}.json", meta)
         truth_cols["participant"] += [tr.participant] * state.n_steps
         truth_cols["step"].append(np.arange(state.n_steps, dtype=np.int32))
         truth_cols["time_s"].append(state.time_s)
@@ -462,7 +462,7 @@ def run_simulate(
     }
     if behaviour != "salience":  # no key = salience: a default study's study.json stays as it always was
         study["behaviour"] = behaviour
-    (out / "study.json").write_text(json.dumps(study, indent=2) + "\n")
+    write_json(out / "study.json", study)
     log.info(
         "wrote %d logs to %s (damaged: %s)",
         participants,

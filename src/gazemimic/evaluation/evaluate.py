@@ -20,9 +20,17 @@ from typing import Any
 
 import numpy as np
 
+from gazemimic.artifacts import METRICS, TRAIN_SUMMARY, write_json
 from gazemimic.config import PAPER_LEAKY_KEY, PAPER_LEAKY_PROTOCOL, Params
 from gazemimic.errors import GazemimicError
-from gazemimic.evaluation.report import PROTOCOL_TITLES, _fmt, results_markdown, run_report, runs_reachable, scores_path
+from gazemimic.evaluation.report import (
+    PROTOCOL_TITLES,
+    fmt,
+    results_markdown,
+    run_report,
+    runs_reachable,
+    scores_path,
+)
 
 log = logging.getLogger("gazemimic.evaluate")
 
@@ -187,9 +195,9 @@ def _log_to_mlflow(model_dir: Path, result: dict, fold_pngs: dict[str, Path]) ->
     """Fold metrics into the fold runs, summaries and confusion plots into the parent runs of the model's
     training; returns the handoff's `mlflow` entry (where results.md goes later: `report.run_report`)."""
     from gazemimic import tracking
-    from gazemimic.export.registry import safe_uri
+    from gazemimic.tracking import safe_uri
 
-    train_path = model_dir / "train.json"
+    train_path = model_dir / TRAIN_SUMMARY
     try:
         train = json.loads(train_path.read_text())
         uri, train_runs = train["tracking_uri"], train["runs"]
@@ -247,7 +255,7 @@ def evaluate_one(
         state = state if state is not None else scene_state(sc)
     model_dir = Path(models_dir) / scenario / model
     result, fold_rows, confusions = evaluate_model(model_dir, state, spec, params, model)
-    if not (model_dir / "train.json").exists():
+    if not (model_dir / TRAIN_SUMMARY).exists():
         raise GazemimicError(f"{model_dir / 'train.json'}: not found (run the train stage first)")
     default = result["protocols"][params.cv.default]
     summaries = {p: {k: v for k, v in r.items() if k != "per_run"} for p, r in result["protocols"].items()}
@@ -267,7 +275,7 @@ def evaluate_one(
         "protocols": summaries,
         **extra,
     }
-    (model_dir / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    write_json(model_dir / METRICS, metrics)
     pd.DataFrame(fold_rows).to_csv(model_dir / "folds.csv", index=False)
     preds = pd.read_parquet(
         model_dir / "predictions.parquet",
@@ -286,8 +294,8 @@ def evaluate_one(
         scenario,
         model,
         params.cv.default,
-        _fmt(default["test_top1"]),
-        _fmt(default["ceiling_top1"]),
+        fmt(default["test_top1"]),
+        fmt(default["ceiling_top1"]),
     )
     mlflow_info = _log_to_mlflow(model_dir, result, pngs)
     handoff = scores_path(reports_dir, scenario, model)

@@ -35,7 +35,8 @@ def display_name(model: str) -> str:
     return DISPLAY_NAMES.get(model, model)
 
 
-def _fmt(entry: dict | None, pct: bool = True) -> str:
+def fmt(entry: dict | None, pct: bool = True) -> str:
+    """A {mean, sd} score as the tables print it: "67.7 ± 4.6" (percent) or "0.85 ± 0.03"."""
     if not entry or entry.get("mean") is None:
         return "n/a"
     m, s = entry["mean"], entry["sd"]
@@ -96,15 +97,15 @@ def results_markdown(all_results: dict, params: Params) -> str:
             for protocol in params.cv.protocols:
                 r = res["protocols"][protocol]
                 lines.append(
-                    f"| {display_name(model)} | {protocol} | Train | {_fmt(r['train_top1'])} | | "
-                    f"{_fmt(r['train_top2'])} | "
-                    f"{_fmt(r['train_top3'])} | | | | | | |"
+                    f"| {display_name(model)} | {protocol} | Train | {fmt(r['train_top1'])} | | "
+                    f"{fmt(r['train_top2'])} | "
+                    f"{fmt(r['train_top3'])} | | | | | | |"
                 )
                 lines.append(
-                    f"| | | Test | {_fmt(r['test_top1'])} | {_seed_sd(r)} | {_fmt(r['test_top2'])} | "
-                    f"{_fmt(r['test_top3'])} | "
-                    f"{_fmt(r['majority_top1'])} | {_fmt(r['lookup_top1'])} | {_fmt(r['heuristic_top1'])} | "
-                    f"{_fmt(r['ceiling_top1'])} | {_fmt(r['ceiling_top3'])} | {_fmt(r['top1_of_ceiling'], pct=False)} |"
+                    f"| | | Test | {fmt(r['test_top1'])} | {_seed_sd(r)} | {fmt(r['test_top2'])} | "
+                    f"{fmt(r['test_top3'])} | "
+                    f"{fmt(r['majority_top1'])} | {fmt(r['lookup_top1'])} | {fmt(r['heuristic_top1'])} | "
+                    f"{fmt(r['ceiling_top1'])} | {fmt(r['ceiling_top3'])} | {fmt(r['top1_of_ceiling'], pct=False)} |"
                 )
     lines += _leaky_lines(all_results)
     lines += [
@@ -148,10 +149,10 @@ def _leaky_lines(all_results: dict) -> list[str]:
     for (scenario, model), res in leaky.items():
         r, honest = res[PAPER_LEAKY_KEY], res["protocols"]["time_block"]
         lines.append(
-            f"| {scenario} | {display_name(model)} | time_block (paper-leaky) | {_fmt(r['test_top1'])} | "
+            f"| {scenario} | {display_name(model)} | time_block (paper-leaky) | {fmt(r['test_top1'])} | "
             f"{_seed_sd(r)} | "
-            f"{_fmt(r['test_top2'])} | {_fmt(r['test_top3'])} | {_fmt(r['heuristic_top1'])} | "
-            f"{_fmt(r['ceiling_top1'])} | {_fmt(r['top1_of_ceiling'], pct=False)} |"
+            f"{fmt(r['test_top2'])} | {fmt(r['test_top3'])} | {fmt(r['heuristic_top1'])} | "
+            f"{fmt(r['ceiling_top1'])} | {fmt(r['top1_of_ceiling'], pct=False)} |"
         )
         gain = _points(r["test_top1"]) - _points(honest["test_top1"])
         gains.append(
@@ -220,7 +221,7 @@ def _with_credentials(stored: str) -> str:
     """The handoff's tracking URI (written without credentials), or this process's own
     MLFLOW_TRACKING_URI when that is the same store (it may carry user:password@)."""
     from gazemimic import tracking
-    from gazemimic.export.registry import safe_uri
+    from gazemimic.tracking import safe_uri
 
     current = tracking.tracking_uri()
     return current if safe_uri(current) == stored else stored

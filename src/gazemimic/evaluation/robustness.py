@@ -23,13 +23,13 @@ each other model, and which of those comparisons keep their sign under both acco
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
+from gazemimic.artifacts import write_json
 from gazemimic.config import Params, read_json
 from gazemimic.errors import GazemimicError
 
@@ -80,10 +80,10 @@ def cross_validate(
     from gazemimic.models import LAYOUT_MODELS, PointerLayout
     from gazemimic.training.fits import FitJob, FitPool, processes_for, take
     from gazemimic.training.train import (
-        _prediction_rows,
         data_folds,
         fit_seed,
         load_training_data,
+        prediction_rows,
         training_part,
         training_seeds,
     )
@@ -117,7 +117,7 @@ def cross_validate(
         ):
             result = take(next(handles))
             for split, idx, proba in (("test", fold.test, result.proba[0]), ("train", fold.train, result.proba[1])):
-                rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
+                rows.append(prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
             acc = float(np.mean(result.proba[0].argmax(axis=1) == data.label[fold.test]))
             log.info(
                 "robustness %s/%s %s fold %d seed %d: test top-1 %.3f (%d epochs, %.0f s)",
@@ -209,7 +209,7 @@ def run_robustness(scenario_path: Path, behaviour: str, data_dir: Path, out_dir:
         )
     result["seconds"]["total"] = round(time.perf_counter() - started, 1)
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / SCORES).write_text(json.dumps(result, indent=2) + "\n")
+    write_json(out_dir / SCORES, result)
     return result
 
 
@@ -490,6 +490,6 @@ def run_robustness_report(robust_dir: Path, scores_dir: Path, report: Path, metr
         md = robustness_markdown(table, params)
         out = robustness_metrics(table)
     report.write_text(md)
-    metrics.write_text(json.dumps(out, indent=2) + "\n")
+    write_json(metrics, out)
     print(md)
     return out

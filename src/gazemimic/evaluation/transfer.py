@@ -11,13 +11,13 @@ model; the report labels it so. `run_transfer_report` gathers the directions int
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from gazemimic.artifacts import write_json
 from gazemimic.config import Params, read_json
 from gazemimic.errors import GazemimicError
 
@@ -77,7 +77,7 @@ def run_transfer(checkpoint: Path, scenario_path: Path, frames_path: Path, out_d
         "parity_max_abs_diff": result["max_abs_diff"],
         **scores,
     }
-    (Path(out_dir) / "transfer.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(Path(out_dir) / "transfer.json", summary)
     log.info(
         "pointer of %s on %s: top-1 %.3f (heuristic %.3f, ceiling %.3f) over %d windows",
         summary["trained_on"],
@@ -154,6 +154,6 @@ def run_transfer_report(transfer_dir: Path, report: Path, metrics: Path, params:
     md = transfer_markdown(rows)
     report.write_text(md)
     metrics.parent.mkdir(parents=True, exist_ok=True)
-    metrics.write_text(json.dumps(out, indent=2) + "\n")
+    write_json(metrics, out)
     print(md)
     return out

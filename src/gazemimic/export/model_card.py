@@ -17,6 +17,7 @@ import json
 from pathlib import Path
 
 from gazemimic import tracking  # stdlib only: file_md5, the md5 dvc.lock records
+from gazemimic.artifacts import PARITY, REGISTRY
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import METADATA_KEY, ModelCard, card_path_for, sha256_file, verified_card
 from gazemimic.runtime.onnx_session import open_session
@@ -89,7 +90,7 @@ def registration(onnx_path: Path, onnx_sha256: str) -> dict:
     except (OSError, ValueError, AttributeError):
         pass
     try:
-        registry = json.loads((onnx_path.parent.parent.parent / "registry.json").read_text())
+        registry = json.loads((onnx_path.parent.parent.parent / REGISTRY).read_text())
         for sc in (registry.get("scenarios") or {}).values():
             for v in sc.get("versions") or []:
                 if v.get("onnx_sha256") == onnx_sha256 and v.get("version"):
@@ -238,7 +239,7 @@ def render(onnx_path: Path) -> str:
     onnx_path = Path(onnx_path)
     card, source = load_card(onnx_path)
     parity = None
-    parity_path = onnx_path.with_name("parity.json")
+    parity_path = onnx_path.with_name(PARITY)
     if parity_path.exists():
         try:
             parity = json.loads(parity_path.read_text())

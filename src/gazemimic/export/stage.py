@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from gazemimic import tracking
+from gazemimic.artifacts import CARD, METRICS, ONNX, PARITY, write_json
 from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
 
@@ -82,7 +83,7 @@ def held_out_windows(ckpt: Checkpoint, sc, frames_path: Path) -> tuple[np.ndarra
 
 
 def _cv_results(model_dir: Path) -> dict:
-    path = model_dir / "metrics.json"
+    path = model_dir / METRICS
     if not path.exists():
         return {}
     try:
@@ -217,7 +218,7 @@ def export_network(
         }, f"gazemimic {card.scenario} {card.model}: raw scene windows -> class probabilities"
 
     out_dir.mkdir(parents=True, exist_ok=True)
-    onnx_path, card_path, parity_path = out_dir / "model.onnx", out_dir / "model.json", out_dir / "parity.json"
+    onnx_path, card_path, parity_path = out_dir / ONNX, out_dir / CARD, out_dir / PARITY
     for stale in (onnx_path, card_path):
         stale.unlink(missing_ok=True)  # a failed export must not leave the previous model beside its new parity.json
     used, result, attempts = onnx_model.export_with_parity(
@@ -244,7 +245,7 @@ def export_network(
         proba = onnx_model.onnx_proba(open_session(onnx_path, batch=True), sets["held_out"], onnx_model.BATCH)
         report["held_out"]["onnx_top1_accuracy"] = round(float(np.mean(proba.argmax(axis=1) == labels)), 4)
     if not used:
-        parity_path.write_text(json.dumps(report, indent=2) + "\n")
+        write_json(parity_path, report)
         why = "; ".join(
             a.get("error")
             or f"{a['exporter']}: max |delta proba| {a['max_abs_diff']:.2e} (limit {onnx_model.PARITY_ATOL:g}), "
@@ -260,7 +261,7 @@ def export_network(
     card = replace(card, onnx_sha256=sha)
     card_path.write_text(card.to_json())
     report["onnx_sha256"] = sha
-    parity_path.write_text(json.dumps(report, indent=2) + "\n")
+    write_json(parity_path, report)
     if manifest is not None:
         write_manifest(Path(manifest), card, onnx_path, card_path, onnx_sha256=sha)
     log.info(

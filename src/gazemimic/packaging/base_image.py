@@ -17,7 +17,6 @@ debootstrap needs root.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import re
@@ -29,6 +28,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+from gazemimic.artifacts import write_json
 from gazemimic.errors import GazemimicError
 from gazemimic.packaging.builders import Builder, Runner, check, image_exists, last_line, run, stream
 
@@ -222,7 +222,7 @@ def make_base_image(
         "tarball_bytes": tar_path.stat().st_size,
         "seconds": round(time.monotonic() - t0, 1),
     }
-    info_path.write_text(json.dumps(info, indent=2) + "\n")
+    write_json(info_path, info)
     echo(
         f"base image: {ref} imported into {builder.name}'s store ({info['tarball_bytes'] / 1e6:.0f} MB, "
         f"{info['seconds']:.0f} s)"

@@ -50,6 +50,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from gazemimic import tracking
+from gazemimic.artifacts import CARD, ONNX, REGISTRY, write_json
 from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
 from gazemimic.imports import image_sources
@@ -126,7 +127,7 @@ def _verified(
 def _registered_as(models_dir: Path, scenario: str, onnx_sha256: str) -> dict:
     """The registry.json entry of the version with this sha256 ({registered_model, version, run_id}), or {}."""
     try:
-        sc = json.loads((Path(models_dir) / "registry.json").read_text(encoding="utf-8"))["scenarios"][scenario]
+        sc = json.loads((Path(models_dir) / REGISTRY).read_text(encoding="utf-8"))["scenarios"][scenario]
         for entry in sc.get("versions") or []:
             if entry.get("onnx_sha256") == onnx_sha256 and entry.get("version"):
                 return {**entry, "registered_model": sc.get("registered_model", "")}
@@ -177,7 +178,7 @@ def select_model(
     """The model to package; its card's sha256 is checked (GazemimicError, one line, otherwise)."""
     models_dir = Path(models_dir)
     if model != "champion":
-        onnx = models_dir / scenario / model / "model.onnx"
+        onnx = models_dir / scenario / model / ONNX
         if not onnx.exists():
             raise GazemimicError(f"{onnx}: not found (run gazemimic export for {scenario}/{model})")
         from gazemimic.runtime.card import sha256_file
@@ -186,10 +187,10 @@ def select_model(
             onnx, scenario, str(onnx.parent), registry=_registered_as(models_dir, scenario, sha256_file(onnx))
         )
     if pull is None:
-        from gazemimic.export.registry import pull_model  # imports MLflow only when it is called
+        from gazemimic.export.pull import pull_model  # imports MLflow only when it is called
 
         pull = pull_model
-    reg_path = models_dir / "registry.json"
+    reg_path = models_dir / REGISTRY
     if not reg_path.exists() and os.environ.get("MLFLOW_TRACKING_URI"):  # e.g. CI: the registry itself
         onnx = pull(scenario, "champion", Path(work_dir) / "champion")
         pulled = _pulled(onnx)
@@ -324,8 +325,8 @@ def stage_context(root: Path, model: Path, dest: Path) -> Path:
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(path, target)
     (dest / "model").mkdir()
-    shutil.copy2(model, dest / "model" / "model.onnx")
-    shutil.copy2(model.with_name("model.json"), dest / "model" / "model.json")
+    shutil.copy2(model, dest / "model" / ONNX)
+    shutil.copy2(model.with_name(CARD), dest / "model" / CARD)
     return dest
 
 
@@ -528,7 +529,7 @@ def run_package(
         "build_seconds": round(build_s, 1),
         "total_seconds": round(time.monotonic() - t0, 1),
     }
-    (out_dir / "image.json").write_text(json.dumps(info, indent=2) + "\n")
+    write_json(out_dir / "image.json", info)
     echo(
         f"package: {tag} {info['size_mb']} MB ({builder.name}), digest {info['digest'][:19]}…, archive {archive} "
         f"({info['archive_bytes'] / 1e6:.0f} MB) in {info['total_seconds']:.0f} s"

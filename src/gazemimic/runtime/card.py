@@ -14,6 +14,7 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from gazemimic.artifacts import CARD, ONNX
 from gazemimic.errors import GazemimicError
 
 CARD_FORMAT = "gazemimic-model-card/1"
@@ -164,11 +165,7 @@ def sha256_file(path: Path) -> str:
 
 
 def card_path_for(onnx_path: Path) -> Path:
-    return (
-        Path(onnx_path).with_name("model.json")
-        if Path(onnx_path).name == "model.onnx"
-        else Path(onnx_path).with_suffix(".json")
-    )
+    return Path(onnx_path).with_name(CARD) if Path(onnx_path).name == ONNX else Path(onnx_path).with_suffix(".json")
 
 
 def verified_card(onnx_path: Path, card_path: Path | None = None) -> ModelCard:

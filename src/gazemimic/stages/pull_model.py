@@ -23,9 +23,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    from gazemimic.export.registry import pull_model
+    from gazemimic.artifacts import CARD
+    from gazemimic.export.pull import pull_model
     from gazemimic.runtime.card import ModelCard
 
     path = pull_model(args.scenario, args.alias, Path(args.out), timeout=args.timeout)
-    card = ModelCard.load(path.with_name("model.json"))
+    card = ModelCard.load(path.with_name(CARD))
     print(f"{path}: {card.scenario}/{card.model}, sha256 {card.onnx_sha256[:12]} verified")

@@ -40,7 +40,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
-    from gazemimic.export.registry import promote, run_register
+    from gazemimic.export.promote import promote
+    from gazemimic.export.register import run_register
 
     if args.promote:
         if args.manifests or args.skip_unchanged:

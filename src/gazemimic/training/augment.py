@@ -7,13 +7,13 @@ fold's training part, so an augmented window never crosses into validation or te
 
 from __future__ import annotations
 
-import json
 import logging
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from gazemimic.artifacts import write_json
 from gazemimic.data.frames import WindowIndex, window_features
 
 log = logging.getLogger("gazemimic.augment")
@@ -170,7 +170,7 @@ def run_augment(scenario_path: Path, frames_path: Path, output: Path, params) ->
         "tolerance": aug.tolerance,
         "absent_classes": [int(c) for c in np.flatnonzero(before == 0)],
     }
-    (output / "augment_counts.json").write_text(json.dumps(counts, indent=2) + "\n")
+    write_json(output / "augment_counts.json", counts)
     _plot_counts(
         output / "augment_classes.png", before, after, f"{sc.name}: class counts before and after augmentation"
     )

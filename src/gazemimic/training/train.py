@@ -23,7 +23,6 @@ runs and writes files. `train.batch_size` is the global batch, split across the 
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import sys
@@ -36,6 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gazemimic.artifacts import CHECKPOINT, TRAIN_SUMMARY, write_json
 from gazemimic.config import PAPER_LEAKY_PROTOCOL, Params
 from gazemimic.errors import GazemimicError
 from gazemimic.training.fits import FitJob, FitPool, processes_for, replay, take
@@ -266,7 +266,9 @@ def fit_seed(params: Params, fold_index: int, seed_index: int) -> int:
     return params.train.seed + fold_index + 1000 * seed_index
 
 
-def _prediction_rows(protocol, fold_index, split, idx, data: TrainingData, proba, seed: int = 0) -> dict:
+def prediction_rows(protocol, fold_index, split, idx, data: TrainingData, proba, seed: int = 0) -> dict:
+    """The predictions.parquet columns of one fold's split (`write_predictions`): the train stage's and
+    the robustness stage's folds write the same rows."""
     return {
         "protocol": np.full(len(idx), protocol, dtype=object),
         "seed": np.full(len(idx), seed, dtype=np.int16),
@@ -360,7 +362,7 @@ def cross_validate(
                 replay(run.client, child, result)
             info = result.info
             for split, idx, proba in (("test", fold.test, result.proba[0]), ("train", fold.train, result.proba[1])):
-                rows.append(_prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
+                rows.append(prediction_rows(protocol, fold.index, split, idx, data, proba, seed=s))
             test_acc = float(np.mean(result.proba[0].argmax(axis=1) == data.label[fold.test]))
             info.update(
                 fold=fold.index,
@@ -506,10 +508,10 @@ def run_train(
     )
     out_dir.mkdir(parents=True, exist_ok=True)
     final_checkpoint(module, scaler, sc, spec, params, model_name, info, provenance, layout=layout).save(
-        out_dir / "model.ckpt"
+        out_dir / CHECKPOINT
     )
     write_predictions(out_dir / "predictions.parquet", rows, spec.n_classes)
-    (out_dir / "train.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_json(out_dir / TRAIN_SUMMARY, summary)
     return summary
 
 

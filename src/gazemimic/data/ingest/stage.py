@@ -3,7 +3,6 @@ into samples.parquet, ingest_report.json and quarantine/ (`run_ingest`)."""
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import shutil
@@ -17,6 +16,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from gazemimic.artifacts import write_json
 from gazemimic.config import FormatProfile
 from gazemimic.data.ingest.convert import SAMPLES_TABLE_SCHEMA
 from gazemimic.data.ingest.files import InputEntry, list_inputs, participant_id, read_source
@@ -212,7 +212,7 @@ def run_ingest(
         reports = [by_entry[e] for e in entries]
         quarantine_copies(entries, reports, output_dir / QUARANTINE_DIR)
         report_path = output_dir / REPORT_FILE
-        report_path.write_text(json.dumps(build_report(input_dir, profile, reports), indent=2) + "\n", encoding="utf-8")
+        write_json(report_path, build_report(input_dir, profile, reports))
 
         problem = failure_message(reports, max_bad_fraction)
         if problem is not None:
