@@ -76,6 +76,20 @@ def repo_copy(tmp_path) -> Path:
     return dst
 
 
+def builder_or_none():
+    """The image builder that works here, or None where none does: then a test builds no image, unless
+    GAZEMIMIC_IMAGE_TESTS=require (.ci/run), where that is a failure."""
+    from gazemimic.errors import GazemimicError
+    from gazemimic.packaging.builders import find_builder
+
+    try:
+        return find_builder()
+    except GazemimicError as exc:
+        if os.environ.get("GAZEMIMIC_IMAGE_TESTS") == "require":
+            pytest.fail(f"GAZEMIMIC_IMAGE_TESTS=require: {exc}")
+        return None
+
+
 def with_models(raw: dict, models: list[str]) -> dict:
     """A raw params mapping with `models` and the settings that must name one of them (replay, transfer,
     robustness: the models of robustness.models that are trained, else the first one)."""

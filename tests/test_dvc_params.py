@@ -19,7 +19,7 @@ from collections import defaultdict
 import pytest
 import yaml
 
-from tests.conftest import REPO
+from tests.conftest import REPO, builder_or_none
 from tests.test_dvc_graph import _load
 
 UNTRACKED = ("machine",)
@@ -48,9 +48,7 @@ def traced_pipeline(tmp_path_factory, venv_env):
     builder works), and the params keys each stage read."""
     import shutil
 
-    from gazemimic.errors import GazemimicError
     from gazemimic.packaging.base_image import LOCAL_BASE
-    from gazemimic.packaging.builders import find_builder
 
     root = tmp_path_factory.mktemp("traced") / "repo"
     root.mkdir()
@@ -81,12 +79,7 @@ def traced_pipeline(tmp_path_factory, venv_env):
     _run(["git", "init", "-q"], root, env)
     _run(["dvc", "init", "-q"], root, env)
     stages, _ = _load(root)
-    try:
-        builder = find_builder()
-    except GazemimicError as exc:
-        if os.environ.get("GAZEMIMIC_IMAGE_TESTS") == "require":
-            pytest.fail(f"GAZEMIMIC_IMAGE_TESTS=require: {exc}")
-        builder = None
+    builder = builder_or_none()
     targets = [n for n in stages if builder is not None or n != "package"]
     _run(["dvc", "repro", *targets], root, env)
     if builder is not None:

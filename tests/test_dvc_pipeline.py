@@ -217,18 +217,13 @@ def test_lineage_from_the_image_back_to_the_training_run_commit_and_dvc_lock(tin
     `gazemimic package` would give it (the same function)."""
     import os
 
-    from gazemimic.errors import GazemimicError
-    from gazemimic.packaging.builders import find_builder, run
+    from gazemimic.packaging.builders import run
     from gazemimic.packaging.stage import image_labels, select_model
+    from tests.conftest import builder_or_none
 
     root, env = tiny_project["root"], tiny_project["env"]
     client = _store(root)
-    try:
-        builder = find_builder()
-    except GazemimicError as exc:
-        if os.environ.get("GAZEMIMIC_IMAGE_TESTS") == "require":
-            pytest.fail(f"GAZEMIMIC_IMAGE_TESTS=require: {exc}")
-        builder = None
+    builder = builder_or_none()
     if builder is not None:
         _run(["dvc", "repro", "package"], root, env)
         image = json.loads((root / "models/image/image.json").read_text())

@@ -14,6 +14,21 @@ from gazemimic.runtime.perception import ReplaySource
 from gazemimic.runtime.rules import EntityStep
 
 
+def entity_step(state, k: int) -> EntityStep:
+    """Step k of a scenario's scene state as the perception rules hand it to the feature builder."""
+    return EntityStep(
+        float(state.time_s[k]),
+        state.present[:, k],
+        state.azimuth_deg[:, k],
+        state.distance_m[:, k],
+        state.action[:, k],
+        state.talking[:, k],
+        state.pointed_at[:, k],
+        state.moving[:, k],
+        {key: bool(mask[k]) for key, mask in state.stimuli.items()},
+    )
+
+
 @pytest.mark.parametrize("name", ["scenario1", "scenario2"])
 def test_one_step_states_give_the_scene_matrix_rows(name):
     sc = load_scenario(REPO / "data" / "scenarios" / f"{name}.yaml")
@@ -21,17 +36,7 @@ def test_one_step_states_give_the_scene_matrix_rows(name):
     matrix = feature_matrix(state)
     builder = FeatureBuilder(sc)
     for k in range(0, state.n_steps, 7):
-        step = EntityStep(
-            float(state.time_s[k]),
-            state.present[:, k],
-            state.azimuth_deg[:, k],
-            state.distance_m[:, k],
-            state.action[:, k],
-            state.talking[:, k],
-            state.pointed_at[:, k],
-            state.moving[:, k],
-            {key: bool(mask[k]) for key, mask in state.stimuli.items()},
-        )
+        step = entity_step(state, k)
         row = builder.build(step)
         assert row.dtype == np.float32 and row.shape == (24,)
         np.testing.assert_array_equal(row, matrix[k])
@@ -77,15 +82,5 @@ def test_live_features_are_those_the_frames_stage_wrote(small_study, name):
     state = scene_state(sc)
     builder = FeatureBuilder(sc)
     for k in range(0, state.n_steps, 5):
-        step = EntityStep(
-            float(state.time_s[k]),
-            state.present[:, k],
-            state.azimuth_deg[:, k],
-            state.distance_m[:, k],
-            state.action[:, k],
-            state.talking[:, k],
-            state.pointed_at[:, k],
-            state.moving[:, k],
-            {key: bool(mask[k]) for key, mask in state.stimuli.items()},
-        )
+        step = entity_step(state, k)
         np.testing.assert_array_equal(builder.build(step), written[k])
