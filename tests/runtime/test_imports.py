@@ -50,7 +50,7 @@ def test_runtime_and_robot_command_never_import_the_training_stack(salience_mode
         "gazemimic.runtime.robots",
         "gazemimic.runtime.perception",
     } <= set(result["mods"])
-    assert result["rcs"] == [0, 0]
+    assert result["rcs"] == [0, 1]  # sim runs; a NAO that is never reached is a failure (issue #27, 5)
     assert result["loaded"] == [], f"the runtime imported {result['loaded']}"
     assert "gazemimic.runtime.ros2" in result["mods"]
     assert result["dds"] == [], f"the plain runtime imported {result['dds'][:5]} (only ros2: may)"

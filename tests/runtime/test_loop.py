@@ -288,3 +288,53 @@ def test_unpaced_replay_scores_the_same_as_real_time(salience_model, tmp_path):
     unpaced = robot_records(salience_model, SCENARIO2)
     assert len(unpaced) == 1200
     assert unpaced == paced
+
+
+def test_a_nao_that_is_never_reached_is_a_failure_with_its_reason(salience_model, caplog):
+    """Issue #27, 5: exit 0 with `sent 0` hid a robot PC that never reached its NAO."""
+    with caplog.at_level("ERROR", logger="gazemimic.robot"):
+        rc = main(
+            ["robot", "--model", str(salience_model), "--perception", f"replay:{SCENARIO2}"]
+            + ["--robot", "nao://127.0.0.1:1", "--duration", "0.5", "--speed", "20"]
+        )
+    assert rc == 1
+    errors = [r.getMessage() for r in caplog.records if r.levelname == "ERROR"]
+    assert any("nao://127.0.0.1:1 was never reached: none of 5 commands was sent (cannot connect" in e for e in errors)
+
+
+@pytest.mark.parametrize("kind", ["fifo", "folder", "missing_folder"])
+@pytest.mark.parametrize("option", ["--log", "--status-file"])
+def test_an_output_that_is_not_a_regular_file_is_one_line_before_anything_starts(
+    salience_model, tmp_path, capsys, kind, option
+):
+    """Issue #27, 12: `--log FIFO` blocked in open() for ever, and SIGTERM did not stop it."""
+    import os
+
+    path = tmp_path / "out"
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "folder":
+        path.mkdir()
+    else:
+        path = tmp_path / "absent" / "out.jsonl"
+    argv = ["robot", "--model", str(salience_model), "--perception", f"replay:{SCENARIO2}", "--robot", "sim"]
+    assert main([*argv, "--duration", "0.5", option, str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"{option} {path}" in err, err
+    assert ("not a regular file" if kind != "missing_folder" else "no folder") in err
+
+
+def test_health_refuses_a_status_from_the_future_and_a_non_finite_max_age(tmp_path, capsys):
+    """Issue #27, 5: a status stamped an hour ahead was healthy, and --max-age nan|inf was accepted."""
+    status = tmp_path / "status.json"
+    status.write_text(json.dumps({"step": 5, "wall_time": time.time() + 3600, "stopped": False}))
+    assert health.main([str(status)]) == 1
+    assert "in the future" in capsys.readouterr().out
+    status.write_text(json.dumps({"step": 5, "wall_time": time.time(), "stopped": False}))
+    assert health.main([str(status)]) == 0
+    for bad in ("nan", "inf", "-1", "0"):
+        with pytest.raises(SystemExit) as exc:
+            health.main([str(status), f"--max-age={bad}"])
+        assert exc.value.code == 2
+    status.write_text(json.dumps({"step": 5, "wall_time": "NaN", "stopped": False}))
+    assert health.main([str(status)]) == 1

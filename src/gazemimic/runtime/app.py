@@ -181,7 +181,21 @@ class RobotOptions:
     speed: float = 1.0
 
 
+def check_output_file(path: Path | None, option: str) -> None:
+    """An output the loop writes as it goes must be a regular file (or not exist yet) in a folder that
+    exists: one line before anything starts, rather than an open() that blocks on a FIFO for ever or a
+    traceback at the first step."""
+    if path is None:
+        return
+    if path.exists() and not path.is_file():
+        raise GazemimicError(f"{option} {path}: not a regular file")
+    if not path.parent.is_dir():
+        raise GazemimicError(f"{option} {path}: no folder {path.parent}")
+
+
 def run_robot(opts: RobotOptions) -> int:
+    check_output_file(opts.log_path, "--log")
+    check_output_file(opts.status_path, "--status-file")
     params = load_runtime_params(opts.params_path)
     if opts.max_speed_deg_s is not None:
         if opts.max_speed_deg_s <= 0:
@@ -220,4 +234,12 @@ def run_robot(opts: RobotOptions) -> int:
         summary.stopped_by,
         json.dumps(stats),  # one JSON object, for whoever reads the log with a program
     )
+    if loop.robot.name == "nao" and summary.steps and stats.get("connections") == 0:
+        log.error(
+            "the robot %s was never reached: none of %d commands was sent (%s)",
+            opts.robot,
+            stats.get("commands", summary.steps),
+            stats.get("last_error") or "no connection",
+        )
+        return 1
     return 0
