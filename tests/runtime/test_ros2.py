@@ -433,7 +433,7 @@ def test_ros2_spec_errors_name_the_extra(monkeypatch):
     from rt_helpers import SCENARIO2
 
     from gazemimic.data.scenario import load_scenario
-    from gazemimic.runtime.perception import open_perception
+    from gazemimic.runtime.sources import open_perception
 
     real = builtins.__import__
 
