@@ -211,6 +211,6 @@ def test_the_pointer_path_never_imports_the_training_stack(pointer_model, tmp_pa
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     result = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert result["rcs"] == [0, 0]
+    assert result["rcs"] == [0, 1]  # sim runs; a NAO that is never reached is a failure (issue #27, 5)
     assert result["loaded"] == [], f"the runtime imported {result['loaded']}"
     assert result["dds"] == [], f"the runtime imported {result['dds']} without ros2:"
