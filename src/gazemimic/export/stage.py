@@ -29,15 +29,14 @@ if TYPE_CHECKING:  # importing gazemimic.models imports torch
 log = logging.getLogger("gazemimic.export")
 
 
-def held_out_windows(ckpt: Checkpoint, sc, frames_path: Path) -> tuple[np.ndarray, np.ndarray, dict]:
-    """(X raw, labels, info) of the final fit's validation part, rebuilt like `gazemimic.training.train`."""
+def held_out_windows(ckpt: Checkpoint, sc, frames_path: Path, scene: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict]:
+    """(X raw, labels, info) of the final fit's validation part, rebuilt like `gazemimic.training.train`
+    from `frames_path` and its scene matrix `scene` (`frames_scene`, read once by the caller)."""
     import pandas as pd
 
-    from gazemimic.data.frames import frames_scene, frames_window_index, window_features
+    from gazemimic.data.frames import frames_window_index, window_features
     from gazemimic.training.splits import final_split
 
-    if not frames_path.exists():
-        raise GazemimicError(f"{frames_path}: not found (run the frames stage first)")
     p = ckpt.params
     window, stride = int(p["windows"]["length"]), int(p["windows"]["stride"])
     frames = pd.read_parquet(frames_path, columns=["participant", "step", "label"])
@@ -54,7 +53,6 @@ def held_out_windows(ckpt: Checkpoint, sc, frames_path: Path) -> tuple[np.ndarra
         val_fraction=float(p["cv"]["val_fraction"]),
         n_steps=sc.n_steps,
     )
-    scene = frames_scene(frames_path, sc)
     md5 = tracking.file_md5(frames_path)
     trained_on = ckpt.provenance.get("data.frames_md5", "")
     if trained_on and md5 != trained_on:
@@ -197,10 +195,13 @@ def export_network(
     held_info: dict = {}
     labels = None
     if frames is not None:
-        sets["held_out"], labels, held_info = held_out_windows(ckpt, sc, Path(frames))
+        if not Path(frames).exists():
+            raise GazemimicError(f"{frames}: not found (run the frames stage first)")
+        scene = frames_scene(Path(frames), sc)  # the study's scene as frames wrote it
+        sets["held_out"], labels, held_info = held_out_windows(ckpt, sc, Path(frames), scene)
+    else:  # a room with no study (retarget) has only its scenario file
+        scene = feature_matrix(scene_state(sc))
     stride = int(ckpt.params["windows"]["stride"])
-    # the study's scene as frames wrote it; a room with no study (retarget) has only its scenario file
-    scene = frames_scene(Path(frames), sc) if frames is not None else feature_matrix(scene_state(sc))
     sets["scene"] = window_features(scene, np.arange(window - 1, len(scene), stride), window).astype(np.float32)
     sets["random"] = onnx_model.random_windows(
         scaler, onnx_model.N_RANDOM, window, seed=int(ckpt.params["train"]["seed"])

@@ -73,8 +73,8 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("gazemimic.package")
 
-CONTEXT_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "README.md", "constraints.txt")
-COPIED_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "constraints.txt")  # README.md is written
+COPIED_FILES = ("Dockerfile", ".dockerignore", "pyproject.toml", "constraints.txt")
+CONTEXT_FILES = (*COPIED_FILES, "README.md")  # README.md is written (IMAGE_README), not copied
 IMAGE_README = """# gazemimic runtime
 
 The robot side of gazemimic: `gazemimic robot` (perception -> ONNX gaze model -> head commands) and its
