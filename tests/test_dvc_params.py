@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
 from collections import defaultdict
 
 import pytest
@@ -21,6 +20,7 @@ import yaml
 
 from tests.conftest import REPO, builder_or_none
 from tests.test_dvc_graph import _load
+from tests.test_dvc_pipeline import _run
 
 UNTRACKED = ("machine",)
 ROOM = "tinyroom"
@@ -31,12 +31,6 @@ def _tiny_room() -> str:
     room.update(name=ROOM, description="scenario 2's first 30 s", duration_s=30.0)
     room["events"] = [ev for ev in room["events"] if ev["t"] + ev.get("duration_s", 0.0) <= 30.0]
     return yaml.safe_dump(room, sort_keys=False)
-
-
-def _run(cmd: list[str], cwd, env) -> str:
-    out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=1500)
-    assert out.returncode == 0, f"{' '.join(cmd)} failed:\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}"
-    return out.stdout + out.stderr
 
 
 pytestmark = pytest.mark.slow
