@@ -23,14 +23,10 @@ from tests.test_dvc_graph import _load
 from tests.test_dvc_pipeline import _run
 
 UNTRACKED = ("machine",)
-ROOM = "tinyroom"
-
-
-def _tiny_room() -> str:
-    room = yaml.safe_load((REPO / "data/scenarios/scenario2.yaml").read_text())
-    room.update(name=ROOM, description="scenario 2's first 30 s", duration_s=30.0)
-    room["events"] = [ev for ev in room["events"] if ev["t"] + ev.get("duration_s", 0.0) <= 30.0]
-    return yaml.safe_dump(room, sort_keys=False)
+# a lab's room that is not the paper's shape (1 person, 2 objects, 6 columns, 3 classes): the same run
+# shows that every stage, the image included, takes a room's own column count (issue #24 §1)
+ROOM = "smallroom"
+ROOM_FILE = REPO / "tests/fixtures/rooms/smallroom.yaml"
 
 
 pytestmark = pytest.mark.slow
@@ -51,7 +47,7 @@ def traced_pipeline(tmp_path_factory, venv_env):
     for item in ("data/formats", "src"):
         shutil.copytree(REPO / item, root / item, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc"))
     (root / "data/scenarios").mkdir(parents=True)
-    (root / f"data/scenarios/{ROOM}.yaml").write_text(_tiny_room())
+    shutil.copy2(ROOM_FILE, root / f"data/scenarios/{ROOM}.yaml")
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
     raw["scenarios"] = [ROOM]
     raw["simulate"]["participants"] = 9
@@ -126,3 +122,25 @@ def test_every_declared_key_is_read(traced_pipeline):
         if unread:
             wrong.append(f"{template}: declares {unread} but never reads them (reads {sorted(read)})")
     assert not wrong, "\n".join(wrong)
+
+
+def test_a_six_column_room_went_through_every_stage(traced_pipeline):
+    """#24 §1: the room's own width, 6 columns and 3 classes, from the frames to every exported model."""
+    import pandas as pd
+
+    from gazemimic.runtime.card import ModelCard
+    from gazemimic.runtime.onnx_session import open_session
+
+    root = traced_pipeline["root"]
+    frames = pd.read_parquet(root / f"data/processed/{ROOM}/frames.parquet")
+    names = ["host_present", "host_azimuth", "host_action", "host_talking", "kettle_sound", "lamp_light"]
+    assert [c for c in frames.columns if c in names] == names
+    for model in ("lstm", "transformer", "pointer"):
+        out = root / "models" / ROOM / model
+        card = ModelCard.load(out / "model.json")
+        assert card.feature_names == names and card.n_classes == 3
+        shape = open_session(out / "model.onnx", batch=True).get_inputs()[0].shape
+        assert shape[1:] == [30, 6]
+        scores = json.loads((root / "reports/scores" / f"{ROOM}-{model}.json").read_text())
+        assert scores
+    assert json.loads((root / "models/transfer.json").read_text())

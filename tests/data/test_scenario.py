@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from gazemimic.cli import main
-from gazemimic.data.scenario import MAX_STEPS, N_FEATURES, load_scenario
+from gazemimic.data.scenario import MAX_ENTITIES, MAX_FEATURES, MAX_STEPS, load_scenario
 from gazemimic.errors import GazemimicError
 
 
@@ -20,7 +20,7 @@ def test_scenario1_matches_the_paper(repo):
     assert len(persons) == 3
     assert sc.duration_s == pytest.approx(240.0)
     assert sc.n_steps == 2400
-    assert len(sc.features) == N_FEATURES
+    assert len(sc.features) == 24  # the paper's column count
     assert sum(f.entity in {p.id for p in persons} for f in sc.features) == 18  # 6 per character
     assert all(-90 <= p.azimuth_deg <= 90 for p in persons)
     # 48 segments of 5 s: every segment has a human stimulus starting in it
@@ -36,7 +36,7 @@ def test_scenario2_matches_the_paper(repo):
     persons = [e for e in sc.entities if e.kind == "person"]
     assert len(persons) == 4
     assert sc.duration_s == pytest.approx(120.0)
-    assert len(sc.features) == N_FEATURES
+    assert len(sc.features) == 24  # the paper's column count
     assert sum(f.entity in {p.id for p in persons} for f in sc.features) == 16  # 4 per person
     stimuli = {ev.stimulus for ev in sc.events}
     assert {
@@ -76,7 +76,33 @@ def _write_bad(tmp_path: Path, repo: Path, mutate) -> Path:
             lambda d: d["events"].append({"t": 119.0, "entity": "w1", "stimulus": "speak", "duration_s": 5}),
             ["events[", "beyond", "duration_s"],
         ),
-        (lambda d: d["features"].pop(), ["features", "23 feature columns", "24"]),
+        (lambda d: d.update(entities=[], events=[]), ["entities: List should have at least 1 item"]),
+        (lambda d: d.update(features=[]), ["features: List should have at least 1 item"]),
+        (
+            lambda d: d["entities"].extend(
+                {"id": f"x{i}", "kind": "person", "azimuth_deg": 0.0, "distance_m": 2.0} for i in range(MAX_ENTITIES)
+            ),
+            [f"entities: List should have at most {MAX_ENTITIES} items"],
+        ),
+        (
+            lambda d: d["features"].extend(
+                {"name": f"c{i}", "entity": "w1", "kind": "talking"} for i in range(MAX_FEATURES)
+            ),
+            [f"features: List should have at most {MAX_FEATURES} items"],
+        ),
+        (lambda d: d["entities"].append(dict(d["entities"][0])), ["entities[", "duplicate entity id 'w1'"]),
+        (
+            lambda d: d["features"].append({"name": "ghost_talking", "entity": "ghost", "kind": "talking"}),
+            ["features[24] (ghost_talking)", "unknown entity 'ghost'"],
+        ),
+        (
+            lambda d: d["features"].append({"name": "w1_sings", "entity": "w1", "kind": "singing"}),
+            ["features.24.kind", "'present'"],
+        ),
+        (
+            lambda d: d["features"].append({"name": "door_talking", "entity": "door", "kind": "talking"}),
+            ["features[24] (door_talking)", "applies to persons"],
+        ),
         (
             lambda d: d["events"].append({"t": 3.0, "entity": "door", "stimulus": "explode"}),
             ["events[", "no stimulus 'explode'"],
@@ -95,7 +121,14 @@ def _write_bad(tmp_path: Path, repo: Path, mutate) -> Path:
     ids=[
         "unknown-entity",
         "beyond-duration",
-        "feature-count",
+        "no-entities",
+        "no-features",
+        "too-many-entities",
+        "too-many-features",
+        "duplicate-id",
+        "feature-of-a-missing-entity",
+        "unknown-feature-kind",
+        "person-feature-on-an-object",
         "unknown-stimulus",
         "unknown-point-target",
         "turn-under-a-step",

@@ -8,7 +8,6 @@ import pytest
 from gazemimic.config import LabelSpec
 from gazemimic.data.scenario import Scenario, check_scenario
 from gazemimic.data.scene import scene_state
-from gazemimic.errors import GazemimicError
 from gazemimic.evaluation.baselines import (
     ceiling,
     ceiling_scores,
@@ -95,9 +94,7 @@ def _tiny_state():
             "features": [{"name": "talker_talking", "entity": "talker", "kind": "talking"}],
         }
     )
-    # model_validate does not count features (check_scenario does), and scene_state does not need 24
-    with pytest.raises(GazemimicError, match="exactly 24"):
-        check_scenario(sc, "tiny")
+    check_scenario(sc, "tiny")  # a room of any size: one feature column is a room
     return scene_state(sc)
 
 

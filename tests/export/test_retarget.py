@@ -119,3 +119,31 @@ def test_a_corrupt_transfer_result_is_one_line(trained_tiny, tmp_path):
         run_transfer_report(tmp_path / "transfer", tmp_path / "t.md", tmp_path / "t.json", params)
     text = str(exc.value)
     assert text.startswith(f"{bad}: unreadable transfer result") and len(text.splitlines()) == 1
+
+
+def test_a_pointer_retargeted_to_a_six_column_room_drives_the_robot(trained_tiny, tmp_path):
+    """#24 §1: a lab's room of 1 person and 2 objects (6 columns, 3 classes), served by the scenario-2
+    pointer without retraining: the ONNX takes 6 columns, and the replay loop runs on the room's entities."""
+    from gazemimic.config import RuntimeParams
+    from gazemimic.export.retarget import run_retarget
+    from gazemimic.runtime.app import build_loop, run_loop
+
+    room = REPO / "tests" / "fixtures" / "rooms" / "smallroom.yaml"
+    ckpt = trained_tiny["models"] / "scenario2" / "pointer" / "model.ckpt"
+    result = run_retarget(ckpt, room, tmp_path / "small", _params_here(trained_tiny))
+    card = ModelCard.load(tmp_path / "small" / "model.json")
+    assert len(card.feature_names) == 6 and card.attention_names == ["host", "kettle", "lamp", "ahead"]
+    sess = open_session(result["onnx"], batch=True)
+    assert [d if isinstance(d, int) else "batch" for d in sess.get_inputs()[0].shape] == ["batch", 30, 6]
+    log_path = tmp_path / "run.jsonl"
+    loop = build_loop(result["onnx"], "replay:", "sim", RuntimeParams(), duration_s=30.0, speed=500, log_path=log_path)
+    summary = run_loop(loop)
+    recs = [json.loads(line) for line in log_path.read_text(encoding="utf-8").splitlines()]
+    assert summary.steps == len(recs) == 300
+    decided = [r for r in recs if r["state"] == "model"]
+    assert len(decided) >= 250
+    assert {r["attended"] for r in decided} <= {"host", "kettle", "lamp", "ahead"}
+    assert all(np.isfinite(r["yaw_deg"]) for r in recs)
+    # the kettle boils at 8-11 s: the head turns toward it (-60 deg), the room's own left class
+    boiling = [r for r in decided if 9.0 <= r["t"] <= 11.0]
+    assert any(r["attended"] == "kettle" for r in boiling)

@@ -14,6 +14,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 SCENARIO2 = REPO / "data" / "scenarios" / "scenario2.yaml"
+SMALL_ROOM = REPO / "tests" / "fixtures" / "rooms" / "smallroom.yaml"  # 1 person, 2 objects, 6 columns
 
 
 def free_port(kind: int = socket.SOCK_STREAM) -> int:

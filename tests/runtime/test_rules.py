@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from kinect_synth import render, skeleton
-from rt_helpers import SCENARIO2
+from rt_helpers import SCENARIO2, SMALL_ROOM
 
 from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import ACTION_CODES, load_scenario
@@ -212,6 +212,19 @@ def test_object_events_from_other_sensors(sc):
     assert step.stimuli[("door", "open")] and step.stimuli[("screen", "news")]
     assert sum(step.stimuli.values()) == 2
     assert eng.counts["unknown_object_events"] == 2
+
+
+def test_a_small_room_fills_its_one_person_slot_and_its_six_columns():
+    """#24 §1: a room of 1 person and 2 objects takes one body (the nearest ahead), whatever the sensor sees."""
+    small = load_scenario(SMALL_ROOM)
+    eng, builder = RulesEngine(small), FeatureBuilder(small)
+    step = feed(eng, [frame(0.1 * i, body(1, -40.0), body(2, 15.0), objects=[("kettle", "boil")]) for i in range(5)])
+    assert eng.slots() == {2: "host"}
+    row = builder.build(step)
+    assert row.shape == (6,)
+    named = dict(zip(small.feature_names, row))
+    assert named["host_present"] == 1.0 and named["host_azimuth"] == pytest.approx(15.0 / 90.0, abs=0.02)
+    assert named["kettle_sound"] == 1.0 and named["lamp_light"] == 0.0
 
 
 def test_frames_out_of_order_are_dropped_and_a_restarted_bridge_resets(sc):

@@ -134,7 +134,7 @@ def window_features(scene: np.ndarray, end_step: np.ndarray, window: int) -> np.
 def windows(
     frames, scenario: Scenario, window: int = 30, stride: int = 1
 ) -> tuple[np.ndarray, np.ndarray, WindowIndex]:
-    """(X (N, window, 24), y (N,), index) for a frames table (pandas) of one scenario."""
+    """(X (N, window, F), y (N,), index) for a frames table (pandas) of one scenario."""
     idx = frames_window_index(frames, window, stride)
     scene = feature_matrix(scene_state(scenario))
     return window_features(scene, idx.end_step, window), idx.label, idx

@@ -29,7 +29,10 @@ from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.scenario")
 
-N_FEATURES = 24
+# A room's size: the paper's rooms have 7 and 8 entities and 24 feature columns; the caps keep every stage's
+# (entities x steps) and (columns x window) arrays, and the ONNX input, within a robot PC's means.
+MAX_ENTITIES = 64
+MAX_FEATURES = 512
 
 # Every stage allocates (entities x steps) arrays: a million steps is 28 h at 0.1 s and stays within a few
 # hundred MB; `step_s: 1e-7` once grew past 11 GB before anything was refused.
@@ -121,9 +124,9 @@ class Scenario(_Model):
     duration_s: Number = Field(gt=0)
     step_s: Number = Field(0.1, ge=MIN_STEP_S)
     near_m: Number = Field(2.5, gt=0, description="closer than this counts as near")
-    entities: list[Entity]
+    entities: list[Entity] = Field(min_length=1, max_length=MAX_ENTITIES)
     events: list[Event]
-    features: list[Feature]
+    features: list[Feature] = Field(min_length=1, max_length=MAX_FEATURES)
     # the gaze classes' edges in degrees, outer classes open-ended; params.yaml `labels` may override them
     class_edges_deg: list[Number] | None = None
 
@@ -200,10 +203,6 @@ def check_scenario(sc: Scenario, source: object) -> None:
         problem = _event_problem(ev, entities, sc)
         if problem:
             raise GazemimicError(f"{source}: {_where(i, ev)}: {problem}")
-    if len(sc.features) != N_FEATURES:
-        raise GazemimicError(
-            f"{source}: features: {len(sc.features)} feature columns, the models take exactly {N_FEATURES}"
-        )
     seen: set[str] = set()
     for i, feat in enumerate(sc.features):
         where = f"{source}: features[{i}] ({feat.name})"

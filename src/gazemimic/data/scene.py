@@ -181,7 +181,7 @@ def onsets(state: SceneState) -> np.ndarray:
 
 
 def feature_matrix(state: SceneState) -> np.ndarray:
-    """(n_steps, 24) float32 in the scenario's feature order (meanings: the scenario file's header)."""
+    """(n_steps, F) float32 in the scenario's feature order (meanings: the scenario file's header)."""
     sc = state.scenario
     cols = []
     for feat in sc.features:

@@ -186,7 +186,7 @@ def card_markdown(
         "same step, so the model can at best predict the population's most common head direction. People disagree; the "
         "consensus ceiling (the modal class share of the held-out participants at each step) bounds what any "
         "scene-only model can reach.",
-        f"- **One scenario.** The 24 columns are tied to `{card.scenario}`'s entities and their places; another room "
+        f"- **One scenario.** The columns are tied to `{card.scenario}`'s entities and their places; another room "
         "or "
         "layout needs a new scenario file and a new model.",
         f"- Yaw is quantised into {n} classes; pitch is not modelled. Trained on the study's participants "

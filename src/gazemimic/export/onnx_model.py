@@ -1,7 +1,7 @@
 """The deployable graph: raw scene features in, class probabilities out, and its parity with torch.
 
 `ProbaModel` folds the training scaler and the softmax around a logits network, so the runtime feeds
-the scene matrix's 24 columns as they are. `parity` compares onnxruntime with the training-time path
+the scene matrix's columns as they are. `parity` compares onnxruntime with the training-time path
 (numpy scaling, then the torch network, then softmax) at batch 1 and at a large batch, so the check
 covers the scaler folding and the dynamic batch axis as well as the exporter.
 """

@@ -27,6 +27,7 @@ log = logging.getLogger("gazemimic.retarget")
 def retarget_network(net, ckpt: Checkpoint, sc, edges: list[float]) -> tuple[Any, Checkpoint]:
     """(network laid out on scenario `sc` with class `edges`, its checkpoint)."""
     from gazemimic.models import LAYOUT_MODELS, PointerLayout, build_model
+    from gazemimic.models.checkpoint import Scaler
     from gazemimic.models.pointer import retarget_state
 
     if ckpt.model not in LAYOUT_MODELS or ckpt.layout is None:
@@ -55,6 +56,8 @@ def retarget_network(net, ckpt: Checkpoint, sc, edges: list[float]) -> tuple[Any
         n_classes=target.n_classes,
         state_dict=new.state_dict(),
         feature_names=list(sc.feature_names),
+        # the pointer reads raw cues (an identity scaler) and the room has its own column count
+        scaler=Scaler.identity(len(sc.features)),
         step_s=float(sc.step_s),
         class_edges_deg=[float(e) for e in edges],
         class_centres_deg=centres,

@@ -1,8 +1,8 @@
 """The entity-pointer model: where people look, as a choice among the scene's entities.
 
-The paper's networks read the 24 columns as anonymous numbers, so "the door channel turned on" only
+The paper's networks read the columns as anonymous numbers, so "the door channel turned on" only
 means "look at class 6" if that was seen in training, and a person's cue is tied to the slot it sits
-in. The pointer reads the same raw window (batch, 30, 24) but through the scenario's *layout*: every
+in. The pointer reads the same raw window (batch, 30, F) but through the scenario's *layout*: every
 column names its entity and kind, so the model sees entities, each with a direction and a history of
 cues. One scorer network, shared by every entity, turns an entity's cue history into a salience
 score; a softmax over the present entities plus a learned "ahead / none" option gives the attention;

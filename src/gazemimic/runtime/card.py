@@ -74,7 +74,7 @@ class CardCheck(BaseModel):
 class ModelCard:
     scenario: str
     model: str  # "lstm" | "transformer" | "pointer"
-    feature_names: list[str]  # the model input's 24 columns, in order, as the scene matrix names them
+    feature_names: list[str]  # the model input's columns (the room's), in order, as the scene matrix names them
     window: int  # steps per input window (30)
     step_s: float  # seconds per step (0.1)
     class_edges_deg: list[float]

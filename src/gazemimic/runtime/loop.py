@@ -1,4 +1,4 @@
-"""The decision loop: every step, perception -> 24 features -> 30-step window -> ONNX -> class ->
+"""The decision loop: every step, perception -> the room's features -> 30-step window -> ONNX -> class ->
 target yaw -> smoothing -> robot; one JSON line per step in the log.
 
 Clock: step k is due at start + k * step_s / speed (absolute deadlines, so the loop does not drift;

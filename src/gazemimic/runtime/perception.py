@@ -1,4 +1,4 @@
-"""Perception sources: what the robot perceives at each step, as the model's 24 scene features.
+"""Perception sources: what the robot perceives at each step, as the model's scene features (the room's columns).
 
 * `replay:PATH` (`ReplaySource`): a scenario's own timeline as the robot would perceive it; the
   features are exactly the rows of the scene matrix (`gazemimic.data.scene`). A bare `replay:` (or

@@ -4,7 +4,7 @@ Pure (no I/O, no clock: time is the frames' own `t`), so the rules can be tested
 synthetic frames. `RulesEngine.update` takes each sensor frame (about 30 Hz); `RulesEngine.step` says,
 for the card scenario's entities in their order, what `gazemimic.data.scene.SceneState` holds for one
 step: present, azimuth_deg, distance_m, action code, talking, pointed_at, moving and the objects'
-stimuli. `features.FeatureBuilder` turns that into the 24 model inputs with the training code's own
+stimuli. `features.FeatureBuilder` turns that into the room's model inputs with the training code's own
 `feature_matrix`.
 
 The rules (thresholds in params.yaml `runtime:`):
