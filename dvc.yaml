@@ -4,7 +4,7 @@
 # ships), written by scripts/dvc-code-deps and held to the code by tests/test_dvc_deps.py.
 stages:
   simulate:
-    foreach: ${scenarios}
+    foreach: ${studies}
     do:
       cmd: gazemimic simulate --scenario ${data.scenarios_dir}/${item}.yaml --out data/raw/sim/${item}
       deps:
@@ -30,7 +30,7 @@ stages:
         - data/raw/sim/${item}
 
   ingest:
-    foreach: ${scenarios}
+    foreach: ${studies}
     do:
       cmd: gazemimic ingest --input ${data.raw_dir}/${item} --output ${data.interim_dir}/${item}
       deps:
@@ -52,7 +52,7 @@ stages:
         - ${data.interim_dir}/${item}
 
   frames:
-    foreach: ${scenarios}
+    foreach: ${studies}
     do:
       cmd: >-
         gazemimic frames --scenario ${data.scenarios_dir}/${item}.yaml
@@ -87,7 +87,7 @@ stages:
         - ${data.processed_dir}/${item}/class_distribution.png
 
   augment:
-    foreach: ${scenarios}
+    foreach: ${studies}
     do:
       cmd: >-
         gazemimic augment --scenario ${data.scenarios_dir}/${item}.yaml
@@ -155,7 +155,14 @@ stages:
       - src/gazemimic/stages/options.py
       - src/gazemimic/stages/train.py
       - src/gazemimic/tracking.py
-      - src/gazemimic/training
+      - src/gazemimic/training/__init__.py
+      - src/gazemimic/training/augment.py
+      - src/gazemimic/training/datamodule.py
+      - src/gazemimic/training/fit.py
+      - src/gazemimic/training/fits.py
+      - src/gazemimic/training/module.py
+      - src/gazemimic/training/splits.py
+      - src/gazemimic/training/train.py
     params:
       - windows
       - augment
@@ -408,20 +415,72 @@ stages:
       plots:
         - reports/${item}/replay_strip.png
 
-  # the pointer trained on one study, re-targeted to another study's room (its scenario file alone, no
-  # retraining) and scored on that study's frames beside its heuristic and ceiling; <s>-<s> is the
-  # in-sample check that re-targeting to its own room is its own model
+  # the entity pointer fit on one room's study alone (final fit, no cross-validation): what every
+  # transfer@ direction re-targets
+  transfer-fit:
+    matrix:
+      model: ${transfer.models}
+      room: ${studies}
+    cmd: >-
+      gazemimic pool --rooms ${item.room} --behaviour ${simulate.behaviour}
+      --out models/transfer/fits/${simulate.behaviour}/${item.room}
+    deps:
+      - ${data.scenarios_dir}/${item.room}.yaml
+      - ${data.processed_dir}/${item.room}/frames.parquet
+      - ${data.processed_dir}/${item.room}/augment/augmented.npz
+      - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/evaluation/__init__.py
+      - src/gazemimic/evaluation/baselines.py
+      - src/gazemimic/evaluation/metrics.py
+      - src/gazemimic/evaluation/pool.py
+      - src/gazemimic/evaluation/transfer.py
+      - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/retarget.py
+      - src/gazemimic/export/stage.py
+      - src/gazemimic/models
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/runtime/onnx_session.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/pool.py
+      - src/gazemimic/tracking.py
+      - src/gazemimic/training
+    params:
+      - simulate.behaviour
+      - windows
+      - cv
+      - train
+      - mlflow
+      - labels
+    outs:
+      - models/transfer/fits/${simulate.behaviour}/${item.room}
+
+  # that pointer re-targeted to another study's room (its scenario file alone, no retraining) and scored
+  # on that study's frames beside its heuristic and ceiling; <s>-<s> is the in-sample check that
+  # re-targeting to its own room is its own model
   transfer:
     matrix:
       model: ${transfer.models}
-      from: ${scenarios}
-      to: ${scenarios}
+      from: ${studies}
+      to: ${studies}
     cmd: >-
-      gazemimic transfer --model models/${item.from}/${item.model}/model.ckpt
+      gazemimic transfer --model models/transfer/fits/${simulate.behaviour}/${item.from}/model.ckpt
       --scenario ${data.scenarios_dir}/${item.to}.yaml --frames ${data.processed_dir}/${item.to}/frames.parquet
-      --out models/transfer/${item.from}-${item.to}
+      --behaviour ${simulate.behaviour} --out models/transfer/${simulate.behaviour}/${item.from}-${item.to}
     deps:
-      - models/${item.from}/${item.model}/model.ckpt
+      - models/transfer/fits/${simulate.behaviour}/${item.from}/model.ckpt
       - ${data.scenarios_dir}/${item.to}.yaml
       - ${data.processed_dir}/${item.to}/frames.parquet
       - src/gazemimic/__init__.py
@@ -457,7 +516,60 @@ stages:
       - windows
       - labels
     outs:
-      - models/transfer/${item.from}-${item.to}
+      - models/transfer/${simulate.behaviour}/${item.from}-${item.to}
+
+  # leave one room out: one pointer fit on every other study at once (the scorer shared, each room read
+  # through its own layout), re-targeted to the room left out and scored on its study. It reads every
+  # study's frames and augment pool (data/processed/<room>/...): the folder is its dep
+  pooled:
+    matrix:
+      model: ${transfer.models}
+      room: ${studies}
+    cmd: >-
+      gazemimic pool --leave-out ${item.room} --behaviour ${simulate.behaviour}
+      --out models/transfer/${simulate.behaviour}/pooled-${item.room}
+    deps:
+      - ${data.scenarios_dir}
+      - ${data.processed_dir}
+      - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/evaluation/__init__.py
+      - src/gazemimic/evaluation/baselines.py
+      - src/gazemimic/evaluation/metrics.py
+      - src/gazemimic/evaluation/pool.py
+      - src/gazemimic/evaluation/transfer.py
+      - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/retarget.py
+      - src/gazemimic/export/stage.py
+      - src/gazemimic/models
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/runtime/onnx_session.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/pool.py
+      - src/gazemimic/tracking.py
+      - src/gazemimic/training
+    params:
+      - studies
+      - simulate.behaviour
+      - windows
+      - cv
+      - train
+      - mlflow
+      - labels
+    outs:
+      - models/transfer/${simulate.behaviour}/pooled-${item.room}
 
   # the table of every direction (one stage while transfer.models is [pointer], none when it is [])
   transfer-report:
@@ -496,7 +608,9 @@ stages:
         - src/gazemimic/training/__init__.py
         - src/gazemimic/training/splits.py
       params:
-        - scenarios
+        - studies
+        - simulate.behaviour
+        - robustness.behaviours
       outs:
         - reports/transfer.md
       metrics:
@@ -508,7 +622,7 @@ stages:
   # train stage's settings, in-process (no MLflow runs, no final fit)
   robustness-simulate:
     matrix:
-      scenario: ${scenarios}
+      scenario: ${studies}
       behaviour: ${robustness.behaviours}
     cmd: >-
       gazemimic simulate --scenario ${data.scenarios_dir}/${item.scenario}.yaml --behaviour ${item.behaviour}
@@ -540,7 +654,7 @@ stages:
 
   robustness-ingest:
     matrix:
-      scenario: ${scenarios}
+      scenario: ${studies}
       behaviour: ${robustness.behaviours}
     cmd: >-
       gazemimic ingest --input data/robustness/${item.scenario}-${item.behaviour}/raw
@@ -565,7 +679,7 @@ stages:
 
   robustness-frames:
     matrix:
-      scenario: ${scenarios}
+      scenario: ${studies}
       behaviour: ${robustness.behaviours}
     cmd: >-
       gazemimic frames --scenario ${data.scenarios_dir}/${item.scenario}.yaml
@@ -602,7 +716,7 @@ stages:
 
   robustness-augment:
     matrix:
-      scenario: ${scenarios}
+      scenario: ${studies}
       behaviour: ${robustness.behaviours}
     cmd: >-
       gazemimic augment --scenario ${data.scenarios_dir}/${item.scenario}.yaml
@@ -679,7 +793,14 @@ stages:
       - src/gazemimic/stages/options.py
       - src/gazemimic/stages/robustness.py
       - src/gazemimic/tracking.py
-      - src/gazemimic/training
+      - src/gazemimic/training/__init__.py
+      - src/gazemimic/training/augment.py
+      - src/gazemimic/training/datamodule.py
+      - src/gazemimic/training/fit.py
+      - src/gazemimic/training/fits.py
+      - src/gazemimic/training/module.py
+      - src/gazemimic/training/splits.py
+      - src/gazemimic/training/train.py
     params:
       - simulate.participants
       - robustness.seed
@@ -692,6 +813,160 @@ stages:
       - labels
     outs:
       - models/robustness/${item.scenario}-${item.behaviour}
+
+  # the transfer and pooled fits again on the robustness studies (another behaviour model), so that the
+  # conclusions of reports/transfer.md are shown under both
+  robustness-transfer-fit:
+    matrix:
+      model: ${transfer.models}
+      room: ${studies}
+      behaviour: ${robustness.behaviours}
+    cmd: >-
+      gazemimic pool --rooms ${item.room} --behaviour ${item.behaviour}
+      --out models/transfer/fits/${item.behaviour}/${item.room}
+    deps:
+      - ${data.scenarios_dir}/${item.room}.yaml
+      - data/robustness/${item.room}-${item.behaviour}/processed/frames.parquet
+      - data/robustness/${item.room}-${item.behaviour}/augment/augmented.npz
+      - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/evaluation/__init__.py
+      - src/gazemimic/evaluation/baselines.py
+      - src/gazemimic/evaluation/metrics.py
+      - src/gazemimic/evaluation/pool.py
+      - src/gazemimic/evaluation/transfer.py
+      - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/retarget.py
+      - src/gazemimic/export/stage.py
+      - src/gazemimic/models
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/runtime/onnx_session.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/pool.py
+      - src/gazemimic/tracking.py
+      - src/gazemimic/training
+    params:
+      - simulate.behaviour
+      - windows
+      - cv
+      - train
+      - mlflow
+      - labels
+    outs:
+      - models/transfer/fits/${item.behaviour}/${item.room}
+
+  robustness-transfer:
+    matrix:
+      model: ${transfer.models}
+      from: ${studies}
+      to: ${studies}
+      behaviour: ${robustness.behaviours}
+    cmd: >-
+      gazemimic transfer --model models/transfer/fits/${item.behaviour}/${item.from}/model.ckpt
+      --scenario ${data.scenarios_dir}/${item.to}.yaml
+      --frames data/robustness/${item.to}-${item.behaviour}/processed/frames.parquet
+      --behaviour ${item.behaviour} --out models/transfer/${item.behaviour}/${item.from}-${item.to}
+    deps:
+      - models/transfer/fits/${item.behaviour}/${item.from}/model.ckpt
+      - ${data.scenarios_dir}/${item.to}.yaml
+      - data/robustness/${item.to}-${item.behaviour}/processed/frames.parquet
+      - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/evaluation/__init__.py
+      - src/gazemimic/evaluation/baselines.py
+      - src/gazemimic/evaluation/metrics.py
+      - src/gazemimic/evaluation/transfer.py
+      - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/retarget.py
+      - src/gazemimic/export/stage.py
+      - src/gazemimic/models
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/runtime/onnx_session.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/transfer.py
+      - src/gazemimic/tracking.py
+      - src/gazemimic/training/__init__.py
+      - src/gazemimic/training/splits.py
+    params:
+      - windows
+      - labels
+    outs:
+      - models/transfer/${item.behaviour}/${item.from}-${item.to}
+
+  robustness-pooled:
+    matrix:
+      model: ${transfer.models}
+      room: ${studies}
+      behaviour: ${robustness.behaviours}
+    cmd: >-
+      gazemimic pool --leave-out ${item.room} --behaviour ${item.behaviour}
+      --out models/transfer/${item.behaviour}/pooled-${item.room}
+    deps:
+      - ${data.scenarios_dir}
+      - data/robustness
+      - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
+      - src/gazemimic/cli.py
+      - src/gazemimic/config.py
+      - src/gazemimic/data/__init__.py
+      - src/gazemimic/data/angles.py
+      - src/gazemimic/data/frames.py
+      - src/gazemimic/data/scenario.py
+      - src/gazemimic/data/scene.py
+      - src/gazemimic/data/timeline.py
+      - src/gazemimic/errors.py
+      - src/gazemimic/evaluation/__init__.py
+      - src/gazemimic/evaluation/baselines.py
+      - src/gazemimic/evaluation/metrics.py
+      - src/gazemimic/evaluation/pool.py
+      - src/gazemimic/evaluation/transfer.py
+      - src/gazemimic/export/__init__.py
+      - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/retarget.py
+      - src/gazemimic/export/stage.py
+      - src/gazemimic/models
+      - src/gazemimic/runtime/__init__.py
+      - src/gazemimic/runtime/card.py
+      - src/gazemimic/runtime/onnx_session.py
+      - src/gazemimic/stages/__init__.py
+      - src/gazemimic/stages/options.py
+      - src/gazemimic/stages/pool.py
+      - src/gazemimic/tracking.py
+      - src/gazemimic/training
+    params:
+      - studies
+      - simulate.behaviour
+      - windows
+      - cv
+      - train
+      - mlflow
+      - labels
+    outs:
+      - models/transfer/${item.behaviour}/pooled-${item.room}
 
   # per scenario, the salience scores of the main pipeline (the evaluate stages' handoffs) beside the
   # robustness studies' (one stage while robustness.behaviours is [race], none when it is [])
@@ -733,7 +1008,14 @@ stages:
         - src/gazemimic/stages/options.py
         - src/gazemimic/stages/robustness_report.py
         - src/gazemimic/tracking.py
-        - src/gazemimic/training
+        - src/gazemimic/training/__init__.py
+        - src/gazemimic/training/augment.py
+        - src/gazemimic/training/datamodule.py
+        - src/gazemimic/training/fit.py
+        - src/gazemimic/training/fits.py
+        - src/gazemimic/training/module.py
+        - src/gazemimic/training/splits.py
+        - src/gazemimic/training/train.py
       params:
         - scenarios
         - robustness

@@ -1,10 +1,17 @@
 # gazemimic pipeline parameters. Every stage reads only its own sections (see dvc.yaml `params:`).
+# the rooms of the paper's reproduction: every model of `models` cross-validated, evaluated and exported
 scenarios: [scenario1, scenario2]
+# every room with a study (simulate, ingest, frames, augment, and the robustness studies): `scenarios` and
+# the rooms that only the entity pointer's transfer and pooled (leave-one-room-out) fits learn from.
+# kitchen is a third room of our own design (data/scenarios/kitchen.yaml: 2 people, 4 objects, 16 columns)
+studies: [scenario1, scenario2, kitchen]
 # the paper's two networks (its reproduction) and our entity pointer (the one meant to generalise);
 # this list drives the train/export/responses matrices and what evaluate and register read
 models: [lstm, transformer, pointer]
 transfer:
-  # the pointer re-targeted to each other study's room and scored there (stages transfer@...);
+  # the pointer fit on each study alone (transfer-fit@...), re-targeted to each other study's room and scored
+  # there (transfer@...), and fit on every study but one and scored on the one left out (pooled@...), under
+  # simulate.behaviour and again under robustness.behaviours (robustness-transfer*, robustness-pooled);
   # [] when `models` has no pointer
   models: [pointer]
 replay:

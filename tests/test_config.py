@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import pytest
 import yaml
@@ -56,5 +57,19 @@ def test_label_overrides_refuse_edges_that_are_no_classes(raw, edges, where, why
 
 
 def test_an_override_for_a_room_not_in_scenarios_is_a_typo(raw):
-    with pytest.raises(ValidationError, match=r"'scenaro2'.*not in scenarios"):
+    with pytest.raises(ValidationError, match=r"'scenaro2'.*not in studies"):
         Params.model_validate({**raw, "labels": {"scenaro2": {"edges": [-90, 0, 90]}}})
+
+
+def test_every_scenario_has_a_study_and_a_study_is_listed_once(raw):
+    """#24: `studies` holds the rooms with a study; `scenarios` (the per-room reproduction) are among them."""
+    with pytest.raises(ValidationError, match=r"scenarios \['scenario1'\] must also be in studies"):
+        Params.model_validate({**raw, "studies": ["scenario2", "kitchen"]})
+    with pytest.raises(ValidationError, match="studies lists an entry twice"):
+        Params.model_validate({**raw, "studies": ["scenario1", "scenario2", "scenario2"]})
+    p = Params.model_validate(raw)
+    assert p.study_files("kitchen", "salience") == (
+        Path("data/processed/kitchen/frames.parquet"),
+        Path("data/processed/kitchen/augment/augmented.npz"),
+    )
+    assert p.study_files("kitchen", "race")[1] == Path("data/robustness/kitchen-race/augment/augmented.npz")

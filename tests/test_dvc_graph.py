@@ -1,4 +1,4 @@
-"""dvc.yaml follows params.yaml's `scenarios` and `models`.
+"""dvc.yaml follows params.yaml's `scenarios`, `studies` and `models`.
 
 In a throwaway copy of the pipeline definition with other lists in params.yaml, every stage's deps
 are made by a stage or exist, nothing names a scenario or model that params does not list, and the
@@ -28,7 +28,7 @@ from gazemimic.export.register import manifest_path
 from tests.conftest import with_models
 
 REPO = Path(__file__).resolve().parents[1]
-ALL_SCENARIOS = ("scenario1", "scenario2")
+ALL_SCENARIOS = ("scenario1", "scenario2", "kitchen")
 ALL_MODELS = ("lstm", "transformer", "pointer")
 PER_MODEL = ("train", "evaluate", "export", "responses")
 # files at the repository root that a stage depends on (package)
@@ -42,8 +42,10 @@ def _pipeline_copy(
     *,
     with_src: bool = False,
     behaviours: list[str] | None = None,
+    studies: list[str] | None = None,
 ) -> Path:
-    """dvc.yaml, params.yaml (with these lists) and data/scenarios in a fresh git + DVC repo."""
+    """dvc.yaml, params.yaml (with these lists; `studies` None: the scenarios alone) and data/scenarios in a
+    fresh git + DVC repo."""
     from dvc.repo import Repo
 
     root.mkdir(parents=True)
@@ -56,6 +58,7 @@ def _pipeline_copy(
             (root / name).write_text(f"stand-in {name}\n")
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
     raw["scenarios"] = scenarios
+    raw["studies"] = list(scenarios) if studies is None else studies
     if models is not None:  # with what a lab sets beside them (the params check refuses a mismatch)
         raw = with_models(raw, models)
     if behaviours is not None:
@@ -100,21 +103,31 @@ def _mentions(path: str, name: str) -> bool:
     return False
 
 
-CASES: list[tuple[list[str], list[str] | None, list[str] | None]] = [
-    (["scenario2"], None, None),  # the repository's models list
-    (["scenario2"], ["lstm"], None),
-    (["scenario1", "scenario2"], ["lstm", "transformer"], None),
-    (["scenario1", "scenario2"], None, []),  # no robustness study
+CASES: list[tuple[list[str], list[str] | None, list[str] | None, list[str] | None]] = [
+    (["scenario2"], None, None, None),  # the repository's models list
+    (["scenario2"], ["lstm"], None, None),
+    (["scenario1", "scenario2"], ["lstm", "transformer"], None, None),
+    (["scenario1", "scenario2"], None, [], None),  # no robustness study
+    (["scenario1", "scenario2"], None, None, ["scenario1", "scenario2", "kitchen"]),  # the repository's
+    (["scenario2"], None, None, ["kitchen", "scenario2"]),
 ]
 
 
 @pytest.mark.parametrize(
-    ("scenarios", "models", "behaviours"),
+    ("scenarios", "models", "behaviours", "studies"),
     CASES,
-    ids=["scenario2-all-models", "scenario2-lstm", "both-two-models", "both-no-robustness"],
+    ids=[
+        "scenario2-all-models",
+        "scenario2-lstm",
+        "both-two-models",
+        "both-no-robustness",
+        "three-studies",
+        "scenario2-and-a-study",
+    ],
 )
-def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models, behaviours):
-    root = _pipeline_copy(tmp_path / "repo", scenarios, models, behaviours=behaviours)
+def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models, behaviours, studies):
+    root = _pipeline_copy(tmp_path / "repo", scenarios, models, behaviours=behaviours, studies=studies)
+    studies = scenarios if studies is None else studies
     if models is None:
         models = yaml.safe_load((REPO / "params.yaml").read_text())["models"]
     raw = yaml.safe_load((root / "params.yaml").read_text())
@@ -128,8 +141,10 @@ def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models, beh
     assert {n for n in stages if n.startswith("replay@")} == {f"replay@{s}" for s in scenarios}
     assert {"results", "register", "package"} <= set(stages)
 
-    # nothing depends on or writes a scenario or model that params does not list
-    unlisted = [n for n in ALL_SCENARIOS if n not in scenarios] + [n for n in ALL_MODELS if n not in models]
+    # every study gets its data stages; nothing depends on or writes a room or model that params does not list
+    for step in ("simulate", "ingest", "frames", "augment"):
+        assert {n for n in stages if n.startswith(f"{step}@")} == {f"{step}@{s}" for s in studies}, step
+    unlisted = [n for n in ALL_SCENARIOS if n not in studies] + [n for n in ALL_MODELS if n not in models]
     for name, stage in stages.items():
         deps, outs = _paths(stage)
         for path in deps + outs:
@@ -160,12 +175,31 @@ def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models, beh
     replay_model = yaml.safe_load((root / "params.yaml").read_text())["replay"]["model"]
     for s in scenarios:
         assert f"export@{s}-{replay_model}" in upstream[f"replay@{s}"]
-    # the pointer's transfer stages: every ordered pair of scenarios, only when the pointer is trained
-    transfers = {n for n in stages if n.startswith("transfer@")}
-    assert transfers == (
-        {f"transfer@pointer-{a}-{b}" for a, b in product(scenarios, scenarios)} if "pointer" in models else set()
-    )
-    assert ("transfer-report@pointer" in stages) == ("pointer" in models)
+    # the pointer's transfer stages, only when the pointer is trained: a fit per study, every ordered pair
+    # of studies, a pooled fit per study left out; again per robustness behaviour
+    pointer = "pointer" in models
+    for prefix, suffixes in (("", [""]), ("robustness-", [f"-{b}" for b in behaviours])):
+        expected = {
+            "transfer-fit": {f"pointer-{s}{x}" for s in studies for x in suffixes},
+            "transfer": {f"pointer-{a}-{b}{x}" for a, b in product(studies, studies) for x in suffixes},
+            "pooled": {f"pointer-{s}{x}" for s in studies for x in suffixes},
+        }
+        for kind, names in expected.items():
+            found = {n.split("@", 1)[1] for n in stages if n.startswith(f"{prefix}{kind}@")}
+            assert found == (names if pointer else set()), f"{prefix}{kind}"
+    assert ("transfer-report@pointer" in stages) == pointer
+    if pointer:
+        for b in ["salience", *behaviours]:
+            main = "" if b == "salience" else "robustness-"
+            x = "" if b == "salience" else f"-{b}"
+            for a, t in product(studies, studies):
+                assert upstream[f"{main}transfer@pointer-{a}-{t}{x}"] >= {f"{main}transfer-fit@pointer-{a}{x}"}
+            for s in studies:
+                others = {f"{main}augment@{o}{x}" for o in studies if o != s}
+                assert upstream[f"{main}pooled@pointer-{s}{x}"] >= others
+        assert upstream["transfer-report@pointer"] == {
+            n for n in stages if n.split("@")[0].removeprefix("robustness-") in ("transfer-fit", "transfer", "pooled")
+        }
     # the robustness studies: per scenario and other behaviour, the main study's own stages (simulate,
     # ingest, frames, augment) under data/robustness/<s>-<b>/ and the folds, then one report beside the
     # salience scores of the evaluate stages (none of it when robustness.behaviours is [])
@@ -174,7 +208,7 @@ def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models, beh
     steps = ("simulate", "ingest", "frames", "augment")
     for step in steps:
         assert {n for n in stages if n.startswith(f"robustness-{step}@")} == {
-            f"robustness-{step}@{s}-{b}" for s, b in product(scenarios, behaviours)
+            f"robustness-{step}@{s}-{b}" for s, b in product(studies, behaviours)
         }
     assert {n for n in stages if n.startswith("robustness-report@")} == {f"robustness-report@{b}" for b in behaviours}
     for b in behaviours:

@@ -33,6 +33,7 @@ COMMANDS: dict[str, str] = {
     "kinect-bridge": "kinect_bridge",
     "export": "export",
     "retarget": "retarget",
+    "pool": "pool",
     "transfer": "transfer",
     "transfer-report": "transfer_report",
     "robustness": "robustness",

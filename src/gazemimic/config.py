@@ -450,8 +450,17 @@ class RobustnessParams(_Section):
     models: list[ModelChoice] = Field(["lstm", "pointer"], min_length=1)
 
 
+# where the robustness stages keep a study simulated under another behaviour model (dvc.yaml's
+# data/robustness/<room>-<behaviour>/{raw,interim,processed,augment})
+ROBUSTNESS_DATA = "data/robustness"
+
+
 class Params(_Section):
+    # the rooms with the paper's reproduction: every model of `models` cross-validated, evaluated, exported
     scenarios: list[str] = Field(min_length=1)
+    # every room with a study (simulate, ingest, frames, augment, and the robustness studies): `scenarios`
+    # and the rooms only the transfer and pooled (leave-one-room-out) pointer fits learn from
+    studies: list[str] = Field(min_length=1)
     # the models every per-model stage (train, export, responses) runs for, and evaluate/register read
     models: list[ModelChoice] = Field(["lstm", "transformer", "pointer"], min_length=1)
     transfer: TransferParams = TransferParams()
@@ -474,10 +483,15 @@ class Params(_Section):
 
     @model_validator(mode="after")
     def _distinct_lists(self) -> Params:
-        for name in ("scenarios", "models"):
+        for name in ("scenarios", "studies", "models"):
             values = getattr(self, name)
             if len(set(values)) != len(values):
                 raise ValueError(f"{name} lists an entry twice: {values}")
+        unstudied = [s for s in self.scenarios if s not in self.studies]
+        if unstudied:
+            raise ValueError(
+                f"scenarios {unstudied} must also be in studies {self.studies}: their study is simulated there"
+            )
         if self.replay.model not in self.models:
             raise ValueError(f"replay.model '{self.replay.model}' must be one of models {self.models}")
         untrained: list[str] = [m for m in self.transfer.models if m not in self.models]
@@ -499,10 +513,19 @@ class Params(_Section):
                 f"package.scenario '{self.package.scenario}' must be one of scenarios {self.scenarios}: "
                 "the scenario whose model goes into the runtime image"
             )
-        stray = [s for s in self.labels if s not in self.scenarios]
+        stray = [s for s in self.labels if s not in self.studies]
         if stray:
-            raise ValueError(f"labels overrides the class edges of {stray}, not in scenarios {self.scenarios}")
+            raise ValueError(f"labels overrides the class edges of {stray}, not in studies {self.studies}")
         return self
+
+    def study_files(self, room: str, behaviour: str) -> tuple[Path, Path]:
+        """(frames.parquet, augmented.npz) of a room's study under a behaviour model: the main study's for
+        `simulate.behaviour`, the robustness stages' for the others (as dvc.yaml lays them out)."""
+        if behaviour == self.simulate.behaviour:
+            root = Path(self.data.processed_dir) / room
+            return root / "frames.parquet", root / "augment" / "augmented.npz"
+        root = Path(ROBUSTNESS_DATA) / f"{room}-{behaviour}"
+        return root / "processed" / "frames.parquet", root / "augment" / "augmented.npz"
 
     def label_spec(self, scenario: Scenario) -> LabelSpec:
         """The scenario's class edges: `labels.<name>` in params.yaml where it is given, else the scenario

@@ -47,7 +47,7 @@ def test_retarget_to_its_own_room_is_its_own_export(trained_tiny, tmp_path):
     for a, b in zip(_outputs(own["onnx"], X), _outputs(again["onnx"], X)):
         np.testing.assert_allclose(b, a, atol=1e-6)
     card = ModelCard.load(tmp_path / "again" / "model.json")
-    assert (card.trained_on, card.targeted_to, card.attention_output) == ("scenario2", "scenario2", "attention")
+    assert (card.trained_on, card.targeted_to, card.attention_output) == (["scenario2"], "scenario2", "attention")
 
 
 def test_retarget_to_another_room_lays_the_model_out_on_its_entities(trained_tiny, tmp_path):
@@ -58,7 +58,7 @@ def test_retarget_to_another_room_lays_the_model_out_on_its_entities(trained_tin
     result = run_retarget(ckpt, REPO / "data" / "scenarios" / "scenario1.yaml", tmp_path / "s1", params)
     card = ModelCard.load(tmp_path / "s1" / "model.json")
     sc1 = load_scenario(REPO / "data" / "scenarios" / "scenario1.yaml")
-    assert card.trained_on == "scenario2" and card.targeted_to == card.scenario == "scenario1"
+    assert card.trained_on == ["scenario2"] and card.targeted_to == card.scenario == "scenario1"
     assert card.feature_names == sc1.feature_names
     assert card.attention_names == [e.id for e in sc1.entities] + ["ahead"]
     assert card.class_edges_deg == params.label_spec(sc1).edges
@@ -81,7 +81,7 @@ def test_only_a_pointer_can_be_retargeted(trained_tiny, tmp_path):
 
 
 def test_transfer_scores_the_retargeted_model_on_the_other_study(trained_tiny, small_study, tmp_path):
-    from gazemimic.evaluation.transfer import run_transfer, run_transfer_report
+    from gazemimic.evaluation.transfer import run_transfer
 
     params = _params_here(trained_tiny)
     for source, target in (
@@ -97,22 +97,19 @@ def test_transfer_scores_the_retargeted_model_on_the_other_study(trained_tiny, s
             tmp_path / "transfer" / f"{source}-{target}",
             params,
         )
-        assert summary["trained_on"] == source and summary["targeted_to"] == target
-        assert summary["in_sample"] == (source == target)
+        assert summary["trained_on"] == [source] and summary["targeted_to"] == target
+        assert summary["in_sample"] == (source == target) and summary["behaviour"] == "salience"
         assert 0 <= summary["test_top1"] <= summary["test_top3"] <= 1 and summary["ceiling_top1"] > 0
-    metrics = run_transfer_report(tmp_path / "transfer", tmp_path / "transfer.md", tmp_path / "transfer.json", params)
-    assert set(metrics) == {"scenario1-scenario2", "scenario2-scenario1", "scenario1-scenario1", "scenario2-scenario2"}
-    md = (tmp_path / "transfer.md").read_text()
-    assert "| scenario2 | scenario1 |" in md and "(in sample)" in md
-    with pytest.raises(GazemimicError, match="transfer results not found"):
-        run_transfer_report(tmp_path / "nothing", tmp_path / "t.md", tmp_path / "t.json", params)
+        gap = summary["ceiling_top1"] - summary["heuristic_top1"]
+        closed = (summary["test_top1"] - summary["heuristic_top1"]) / gap
+        assert summary["gap_closed"] == pytest.approx(closed, abs=1e-3)
 
 
 def test_a_corrupt_transfer_result_is_one_line(trained_tiny, tmp_path):
     from gazemimic.evaluation.transfer import run_transfer_report
 
-    params = _params_here(trained_tiny).model_copy(update={"scenarios": ["scenario2"]})
-    bad = tmp_path / "transfer" / "scenario2-scenario2" / "transfer.json"
+    params = _params_here(trained_tiny).model_copy(update={"scenarios": ["scenario2"], "studies": ["scenario2"]})
+    bad = tmp_path / "transfer" / "salience" / "scenario2-scenario2" / "transfer.json"
     bad.parent.mkdir(parents=True)
     bad.write_text("{ truncated")
     with pytest.raises(GazemimicError) as exc:

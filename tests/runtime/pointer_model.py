@@ -62,7 +62,7 @@ def build(out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, 
         attention_output="attention",
         attention_names=list(spec["attention"]),
         layout=spec,
-        trained_on=sc.name,
+        trained_on=[sc.name],
         targeted_to=sc.name,
     )
     card_path_for(onnx_path).write_text(card.to_json(), encoding="utf-8")

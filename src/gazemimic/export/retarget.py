@@ -52,7 +52,7 @@ def retarget_network(net, ckpt: Checkpoint, sc, edges: list[float]) -> tuple[Any
     out = dataclasses.replace(
         ckpt,
         scenario=sc.name,
-        trained_on=ckpt.training_study,
+        trained_on=ckpt.training_rooms,
         n_classes=target.n_classes,
         state_dict=new.state_dict(),
         feature_names=list(sc.feature_names),

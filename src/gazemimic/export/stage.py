@@ -120,7 +120,7 @@ def build_card(ckpt: Checkpoint, sc, *, exporter: str, opset: int, cv_results: d
         attention_output=ATTENTION_NAME if layout else "",
         attention_names=list(layout["attention"]) if layout else [],
         layout=layout or {},
-        trained_on=ckpt.training_study,
+        trained_on=ckpt.training_rooms,
         targeted_to=sc.name,
     )
 

@@ -71,11 +71,12 @@ class Checkpoint:
     provenance: dict[str, Any]  # git commit and the md5s of the data it was trained on
     layout: dict[str, Any] | None = None  # the pointer's entity layout (None for the paper's networks)
     hidden: int = DEFAULT_HIDDEN  # the pointer's scorer width
-    trained_on: str = ""  # a re-targeted pointer: the study that trained it ("" = `scenario`)
+    # a re-targeted or pooled pointer: the studies (rooms) that trained it ([] = [`scenario`])
+    trained_on: list[str] = dataclasses.field(default_factory=list)
 
     @property
-    def training_study(self) -> str:
-        return self.trained_on or self.scenario
+    def training_rooms(self) -> list[str]:
+        return list(self.trained_on) or [self.scenario]
 
     def network(self):
         """The network with these weights, in eval mode."""
@@ -95,7 +96,7 @@ class Checkpoint:
     def to_dict(self) -> dict[str, Any]:
         out = {"format": FORMAT, **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)}}
         out["scaler"] = self.scaler.to_dict()
-        if not self.trained_on:  # only a re-targeted one says so (and none is written to disk today)
+        if not self.trained_on:  # only a re-targeted or pooled one says so
             del out["trained_on"]
         return out
 
@@ -120,7 +121,7 @@ class Checkpoint:
                 provenance=d.get("provenance") or {},
                 layout=d.get("layout"),
                 hidden=int(d.get("hidden") or DEFAULT_HIDDEN),
-                trained_on=str(d.get("trained_on") or ""),
+                trained_on=_rooms(d.get("trained_on")),
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise GazemimicError(f"{source}: incomplete gazemimic checkpoint ({type(exc).__name__}: {exc})") from None
@@ -146,3 +147,10 @@ class Checkpoint:
         if not isinstance(raw, dict):
             raise GazemimicError(f"{path}: not a gazemimic checkpoint")
         return cls.from_dict(raw, source=str(path))
+
+
+def _rooms(value: Any) -> list[str]:
+    """`trained_on` as a list: a checkpoint of one study may carry it as a string."""
+    if not value:
+        return []
+    return [str(value)] if isinstance(value, str) else [str(v) for v in value]

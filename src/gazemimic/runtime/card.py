@@ -43,6 +43,7 @@ class CardCheck(BaseModel):
     onnx_sha256: str = Field(pattern=r"^([0-9a-f]{64})?$")
     attention_output: str = Field("", max_length=256)
     attention_names: list[Name] = Field(default_factory=list, max_length=4096)
+    trained_on: Name | list[Name] = Field(default_factory=list)
 
     @field_validator("window", "step_s", "class_edges_deg", "class_centres_deg", "opset", mode="before")
     @classmethod
@@ -100,9 +101,9 @@ class ModelCard:
     attention_output: str = ""
     attention_names: list[str] = field(default_factory=list)
     layout: dict[str, Any] = field(default_factory=dict)
-    # the study whose participants trained it, and the room (scenario) it is laid out for; they differ
-    # for a model re-targeted with `gazemimic retarget`
-    trained_on: str = ""
+    # the studies (rooms) whose participants trained it, and the room (scenario) it is laid out for; they
+    # differ for a model re-targeted with `gazemimic retarget` and for a pooled pointer
+    trained_on: list[str] = field(default_factory=list)
     targeted_to: str = ""
     format: str = CARD_FORMAT
 
@@ -137,8 +138,11 @@ class ModelCard:
 
             raise GazemimicError(validation_message(source, exc)) from None
         known = set(cls.__dataclass_fields__)
+        fields = {k: v for k, v in data.items() if k in known}
+        if isinstance(fields.get("trained_on"), str):  # a card of one study may name it as a string
+            fields["trained_on"] = [fields["trained_on"]] if fields["trained_on"] else []
         try:
-            card = cls(**{k: v for k, v in data.items() if k in known})
+            card = cls(**fields)
         except TypeError as exc:
             raise GazemimicError(f"{source}: incomplete model card: {exc}") from None
         if len(card.class_edges_deg) != card.n_classes + 1:

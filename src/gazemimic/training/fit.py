@@ -13,13 +13,13 @@ from contextlib import contextmanager
 from gazemimic.config import Params
 
 
-def _quiet_lightning() -> None:
+def quiet_lightning() -> None:
     for name in ("lightning.pytorch.utilities.rank_zero", "lightning.pytorch.accelerators.cuda", "lightning.fabric"):
         logging.getLogger(name).setLevel(logging.WARNING)
 
 
 @contextmanager
-def _dependency_warnings_quiet():
+def dependency_warnings_quiet():
     """Lightning's own use of a torch API torch deprecated (`isinstance(treespec, LeafSpec)`) warns in
     every fit: nothing a user of this pipeline can act on. Filtered only where it comes from, only here."""
     with warnings.catch_warnings():
@@ -49,7 +49,7 @@ def fit_one(
     from gazemimic.training.module import GazeClassifier, RestoreBest
 
     tp = params.train
-    _quiet_lightning()
+    quiet_lightning()
     if params.machine.threads:
         torch.set_num_threads(params.machine.threads)
     L.seed_everything(seed, workers=True, verbose=False)
@@ -88,7 +88,7 @@ def fit_one(
         arrays, batch_size=max(1, fit.batch_size // trainer.world_size), seed=seed, scale=not pointer, scaler=scaler
     )
     started = time.perf_counter()
-    with _dependency_warnings_quiet():
+    with dependency_warnings_quiet():
         trainer.fit(module, datamodule=dm)
     if pointer:  # after the best weights are back: the memory holds what these weights get wrong where seen
         module.net.build_memory(  # type: ignore[operator]  # the pointer's method, not nn.Module's

@@ -94,7 +94,7 @@ def threads_per_process(params: Params, processes: int) -> int:
     return params.machine.threads or max(1, cores() // processes)
 
 
-def _recorder():
+def recorder():
     from lightning.fabric.utilities.logger import _convert_params, _flatten_dict
     from lightning.pytorch.loggers.logger import Logger, rank_zero_experiment
     from lightning.pytorch.utilities import rank_zero_only
@@ -140,14 +140,14 @@ def run_fit(job: FitJob) -> FitResult:
     from gazemimic.training import fit
     from gazemimic.training.module import predict_proba
 
-    recorder = _recorder()
+    log = recorder()
     module, scaler, info = fit.fit_one(
         job.arrays,
         job.model_name,
         job.n_classes,
         job.params,
         seed=job.seed,
-        logger=recorder,
+        logger=log,
         layout=job.layout,
         scaler=job.scaler,
     )
@@ -156,8 +156,8 @@ def run_fit(job: FitJob) -> FitResult:
         info,
         scaler,
         proba,
-        recorder.metrics,
-        recorder.hyperparams,
+        log.metrics,
+        log.hyperparams,
         augmented=job.augmented,
         module=module if job.keep_module else None,
     )
