@@ -458,6 +458,9 @@ stages:
       - src/gazemimic/tracking.py
       - src/gazemimic/training
     params:
+      - data.scenarios_dir
+      - data.processed_dir
+      - augment
       - simulate.behaviour
       - windows
       - cv
@@ -561,6 +564,9 @@ stages:
       - src/gazemimic/tracking.py
       - src/gazemimic/training
     params:
+      - data.scenarios_dir
+      - data.processed_dir
+      - augment
       - studies
       - simulate.behaviour
       - windows
@@ -570,6 +576,109 @@ stages:
       - labels
     outs:
       - models/transfer/${simulate.behaviour}/pooled-${item.room}
+
+  # the pointer fit on every study at once: the one that serves a room with no study (pooled-export)
+  pooled-fit:
+    foreach: ${transfer.models}
+    do:
+      cmd: gazemimic pool --all --behaviour ${simulate.behaviour} --out models/pooled/${item}
+      deps:
+        - ${data.scenarios_dir}
+        - ${data.processed_dir}
+        - src/gazemimic/__init__.py
+        - src/gazemimic/artifacts.py
+        - src/gazemimic/cli.py
+        - src/gazemimic/config.py
+        - src/gazemimic/data/__init__.py
+        - src/gazemimic/data/angles.py
+        - src/gazemimic/data/frames.py
+        - src/gazemimic/data/scenario.py
+        - src/gazemimic/data/scene.py
+        - src/gazemimic/data/timeline.py
+        - src/gazemimic/errors.py
+        - src/gazemimic/evaluation/__init__.py
+        - src/gazemimic/evaluation/baselines.py
+        - src/gazemimic/evaluation/metrics.py
+        - src/gazemimic/evaluation/pool.py
+        - src/gazemimic/evaluation/transfer.py
+        - src/gazemimic/export/__init__.py
+        - src/gazemimic/export/onnx_model.py
+        - src/gazemimic/export/retarget.py
+        - src/gazemimic/export/stage.py
+        - src/gazemimic/models
+        - src/gazemimic/runtime/__init__.py
+        - src/gazemimic/runtime/card.py
+        - src/gazemimic/runtime/onnx_session.py
+        - src/gazemimic/stages/__init__.py
+        - src/gazemimic/stages/options.py
+        - src/gazemimic/stages/pool.py
+        - src/gazemimic/tracking.py
+        - src/gazemimic/training
+      params:
+        - data.scenarios_dir
+        - data.processed_dir
+        - augment
+        - studies
+        - simulate.behaviour
+        - windows
+        - cv
+        - train
+        - mlflow
+        - labels
+      outs:
+        - models/pooled/${item}/model.ckpt
+        - models/pooled/${item}/fit.json
+
+  # ... laid out for package.room (a room file that may have no study), with the parity check, card and
+  # manifest of export; its metrics.json holds the leave-one-room-out mean of the pooled@ results, what
+  # register promotes the registered model gazemimic-pooled on
+  pooled-export:
+    foreach: ${transfer.models}
+    do:
+      cmd: >-
+        gazemimic pooled-export --model models/pooled/${item}/model.ckpt --room ${package.room}
+        --scores models/transfer/${simulate.behaviour} --out models/pooled/${item}
+        --manifest models/exports/pooled-${item}.json
+      deps:
+        - models/pooled/${item}/model.ckpt
+        - ${package.room}
+        - models/transfer/${simulate.behaviour}
+        - src/gazemimic/__init__.py
+        - src/gazemimic/artifacts.py
+        - src/gazemimic/cli.py
+        - src/gazemimic/config.py
+        - src/gazemimic/data/__init__.py
+        - src/gazemimic/data/angles.py
+        - src/gazemimic/data/frames.py
+        - src/gazemimic/data/scenario.py
+        - src/gazemimic/data/scene.py
+        - src/gazemimic/data/timeline.py
+        - src/gazemimic/errors.py
+        - src/gazemimic/export/__init__.py
+        - src/gazemimic/export/onnx_model.py
+        - src/gazemimic/export/pooled.py
+        - src/gazemimic/export/retarget.py
+        - src/gazemimic/export/stage.py
+        - src/gazemimic/models
+        - src/gazemimic/runtime/__init__.py
+        - src/gazemimic/runtime/card.py
+        - src/gazemimic/runtime/onnx_session.py
+        - src/gazemimic/stages/__init__.py
+        - src/gazemimic/stages/options.py
+        - src/gazemimic/stages/pooled_export.py
+        - src/gazemimic/tracking.py
+        - src/gazemimic/training/__init__.py
+        - src/gazemimic/training/splits.py
+      params:
+        - studies
+        - labels
+      outs:
+        - models/pooled/${item}/model.onnx
+        - models/pooled/${item}/model.json
+        - models/pooled/${item}/parity.json
+        - models/exports/pooled-${item}.json
+      metrics:
+        - models/pooled/${item}/metrics.json
 
   # the table of every direction (one stage while transfer.models is [pointer], none when it is [])
   transfer-report:
@@ -858,6 +967,8 @@ stages:
       - src/gazemimic/tracking.py
       - src/gazemimic/training
     params:
+      - data.scenarios_dir
+      - augment
       - simulate.behaviour
       - windows
       - cv
@@ -958,6 +1069,8 @@ stages:
       - src/gazemimic/tracking.py
       - src/gazemimic/training
     params:
+      - data.scenarios_dir
+      - augment
       - studies
       - simulate.behaviour
       - windows
@@ -1058,6 +1171,7 @@ stages:
     params:
       - scenarios
       - models
+      - transfer.models
       - registry
       - mlflow.experiment_prefix
     outs:

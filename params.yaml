@@ -223,6 +223,10 @@ package:
   # base_image: auto = python:3.11-slim when its registry answers, else the local Debian bookworm base
   # (gazemimic base-image, made once and reused); or any image, e.g. localhost/gazemimic-base:bookworm.
   base_image: auto
+  # whose registered model: a scenario of `scenarios`, or pooled (gazemimic-pooled: the pointer fit on every
+  # study, laid out for `room`)
   scenario: scenario2
-  model: champion           # champion (the registry's, models/registry.json) | lstm | transformer
+  model: champion           # champion (the registry's, models/registry.json) | lstm | transformer | pointer
+  # the room the pooled pointer is laid out for (stage pooled-export): any room file, with a study or not
+  room: data/rooms/lab.yaml
   tag_prefix: gazemimic-runtime

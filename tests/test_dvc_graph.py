@@ -52,6 +52,7 @@ def _pipeline_copy(
     for name in ("dvc.yaml", ".dvcignore"):
         shutil.copy2(REPO / name, root / name)
     shutil.copytree(REPO / "data" / "scenarios", root / "data" / "scenarios")
+    shutil.copytree(REPO / "data" / "rooms", root / "data" / "rooms")
     if with_src:
         shutil.copytree(REPO / "src", root / "src", ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc"))
         for name in ROOT_FILES:
@@ -164,14 +165,22 @@ def test_the_graph_follows_scenarios_and_models(tmp_path, scenarios, models, beh
         assert f"export@{s}-{m}" in upstream[f"responses@{s}-{m}"]
     # the aggregating stages hang off exactly the per-model stages of params, through their folders
     assert upstream["results"] == {f"evaluate@{s}-{m}" for s, m in pairs}
-    assert upstream["register"] == {f"export@{s}-{m}" for s, m in pairs}
+    pooled_export = {"pooled-export@pointer"} if "pointer" in models else set()
+    assert upstream["register"] == {f"export@{s}-{m}" for s, m in pairs} | pooled_export
     assert upstream["package"] == {"register"}
     assert "reports/scores" in _paths(stages["results"])[0]
     assert "models/exports" in _paths(stages["register"])[0]
     under_scores = {o for o in all_outs if _overlap(o, "reports/scores")}
     under_exports = {o for o in all_outs if _overlap(o, "models/exports")}
     assert under_scores == {scores_path(Path("reports"), s, m).as_posix() for s, m in pairs}
-    assert under_exports == {manifest_path(Path("models/exports"), s, m).as_posix() for s, m in pairs}
+    assert under_exports == {manifest_path(Path("models/exports"), s, m).as_posix() for s, m in pairs} | (
+        {"models/exports/pooled-pointer.json"} if pooled_export else set()
+    )
+    if pooled_export:  # the pointer fit on every study, laid out for package.room, scored leave-one-room-out
+        assert upstream["pooled-export@pointer"] >= {"pooled-fit@pointer"} | {
+            n for n in stages if n.startswith("pooled@")
+        }
+        assert "data/rooms/lab.yaml" in _paths(stages["pooled-export@pointer"])[0]
     replay_model = yaml.safe_load((root / "params.yaml").read_text())["replay"]["model"]
     for s in scenarios:
         assert f"export@{s}-{replay_model}" in upstream[f"replay@{s}"]

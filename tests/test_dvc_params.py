@@ -1,7 +1,8 @@
 """Each stage declares exactly the params.yaml sections its code reads (issue #25 §1).
 
 The whole graph runs once for real (`dvc repro`, every stage, on a tiny profile of a 30 s room that
-takes every branch that reads a setting: two seeds, all three models, a transfer, a robustness study) with
+takes every branch that reads a setting: two seeds, all three models, a second study for the transfer and
+pooled fits, a robustness study) with
 GAZEMIMIC_PARAMS_TRACE set: the typed params record each key a stage's code reads (`config.ParamsTrace`,
 from every process of the stage). Then, per stage of dvc.yaml: every key read is declared (the key or a
 section above it), and every declared key or section is read (itself or a key below it).
@@ -27,6 +28,15 @@ UNTRACKED = ("machine",)
 # shows that every stage, the image included, takes a room's own column count (issue #24 §1)
 ROOM = "smallroom"
 ROOM_FILE = REPO / "tests/fixtures/rooms/smallroom.yaml"
+# a second study, only the pointer's transfer and pooled fits learn from (a study-only room, #24 §2)
+STUDY = "tinyroom"
+
+
+def _tiny_room() -> str:
+    room = yaml.safe_load((REPO / "data/scenarios/scenario2.yaml").read_text())
+    room.update(name=STUDY, description="scenario 2's first 30 s", duration_s=30.0)
+    room["events"] = [ev for ev in room["events"] if ev["t"] + ev.get("duration_s", 0.0) <= 30.0]
+    return yaml.safe_dump(room, sort_keys=False)
 
 
 pytestmark = pytest.mark.slow
@@ -44,12 +54,14 @@ def traced_pipeline(tmp_path_factory, venv_env):
     root.mkdir()
     for item in ("dvc.yaml", ".dvcignore", "Dockerfile", ".dockerignore", "pyproject.toml", "constraints.txt"):
         shutil.copy2(REPO / item, root / item)
-    for item in ("data/formats", "src"):
+    for item in ("data/formats", "data/rooms", "src"):
         shutil.copytree(REPO / item, root / item, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc"))
     (root / "data/scenarios").mkdir(parents=True)
     shutil.copy2(ROOM_FILE, root / f"data/scenarios/{ROOM}.yaml")
+    (root / f"data/scenarios/{STUDY}.yaml").write_text(_tiny_room())
     raw = yaml.safe_load((REPO / "params.yaml").read_text())
     raw["scenarios"] = [ROOM]
+    raw["studies"] = [ROOM, STUDY]
     raw["simulate"]["participants"] = 9
     raw["windows"]["stride"] = 30
     # two seeds: what reads cv.one_seed and cv.default's seed count runs only with more than one
@@ -58,7 +70,7 @@ def traced_pipeline(tmp_path_factory, venv_env):
     raw["train"]["pointer"].update(max_epochs=2, patience=1)
     raw["machine"].update(progress_bar=False, processes=1)
     raw["package"].update(
-        scenario=ROOM,
+        scenario="pooled",  # the image ships the pointer fit on both studies, laid out for a room with none
         tag_prefix=f"localhost/gazemimic-params-test-{os.getpid()}",
         base_image=os.environ.get("GAZEMIMIC_TEST_BASE_IMAGE") or LOCAL_BASE,
     )
@@ -144,3 +156,36 @@ def test_a_six_column_room_went_through_every_stage(traced_pipeline):
         scores = json.loads((root / "reports/scores" / f"{ROOM}-{model}.json").read_text())
         assert scores
     assert json.loads((root / "models/transfer.json").read_text())
+
+
+def test_the_pooled_pointer_is_registered_and_shipped_for_a_room_with_no_study(traced_pipeline):
+    """#24 §3: the pointer fit on both studies, laid out for data/rooms/lab.yaml (no study), registered as its
+    own model with the champion rule on its leave-one-room-out mean, and in the image; the runtime runs it."""
+    from gazemimic.config import RuntimeParams
+    from gazemimic.runtime.app import build_loop, run_loop
+    from gazemimic.runtime.card import ModelCard
+
+    root = traced_pipeline["root"]
+    served = root / "models/pooled/pointer"
+    card = ModelCard.load(served / "model.json")
+    assert card.trained_on == [ROOM, STUDY] and card.targeted_to == card.scenario == "lab"
+    metrics = json.loads((served / "metrics.json").read_text())
+    rooms = metrics["leave_one_out"]
+    assert set(rooms) == {ROOM, STUDY} and rooms[ROOM]["trained_on"] == [STUDY]
+    mean = (rooms[ROOM]["test_top1"] + rooms[STUDY]["test_top1"]) / 2
+    assert metrics["test_top1"] == pytest.approx(mean, abs=1e-4)
+    registry = json.loads((root / "models/registry.json").read_text())["scenarios"]["pooled"]
+    assert registry["registered_model"] == "gazemimic-pooled" and registry["aliases"]["champion"] == "1"
+    assert registry["versions"][0]["value"] == metrics["test_top1"]
+    if builder_or_none() is not None:
+        image = json.loads((root / "models/image/image.json").read_text())
+        assert (image["scenario"], image["trained_on"], image["targeted_to"]) == ("pooled", [ROOM, STUDY], "lab")
+        assert image["model_sha256"] == card.onnx_sha256 and image["lineage"]["registered_model"] == "gazemimic-pooled"
+    log_path = root.parent / "lab.jsonl"
+    loop = build_loop(
+        served / "model.onnx", "replay:", "sim", RuntimeParams(), duration_s=20.0, speed=500, log_path=log_path
+    )
+    summary = run_loop(loop)
+    recs = [json.loads(line) for line in log_path.read_text(encoding="utf-8").splitlines()]
+    assert summary.steps == len(recs) == 200
+    assert {r["attended"] for r in recs if r["state"] == "model"} <= {"a", "b", "c", "door", "phone", "ahead"}

@@ -128,7 +128,7 @@ def tiny_project(tmp_path_factory, venv_env):
         shutil.copytree(REPO / item, root / item, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc"))
     shutil.copytree(REPO / ".dvc", root / ".dvc", ignore=shutil.ignore_patterns("cache", "tmp", "config.local"))
     raw = with_models(yaml.safe_load((root / "params.yaml").read_text()), ["lstm"])
-    raw["scenarios"] = ["scenario2"]
+    raw["scenarios"] = raw["studies"] = ["scenario2"]
     raw["simulate"]["participants"] = 9
     raw["windows"]["stride"] = 30
     raw["cv"].update(k=2, protocols=[raw["cv"]["default"]])
@@ -317,10 +317,11 @@ THIRD_ROOM_EDGES = [-90, -45, -15, 15, 45, 90]
 
 
 @pytest.mark.slow
-def test_a_new_room_runs_through_dvc_repro_with_its_scenario_file_and_one_params_line(repo_copy, venv_env):
-    """A third scenario (another room: other directions, another timeline, its own classes) added as a file in
-    data/scenarios plus its name in `scenarios`, the one line of params a lab changes: `dvc repro` simulates,
-    trains, scores and exports it, with the class edges of its file, and runs nothing of the other rooms."""
+def test_a_new_room_runs_through_dvc_repro_with_its_scenario_file_and_two_params_lines(repo_copy, venv_env):
+    """A new room (another room: other directions, another timeline, its own classes) added as a file in
+    data/scenarios plus its name in `studies` and `scenarios`, the two lines of params a lab changes: `dvc
+    repro` simulates, trains, scores and exports it, with the class edges of its file, and runs nothing of
+    the other rooms."""
     from tests.conftest import with_models
 
     (repo_copy / "data/scenarios/scenario3.yaml").write_text(_third_room())
@@ -331,8 +332,9 @@ def test_a_new_room_runs_through_dvc_repro_with_its_scenario_file_and_one_params
     tiny["train"].update(max_epochs=1, patience=1, batch_size=64)
     tiny["train"]["pointer"].update(max_epochs=4, patience=2)
     tiny["machine"]["progress_bar"] = False
-    raw = {**tiny, "scenarios": [*tiny["scenarios"], "scenario3"]}  # the line a lab adds
-    assert [k for k in raw if raw[k] != tiny[k]] == ["scenarios"]
+    # the lines a lab adds
+    raw = {**tiny, "scenarios": [*tiny["scenarios"], "scenario3"], "studies": [*tiny["studies"], "scenario3"]}
+    assert [k for k in raw if raw[k] != tiny[k]] == ["scenarios", "studies"]
     (repo_copy / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     env = {k: v for k, v in venv_env.items() if k not in ("MLFLOW_TRACKING_URI", "DVC_ROOT")}
     _run(["git", "init", "-q"], repo_copy, env)

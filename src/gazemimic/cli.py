@@ -34,6 +34,7 @@ COMMANDS: dict[str, str] = {
     "export": "export",
     "retarget": "retarget",
     "pool": "pool",
+    "pooled-export": "pooled_export",
     "transfer": "transfer",
     "transfer-report": "transfer_report",
     "robustness": "robustness",

@@ -404,12 +404,21 @@ class RuntimeParams(_Section):
     )
 
 
+# the registered model (registry.json key, `gazemimic-pooled`) of the pointer fit on every study and laid
+# out for `package.room`; `package.scenario: pooled` ships it
+POOLED = "pooled"
+
+
 class PackageParams(_Section):
     """`gazemimic package`: the robot runtime image (Dockerfile) with one exported model."""
 
     # auto: python:3.11-slim when its registry answers, else the local Debian base (gazemimic base-image)
     base_image: str = Field("auto", min_length=1)
+    # whose registered model goes into the image: a scenario of `scenarios`, or `pooled` (the pointer fit on
+    # every study, laid out for `room`)
     scenario: str = "scenario2"
+    # the room the pooled pointer is laid out for (stage pooled-export): a scenario file, with a study or not
+    room: str = Field("data/rooms/lab.yaml", min_length=1)
     # champion: the registry's (models/registry.json); or a folder name under models/<scenario>/
     model: str = Field("champion", pattern=r"^[A-Za-z0-9_.-]+$")
     tag_prefix: str = Field(
@@ -508,10 +517,12 @@ class Params(_Section):
                 f"robustness.models {untrained} must also be in models {self.models}: their salience "
                 "scores come from the evaluate stages"
             )
-        if self.package.scenario not in self.scenarios:
+        if self.package.scenario == POOLED and not self.transfer.models:
+            raise ValueError("package.scenario 'pooled' needs the pooled pointer: transfer.models [pointer]")
+        if self.package.scenario not in [*self.scenarios, POOLED]:
             raise ValueError(
-                f"package.scenario '{self.package.scenario}' must be one of scenarios {self.scenarios}: "
-                "the scenario whose model goes into the runtime image"
+                f"package.scenario '{self.package.scenario}' must be one of scenarios {self.scenarios} or "
+                f"'{POOLED}': the registered model whose champion goes into the runtime image"
             )
         stray = [s for s in self.labels if s not in self.studies]
         if stray:

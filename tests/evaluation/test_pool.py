@@ -137,3 +137,42 @@ def test_the_report_puts_single_room_and_pooled_rows_side_by_side(studies, tmp_p
     assert "| pooled: scenario2 | scenario1 |" in md and "| held out |" in md and "(in sample)" in md
     with pytest.raises(GazemimicError, match="transfer results not found"):
         run_transfer_report(tmp_path / "nothing", tmp_path / "t.md", tmp_path / "t.json", studies)
+
+
+def test_the_pooled_pointer_is_laid_out_for_a_room_with_no_study_and_scored_leave_one_out(studies, tmp_path):
+    """#24 §3: `pool --all` + `pooled-export`: the pointer fit on every study, laid out for data/rooms/lab.yaml,
+    with the export manifest register reads and the leave-one-room-out mean it promotes on."""
+    from gazemimic.evaluation.pool import run_pool
+    from gazemimic.export.pooled import run_pooled_export
+    from gazemimic.export.register import checked_export
+
+    scores = tmp_path / "transfer" / "salience"
+    for room in ROOMS:
+        run_pool(rooms=None, leave_out=room, behaviour="salience", out_dir=scores / f"pooled-{room}", params=studies)
+    out = tmp_path / "pooled" / "pointer"
+    summary = run_pool(rooms=None, leave_out=None, behaviour="salience", out_dir=out, params=studies)
+    assert summary["trained_on"] == list(ROOMS)
+    manifests = tmp_path / "exports"
+    result = run_pooled_export(
+        out / "model.ckpt",
+        REPO / "data/rooms/lab.yaml",
+        scores,
+        out,
+        studies,
+        manifest=manifests / "pooled-pointer.json",
+    )
+    card = ModelCard.load(out / "model.json")
+    assert card.trained_on == list(ROOMS) and card.targeted_to == card.scenario == "lab"
+    assert card.attention_names == ["a", "b", "c", "door", "phone", "ahead"]
+    metrics = json.loads((out / "metrics.json").read_text())
+    held = [json.loads((scores / f"pooled-{r}" / "transfer.json").read_text())["test_top1"] for r in ROOMS]
+    assert metrics["test_top1"] == pytest.approx(sum(held) / 2, abs=1e-4) and metrics["held_out_rooms"] == 2
+    assert result["metrics"]["targeted_to"] == "lab"
+    export = checked_export(manifests, "pooled", "pointer")
+    assert export.onnx == out / "model.onnx"
+    one = Checkpoint.load(scores / "pooled-scenario1" / "model.ckpt")
+    assert one.trained_on == ["scenario2"]
+    with pytest.raises(GazemimicError, match=r"not on every study \['scenario1', 'scenario2'\]"):
+        run_pooled_export(
+            scores / "pooled-scenario1" / "model.ckpt", REPO / "data/rooms/lab.yaml", scores, tmp_path / "x", studies
+        )

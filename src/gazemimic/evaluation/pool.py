@@ -23,6 +23,9 @@ FIT_SUMMARY = "fit.json"
 
 
 def training_rooms(params: Params, rooms: list[str] | None, leave_out: str | None) -> list[str]:
+    """--leave-out R: every study but R; --rooms: those; neither: every study (`pool --all`)."""
+    if rooms is None and leave_out is None:
+        return list(params.studies)
     if leave_out is not None:
         if leave_out not in params.studies:
             raise GazemimicError(f"--leave-out {leave_out}: not one of params.yaml studies {params.studies}")
@@ -60,7 +63,7 @@ def run_pool(*, rooms: list[str] | None, leave_out: str | None, behaviour: str, 
     provenance: dict[str, str] = {"git_commit": commit, "behaviour": behaviour}
     for part in parts:
         provenance.update(part.provenance)
-    kind = "pooled" if leave_out is not None else "single-room"
+    kind = "pooled" if leave_out is not None or len(train_on) > 1 else "single-room"
     name = f"pointer-{kind}-{behaviour}-" + "+".join(train_on)
     tags = {"model": "pointer", "kind": kind, "behaviour": behaviour, "trained_on": ",".join(train_on)}
     sha = tracking.commit_sha(commit)

@@ -50,7 +50,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from gazemimic.artifacts import CARD, METRICS, ONNX, PARITY, REGISTRY, TRAIN_SUMMARY, write_json
-from gazemimic.config import Params, read_json
+from gazemimic.config import POOLED, Params, read_json
 from gazemimic.errors import GazemimicError
 from gazemimic.export.registry import (
     EPS,
@@ -148,7 +148,8 @@ def _register_one(
 
     onnx_path, card_path, model_dir = export.onnx, export.card, export.onnx.parent
     card = verified_card(onnx_path, card_path)  # a local file that does not match its card is not registered
-    if (card.scenario, card.model) != (export.scenario, export.model):
+    # the pooled pointer's card names the room it is laid out for; its registry key is `pooled`
+    if (card.scenario if export.scenario != POOLED else POOLED, card.model) != (export.scenario, export.model):
         raise GazemimicError(
             f"{onnx_path}: its card is for {card.scenario}/{card.model}, not {export.scenario}/{export.model}"
         )
@@ -413,16 +414,24 @@ def run_register(
         )
 
 
+def registered_keys(params: Params) -> dict[str, list[str]]:
+    """{registry key: its models}: every scenario's `models`, and `pooled` (the pointer fit on every study,
+    `gazemimic-pooled`) while the pointer's transfer stages run."""
+    keys = {s: list(params.models) for s in params.scenarios}
+    if params.transfer.models:
+        keys[POOLED] = list(params.transfer.models)
+    return keys
+
+
 def _exports(models_dir: Path, params: Params, manifests: Path | None) -> dict[str, tuple[list[Export], list[str]]]:
-    """{scenario: (exports to register in params.models order, models without an export)}."""
+    """{registry key: (exports to register in params.models order, models without an export)}."""
     out: dict[str, tuple[list[Export], list[str]]] = {}
-    for scenario in params.scenarios:
+    for scenario, models in registered_keys(params).items():
         if manifests is not None:
-            out[scenario] = ([checked_export(manifests, scenario, m) for m in params.models], [])
+            out[scenario] = ([checked_export(manifests, scenario, m) for m in models], [])
             continue
         found = [
-            Export(scenario, m, models_dir / scenario / m / ONNX, models_dir / scenario / m / CARD)
-            for m in params.models
+            Export(scenario, m, models_dir / scenario / m / ONNX, models_dir / scenario / m / CARD) for m in models
         ]
         out[scenario] = ([e for e in found if e.onnx.exists()], [e.model for e in found if not e.onnx.exists()])
     return out
@@ -513,8 +522,7 @@ def _register_all(
             "the champion stays (gazemimic register --promote moves it)"
         )
     found = 0
-    for scenario in params.scenarios:
-        todo, missing = exports[scenario]
+    for scenario, (todo, missing) in exports.items():
         if not todo:
             echo(f"{scenario}: no exported model under {models_dir / scenario} (run gazemimic export): skipped")
             continue

@@ -289,16 +289,19 @@ def export_network(
     }
 
 
-def write_manifest(path: Path, card, onnx_path: Path, card_path: Path, *, onnx_sha256: str | None = None) -> None:
+def write_manifest(
+    path: Path, card, onnx_path: Path, card_path: Path, *, onnx_sha256: str | None = None, name: str | None = None
+) -> None:
     """The export's handoff to `register`: which files, with which content (register refuses stale ones).
-    `onnx_sha256`: model.onnx's digest when the caller has just computed it."""
+    `onnx_sha256`: model.onnx's digest when the caller has just computed it; `name`: the registered
+    model's key when it is not the card's scenario (the pooled pointer's `pooled`)."""
     from gazemimic.runtime.card import sha256_file
 
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(
         json.dumps(
             {
-                "scenario": card.scenario,
+                "scenario": name or card.scenario,
                 "model": card.model,
                 "onnx": str(onnx_path),
                 "card": str(card_path),

@@ -51,7 +51,7 @@ from typing import TYPE_CHECKING
 
 from gazemimic import tracking
 from gazemimic.artifacts import CARD, ONNX, REGISTRY, write_json
-from gazemimic.config import Params
+from gazemimic.config import POOLED, Params
 from gazemimic.errors import GazemimicError
 from gazemimic.imports import image_sources
 from gazemimic.packaging.base_image import resolve_base_image
@@ -118,7 +118,10 @@ def _verified(
     from gazemimic.runtime.card import verified_card
 
     card = verified_card(onnx)
-    if card.scenario != scenario:
+    if scenario == POOLED:  # laid out for the room it serves: its card names that room, and several studies
+        if card.model != "pointer" or card.targeted_to != card.scenario:
+            raise GazemimicError(f"{onnx}: not a pooled pointer's card ({card.model}, laid out for {card.scenario})")
+    elif card.scenario != scenario:
         raise GazemimicError(f"{onnx}: its card is of scenario '{card.scenario}', not '{scenario}'")
     registry = {k: str(v) for k, v in (registry or {}).items() if k in ("registered_model", "version", "run_id") and v}
     return ModelChoice(onnx, card, source, version or registry.get("version"), registry)
@@ -503,6 +506,9 @@ def run_package(
         "scenario": scenario,
         "extras": extras_arg(extras),
         "model": card.model,
+        # the rooms whose studies trained it, and the room it is laid out for (they differ for the pooled pointer)
+        "trained_on": list(card.trained_on) or [card.scenario],
+        "targeted_to": card.targeted_to or card.scenario,
         "model_source": choice.source,
         "registry_version": choice.registry_version,
         # image -> registered version (and its run) -> training run -> its commit (-> dvc.lock)

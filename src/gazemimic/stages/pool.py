@@ -13,6 +13,7 @@ HELP = "fit one pointer on several rooms' studies (or one room's); with --leave-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     rooms = p.add_mutually_exclusive_group(required=True)
     rooms.add_argument("--rooms", nargs="+", metavar="ROOM", help="the studies (rooms) to train on")
+    rooms.add_argument("--all", action="store_true", help="train on every room of params.yaml `studies`")
     rooms.add_argument(
         "--leave-out",
         metavar="ROOM",
@@ -33,7 +34,7 @@ def run(args: argparse.Namespace) -> None:
     from gazemimic.evaluation.pool import run_pool
 
     run_pool(
-        rooms=args.rooms,
+        rooms=None if args.all else args.rooms,
         leave_out=args.leave_out,
         behaviour=args.behaviour,
         out_dir=Path(args.out),
