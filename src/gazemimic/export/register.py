@@ -417,9 +417,9 @@ def run_register(
 def registered_keys(params: Params) -> dict[str, list[str]]:
     """{registry key: its models}: every scenario's `models`, and `pooled` (the pointer fit on every study,
     `gazemimic-pooled`) while the pointer's transfer stages run."""
-    keys = {s: list(params.models) for s in params.scenarios}
+    keys: dict[str, list[str]] = {s: [str(m) for m in params.models] for s in params.scenarios}
     if params.transfer.models:
-        keys[POOLED] = list(params.transfer.models)
+        keys[POOLED] = [str(m) for m in params.transfer.models]
     return keys
 
 
