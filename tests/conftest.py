@@ -65,7 +65,7 @@ def repo_copy(tmp_path) -> Path:
     """A throwaway git + DVC copy of the pipeline definition, for running `dvc repro` for real."""
     dst = tmp_path / "repo"
     dst.mkdir()
-    for item in ("dvc.yaml", "params.yaml", ".dvcignore", "data/scenarios", "data/formats", "src"):
+    for item in ("dvc.yaml", "params.yaml", ".dvcignore", "data/scenarios", "data/rooms", "data/formats", "src"):
         src = REPO / item
         if src.is_dir():
             shutil.copytree(src, dst / item, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))

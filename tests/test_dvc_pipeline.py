@@ -124,7 +124,7 @@ def tiny_project(tmp_path_factory, venv_env):
     root.mkdir()
     for item in PROJECT_FILES:
         shutil.copy2(REPO / item, root / item)
-    for item in ("data/scenarios", "data/formats", "src"):
+    for item in ("data/scenarios", "data/rooms", "data/formats", "src"):
         shutil.copytree(REPO / item, root / item, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc"))
     shutil.copytree(REPO / ".dvc", root / ".dvc", ignore=shutil.ignore_patterns("cache", "tmp", "config.local"))
     raw = with_models(yaml.safe_load((root / "params.yaml").read_text()), ["lstm"])

@@ -144,6 +144,9 @@ def test_test_workflow_runs_make_test():
 def _tiny_profile(path: Path) -> None:
     params = yaml.safe_load(path.read_text())
     params["simulate"]["participants"] = 9
+    # the paper's two rooms only: the study-only room (kitchen) costs its own study and fits, and
+    # tests/test_dvc_params.py runs a study-only room through the whole graph
+    params["studies"] = params["scenarios"]
     params["windows"]["stride"] = 30
     params["cv"]["k"] = 2
     params["cv"]["protocols"] = [params["cv"]["default"]]  # one protocol: 3 fits per model instead of 7

@@ -38,6 +38,8 @@ def reg_params(params, repo) -> Params:
         update={
             "scenarios": ["scenario2"],
             "data": params.data.model_copy(update={"scenarios_dir": str(repo / "data/scenarios")}),
+            # the registered models of scenario2 alone (the pooled pointer's own: tests/test_dvc_params.py)
+            "transfer": params.transfer.model_copy(update={"models": []}),
         }
     )
 
