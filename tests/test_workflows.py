@@ -212,8 +212,7 @@ def test_retrain_steps_run_locally_with_a_folder_remote(repo_copy, venv_env, tmp
     out = _ci(repo_copy, env, "remote", "pull", "repro", "push", "register", "report")
     elapsed = time.monotonic() - t0
     print(f"\nci-retrain.sh remote ... report (tiny profile): {elapsed:.0f} s")
-    # measured: 384 s on 2 cores shared with a full `dvc repro`; the bound leaves room for a busy machine
-    assert elapsed < 600, f"the tiny profile took {elapsed:.0f} s"
+    # printed, not asserted (#28 §2): a test does not time the machine
 
     assert (repo_copy / ".dvc" / "config.local").read_text().count(str(remote)) == 1
     assert "DVC_REMOTE_URL" not in (repo_copy / ".dvc" / "config").read_text()

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import time
+import tracemalloc
 
 import pytest
 import yaml
@@ -17,7 +17,11 @@ def test_replay_refuses_a_scenario_of_too_many_steps_before_building_it(tmp_path
     """#12 case 11: replay of a `step_s: 1e-7` scenario hung while its scene was built."""
     path = tmp_path / "fine.yaml"
     path.write_text(yaml.safe_dump({**yaml.safe_load(SCENARIO2.read_text()), **changes}, sort_keys=False))
-    start = time.perf_counter()
-    with pytest.raises(GazemimicError, match=rf"^{path}: (step_s|duration_s)"):
-        ReplaySource(path)
-    assert time.perf_counter() - start < 2.0
+    tracemalloc.start()
+    try:
+        with pytest.raises(GazemimicError, match=rf"^{path}: (step_s|duration_s)"):
+            ReplaySource(path)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 20e6, f"{peak / 1e6:.0f} MB allocated before the refusal"  # no scene was built
