@@ -208,3 +208,45 @@ def test_a_card_with_a_bad_value_is_refused_in_one_line_naming_the_field(exporte
         ModelCard.load(path)
     text = str(exc.value)
     assert text.startswith(f"{path}: ") and says in text and len(text.splitlines()) == 1, text
+
+
+@pytest.mark.parametrize(
+    ("model", "says", "never"),
+    [
+        ("lstm", "A bidirectional LSTM (the paper's network) that predicts", "entity pointer"),
+        ("transformer", "A Transformer encoder (the paper's network) that predicts", "LSTM"),
+        ("pointer", "An entity pointer (one scorer shared by the room's entities", "Transformer"),
+    ],
+)
+def test_each_models_page_says_what_it_is(exported, model, says, never):
+    """#27 case 15: the pointer's page called it a Transformer encoder."""
+    from dataclasses import replace
+
+    from gazemimic.export.model_card import card_markdown
+
+    card = ModelCard.load(exported.with_name("model.json"))
+    if model == "pointer":
+        card = replace(card, model=model, attention_output="attention", attention_names=["w1", "door", "ahead"])
+    else:
+        card = replace(card, model=model)
+    page = card_markdown(card)
+    assert says in page and never not in page.split("## Interface")[0]
+    assert ("`attention`: float32 (batch, 3)" in page) == (model == "pointer")
+    assert ("gazemimic retarget" in page) == (model == "pointer")
+
+
+def test_a_pooled_pointers_page_names_the_rooms_that_trained_it(exported):
+    from dataclasses import replace
+
+    from gazemimic.export.model_card import card_markdown
+
+    card = replace(
+        ModelCard.load(exported.with_name("model.json")),
+        model="pointer",
+        scenario="lab",
+        trained_on=["scenario1", "scenario2", "kitchen"],
+        targeted_to="lab",
+    )
+    page = card_markdown(card)
+    assert "Trained on the studies of `scenario1`, `scenario2`, `kitchen` and laid out" in page
+    assert "for `lab`." in page

@@ -131,6 +131,29 @@ def lineage_lines(card: ModelCard, md5: str = "", registered: dict | None = None
     return lines
 
 
+# what each model is, in the card's first sentence (#27 case 15: the pointer's page said "Transformer encoder")
+MODEL_SUMMARIES = {
+    "lstm": "A bidirectional LSTM (the paper's network)",
+    "transformer": "A Transformer encoder (the paper's network)",
+    "pointer": "An entity pointer (one scorer shared by the room's entities, which chooses whom or what people "
+    "attend to)",
+}
+
+
+def model_summary(model: str) -> str:
+    return MODEL_SUMMARIES.get(model, f"A `{model}` network")
+
+
+def _trained_where(card: ModelCard) -> str:
+    rooms = list(card.trained_on) or [card.scenario]
+    if rooms == [card.scenario]:
+        return ""
+    return (
+        f" Trained on the studies of {', '.join(f'`{r}`' for r in rooms)} and laid out (re-targeted, not retrained) "
+        f"for `{card.scenario}`."
+    )
+
+
 def card_markdown(
     card: ModelCard, source: str = "", parity: dict | None = None, *, md5: str = "", registered: dict | None = None
 ) -> str:
@@ -140,10 +163,11 @@ def card_markdown(
     lines = [
         f"# gazemimic model card: {card.scenario} / {card.model}",
         "",
-        f"A {'bidirectional LSTM' if card.model == 'lstm' else 'Transformer encoder'} that predicts where a person "
+        f"{model_summary(card.model)} that predicts where a person "
         f"in scenario `{card.scenario}` is likely to turn their head, as one of {n} yaw classes, from the scene alone "
         f"(who is present where, who speaks, moves, points; which objects ring or show something) over the last "
-        f"{card.window} steps of {card.step_s:g} s. A robot uses it to look where people would look.",
+        f"{card.window} steps of {card.step_s:g} s. A robot uses it to look where people would look."
+        + _trained_where(card),
         "",
         f"Card read from {source}." if source else "",
         "",
@@ -155,6 +179,14 @@ def card_markdown(
         "matrix's raw "
         "feature columns in the order below (the training scaler is folded into the graph: do not standardise) |",
         f"| output | `{card.output_name}`: float32 (batch, {n}), class probabilities (softmax applied) |",
+        *(
+            [
+                f"| output | `{card.attention_output}`: float32 (batch, {len(card.attention_names)}), the attention "
+                f"over {', '.join(f'`{a}`' for a in card.attention_names)} |"
+            ]
+            if card.attention_output
+            else []
+        ),
         f"| ONNX | opset {card.opset}, {card.exporter} exporter, batch axis dynamic |",
         f"| sha256 | `{card.onnx_sha256 or '(not recorded in this copy)'}` |",
         f"| package | gazemimic {card.package_version or '?'}, trained at commit `{card.git_commit or '?'}` |",
@@ -186,9 +218,14 @@ def card_markdown(
         "same step, so the model can at best predict the population's most common head direction. People disagree; the "
         "consensus ceiling (the modal class share of the held-out participants at each step) bounds what any "
         "scene-only model can reach.",
-        f"- **One scenario.** The columns are tied to `{card.scenario}`'s entities and their places; another room "
-        "or "
-        "layout needs a new scenario file and a new model.",
+        (
+            f"- **One room's layout.** The columns are tied to `{card.scenario}`'s entities and their places; "
+            "another room needs its scenario file and `gazemimic retarget` (no retraining; the per-entity residual "
+            "and the memory do not carry over)."
+            if card.attention_output
+            else f"- **One scenario.** The columns are tied to `{card.scenario}`'s entities and their places; "
+            "another room or layout needs a new scenario file and a new model."
+        ),
         f"- Yaw is quantised into {n} classes; pitch is not modelled. Trained on the study's participants "
         "(simulated unless the lab pointed the pipeline at its own logs: see training data).",
     ]
