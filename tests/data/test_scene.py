@@ -86,14 +86,15 @@ def test_walking_person_moves_linearly_and_absent_person_reads_zero(repo):
     assert _col(sc, m, "w2_azimuth")[110] == pytest.approx(40 / 90)
 
 
-@pytest.mark.parametrize("spelling", ["same", "dot", "symlink"])
+@pytest.mark.parametrize("spelling", ["same", "dot", "symlink", "missing-folder"])
 def test_scene_refuses_to_overwrite_its_scenario(tmp_path, repo, capsys, monkeypatch, spelling):
-    """#12 case 12: `gazemimic scene X.yaml --out X.yaml` replaced the scenario with Parquet."""
+    """#12 case 12: `gazemimic scene X.yaml --out X.yaml` replaced the scenario with Parquet; #27 case 19: so did
+    `--out ./a/../X.yaml` while the folder `a` did not exist (it was made first)."""
     scenario = tmp_path / "X.yaml"
     shutil.copy(repo / "data/scenarios/scenario2.yaml", scenario)
     before = scenario.read_bytes()
     monkeypatch.chdir(tmp_path)
-    out = {"same": "X.yaml", "dot": "./sub/../X.yaml", "symlink": "link.parquet"}[
+    out = {"same": "X.yaml", "dot": "./sub/../X.yaml", "symlink": "link.parquet", "missing-folder": "./a/../X.yaml"}[
         spelling
     ]  # dot: same file, other name
     (tmp_path / "sub").mkdir()
@@ -104,3 +105,4 @@ def test_scene_refuses_to_overwrite_its_scenario(tmp_path, repo, capsys, monkeyp
     assert rc == 2 and len(err.splitlines()) == 1 and "Traceback" not in err
     assert "is the scenario file X.yaml itself" in err
     assert scenario.read_bytes() == before
+    assert not (tmp_path / "a").exists()

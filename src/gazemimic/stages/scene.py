@@ -15,5 +15,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> None:
     from gazemimic.data.scene import write_scene
+    from gazemimic.errors import GazemimicError
 
+    # resolved, not as typed: `--out a/../room.yaml` names the scenario itself even while `a` does not exist
+    # (#27 case 19: the folder was made and the scenario overwritten with Parquet)
+    if Path(args.out).resolve() == Path(args.scenario).resolve():
+        raise GazemimicError(
+            f"{args.out}: is the scenario file {args.scenario} itself; write the scene to another --out"
+        )
     write_scene(Path(args.scenario), Path(args.out))
