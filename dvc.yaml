@@ -341,6 +341,7 @@ stages:
       - src/gazemimic/runtime/__init__.py
       - src/gazemimic/runtime/app.py
       - src/gazemimic/runtime/card.py
+      - src/gazemimic/runtime/clock.py
       - src/gazemimic/runtime/endpoints.py
       - src/gazemimic/runtime/features.py
       - src/gazemimic/runtime/loop.py
@@ -394,6 +395,7 @@ stages:
         - src/gazemimic/runtime/__init__.py
         - src/gazemimic/runtime/app.py
         - src/gazemimic/runtime/card.py
+        - src/gazemimic/runtime/clock.py
         - src/gazemimic/runtime/endpoints.py
         - src/gazemimic/runtime/features.py
         - src/gazemimic/runtime/loop.py
@@ -1203,6 +1205,7 @@ stages:
       - src/gazemimic/runtime/__init__.py
       - src/gazemimic/runtime/app.py
       - src/gazemimic/runtime/card.py
+      - src/gazemimic/runtime/clock.py
       - src/gazemimic/runtime/endpoints.py
       - src/gazemimic/runtime/features.py
       - src/gazemimic/runtime/health.py

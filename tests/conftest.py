@@ -1,9 +1,12 @@
-"""Shared fixtures: the repository, its params, and studies simulated once per test session."""
+"""Shared fixtures: the repository, its params, and studies simulated and models trained once per test
+run, whichever of pytest-xdist's workers (`make test` runs two) asks first; and the order and grouping
+in which the workers get the tests."""
 
 from __future__ import annotations
 
 import os
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -48,16 +51,37 @@ def _run_study(root: Path, participants: int, params: Params) -> Path:
     return root
 
 
+# --- made once per run, shared by the workers ---------------------------------------------------------
+
+
+def made_once(tmp_path_factory, name: str, make: Callable[[Path], object]) -> Path:
+    """A folder `make` fills once per test run: under pytest-xdist the first worker to ask makes it (the
+    others wait on its lock) in the folder the workers' temporary folders share; alone, in this run's.
+    What is made there is read only: a test that writes gets its own copy (`trained_tiny`)."""
+    from filelock import FileLock
+
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    folder, done = shared / f"once-{name}", shared / f"once-{name}.done"
+    with FileLock(str(shared / f"once-{name}.lock")):
+        if not done.exists():
+            shutil.rmtree(folder, ignore_errors=True)
+            folder.mkdir()
+            make(folder)
+            done.touch()
+    return folder
+
+
 @pytest.fixture(scope="session")
 def default_study(tmp_path_factory, params) -> Path:
     """The embedded default: 41 simulated participants of both scenarios, simulated, ingested, framed."""
-    return _run_study(tmp_path_factory.mktemp("default_study"), params.simulate.participants, params)
+    return made_once(tmp_path_factory, "default_study", lambda d: _run_study(d, params.simulate.participants, params))
 
 
 @pytest.fixture(scope="session")
 def small_study(tmp_path_factory, params) -> Path:
     """A 10-participant study (damaged files included) for fast end-to-end checks."""
-    return _run_study(tmp_path_factory.mktemp("small_study"), 10, params)
+    return made_once(tmp_path_factory, "small_study", lambda d: _run_study(d, 10, params))
 
 
 @pytest.fixture
@@ -132,16 +156,12 @@ def tiny_params(params) -> Params:
     return tiny_training_params(params)
 
 
-@pytest.fixture(scope="session")
-def trained_tiny(tmp_path_factory, small_study, tiny_params) -> dict:
-    """Every model trained on both scenarios of the small study with the smoke profile, tracked in sqlite."""
+def _train_tiny(root: Path, small_study: Path, tiny_params: Params) -> None:
     from gazemimic.training.augment import run_augment
     from gazemimic.training.train import run_train
 
-    root = tmp_path_factory.mktemp("trained")
-    uri = f"sqlite:///{root / 'mlflow.db'}"
     old = os.environ.get("MLFLOW_TRACKING_URI")
-    os.environ["MLFLOW_TRACKING_URI"] = uri
+    os.environ["MLFLOW_TRACKING_URI"] = f"sqlite:///{root / 'mlflow.db'}"
     try:
         for name in SCENARIOS:
             scenario = REPO / "data" / "scenarios" / f"{name}.yaml"
@@ -155,6 +175,16 @@ def trained_tiny(tmp_path_factory, small_study, tiny_params) -> dict:
             os.environ.pop("MLFLOW_TRACKING_URI", None)
         else:
             os.environ["MLFLOW_TRACKING_URI"] = old
+
+
+@pytest.fixture(scope="session")
+def trained_tiny(tmp_path_factory, small_study, tiny_params) -> dict:
+    """Every model trained on both scenarios of the small study with the smoke profile, tracked in sqlite:
+    trained once per run, and copied for each worker, whose tests log to its own copy of the store."""
+    made = made_once(tmp_path_factory, "trained_tiny", lambda d: _train_tiny(d, small_study, tiny_params))
+    root = tmp_path_factory.mktemp("trained")
+    shutil.copytree(made, root, dirs_exist_ok=True)
+    uri = f"sqlite:///{root / 'mlflow.db'}"
     return {"root": root, "uri": uri, "models": root / "models", "params": tiny_params}
 
 
@@ -223,3 +253,40 @@ def torch_one_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(before)
+
+
+# --- how pytest-xdist's workers share the tests (`make test`: -n 2 --dist loadgroup) ---------------------
+
+
+def pytest_xdist_make_scheduler(config, log):
+    """With --dist loadgroup: a test module goes to one worker whole (its module-scoped fixtures, a DVC
+    run or a trained model, are made once), and so does each `xdist_group` (the image tests share one
+    build); the units go out in the order the collection puts them (`pytest_collection_modifyitems`)."""
+    if config.getvalue("dist") != "loadgroup":
+        return None
+    from xdist.scheduler import LoadGroupScheduling
+
+    class ModuleOrGroup(LoadGroupScheduling):
+        def _split_scope(self, nodeid: str) -> str:
+            if nodeid.rfind("@") > nodeid.rfind("]"):
+                return nodeid.split("@")[-1]
+            return nodeid.split("::", 1)[0]
+
+    config.option.loadscopereorder = False
+    return ModuleOrGroup(config, log)
+
+
+def pytest_collection_modifyitems(config, items):
+    """The modules (and groups) that hold a `slow` test first: started early, the longest units do not
+    leave one worker running alone at the end."""
+    slow_units = {_unit(item) for item in items if item.get_closest_marker("slow") or _group(item)}
+    items.sort(key=lambda item: _unit(item) not in slow_units)
+
+
+def _group(item) -> str | None:
+    mark = item.get_closest_marker("xdist_group")
+    return None if mark is None else str(mark.args[0] if mark.args else mark.kwargs.get("name", "default"))
+
+
+def _unit(item) -> str:
+    return _group(item) or item.nodeid.split("::", 1)[0]

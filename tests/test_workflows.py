@@ -142,20 +142,20 @@ def test_test_workflow_runs_make_test():
 
 
 def _tiny_profile(path: Path) -> None:
-    params = yaml.safe_load(path.read_text())
+    """One room (scenario2), the LSTM only, one protocol, one seed: what the retrain steps need to move
+    (a lock, outputs on a remote, a registered model, a metrics diff) at the least training. Every stage
+    and every room of the graph runs in tests/test_dvc_params.py."""
+    from tests.conftest import with_models
+
+    params = with_models(yaml.safe_load(path.read_text()), ["lstm"])
+    params["scenarios"] = params["studies"] = ["scenario2"]
     params["simulate"]["participants"] = 9
-    # the paper's two rooms only: the study-only room (kitchen) costs its own study and fits, and
-    # tests/test_dvc_params.py runs a study-only room through the whole graph
-    params["studies"] = params["scenarios"]
     params["windows"]["stride"] = 30
     params["cv"]["k"] = 2
     params["cv"]["protocols"] = [params["cv"]["default"]]  # one protocol: 3 fits per model instead of 7
     params["cv"]["seeds"] = 1  # one training seed (the robustness stages follow it too)
     params["train"].update(max_epochs=1, patience=1, batch_size=64)
-    # the pointer's own fit as in tests/conftest.py's smoke profile: it is trained by the train stages and
-    # again by the robustness stages (2 scenarios x 2 folds x cv.seeds each)
-    params["train"]["pointer"].update(max_epochs=8, patience=4)
-    params["machine" if "machine" in params else "train"]["progress_bar"] = False
+    params["machine"]["progress_bar"] = False
     path.write_text(yaml.safe_dump(params, sort_keys=False))
 
 
@@ -219,12 +219,11 @@ def test_retrain_steps_run_locally_with_a_folder_remote(repo_copy, venv_env, tmp
     assert any(p.is_file() for p in remote.rglob("*")), "dvc push put nothing on the remote"
     lock = yaml.safe_load((repo_copy / "dvc.lock").read_text())
     assert {
-        "simulate@scenario1",
+        "simulate@scenario2",
         "train@scenario2-lstm",
-        "train@scenario2-pointer",
         "evaluate@scenario2-lstm",
+        "export@scenario2-lstm",
         "results",
-        "robustness@scenario1-race",
         "robustness@scenario2-race",
         "robustness-report@race",
     } <= set(lock["stages"])

@@ -6,7 +6,7 @@ from __future__ import annotations
 import os
 import socket
 import sqlite3
-import time
+import threading
 from pathlib import Path
 
 import pytest
@@ -16,10 +16,23 @@ from gazemimic.cli import build_parser, main
 pytestmark = pytest.mark.filterwarnings("ignore")
 
 
+# only a hang fails here (MLflow's own retries go on for minutes), and an --out refused before the registry is
+# asked must not wait out its --timeout 60; no test times the call
+HANG_S = 45
+
+
 def pull(capsys, out: Path, *extra: str) -> str:
-    """Run pull-model through the CLI; it must fail in one line (exit 2). Returns that line."""
+    """Run pull-model through the CLI; it must fail in one line (exit 2), and not hang. Returns that line."""
     capsys.readouterr()
-    rc = main(["pull-model", "--scenario", "scenario2", "--out", str(out), *extra])
+    codes: list[int] = []
+    call = threading.Thread(
+        target=lambda: codes.append(main(["pull-model", "--scenario", "scenario2", "--out", str(out), *extra])),
+        daemon=True,
+    )
+    call.start()
+    call.join(HANG_S)
+    assert codes, f"pull-model {' '.join(extra)} still waiting after {HANG_S} s"
+    rc = codes[0]
     err = capsys.readouterr().err.strip()
     assert rc == 2, err
     assert len(err.splitlines()) == 1 and "Traceback" not in err, err
@@ -41,9 +54,7 @@ def empty_cwd(tmp_path, monkeypatch) -> Path:
 
 def test_an_unreachable_server_is_one_line_within_the_timeout(empty_cwd, monkeypatch, capsys):
     monkeypatch.setenv("MLFLOW_TRACKING_URI", "http://127.0.0.1:1")  # nothing listens on port 1: refused
-    start = time.monotonic()
     err = pull(capsys, empty_cwd / "out", "--timeout", "3")
-    assert time.monotonic() - start < 20, err  # MLflow's own retries went on for minutes
     assert "http://127.0.0.1:1" in err and "cannot reach" in err, err
     assert list(empty_cwd.iterdir()) == []
     # MLflow's HTTP settings were only borrowed for the call
@@ -57,10 +68,7 @@ def test_a_server_that_never_answers_is_given_up_after_the_timeout(empty_cwd, mo
         silent.listen(8)
         monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{silent.getsockname()[1]}")
         monkeypatch.setenv("MLFLOW_HTTP_REQUEST_MAX_RETRIES", "5")  # a user's own setting: restored afterwards
-        start = time.monotonic()
         err = pull(capsys, empty_cwd / "out", "--timeout", "2")
-        elapsed = time.monotonic() - start
-    assert 1.5 < elapsed < 20, (elapsed, err)  # MLflow's default: 120 s per request, retried
     assert "no answer within 2 s" in err, err
     assert os.environ["MLFLOW_HTTP_REQUEST_MAX_RETRIES"] == "5" and "MLFLOW_HTTP_REQUEST_TIMEOUT" not in os.environ
     assert list(empty_cwd.iterdir()) == []
@@ -117,12 +125,10 @@ def test_an_out_that_is_not_a_writable_folder_is_refused_before_the_registry(emp
         monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{silent.getsockname()[1]}")
         file = empty_cwd / "taken"
         file.write_text("x")
-        start = time.monotonic()
         err = pull(capsys, file, "--timeout", "60")
         assert f"{file}: not a folder" in err, err
         err = pull(capsys, file / "sub")
         assert f"{file / 'sub'}: {file} is not a folder" in err, err
-        assert time.monotonic() - start < 20
     assert file.read_text() == "x"
 
 

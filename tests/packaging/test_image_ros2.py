@@ -17,7 +17,7 @@ import pytest
 
 from gazemimic.packaging.builders import oci_archive_info
 
-pytestmark = pytest.mark.image
+pytestmark = [pytest.mark.image, pytest.mark.xdist_group("image")]  # one worker builds both images
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 RUNTIME_TESTS = REPO_ROOT / "tests" / "runtime"

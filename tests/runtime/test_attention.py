@@ -19,6 +19,7 @@ from gazemimic.config import RuntimeParams
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.app import build_loop, run_loop
 from gazemimic.runtime.card import ModelCard, card_path_for, verified_card
+from gazemimic.runtime.clock import ManualClock
 from gazemimic.runtime.loop import UNKNOWN, Decider, attended_entity
 
 ATTENTION_KEYS = {"attended", "attention_p"}
@@ -53,7 +54,13 @@ class RunCounter:
 def _run(model, tmp_path, duration_s=4.0, spoil=None):
     log_path = tmp_path / "run.jsonl"
     loop = build_loop(
-        model, f"replay:{SCENARIO2}", "sim", RuntimeParams(), duration_s=duration_s, speed=200, log_path=log_path
+        model,
+        f"replay:{SCENARIO2}",
+        "sim",
+        RuntimeParams(),
+        duration_s=duration_s,
+        log_path=log_path,
+        clock=ManualClock(),
     )
     counter = RunCounter(loop.decider.session, spoil)
     loop.decider.session = counter

@@ -17,6 +17,7 @@ from gazemimic.errors import GazemimicError
 from gazemimic.runtime import health
 from gazemimic.runtime.app import build_loop, load_runtime_params, run_loop
 from gazemimic.runtime.card import verified_card
+from gazemimic.runtime.clock import ManualClock
 from gazemimic.runtime.loop import Decider
 
 DOOR_OPEN = 16  # scenario 2's door_open column
@@ -46,15 +47,16 @@ class FakePerception:
 
 
 def loop_with(model, tmp_path, perception, duration_s, **kw):
+    """A loop on a manual clock: paced as on the robot, in no real time, and the same under any load."""
     loop = build_loop(
         model,
         f"replay:{SCENARIO2}",
         "sim",
         RuntimeParams(),
         duration_s=duration_s,
-        speed=200,
         log_path=tmp_path / "run.jsonl",
         status_path=tmp_path / "status.json",
+        clock=ManualClock(),
         **kw,
     )
     loop.perception = perception

@@ -19,6 +19,7 @@ from gazemimic.config import RuntimeParams, read_yaml, traced, validation_messag
 from gazemimic.data.scenario import Scenario, check_scenario
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import ModelCard, verified_card
+from gazemimic.runtime.clock import Clock
 from gazemimic.runtime.endpoints import parse_endpoint
 from gazemimic.runtime.loop import Decider, LoopSummary, RobotLoop
 from gazemimic.runtime.robots import DEFAULT_NAO_PORT, NaoRobot, SimRobot
@@ -94,6 +95,7 @@ def build_loop(
     speed: float = 1.0,
     stop: threading.Event | None = None,
     keep_timings: bool = False,
+    clock: Clock | None = None,
 ) -> RobotLoop:
     card = verified_card(Path(model))  # sha256 checked before onnxruntime sees the file
     sc = card_scenario(card)
@@ -131,6 +133,7 @@ def build_loop(
         status_path=status_path,
         stop=stop,
         keep_timings=keep_timings,
+        clock=clock,
     )
 
 

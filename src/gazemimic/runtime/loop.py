@@ -1,7 +1,8 @@
 """The decision loop: every step, perception -> the room's features -> 30-step window -> ONNX -> class ->
 target yaw -> smoothing -> robot; one JSON line per step in the log.
 
-Clock: step k is due at start + k * step_s / speed (absolute deadlines, so the loop does not drift;
+Clock (`runtime.clock`, the system's unless one is given, so that a test can drive the loop's time):
+step k is due at start + k * step_s / speed (absolute deadlines, so the loop does not drift;
 `speed` > 1 replays faster than real time, for tests). Loop time t = k * step_s is what the
 perception, the smoothing and the log see. A step that starts late is still run (catch-up) unless
 the loop is more than `MAX_CATCHUP_S` of wall time behind, in which case the missed steps are skipped
@@ -38,6 +39,7 @@ import numpy as np
 from gazemimic.config import RuntimeParams
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.card import ModelCard
+from gazemimic.runtime.clock import Clock, SystemClock
 from gazemimic.runtime.features import RingBuffer
 from gazemimic.runtime.onnx_session import open_session
 from gazemimic.runtime.smoothing import HeadSmoother, viewer_to_robot_rad
@@ -144,19 +146,20 @@ class StatusWriter:
     """The last step, as a small JSON file replaced atomically (for a container HEALTHCHECK:
     `python -m gazemimic.runtime.health PATH`)."""
 
-    def __init__(self, path: Path | None):
+    def __init__(self, path: Path | None, clock: Clock):
         self.path = Path(path) if path else None
+        self.clock = clock
         self._last = -math.inf
         if self.path:
             self.path.parent.mkdir(parents=True, exist_ok=True)
 
     def due(self) -> bool:
-        return self.path is not None and time.monotonic() - self._last >= STATUS_INTERVAL_S
+        return self.path is not None and self.clock.monotonic() - self._last >= STATUS_INTERVAL_S
 
     def write(self, status: dict) -> None:
         if not self.path:
             return
-        self._last = time.monotonic()
+        self._last = self.clock.monotonic()
         tmp = self.path.with_name(self.path.name + f".{os.getpid()}.tmp")
         tmp.write_text(json.dumps(status), encoding="utf-8")
         os.replace(tmp, self.path)
@@ -194,8 +197,10 @@ class RobotLoop:
         status_path: Path | None = None,
         stop: threading.Event | None = None,
         keep_timings: bool = False,
+        clock: Clock | None = None,
     ):
         self.card = card
+        self.clock = clock or SystemClock()
         self.p = params or RuntimeParams()
         self.decider = decider
         self.perception = perception
@@ -213,7 +218,7 @@ class RobotLoop:
         )
         self.ring = RingBuffer(card.window, len(card.feature_names))
         self.log_path = Path(log_path) if log_path else None
-        self.status = StatusWriter(status_path)
+        self.status = StatusWriter(status_path, self.clock)
         self.stop = stop or threading.Event()
         self.summary = LoopSummary()
         self._target = 0.0
@@ -274,7 +279,7 @@ class RobotLoop:
             rec = {
                 "step": k,
                 "t": round(t, 3),
-                "wall": round(time.time(), 4),
+                "wall": round(self.clock.wall(), 4),
                 "late_ms": round(late_s * 1e3, 3),
                 "state": state,
                 "features": [round(float(v), 4) for v in feats] if feats is not None else None,
@@ -310,7 +315,7 @@ class RobotLoop:
             "pid": os.getpid(),
             "step": k,
             "t": round(t, 3),
-            "wall_time": time.time(),
+            "wall_time": self.clock.wall(),
             "state": state,
             "stopped": stopped,
             "skipped": self.summary.skipped,
@@ -335,7 +340,8 @@ class RobotLoop:
         # the collector's way, so that a full collection cannot pause a step.
         gc.collect()
         gc.freeze()
-        start = time.monotonic()
+        clock = self.clock
+        start = clock.monotonic()
         k = 0
         t = 0.0
         self.summary.stopped_by = "stop"
@@ -345,13 +351,13 @@ class RobotLoop:
                     self.summary.stopped_by = "end of replay" if duration != self.duration_s else "duration"
                     break
                 due = start + k * period
-                now = time.monotonic()
+                now = clock.monotonic()
                 if not paced:
                     due = now
                 elif now < due:
-                    if self.stop.wait(due - now):
+                    if clock.wait(self.stop, due - now):
                         break
-                    now = time.monotonic()
+                    now = clock.monotonic()
                 late = now - due
                 if late > MAX_CATCHUP_S:
                     skip = int(late // period)
@@ -369,7 +375,7 @@ class RobotLoop:
                     break
         finally:
             gc.unfreeze()
-            self.summary.wall_s = time.monotonic() - start
+            self.summary.wall_s = clock.monotonic() - start
             if out is not None:
                 out.close()
             self.status.write(self._status(k, t, "stopped", math.nan, stopped=True))
