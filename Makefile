@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: repro test lint venv bench clean-venv builder
+.PHONY: repro test test-under-load lint venv bench clean-venv builder
 # what the package stage (the runtime image) needs where no docker daemon answers
 BUILDER_TOOLS := buildah podman runc debootstrap
 
@@ -39,6 +39,10 @@ repro: $(STAMP) builder
 TEST_WORKERS ?= 2
 test: $(STAMP) lint
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup $(PYTEST_ARGS)
+
+# the suite with two CPU burners beside it: no test may depend on the machine's speed or load
+test-under-load:
+	scripts/test-under-load
 
 # ruff's rules and format and mypy's types (pyproject.toml [tool.ruff], [tool.mypy]) over everything
 # the tests cover

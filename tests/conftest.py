@@ -181,10 +181,16 @@ def _train_tiny(root: Path, small_study: Path, tiny_params: Params) -> None:
 def trained_tiny(tmp_path_factory, small_study, tiny_params) -> dict:
     """Every model trained on both scenarios of the small study with the smoke profile, tracked in sqlite:
     trained once per run, and copied for each worker, whose tests log to its own copy of the store."""
+    import json
+
     made = made_once(tmp_path_factory, "trained_tiny", lambda d: _train_tiny(d, small_study, tiny_params))
     root = tmp_path_factory.mktemp("trained")
     shutil.copytree(made, root, dirs_exist_ok=True)
     uri = f"sqlite:///{root / 'mlflow.db'}"
+    for train_json in root.glob("models/*/*/train.json"):  # where evaluate logs the fold runs' scores
+        record = json.loads(train_json.read_text())
+        record["tracking_uri"] = uri
+        train_json.write_text(json.dumps(record, indent=2) + "\n")
     return {"root": root, "uri": uri, "models": root / "models", "params": tiny_params}
 
 

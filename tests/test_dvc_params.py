@@ -39,7 +39,8 @@ def _tiny_room() -> str:
     return yaml.safe_dump(room, sort_keys=False)
 
 
-pytestmark = pytest.mark.slow
+# its whole-graph run builds an image: on the worker of the other image builds (tests/conftest.py)
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("image")]
 
 
 @pytest.fixture(scope="module")

@@ -17,7 +17,8 @@ import pytest
 
 from gazemimic.packaging.builders import oci_archive_info
 
-pytestmark = [pytest.mark.image, pytest.mark.xdist_group("image")]  # one worker builds both images
+# one worker makes every image of the run: a build prunes the dangling images of the others
+pytestmark = [pytest.mark.image, pytest.mark.xdist_group("image")]
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
