@@ -216,6 +216,7 @@ runtime:
   reconnect_initial_s: 0.25
   reconnect_max_s: 5.0
   udp_max_per_step: 512
+  udp_allow_from: []
 
 package:
   # `gazemimic package` (the dvc stage `package`): the robot runtime image, built with docker (when its

@@ -402,6 +402,24 @@ class RuntimeParams(_Section):
     udp_max_per_step: int = Field(
         512, ge=1, description="Kinect datagrams parsed per step at most (the newest; older ones are skipped as stale)"
     )
+    udp_allow_from: list[str] = Field(
+        default_factory=list,
+        max_length=64,
+        description="the Kinect bridges (IP addresses) whose frames are read; empty: the first sender, until it has "
+        "been silent for silence_timeout_s. Frames of any other sender are counted and dropped",
+    )
+
+    @field_validator("udp_allow_from")
+    @classmethod
+    def _ip_addresses(cls, value: list[str]) -> list[str]:
+        import ipaddress
+
+        for address in value:
+            try:
+                ipaddress.ip_address(address)
+            except ValueError:
+                raise ValueError(f"{address!r} is not an IP address (e.g. 192.168.1.20 or ::1)") from None
+        return value
 
 
 # the registered model (registry.json key, `gazemimic-pooled`) of the pointer fit on every study and laid

@@ -56,20 +56,23 @@ def test_a_malformed_flood_is_counted_and_dropped_and_every_step_still_runs(sali
     addr = ("127.0.0.1", port)
     stop = threading.Event()
 
+    # the bridge's socket sends its frames and, from CALM_S on, the malformed flood: a broken bridge (a
+    # stranger's datagrams are dropped unread, tests/runtime/test_udp_senders.py)
+    bridge_sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
     def send_valid():  # the bridge: one frame per 1/30 s, the scenario from its start
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            start = time.monotonic()
-            for i, data in enumerate(frames):
-                if stop.is_set():
-                    return
-                s.sendto(data, addr)
-                time.sleep(max(0.0, start + (i + 1) / 30 - time.monotonic()))
+        start = time.monotonic()
+        for i, data in enumerate(frames):
+            if stop.is_set():
+                return
+            bridge_sock.sendto(data, addr)
+            time.sleep(max(0.0, start + (i + 1) / 30 - time.monotonic()))
 
     bridge = threading.Thread(target=send_valid, daemon=True)
     bridge.start()
     time.sleep(CALM_S)
 
-    flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    flood = bridge_sock
     t_flood = time.time()
     sent = 0
     while proc.poll() is None:  # bursts of 300 every 2 ms, until the loop's 6 s are over
@@ -80,8 +83,9 @@ def test_a_malformed_flood_is_counted_and_dropped_and_every_step_still_runs(sali
                 break
             sent += 1
         time.sleep(0.002)
-    flood.close()
     stop.set()
+    bridge.join(timeout=30)
+    bridge_sock.close()
     out, _ = proc.communicate(timeout=20)
     assert proc.returncode == 0, out[-3000:]
 
@@ -94,6 +98,7 @@ def test_a_malformed_flood_is_counted_and_dropped_and_every_step_still_runs(sali
     final = json.loads(status.read_text())["perception"]
     assert final["invalid"] >= 1000, final
     assert final["valid"] >= 30, final
+    assert final["foreign"] == 0 and final["sender"].startswith("127.0.0.1:"), final
     print(
         f"\nflood: {sent} malformed datagrams sent, {final['invalid']} counted invalid and dropped, "
         f"{final['valid']} valid frames used; reasons: "

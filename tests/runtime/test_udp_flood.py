@@ -38,12 +38,17 @@ def message(t: float, az: float | None = None) -> bytes:
     return json.dumps(frame_message(KinectFrame(t, bodies))).encode()
 
 
-def flood(addr, t0: float) -> float:
-    """FLOOD datagrams spanning 1 s of the bridge's clock from t0, the last with a person at +20 deg;
-    returns the last one's t."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+def flood(addr, t0: float, sock: socket.socket | None = None) -> float:
+    """FLOOD datagrams spanning 1 s of the bridge's clock from t0, the last with a person at +20 deg, from
+    `sock` (the bridge's own: a backlog) or a socket of their own; returns the last one's t."""
+    own = sock is None
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM) if sock is None else sock
+    try:
         for i in range(FLOOD):
             s.sendto(message(t0 + i / FLOOD, 20.0 if i == FLOOD - 1 else None), addr)
+    finally:
+        if own:
+            s.close()
     time.sleep(SETTLE_S)
     return t0 + (FLOOD - 1) / FLOOD
 
@@ -119,7 +124,7 @@ class Bridge:
             self.sender.sendto(message(t, -30.0), self.src.address)
             time.sleep(SETTLE_S / 4)
         elif k == self.FLOOD_AT:
-            flood(self.src.address, t)
+            flood(self.src.address, t, self.sender)  # the bridge's backlog, from the bridge
         self.src.poll(t)
 
     @property

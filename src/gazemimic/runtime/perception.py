@@ -4,7 +4,9 @@
   features are exactly the rows of the scene matrix (`gazemimic.data.scene`). A bare `replay:` (or
   `replay`) replays the scenario the model card carries, so the container needs no scenario file.
 * `udp://HOST:PORT` (`UdpSource`): Kinect bridge messages (schema v1, docs/kinect_messages.md), one
-  datagram per sensor frame, turned into features by `rules` + `features`.
+  datagram per sensor frame, turned into features by `rules` + `features`. Of one sender only: the
+  first whose frame is valid (or one of `runtime.udp_allow_from`), until it has been silent for
+  `silence_timeout_s`; any other sender's datagrams are counted per sender and dropped unread.
 * `ros2:[KEY=VALUE,...]` (`gazemimic.runtime.ros2.source.Ros2Source`, the `ros2` extra): ROS4HRI
   bodies, TF and voices over DDS, turned into the same frames for the same rules (docs/ros2.md).
 
@@ -40,6 +42,12 @@ DRAIN_BUDGET_S = 0.02  # wall time one step may spend reading and parsing datagr
 # never acted on step after step as if it were fresh; the cap keeps a sustained flood from stalling a step.
 DRAIN_MAX = 8192
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
+MAX_FOREIGN_SENDERS = 32  # senders counted by name in the status; any beyond are "others"
+
+
+def _sender(addr: tuple) -> str:
+    host, port = addr[0], addr[1]
+    return f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
 
 
 def _check_features(sc: Scenario, feature_names: list[str], source: str) -> None:
@@ -138,6 +146,10 @@ class UdpSource(RulesFedSource):
         self.valid = 0
         self.invalid = 0
         self.stale = 0  # read but never parsed: newer datagrams had come in by the same step
+        self.allow_from = frozenset(self.p.udp_allow_from)
+        self.sender: str | None = None  # "host:port" whose frames are read, from its first valid frame
+        self.foreign: Counter = Counter()  # datagrams of any other sender, per sender
+        self.foreign_total = 0
         self.reasons: Counter = Counter()
         self._features: np.ndarray | None = None
         self._dirty = False
@@ -165,22 +177,26 @@ class UdpSource(RulesFedSource):
 
     def poll(self, t: float) -> None:
         start = time.perf_counter()
+        self._release_silent_sender(t)
         # Everything queued is read, but only the newest datagrams are parsed: the step acts on the
         # newest frame, and a backlog costs one recv per datagram, not a parse and a rules update.
-        newest: deque[bytes] = deque(maxlen=self.p.udp_max_per_step)
+        newest: deque[tuple[bytes, str]] = deque(maxlen=self.p.udp_max_per_step)
         kept = 0
         for _ in range(DRAIN_MAX):
             try:
-                data = self.sock.recv(self.max_bytes + 1)
+                data, addr = self.sock.recvfrom(self.max_bytes + 1)
             except (BlockingIOError, InterruptedError):
                 break
             except OSError as exc:  # e.g. ICMP errors surfacing on the socket
                 self._drop(f"socket: {exc}")
                 continue
-            if len(data) > self.max_bytes:
+            sender = _sender(addr)
+            if not self._accepts(sender, addr[0]):
+                self._foreign(sender)
+            elif len(data) > self.max_bytes:
                 self._drop(f"size: over {self.max_bytes} bytes")
             else:
-                newest.append(data)
+                newest.append((data, sender))
                 kept += 1
             if time.perf_counter() > start + DRAIN_BUDGET_S / 2:
                 break
@@ -191,20 +207,58 @@ class UdpSource(RulesFedSource):
         now = time.perf_counter()
         parse_deadline = now + max(0.0, start + DRAIN_BUDGET_S - now) / 2
         while newest:
+            data, sender = newest.pop()
             try:
-                frames.append(parse_message(newest.pop()))
+                frames.append((parse_message(data), sender))
             except MessageError as exc:
                 self._drop(str(exc))
             if time.perf_counter() > parse_deadline:
                 break
         self._skip(stale + len(newest))
-        for frame in reversed(frames):  # in arrival order: the rules measure motion over the frames' t
+        for frame, sender in reversed(frames):  # in arrival order: the rules measure motion over the frames' t
+            if self.sender is not None and sender != self.sender:
+                self._foreign(sender)  # a second sender in the same step as the one that took the lock
+                continue
             if self.rules.update(frame):
                 self.valid += 1
+                if self.sender is None:
+                    self.sender = sender
+                    log.info("Kinect frames from %s: the listener takes no other sender's frames now", sender)
                 # Unless a flood outran the drain, the last step emptied the queue, so this frame came in
                 # since: perception is fresh now, and once the sender stops its age grows from this step.
                 self.last_update = t
                 self._dirty = True
+
+    # --- one sender (#27 case 4): a second body source or a second clock would steer the head ----------
+
+    def _accepts(self, sender: str, host: str) -> bool:
+        if self.allow_from and host not in self.allow_from:
+            return False
+        return self.sender is None or sender == self.sender
+
+    def _foreign(self, sender: str) -> None:
+        self.foreign_total += 1
+        key = sender if sender in self.foreign or len(self.foreign) < MAX_FOREIGN_SENDERS else "others"
+        self.foreign[key] += 1
+        if self.foreign[key] == 1:
+            why = (
+                "not in runtime.udp_allow_from"
+                if self.allow_from and sender.rsplit(":", 1)[0].strip("[]") not in self.allow_from
+                else f"the listener takes {self.sender}'s"
+            )
+            log.warning("dropping Kinect datagrams from %s (%s); counted in the status's perception.foreign", key, why)
+
+    def _release_silent_sender(self, t: float) -> None:
+        """A bridge that restarted comes back from another port: once the sender has sent no valid frame
+        for silence_timeout_s, the next one that does is taken."""
+        if self.sender is None or self.last_update is None or t - self.last_update <= self.p.silence_timeout_s:
+            return
+        log.warning(
+            "Kinect sender %s silent for %.1f s: the next sender with a valid frame is taken",
+            self.sender,
+            t - self.last_update,
+        )
+        self.sender = None
 
     def _skip(self, n: int) -> None:
         if n <= 0:
@@ -229,6 +283,9 @@ class UdpSource(RulesFedSource):
             "invalid": self.invalid,
             "stale": self.stale,
             "reasons": dict(self.reasons),
+            "sender": self.sender,
+            "foreign": self.foreign_total,
+            "foreign_senders": dict(self.foreign),
             **{f"rules_{k}": v for k, v in self.rules.counts.items()},
         }
 
