@@ -9,9 +9,9 @@ import pytest
 from fuzz import broken_messages, encode, malformed_packets, valid_messages
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from kinect_synth import frame_message
+from kinect_synth import frame_message, skeleton
 
-from gazemimic.runtime.messages import JOINTS, MAX_MESSAGE_BYTES, KinectFrame, MessageError, parse_message
+from gazemimic.runtime.messages import JOINTS, MAX_MESSAGE_BYTES, Body, KinectFrame, MessageError, parse_message
 
 EXAMPLE = {
     "v": 1,
@@ -66,6 +66,8 @@ def test_optional_parts_may_be_left_out():
         (b'{"v": 1, "t": 0, "bodies": [{"id": 1, "tracked": true}]}', "joints"),
         (b'{"v": 1, "t": 0, "bodies": [], "audio": {"beam_angle_rad": 0.1}}', "audio"),
         (b"[" * 100000 + b"]" * 100000, "bytes"),
+        (b'{"v": 1, "t": 1e308, "bodies": []}', "no clock"),
+        (b'{"v": 1, "t": -2e10, "bodies": []}', "no clock"),
     ],
 )
 def test_invalid_messages_name_their_problem(data, reason):
@@ -120,3 +122,15 @@ def test_random_bytes(packet):
         parse_message(packet)
     except MessageError:
         pass
+
+
+@pytest.mark.parametrize("joint", ["head", "spine_base", "hand_right"])
+@pytest.mark.parametrize("value", [1e308, -10.5, 25.0])
+def test_a_joint_out_of_the_sensors_range_is_refused(joint, value):
+    """#27 case 3: a body with a joint at 1e308 m read as 45 deg and walking; 10 m is the bound."""
+    msg = json.loads(json.dumps(frame_message(KinectFrame(1.0, (Body(7, True, skeleton(20.0, 2.0)),)))))
+    msg["bodies"][0]["joints"][joint][2 if value > 0 else 0] = value
+    with pytest.raises(MessageError, match=f"joints.{joint}: outside the sensor's range"):
+        parse_message(json.dumps(msg).encode())
+    msg["bodies"][0]["joints"][joint] = [9.9, -9.9, 9.9]
+    assert parse_message(json.dumps(msg).encode()).bodies[0].joints[joint] == (9.9, -9.9, 9.9)

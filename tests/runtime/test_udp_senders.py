@@ -8,6 +8,7 @@ sleeps or reads the machine's clock."""
 
 from __future__ import annotations
 
+import json
 import logging
 import socket
 
@@ -150,3 +151,61 @@ def test_allow_from_takes_ip_addresses_only(bad):
     with pytest.raises(ValidationError, match="not an IP address"):
         RuntimeParams(udp_allow_from=[bad])
     assert RuntimeParams(udp_allow_from=["192.168.1.20", "::1"]).udp_allow_from == ["192.168.1.20", "::1"]
+
+
+# --- one absurd frame (#27 case 3) ------------------------------------------------------------------------
+
+
+def test_one_absurd_frame_never_reaches_the_features(listener):
+    """5 s of a steady body at +20 deg, then one frame with every joint at 1e308, one stamped t = 1e308 and
+    one an hour ahead of the sender's clock: each is counted invalid, and the person stays at +20 deg,
+    not walking, with no reset of the rules."""
+    src = listener()
+    bridge = sender()
+    absurd = json.loads(message(105.0, 20.0))
+    for joint in absurd["bodies"][0]["joints"]:
+        absurd["bodies"][0]["joints"][joint] = [1e308, 1e308, 1e308]
+    try:
+        for k in range(50):
+            bridge.sendto(message(100.0 + k * 0.1, 20.0), src.address)
+            src.poll(k * 0.1)
+        before = src.features().copy()
+        for k, data in enumerate(
+            [json.dumps(absurd).encode(), message(1e308, 20.0), message(100.0 + 3600.0, -51.0)], start=50
+        ):
+            bridge.sendto(data, src.address)
+            src.poll(k * 0.1)
+            assert list(src.features()) == list(before), k
+        for k in range(53, 60):
+            bridge.sendto(message(100.0 + k * 0.1, 20.0), src.address)
+            src.poll(k * 0.1)
+        present, az = person(src.features())
+        assert present and az == pytest.approx(20.0, abs=1.0)
+        step = src.rules.step()
+        assert step is not None and not step.moving.any()
+        st = src.stats()
+        assert st["invalid"] == 3 and st["reasons"] == {"bodies[0].joints.head": 1, "t": 2}, st
+        assert src.rules.counts["resets"] == 0
+    finally:
+        bridge.close()
+
+
+def test_a_clock_that_really_stepped_ahead_is_taken_after_the_silence_timeout(listener, caplog):
+    p = RuntimeParams()
+    src = listener()
+    bridge = sender()
+    try:
+        for k in range(10):
+            bridge.sendto(message(100.0 + k * 0.1, 20.0), src.address)
+            src.poll(k * 0.1)
+        with caplog.at_level(logging.WARNING, logger="gazemimic.perception"):
+            for k in range(10, 40):  # NTP stepped the bridge's clock 60 s ahead at loop time 1.0
+                bridge.sendto(message(160.0 + k * 0.1, -30.0), src.address)
+                src.poll(k * 0.1)
+        refused = src.stats()["reasons"].get("t", 0)
+        assert refused == round(p.silence_timeout_s / 0.1), src.stats()
+        present, az = person(src.features())
+        assert present and az == pytest.approx(-30.0, abs=1.0)
+        assert any("silent for" in r.getMessage() for r in caplog.records)
+    finally:
+        bridge.close()

@@ -32,6 +32,11 @@ JOINTS = (
 HAND_STATES = ("open", "closed", "lasso", "unknown", "not_tracked")
 MAX_OBJECT_EVENTS = 32
 MAX_NAME_CHARS = 64
+# Plausibility, so that one absurd frame never reaches the rules: the Kinect v2 sees bodies to about 8 m,
+# so a joint further than MAX_JOINT_M from the camera on any axis is no person; `t` is the bridge's clock
+# in seconds (its own start, or the epoch: about 1.8e9 today), never beyond MAX_T_S.
+MAX_JOINT_M = 10.0
+MAX_T_S = 1e10
 
 Vec3 = tuple[float, float, float]
 
@@ -114,7 +119,11 @@ def _body(raw: object, i: int) -> Body:
     for name in JOINTS:
         if name not in joints_raw:
             raise MessageError(f"{where}.joints.{name}: missing")
-        joints[name] = _vec3(joints_raw[name], f"{where}.joints.{name}")
+        joint = joints[name] = _vec3(joints_raw[name], f"{where}.joints.{name}")
+        if max(abs(v) for v in joint) > MAX_JOINT_M:
+            raise MessageError(
+                f"{where}.joints.{name}: outside the sensor's range (|x|, |y|, |z| <= {MAX_JOINT_M:g} m)"
+            )
     states = []
     for key in ("hand_left_state", "hand_right_state"):
         state = raw.get(key)
@@ -142,6 +151,8 @@ def parse_message(data: bytes) -> KinectFrame:
     if "t" not in raw or "bodies" not in raw:
         raise MessageError("'t' and 'bodies' are required")
     t = _number(raw["t"], "t")
+    if abs(t) > MAX_T_S:
+        raise MessageError(f"t: {t:g} s is no clock's (|t| <= {MAX_T_S:g} s)")
     bodies_raw = raw["bodies"]
     if not isinstance(bodies_raw, list):
         raise MessageError("bodies: a list expected")

@@ -43,6 +43,10 @@ DRAIN_BUDGET_S = 0.02  # wall time one step may spend reading and parsing datagr
 DRAIN_MAX = 8192
 LOOPBACK = ("127.0.0.1", "localhost", "::1")
 MAX_FOREIGN_SENDERS = 32  # senders counted by name in the status; any beyond are "others"
+# A frame whose clock runs ahead of the loop's by more than this since the sender's last valid frame is
+# implausible (one `t: 1e9` would otherwise age every track at once). A sender whose clock really stepped
+# keeps running ahead: it then sends no valid frame for silence_timeout_s, and is taken again as a new one.
+MAX_CLOCK_LEAD_S = 2.0
 
 
 def _sender(addr: tuple) -> str:
@@ -150,6 +154,7 @@ class UdpSource(RulesFedSource):
         self.sender: str | None = None  # "host:port" whose frames are read, from its first valid frame
         self.foreign: Counter = Counter()  # datagrams of any other sender, per sender
         self.foreign_total = 0
+        self._clock: tuple[float, float] | None = None  # (frame t, loop t) of the sender's last valid frame
         self.reasons: Counter = Counter()
         self._features: np.ndarray | None = None
         self._dirty = False
@@ -219,8 +224,11 @@ class UdpSource(RulesFedSource):
             if self.sender is not None and sender != self.sender:
                 self._foreign(sender)  # a second sender in the same step as the one that took the lock
                 continue
+            if not self._plausible_clock(frame.t, t):
+                continue
             if self.rules.update(frame):
                 self.valid += 1
+                self._clock = (frame.t, t)
                 if self.sender is None:
                     self.sender = sender
                     log.info("Kinect frames from %s: the listener takes no other sender's frames now", sender)
@@ -248,9 +256,18 @@ class UdpSource(RulesFedSource):
             )
             log.warning("dropping Kinect datagrams from %s (%s); counted in the status's perception.foreign", key, why)
 
+    def _plausible_clock(self, frame_t: float, t: float) -> bool:
+        if self._clock is None:
+            return True
+        lead = (frame_t - self._clock[0]) - (t - self._clock[1])
+        if lead <= MAX_CLOCK_LEAD_S:
+            return True
+        self._drop(f"t: {lead:.1f} s ahead of the sender's last frame in loop time (at most {MAX_CLOCK_LEAD_S:g} s)")
+        return False
+
     def _release_silent_sender(self, t: float) -> None:
-        """A bridge that restarted comes back from another port: once the sender has sent no valid frame
-        for silence_timeout_s, the next one that does is taken."""
+        """A bridge that restarted comes back from another port, or with its clock stepped: once the sender
+        has sent no valid frame for silence_timeout_s, the next one that does is taken, with its clock."""
         if self.sender is None or self.last_update is None or t - self.last_update <= self.p.silence_timeout_s:
             return
         log.warning(
@@ -259,6 +276,7 @@ class UdpSource(RulesFedSource):
             t - self.last_update,
         )
         self.sender = None
+        self._clock = None  # a new sender (or the same one, its clock stepped) brings its own clock
 
     def _skip(self, n: int) -> None:
         if n <= 0:
