@@ -263,36 +263,44 @@ def torch_one_thread():
 
 # --- how pytest-xdist's workers share the tests (`make test`: -n 2 --dist loadgroup) ---------------------
 
+# Modules that run on one worker, one after the other: every real image build of the run (a build prunes
+# the dangling images of our builds, another worker's half-built one too). Named here, not by xdist_group
+# marks: under pytest 9, pytest-xdist 3.8 no longer adds a mark's group to the test ids it schedules by.
+ONE_WORKER = {
+    "image": (
+        "tests/packaging/test_image.py",
+        "tests/packaging/test_image_ros2.py",
+        "tests/test_dvc_params.py",
+        "tests/test_dvc_pipeline.py",
+    ),
+}
+_GROUP_OF = {module: group for group, modules in ONE_WORKER.items() for module in modules}
+
+
+def _unit(nodeid: str) -> str:
+    """What goes to one worker whole: a module (its module-scoped fixtures, a DVC run or a trained model,
+    are made once), or a group of ONE_WORKER."""
+    module = nodeid.split("::", 1)[0]
+    return _GROUP_OF.get(module, module)
+
 
 def pytest_xdist_make_scheduler(config, log):
-    """With --dist loadgroup: a test module goes to one worker whole (its module-scoped fixtures, a DVC
-    run or a trained model, are made once), and so does each `xdist_group` (the image tests share one
-    build); the units go out in the order the collection puts them (`pytest_collection_modifyitems`)."""
+    """With --dist loadgroup: each unit (`_unit`) to one worker, sent out in the collection's order
+    (`pytest_collection_modifyitems`)."""
     if config.getvalue("dist") != "loadgroup":
         return None
-    from xdist.scheduler import LoadGroupScheduling
+    from xdist.scheduler import LoadScopeScheduling
 
-    class ModuleOrGroup(LoadGroupScheduling):
+    class ByUnit(LoadScopeScheduling):
         def _split_scope(self, nodeid: str) -> str:
-            if nodeid.rfind("@") > nodeid.rfind("]"):
-                return nodeid.split("@")[-1]
-            return nodeid.split("::", 1)[0]
+            return _unit(nodeid)
 
     config.option.loadscopereorder = False
-    return ModuleOrGroup(config, log)
+    return ByUnit(config, log)
 
 
 def pytest_collection_modifyitems(config, items):
-    """The modules (and groups) that hold a `slow` test first: started early, the longest units do not
-    leave one worker running alone at the end."""
-    slow_units = {_unit(item) for item in items if item.get_closest_marker("slow") or _group(item)}
-    items.sort(key=lambda item: _unit(item) not in slow_units)
-
-
-def _group(item) -> str | None:
-    mark = item.get_closest_marker("xdist_group")
-    return None if mark is None else str(mark.args[0] if mark.args else mark.kwargs.get("name", "default"))
-
-
-def _unit(item) -> str:
-    return _group(item) or item.nodeid.split("::", 1)[0]
+    """The units that hold a `slow` test first: started early, the longest do not leave one worker running
+    alone at the end."""
+    slow = {_unit(item.nodeid) for item in items if item.get_closest_marker("slow")} | set(ONE_WORKER)
+    items.sort(key=lambda item: _unit(item.nodeid) not in slow)

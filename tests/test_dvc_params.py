@@ -39,8 +39,8 @@ def _tiny_room() -> str:
     return yaml.safe_dump(room, sort_keys=False)
 
 
-# its whole-graph run builds an image: on the worker of the other image builds (tests/conftest.py)
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("image")]
+# its whole-graph run builds an image: on the worker of the other image builds (tests/conftest.py ONE_WORKER)
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")

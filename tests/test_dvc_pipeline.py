@@ -9,9 +9,6 @@ import subprocess
 import pytest
 import yaml
 
-# the lineage test builds an image: on the worker of the other image builds (tests/conftest.py)
-pytestmark = pytest.mark.xdist_group("image")
-
 
 def _run(cmd: list[str], cwd, env) -> str:
     out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)

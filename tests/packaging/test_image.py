@@ -17,8 +17,7 @@ import pytest
 
 from gazemimic.packaging.builders import oci_archive_info
 
-# one worker makes every image of the run: a build prunes the dangling images of the others
-pytestmark = [pytest.mark.image, pytest.mark.xdist_group("image")]
+pytestmark = pytest.mark.image  # on the worker of every image build (tests/conftest.py ONE_WORKER)
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 
