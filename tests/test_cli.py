@@ -150,7 +150,9 @@ def test_robot_with_a_nan_speed_limit_moves_nothing(tmp_path, capsys):
             ]
         )
     assert exc.value.code == 2 and not log.exists()
-    assert "--max-speed: 'nan' is not a number in (0, 1000]" in capsys.readouterr().err
+    assert (
+        "--max-speed: 'nan' is not a number in (0, 480]" in capsys.readouterr().err
+    )  # runtime.max_speed_deg_s's range
 
 
 def test_numeric_options_take_their_in_range_values():

@@ -73,3 +73,60 @@ def test_every_scenario_has_a_study_and_a_study_is_listed_once(raw):
         Path("data/processed/kitchen/augment/augmented.npz"),
     )
     assert p.study_files("kitchen", "race")[1] == Path("data/robustness/kitchen-race/augment/augmented.npz")
+
+
+# --- one range table for the runtime's settings (#27 case 1) -----------------------------------------
+
+
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("max_speed_deg_s", ".inf"),  # the logged yaw jumped 74 deg in one 0.1 s step
+        ("max_speed_deg_s", "1.0e+12"),
+        ("max_speed_deg_s", "481"),  # faster than NAO's HeadYaw can turn
+        ("min_move_s", "1.0e-300"),  # ZeroDivisionError in the smoothing
+        ("min_move_s", "0.001"),
+        ("silence_timeout_s", ".nan"),
+        ("hz", ".inf"),
+        ("deadband_deg", "1.0e+308"),
+    ],
+)
+def test_params_yaml_runtime_settings_keep_to_their_range(tmp_path, key, value):
+    from gazemimic.runtime.app import load_runtime_params
+
+    f = tmp_path / "params.yaml"
+    f.write_text(f"runtime:\n  {key}: {value}\n")
+    with pytest.raises(GazemimicError) as exc:
+        load_runtime_params(f)
+    text = str(exc.value)
+    assert f"{f}: runtime" in text and key in text and len(text.splitlines()) == 1, text
+
+
+def test_a_cli_option_that_overrides_a_setting_has_the_settings_range():
+    import argparse
+
+    from gazemimic.config import MAX_HEAD_SPEED_DEG_S, RuntimeParams
+    from gazemimic.stages.options import setting_number
+
+    speed = setting_number("runtime.max_speed_deg_s")
+    assert speed(str(MAX_HEAD_SPEED_DEG_S)) == MAX_HEAD_SPEED_DEG_S
+    assert RuntimeParams(max_speed_deg_s=MAX_HEAD_SPEED_DEG_S).max_speed_deg_s == MAX_HEAD_SPEED_DEG_S
+    for bad in (MAX_HEAD_SPEED_DEG_S + 0.5, 0.0, float("nan"), float("inf")):
+        with pytest.raises(argparse.ArgumentTypeError):
+            speed(str(bad))
+        with pytest.raises(ValidationError):
+            RuntimeParams(max_speed_deg_s=bad)
+    hz = setting_number("runtime.hz")
+    assert hz("100") == 100.0
+    with pytest.raises(argparse.ArgumentTypeError, match=r"\(0, 100\]"):
+        hz("101")
+
+
+def test_no_setting_of_any_section_takes_nan_or_inf():
+    raw = yaml.safe_load(Path("params.yaml").read_text())
+    for section, key in (("train", "lr"), ("augment", "noise_std"), ("runtime", "silence_hold_s")):
+        assert key in raw[section], (section, key)
+        for bad in (float("nan"), float("inf")):
+            broken = {**raw, section: {**raw[section], key: bad}}
+            with pytest.raises(ValidationError, match="finite number"):
+                Params.model_validate(broken)

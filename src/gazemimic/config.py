@@ -59,7 +59,9 @@ class ParamsTrace:
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # NaN and inf are no setting's value: a NaN compares false with every bound, and an infinite speed
+    # limit once let the head jump 74 deg in one step (#27 case 1)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     _trace: ParamsTrace | None = PrivateAttr(None)
     _trace_key: str = PrivateAttr("")
 
@@ -337,6 +339,10 @@ class RegistryParams(_Section):
         return key
 
 
+# NAO's HeadYaw is rated at about 8.3 rad/s (475 deg/s): no speed limit above what the joint can do
+MAX_HEAD_SPEED_DEG_S = 480.0
+
+
 class RuntimeParams(_Section):
     """`gazemimic robot`: loop rate, head limits and smoothing, fault handling, and the perception rules'
     thresholds (the paper's "kinematic energy" cut-offs). The runtime reads only this section. Each
@@ -346,14 +352,22 @@ class RuntimeParams(_Section):
     max_yaw_deg: float = Field(
         119.5, gt=0, le=119.5, description="|HeadYaw| limit in degrees (NAO's own range is +-119.5)"
     )
-    max_speed_deg_s: float = Field(120.0, gt=0, description="rate limit of the commanded head yaw, deg/s")
-    min_move_s: float = Field(0.3, gt=0, description="shortest minimum-jerk approach to a new target, s")
-    deadband_deg: float = Field(2.0, ge=0, description="target changes smaller than this are ignored, deg")
+    # the one range of each setting: params.yaml is checked against it, and the CLI options that override a
+    # setting take their bounds from here (stages.options.field_number)
+    max_speed_deg_s: float = Field(
+        120.0, gt=0, le=MAX_HEAD_SPEED_DEG_S, description="rate limit of the commanded head yaw, deg/s"
+    )
+    min_move_s: float = Field(
+        0.3, ge=0.1, le=10, description="shortest minimum-jerk approach to a new target, s (one 0.1 s step at least)"
+    )
+    deadband_deg: float = Field(2.0, ge=0, le=45, description="target changes smaller than this are ignored, deg")
     top_k_min_ratio: float = Field(
         0.5, gt=0, le=1, description="--top-k > 1: a candidate class needs >= this share of the best probability"
     )
-    silence_timeout_s: float = Field(1.0, gt=0, description="perception silent longer than this: hold the head ...")
-    silence_hold_s: float = Field(1.0, ge=0, description="... this long, then ease back ahead")
+    silence_timeout_s: float = Field(
+        1.0, gt=0, le=60, description="perception silent longer than this: hold the head ..."
+    )
+    silence_hold_s: float = Field(1.0, ge=0, le=60, description="... this long, then ease back ahead")
     # perception rules (gazemimic.runtime.rules): Kinect bodies and audio beam -> scene features
     slot_hysteresis_deg: float = Field(
         8.0, ge=0, description="two people swap person slots only once this far out of left-to-right order, deg"

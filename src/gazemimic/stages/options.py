@@ -43,6 +43,28 @@ def number(kind: type, *, low: float | None = None, high: float | None = None, l
 POSITIVE: dict[str, Any] = {"low": 0.0, "low_open": True}  # number()'s keywords: a float and a bool
 
 
+def setting_number(key: str):
+    """number() with the range the params.yaml setting `key` (e.g. "runtime.max_speed_deg_s") declares in
+    `gazemimic.config` (its ge/gt/le): a CLI option that overrides a setting is held to the bounds of
+    params.yaml, from one table."""
+    from gazemimic.config import Params
+
+    model: Any = Params
+    *sections, name = key.split(".")
+    for section in sections:
+        model = model.model_fields[section].annotation
+    field = model.model_fields[name]
+    kw: dict[str, Any] = {}
+    for bound in field.metadata:
+        if getattr(bound, "gt", None) is not None:
+            kw.update(low=float(bound.gt), low_open=True)
+        if getattr(bound, "ge", None) is not None:
+            kw["low"] = float(bound.ge)
+        if getattr(bound, "le", None) is not None:
+            kw["high"] = float(bound.le)
+    return number(int if field.annotation is int else float, **kw)
+
+
 def params(args: argparse.Namespace) -> Params:
     """The typed params.yaml of `gazemimic --params`."""
     from gazemimic.config import load_params

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gazemimic.stages.options import POSITIVE, number, scenario_option
+from gazemimic.stages.options import number, scenario_option, setting_number
 
 HELP = "top-down replay of a scenario: stimuli, human gaze mean ± SD, robot gaze"
 
@@ -22,7 +22,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--max-speed",
-        type=number(float, high=1000.0, **POSITIVE),
+        type=setting_number("runtime.max_speed_deg_s"),
         help="robot head speed limit, deg/s (default: params runtime.max_speed_deg_s)",
     )
 

@@ -6,7 +6,7 @@ import argparse
 import os
 from pathlib import Path
 
-from gazemimic.stages.options import POSITIVE, number
+from gazemimic.stages.options import POSITIVE, number, setting_number
 
 HELP = "run the gaze model on a robot: perception -> ONNX -> NAO head yaw, every step"
 
@@ -45,7 +45,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "or ros2:[KEY=VALUE,...] (HeadYaw on /joint_angles or a JointState topic over DDS; docs/ros2.md)",
     )
     p.add_argument(
-        "--hz", type=number(float, high=100.0, **POSITIVE), help="decisions per second (default: params runtime.hz, 10)"
+        "--hz", type=setting_number("runtime.hz"), help="decisions per second (default: params runtime.hz, 10)"
     )
     p.add_argument(
         "--duration",
@@ -62,7 +62,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log", help="JSON lines, one per step: features, probabilities, class, yaw, latencies")
     p.add_argument(
         "--max-speed",
-        type=number(float, high=1000.0, **POSITIVE),
+        type=setting_number("runtime.max_speed_deg_s"),
         help="head speed limit, deg/s (default: params runtime.max_speed_deg_s)",
     )
     _env_option(p, "--bind", help="address the UDP listener binds (default: 127.0.0.1)")
