@@ -282,7 +282,7 @@ class PointerTrainParams(_Section):
     max_epochs: int = Field(100, ge=1)
     patience: int = Field(20, ge=1)
     batch_size: int = Field(128, ge=1)
-    lr: float = Field(3e-3, gt=0, allow_inf_nan=False)
+    lr: float = Field(3e-3, gt=0, le=1)
     hidden: int = Field(16, ge=1, le=1024)
     # what early stopping and the restored weights follow: the soft-target cross-entropy on the
     # validation part reads every participant's class there, top-1 only each step's modal one
@@ -293,7 +293,7 @@ class TrainParams(_Section):
     max_epochs: int = Field(100, ge=1)
     patience: int = Field(10, ge=1)
     batch_size: int = Field(32, ge=1)
-    lr: float = Field(1e-3, gt=0)
+    lr: float = Field(1e-3, gt=0, le=1)
     seed: int = 7
     # passed straight to lightning.Trainer
     accelerator: str = "cpu"

@@ -82,3 +82,42 @@ def test_workers_share_the_cores_when_torch_would_take_them_all(params, monkeypa
     default = params.model_copy(update={"machine": params.machine.model_copy(update={"threads": 0})})
     assert threads_per_process(default, 2) == 4 and threads_per_process(default, 8) == 1
     assert threads_per_process(params, 2) == params.machine.threads == 1  # set by the user: kept
+
+
+def test_a_fit_that_diverges_fails_in_one_line_naming_it_and_writes_nothing(
+    trained_tiny, small_study, repo, tmp_path, monkeypatch
+):
+    """#27 case 9: a learning rate that diverged once wrote a model of NaN weights as a success. The third
+    fit's weights turn NaN here: the stage stops with the fit named, and leaves no model behind."""
+    import torch
+
+    from gazemimic.errors import GazemimicError
+    from gazemimic.training import fit
+    from gazemimic.training.train import run_train
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'nan.db'}")
+    real, calls = fit.fit_one, []
+
+    def diverging(*args, **kwargs):
+        module, scaler, info = real(*args, **kwargs)
+        calls.append(1)
+        if len(calls) == 3:
+            with torch.no_grad():
+                next(module.parameters()).fill_(float("nan"))
+        return module, scaler, info
+
+    monkeypatch.setattr(fit, "fit_one", diverging)
+    out = tmp_path / "lstm"
+    with pytest.raises(GazemimicError) as exc:
+        run_train(
+            repo / "data/scenarios/scenario2.yaml",
+            small_study / "processed/scenario2/frames.parquet",
+            trained_tiny["root"] / "augment/scenario2/augmented.npz",
+            out,
+            trained_tiny["params"],
+            "lstm",
+        )
+    text = str(exc.value)
+    assert len(text.splitlines()) == 1 and text.startswith("scenario2 lstm "), text
+    assert "fold" in text and "diverged" in text and "lower train.lr" in text, text
+    assert not (out / "model.ckpt").exists() and not (out / "train.json").exists()

@@ -103,7 +103,8 @@ def cross_validate(
         )
         seed = fit_seed(params, fold.index, s)
         predict = (data.X[fold.test], data.X[fold.train])
-        return FitJob(arrays, model_name, n_classes, params, seed, layout=layout, predict=predict)
+        label = f"robustness {sc.name} {model_name} {protocol} seed {s} fold {fold.index}"
+        return FitJob(arrays, model_name, n_classes, params, seed, layout=layout, predict=predict, label=label)
 
     rows: list[dict] = []
     with FitPool(params, processes_for(params, len(todo))) as pool:

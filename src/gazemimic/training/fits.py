@@ -57,6 +57,7 @@ class FitJob:
     predict: tuple[np.ndarray, ...] = ()
     keep_module: bool = False  # the final fit: its weights go into the checkpoint
     augmented: int = 0  # augmented copies drawn into its training part (for train.json's record)
+    label: str = "fit"  # which fit, for the one line that says it failed: "scenario2 lstm time_block seed 0 fold 3"
 
 
 @dataclass
@@ -152,6 +153,7 @@ def run_fit(job: FitJob) -> FitResult:
         scaler=job.scaler,
     )
     proba = [predict_proba(module, scaler.transform(X)) for X in job.predict]
+    check_finite(job, module, proba, info)
     return FitResult(
         info,
         scaler,
@@ -161,6 +163,22 @@ def run_fit(job: FitJob) -> FitResult:
         augmented=job.augmented,
         module=module if job.keep_module else None,
     )
+
+
+def check_finite(job: FitJob, module, proba: list[np.ndarray], info: dict) -> None:
+    """A fit whose weights or predictions are not finite (a learning rate that diverged) fails here, in
+    one line naming the fit, before anything is written or scored (#27 case 9)."""
+    import torch
+
+    bad = [name for name, p in module.named_parameters() if not bool(torch.isfinite(p).all())]
+    if bad or not all(np.isfinite(p).all() for p in proba):
+        fit = job.params.train.pointer if job.layout is not None else job.params.train
+        where = f"{len(bad)} weight tensor(s), first {bad[0]}" if bad else "its predictions"
+        key = "train.pointer.lr" if job.layout is not None else "train.lr"
+        raise GazemimicError(
+            f"{job.label}: the fit diverged ({where} not finite after {info['epochs']} epoch(s), "
+            f"{key} {fit.lr:g}): lower {key}"
+        )
 
 
 def _start_worker(threads: int) -> None:

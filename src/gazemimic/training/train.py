@@ -314,7 +314,7 @@ def fold_fits(run: _Run, fold_protocol: SplitProtocol) -> list[tuple[int, Any]]:
     return [(s, fold) for s in range(training_seeds(run.params.cv, fold_protocol, run.model_name)) for fold in folds]
 
 
-def fold_job(run: _Run, part, scaler, fold_protocol: SplitProtocol, s: int, fold) -> FitJob:
+def fold_job(run: _Run, part, scaler, protocol: str, fold_protocol: SplitProtocol, s: int, fold) -> FitJob:
     """One fold's fit: its training part (the fold's whatever the seed: only the fit's seed varies),
     predicting its test and training windows."""
     arrays, n_aug = part(fold, seed=run.params.cv.seed + fold.index, protocol=fold_protocol)
@@ -328,6 +328,7 @@ def fold_job(run: _Run, part, scaler, fold_protocol: SplitProtocol, s: int, fold
         scaler=scaler,
         predict=(run.data.X[fold.test], run.data.X[fold.train]),
         augmented=n_aug,
+        label=f"{run.scenario} {run.model_name} {protocol} seed {s} fold {fold.index}",
     )
 
 
@@ -460,11 +461,12 @@ def run_train(
             layout=layout,
             keep_module=True,
             augmented=n_aug,
+            label=f"{sc.name} {model_name} final fit",
         )
 
     # every fit in the order it is recorded: the protocols' folds, then the final fit
     jobs: list[Callable[[], FitJob]] = [
-        partial(fold_job, run, part, scaler, fold_protocol, s, f)
+        partial(fold_job, run, part, scaler, protocol, fold_protocol, s, f)
         for protocol, fold_protocol, part, scaler in plan
         for s, f in fits[protocol]
     ]
