@@ -130,3 +130,15 @@ def test_no_setting_of_any_section_takes_nan_or_inf():
             broken = {**raw, section: {**raw[section], key: bad}}
             with pytest.raises(ValidationError, match="finite number"):
                 Params.model_validate(broken)
+
+
+@pytest.mark.parametrize(
+    "section, key, value",
+    [("augment", "pool_factor", 1e9), ("augment", "noise_std", 1e308), ("windows", "length", 10**9)],
+)
+def test_settings_that_once_ran_out_of_memory_or_made_nothing_are_out_of_range(section, key, value):
+    """#27 case 10: pool_factor 1e9 gave MemoryError / OverflowError tracebacks; windows.length 1e9 0 windows."""
+    raw = yaml.safe_load(Path("params.yaml").read_text())
+    assert key in raw[section]
+    with pytest.raises(ValidationError, match=key):
+        Params.model_validate({**raw, section: {**raw[section], key: value}})

@@ -209,14 +209,16 @@ class FramesParams(_Section):
 
 
 class WindowParams(_Section):
-    length: int = Field(30, ge=1)
-    stride: int = Field(1, ge=1)
+    # steps of 0.1 s; a window longer than a scenario is refused by `frames` (no window would fit)
+    length: int = Field(30, ge=1, le=3000)
+    stride: int = Field(1, ge=1, le=3000)
 
 
 class AugmentParams(_Section):
-    max_shift: int = Field(3, ge=0)
-    noise_std: float = Field(0.05, ge=0)
-    pool_factor: float = Field(2.0, ge=1.0)
+    max_shift: int = Field(3, ge=0, le=100)
+    noise_std: float = Field(0.05, ge=0, le=10)
+    # the candidate pool is pool_factor x the windows needed: 1e9 once asked for more memory than exists
+    pool_factor: float = Field(2.0, ge=1.0, le=100)
     tolerance: float = Field(0.05, ge=0, le=1)
     seed: int = 7
 

@@ -148,3 +148,16 @@ def test_frames_scene_is_the_scene_matrix_the_frames_stage_joined(small_study, r
     with pytest.raises(GazemimicError, match="frames of another scenario|feature columns") as exc:
         frames_scene(small_study / "processed/scenario1/frames.parquet", s2)
     assert "scenario1/frames.parquet" in str(exc.value) and "\n" not in str(exc.value)
+
+
+def test_a_window_longer_than_the_scenario_is_refused_before_anything_is_written(small_study, repo, params, tmp_path):
+    """#27 case 10: windows.length beyond the scenario's steps exited 0 with 0 windows."""
+    from gazemimic.data.frames import run_frames
+
+    scenario = repo / "data/scenarios/scenario2.yaml"
+    steps = load_scenario(scenario).n_steps
+    long = params.model_copy(update={"windows": params.windows.model_copy(update={"length": steps + 1})})
+    out = tmp_path / "frames"
+    with pytest.raises(GazemimicError, match=rf"windows.length: {steps + 1} steps is longer than .*\({steps} steps"):
+        run_frames(scenario, small_study / "interim/scenario2/samples.parquet", out, long)
+    assert not out.exists()

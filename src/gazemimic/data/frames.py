@@ -269,6 +269,11 @@ def run_frames(scenario_path: Path, samples_path: Path, output: Path, params: Pa
 
     sc = load_scenario(scenario_path)
     spec = params.label_spec(sc)
+    if params.windows.length > sc.n_steps:  # no window would fit: 0 windows, and every stage after it empty
+        raise GazemimicError(
+            f"params windows.length: {params.windows.length} steps is longer than {scenario_path} "
+            f"({sc.n_steps} steps of {sc.step_s:g} s): no window fits"
+        )
     try:
         samples = pd.read_parquet(samples_path)
     except (OSError, ValueError) as exc:
