@@ -58,3 +58,55 @@ def write_text(path: Path | str, text: str) -> Path:
 def write_json(path: Path | str, value: Any, *, indent: int = 2) -> Path:
     """`value` as JSON (the layout every stage's JSON has had: `indent` spaces, a final newline)."""
     return write_text(path, json.dumps(value, indent=indent) + "\n")
+
+
+LOCK_FILE = ".gazemimic.lock"
+
+
+class FolderLock:
+    """`with FolderLock(folder, "ingest"):` one run at a time writes `folder` (#27 case 6: two ingests into
+    one folder blended their samples). A second run is refused at once, in one line naming the first
+    one's PID; the lock is the kernel's (flock), so a run that is killed releases it, and the lock file is
+    removed when the run ends. Where flock does not exist (Windows), the folder is not locked."""
+
+    def __init__(self, folder: Path | str, what: str):
+        self.path = Path(folder) / LOCK_FILE
+        self.what = what
+        self._fd: int | None = None
+
+    def __enter__(self) -> FolderLock:
+        try:
+            import fcntl
+        except ImportError:  # pragma: no cover - not POSIX
+            return self
+        while True:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.read(fd, 32).decode("ascii", "replace").strip() or "unknown"
+                os.close(fd)
+                raise GazemimicError(
+                    f"{self.path.parent}: another {self.what} is writing this folder (pid {holder}); "
+                    "wait for it to end, or write elsewhere"
+                ) from None
+            # the file may have been removed by the run that held it between our open and our lock: then
+            # this lock is on a file nobody else sees, and the newest file is tried instead
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(self.path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._fd is None:
+            return
+        self.path.unlink(missing_ok=True)  # while still held: a run that opens it now sees another inode
+        os.close(self._fd)
+        self._fd = None

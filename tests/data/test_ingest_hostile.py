@@ -377,3 +377,74 @@ def test_an_unsafe_participant_id_is_quarantined_with_the_reason(
     assert "\n" not in entry["file"] and entry["file"].isprintable()
     assert set(samples["participant"]) == {"P01"}
     assert all("\n" not in r.getMessage() for r in caplog.records)  # one log line per entry
+
+
+# --- outputs never half-written (#27 cases 6 and 7) ----------------------------------------------------------
+
+
+def test_a_second_ingest_into_a_folder_in_use_is_refused_naming_the_first(tmp_path: Path, capsys) -> None:
+    """Two ingests into one folder once blended their samples. The first run (here a process holding the
+    folder's lock, as a running ingest does) keeps it; the second is one line naming its PID."""
+    import subprocess
+    import sys
+
+    src, out = tmp_path / "in", tmp_path / "out"
+    src.mkdir()
+    (src / "P01.csv").write_text(good_log(50))
+    assert main(["ingest", "--input", str(src), "--output", str(out)]) == 0
+    before = (out / "samples.parquet").read_bytes(), (out / "ingest_report.json").read_bytes()
+    (src / "P02.csv").write_text(good_log(50))
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time\nfrom gazemimic.artifacts import FolderLock\n"
+            f"with FolderLock({str(out)!r}, 'ingest'):\n    print('held', flush=True)\n    time.sleep(120)\n",
+        ],
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        assert holder.stdout is not None and holder.stdout.readline().strip() == "held"
+        capsys.readouterr()
+        assert main(["ingest", "--input", str(src), "--output", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+        assert f"another ingest is writing this folder (pid {holder.pid})" in err, err
+        assert ((out / "samples.parquet").read_bytes(), (out / "ingest_report.json").read_bytes()) == before
+    finally:
+        holder.kill()
+        holder.wait(timeout=30)
+    # the first run gone (killed: the kernel released its lock), the folder is free again
+    assert main(["ingest", "--input", str(src), "--output", str(out)]) == 0
+    assert json.loads((out / "ingest_report.json").read_text())["totals"]["files"] == 2
+    assert not (out / ".gazemimic.lock").exists()
+
+
+def test_the_samples_are_in_place_before_the_report_is_written(tmp_path: Path, monkeypatch) -> None:
+    """A kill between the two writes once left a new report beside the old samples. The report is the last
+    thing a run writes: a kill before it leaves the old report whole, never a new one whose samples are
+    not on disk (DVC records neither: the stage did not end)."""
+    from gazemimic.data.ingest import stage
+
+    src, out = tmp_path / "in", tmp_path / "out"
+    src.mkdir()
+    (src / "P01.csv").write_text(good_log(50))
+    assert main(["ingest", "--input", str(src), "--output", str(out)]) == 0
+    old_samples = (out / "samples.parquet").read_bytes()
+    old_report = (out / "ingest_report.json").read_bytes()
+    (src / "P02.csv").write_text(good_log(80))
+    real = stage.write_json
+
+    def killed_at_the_report(path, value, **kw):
+        if Path(path).name == "ingest_report.json":
+            raise KeyboardInterrupt  # the kill, as the report is about to be written
+        return real(path, value, **kw)
+
+    monkeypatch.setattr(stage, "write_json", killed_at_the_report)
+    with pytest.raises(KeyboardInterrupt):
+        run_ingest(src, out, DEFAULT, max_bad_fraction=0.5)
+    assert (out / "ingest_report.json").read_bytes() == old_report, "the old report is whole"
+    new = pq.read_table(out / "samples.parquet").to_pydict()
+    assert (out / "samples.parquet").read_bytes() != old_samples and set(new["participant"]) == {"P01", "P02"}
+    assert not list(out.glob("*.partial")) and not (out / ".gazemimic.lock").exists()

@@ -16,7 +16,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from gazemimic.artifacts import write_json
+from gazemimic.artifacts import FolderLock, write_json
 from gazemimic.config import FormatProfile
 from gazemimic.data.ingest.convert import SAMPLES_TABLE_SCHEMA
 from gazemimic.data.ingest.files import InputEntry, list_inputs, participant_id, read_source
@@ -179,6 +179,18 @@ def run_ingest(
     if not input_dir.is_dir():
         raise GazemimicError(located(input_dir, "input folder not found"))
     prepare_output(output_dir)
+    with FolderLock(output_dir, "ingest"):
+        _ingest(input_dir, output_dir, profile, max_bad_fraction, max_drop_fraction, max_file_mb)
+
+
+def _ingest(
+    input_dir: Path,
+    output_dir: Path,
+    profile: FormatProfile,
+    max_bad_fraction: float,
+    max_drop_fraction: float,
+    max_file_mb: float | None,
+) -> None:
     entries = list_inputs(input_dir)
     readable = [e for e in entries if e.problem is None]
     max_bytes = None if max_file_mb is None else int(max_file_mb * 1e6)
@@ -212,13 +224,16 @@ def run_ingest(
         reports = [by_entry[e] for e in entries]
         quarantine_copies(entries, reports, output_dir / QUARANTINE_DIR)
         report_path = output_dir / REPORT_FILE
-        write_json(report_path, build_report(input_dir, profile, reports))
-
         problem = failure_message(reports, max_bad_fraction)
+        # the samples first, the report last (#27 case 7): a run killed between the two leaves the old
+        # report, never a new one describing samples that were not written
         if problem is not None:
             samples_path.unlink(missing_ok=True)  # a stale samples.parquet beside a failed report would mislead
+        else:
+            partial.replace(samples_path)
+        write_json(report_path, build_report(input_dir, profile, reports))
+        if problem is not None:
             raise GazemimicError(located(input_dir, f"{problem} (see {report_path})"))
-        partial.replace(samples_path)
     finally:
         if writer is not None:
             writer.close()
