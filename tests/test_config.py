@@ -142,3 +142,59 @@ def test_settings_that_once_ran_out_of_memory_or_made_nothing_are_out_of_range(s
     assert key in raw[section]
     with pytest.raises(ValidationError, match=key):
         Params.model_validate({**raw, section: {**raw[section], key: value}})
+
+
+# --- YAML inputs are bounded (#27 case 13) ----------------------------------------------------------------
+
+LAUGHS = "a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
+    f"{chr(98 + i)}: &{chr(98 + i)} [*{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, "
+    f"*{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}]\n"
+    for i in range(8)
+)
+
+
+def test_nested_aliases_are_refused_before_they_expand(tmp_path):
+    """A few hundred bytes of aliases in a scenario's class_edges_deg once took 42 s and 2.6 GB."""
+    import tracemalloc
+
+    scenario = tmp_path / "room.yaml"
+    room = (Path("data/scenarios/scenario2.yaml")).read_text()
+    scenario.write_text(LAUGHS + room.replace("class_edges_deg:", "class_edges_deg: *i\nunused:", 1))
+    assert len(LAUGHS) < 600
+    tracemalloc.start()
+    try:
+        with pytest.raises(GazemimicError, match=r"room.yaml: more than 200,000 values once its aliases are expanded"):
+            load_scenario(scenario)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak < 50e6, f"{peak / 1e6:.0f} MB allocated before the refusal"
+
+
+def test_a_few_aliases_are_still_read(tmp_path):
+    from gazemimic.config import read_yaml
+
+    f = tmp_path / "p.yaml"
+    f.write_text("base: &base {lr: 0.001, seed: 7}\ntrain: *base\n")
+    assert read_yaml(f) == {"base": {"lr": 0.001, "seed": 7}, "train": {"lr": 0.001, "seed": 7}}
+
+
+def test_a_yaml_input_that_is_no_regular_file_or_too_big_is_one_line(tmp_path):
+    import os
+
+    from gazemimic.config import MAX_YAML_BYTES, load_format_profile
+
+    fifo = tmp_path / "room.yaml"
+    os.mkfifo(fifo)  # reading it would wait for a writer forever
+    with pytest.raises(GazemimicError, match="room.yaml: not a regular file"):
+        load_scenario(fifo)
+    with pytest.raises(GazemimicError, match="/dev/zero: not a regular file"):
+        load_format_profile("/dev/zero")  # once read 2.7 GB
+    big = tmp_path / "params.yaml"
+    big.write_text("# " + "x" * MAX_YAML_BYTES + "\n")
+    with pytest.raises(GazemimicError, match="params.yaml: over 4 MiB"):
+        load_format_profile(big)
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("[" * 50_000 + "]" * 50_000)
+    with pytest.raises(GazemimicError, match="deep.yaml: nested too deeply"):
+        load_format_profile(deep)

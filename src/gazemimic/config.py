@@ -598,19 +598,63 @@ def validation_message(source: object, exc: ValidationError) -> str:
     return "; ".join(lines)
 
 
+# No YAML input of ours is near these (params.yaml ~10 kB, a scenario ~20 kB): a file beyond them is not
+# one, and a few hundred bytes of nested aliases once expanded to 2.6 GB inside the validation (#27 case 13).
+MAX_YAML_BYTES = 4 << 20
+MAX_YAML_VALUES = 200_000
+
+
+def _expanded_values(node: Any, memo: dict[int, int]) -> int:
+    """How many values the document holds once every alias is expanded (each shared node counted at each
+    use, but computed once: the count of a billion-laughs file is a big number, not a big walk)."""
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    memo[key] = 1  # a node that contains itself (a recursive alias) is counted once
+    if isinstance(node, yaml.SequenceNode):
+        memo[key] = 1 + sum(_expanded_values(child, memo) for child in node.value)
+    elif isinstance(node, yaml.MappingNode):
+        memo[key] = 1 + sum(_expanded_values(k, memo) + _expanded_values(v, memo) for k, v in node.value)
+    return memo[key]
+
+
 def read_yaml(path: Path) -> Any:
+    """A YAML input (params.yaml, a scenario, a format profile): a regular file under MAX_YAML_BYTES whose
+    aliases expand to at most MAX_YAML_VALUES values, or one line naming the file."""
+    import stat
+
     try:
-        text = path.read_text(encoding="utf-8")
+        info = path.stat()
     except FileNotFoundError:
         raise GazemimicError(f"{path}: file not found") from None
+    except OSError as exc:
+        raise GazemimicError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(info.st_mode):  # a FIFO would block the read forever, a device never end
+        raise GazemimicError(f"{path}: not a regular file")
+    try:
+        with path.open("rb") as f:
+            data = f.read(MAX_YAML_BYTES + 1)
+        if len(data) > MAX_YAML_BYTES:
+            raise GazemimicError(f"{path}: over {MAX_YAML_BYTES >> 20} MiB: not a settings file")
+        text = data.decode("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise GazemimicError(f"{path}: cannot read: {exc}") from None
+    loader = yaml.SafeLoader(text)
     try:
-        return yaml.safe_load(text)
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        if _expanded_values(node, {}) > MAX_YAML_VALUES:
+            raise GazemimicError(f"{path}: more than {MAX_YAML_VALUES:,} values once its aliases are expanded")
+        return loader.construct_document(node)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         row = f":{mark.line + 1}" if mark is not None else ""
         raise GazemimicError(f"{path}{row}: not valid YAML: {getattr(exc, 'problem', exc)}") from None
+    except RecursionError:
+        raise GazemimicError(f"{path}: nested too deeply to be a settings file") from None
+    finally:
+        loader.dispose()
 
 
 def read_json(path: Path, *, what: str, missing: str, hint: str) -> Any:
