@@ -155,3 +155,30 @@ def test_the_timeout_refuses_non_finite_and_non_positive_values(value, capsys):
 
 def test_the_timeout_defaults_to_30_s():
     assert build_parser().parse_args(["pull-model", "--scenario", "s", "--out", "o"]).timeout == 30.0
+
+
+def test_an_out_that_holds_another_model_is_refused_before_the_registry(empty_cwd, monkeypatch, capsys):
+    """#27 case 17: --out a folder of another model once had its ONNX and card silently replaced. Only an
+    empty folder, or one this registered model was pulled into, is written; the check comes first (the
+    store here would hold a call for its whole --timeout)."""
+    import json
+
+    with socket.socket() as silent:
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(8)
+        monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{silent.getsockname()[1]}")
+        other = empty_cwd / "lstm"
+        other.mkdir()
+        (other / "model.onnx").write_bytes(b"another model")
+        (other / "model.json").write_text("{}")
+        err = pull(capsys, other, "--timeout", "60")
+        assert f"{other}: holds a model not pulled as gazemimic-scenario2" in err, err
+        (other / "pulled.json").write_text(json.dumps({"registered_model": "gazemimic-scenario1"}))
+        err = pull(capsys, other, "--timeout", "60")
+        assert "holds a model not pulled as gazemimic-scenario2" in err, err
+        mixed = empty_cwd / "mixed"
+        mixed.mkdir()
+        (mixed / "notes.txt").write_text("mine")
+        err = pull(capsys, mixed, "--timeout", "60")
+        assert f"{mixed}: holds notes.txt" in err, err
+    assert (other / "model.onnx").read_bytes() == b"another model" and (mixed / "notes.txt").read_text() == "mine"

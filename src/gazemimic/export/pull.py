@@ -51,6 +51,7 @@ def pull_model(scenario: str, alias: str, out_dir: Path, *, timeout: float = 30.
     out_dir = Path(out_dir)
     uri = tracking.tracking_uri()
     _check_out(out_dir)
+    _check_not_another_model(out_dir, registered_model_name(scenario))
     _check_store(uri)
     with no_progress_bars(), _http_budget(uri, timeout) as step:
         return _pull_model(scenario, alias, out_dir, uri, timeout, step)
@@ -69,6 +70,32 @@ def _check_out(out_dir: Path) -> None:
             raise GazemimicError(f"{out_dir}: cannot write in {base}")
     except OSError as exc:
         raise GazemimicError(f"{out_dir}: {exc.strerror or exc}") from None
+
+
+PULLED = "pulled.json"  # what pull-model writes beside the model: which registered version it is
+
+
+def _check_not_another_model(out_dir: Path, name: str) -> None:
+    """--out is empty, or holds what an earlier pull of the same registered model left (#27 case 17: the
+    ONNX and card of another model were silently replaced)."""
+    import json
+
+    if not out_dir.is_dir():
+        return
+    entries = sorted(p.name for p in out_dir.iterdir())
+    if not entries:
+        return
+    others = [e for e in entries if e not in (ONNX, CARD, PULLED)]
+    try:
+        pulled = json.loads((out_dir / PULLED).read_text(encoding="utf-8")).get("registered_model")
+    except (OSError, ValueError, AttributeError):
+        pulled = None
+    if others or pulled != name:
+        listed = ", ".join(others[:3]) + (" ..." if len(others) > 3 else "")
+        what = listed if others else f"a model not pulled as {name}"
+        raise GazemimicError(
+            f"{out_dir}: holds {what}: pull-model writes into an empty folder, or one it pulled {name} into"
+        )
 
 
 def _check_store(uri: str) -> None:
@@ -240,7 +267,7 @@ def _pull_model(
                 part = dst.with_name(f".{dst.name}.part")
                 shutil.copyfile(src, part)
                 os.replace(part, dst)
-            write_json(out_dir / "pulled.json", provenance)
+            write_json(out_dir / PULLED, provenance)
         except OSError as exc:
             raise GazemimicError(f"{out_dir}: cannot write the pulled model: {exc.strerror or exc}") from None
     final = out_dir / ONNX
