@@ -182,3 +182,43 @@ def test_an_out_that_holds_another_model_is_refused_before_the_registry(empty_cw
         err = pull(capsys, mixed, "--timeout", "60")
         assert f"{mixed}: holds notes.txt" in err, err
     assert (other / "model.onnx").read_bytes() == b"another model" and (mixed / "notes.txt").read_text() == "mine"
+
+
+def test_a_server_that_trickles_is_given_up_after_the_timeout_in_all(empty_cwd, monkeypatch, capsys):
+    """#27 case 11: a server that sends one byte every 0.5 s kept every socket read alive, and a pull with
+    --timeout 5 still ran after 120 s. The timeout is the pull's in all."""
+    stop = threading.Event()
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    server.settimeout(0.2)
+
+    def trickle() -> None:
+        conns = []
+        while not stop.is_set():
+            try:
+                conn, _ = server.accept()
+                conn.sendall(b"HTTP/1.1 200 OK\r\nContent-Type: application/json\r\n")
+                conns.append(conn)
+            except TimeoutError:
+                pass
+            for c in conns:
+                try:
+                    c.sendall(b"X")
+                except OSError:
+                    pass
+            stop.wait(0.5)
+        for c in conns:
+            c.close()
+
+    feeder = threading.Thread(target=trickle, daemon=True)
+    feeder.start()
+    try:
+        monkeypatch.setenv("MLFLOW_TRACKING_URI", f"http://127.0.0.1:{server.getsockname()[1]}")
+        err = pull(capsys, empty_cwd / "out", "--timeout", "3")
+    finally:
+        stop.set()
+        feeder.join(timeout=10)
+        server.close()
+    assert "gave no answer within 3 s" in err, err
+    assert list(empty_cwd.iterdir()) == []

@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable
 from contextlib import closing, contextmanager
 from pathlib import Path
+from typing import Any
 from urllib.parse import urlsplit
 
 from gazemimic.artifacts import CARD, ONNX, write_json
@@ -195,16 +196,12 @@ def _unreachable(exc: BaseException | None, uri: str, timeout: float) -> str | N
     return f"cannot reach the MLflow server at {safe_uri(uri)} ({reason}): is it running? (MLFLOW_TRACKING_URI)"
 
 
-def _pull_model(
-    scenario: str, alias: str, out_dir: Path, uri: str, timeout: float, step: Callable[[str], None]
-) -> Path:
+def _fetch(name: str, alias: str, uri: str, timeout: float, step: Callable[[str], None], tmp: Path):
+    """The registry's part of a pull: (model version, ONNX path, card path), downloaded under `tmp`."""
     import mlflow
     from mlflow.exceptions import MlflowException
 
-    from gazemimic.runtime.card import verified_card
-
     client = registry_client(uri)
-    name = registered_model_name(scenario)
     step("the alias lookup")
     try:
         mv = client.get_model_version_by_alias(name, alias)
@@ -215,30 +212,76 @@ def _pull_model(
             or f"{name}@{alias}: no such registered model version at {safe_uri(uri)} ({first})"
         ) from None
     where = f"{name}@{alias} (version {mv.version})"
-    with tempfile.TemporaryDirectory(prefix="gazemimic-pull-") as tmp:
+    try:
+        step("the download")
+        source = client.get_model_version_download_uri(name, mv.version)
+        step("the download")
+        local = Path(mlflow.artifacts.download_artifacts(artifact_uri=source, dst_path=str(tmp), tracking_uri=uri))
+    except (MlflowException, OSError) as exc:
+        raise GazemimicError(
+            _unreachable(exc, uri, timeout) or f"{where}: download failed: {str(exc).strip().splitlines()[0][:300]}"
+        ) from None
+    onnx_path, card_path = local / ONNX, local / CARD_IN_MODEL
+    if not card_path.exists():  # a version logged without the card inside: the run's model.json
         try:
-            step("the download")
-            source = client.get_model_version_download_uri(name, mv.version)
-            step("the download")
-            local = Path(mlflow.artifacts.download_artifacts(artifact_uri=source, dst_path=tmp, tracking_uri=uri))
+            step("the model card's download")
+            card_path = Path(
+                mlflow.artifacts.download_artifacts(
+                    run_id=mv.run_id, artifact_path=CARD, dst_path=str(tmp / "run"), tracking_uri=uri
+                )
+            )
         except (MlflowException, OSError) as exc:
             raise GazemimicError(
-                _unreachable(exc, uri, timeout) or f"{where}: download failed: {str(exc).strip().splitlines()[0][:300]}"
+                _unreachable(exc, uri, timeout)
+                or f"{where}: no model card (model.json) in the registered model or its run"
             ) from None
-        onnx_path, card_path = local / ONNX, local / CARD_IN_MODEL
-        if not card_path.exists():  # a version logged without the card inside: the run's model.json
-            try:
-                step("the model card's download")
-                card_path = Path(
-                    mlflow.artifacts.download_artifacts(
-                        run_id=mv.run_id, artifact_path=CARD, dst_path=str(Path(tmp) / "run"), tracking_uri=uri
-                    )
-                )
-            except (MlflowException, OSError) as exc:
-                raise GazemimicError(
-                    _unreachable(exc, uri, timeout)
-                    or f"{where}: no model card (model.json) in the registered model or its run"
-                ) from None
+    return mv, onnx_path, card_path
+
+
+def _within_total(timeout: float | None, fetch: Callable[[], Any], uri: str) -> Any:
+    """fetch() within `timeout` seconds in all (#27 case 11): the HTTP timeout bounds each socket read,
+    and a server that trickles a byte every half second never trips it. The fetch runs in a thread the
+    caller stops waiting for at the deadline; it writes only under its own temporary folder, never in
+    --out, and the process does not wait for it."""
+    import threading
+
+    if timeout is None:
+        return fetch()
+    result: list[Any] = []
+    failure: list[BaseException] = []
+
+    def run() -> None:
+        try:
+            result.append(fetch())
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller's thread as it is
+            failure.append(exc)
+
+    worker = threading.Thread(target=run, name="gazemimic-pull", daemon=True)
+    worker.start()
+    worker.join(timeout + 1.0)  # the per-request budget ends first when the server answers at all
+    if worker.is_alive():
+        raise GazemimicError(
+            f"{safe_uri(uri)}: the MLflow server gave no answer within {timeout:g} s in all (--timeout)"
+        )
+    if failure:
+        raise failure[0]
+    return result[0]
+
+
+def _pull_model(
+    scenario: str, alias: str, out_dir: Path, uri: str, timeout: float, step: Callable[[str], None]
+) -> Path:
+    from gazemimic.runtime.card import verified_card
+
+    name = registered_model_name(scenario)
+    tmp = Path(tempfile.mkdtemp(prefix="gazemimic-pull-"))
+    try:
+        mv, onnx_path, card_path = _within_total(
+            timeout if urlsplit(uri).scheme.lower() in ("http", "https") else None,
+            lambda: _fetch(name, alias, uri, timeout, step, tmp),
+            uri,
+        )
+        where = f"{name}@{alias} (version {mv.version})"
         if not onnx_path.exists():
             raise GazemimicError(f"{where}: the registered model has no model.onnx")
         try:
@@ -270,6 +313,8 @@ def _pull_model(
             write_json(out_dir / PULLED, provenance)
         except OSError as exc:
             raise GazemimicError(f"{out_dir}: cannot write the pulled model: {exc.strerror or exc}") from None
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
     final = out_dir / ONNX
     verified_card(final)  # what lies in out_dir now is what was checked
     return final
