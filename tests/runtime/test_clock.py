@@ -141,3 +141,69 @@ def test_a_stop_during_a_wait_ends_the_loop_at_that_step(salience_model, tmp_pat
     summary = run_loop(loop)
     assert summary.stopped_by == "stop" and summary.steps == 16
     assert [r["step"] for r in read_log(tmp_path / "run.jsonl")] == list(range(16))
+
+
+class FullDisk:
+    """The --log's open file on a disk that fills after `room` lines: every write after that is ENOSPC."""
+
+    def __init__(self, room: int):
+        self.room, self.lines = room, 0
+
+    def write(self, line: str) -> None:
+        import errno
+
+        if self.lines >= self.room:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        self.lines += 1
+
+    def close(self) -> None:
+        pass
+
+
+def full_disk_log(path, room: int):
+    from gazemimic.runtime.loop import StepLog
+
+    log = StepLog(path)
+    log.close()
+    log._f = FullDisk(room)  # type: ignore[assignment]  # the open file, on a disk that fills
+    return log
+
+
+def test_a_full_disk_stops_the_log_not_the_head(salience_model, tmp_path, caplog):
+    """#27 case 8: with --log on a nearly full disk the loop died at step 248 with a traceback and no
+    summary. The log stops with one warning; every step still commands the head, and the loop ends with
+    its summary, which counts the steps the log lost. A status file whose folder goes is warned about once."""
+    clock = ManualClock()
+    loop = paced_loop(salience_model, tmp_path, clock, StallingPerception(clock), 40.0)
+    step_log = full_disk_log(tmp_path / "run.jsonl", room=248)
+    loop._open_log = lambda: step_log  # type: ignore[method-assign]
+
+    class StatusFolderGoes(StallingPerception):
+        def poll(self, t):
+            super().poll(t)
+            if abs(t - 30.0) < 1e-9:
+                loop.status.path = tmp_path / "gone" / "status.json"  # a folder that is not there
+
+    loop.perception = StatusFolderGoes(clock)
+    with caplog.at_level("WARNING", logger="gazemimic.loop"):
+        summary = run_loop(loop)
+    assert summary.steps == 400 and summary.stopped_by == "duration"
+    assert len(loop.robot.trajectory) == 400, "the head got every step's command"
+    assert summary.log_lost == 400 - 248
+    warned = [r.getMessage() for r in caplog.records if "cannot write the log" in r.getMessage()]
+    assert len(warned) == 1 and "after 248 lines" in warned[0] and "No space left" in warned[0], warned
+    status_warned = [r.getMessage() for r in caplog.records if "cannot write the status file" in r.getMessage()]
+    assert len(status_warned) == 1, status_warned
+
+
+def test_the_robot_command_exits_non_zero_when_its_log_was_cut_short(salience_model, tmp_path, monkeypatch):
+    from gazemimic.cli import main
+    from gazemimic.runtime.loop import RobotLoop
+
+    log = tmp_path / "run.jsonl"
+    monkeypatch.setattr(RobotLoop, "_open_log", lambda self: full_disk_log(log, room=10))
+    rc = main(
+        ["robot", "--model", str(salience_model), "--perception", "replay:", "--robot", "sim"]
+        + ["--duration", "3", "--speed", "50", "--log", str(log)]
+    )
+    assert rc == 1

@@ -237,6 +237,14 @@ def run_robot(opts: RobotOptions) -> int:
         summary.stopped_by,
         json.dumps(stats),  # one JSON object, for whoever reads the log with a program
     )
+    if summary.log_lost:  # the head ran on; the record a user asked for is short: say so in the exit status
+        log.error(
+            "the log %s holds %d of %d steps: it could not be written on",
+            opts.log_path,
+            summary.steps - summary.log_lost,
+            summary.steps,
+        )
+        return 1
     if loop.robot.name == "nao" and summary.steps and stats.get("connections") == 0:
         log.error(
             "the robot %s was never reached: none of %d commands was sent (%s)",

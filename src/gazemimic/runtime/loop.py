@@ -24,6 +24,7 @@ follows `proba` only; the attention is never read for a decision.
 
 from __future__ import annotations
 
+import contextlib
 import gc
 import json
 import logging
@@ -33,6 +34,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 
@@ -149,6 +151,7 @@ class StatusWriter:
     def __init__(self, path: Path | None, clock: Clock):
         self.path = Path(path) if path else None
         self.clock = clock
+        self.failed = False
         self._last = -math.inf
         if self.path:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -161,8 +164,55 @@ class StatusWriter:
             return
         self._last = self.clock.monotonic()
         tmp = self.path.with_name(self.path.name + f".{os.getpid()}.tmp")
-        tmp.write_text(json.dumps(status), encoding="utf-8")
-        os.replace(tmp, self.path)
+        try:
+            tmp.write_text(json.dumps(status), encoding="utf-8")
+            os.replace(tmp, self.path)
+        except OSError as exc:  # a full disk, a folder removed: the head goes on; the health check sees it age
+            with contextlib.suppress(OSError):
+                tmp.unlink(missing_ok=True)
+            if not self.failed:
+                log.warning("cannot write the status file %s (%s): the loop goes on", self.path, exc.strerror or exc)
+            self.failed = True
+        else:
+            if self.failed:
+                log.info("the status file %s is written again", self.path)
+            self.failed = False
+
+
+class StepLog:
+    """The --log file, one JSON line a step. A write that fails (a full disk) stops the log with one
+    warning and never stops the loop: the head is the robot's, the log only a record (#27 case 8)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self._f: TextIO | None = path.open("w", encoding="utf-8", buffering=1)
+        self.lines = 0
+        self.lost = 0
+
+    def write(self, line: str) -> None:
+        if self._f is None:
+            self.lost += 1
+            return
+        try:
+            self._f.write(line)
+            self.lines += 1
+        except OSError as exc:
+            self.lost += 1
+            log.warning(
+                "cannot write the log %s after %d lines (%s): logging stops, the loop goes on",
+                self.path,
+                self.lines,
+                exc.strerror or exc,
+            )
+            self.close()
+
+    def close(self) -> None:
+        f, self._f = self._f, None
+        if f is not None:
+            try:
+                f.close()
+            except OSError:  # the last buffered line could not be flushed either
+                pass
 
 
 @dataclass
@@ -174,6 +224,7 @@ class LoopSummary:
     wall_s: float = 0.0
     stopped_by: str = ""
     latency_ms: dict = field(default_factory=dict)
+    log_lost: int = 0  # steps the --log could not record (a full disk)
 
 
 def _r(x: float | None, nd: int = 4):
@@ -325,6 +376,9 @@ class RobotLoop:
             "perception": stats,
         }
 
+    def _open_log(self) -> StepLog | None:
+        return StepLog(self.log_path) if self.log_path else None
+
     # --- the clock ---
 
     def run(self, paced: bool = True) -> LoopSummary:
@@ -335,7 +389,7 @@ class RobotLoop:
         if getattr(self.perception, "duration_s", None) is not None:  # a replay ends with its scenario
             duration = min(duration or math.inf, self.perception.duration_s)
         n_max = None if duration is None else int(round(duration / self.step_s))
-        out = self.log_path.open("w", encoding="utf-8", buffering=1) if self.log_path else None
+        out = self._open_log()
         # Everything loaded so far (modules, the scenario, the model) lives as long as the loop: out of
         # the collector's way, so that a full collection cannot pause a step.
         gc.collect()
@@ -378,5 +432,6 @@ class RobotLoop:
             self.summary.wall_s = clock.monotonic() - start
             if out is not None:
                 out.close()
+                self.summary.log_lost = out.lost
             self.status.write(self._status(k, t, "stopped", math.nan, stopped=True))
         return self.summary
