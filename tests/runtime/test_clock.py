@@ -176,7 +176,7 @@ def test_a_full_disk_stops_the_log_not_the_head(salience_model, tmp_path, caplog
     clock = ManualClock()
     loop = paced_loop(salience_model, tmp_path, clock, StallingPerception(clock), 40.0)
     step_log = full_disk_log(tmp_path / "run.jsonl", room=248)
-    loop._open_log = lambda: step_log  # type: ignore[method-assign]
+    loop._open_log = lambda: step_log
 
     class StatusFolderGoes(StallingPerception):
         def poll(self, t):
