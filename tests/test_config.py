@@ -198,3 +198,51 @@ def test_a_yaml_input_that_is_no_regular_file_or_too_big_is_one_line(tmp_path):
     deep.write_text("[" * 50_000 + "]" * 50_000)
     with pytest.raises(GazemimicError, match="deep.yaml: nested too deeply"):
         load_format_profile(deep)
+
+
+def _numeric_settings(model, prefix: str = ""):
+    """(dotted key, annotation) of every int or float setting under `model`, sections included."""
+    import typing
+
+    from pydantic import BaseModel
+
+    for name, field in model.model_fields.items():
+        ann = field.annotation
+        if isinstance(ann, type) and issubclass(ann, BaseModel):
+            yield from _numeric_settings(ann, f"{prefix}{name}.")
+            continue
+        args = set(typing.get_args(ann)) - {type(None)}
+        if ann in (int, float) or (args and args <= {int, float}):
+            yield f"{prefix}{name}", ann
+
+
+def _with(raw: dict, key: str, value) -> dict:
+    import copy
+
+    out = copy.deepcopy(raw)
+    *sections, name = key.split(".")
+    node = out
+    for s in sections:
+        node = node.setdefault(s, {})
+    node[name] = value
+    return out
+
+
+NUMERIC_SETTINGS = sorted(k for k, _ in _numeric_settings(Params))
+
+
+def test_the_walk_finds_the_settings_of_every_section():
+    assert {"runtime.max_speed_deg_s", "train.lr", "train.pointer.lr", "augment.pool_factor", "windows.length"} <= set(
+        NUMERIC_SETTINGS
+    )
+    assert len(NUMERIC_SETTINGS) > 50
+
+
+@pytest.mark.parametrize("key", NUMERIC_SETTINGS)
+def test_no_numeric_setting_takes_nan_or_an_infinity(key):
+    """The next round's sweep (#27): every number of params.yaml, set to NaN, +inf or -inf, is refused
+    before anything runs."""
+    raw = yaml.safe_load(Path("params.yaml").read_text())
+    for bad in (float("nan"), float("inf"), float("-inf")):
+        with pytest.raises(ValidationError):
+            Params.model_validate(_with(raw, key, bad))
