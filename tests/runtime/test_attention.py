@@ -12,14 +12,12 @@ import sys
 
 import numpy as np
 import pytest
-from rt_helpers import SCENARIO2
+from rt_helpers import SCENARIO2, paced_loop
 from test_imports import CODE, HEAVY, ROS2_ONLY
 
-from gazemimic.config import RuntimeParams
 from gazemimic.errors import GazemimicError
-from gazemimic.runtime.app import build_loop, run_loop
+from gazemimic.runtime.app import run_loop
 from gazemimic.runtime.card import ModelCard, card_path_for, verified_card
-from gazemimic.runtime.clock import ManualClock
 from gazemimic.runtime.loop import UNKNOWN, Decider, attended_entity
 
 ATTENTION_KEYS = {"attended", "attention_p"}
@@ -53,15 +51,7 @@ class RunCounter:
 
 def _run(model, tmp_path, duration_s=4.0, spoil=None):
     log_path = tmp_path / "run.jsonl"
-    loop = build_loop(
-        model,
-        f"replay:{SCENARIO2}",
-        "sim",
-        RuntimeParams(),
-        duration_s=duration_s,
-        log_path=log_path,
-        clock=ManualClock(),
-    )
+    loop = paced_loop(model, tmp_path, duration_s)
     counter = RunCounter(loop.decider.session, spoil)
     loop.decider.session = counter
     summary = run_loop(loop)

@@ -7,10 +7,9 @@ import threading
 
 import numpy as np
 import pytest
-from rt_helpers import SCENARIO2, read_log
+from rt_helpers import paced_loop, read_log
 
-from gazemimic.config import RuntimeParams
-from gazemimic.runtime.app import build_loop, run_loop
+from gazemimic.runtime.app import run_loop
 from gazemimic.runtime.clock import ManualClock, SystemClock
 from gazemimic.runtime.loop import MAX_CATCHUP_S
 
@@ -42,23 +41,6 @@ class StallingPerception:
         pass
 
 
-def paced_loop(model, tmp_path, clock, perception, duration_s, stop=None):
-    loop = build_loop(
-        model,
-        f"replay:{SCENARIO2}",
-        "sim",
-        RuntimeParams(),
-        duration_s=duration_s,
-        log_path=tmp_path / "run.jsonl",
-        status_path=tmp_path / "status.json",
-        clock=clock,
-        stop=stop,
-    )
-    loop.perception.close()
-    loop.perception = perception
-    return loop
-
-
 def test_the_manual_clock_moves_only_when_told_or_waited_on():
     clock = ManualClock(start=2.0, epoch=1_000.0)
     stop = threading.Event()
@@ -85,7 +67,7 @@ def test_the_system_clock_waits_on_the_stop_event():
 def test_a_paced_loop_runs_every_step_on_its_deadline(salience_model, tmp_path):
     clock = ManualClock(epoch=5_000.0)
     perception = StallingPerception(clock)
-    summary = run_loop(paced_loop(salience_model, tmp_path, clock, perception, 4.0))
+    summary = run_loop(paced_loop(salience_model, tmp_path, 4.0, perception=perception, clock=clock))
     recs = read_log(tmp_path / "run.jsonl")
     assert summary.steps == 40 and summary.skipped == 0 and summary.stopped_by == "duration"
     assert [r["step"] for r in recs] == list(range(40))
@@ -99,7 +81,7 @@ def test_a_late_step_is_caught_up_and_none_is_lost(salience_model, tmp_path):
     time, and the loop is back on its deadlines without skipping one."""
     clock = ManualClock()
     perception = StallingPerception(clock, stall_at=2.0, stall_s=0.3)
-    summary = run_loop(paced_loop(salience_model, tmp_path, clock, perception, 4.0))
+    summary = run_loop(paced_loop(salience_model, tmp_path, 4.0, perception=perception, clock=clock))
     recs = read_log(tmp_path / "run.jsonl")
     assert summary.skipped == 0 and [r["step"] for r in recs] == list(range(40))
     late = [r["late_ms"] for r in recs]
@@ -115,7 +97,7 @@ def test_a_stall_longer_than_the_catch_up_is_skipped_and_counted(salience_model,
     assert MAX_CATCHUP_S < 1.15
     clock = ManualClock()
     perception = StallingPerception(clock, stall_at=2.0, stall_s=1.25)
-    loop = paced_loop(salience_model, tmp_path, clock, perception, 5.0)
+    loop = paced_loop(salience_model, tmp_path, 5.0, perception=perception, clock=clock)
     with caplog.at_level("WARNING", logger="gazemimic.loop"):
         summary = run_loop(loop)
     recs = read_log(tmp_path / "run.jsonl")
@@ -137,7 +119,7 @@ def test_a_stop_during_a_wait_ends_the_loop_at_that_step(salience_model, tmp_pat
             if t >= 1.5 - 1e-9:
                 stop.set()
 
-    loop = paced_loop(salience_model, tmp_path, clock, StopAt(clock), 10.0, stop=stop)
+    loop = paced_loop(salience_model, tmp_path, 10.0, perception=StopAt(clock), clock=clock, stop=stop)
     summary = run_loop(loop)
     assert summary.stopped_by == "stop" and summary.steps == 16
     assert [r["step"] for r in read_log(tmp_path / "run.jsonl")] == list(range(16))
@@ -174,7 +156,7 @@ def test_a_full_disk_stops_the_log_not_the_head(salience_model, tmp_path, caplog
     summary. The log stops with one warning; every step still commands the head, and the loop ends with
     its summary, which counts the steps the log lost. A status file whose folder goes is warned about once."""
     clock = ManualClock()
-    loop = paced_loop(salience_model, tmp_path, clock, StallingPerception(clock), 40.0)
+    loop = paced_loop(salience_model, tmp_path, 40.0, perception=StallingPerception(clock), clock=clock)
     step_log = full_disk_log(tmp_path / "run.jsonl", room=248)
     loop._open_log = lambda: step_log
 

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from rt_helpers import SCENARIO2, read_log
+from rt_helpers import SCENARIO2, paced_loop, read_log
 
 from gazemimic.cli import main
 from gazemimic.config import RuntimeParams
@@ -17,7 +17,6 @@ from gazemimic.errors import GazemimicError
 from gazemimic.runtime import health
 from gazemimic.runtime.app import build_loop, load_runtime_params, run_loop
 from gazemimic.runtime.card import verified_card
-from gazemimic.runtime.clock import ManualClock
 from gazemimic.runtime.loop import Decider
 
 DOOR_OPEN = 16  # scenario 2's door_open column
@@ -46,26 +45,9 @@ class FakePerception:
         pass
 
 
-def loop_with(model, tmp_path, perception, duration_s, **kw):
-    """A loop on a manual clock: paced as on the robot, in no real time, and the same under any load."""
-    loop = build_loop(
-        model,
-        f"replay:{SCENARIO2}",
-        "sim",
-        RuntimeParams(),
-        duration_s=duration_s,
-        log_path=tmp_path / "run.jsonl",
-        status_path=tmp_path / "status.json",
-        clock=ManualClock(),
-        **kw,
-    )
-    loop.perception = perception
-    return loop
-
-
 def test_rest_then_decide_then_hold_then_ease_back_ahead(salience_model, tmp_path):
     p = RuntimeParams()
-    loop = loop_with(salience_model, tmp_path, FakePerception(silent_from=5.0, back_at=9.0), 12.0)
+    loop = paced_loop(salience_model, tmp_path, 12.0, perception=FakePerception(silent_from=5.0, back_at=9.0))
     summary = run_loop(loop)
     recs = read_log(tmp_path / "run.jsonl")
     assert summary.steps == len(recs) == 120
