@@ -51,6 +51,23 @@ def _run_study(root: Path, participants: int, params: Params) -> Path:
     return root
 
 
+def refused_within_memory(call: Callable[[], object], match: str | None = None):
+    """call() must raise a GazemimicError (matching `match`); returns (that error, the peak bytes allocated
+    until it). A cap that refuses before it builds anything shows in memory, not in time (#28 §2)."""
+    import tracemalloc
+
+    from gazemimic.errors import GazemimicError
+
+    tracemalloc.start()
+    try:
+        with pytest.raises(GazemimicError, match=match) as err:
+            call()
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    return err.value, peak
+
+
 # --- made once per run, shared by the workers ---------------------------------------------------------
 
 

@@ -155,19 +155,15 @@ LAUGHS = "a: &a [1, 1, 1, 1, 1, 1, 1, 1, 1]\n" + "".join(
 
 def test_nested_aliases_are_refused_before_they_expand(tmp_path):
     """A few hundred bytes of aliases in a scenario's class_edges_deg once took 42 s and 2.6 GB."""
-    import tracemalloc
+    from tests.conftest import refused_within_memory
 
     scenario = tmp_path / "room.yaml"
     room = (Path("data/scenarios/scenario2.yaml")).read_text()
     scenario.write_text(LAUGHS + room.replace("class_edges_deg:", "class_edges_deg: *i\nunused:", 1))
     assert len(LAUGHS) < 600
-    tracemalloc.start()
-    try:
-        with pytest.raises(GazemimicError, match=r"room.yaml: more than 200,000 values once its aliases are expanded"):
-            load_scenario(scenario)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+    _, peak = refused_within_memory(
+        lambda: load_scenario(scenario), r"room.yaml: more than 200,000 values once its aliases are expanded"
+    )
     assert peak < 50e6, f"{peak / 1e6:.0f} MB allocated before the refusal"
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import logging
-import tracemalloc
 from pathlib import Path
 
 import pytest
@@ -12,6 +11,7 @@ import yaml
 from gazemimic.cli import main
 from gazemimic.data.scenario import MAX_ENTITIES, MAX_FEATURES, MAX_STEPS, load_scenario
 from gazemimic.errors import GazemimicError
+from tests.conftest import refused_within_memory
 
 
 def test_scenario1_matches_the_paper(repo):
@@ -173,17 +173,11 @@ def test_not_yaml_names_the_line(tmp_path):
 def test_step_count_is_limited_at_load_in_one_line(tmp_path, repo, capsys, changes, expected):
     """#12 case 11: 1e-7 s steps grew to 11.9 GB, 1e9 s ended in ArrayMemoryError; now one line, before any array."""
     path = _write_bad(tmp_path, repo, lambda d: d.update(changes))
-    tracemalloc.start()
-    try:
-        with pytest.raises(GazemimicError) as err:
-            load_scenario(path)
-        peak = tracemalloc.get_traced_memory()[1]
-    finally:
-        tracemalloc.stop()
+    error, peak = refused_within_memory(lambda: load_scenario(path))
     # refused before any (entities x steps) array: what was allocated is the file's own parse (#28 §2: memory,
     # not time, is what shows it)
     assert peak < 20e6, f"{peak / 1e6:.0f} MB allocated before the refusal"
-    message = str(err.value)
+    message = str(error)
     assert message.startswith(f"{path}: ") and "\n" not in message
     for part in expected:
         assert part in message
