@@ -196,8 +196,9 @@ class UdpSource(RulesFedSource):
                 self._drop(f"socket: {exc}")
                 continue
             sender = _sender(addr)
-            if not self._accepts(sender, addr[0]):
-                self._foreign(sender)
+            refused = self._refusal(sender, addr[0])
+            if refused is not None:
+                self._foreign(sender, refused)
             elif len(data) > self.max_bytes:
                 self._drop(f"size: over {self.max_bytes} bytes")
             else:
@@ -222,7 +223,8 @@ class UdpSource(RulesFedSource):
         self._skip(stale + len(newest))
         for frame, sender in reversed(frames):  # in arrival order: the rules measure motion over the frames' t
             if self.sender is not None and sender != self.sender:
-                self._foreign(sender)  # a second sender in the same step as the one that took the lock
+                # a second sender in the same step as the one that took the lock
+                self._foreign(sender, f"the listener takes {self.sender}'s")
                 continue
             if not self._plausible_clock(frame.t, t):
                 continue
@@ -239,21 +241,19 @@ class UdpSource(RulesFedSource):
 
     # --- one sender (#27 case 4): a second body source or a second clock would steer the head ----------
 
-    def _accepts(self, sender: str, host: str) -> bool:
+    def _refusal(self, sender: str, host: str) -> str | None:
+        """Why this sender's datagrams are not read, or None when they are."""
         if self.allow_from and host not in self.allow_from:
-            return False
-        return self.sender is None or sender == self.sender
+            return "not in runtime.udp_allow_from"
+        if self.sender is not None and sender != self.sender:
+            return f"the listener takes {self.sender}'s"
+        return None
 
-    def _foreign(self, sender: str) -> None:
+    def _foreign(self, sender: str, why: str) -> None:
         self.foreign_total += 1
         key = sender if sender in self.foreign or len(self.foreign) < MAX_FOREIGN_SENDERS else "others"
         self.foreign[key] += 1
         if self.foreign[key] == 1:
-            why = (
-                "not in runtime.udp_allow_from"
-                if self.allow_from and sender.rsplit(":", 1)[0].strip("[]") not in self.allow_from
-                else f"the listener takes {self.sender}'s"
-            )
             log.warning("dropping Kinect datagrams from %s (%s); counted in the status's perception.foreign", key, why)
 
     def _plausible_clock(self, frame_t: float, t: float) -> bool:
