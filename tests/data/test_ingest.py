@@ -76,9 +76,10 @@ def ingest(
 def assert_accounting(report: dict) -> None:
     for f in report["files"]:
         assert set(f["dropped"]) == set(RULES)
-        assert f["rows_kept"] + sum(f["dropped"].values()) == f["rows_read"], f
+        assert f["rows_kept"] + sum(f["dropped"].values()) + f["rows_quarantined"] == f["rows_read"], f
+        assert f["rows_quarantined"] == 0 or f["status"] == "quarantined", f
     t = report["totals"]
-    assert t["rows_kept"] + sum(t["dropped"].values()) == t["rows_read"]
+    assert t["rows_kept"] + sum(t["dropped"].values()) + t["rows_quarantined"] == t["rows_read"]
 
 
 def file_entry(report: dict, name: str) -> dict:
@@ -361,7 +362,7 @@ def test_quarantine_reasons(tmp_path: Path, content: bytes, reason: str, caplog:
 def test_not_a_gzip_file_and_duplicate_participant(tmp_path: Path) -> None:
     report, _ = ingest(
         tmp_path,
-        {"P01.csv": good_log(3), "P01.txt": good_log(3), "P02.csv.gz": b"plain", "P03.csv": good_log(3)},
+        {"P01.csv": good_log(3), "P01.txt": good_log(4), "P02.csv.gz": b"plain", "P03.csv": good_log(3, t0=9)},
         max_bad_fraction=0.5,
     )
     reasons = {f["file"]: f["reason"] for f in report["files"]}
@@ -388,8 +389,8 @@ def test_fails_when_no_file_is_usable(tmp_path: Path) -> None:
 def test_fails_over_max_bad_fraction(tmp_path: Path, max_bad_fraction: float, fails: bool) -> None:
     src, out = tmp_path / "in", tmp_path / "out"
     src.mkdir()
-    for name in ("P1", "P2"):
-        (src / f"{name}.csv").write_text(good_log(3))
+    for i, name in enumerate(("P1", "P2")):
+        (src / f"{name}.csv").write_text(good_log(3, t0=i))  # two recordings: not byte-identical
     for name in ("Q1", "Q2"):
         (src / f"{name}.csv").write_bytes(b"")
     if fails:

@@ -96,15 +96,39 @@ def test_a_short_excursion_back_in_time_is_still_backwards(tmp_path: Path) -> No
 def test_a_logger_restart_quarantines_the_file_with_that_reason(
     tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:
-    rows = lines_of(1200) + [good_row(i) for i in range(800)]  # the clock starts again from 0 at line 1202
+    # the clock starts again from 0 at line 1202, on the same times as before but with other poses
+    rows = lines_of(1200) + [f"{0.1 * i:.3f},{(10 + 7 * i) % 360},1,0,1" for i in range(800)]
     with caplog.at_level(logging.WARNING, logger="gazemimic.ingest"):
         report, samples = run(tmp_path, {"P01.csv": text(rows), "P02.csv": good_log(50), "P03.csv": good_log(50)})
     p1 = file_entry(report, "P01.csv")
     assert p1["status"] == "quarantined"
     assert p1["reason"].startswith("logger restart at row 1202: time went back from 119.9 s to 0 s")
+    assert (p1["rows_read"], p1["rows_kept"], p1["rows_quarantined"]) == (2000, 0, 2000)  # was rows_read 0
     assert "P01" not in samples["participant"] and kept_rows(samples, "P02") == 50
     assert (tmp_path / "out" / "quarantine" / "P01.csv").read_text() == text(rows)
     assert any("P01.csv: quarantined: logger restart" in r.getMessage() for r in caplog.records)
+
+
+@pytest.mark.parametrize("repeated", [10, 100, 600])
+def test_a_block_written_twice_is_duplicates_at_any_length_not_a_restart(tmp_path: Path, repeated: int) -> None:
+    """#27 case 20: 100 rows written again after themselves (time back 10 s, the same rows) quarantined the
+    whole file as a logger restart; with 10 they were duplicates. Repeats are duplicates at any length."""
+    rows = lines_of(1440)
+    rows = rows[:700] + rows[700 - repeated : 700] + rows[700:]
+    report, samples = run(tmp_path, {"P01.csv": text(rows)}, max_drop_fraction=0.5)
+    p1 = file_entry(report, "P01.csv")
+    assert p1["status"] in ("ok", "degraded") and p1["dropped"] == only(duplicate_timestamp=repeated)
+    assert (p1["rows_read"], p1["rows_kept"]) == (1440 + repeated, 1440)
+    assert kept_rows(samples, "P01") == 1440 and samples["source_row"][:700] == list(range(2, 702))
+
+
+def test_a_restart_that_repeats_some_times_is_still_a_restart(tmp_path: Path) -> None:
+    """Time that goes back and goes on with rows never seen is a restart, even when it starts on seen times."""
+    rows = lines_of(1200) + [good_row(i) for i in range(5)] + [f"{0.05 + 0.1 * i:.3f},5,1,0,1" for i in range(300)]
+    report, _ = run(tmp_path, {"P01.csv": text(rows), "P02.csv": good_log(50), "P03.csv": good_log(50)})
+    p1 = file_entry(report, "P01.csv")
+    assert p1["status"] == "quarantined" and p1["reason"].startswith("logger restart at row 1202")
+    assert p1["rows_read"] == p1["rows_quarantined"] == 1505
 
 
 def test_a_file_that_loses_most_rows_is_degraded_with_a_warning(
@@ -246,6 +270,69 @@ def test_only_skipped_entries_fail_the_stage_as_no_usable_file(tmp_path: Path) -
     (src / "P01.csv").mkdir()
     with pytest.raises(GazemimicError, match="no usable file"):
         run_ingest(src, tmp_path / "out", DEFAULT, max_bad_fraction=1.0)
+
+
+def test_copies_and_links_of_a_log_in_the_folder_are_skipped_not_new_participants(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """#27 case 16: a log copied or linked into its own folder was ingested as one more participant."""
+    src, out = tmp_path / "in", tmp_path / "out"
+    src.mkdir()
+    (src / "P01.csv").write_text(good_log(30))
+    (src / "P02.csv").write_text(good_log(40, t0=5.0))
+    (src / "P01_copy.csv").write_text(good_log(30))
+    (src / "P09.csv.gz").write_bytes(gzip.compress(good_log(40, t0=5.0).encode()))  # the same bytes, inflated
+    (src / "A00.csv").symlink_to("P02.csv")  # sorts before its target: the target is still the one read
+    (src / "P08.csv").symlink_to(src / "P01.csv")
+    (src / "P10.csv").write_text(good_log(30) + "\n")  # one byte more: not a copy
+    with caplog.at_level(logging.WARNING, logger="gazemimic.ingest"):
+        run_ingest(src, out, DEFAULT, max_bad_fraction=0.5)
+    report = json.loads((out / "ingest_report.json").read_text())
+    assert_accounting(report)
+    by_name = {f["file"]: f for f in report["files"]}
+    assert by_name["A00.csv"]["reason"] == "a symbolic link to the same file as P02.csv, which is read: not read twice"
+    assert by_name["P08.csv"]["reason"] == "a symbolic link to the same file as P01.csv, which is read: not read twice"
+    assert by_name["P01_copy.csv"]["reason"] == "byte-identical to P01.csv: a copy, not read twice"
+    assert by_name["P09.csv.gz"]["reason"] == "byte-identical to P02.csv: a copy, not read twice"
+    assert report["skipped"] == ["A00.csv", "P01_copy.csv", "P08.csv", "P09.csv.gz"]
+    assert by_name["P09.csv.gz"]["sha256"] == by_name["P02.csv"]["sha256"] != by_name["P01.csv"]["sha256"]
+    samples = pq.read_table(out / "samples.parquet").to_pydict()
+    assert sorted(set(samples["participant"])) == ["P01", "P02", "P10"]
+    assert kept_rows(samples, "P01") == 30 and kept_rows(samples, "P02") == 40
+    assert os.listdir(out / "quarantine") == []
+    assert any("P01_copy.csv: skipped: byte-identical to P01.csv" in r.getMessage() for r in caplog.records)
+
+
+@pytest.mark.parametrize("cut", ["after a newline", "mid-row"])
+def test_a_nul_tail_from_power_loss_is_one_dropped_line_and_the_rows_are_kept(tmp_path: Path, cut: str) -> None:
+    """#27 case 16: 600 good rows and 4,096 NUL bytes were quarantined whole as binary."""
+    body = text(lines_of(600)) + ("" if cut == "after a newline" else "60.000,3")
+    report, samples = run(tmp_path, {"P01.csv": body.encode() + b"\0" * 4096, "P02.csv": good_log(50)})
+    p1 = file_entry(report, "P01.csv")
+    assert p1["status"] == "ok" and p1["dropped"] == only(truncated_final_line=1)
+    assert (p1["rows_read"], p1["rows_kept"]) == (601, 600) and kept_rows(samples, "P01") == 600
+    assert p1["examples"][0]["row"] == 602 and "<4096 NUL bytes>" in p1["examples"][0]["reason"]
+
+
+def test_a_file_of_only_nul_bytes_is_quarantined_as_binary(tmp_path: Path) -> None:
+    report, _ = run(tmp_path, {"P01.csv": b"\0" * 4096, "P02.csv": good_log(50), "P03.csv": good_log(50)})
+    assert file_entry(report, "P01.csv")["reason"] == "not a text file (only NUL bytes)"
+
+
+def test_epoch_nanoseconds_under_time_unit_s_get_an_interval_warning(
+    tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    """#27 case 16: epoch-ns times read as seconds came out `ok`, 1e8 s apart, without a word."""
+    ns = [f"{1_766_000_000_000_000_000 + 100_000_000 * i},{(3 * i) % 360},1,0,1" for i in range(200)]
+    with caplog.at_level(logging.WARNING, logger="gazemimic.ingest"):
+        report, _ = run(tmp_path, {"P01.csv": text(ns), "P02.csv": text(lines_of(200))})
+    (warning,) = file_entry(report, "P01.csv")["warnings"]
+    assert warning.startswith("implausible sample interval: the median step is 1.02e+08 s") or warning.startswith(
+        "implausible sample interval: the median step is 1e+08 s"
+    ), warning
+    assert warning.endswith("but the profile says time_unit: s")
+    assert file_entry(report, "P02.csv")["warnings"] == []
+    assert any("P01.csv: implausible sample interval" in r.getMessage() for r in caplog.records)
 
 
 # --- 8. names that are not UTF-8, unreadable files, output paths ----------------------------------------------

@@ -40,7 +40,7 @@ SEED = 7
 
 # md5 of every file of the tiny study; re-record only as the module docstring says
 RECORDED = {
-    "interim/ingest_report.json": "211acb6adcce562ce45729fe717d05ba",
+    "interim/ingest_report.json": "ae8c680320a45b8adf04ad712248dc91",
     "interim/quarantine/P02.csv": "f28a66244f249c39f8dbf2d1ad0582c1",
     "interim/samples.parquet": "2e061df1cda0f9a271f54581646b1660",
     "processed/augment/augment_classes.png": "ad34c83951041c7b7c41b3af0b47cc8f",

@@ -14,7 +14,9 @@ Which entries are read. Every entry is looked at without being opened: a symboli
 outside the input folder is quarantined by name, never read or copied; a dangling link, a folder, a
 FIFO or a device named like a log is listed as `skipped` with its reason (and does not count as a
 file); a file whose participant id is not SAFE_PARTICIPANT (1-64 ASCII letters, digits, `_ . -`) is
-quarantined. A file over `ingest.max_file_mb` (decompressed; a .gz is inflated only that far) is
+quarantined. One recording is one participant: a link to a file another entry reads, and a file
+byte-identical to an earlier one by name (its sha256, also in the report), are `skipped` with the name
+of the one read. A file over `ingest.max_file_mb` (decompressed; a .gz is inflated only that far) is
 quarantined unread. Names are shown escaped (`display_name`), so a newline or a byte that is not
 UTF-8 in a name cannot break a log line or the report.
 
@@ -40,11 +42,16 @@ Rules 4-7 only look at the rows that passed the rules before them, so for exampl
 measured on rows that are already in time order. For every file, rows kept + rows dropped = rows read
 (every physical line after `skip_rows` and the header), checked in code.
 
-A logger restart (time goes back by more than 1 s and goes on from there for RESTART_MIN_ROWS rows)
-quarantines the file: its two parts cannot be placed on one timeline without guessing the gap. A file
+A logger restart (time goes back by more than 1 s and goes on from there for RESTART_MIN_ROWS rows of
+times never seen before) quarantines the file: its two parts cannot be placed on one timeline without
+guessing the gap. Rows that repeat earlier times are duplicates however many there are (a block written
+twice), not a restart. A quarantined file's rows still count as read (rows_quarantined). A file
 that keeps rows but loses more than `ingest.max_drop_fraction` of them is `degraded`: written, and
 named with its main rule in a WARNING and in the report. A file of euler yaw that all lies within
-+-2 pi under `angle_unit: deg` gets a "looks like radians" warning in the report.
++-2 pi under `angle_unit: deg` gets a "looks like radians" warning in the report, and one whose median
+sample interval lies outside PLAUSIBLE_INTERVAL_S (epoch nanoseconds under `time_unit: s`) an
+"implausible sample interval" warning. NUL bytes at the end of a file (power lost mid-write) are one
+unterminated last line, so truncated_final_line drops them and the rows before them are kept.
 
 A file that cannot be used at all (empty, not text, a column the profile maps is missing, no row
 survives the rules) is quarantined: copied to OUTPUT/quarantine/ with its reason in the report. The

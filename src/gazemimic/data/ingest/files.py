@@ -95,10 +95,29 @@ def input_entry(path: Path, root: Path) -> InputEntry:
 
 
 def list_inputs(input_dir: Path) -> list[InputEntry]:
-    """The log entries of a folder, sorted by name so the output order does not depend on the file system."""
+    """The log entries of a folder, sorted by name so the output order does not depend on the file system.
+
+    A symbolic link to a file that another entry already reads (a log of the folder itself, or the
+    target of an earlier link) is skipped: one recording would count as two participants (#27 case 16).
+    """
     root = input_dir.resolve()
     paths = sorted(p for p in input_dir.iterdir() if p.name.lower().endswith(INPUT_SUFFIXES))
-    return [input_entry(p, root) for p in paths]
+    entries = [input_entry(p, root) for p in paths]
+    readers: dict[str, str] = {}  # resolved path -> the name of the entry that reads it
+    for e in sorted(entries, key=lambda e: e.path.is_symlink()):  # the files themselves first, then links
+        if e.problem is None:
+            readers.setdefault(os.path.realpath(e.path), e.name)
+    return [_link_to_another(e, readers) for e in entries]
+
+
+def _link_to_another(entry: InputEntry, readers: dict[str, str]) -> InputEntry:
+    if entry.problem is not None or not entry.path.is_symlink():
+        return entry
+    reader = readers[os.path.realpath(entry.path)]
+    if reader == entry.name:
+        return entry
+    why = f"a symbolic link to the same file as {reader}, which is read: not read twice"
+    return InputEntry(entry.path, entry.name, why, "skipped", False)
 
 
 def _too_big(limit: int) -> Unusable:

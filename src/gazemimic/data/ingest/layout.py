@@ -33,6 +33,19 @@ def looks_binary(head: bytes) -> bool:
     return control > 0.05 * len(head)
 
 
+def mark_nul_tail(data: bytes) -> bytes:
+    """A file that ends in NUL bytes (power lost while the logger wrote: the file system had already made
+    it longer) with the NUL run as one short unterminated last line, so that the run is one dropped line
+    (truncated_final_line) and the rows before it are kept (#27 case 16). A file of only NULs is binary."""
+    if not data.endswith(b"\0"):
+        return data
+    text = data.rstrip(b"\0")
+    if not text.strip():
+        raise Unusable("not a text file (only NUL bytes)")
+    # however a profile splits the mark, no field of it is a number: the line is never a kept row
+    return text + b"<%d NUL bytes>" % (len(data) - len(text))
+
+
 def normalise_spaces(data: bytes) -> bytes:
     """Runs of spaces -> one space, and none at either end of a line, so ' ' works as a delimiter.
 
@@ -118,6 +131,7 @@ def find_layout(data: bytes, profile: FormatProfile) -> Layout:
         data = data[len(_UTF8_BOM) :]  # same line numbers, and the first header name stays clean
     if not data or data.isspace():  # not data.strip(): that would copy the whole file
         raise Unusable("empty file")
+    data = mark_nul_tail(data)
     if looks_binary(data[:_BINARY_CHECK_BYTES]):
         raise Unusable("not a text file (binary data)")
     start = _offset_after_lines(data, profile.skip_rows)

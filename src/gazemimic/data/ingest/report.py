@@ -50,12 +50,17 @@ class FileReport:
     dropped: dict[str, int]
     examples: list[DropExample] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    # rows read from a file that was then quarantined whole (a logger restart, a second file of one
+    # participant): not attributed to a rule, since they were not judged one by one (#27 case 20)
+    rows_quarantined: int = 0
+    sha256: str | None = None  # of the log's (decompressed) bytes, when they were read
 
     def __post_init__(self) -> None:
         # The accounting promise of the stage: nothing is dropped without being counted.
-        if self.rows_kept + sum(self.dropped.values()) != self.rows_read:
+        if self.rows_kept + sum(self.dropped.values()) + self.rows_quarantined != self.rows_read:
             raise AssertionError(
-                f"{self.file}: rows kept {self.rows_kept} + dropped {self.dropped} != rows read {self.rows_read}"
+                f"{self.file}: rows kept {self.rows_kept} + dropped {self.dropped} + quarantined "
+                f"{self.rows_quarantined} != rows read {self.rows_read}"
             )
 
     @property
@@ -74,9 +79,11 @@ class FileReport:
             "reason": self.reason,
             "rows_read": self.rows_read,
             "rows_kept": self.rows_kept,
+            "rows_quarantined": self.rows_quarantined,
             "dropped": dict(self.dropped),
             "examples": [e.to_json() for e in self.examples],
             "warnings": list(self.warnings),
+            "sha256": self.sha256,
         }
 
 
@@ -101,6 +108,7 @@ def totals(reports: Sequence[FileReport]) -> dict[str, Any]:
         "skipped": sum(r.status == "skipped" for r in reports),
         "rows_read": sum(r.rows_read for r in reports),
         "rows_kept": sum(r.rows_kept for r in reports),
+        "rows_quarantined": sum(r.rows_quarantined for r in reports),
         "dropped": dropped,
     }
 

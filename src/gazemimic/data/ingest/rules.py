@@ -23,7 +23,7 @@ from gazemimic.data.ingest.parse import (
     describe_bad_value,
     physical_lines,
 )
-from gazemimic.data.ingest.report import RULES, DropExample, FileReport, Unusable, quarantined_report
+from gazemimic.data.ingest.report import RULES, DropExample, FileReport, Unusable
 
 # Row codes: 0 = kept, i + 1 = dropped by RULES[i].
 _KEPT = 0
@@ -118,24 +118,41 @@ def time_outliers(s: npt.NDArray[np.float64]) -> npt.NDArray[np.bool_]:
     return out
 
 
-def find_restart(s: npt.NDArray[np.float64]) -> int | None:
-    """The first row where time goes back by more than TIME_JUMP_S and goes on from there for at least
-    RESTART_MIN_ROWS rows before passing the earlier maximum again (a logger restart), or None."""
+def find_restart(s: npt.NDArray[np.float64], pose: Sequence[np.ndarray] = ()) -> int | None:
+    """The first row where time goes back by more than TIME_JUMP_S and goes on from there with at least
+    RESTART_MIN_ROWS rows never seen before, before passing the earlier maximum again (a logger restart),
+    or None. A row is seen when an earlier row has its time and its `pose` (orientation columns aligned
+    with `s`): rows that repeat earlier rows are duplicates however many (a block written twice)."""
     prev_max = np.maximum.accumulate(s)
     for i in np.flatnonzero(s[1:] < prev_max[:-1] - TIME_JUMP_S)[:100] + 1:
         back_again = np.flatnonzero(s[i:] > prev_max[i - 1])
-        if (back_again[0] if back_again.size else s.size - i) >= RESTART_MIN_ROWS:
+        end = i + (int(back_again[0]) if back_again.size else s.size - i)
+        if end - i >= RESTART_MIN_ROWS and end - i - _repeats(s, pose, i, end) >= RESTART_MIN_ROWS:
             return int(i)
     return None
+
+
+def _repeats(s: npt.NDArray[np.float64], pose: Sequence[np.ndarray], i: int, end: int) -> int:
+    """How many of rows i..end-1 repeat a row before i: the same time and the same pose, bit for bit."""
+    order = np.argsort(s[:i], kind="stable")
+    at = np.minimum(np.searchsorted(s[:i], s[i:end], sorter=order), i - 1)
+    earlier = order[at]  # the first earlier row with each time, where there is one
+    same = s[:i][earlier] == s[i:end]
+    for column in pose:
+        same &= _bits(column[:i][earlier]) == _bits(column[i:end])
+    return int(np.count_nonzero(same))
 
 
 class Restarted(Unusable):
     """The log's clock was reset mid-file: two timelines that cannot be joined without guessing the gap."""
 
 
-def mark_time_order(drops: _Drops, time: np.ndarray, unit: str, lines: np.ndarray, label: str) -> None:
+def mark_time_order(
+    drops: _Drops, time: np.ndarray, unit: str, lines: np.ndarray, label: str, pose: Sequence[np.ndarray] = ()
+) -> None:
     """Rules 4-6 on the rows still kept: glitched times go alone, then a row must be later than every kept
-    row before it. A logger restart raises Restarted."""
+    row before it. A logger restart (told from a repeated block by `pose`, the orientation columns) raises
+    Restarted."""
     rows = drops.alive()
     t = _pick(time, rows)
     if t.size < 2 or bool(np.all(t[1:] > t[:-1])):
@@ -153,7 +170,7 @@ def mark_time_order(drops: _Drops, time: np.ndarray, unit: str, lines: np.ndarra
 
         drops.mark(rows[glitch], _OUTLIER, explain_outlier)
         rows, t, seconds = rows[~glitch], t[~glitch], seconds[~glitch]
-    restart = find_restart(seconds)
+    restart = find_restart(seconds, [_pick(column, rows) for column in pose])
     if restart is not None:
         raise Restarted(
             f"logger restart at row {int(lines[rows[restart]])}: time went back from "
@@ -284,6 +301,25 @@ def merge_examples(*by_rule: dict[int, list[DropExample]]) -> list[DropExample]:
     return out
 
 
+# A head tracker samples between 10 kHz and one pose every 10 s; a median step outside is another unit
+PLAUSIBLE_INTERVAL_S = (1e-4, 10.0)
+
+
+def interval_warning(seconds: np.ndarray, profile: FormatProfile) -> str | None:
+    """Epoch nanoseconds read under `time_unit: s` come out 1e8 s apart: nothing is dropped, but every
+    sample would land in its own resampling step. Warn, as for radians (#27 case 16)."""
+    if seconds.size < 20:
+        return None
+    step = float(np.median(np.diff(seconds)))
+    lo, hi = PLAUSIBLE_INTERVAL_S
+    if lo <= step <= hi:
+        return None
+    return (
+        f"implausible sample interval: the median step is {step:.3g} s (a head tracker's is {lo:g} to {hi:g} s), "
+        f"but the profile says time_unit: {profile.time_unit}"
+    )
+
+
 def radians_warning(fields: dict[str, ParsedField], rows: np.ndarray | slice, profile: FormatProfile) -> str | None:
     """Unity writes degrees in [0, 360); a whole file inside +-2 pi that still moves is radians."""
     if profile.columns.uses_quaternion or profile.angle_unit != "deg":
@@ -322,6 +358,15 @@ def degraded_reason(
     return reason
 
 
+def _dropped(
+    drops: _Drops, invalid_codes: npt.NDArray[np.int8], invalid_examples: dict[int, list[DropExample]]
+) -> tuple[dict[str, int], list[DropExample]]:
+    """The rows dropped so far, per rule, and their first examples."""
+    lost = np.concatenate([drops.code[drops.code != _KEPT], invalid_codes])  # few: bincount casts to intp
+    counts = np.bincount(lost, minlength=len(RULES) + 1)
+    return {rule: int(counts[i + 1]) for i, rule in enumerate(RULES)}, merge_examples(invalid_examples, drops.examples)
+
+
 def clean_log(
     parsed: ParsedLog, file_name: str, profile: FormatProfile, *, max_drop_fraction: float | None = None
 ) -> tuple[pa.Table | None, FileReport]:
@@ -350,20 +395,22 @@ def clean_log(
     last_in_table = unterminated_last if n_table and lines[-1] == unterminated_last else None
     mark_unparseable(drops, fields, lines, last_in_table, labels)
     time = fields["time"].values
-    try:
-        mark_time_order(drops, time, profile.time_unit, lines, labels["time"])
-    except Restarted as exc:
-        return None, quarantined_report(file_name, participant, str(exc))
     euler = [n for n in ("yaw", "pitch", "roll") if n in fields]
     orientation = ("qx", "qy", "qz", "qw") if profile.columns.uses_quaternion else euler
+    try:
+        pose = [fields[n].values for n in orientation]
+        mark_time_order(drops, time, profile.time_unit, lines, labels["time"], pose)
+    except Restarted as exc:  # the rows read still count, as read and quarantined (#27 case 20)
+        dropped, examples = _dropped(drops, invalid_codes, invalid_examples)
+        quarantined = rows_read - sum(dropped.values())
+        return None, FileReport(
+            file_name, participant, "quarantined", str(exc), rows_read, 0, dropped, examples, [], quarantined
+        )
     mark_tracking_lost(drops, fields, time, profile.time_unit, lines, orientation, labels)
 
     keep = drops.code == _KEPT
     n_kept = int(np.count_nonzero(keep))
-    lost = np.concatenate([drops.code[~keep], invalid_codes])  # few: bincount casts its input to intp
-    counts = np.bincount(lost, minlength=len(RULES) + 1)
-    dropped = {rule: int(counts[i + 1]) for i, rule in enumerate(RULES)}
-    examples = merge_examples(invalid_examples, drops.examples)
+    dropped, examples = _dropped(drops, invalid_codes, invalid_examples)
     if n_kept == 0:
         why = ", ".join(f"{rule} {n}" for rule, n in dropped.items() if n)
         reason = f"no usable rows: all {rows_read} rows dropped ({why})"
@@ -380,9 +427,8 @@ def clean_log(
                 fields[name] = replace(f, values=f.values[keep])
         time = fields["time"].values
         lines = lines[keep]
-    del keep, lost
+    del keep
     rows = slice(0, n_kept)
-    warnings = [w for w in (radians_warning(fields, rows, profile),) if w]
     kept_time = time[rows]
     degraded = (
         None
@@ -390,6 +436,7 @@ def clean_log(
         else degraded_reason(dropped, rows_read, max_drop_fraction, fields["time"], kept_time)
     )
     seconds = time_seconds(kept_time, profile.time_unit, 0 if profile.time_origin == "first_sample" else None)
+    warnings = [w for w in (radians_warning(fields, rows, profile), interval_warning(seconds, profile)) if w]
     yaw, pitch, roll = orientation_degrees(fields, rows, profile)
     table = samples_table(participant, seconds, yaw, pitch, roll, lines)
     status = "degraded" if degraded else "ok"

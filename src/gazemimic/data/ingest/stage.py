@@ -3,6 +3,7 @@ into samples.parquet, ingest_report.json and quarantine/ (`run_ingest`)."""
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
 import shutil
@@ -10,6 +11,7 @@ import tempfile
 from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -39,24 +41,54 @@ def ingest_bytes(
 
     The table is None when the file is quarantined (its reason is in the report). The table's
     participant column is dictionary-encoded (SAMPLES_TABLE_SCHEMA). A file that loses more than
-    max_drop_fraction of its rows (None: no limit) is kept but `degraded`.
+    max_drop_fraction of its rows (None: no limit) is kept but `degraded`. The report carries the
+    bytes' sha256.
     """
-    try:
-        parsed = parse_log(lambda: data, profile)
-    except Unusable as exc:
-        return None, quarantined_report(file_name, participant_id(file_name), str(exc))
-    return clean_log(parsed, file_name, profile, max_drop_fraction=max_drop_fraction)
+    return _cleaned(lambda: data, file_name, profile, max_drop_fraction)
 
 
 def ingest_file(
     path: Path, profile: FormatProfile, *, max_drop_fraction: float | None = None, max_bytes: int | None = None
 ) -> tuple[pa.Table | None, FileReport]:
     """Read and clean one log file (see `ingest_bytes`). The file's bytes live only while it is parsed."""
+    return _cleaned(lambda: read_source(path, max_bytes), path.name, profile, max_drop_fraction)
+
+
+def _cleaned(
+    read: Callable[[], bytes], file_name: str, profile: FormatProfile, max_drop_fraction: float | None
+) -> tuple[pa.Table | None, FileReport]:
+    digest: list[str] = []
+
+    def read_and_hash() -> bytes:
+        data = read()
+        digest.append(hashlib.sha256(data).hexdigest())
+        return data
+
+    table: pa.Table | None = None
     try:
-        parsed = parse_log(lambda: read_source(path, max_bytes), profile)
+        parsed = parse_log(read_and_hash, profile)
     except Unusable as exc:
-        return None, quarantined_report(path.name, participant_id(path.name), str(exc))
-    return clean_log(parsed, path.name, profile, max_drop_fraction=max_drop_fraction)
+        rep = quarantined_report(file_name, participant_id(file_name), str(exc))
+    else:
+        table, rep = clean_log(parsed, file_name, profile, max_drop_fraction=max_drop_fraction)
+    rep.sha256 = digest[0] if digest else None
+    return table, rep
+
+
+def copy_of_another(rep: FileReport, digests: dict[str, str]) -> FileReport:
+    """A log byte-identical to an earlier one (a copy under another name) is skipped: one recording would
+    count as two participants (#27 case 16). `digests` (sha256 -> file) is updated. Unusable files are
+    left to say why they are (two empty files are two empty files, not a copy)."""
+    if rep.sha256 is None or not rep.usable:
+        return rep
+    first = digests.setdefault(rep.sha256, rep.file)
+    if first == rep.file:
+        return rep
+    skipped = quarantined_report(
+        rep.file, rep.participant, f"byte-identical to {first}: a copy, not read twice", "skipped"
+    )
+    skipped.sha256 = rep.sha256
+    return skipped
 
 
 def duplicate_participant(rep: FileReport, owners: dict[str, str]) -> FileReport:
@@ -68,7 +100,9 @@ def duplicate_participant(rep: FileReport, owners: dict[str, str]) -> FileReport
         return rep
     if rep.participant in owners:
         reason = f"duplicate participant id '{rep.participant}' (also {owners[rep.participant]})"
-        return quarantined_report(rep.file, rep.participant, reason)
+        return replace(
+            rep, status="quarantined", reason=reason, rows_kept=0, rows_quarantined=rep.rows_kept, warnings=[]
+        )
     owners[rep.participant] = rep.file
     return rep
 
@@ -198,6 +232,7 @@ def _ingest(
     partial = output_dir / (SAMPLES_FILE + ".partial")
     by_entry: dict[InputEntry, FileReport] = {e: e.report() for e in entries if e.problem is not None}
     owners: dict[str, str] = {}
+    digests: dict[str, str] = {}
     writer: pq.ParquetWriter | None = None
     workers = max(1, min(len(readable), os.cpu_count() or 1, 8))
 
@@ -211,7 +246,7 @@ def _ingest(
         # see parse.read_table) while this thread writes the finished ones, in name order, as row groups.
         with ThreadPoolExecutor(max_workers=workers) as pool:
             for entry, (table, rep) in zip(readable, _in_order(pool, one, readable, 2 * workers)):
-                rep = duplicate_participant(rep, owners)
+                rep = duplicate_participant(copy_of_another(rep, digests), owners)
                 by_entry[entry] = rep
                 _log_file(rep)
                 if rep.usable and table is not None:
