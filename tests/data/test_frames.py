@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import numpy as np
 import pandas as pd
@@ -161,3 +162,40 @@ def test_a_window_longer_than_the_scenario_is_refused_before_anything_is_written
     with pytest.raises(GazemimicError, match=rf"windows.length: {steps + 1} steps is longer than .*\({steps} steps"):
         run_frames(scenario, small_study / "interim/scenario2/samples.parquet", out, long)
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("table", "message"),
+    [
+        (
+            {"a": [1, 2], "b": ["x", "y"]},
+            r"not a samples table \(gazemimic ingest's samples.parquet\): no column 'participant'",
+        ),
+        (
+            {"participant": ["P1"], "time_s": ["zero"], "yaw_deg": [1.0], "tracked": [True]},
+            r"column 'time_s' holds \w+ values, not numbers: not a samples table",
+        ),
+        (
+            {
+                "participant": ["P1", "P1"],
+                "time_s": [0.0, 0.1],
+                "yaw_deg": [1.0, float("inf")],
+                "tracked": [True, True],
+            },
+            r"row index 1: yaw_deg: not finite \(inf\), in 1 rows",
+        ),
+    ],
+    ids=["other-columns", "text-times", "inf-yaw"],
+)
+def test_frames_of_a_parquet_that_is_not_samples_is_one_line(repo, tmp_path, capsys, table, message):
+    """#27 case 18: `frames --samples` of another Parquet file ended in a KeyError traceback."""
+    from gazemimic.cli import main
+
+    path = tmp_path / "other.parquet"
+    pd.DataFrame(table).to_parquet(path)
+    scenario = repo / "data/scenarios/scenario2.yaml"
+    rc = main(["frames", "--scenario", str(scenario), "--samples", str(path), "--output", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(f"gazemimic frames: error: {path}: ") and re.search(message, err), err
+    assert not (tmp_path / "out").exists()

@@ -20,8 +20,11 @@ SCENARIO = REPO / "data" / "scenarios" / "scenario2.yaml"
 EDGES_SCENARIO2 = [-90.0, -64.0, -38.0, -13.0, 13.0, 38.0, 64.0, 90.0]
 
 
-def build(out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, seed: int = 0) -> Path:
-    """Write out_dir/model.onnx and its card out_dir/model.json; returns the ONNX path."""
+def build(
+    out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, seed: int = 0, ahead_bias: float = 0.0
+) -> Path:
+    """Write out_dir/model.onnx and its card out_dir/model.json; returns the ONNX path. `ahead_bias` is
+    added to the "ahead" logit (negative: the attention goes to the entities)."""
     import torch
 
     from gazemimic.data.scenario import load_scenario
@@ -36,6 +39,8 @@ def build(out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, 
     layout = PointerLayout.from_scenario(sc, edges)
     torch.manual_seed(seed)
     net = EntityPointer(layout, n_features=len(sc.features), window=30).eval()
+    with torch.no_grad():
+        net.ahead[-1].bias += ahead_bias
     with warnings.catch_warnings():  # the legacy exporter's deprecation notices
         warnings.simplefilter("ignore")
         onnx_path = export_proba_model(

@@ -139,17 +139,19 @@ def wait_for(predicate, timeout_s: float, interval_s: float = 0.05):
     return predicate()
 
 
-def paced_loop(model: Path, tmp_path: Path, duration_s: float, *, perception=None, clock=None, **kw):
+def paced_loop(
+    model: Path, tmp_path: Path, duration_s: float, *, perception=None, clock=None, scenario: Path | None = None, **kw
+):
     """The loop in process on a manual clock (paced as on the robot, in no real time, the same under any
-    load), replaying scenario 2 to the sim robot, with its log and status file in tmp_path; `perception`
-    takes the replay's place."""
+    load), replaying `scenario` (scenario 2) to the sim robot, with its log and status file in tmp_path;
+    `perception` takes the replay's place."""
     from gazemimic.config import RuntimeParams
     from gazemimic.runtime.app import build_loop
     from gazemimic.runtime.clock import ManualClock
 
     loop = build_loop(
         model,
-        f"replay:{SCENARIO2}",
+        f"replay:{scenario or SCENARIO2}",
         "sim",
         RuntimeParams(),
         duration_s=duration_s,

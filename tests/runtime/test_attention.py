@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 import pytest
-from rt_helpers import SCENARIO2, paced_loop
+from rt_helpers import SCENARIO2, paced_loop, read_log
 from test_imports import CODE, HEAVY, ROS2_ONLY
 
 from gazemimic.errors import GazemimicError
@@ -162,6 +162,67 @@ def test_attended_entity():
     assert attended_entity(np.array([0.5, 0.5]), names) == (UNKNOWN, None)  # not one per name
     assert attended_entity(np.array([3.0, 0.1, 0.1]), names) == (UNKNOWN, None)  # not a probability
     assert attended_entity(np.array([0.1, 0.3, 0.6]), names) == ("ahead", pytest.approx(0.6))
+
+
+def test_a_tie_goes_to_the_entity_nearest_the_head_whatever_the_list_order():
+    """#27 case 14: the attended entity of a tie was the one listed first."""
+    names = ["p0", "p1", "p2", "ahead"]
+    att = np.array([0.3, 0.1, 0.3 + 1e-7, 0.3 - 2e-4])
+    directions = np.array([-75.0, 0.0, 75.0, 0.0])
+    for order in ([0, 1, 2, 3], [2, 1, 0, 3], [3, 2, 1, 0]):
+        picked = [
+            attended_entity(att[order], [names[i] for i in order], directions[order], toward)[0]
+            for toward in (-50.0, 40.0, 0.0)
+        ]
+        assert picked == ["p0", "p2", "ahead"], order
+    assert attended_entity(att[[2, 1, 0, 3]], ["p2", "p1", "p0", "ahead"])[0] == "ahead"  # no directions: by name
+    assert attended_entity(np.array([0.5, 0.4, 0.1]), ["b", "a", "ahead"], np.zeros(3), 0.0)[0] == "b"  # no tie
+
+
+def _six_idle_people(reverse: bool) -> dict:
+    az = [-75.0, -45.0, -15.0, 15.0, 45.0, 75.0]
+    ents = [
+        {"id": f"p{i}", "kind": "person", "label": f"person {i}", "azimuth_deg": a, "distance_m": 1.5, "present": True}
+        for i, a in enumerate(az)
+    ]
+    kinds = ("present", "azimuth", "action", "talking")
+    feats = [{"name": f"{e['id']}_{k}", "entity": e["id"], "kind": k} for e in ents for k in kinds]
+    if reverse:
+        ents, feats = ents[::-1], feats[::-1]
+    return {
+        "name": "six",
+        "description": "six idle people",
+        "duration_s": 12.0,
+        "step_s": 0.1,
+        "near_m": 1.6,
+        "class_edges_deg": [-90, -60, -30, 0, 30, 60, 90],
+        "entities": ents,
+        "events": [],
+        "features": feats,
+    }
+
+
+def test_a_room_listed_in_reverse_gives_the_same_head_and_the_same_attended_entity(tmp_path):
+    """#27 case 14: six idle people, and the same room with its entities and features listed in reverse
+    (each its own pointer, the same weights): the head did the same, `attended` named p0 in one and p5
+    in the other. The attention goes to the people (ahead_bias), where the model cannot tell them apart."""
+    import yaml
+    from pointer_model import build
+
+    logs = {}
+    for reverse in (False, True):
+        folder = tmp_path / ("reversed" if reverse else "listed")
+        folder.mkdir()
+        room = folder / "six.yaml"
+        room.write_text(yaml.safe_dump(_six_idle_people(reverse), sort_keys=False))
+        model = build(folder / "model", room, [-90, -60, -30, 0, 30, 60, 90], ahead_bias=-20.0)
+        paced_loop(model, folder, 12.0, scenario=room).run()
+        logs[reverse] = [r for r in read_log(folder / "run.jsonl") if r["state"] == "model"]
+    listed, reversed_ = logs[False], logs[True]
+    assert len(listed) == len(reversed_) > 50
+    assert [r["yaw_deg"] for r in listed] == [r["yaw_deg"] for r in reversed_]
+    assert [r["attended"] for r in listed] == [r["attended"] for r in reversed_]
+    assert {r["attended"] for r in listed} <= {f"p{i}" for i in range(6)}  # the people, not "ahead"
 
 
 def _recarded(model, tmp_path, **changes):

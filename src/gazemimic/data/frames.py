@@ -207,6 +207,29 @@ class ParticipantFrames:
     coverage: float
 
 
+# the columns of ingest's samples.parquet that frames reads, and the kind of values each must hold
+SAMPLE_COLUMNS = {"participant": "string", "time_s": "number", "yaw_deg": "number", "tracked": "bool"}
+
+
+def samples_problem(samples) -> str | None:
+    """Why a table is not samples frames can use (a Parquet file of something else, #27 case 18), or None:
+    a missing column, a column of the wrong kind, or the first row whose time or yaw is not finite."""
+    from pandas.api import types
+
+    kinds = {"string": types.is_string_dtype, "number": types.is_numeric_dtype, "bool": types.is_bool_dtype}
+    for column, kind in SAMPLE_COLUMNS.items():
+        if column not in samples.columns:
+            return f"not a samples table (gazemimic ingest's samples.parquet): no column '{column}'"
+        dtype = samples[column].dtype
+        if not kinds[kind](dtype) or (kind == "number" and types.is_bool_dtype(dtype)):
+            return f"column '{column}' holds {dtype} values, not {kind}s: not a samples table (gazemimic ingest)"
+    for column in ("time_s", "yaw_deg"):
+        bad = np.flatnonzero(~np.isfinite(samples[column].to_numpy(dtype=np.float64)))
+        if bad.size:
+            return f"row index {int(bad[0])}: {column}: not finite ({samples[column].iloc[bad[0]]}), in {bad.size} rows"
+    return None
+
+
 def build_frames(samples, sc: Scenario, spec: LabelSpec, max_gap_s: float, min_coverage: float):
     """Resample and label every participant; returns (kept, excluded {participant: reason})."""
     grid = np.arange(sc.n_steps) * sc.step_s
@@ -278,6 +301,9 @@ def run_frames(scenario_path: Path, samples_path: Path, output: Path, params: Pa
         samples = pd.read_parquet(samples_path)
     except (OSError, ValueError) as exc:
         raise GazemimicError(f"{samples_path}: cannot read samples: {exc}") from None
+    problem = samples_problem(samples)
+    if problem is not None:
+        raise GazemimicError(f"{samples_path}: {problem}")
     kept, excluded = build_frames(samples, sc, spec, params.frames.max_gap_s, params.frames.min_coverage)
     for pid, reason in excluded.items():
         log.warning("%s: excluded: %s", pid, reason)

@@ -19,7 +19,10 @@ Decisions:
 A model whose card names an `attention_output` (the pointer) also says what it attends to: both
 outputs come from the same session run, and the log records the attended entity (argmax, a name of
 `card.attention_names`, "unknown" when the attention is not finite) and its probability. The head
-follows `proba` only; the attention is never read for a decision.
+follows `proba` only; the attention is never read for a decision. Entities whose attention is within
+ATTENTION_TIE of the most attended one are a tie, and the tie goes to the entity nearest the head's
+target (then the leftmost, then by name): never to the one listed first, so that a room with its
+entities listed in another order logs the same entity (#27 case 14).
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ import math
 import os
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
@@ -78,6 +82,7 @@ class Decider:
             if not self.attention_names:
                 raise GazemimicError(f"{onnx_path}: its card names an attention output but no attention_names")
         self._outputs = [card.output_name] + ([self.attention_name] if self.attention_name else [])
+        self._direction_of = attention_directions(card.layout, self.attention_names) if self.attention_name else None
         shape = inputs[card.input_name].shape
         fixed_ok = lambda dim, want: not isinstance(dim, int) or dim == want  # noqa: E731 - symbolic dims pass
         if len(shape) != 3 or not fixed_ok(shape[1], card.window) or not fixed_ok(shape[2], len(card.feature_names)):
@@ -112,10 +117,16 @@ class Decider:
         outs = self.session.run(self._outputs, {self.input_name: batch})
         return outs[0][0], (outs[1][0] if len(outs) > 1 else None)
 
-    def attended(self, attention: np.ndarray | None) -> tuple[str | None, float | None]:
-        """(name, probability) of the most attended entity; ("unknown", None) for an attention that is
-        not finite or not a probability; (None, None) without one."""
-        return attended_entity(attention, self.attention_names)
+    def attended(
+        self, attention: np.ndarray | None, features: np.ndarray | None = None, toward_deg: float | None = None
+    ) -> tuple[str | None, float | None]:
+        """(name, probability) of the most attended entity, a tie going to the entity nearest `toward_deg`
+        (its direction read from this step's `features`); ("unknown", None) for an attention that is not
+        finite or not a probability; (None, None) without one."""
+        directions = None
+        if self._direction_of is not None and features is not None:
+            directions = self._direction_of(np.asarray(features, dtype=np.float64))
+        return attended_entity(attention, self.attention_names, directions, toward_deg)
 
     def choose(self, proba: np.ndarray, heading_deg: float) -> int:
         best = int(np.argmax(proba))
@@ -127,21 +138,71 @@ class Decider:
 
 
 UNKNOWN = "unknown"  # the attended entity of a non-finite attention
+# Attention this close to the most attended entity's is a tie: two people the model cannot tell apart
+# (the same distance from ahead, both idle) differ only in float rounding, which follows list order.
+ATTENTION_TIE = 1e-3
 
 
-def attended_entity(attention: np.ndarray | None, names: list[str]) -> tuple[str | None, float | None]:
-    """The argmax of an attention vector as (its name in `names`, its probability); ("unknown", None)
-    when the vector is not finite, not in [0, 1] or not as long as `names`; (None, None) for None."""
+def attention_directions(layout: dict, names: list[str]) -> Callable[[np.ndarray], np.ndarray] | None:
+    """A function of one step's features -> the direction (deg) of each attention column (`names`: the
+    entities, then "ahead" at 0): a person's from its azimuth column (azimuth / 90, see data/scene.py),
+    an object's fixed one from the card's layout. None when the layout does not name every column."""
+    entities = {e.get("id"): e for e in layout.get("entities", []) if isinstance(e, dict)}
+    columns = layout.get("columns", [])
+    source = np.full(len(names), -1, dtype=np.intp)  # the feature column of a person's azimuth
+    fixed = np.zeros(len(names), dtype=np.float64)
+    for i, name in enumerate(names):
+        ent = entities.get(name)
+        if ent is None:
+            if name != "ahead":
+                return None
+            continue
+        if ent.get("kind") == "person":
+            az = [j for j in ent.get("columns", []) if 0 <= j < len(columns) and columns[j].get("kind") == "azimuth"]
+            if az:
+                source[i] = az[0]
+        else:
+            fixed[i] = float(ent.get("azimuth_deg") or 0.0)
+    read = source >= 0
+
+    def directions(features: np.ndarray) -> np.ndarray:
+        out = fixed.copy()
+        if features.size > int(source.max(initial=-1)):
+            out[read] = features[source[read]] * 90.0
+        return out
+
+    return directions
+
+
+def attended_entity(
+    attention: np.ndarray | None,
+    names: list[str],
+    directions: np.ndarray | None = None,
+    toward_deg: float | None = None,
+) -> tuple[str | None, float | None]:
+    """The most attended entity of an attention vector as (its name in `names`, its probability);
+    ("unknown", None) when the vector is not finite, not in [0, 1] or not as long as `names`; (None,
+    None) for None. Entities within ATTENTION_TIE of the most attended one are a tie, which goes to
+    the one whose `directions` entry is nearest `toward_deg`, then to the leftmost, then by name."""
     if attention is None:
         return None, None
     a = np.asarray(attention, dtype=np.float64).ravel()
     if a.size == 0 or a.size != len(names) or not np.all(np.isfinite(a)):
         return UNKNOWN, None
-    i = int(np.argmax(a))
-    p = float(a[i])
-    if not 0.0 <= p <= 1.0 + 1e-6:
+    best = float(a.max())
+    if not 0.0 <= best <= 1.0 + 1e-6 or float(a.min()) < -1e-6:
         return UNKNOWN, None
-    return names[i], min(p, 1.0)
+    tied = [int(i) for i in np.flatnonzero(a >= best - ATTENTION_TIE)]
+    usable = directions is not None and len(directions) == a.size and np.all(np.isfinite(directions))
+    if usable and toward_deg is not None and math.isfinite(toward_deg):
+        assert directions is not None
+        i = min(tied, key=lambda j: (abs(float(directions[j]) - toward_deg), float(directions[j]), names[j]))
+    elif usable:
+        assert directions is not None
+        i = min(tied, key=lambda j: (float(directions[j]), names[j]))
+    else:
+        i = min(tied, key=lambda j: names[j])
+    return names[i], min(float(a[i]), 1.0)
 
 
 class StatusWriter:
@@ -351,7 +412,9 @@ class RobotLoop:
                 },
             }
             if self.decider.has_attention:  # the pointer: what it attends to (null before a decision)
-                name, p_att = self.decider.attended(attention) if proba is not None else (None, None)
+                name, p_att = (
+                    self.decider.attended(attention, feats, self._target) if proba is not None else (None, None)
+                )
                 rec["attended"] = name
                 rec["attention_p"] = None if p_att is None else round(p_att, 5)
             out.write(json.dumps(rec) + "\n")
