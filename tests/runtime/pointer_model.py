@@ -40,7 +40,9 @@ def build(
     torch.manual_seed(seed)
     net = EntityPointer(layout, n_features=len(sc.features), window=30).eval()
     with torch.no_grad():
-        net.ahead[-1].bias += ahead_bias
+        last = net.ahead[-1]
+        assert isinstance(last, torch.nn.Linear)
+        last.bias.add_(ahead_bias)
     with warnings.catch_warnings():  # the legacy exporter's deprecation notices
         warnings.simplefilter("ignore")
         onnx_path = export_proba_model(
