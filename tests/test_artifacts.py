@@ -5,9 +5,11 @@ from __future__ import annotations
 import errno
 import json
 import os
+import re
 import stat
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -81,3 +83,26 @@ def test_permissions_follow_the_umask_as_an_ordinary_open_does(tmp_path):
 def test_a_missing_folder_is_one_line(tmp_path):
     with pytest.raises(GazemimicError, match=r"nope/a.json: cannot write: No such file or directory"):
         artifacts.write_json(tmp_path / "nope" / "a.json", {})
+
+
+# Writes that are not outputs: the files of the image's build context and build secrets, in a temporary
+# folder of the package stage
+NOT_OUTPUTS = {"packaging/stage.py": 3}
+DIRECT_WRITE = re.compile(r"\.write_(text|bytes)\(|savefig\(|\.to_parquet\(|pq\.write_table\(|torch\.save\(|np\.savez")
+
+
+def test_every_output_of_src_is_written_through_the_atomic_helpers():
+    """#27 case 8: every file a stage writes goes through artifacts (write_bytes/text/json, atomic_path):
+    a direct write, which a full disk or a kill leaves half-written, is refused here."""
+    src = Path(__file__).resolve().parents[1] / "src" / "gazemimic"
+    found: dict[str, list[str]] = {}
+    for path in sorted(src.rglob("*.py")):
+        rel = path.relative_to(src).as_posix()
+        if rel == "artifacts.py":
+            continue
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            code = line.split("#", 1)[0]
+            if DIRECT_WRITE.search(code) and not re.search(r"\b(tmp|fh)\b", code):  # into atomic_path's tmp
+                found.setdefault(rel, []).append(f"{n}: {line.strip()}")
+    unexpected = {f: lines for f, lines in found.items() if len(lines) != NOT_OUTPUTS.get(f, 0)}
+    assert not unexpected, unexpected

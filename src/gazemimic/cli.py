@@ -112,6 +112,14 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"gazemimic {args.command}: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        from gazemimic.tracking import store_failure
+
+        message = store_failure(exc)  # the MLflow store's database: one line, not SQLAlchemy's traceback
+        if message is None:
+            raise
+        print(f"gazemimic {args.command}: error: {message}", file=sys.stderr)
+        return 2
     return int(rc or 0)
 
 

@@ -64,6 +64,42 @@ def tracking_uri() -> str:
     return anchored(os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI)
 
 
+def existing_store(uri: str) -> str:
+    """`uri`, refused in one line when it names a local sqlite store that does not exist: opening one
+    creates it empty, and a command that only reads or moves what was registered (register --promote)
+    must not leave an empty store behind (#27 case 18)."""
+    prefix = "sqlite:///"
+    if uri.startswith(prefix):
+        path = Path(uri[len(prefix) :].partition("?")[0])
+        if path.as_posix() != ":memory:" and not path.is_file():
+            from gazemimic.errors import GazemimicError
+
+            raise GazemimicError(
+                f"no MLflow store at {safe_uri(uri)}: nothing was registered there (gazemimic register, "
+                "or dvc repro, first; or set MLFLOW_TRACKING_URI to the store that has the models)"
+            )
+    return uri
+
+
+def store_failure(exc: BaseException) -> str | None:
+    """One line for an error of the MLflow store's database (locked, not a database, an old schema), or
+    None for any other error. SQLAlchemy is looked up, not imported: an error of its kind exists only
+    once it was loaded."""
+    import sys
+
+    sa = sys.modules.get("sqlalchemy.exc")
+    if sa is None or not isinstance(exc, sa.SQLAlchemyError):
+        return None
+    cause = getattr(exc, "orig", None) or exc
+    what = str(cause).splitlines()[0] if str(cause) else type(cause).__name__
+    hint = ""
+    if "locked" in what:
+        hint = ": another process holds it (wait for it; or use an MLflow server, MLFLOW_TRACKING_URI=http://...)"
+    elif "not a database" in what or "malformed" in what:
+        hint = ": the file is damaged or not an MLflow store (restore it, or point MLFLOW_TRACKING_URI elsewhere)"
+    return f"the MLflow store {safe_uri(tracking_uri())} cannot be used: {what}{hint}"
+
+
 def artifacts_root() -> Path:
     return project_root() / LOCAL_ARTIFACTS
 

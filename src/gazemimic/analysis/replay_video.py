@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from gazemimic.artifacts import atomic_path
 from gazemimic.config import RuntimeParams
 from gazemimic.data.frames import circular_mean_sd, participant_yaw
 from gazemimic.errors import GazemimicError
@@ -564,7 +565,8 @@ def write_strip(rp: Replay, out: Path, moments: list[tuple[int, str]]) -> Path:
         fontsize=10,
     )
     fig.tight_layout()
-    fig.savefig(out, dpi=110, metadata={"gazemimic_steps": ",".join(str(s) for s, _ in moments)})
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=110, metadata={"gazemimic_steps": ",".join(str(s) for s, _ in moments)})
     plt.close(fig)
     return out
 

@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from gazemimic.artifacts import atomic_path, write_text
 from gazemimic.errors import GazemimicError
 
 log = logging.getLogger("gazemimic.survey")
@@ -410,7 +411,8 @@ def plot_diverging(summary: dict, out: Path) -> Path:
     ax.set_title(f"Questionnaire answers ({summary['n_respondents']} respondents)", fontsize=10)
     fig.tight_layout(rect=(0, 0.55 / (0.42 * k + 1.9), 1, 1))
     out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=120)
+    with atomic_path(out) as tmp:
+        fig.savefig(tmp, dpi=120)
     plt.close(fig)
     return out
 
@@ -423,7 +425,7 @@ def run_survey(csv_path: Path, out: Path) -> dict:
     chart = out.with_suffix(".png")
     plot_diverging(summary, chart)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(render_markdown(summary, chart.name), encoding="utf-8")
+    write_text(out, render_markdown(summary, chart.name))
     summary["markdown"], summary["chart"] = str(out), str(chart)
     a = summary["alpha"]
     log.info(

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gazemimic.artifacts import write_json
+from gazemimic.artifacts import atomic_path, write_json
 from gazemimic.config import LabelSpec, Params
 from gazemimic.data.angles import wrap180
 from gazemimic.data.scenario import Scenario, load_scenario
@@ -268,7 +268,8 @@ def _plot_mean_sd(path: Path, state: SceneState, yaw: np.ndarray, title: str) ->
     ax.set(xlabel="time (s)", ylabel="head yaw (deg, + = right)", title=title, xlim=(0, sc.duration_s))
     ax.legend(loc="upper right", fontsize=8, ncols=4)
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
 
 
@@ -283,7 +284,8 @@ def _plot_classes(path: Path, counts: np.ndarray, spec: LabelSpec, title: str) -
     ax.bar(names, counts, color="tab:blue")
     ax.set(xlabel="gaze class (yaw range, deg)", ylabel="labelled steps", title=title)
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
 
 
@@ -325,7 +327,8 @@ def run_frames(scenario_path: Path, samples_path: Path, output: Path, params: Pa
         table[name] = np.tile(scene[:, j], len(kept))
     output.mkdir(parents=True, exist_ok=True)
     frames = pd.DataFrame(table)
-    frames.to_parquet(output / "frames.parquet", index=False)
+    with atomic_path(output / "frames.parquet") as tmp:
+        frames.to_parquet(tmp, index=False)
 
     counts = np.bincount(labels[labels >= 0].ravel(), minlength=spec.n_classes)
     ceiling = float(np.nanmean(consensus_shares(labels, spec.n_classes)))

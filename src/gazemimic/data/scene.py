@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gazemimic.artifacts import atomic_path
 from gazemimic.data.scenario import ACTION_CODES, MAX_ACTION_CODE, Event, Scenario, load_scenario
 from gazemimic.data.timeline import MOTION, presence, step_times, window_mask
 from gazemimic.errors import GazemimicError
@@ -226,5 +227,6 @@ def write_scene(scenario_path: Path, out: Path) -> Path:
         raise GazemimicError(f"{out}: is the scenario file {scenario_path} itself; write the scene to another --out")
     sc = load_scenario(scenario_path)
     out.parent.mkdir(parents=True, exist_ok=True)
-    pq.write_table(pa.table(scene_columns(sc)), out)
+    with atomic_path(out) as tmp:
+        pq.write_table(pa.table(scene_columns(sc)), tmp)
     return out

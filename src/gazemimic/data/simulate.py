@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gazemimic.artifacts import write_json
+from gazemimic.artifacts import atomic_path, write_bytes, write_json
 from gazemimic.data.portable import exp as _exp
 from gazemimic.data.portable import sin as _sin
 from gazemimic.data.scenario import ACTION_CODES, load_scenario
@@ -427,7 +427,7 @@ def run_simulate(
         data = log_bytes(rec, drop_yaw=kind == "missing_yaw_column")
         if kind == "truncated_last_line":
             data = truncate_last_line(data)
-        (out / f"{tr.participant}.csv").write_bytes(data)
+        write_bytes(out / f"{tr.participant}.csv", data)
         meta = {
             "participant": tr.participant,
             "age": tr.age,
@@ -452,7 +452,8 @@ def run_simulate(
             "yaw_deg": np.concatenate(truth_cols["yaw_deg"]),
         }
     )
-    pq.write_table(table, out / "truth.parquet")
+    with atomic_path(out / "truth.parquet") as tmp:
+        pq.write_table(table, tmp)
     study = {
         "scenario": sc.name,
         "participants": participants,

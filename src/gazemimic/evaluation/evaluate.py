@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from gazemimic.artifacts import METRICS, TRAIN_SUMMARY, write_json
+from gazemimic.artifacts import METRICS, TRAIN_SUMMARY, atomic_path, write_json, write_text
 from gazemimic.config import PAPER_LEAKY_KEY, PAPER_LEAKY_PROTOCOL, Params
 from gazemimic.errors import GazemimicError
 from gazemimic.evaluation.report import (
@@ -141,7 +141,8 @@ def _plot_confusion(path: Path, conf: np.ndarray, title: str) -> None:
     )
     fig.colorbar(im, ax=ax, fraction=0.046, label="share of the actual class")
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
 
 
@@ -300,7 +301,8 @@ def evaluate_one(
     mlflow_info = _log_to_mlflow(model_dir, result, pngs)
     handoff = scores_path(reports_dir, scenario, model)
     handoff.parent.mkdir(parents=True, exist_ok=True)
-    handoff.write_text(
+    write_text(
+        handoff,
         json.dumps(
             {
                 "scenario": scenario,
@@ -312,7 +314,7 @@ def evaluate_one(
             },
             indent=2,
         )
-        + "\n"
+        + "\n",
     )
     return result
 

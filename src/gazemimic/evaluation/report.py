@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
+from gazemimic.artifacts import write_text
 from gazemimic.config import PAPER_LEAKY_KEY, PAPER_LEAKY_PROTOCOL, Params, read_json
 from gazemimic.errors import GazemimicError
 
@@ -253,7 +254,7 @@ def run_report(reports_dir: Path, params: Params, models: tuple[str, ...] | list
     md = results_markdown(all_scores, params)
     reports_dir.mkdir(parents=True, exist_ok=True)
     results_md = reports_dir / "results.md"
-    results_md.write_text(md)
+    write_text(results_md, md)
     for per_model in all_scores.values():
         for scores in per_model.values():
             _log_report(scores, results_md, params)

@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING, Any, Final
 
 import numpy as np
 
-from gazemimic.artifacts import write_json
+from gazemimic.artifacts import write_json, write_text
 from gazemimic.config import Params, read_json
 from gazemimic.errors import GazemimicError
 
@@ -490,7 +490,7 @@ def run_robustness_report(robust_dir: Path, scores_dir: Path, report: Path, metr
         table = robustness_table(Path(scores_dir), Path(robust_dir), params)
         md = robustness_markdown(table, params)
         out = robustness_metrics(table)
-    report.write_text(md)
+    write_text(report, md)
     write_json(metrics, out)
     print(md)
     return out

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from gazemimic.artifacts import write_bytes
 from gazemimic.models.onnx_export import DEFAULT_OPSET, INPUT_NAME, Exporter, export_onnx
 from gazemimic.runtime.onnx_session import open_session
 
@@ -108,7 +109,7 @@ def embed_metadata(path: Path, props: Mapping[str, str], doc_string: str = "") -
     if doc_string:
         proto.doc_string = doc_string
     onnx.checker.check_model(proto, full_check=True)
-    Path(path).write_bytes(proto.SerializeToString())
+    write_bytes(path, proto.SerializeToString())
 
 
 def check_graph(path: Path, *, window: int, n_features: int, attention: bool = False) -> dict:
@@ -263,6 +264,6 @@ def export_with_parity(
             attempts.append({"exporter": exporter, **graph, **result})
             if result["passed"]:
                 Path(path).parent.mkdir(parents=True, exist_ok=True)
-                Path(path).write_bytes(candidate.read_bytes())
+                write_bytes(path, candidate.read_bytes())
                 return exporter, attempts[-1], attempts
     return "", attempts[-1] if attempts else {}, attempts

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, cast
 import numpy as np
 
 from gazemimic import tracking
-from gazemimic.artifacts import CARD, METRICS, ONNX, PARITY, write_json
+from gazemimic.artifacts import CARD, METRICS, ONNX, PARITY, write_json, write_text
 from gazemimic.config import Params
 from gazemimic.errors import GazemimicError
 
@@ -260,7 +260,7 @@ def export_network(
     from dataclasses import replace
 
     card = replace(card, onnx_sha256=sha)
-    card_path.write_text(card.to_json())
+    write_text(card_path, card.to_json())
     report["onnx_sha256"] = sha
     write_json(parity_path, report)
     if manifest is not None:
@@ -298,7 +298,8 @@ def write_manifest(
     from gazemimic.runtime.card import sha256_file
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(
+    write_text(
+        path,
         json.dumps(
             {
                 "scenario": name or card.scenario,
@@ -310,5 +311,5 @@ def write_manifest(
             },
             indent=2,
         )
-        + "\n"
+        + "\n",
     )

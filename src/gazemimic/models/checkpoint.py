@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from gazemimic.artifacts import atomic_path
 from gazemimic.errors import GazemimicError
 
 FORMAT = "gazemimic-checkpoint/1"
@@ -129,7 +130,8 @@ class Checkpoint:
     def save(self, path: Path) -> None:
         import torch
 
-        torch.save(self.to_dict(), path)
+        with atomic_path(path) as tmp:
+            torch.save(self.to_dict(), tmp)
 
     @classmethod
     def load(cls, path: Path) -> Checkpoint:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gazemimic.artifacts import write_json
+from gazemimic.artifacts import atomic_path, write_json
 from gazemimic.data.frames import WindowIndex, window_features
 
 log = logging.getLogger("gazemimic.augment")
@@ -28,7 +28,7 @@ class AugmentedPool:
 
     def save(self, path: Path) -> None:
         path.parent.mkdir(parents=True, exist_ok=True)
-        with path.open("wb") as fh:  # a file object keeps numpy from appending ".npz"
+        with atomic_path(path) as tmp, tmp.open("wb") as fh:  # a file object: numpy appends no ".npz"
             np.savez(fh, X=self.X, label=self.label, source_key=self.source_key.astype(str), shift=self.shift)
 
     @classmethod
@@ -128,7 +128,8 @@ def _plot_counts(path: Path, before: np.ndarray, after: np.ndarray, title: str) 
     ax.set(xticks=x, xlabel="gaze class", ylabel="windows", title=title)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp)
     plt.close(fig)
 
 

@@ -35,7 +35,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from gazemimic.artifacts import CHECKPOINT, TRAIN_SUMMARY, write_json
+from gazemimic.artifacts import CHECKPOINT, TRAIN_SUMMARY, atomic_path, write_json
 from gazemimic.config import PAPER_LEAKY_PROTOCOL, Params
 from gazemimic.errors import GazemimicError
 from gazemimic.training.fits import FitJob, FitPool, processes_for, replay, take
@@ -526,7 +526,8 @@ def write_predictions(path: Path, rows: list[dict], n_classes: int) -> None:
         for c in range(n_classes):
             cols[f"p{c}"] = r["proba"][:, c].astype(np.float32)
         frames.append(pd.DataFrame(cols))
-    pd.concat(frames, ignore_index=True).to_parquet(path, index=False)
+    with atomic_path(path) as tmp:
+        pd.concat(frames, ignore_index=True).to_parquet(tmp, index=False)
 
 
 def final_checkpoint(

@@ -3,6 +3,7 @@ into samples.parquet, ingest_report.json and quarantine/ (`run_ingest`)."""
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import logging
 import os
@@ -183,16 +184,37 @@ def _in_order(pool: ThreadPoolExecutor, fn: Callable[[Any], Any], items: Sequenc
 
 
 def quarantine_copies(entries: Sequence[InputEntry], reports: list[FileReport], quarantine: Path) -> None:
-    """Copy each quarantined log (under its display name); one that cannot be copied says why in its report."""
-    shutil.rmtree(quarantine, ignore_errors=True)  # only this run's quarantined files belong there
-    quarantine.mkdir()
-    for entry, rep in zip(entries, reports):
-        if rep.status != "quarantined" or not entry.copyable:
-            continue
-        try:
-            shutil.copyfile(entry.path, quarantine / entry.name)
-        except OSError as exc:
-            rep.reason = f"{rep.reason} (not copied to {QUARANTINE_DIR}/: {exc.strerror or exc})"
+    """Copy each quarantined log (under its display name) into a new `quarantine` folder, which replaces
+    the old one only once it is complete (a full disk leaves the old one whole); one that cannot be
+    copied says why in its report."""
+    fresh = quarantine.with_name(f".{quarantine.name}.{os.getpid()}.tmp")
+    shutil.rmtree(fresh, ignore_errors=True)
+    fresh.mkdir()
+    try:
+        for entry, rep in zip(entries, reports):
+            if rep.status != "quarantined" or not entry.copyable:
+                continue
+            try:
+                shutil.copyfile(entry.path, fresh / entry.name)
+            except OSError as exc:
+                if exc.errno in (errno.ENOSPC, errno.EFBIG, errno.EDQUOT):
+                    raise  # the disk, not the file: the run fails, the old folder stays
+                rep.reason = f"{rep.reason} (not copied to {QUARANTINE_DIR}/: {exc.strerror or exc})"
+        old = quarantine.with_name(f".{quarantine.name}.{os.getpid()}.old")
+        if quarantine.exists():
+            quarantine.rename(old)  # only this run's quarantined files belong there
+        fresh.rename(quarantine)
+        shutil.rmtree(old, ignore_errors=True)
+    finally:
+        shutil.rmtree(fresh, ignore_errors=True)
+
+
+def _fsync(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 def run_ingest(
@@ -256,6 +278,7 @@ def _ingest(
         if writer is not None:
             writer.close()
             writer = None
+            _fsync(partial)
         reports = [by_entry[e] for e in entries]
         quarantine_copies(entries, reports, output_dir / QUARANTINE_DIR)
         report_path = output_dir / REPORT_FILE
@@ -269,6 +292,8 @@ def _ingest(
         write_json(report_path, build_report(input_dir, profile, reports))
         if problem is not None:
             raise GazemimicError(located(input_dir, f"{problem} (see {report_path})"))
+    except OSError as exc:  # a full disk while the samples or the quarantine copies are written
+        raise GazemimicError(located(output_dir, f"cannot write: {exc.strerror or exc}")) from None
     finally:
         if writer is not None:
             writer.close()
