@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 
+from gazemimic import tracking
 from gazemimic.tracking import git_commit
 
 
@@ -31,3 +32,27 @@ def test_dvc_lock_rewritten_by_the_run_is_not_a_dirty_source(tmp_path):
     assert git_commit(root) == f"{head}-dirty"
     assert git_commit(root / "src") == f"{head}-dirty"
     assert git_commit(tmp_path) == "", "outside git"
+
+
+def test_a_store_error_mid_run_is_one_line_naming_the_store(monkeypatch, capsys, tmp_path):
+    """#27 case 18: an error of the store's database after the first look (another process locks it
+    half-way) reaches the user as one line from the CLI, not SQLAlchemy's traceback."""
+    import argparse
+    import sqlite3
+
+    import sqlalchemy.exc
+
+    from gazemimic import cli
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    locked = sqlalchemy.exc.OperationalError("SELECT 1", {}, sqlite3.OperationalError("database is locked"))
+    assert tracking.store_failure(ValueError("x")) is None
+    parser = argparse.ArgumentParser()
+    parser.set_defaults(handler=lambda args: (_ for _ in ()).throw(locked), command="register", verbose=False)
+    monkeypatch.setattr(cli, "build_parser", lambda commands=None: parser)
+    assert cli.main([]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        f"gazemimic register: error: the MLflow store sqlite:///{tmp_path / 'mlflow.db'} cannot be used: database is "
+        "locked: another process holds it (wait for it; or use an MLflow server, MLFLOW_TRACKING_URI=http://...)\n"
+    )

@@ -86,6 +86,19 @@ def write_json(path: Path | str, value: Any, *, indent: int = 2) -> Path:
     return write_text(path, json.dumps(value, indent=indent) + "\n")
 
 
+def output_folder(path: Path | str) -> Path:
+    """An output folder, made if missing; one line for a path that is a file, or a folder that cannot
+    be made (#27 case 18: `simulate --out FILE` ended in a FileExistsError traceback)."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise GazemimicError(f"{path}: is a file, not a folder: give an output folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise GazemimicError(f"{path}: cannot make the output folder: {exc.strerror or exc}") from None
+    return path
+
+
 LOCK_FILE = ".gazemimic.lock"
 
 

@@ -14,6 +14,7 @@ experiment logs to the project's one store, like `dvc repro` does. A relative sq
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
 import re
@@ -64,21 +65,41 @@ def tracking_uri() -> str:
     return anchored(os.environ.get("MLFLOW_TRACKING_URI") or DEFAULT_TRACKING_URI)
 
 
-def existing_store(uri: str) -> str:
-    """`uri`, refused in one line when it names a local sqlite store that does not exist: opening one
-    creates it empty, and a command that only reads or moves what was registered (register --promote)
-    must not leave an empty store behind (#27 case 18)."""
-    prefix = "sqlite:///"
-    if uri.startswith(prefix):
-        path = Path(uri[len(prefix) :].partition("?")[0])
-        if path.as_posix() != ":memory:" and not path.is_file():
-            from gazemimic.errors import GazemimicError
+def checked_store(uri: str, *, must_exist: bool = False) -> str:
+    """`uri`, after a look at a local sqlite store before anything is registered or moved there: one
+    line when it cannot be read (locked by another process, damaged, not a database), or when it does
+    not exist and `must_exist` (opening one creates it empty: a command that only moves what was
+    registered, register --promote, must not leave an empty store behind; #27 case 18)."""
+    import sqlite3
 
+    from gazemimic.errors import GazemimicError
+
+    prefix = "sqlite:///"
+    if not uri.startswith(prefix):
+        return uri  # a server answers for itself
+    path = Path(uri[len(prefix) :].partition("?")[0])
+    if path.as_posix() == ":memory:" or not path.exists():
+        if must_exist and path.as_posix() != ":memory:":
             raise GazemimicError(
                 f"no MLflow store at {safe_uri(uri)}: nothing was registered there (gazemimic register, "
                 "or dvc repro, first; or set MLFLOW_TRACKING_URI to the store that has the models)"
             )
+        return uri
+    try:
+        with contextlib.closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5.0)) as db:
+            db.execute("SELECT name FROM sqlite_master LIMIT 1").fetchall()
+    except sqlite3.Error as exc:
+        raise GazemimicError(_store_message(uri, str(exc))) from None
     return uri
+
+
+def _store_message(uri: str, what: str) -> str:
+    hint = ""
+    if "locked" in what:
+        hint = ": another process holds it (wait for it; or use an MLflow server, MLFLOW_TRACKING_URI=http://...)"
+    elif "not a database" in what or "malformed" in what:
+        hint = ": the file is damaged or not an MLflow store (restore it, or point MLFLOW_TRACKING_URI elsewhere)"
+    return f"the MLflow store {safe_uri(uri)} cannot be used: {what}{hint}"
 
 
 def store_failure(exc: BaseException) -> str | None:
@@ -92,12 +113,7 @@ def store_failure(exc: BaseException) -> str | None:
         return None
     cause = getattr(exc, "orig", None) or exc
     what = str(cause).splitlines()[0] if str(cause) else type(cause).__name__
-    hint = ""
-    if "locked" in what:
-        hint = ": another process holds it (wait for it; or use an MLflow server, MLFLOW_TRACKING_URI=http://...)"
-    elif "not a database" in what or "malformed" in what:
-        hint = ": the file is damaged or not an MLflow store (restore it, or point MLFLOW_TRACKING_URI elsewhere)"
-    return f"the MLflow store {safe_uri(tracking_uri())} cannot be used: {what}{hint}"
+    return _store_message(tracking_uri(), what)
 
 
 def artifacts_root() -> Path:

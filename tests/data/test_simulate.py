@@ -136,3 +136,16 @@ def test_boredom_grows_over_the_session(repo):
         first.append(np.mean(target[:third] == -1))
         last.append(np.mean(target[-third:] == -1))
     assert np.mean(last) > np.mean(first)
+
+
+def test_simulate_out_a_file_is_one_line_and_the_file_stays(repo, tmp_path, capsys):
+    """#27 case 18: `simulate --out FILE` ended in a FileExistsError traceback."""
+    from gazemimic.cli import main
+
+    target = tmp_path / "notes.txt"
+    target.write_text("mine")
+    scenario = repo / "data/scenarios/scenario2.yaml"
+    rc = main(["simulate", "--scenario", str(scenario), "--participants", "1", "--out", str(target)])
+    err = capsys.readouterr().err
+    assert rc == 2 and err == f"gazemimic simulate: error: {target}: is a file, not a folder: give an output folder\n"
+    assert target.read_text() == "mine"

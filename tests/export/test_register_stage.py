@@ -155,6 +155,56 @@ def test_an_experiment_takes_challenger_at_most_and_promote_moves_the_champion(
     assert "--version and --scenario go with --promote" in capsys.readouterr().err
 
 
+def test_a_store_that_is_missing_locked_or_damaged_is_one_line(
+    tmp_path, monkeypatch, variants, reg_params, capsys, repo
+):
+    """#27 case 18: register against a locked or damaged mlflow.db printed SQLAlchemy's traceback, and
+    --promote with no store created an empty mlflow.db."""
+    import sqlite3
+
+    from gazemimic.export.register import run_register
+
+    monkeypatch.chdir(tmp_path)
+    for key in ("DVC_ROOT", *tracking.EXPERIMENT_ENV):
+        monkeypatch.delenv(key, raising=False)
+    raw = yaml.safe_load((repo / "params.yaml").read_text())
+    raw = with_models({**raw, "scenarios": ["scenario2"]}, ["lstm"])
+    raw["data"]["scenarios_dir"] = str(repo / "data/scenarios")
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(raw))
+    models = build_round(tmp_path / "r1", {"lstm": ("lstm0", 0.50)}, variants)
+    base = ["--params", str(tmp_path / "params.yaml"), "register", "--models", str(models)]
+
+    def one_line(argv: list[str], store: Path) -> str:
+        monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{store}")
+        capsys.readouterr()
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "Traceback" not in err, err
+        return err
+
+    missing = tmp_path / "missing.db"
+    err = one_line([*base, "--promote"], missing)
+    assert f"gazemimic register: error: no MLflow store at sqlite:///{missing}: nothing was registered there" in err
+    assert not missing.exists()  # was: an empty store, made by asking it
+
+    damaged = tmp_path / "damaged.db"
+    damaged.write_bytes(bytes(range(256)) * 20)
+    err = one_line(base, damaged)
+    assert f"the MLflow store sqlite:///{damaged} cannot be used: file is not a database" in err
+
+    good = tmp_path / "good.db"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{good}")
+    run_register(models, reg_params.model_copy(update={"models": ["lstm"]}))
+    holder = sqlite3.connect(good)
+    holder.execute("BEGIN EXCLUSIVE")  # another process writing the store
+    try:
+        err = one_line([*base, "--promote"], good)
+    finally:
+        holder.rollback()
+        holder.close()
+    assert f"the MLflow store sqlite:///{good} cannot be used: database is locked: another process holds it" in err
+
+
 # --- the dvc stage, for real -----------------------------------------------------------------------------
 
 

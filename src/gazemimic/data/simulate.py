@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gazemimic.artifacts import atomic_path, write_bytes, write_json
+from gazemimic.artifacts import atomic_path, output_folder, write_bytes, write_json
 from gazemimic.data.portable import exp as _exp
 from gazemimic.data.portable import sin as _sin
 from gazemimic.data.scenario import ACTION_CODES, load_scenario
@@ -387,6 +387,7 @@ def run_simulate(
 
     check_behaviour(behaviour)
     sc = load_scenario(scenario_path)
+    output_folder(out)
     state = scene_state(sc)
     if behaviour == "race":
         from gazemimic.data import race
@@ -395,7 +396,6 @@ def run_simulate(
     else:
         sal = salience(state)
     key = _scenario_key(sc.name)
-    out.mkdir(parents=True, exist_ok=True)
     for stale in [*out.glob("P*.csv"), *out.glob("P*.json")]:
         stale.unlink()
     ids = [f"P{i + 1:02d}" for i in range(participants)]

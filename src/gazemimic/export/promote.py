@@ -43,7 +43,7 @@ def promote(
     scenarios = list(scenarios or params.scenarios)
     if version is not None and len(scenarios) != 1:
         raise GazemimicError(f"--version names one version: give one --scenario (params has {', '.join(scenarios)})")
-    uri = tracking.existing_store(tracking.tracking_uri())
+    uri = tracking.checked_store(tracking.tracking_uri(), must_exist=True)
     client = registry_client(uri)
     out: dict = {}
     for scenario in scenarios:

@@ -480,7 +480,7 @@ def _run_register(
     from gazemimic import tracking
 
     exports = _exports(models_dir, params, manifests)  # stale exports are refused before MLflow is touched
-    uri = tracking.tracking_uri()
+    uri = tracking.checked_store(tracking.tracking_uri())
     experiment = tracking.dvc_experiment()
     if skip_unchanged:
         recorded = _already_recorded(models_dir / REGISTRY, params, uri, experiment, exports)
