@@ -29,7 +29,7 @@ def make_model(folder: Path, scenario: Path = SCENARIO, seed: int = 0) -> Path:
     from torch import nn
 
     from gazemimic.models.onnx_export import export_onnx
-    from gazemimic.runtime.card import ModelCard, sha256_file
+    from gazemimic.runtime.card import ModelCard, seal
 
     class Tiny(nn.Module):
         def __init__(self) -> None:
@@ -51,9 +51,8 @@ def make_model(folder: Path, scenario: Path = SCENARIO, seed: int = 0) -> Path:
         class_edges_deg=EDGES,
         class_centres_deg=CENTRES,
         scenario_spec=sc.model_dump(mode="json", by_alias=True),
-        onnx_sha256=sha256_file(path),
     )
-    (folder / "model.json").write_text(card.to_json())
+    seal(path, card)
     return path
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from gazemimic.packaging import stage
 from gazemimic.packaging.builders import Builder, BuildSpec
-from gazemimic.runtime.card import ModelCard
+from gazemimic.runtime.card import ModelCard, seal
 
 LINEAGE = {
     "io.gazemimic.registry.model": "gazemimic-scenario2",
@@ -23,10 +23,10 @@ LINEAGE = {
 
 
 def _with_training_run(models: Path, run_id: str = "train-run-9", commit: str = "c0ffee" * 6 + "abcd") -> Path:
-    """The test model's card naming its training run and commit (the card is rewritten, the ONNX is the same)."""
+    """The test model's card naming its training run and commit (sealed again: embedded and beside it)."""
     card_path = models / "scenario2" / "lstm" / "model.json"
     card = ModelCard.load(card_path)
-    card_path.write_text(replace(card, training_run_id=run_id, git_commit=commit).to_json())
+    seal(card_path.with_name("model.onnx"), replace(card, training_run_id=run_id, git_commit=commit))
     return models / "scenario2" / "lstm" / "model.onnx"
 
 

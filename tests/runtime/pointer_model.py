@@ -31,7 +31,7 @@ def build(
     from gazemimic.export.onnx_model import export_proba_model
     from gazemimic.models.checkpoint import Scaler
     from gazemimic.models.pointer import EntityPointer, PointerLayout
-    from gazemimic.runtime.card import ModelCard, card_path_for, sha256_file
+    from gazemimic.runtime.card import ModelCard, seal
 
     sc = load_scenario(scenario_path)
     out_dir = Path(out_dir)
@@ -64,7 +64,6 @@ def build(
         class_edges_deg=[float(e) for e in edges],
         class_centres_deg=centres,
         scenario_spec=sc.model_dump(mode="json", by_alias=True),
-        onnx_sha256=sha256_file(onnx_path),
         exporter="legacy",
         attention_output="attention",
         attention_names=list(spec["attention"]),
@@ -72,7 +71,7 @@ def build(
         trained_on=[sc.name],
         targeted_to=sc.name,
     )
-    card_path_for(onnx_path).write_text(card.to_json(), encoding="utf-8")
+    seal(onnx_path, card)  # embedded in the ONNX and beside it, as the export stage does
     return onnx_path
 
 

@@ -5,7 +5,7 @@ features (a talking person, a pointing or waving person, a door opening, a phone
 pseudo-entity "ahead" gets a little, and the model puts (nearly) all probability on the class whose
 bin holds the azimuth of the most salient entity (persons: their azimuth feature x 90 deg; objects:
 their place in the scenario). Exported with the project's own `export_onnx` (legacy exporter) and
-carded with `ModelCard` + `sha256_file`, exactly as a trained model would be, so the runtime's checks
+carded with `ModelCard` and sealed (`card.seal`), exactly as a trained model would be, so the runtime's checks
 apply to it unchanged. Used by the runtime tests and, when no trained model exists, by the benchmark.
 
     python tests/runtime/salience_model.py OUT_DIR   # writes OUT_DIR/model.onnx and OUT_DIR/model.json
@@ -98,7 +98,7 @@ def build(out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, 
     """Write out_dir/model.onnx and its card out_dir/model.json; returns the ONNX path."""
     from gazemimic.data.scenario import load_scenario
     from gazemimic.models.onnx_export import export_onnx
-    from gazemimic.runtime.card import ModelCard, card_path_for, sha256_file
+    from gazemimic.runtime.card import ModelCard, seal
 
     sc = load_scenario(scenario_path)
     out_dir = Path(out_dir)
@@ -117,10 +117,9 @@ def build(out_dir: Path, scenario_path: Path = SCENARIO, edges=EDGES_SCENARIO2, 
         class_edges_deg=list(edges),
         class_centres_deg=centres,
         scenario_spec=yaml.safe_load(Path(scenario_path).read_text(encoding="utf-8")),
-        onnx_sha256=sha256_file(onnx_path),
         exporter=exporter,
     )
-    card_path_for(onnx_path).write_text(card.to_json(), encoding="utf-8")
+    seal(onnx_path, card)  # embedded in the ONNX and beside it, as the export stage does
     return onnx_path
 
 

@@ -226,13 +226,15 @@ def test_a_room_listed_in_reverse_gives_the_same_head_and_the_same_attended_enti
 
 
 def _recarded(model, tmp_path, **changes):
-    """A copy of `model` whose card differs in `changes` (the ONNX file, and so its sha256, unchanged)."""
+    """A copy of `model` whose card differs in `changes`, sealed (embedded and beside it) as an export
+    that made such a card would: what the runtime's own checks of the card then say."""
     from dataclasses import replace
+
+    from gazemimic.runtime.card import seal
 
     tmp_path.mkdir(parents=True, exist_ok=True)
     onnx = shutil.copy(model, tmp_path / "model.onnx")
-    card = replace(ModelCard.load(card_path_for(model)), **changes)
-    card_path_for(onnx).write_text(card.to_json(), encoding="utf-8")
+    seal(onnx, replace(ModelCard.load(card_path_for(model)), **changes))
     return onnx
 
 

@@ -168,6 +168,110 @@ def sha256_file(path: Path) -> str:
     return h.hexdigest()
 
 
+# ModelProto.metadata_props (field 14), each a StringStringEntryProto {key = 1, value = 2}: read and
+# written here from the file's bytes, since the runtime has onnxruntime but not the onnx package
+_METADATA_FIELD, _ENTRY_KEY, _ENTRY_VALUE = 14, 1, 2
+
+
+def _varint(buf: bytes, i: int) -> tuple[int, int]:
+    value = shift = 0
+    while True:
+        if i >= len(buf) or shift > 63:
+            raise ValueError("a truncated or overlong varint")
+        byte = buf[i]
+        i += 1
+        value |= (byte & 0x7F) << shift
+        if byte < 0x80:
+            return value, i
+        shift += 7
+
+
+def _fields(buf: bytes, start: int, end: int):
+    """(number, payload span or None, field span) of each field of a protobuf message in buf[start:end]."""
+    i = start
+    while i < end:
+        first = i
+        key, i = _varint(buf, i)
+        number, wire = key >> 3, key & 7
+        payload = None
+        if wire == 0:
+            _, i = _varint(buf, i)
+        elif wire == 1:
+            i += 8
+        elif wire == 5:
+            i += 4
+        elif wire == 2:
+            n, i = _varint(buf, i)
+            payload, i = (i, i + n), i + n
+        else:
+            raise ValueError(f"wire type {wire}")
+        if i > end:
+            raise ValueError("a field runs past the end")
+        yield number, payload, (first, i)
+
+
+def _entry(buf: bytes, span: tuple[int, int]) -> tuple[str, str]:
+    key = value = ""
+    for number, payload, _ in _fields(buf, *span):
+        if payload is not None and number in (_ENTRY_KEY, _ENTRY_VALUE):
+            text = buf[payload[0] : payload[1]].decode("utf-8")
+            key, value = (text, value) if number == _ENTRY_KEY else (key, text)
+    return key, value
+
+
+def onnx_metadata(onnx_path: Path) -> dict[str, str]:
+    """The metadata_props of an ONNX file, read from its bytes (no model is loaded)."""
+    buf = Path(onnx_path).read_bytes()
+    try:
+        return {
+            k: v
+            for number, payload, _ in _fields(buf, 0, len(buf))
+            if number == _METADATA_FIELD and payload is not None
+            for k, v in [_entry(buf, payload)]
+        }
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise GazemimicError(f"{onnx_path}: not a readable ONNX file ({exc})") from None
+
+
+def _length_delimited(number: int, payload: bytes) -> bytes:
+    def varint(n: int) -> bytes:
+        out = bytearray()
+        while n >= 0x80:
+            out.append((n & 0x7F) | 0x80)
+            n >>= 7
+        out.append(n)
+        return bytes(out)
+
+    return varint(number << 3 | 2) + varint(len(payload)) + payload
+
+
+def seal(onnx_path: Path, card: ModelCard) -> ModelCard:
+    """Embed `card` (without its hash) in the ONNX file's metadata, replacing an earlier copy, and write
+    it beside the file with the file's new sha256: a card the runtime accepts (`verified_card`)."""
+    from dataclasses import replace
+
+    from gazemimic.artifacts import write_bytes, write_text
+
+    buf = Path(onnx_path).read_bytes()
+    kept = bytearray()
+    for number, payload, (a, b) in _fields(buf, 0, len(buf)):
+        if number == _METADATA_FIELD and payload is not None and _entry(buf, payload)[0] == METADATA_KEY:
+            continue
+        kept += buf[a:b]
+    entry = _length_delimited(_ENTRY_KEY, METADATA_KEY.encode()) + _length_delimited(
+        _ENTRY_VALUE, card.without_hash().to_json().encode()
+    )
+    write_bytes(onnx_path, bytes(kept) + _length_delimited(_METADATA_FIELD, entry))
+    sealed = replace(card, onnx_sha256=sha256_file(onnx_path))
+    write_text(card_path_for(onnx_path), sealed.to_json())
+    return sealed
+
+
+def _differing_fields(card: ModelCard, other: ModelCard) -> list[str]:
+    a, b = asdict(card.without_hash()), asdict(other.without_hash())
+    return [k for k in a if a[k] != b.get(k)]
+
+
 def card_path_for(onnx_path: Path) -> Path:
     return Path(onnx_path).with_name(CARD) if Path(onnx_path).name == ONNX else Path(onnx_path).with_suffix(".json")
 
@@ -185,5 +289,23 @@ def verified_card(onnx_path: Path, card_path: Path | None = None) -> ModelCard:
             # full digests: two that differ in their last digit look alike when cut short
             f"{onnx_path}: sha256 {actual} does not match its model card's {card.onnx_sha256 or 'none'}: "
             "the file was changed or belongs to another card; refusing to load it"
+        )
+    # the sha256 protects the ONNX file only: the card beside it must be the one the export embedded
+    # in it, or an edited card (shifted class centres) would steer the head (#27 case 2)
+    raw = onnx_metadata(onnx_path).get(METADATA_KEY)
+    if raw is None:
+        raise GazemimicError(
+            f"{onnx_path}: no model card embedded in the file (metadata '{METADATA_KEY}'): not a gazemimic "
+            "export; export it again (gazemimic export)"
+        )
+    try:
+        embedded = ModelCard.from_dict(json.loads(raw), f"{onnx_path} (embedded card)")
+    except ValueError as exc:
+        raise GazemimicError(f"{onnx_path}: unreadable embedded model card: {exc}") from None
+    differ = _differing_fields(card, embedded)
+    if differ:
+        raise GazemimicError(
+            f"{card_path or card_path_for(onnx_path)}: differs from the card embedded in {onnx_path.name} in "
+            f"{', '.join(differ)}: the card was edited; refusing to load it (restore the exported model.json)"
         )
     return card
