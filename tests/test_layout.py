@@ -72,7 +72,8 @@ def test_no_module_imports_another_modules_private_names():
 
 def test_the_dispatcher_imports_no_stage_and_each_stage_module_is_thin():
     cli = imported_modules(PACKAGE_DIR / "cli.py", "gazemimic.cli")
-    assert cli <= {"gazemimic", "gazemimic.errors"}, cli  # stage modules by name only (COMMANDS)
+    # stage modules by name only (COMMANDS); tracking (standard library only) words a store's error
+    assert cli <= {"gazemimic", "gazemimic.errors", "gazemimic.tracking"}, cli
     for command, name in COMMANDS.items():
         path = module_file(f"gazemimic.stages.{name}")
         assert path is not None, command

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import json
 import os
+import types
+import typing
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
@@ -19,6 +21,7 @@ from pydantic import (
     Field,
     PrivateAttr,
     ValidationError,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
@@ -58,12 +61,36 @@ class ParamsTrace:
             out.write(json.dumps({"stage": self.stage, "key": key}) + "\n")
 
 
+def _kinds(annotation: Any) -> set[Any]:
+    """The plain types an annotation admits: int | None -> {int, NoneType}; Annotated and unions unwrapped."""
+    origin = typing.get_origin(annotation)
+    if origin is typing.Annotated:
+        return _kinds(typing.get_args(annotation)[0])
+    if origin in (typing.Union, types.UnionType):
+        return set().union(*(_kinds(a) for a in typing.get_args(annotation)))
+    return {origin or annotation}
+
+
 class _Section(BaseModel):
     # NaN and inf are no setting's value: a NaN compares false with every bound, and an infinite speed
     # limit once let the head jump 74 deg in one step (#27 case 1)
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
     _trace: ParamsTrace | None = PrivateAttr(None)
     _trace_key: str = PrivateAttr("")
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _numbers_are_numbers(cls, value: Any, info: ValidationInfo) -> Any:
+        """A number setting takes a YAML number: pydantic would read `true` as 1 and the text '5' as 5
+        (the hostile sweep of #27)."""
+        field = cls.model_fields.get(info.field_name or "")
+        kinds = _kinds(field.annotation) if field is not None else set()
+        if kinds & {int, float} and bool not in kinds:
+            if isinstance(value, bool):
+                raise ValueError("a number is required, not true/false")
+            if isinstance(value, str) and str not in kinds:
+                raise ValueError(f"a number is required, not the text {value!r}")
+        return value
 
     def __getattribute__(self, name: str) -> Any:
         value = object.__getattribute__(self, name)
@@ -196,7 +223,7 @@ class DataParams(_Section):
 
 class SimulateParams(_Section):
     participants: int = Field(41, ge=1, le=999)
-    seed: int = 7
+    seed: int = Field(7, ge=0, le=2**32 - 1)  # numpy and torch seeds are unsigned 32-bit
     damaged_files: bool = True
     # how a simulated participant chooses what to look at: a softmax over salience (gazemimic.data.simulate)
     # or a leaky competing-accumulator race (gazemimic.data.race)
@@ -204,7 +231,7 @@ class SimulateParams(_Section):
 
 
 class FramesParams(_Section):
-    max_gap_s: float = Field(0.5, gt=0)
+    max_gap_s: float = Field(0.5, gt=0, le=3600)
     min_coverage: float = Field(0.8, ge=0, le=1)
 
 
@@ -220,7 +247,7 @@ class AugmentParams(_Section):
     # the candidate pool is pool_factor x the windows needed: 1e9 once asked for more memory than exists
     pool_factor: float = Field(2.0, ge=1.0, le=100)
     tolerance: float = Field(0.05, ge=0, le=1)
-    seed: int = 7
+    seed: int = Field(7, ge=0, le=2**32 - 1)  # numpy and torch seeds are unsigned 32-bit
 
 
 def edges_problem(edges: list[float]) -> str | None:
@@ -259,7 +286,7 @@ class CVParams(_Section):
     default: Literal["time_block", "participant", "window"] = "time_block"
     k: int = Field(4, ge=2)
     val_fraction: float = Field(0.15, gt=0, lt=0.5)
-    seed: int = 7
+    seed: int = Field(7, ge=0, le=2**32 - 1)  # numpy and torch seeds are unsigned 32-bit
     # training seeds of the default protocol's folds: its scores are the mean over seeds, with the SD
     # over seeds beside the SD over folds; the registry promotes on that mean
     seeds: int = Field(1, ge=1, le=10)
@@ -296,13 +323,20 @@ class TrainParams(_Section):
     patience: int = Field(10, ge=1)
     batch_size: int = Field(32, ge=1)
     lr: float = Field(1e-3, gt=0, le=1)
-    seed: int = 7
+    seed: int = Field(7, ge=0, le=2**32 - 1)  # numpy and torch seeds are unsigned 32-bit
     # passed straight to lightning.Trainer
     accelerator: str = "cpu"
     devices: int | str | list[int] = 1
     strategy: str = "auto"
     num_nodes: int = Field(1, ge=1)
     pointer: PointerTrainParams = PointerTrainParams()
+
+    @field_validator("devices")
+    @classmethod
+    def _device_count(cls, value: int | str | list[int]) -> int | str | list[int]:
+        if isinstance(value, int) and not (value == -1 or 1 <= value <= 1024):
+            raise ValueError("a device count is 1 to 1024, or -1 for every device (Lightning's convention)")
+        return value
 
 
 class MachineParams(_Section):
@@ -329,7 +363,7 @@ class RegistryParams(_Section):
     # a key of models/<s>/<m>/metrics.json (dotted for nested ones, e.g. protocols.participant.test_top1);
     # higher is better; {mean, sd} entries compare by their mean
     promote_metric: str = "test_top1"
-    min_gain: float = Field(0.01, ge=0)
+    min_gain: float = Field(0.01, ge=0, le=1)  # a gain of a score in [0, 1]
 
     @field_validator("promote_metric")
     @classmethod
@@ -372,51 +406,60 @@ class RuntimeParams(_Section):
     silence_hold_s: float = Field(1.0, ge=0, le=60, description="... this long, then ease back ahead")
     # perception rules (gazemimic.runtime.rules): Kinect bodies and audio beam -> scene features
     slot_hysteresis_deg: float = Field(
-        8.0, ge=0, description="two people swap person slots only once this far out of left-to-right order, deg"
+        8.0, ge=0, le=180, description="two people swap person slots only once this far out of left-to-right order, deg"
     )
     moving_speed_m_s: float = Field(
-        0.2, gt=0, description="hip (spine_base) speed that counts as moving, over moving_window_s"
+        0.2, gt=0, le=100, description="hip (spine_base) speed that counts as moving, over moving_window_s"
     )
-    moving_window_s: float = Field(0.4, gt=0, description="the window of moving_speed_m_s, s")
+    moving_window_s: float = Field(0.4, gt=0, le=60, description="the window of moving_speed_m_s, s")
     waving_window_s: float = Field(
         1.2,
         gt=0,
+        le=60,
         description="waving: hand above the shoulder within this window, s, "
         "with lateral travel >= waving_min_amplitude_m and >= waving_min_reversals",
     )
-    waving_min_amplitude_m: float = Field(0.08, gt=0, description="waving: lateral hand travel, m")
-    waving_min_reversals: int = Field(2, ge=1, description="waving: direction changes of the hand")
+    waving_min_amplitude_m: float = Field(0.08, gt=0, le=10, description="waving: lateral hand travel, m")
+    waving_min_reversals: int = Field(2, ge=1, le=100, description="waving: direction changes of the hand")
     pointing_elbow_deg: float = Field(150.0, gt=90, le=180, description="pointing: elbow at least this straight, deg")
     pointing_min_raise_deg: float = Field(
         40.0, gt=0, lt=180, description="pointing: the arm at least this far from hanging down, deg"
     )
     pointing_target_max_deg: float = Field(
-        30.0, gt=0, description="pointing: the pointed-at entity lies within this angle of the arm's direction, deg"
+        30.0,
+        gt=0,
+        le=180,
+        description="pointing: the pointed-at entity lies within this angle of the arm's direction, deg",
     )
     speaking_confidence: float = Field(0.5, ge=0, le=1, description="audio beam confidence that counts as a sound")
-    speaking_max_deg: float = Field(15.0, gt=0, description="a beam within this of a body is that person speaking, deg")
-    speaking_hold_s: float = Field(0.3, ge=0, description="speaking stays on this long after the beam, s")
+    speaking_max_deg: float = Field(
+        15.0, gt=0, le=180, description="a beam within this of a body is that person speaking, deg"
+    )
+    speaking_hold_s: float = Field(0.3, ge=0, le=60, description="speaking stays on this long after the beam, s")
     sound_min_separation_deg: float = Field(
-        25.0, gt=0, description="a beam this far from every body is a non-human sound ..."
+        25.0, gt=0, le=180, description="a beam this far from every body is a non-human sound ..."
     )
     sound_object_max_deg: float = Field(
-        45.0, gt=0, description="... of the sounding scenario object nearest in azimuth (within this), deg"
+        45.0, gt=0, le=180, description="... of the sounding scenario object nearest in azimuth (within this), deg"
     )
     object_event_hold_s: float = Field(
-        0.5, ge=0, description="an object event (or attributed sound) stays on this long, s"
+        0.5, ge=0, le=60, description="an object event (or attributed sound) stays on this long, s"
     )
     entering_edge_deg: float = Field(
-        25.0, ge=0, description="a body first tracked beyond this azimuth is entering, for entering_s"
+        25.0, ge=0, le=180, description="a body first tracked beyond this azimuth is entering, for entering_s"
     )
-    entering_s: float = Field(3.0, gt=0, description="how long a body counts as entering, s")
+    entering_s: float = Field(3.0, gt=0, le=60, description="how long a body counts as entering, s")
     conversation_window_s: float = Field(
-        2.5, gt=0, description="two present people who both spoke within this are in conversation, s"
+        2.5, gt=0, le=600, description="two present people who both spoke within this are in conversation, s"
     )
     # robot connection
-    reconnect_initial_s: float = Field(0.25, gt=0, description="NAO reconnect backoff: doubles from this ...")
-    reconnect_max_s: float = Field(5.0, gt=0, description="... up to this, s")
+    reconnect_initial_s: float = Field(0.25, gt=0, le=3600, description="NAO reconnect backoff: doubles from this ...")
+    reconnect_max_s: float = Field(5.0, gt=0, le=3600, description="... up to this, s")
     udp_max_per_step: int = Field(
-        512, ge=1, description="Kinect datagrams parsed per step at most (the newest; older ones are skipped as stale)"
+        512,
+        ge=1,
+        le=1_000_000,
+        description="Kinect datagrams parsed per step at most (the newest; older ones are skipped as stale)",
     )
     udp_allow_from: list[str] = Field(
         default_factory=list,

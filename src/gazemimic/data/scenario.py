@@ -68,6 +68,8 @@ def _number(value: object) -> object:
 
 
 Number = Annotated[float, BeforeValidator(_number), Field(allow_inf_nan=False)]
+# a room: nothing in it is further than this from the viewer (a distance of 1e308 m is no room)
+MAX_DISTANCE_M = 100.0
 
 
 class _Model(BaseModel):
@@ -79,7 +81,7 @@ class Entity(_Model):
     kind: Literal["person", "object"]
     label: str = ""
     azimuth_deg: Number = Field(ge=-180, le=180)
-    distance_m: Number = Field(gt=0)
+    distance_m: Number = Field(gt=0, le=MAX_DISTANCE_M)
     present: StrictBool = True  # persons only: present at t = 0
     # objects only: stimulus name -> modalities, e.g. {news: [visual, sound]}
     stimuli: dict[str, list[Literal["visual", "sound"]]] = {}
@@ -100,10 +102,10 @@ class Event(_Model):
     duration_s: Number = Field(0.5, gt=0)
     to_deg: Number | None = Field(None, ge=-180, le=180)  # enter / walk / exit: where the person ends up
     from_deg: Number | None = Field(None, ge=-180, le=180)  # enter: where the person appears
-    to_distance_m: Number | None = Field(None, gt=0)  # walk straight ahead / away
+    to_distance_m: Number | None = Field(None, gt=0, le=MAX_DISTANCE_M)  # walk straight ahead / away
     target: str | None = None  # point: the entity pointed at
     with_: list[str] = Field(default_factory=list, alias="with")  # converse: the other speakers
-    turn_s: Number = Field(1.5, gt=0)  # converse: length of one speaking turn
+    turn_s: Number = Field(1.5, gt=0, le=600)  # converse: length of one speaking turn
 
     @property
     def end(self) -> float:
@@ -123,7 +125,7 @@ class Scenario(_Model):
     description: str = ""
     duration_s: Number = Field(gt=0)
     step_s: Number = Field(0.1, ge=MIN_STEP_S)
-    near_m: Number = Field(2.5, gt=0, description="closer than this counts as near")
+    near_m: Number = Field(2.5, gt=0, le=MAX_DISTANCE_M, description="closer than this counts as near")
     entities: list[Entity] = Field(min_length=1, max_length=MAX_ENTITIES)
     events: list[Event]
     features: list[Feature] = Field(min_length=1, max_length=MAX_FEATURES)

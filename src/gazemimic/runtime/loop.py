@@ -82,7 +82,12 @@ class Decider:
             if not self.attention_names:
                 raise GazemimicError(f"{onnx_path}: its card names an attention output but no attention_names")
         self._outputs = [card.output_name] + ([self.attention_name] if self.attention_name else [])
-        self._direction_of = attention_directions(card.layout, self.attention_names) if self.attention_name else None
+        self._direction_of = None
+        if self.attention_name:
+            try:
+                self._direction_of = attention_directions(card.layout, self.attention_names)
+            except (AttributeError, TypeError, ValueError, OverflowError):  # a layout that is not the export's
+                self._direction_of = None  # ties then go by name
         shape = inputs[card.input_name].shape
         fixed_ok = lambda dim, want: not isinstance(dim, int) or dim == want  # noqa: E731 - symbolic dims pass
         if len(shape) != 3 or not fixed_ok(shape[1], card.window) or not fixed_ok(shape[2], len(card.feature_names)):
@@ -158,11 +163,18 @@ def attention_directions(layout: dict, names: list[str]) -> Callable[[np.ndarray
                 return None
             continue
         if ent.get("kind") == "person":
-            az = [j for j in ent.get("columns", []) if 0 <= j < len(columns) and columns[j].get("kind") == "azimuth"]
+            az = [
+                j
+                for j in ent.get("columns", [])
+                if type(j) is int and 0 <= j < len(columns) and columns[j].get("kind") == "azimuth"
+            ]
             if az:
                 source[i] = az[0]
         else:
-            fixed[i] = float(ent.get("azimuth_deg") or 0.0)
+            direction = ent.get("azimuth_deg") or 0.0
+            if type(direction) not in (int, float) or not math.isfinite(direction):
+                return None  # a card's layout is data: an unusable one leaves ties to the names
+            fixed[i] = float(direction)
     read = source >= 0
 
     def directions(features: np.ndarray) -> np.ndarray:
