@@ -81,15 +81,12 @@ class _Section(BaseModel):
     @field_validator("*", mode="before")
     @classmethod
     def _numbers_are_numbers(cls, value: Any, info: ValidationInfo) -> Any:
-        """A number setting takes a YAML number: pydantic would read `true` as 1 and the text '5' as 5
-        (the hostile sweep of #27)."""
+        """A number setting is not true/false, which pydantic would read as 1 or 0 (the hostile sweep of
+        #27). Text that spells a number stays a number: PyYAML reads `1e-4` (no dot) as the text '1e-4'."""
         field = cls.model_fields.get(info.field_name or "")
         kinds = _kinds(field.annotation) if field is not None else set()
-        if kinds & {int, float} and bool not in kinds:
-            if isinstance(value, bool):
-                raise ValueError("a number is required, not true/false")
-            if isinstance(value, str) and str not in kinds:
-                raise ValueError(f"a number is required, not the text {value!r}")
+        if isinstance(value, bool) and kinds & {int, float} and bool not in kinds:
+            raise ValueError("a number is required, not true/false")
         return value
 
     def __getattribute__(self, name: str) -> Any:
@@ -634,11 +631,34 @@ class Params(_Section):
 
 def validation_message(source: object, exc: ValidationError) -> str:
     """One line per pydantic error, each naming the file and the dotted field."""
+    errors = exc.errors()
+    # a union (a section or a file name) fails in each branch: the branch that was given a mapping where
+    # it wanted a string or a number says nothing the other branch does not say better
+    relevant = [e for e in errors if not (e["type"].endswith("_type") and isinstance(e.get("input"), (dict, list)))]
     lines = []
-    for err in exc.errors():
-        field = ".".join(str(p) for p in err["loc"]) or "(top level)"
+    for err in relevant or errors:
+        # pydantic names a union's branch in the location (`function-after[...]`, `str`, a class name)
+        parts = [str(p) for p in err["loc"] if not _is_branch_tag(p)]
+        field = ".".join(parts) or "(top level)"
         lines.append(f"{source}: {field}: {err['msg']}")
     return "; ".join(lines)
+
+
+_BRANCH_TYPES = frozenset({"str", "int", "float", "bool", "list", "dict", "none", "tuple"})
+
+
+def _is_branch_tag(part: object) -> bool:
+    if not isinstance(part, str):
+        return False
+    return "[" in part or part in _BRANCH_TYPES or part in _model_names(BaseModel)
+
+
+def _model_names(cls: type) -> set[str]:
+    """The names of the pydantic models (the branch tags of a union of models)."""
+    names = set()
+    for sub in cls.__subclasses__():
+        names |= {sub.__name__} | _model_names(sub)
+    return names
 
 
 # No YAML input of ours is near these (params.yaml ~10 kB, a scenario ~20 kB): a file beyond them is not

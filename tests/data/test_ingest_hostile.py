@@ -205,7 +205,7 @@ PROFILE = (REPO / "data" / "formats" / "example_semicolon_ms_rad.yaml").read_tex
         (("yaw_offset_deg: 0", "yaw_offset_deg: true"), "yaw_offset_deg: Value error, a number is required"),
         (("time_unit: ms\n", ""), "time_unit: Field required"),
         (("angle_unit: rad\n", ""), "angle_unit: Field required"),
-        (("skip_rows: 2", "skip_rows: true"), "skip_rows: Input should be a valid integer"),
+        (("skip_rows: 2", "skip_rows: true"), "skip_rows: Value error, a number is required, not true/false"),
         (("header: true", "header: 1"), "header: Input should be a valid boolean"),
         (("time: t_ms", "time: true"), "columns.time"),
         (("time: t_ms", "time: -1"), "columns.time"),
