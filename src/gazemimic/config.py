@@ -655,7 +655,8 @@ def _is_branch_tag(part: object) -> bool:
 
 def _model_names(cls: type) -> set[str]:
     """The names of the pydantic models (the branch tags of a union of models)."""
-    names = set()
+    names: set[str] = set()
+    sub: type
     for sub in cls.__subclasses__():
         names |= {sub.__name__} | _model_names(sub)
     return names
