@@ -124,7 +124,7 @@ class Scenario(_Model):
     name: str
     description: str = ""
     duration_s: Number = Field(gt=0)
-    step_s: Number = Field(0.1, ge=MIN_STEP_S)
+    step_s: Number = Field(0.1, ge=MIN_STEP_S, le=10)  # a model card's step is at most 10 s too
     near_m: Number = Field(2.5, gt=0, le=MAX_DISTANCE_M, description="closer than this counts as near")
     entities: list[Entity] = Field(min_length=1, max_length=MAX_ENTITIES)
     events: list[Event]
