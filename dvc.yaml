@@ -24,6 +24,7 @@ stages:
         - src/gazemimic/stages/__init__.py
         - src/gazemimic/stages/options.py
         - src/gazemimic/stages/simulate.py
+        - src/gazemimic/tracking.py
       params:
         - simulate
       outs:
@@ -46,6 +47,7 @@ stages:
         - src/gazemimic/stages/__init__.py
         - src/gazemimic/stages/ingest.py
         - src/gazemimic/stages/options.py
+        - src/gazemimic/tracking.py
       params:
         - ingest
       outs:
@@ -74,6 +76,7 @@ stages:
         - src/gazemimic/stages/__init__.py
         - src/gazemimic/stages/frames.py
         - src/gazemimic/stages/options.py
+        - src/gazemimic/tracking.py
       params:
         - frames
         - windows.length
@@ -109,6 +112,7 @@ stages:
         - src/gazemimic/stages/__init__.py
         - src/gazemimic/stages/augment.py
         - src/gazemimic/stages/options.py
+        - src/gazemimic/tracking.py
         - src/gazemimic/training/__init__.py
         - src/gazemimic/training/augment.py
       params:
@@ -236,6 +240,7 @@ stages:
     deps:
       - reports/scores
       - src/gazemimic/__init__.py
+      - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
       - src/gazemimic/config.py
       - src/gazemimic/errors.py
@@ -356,6 +361,7 @@ stages:
       - src/gazemimic/stages/__init__.py
       - src/gazemimic/stages/options.py
       - src/gazemimic/stages/responses.py
+      - src/gazemimic/tracking.py
     params:
       - runtime
     outs:
@@ -410,6 +416,7 @@ stages:
         - src/gazemimic/stages/__init__.py
         - src/gazemimic/stages/options.py
         - src/gazemimic/stages/replay_video.py
+        - src/gazemimic/tracking.py
       params:
         - runtime
       outs:
@@ -755,6 +762,7 @@ stages:
       - src/gazemimic/stages/__init__.py
       - src/gazemimic/stages/options.py
       - src/gazemimic/stages/simulate.py
+      - src/gazemimic/tracking.py
     params:
       - simulate.participants
       - simulate.damaged_files
@@ -783,6 +791,7 @@ stages:
       - src/gazemimic/stages/__init__.py
       - src/gazemimic/stages/ingest.py
       - src/gazemimic/stages/options.py
+      - src/gazemimic/tracking.py
     params:
       - ingest
     outs:
@@ -813,6 +822,7 @@ stages:
       - src/gazemimic/stages/__init__.py
       - src/gazemimic/stages/frames.py
       - src/gazemimic/stages/options.py
+      - src/gazemimic/tracking.py
     params:
       - frames
       - windows.length
@@ -850,6 +860,7 @@ stages:
       - src/gazemimic/stages/__init__.py
       - src/gazemimic/stages/augment.py
       - src/gazemimic/stages/options.py
+      - src/gazemimic/tracking.py
       - src/gazemimic/training/__init__.py
       - src/gazemimic/training/augment.py
     params:
