@@ -125,7 +125,7 @@ def test_a_stage_killed_part_way_leaves_the_old_outputs_whole(stage, tmp_path, s
     args, old, old_files, new_files = _old_and_new(stage, tmp_path, small_study)
     work = tmp_path / "work"
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
-    for delay_s in (0.5, 1.0, 1.5, 2.0, 3.0):
+    for delay_s in (0.8, 1.6, 2.4):  # before, while and after the writes of a 2-4 s run
         shutil.rmtree(work, ignore_errors=True)
         shutil.copytree(old, work)
         proc = subprocess.Popen(
