@@ -150,7 +150,11 @@ def _card_leaves(card: ModelCard) -> list[tuple]:
 @pytest.fixture(scope="module")
 def salience_model(tmp_path_factory) -> Path:
     """tests/runtime/salience_model.py: a small model whose head follows the room's salience."""
-    from tests.runtime import salience_model as sm
+    import sys
+
+    if str(REPO / "tests" / "runtime") not in sys.path:
+        sys.path.insert(0, str(REPO / "tests" / "runtime"))
+    import salience_model as sm
 
     return sm.build(tmp_path_factory.mktemp("salience_model"))
 
@@ -230,7 +234,9 @@ def _all_finite(folder: Path) -> None:
                     if npz[name].dtype.kind in "fc":
                         assert np.isfinite(npz[name]).all(), f"{path}: {name}"
         elif path.suffix == ".json":
-            json.loads(path.read_text(), parse_constant=lambda c, where=path: pytest.fail(f"{where}: {c}"))
+            constants: list[str] = []  # NaN, Infinity, -Infinity: what Python's json writes for them
+            json.loads(path.read_text(), parse_constant=constants.append)
+            assert not constants, f"{path}: {constants}"
 
 
 DATA_SECTIONS = ("simulate", "ingest", "frames", "windows", "augment")
