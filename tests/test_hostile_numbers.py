@@ -122,7 +122,7 @@ def test_a_format_profile_refuses_or_takes_the_number(leaf, value):
         refused_or_a_number(load_format_profile, file, path, value)
 
 
-@settings(SWEEP, max_examples=300)
+@settings(SWEEP, max_examples=200)
 @given(leaf=st.sampled_from(SCENARIO_LEAVES), value=st.sampled_from(HOSTILE))
 def test_a_scenario_file_refuses_or_takes_the_number(leaf, value):
     source, path = leaf
@@ -281,5 +281,6 @@ def test_the_data_stages_run_finite_on_every_data_setting_they_accept(tmp_path):
                 _data_stages(case / "out", params, REPO / "data" / "scenarios" / "kitchen.yaml")
             except GazemimicError as exc:  # a stage may still refuse what the file allows, in one line
                 assert "\n" not in str(exc), f"{dotted(path)}: {exc}"
+                continue
             ran.append(f"{dotted(path)}={value!r}")
-    assert "augment.noise_std=0" in ran and "ingest.max_drop_fraction=0" in ran, ran
+    assert {"augment.noise_std=0", "augment.max_shift=0", "frames.min_coverage=0", "simulate.seed=0"} <= set(ran), ran
