@@ -32,11 +32,30 @@ if TYPE_CHECKING:
     from gazemimic.models import ModelName
 
 ROOT = Path(__file__).resolve().parents[1]
+NO_MEMORY = "pointer-no-memory"
 
 
 def _model(name: str, scenario: str, models_dir: Path, tmp: Path):
-    """(ProbaModel in eval mode, onnx path, exporter, source) for one model."""
+    """(ProbaModel in eval mode, onnx path, exporter, source) for one model. `pointer-no-memory` is the
+    pointer with its memory of training windows cleared and exported again: what the memory costs."""
     import torch
+
+    if name == NO_MEMORY:
+        from gazemimic.export import onnx_model
+        from gazemimic.models.checkpoint import Scaler
+
+        proba, _, exporter, source = _model("pointer", scenario, models_dir, tmp)
+        net, scaler = proba.net, Scaler(proba.mean.reshape(-1).numpy(), proba.std.reshape(-1).numpy())
+        net.clear_memory()
+        onnx_path = onnx_model.export_proba_model(
+            net, scaler, tmp / f"{NO_MEMORY}.onnx", exporter=exporter, window=30, n_features=24
+        )
+        return (
+            onnx_model.ProbaModel(net, scaler.mean, scaler.std).eval(),
+            onnx_path,
+            exporter,
+            f"{source}, memory cleared",
+        )
 
     from gazemimic.export import onnx_model
     from gazemimic.models.checkpoint import Checkpoint, Scaler
@@ -109,7 +128,7 @@ def run(calls: int, warmup: int, scenario: str, models_dir: Path) -> list[dict]:
     windows = np.ascontiguousarray(_windows(scenario), dtype=np.float32)
     rows = []
     with tempfile.TemporaryDirectory(prefix="gazemimic-bench-") as tmp:
-        for name in ("lstm", "transformer", "pointer"):
+        for name in ("lstm", "transformer", "pointer", NO_MEMORY):
             model, path, exporter, source = _model(name, scenario, models_dir, Path(tmp))
             options = ort.SessionOptions()
             options.intra_op_num_threads = 1
@@ -178,15 +197,21 @@ def main(argv: list[str] | None = None) -> int:
         f"onnxruntime {onnxruntime.__version__}, {os.cpu_count()} CPUs, load average {load[0]:.2f}"
     )
     print(
-        f"{'model':<12} {'exporter':<8} {'ONNX p50':>10} {'ONNX p99':>10} {'eager p50':>10} {'eager p99':>10} "
+        f"{'model':<18} {'exporter':<8} {'ONNX p50':>10} {'ONNX p99':>10} {'eager p50':>10} {'eager p99':>10} "
         f"{'p50 x':>7} {'p99 x':>7}  targets (p99 < 1 ms, p50 >= 5x)"
     )
     for r in rows:
         print(
-            f"{r['model']:<12} {r['exporter']:<8} {r['onnx_p50_us']:>8.0f}us {r['onnx_p99_us']:>8.0f}us "
+            f"{r['model']:<18} {r['exporter']:<8} {r['onnx_p50_us']:>8.0f}us {r['onnx_p99_us']:>8.0f}us "
             f"{r['eager_p50_us']:>8.0f}us {r['eager_p99_us']:>8.0f}us {r['ratio_p50']:>6.1f}x {r['ratio_p99']:>6.1f}x  "
             f"{'ok' if r['onnx_p99_under_1ms'] else 'MISSED'} / {'ok' if r['ratio_p50_at_least_5x'] else 'MISSED'}"
             f"   ({r['source']}, max |delta| {r['max_abs_diff']:.1e})"
+        )
+    by = {r["model"]: r for r in rows}
+    for name in ("pointer", NO_MEMORY):  # #28 §4: the shipped pointer against the LSTM, in this one run
+        print(
+            f"{name} / lstm ONNX: p50 {by[name]['onnx_p50_us'] / by['lstm']['onnx_p50_us']:.2f}x, "
+            f"p99 {by[name]['onnx_p99_us'] / by['lstm']['onnx_p99_us']:.2f}x"
         )
     if args.json:
         Path(args.json).write_text(json.dumps({"load_average": load, "rows": rows}, indent=2) + "\n")
