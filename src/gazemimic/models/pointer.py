@@ -266,7 +266,7 @@ class EntityPointer(nn.Module):
 
     def recall(self, x: torch.Tensor) -> torch.Tensor:
         """(B, C) the memory's log-probability correction for raw windows x (zero for unseen ones)."""
-        flat = x.reshape(x.shape[0], -1)
+        flat = x.reshape(-1, self.window * len(self.layout.columns))
         d2 = (
             flat.square().sum(1, keepdim=True)
             + self.memory_x.square().sum(1).unsqueeze(0)
@@ -283,11 +283,12 @@ class EntityPointer(nn.Module):
 
         Time leads and the two groups stay apart: the temporal features are then plain matrix products
         over the steps, with no copy of the cues (reshuffling them cost more than the rest of a step)."""
-        B, T, F = x.shape
-        E = self.layout.n_entities
+        # Only the batch is left to the input's shape (-1): the other sizes are the layout's, so the
+        # exported graph carries no Shape/Gather/Concat plumbing for them (#28 §4: a third of its nodes)
+        T, F, E = self.window, len(self.layout.columns), self.layout.n_entities
         xt = x.transpose(0, 1).contiguous()  # (T, B, F)
         # objects and a person with no presence column count as present: a bias on the presence channel
-        read = torch.addmm(self.read_bias, xt.reshape(T * B, F), self.sel).clamp(0.0, 1.0).reshape(T, B, -1, E)
+        read = torch.addmm(self.read_bias, xt.reshape(-1, F), self.sel).clamp(0.0, 1.0).reshape(T, -1, len(_READ), E)
         code = (xt @ self.action_col) * MAX_ACTION_CODE  # (T, B, E)
         # triangular one-hot: exact on the integer codes, continuous in between
         actions = torch.relu(1.0 - (code.unsqueeze(2) - self.action_codes.unsqueeze(-1)).abs())  # (T, B, A, E)
@@ -297,33 +298,31 @@ class EntityPointer(nn.Module):
         az = (lagged * mix).sum(dim=0) * 90.0 * self.is_person + self.object_az
         return read, actions, az, read[-1, :, -1]
 
-    def _over_time(self, cues: torch.Tensor) -> torch.Tensor:
+    def _over_time(self, cues: torch.Tensor, q: int) -> torch.Tensor:
         """(N_TEMPORAL, B, q, E) of cues (T, B, q, E): now, share, onsets and offsets per time scale."""
-        T, B, q, E = cues.shape
-        flat = cues.reshape(T, B * q * E)
+        flat = cues.reshape(self.window, -1)
         rise = torch.relu(flat[1:] - flat[:-1])  # the first step has no rise or fall
         level = self.level_weights @ flat  # now, share, and each scale's sum of steps (rises - falls)
         onset = self.step_decay @ rise
-        return torch.cat([level[:2], onset, onset - level[2:]]).reshape(N_TEMPORAL, B, q, E)
+        return torch.cat([level[:2], onset, onset - level[2:]]).reshape(N_TEMPORAL, -1, q, self.layout.n_entities)
 
     def temporal(self, read: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(B, E, Q * N_TEMPORAL): now, share on, onset/offset recencies of every channel (CHANNELS
         order; per channel q its onsets at q * S + s, as the scorer reads them)."""
-        r, a = self._over_time(read), self._over_time(actions)
+        r, a = self._over_time(read, len(_READ)), self._over_time(actions, len(_ACTIONS))
         full = torch.cat([r[:, :, :1], a, r[:, :, 1:]], dim=2)  # (N_TEMPORAL, B, Q, E): small
-        _, B, Q, E = full.shape
-        S = len(TAUS_S)
-        now_share = full[:2].permute(1, 3, 0, 2).reshape(B, E, 2 * Q)
-        onset = full[2 : 2 + S].permute(1, 3, 2, 0).reshape(B, E, Q * S)
-        offset = full[2 + S :].permute(1, 3, 2, 0).reshape(B, E, Q * S)
+        Q, E, S = len(CHANNELS), self.layout.n_entities, len(TAUS_S)
+        now_share = full[:2].permute(1, 3, 0, 2).reshape(-1, E, 2 * Q)
+        onset = full[2 : 2 + S].permute(1, 3, 2, 0).reshape(-1, E, Q * S)
+        offset = full[2 + S :].permute(1, 3, 2, 0).reshape(-1, E, Q * S)
         return torch.cat([now_share, onset, offset], dim=-1)
 
     def scores(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """(attention logits (B, E + 1), entity azimuth (B, E))."""
         read, actions, az, present = self.cues(x)
         feats = self.temporal(read, actions)
-        B, E = feats.shape[:2]
-        static = torch.stack([self.is_person.expand(B, E), 1.0 - self.is_person.expand(B, E), az.abs() / 90.0], dim=-1)
+        person = self.is_person + 0.0 * az  # (B, E) by broadcasting, not by the input's shape
+        static = torch.stack([person, 1.0 - person, az.abs() / 90.0], dim=-1)
         inp = torch.cat([feats, static], dim=-1)
         s = self.scorer(inp).squeeze(-1) + self.entity_bias
         s = s - 1e4 * (1.0 - present)  # an absent person gets no attention
@@ -338,14 +337,14 @@ class EntityPointer(nn.Module):
     def class_proba(self, attention: torch.Tensor, az: torch.Tensor) -> torch.Tensor:
         """(B, C): the attended directions (gain, spread) integrated over the class edges."""
         gain = torch.exp(self.log_gain[0]) * (1.0 - self.is_person) + torch.exp(self.log_gain[1]) * self.is_person
-        direction = torch.cat([az * gain, torch.zeros_like(az[:, :1])], dim=-1)  # (B, E + 1), ahead = 0
+        direction = torch.nn.functional.pad(az * gain, (0, 1), value=0.0)  # (B, E + 1), ahead = 0
         spread = torch.exp(self.log_spread) * (
             1.0 + torch.nn.functional.softplus(self.spread_slope) * direction.abs() / 90.0
         )
         z = (self.inner_edges.reshape(1, 1, -1) - direction.unsqueeze(-1)) / spread.unsqueeze(-1)  # (B, E+1, C-1)
         cdf = 0.5 * (1.0 + torch.erf(z / math.sqrt(2.0)))
-        ones, zeros = torch.ones_like(cdf[..., :1]), torch.zeros_like(cdf[..., :1])
-        per_entity = torch.cat([cdf, ones], dim=-1) - torch.cat([zeros, cdf], dim=-1)  # (B, E+1, C)
+        pad = torch.nn.functional.pad
+        per_entity = pad(cdf, (0, 1), value=1.0) - pad(cdf, (1, 0), value=0.0)  # (B, E+1, C)
         return torch.einsum("be,bec->bc", attention, per_entity)
 
     def proba_and_attention(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
