@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import subprocess
 
+import pytest
+
 from gazemimic import tracking
 from gazemimic.tracking import git_commit
 
@@ -56,3 +58,21 @@ def test_a_store_error_mid_run_is_one_line_naming_the_store(monkeypatch, capsys,
         f"gazemimic register: error: the MLflow store sqlite:///{tmp_path / 'mlflow.db'} cannot be used: database is "
         "locked: another process holds it (wait for it; or use an MLflow server, MLFLOW_TRACKING_URI=http://...)\n"
     )
+
+
+def test_a_store_in_a_folder_named_with_uri_characters_is_looked_at_as_it_is(tmp_path):
+    """checked_store opens the store read-only by a file: URI: a lab folder named `lab #2 %20` must not read
+    as a URI's fragment or an escape, nor a store there as unopenable."""
+    import sqlite3
+
+    from gazemimic.errors import GazemimicError
+
+    folder = tmp_path / "lab #2 %20"  # ("?" cannot be in a sqlite:/// URI's path: it starts the query)
+    folder.mkdir()
+    store = folder / "mlflow.db"
+    with sqlite3.connect(store) as db:
+        db.execute("CREATE TABLE t (x)")
+    assert tracking.checked_store(f"sqlite:///{store}", must_exist=True) == f"sqlite:///{store}"
+    store.write_bytes(b"\xff" * 4096)
+    with pytest.raises(GazemimicError, match="file is not a database"):
+        tracking.checked_store(f"sqlite:///{store}")

@@ -86,7 +86,8 @@ def checked_store(uri: str, *, must_exist: bool = False) -> str:
             )
         return uri
     try:
-        with contextlib.closing(sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5.0)) as db:
+        # a URI, for mode=ro; as_uri percent-encodes a path with ?, # or % in it
+        with contextlib.closing(sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True, timeout=5.0)) as db:
             db.execute("SELECT name FROM sqlite_master LIMIT 1").fetchall()
     except sqlite3.Error as exc:
         raise GazemimicError(_store_message(uri, str(exc))) from None
