@@ -19,7 +19,7 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from gazemimic.artifacts import FolderLock, write_json
+from gazemimic.artifacts import FolderLock, fsync_file, write_json
 from gazemimic.config import FormatProfile
 from gazemimic.data.ingest.convert import SAMPLES_TABLE_SCHEMA
 from gazemimic.data.ingest.files import InputEntry, list_inputs, participant_id, read_source
@@ -209,14 +209,6 @@ def quarantine_copies(entries: Sequence[InputEntry], reports: list[FileReport], 
         shutil.rmtree(fresh, ignore_errors=True)
 
 
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
 def run_ingest(
     input_dir: Path,
     output_dir: Path,
@@ -278,7 +270,7 @@ def _ingest(
         if writer is not None:
             writer.close()
             writer = None
-            _fsync(partial)
+            fsync_file(partial)
         reports = [by_entry[e] for e in entries]
         quarantine_copies(entries, reports, output_dir / QUARANTINE_DIR)
         report_path = output_dir / REPORT_FILE
