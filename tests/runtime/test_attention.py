@@ -274,3 +274,18 @@ def test_the_pointer_path_never_imports_the_training_stack(pointer_model, tmp_pa
     assert result["rcs"] == [0, 1]  # sim runs; a NAO that is never reached is a failure (issue #27, 5)
     assert result["loaded"] == [], f"the runtime imported {result['loaded']}"
     assert result["dds"] == [], f"the runtime imported {result['dds']} without ros2:"
+
+
+def test_the_exported_pointer_reads_nothing_of_its_input_shape_but_the_batch(pointer_model):
+    """#28 §4: the pointer's sizes come from its layout, not from `x.shape`, so its graph has no Shape
+    plumbing (21 Shape nodes and 178 optimized nodes before, 0 and 120 after); the batch stays dynamic."""
+    import onnx
+    import onnxruntime as ort
+
+    graph = onnx.load(str(pointer_model)).graph
+    assert [n.op_type for n in graph.node].count("Shape") == 0
+    sess = ort.InferenceSession(str(pointer_model), providers=["CPUExecutionProvider"])
+    for batch in (1, 64):
+        proba, attention = sess.run(["proba", "attention"], {"x": np.zeros((batch, 30, 24), np.float32)})
+        assert proba.shape[0] == attention.shape[0] == batch
+        assert np.allclose(proba.sum(axis=1), 1.0, atol=1e-5) and np.allclose(attention.sum(axis=1), 1.0, atol=1e-5)
