@@ -78,6 +78,13 @@ def refused_or_a_number(load, file: Path, path: tuple, value):
     return loaded
 
 
+def loaded_edited(load, name: str, raw, path: tuple, value):
+    """`raw` with the number at `path` set to `value`, written to a temporary `name` and loaded: the loaded
+    object, or None when the loader refuses it in one line (refused_or_a_number)."""
+    with tempfile.TemporaryDirectory() as folder:
+        return refused_or_a_number(load, write(Path(folder), name, edited(raw, path, value)), path, value)
+
+
 def write(folder: Path, name: str, raw) -> Path:
     path = folder / name
     path.write_text(yaml.safe_dump(raw, sort_keys=False))
@@ -103,9 +110,7 @@ def test_the_sweep_sees_every_input():
 @settings(SWEEP, max_examples=500)
 @given(path=st.sampled_from(PARAM_LEAVES), value=st.sampled_from(HOSTILE))
 def test_params_yaml_refuses_or_takes_the_number(path, value):
-    with tempfile.TemporaryDirectory() as folder:
-        file = write(Path(folder), "params.yaml", edited(PARAMS_RAW, path, value))
-        params = refused_or_a_number(load_params, file, path, value)
+    params = loaded_edited(load_params, "params.yaml", PARAMS_RAW, path, value)
     if params is not None and not isinstance(path[-1], int):
         node = params
         for key in path:
@@ -117,18 +122,14 @@ def test_params_yaml_refuses_or_takes_the_number(path, value):
 @given(leaf=st.sampled_from(FORMAT_LEAVES), value=st.sampled_from(HOSTILE))
 def test_a_format_profile_refuses_or_takes_the_number(leaf, value):
     source, path = leaf
-    with tempfile.TemporaryDirectory() as folder:
-        file = write(Path(folder), source.name, edited(yaml.safe_load(source.read_text()), path, value))
-        refused_or_a_number(load_format_profile, file, path, value)
+    loaded_edited(load_format_profile, source.name, yaml.safe_load(source.read_text()), path, value)
 
 
 @settings(SWEEP, max_examples=200)
 @given(leaf=st.sampled_from(SCENARIO_LEAVES), value=st.sampled_from(HOSTILE))
 def test_a_scenario_file_refuses_or_takes_the_number(leaf, value):
     source, path = leaf
-    with tempfile.TemporaryDirectory() as folder:
-        file = write(Path(folder), source.name, edited(yaml.safe_load(source.read_text()), path, value))
-        sc = refused_or_a_number(load_scenario, file, path, value)
+    sc = loaded_edited(load_scenario, source.name, yaml.safe_load(source.read_text()), path, value)
     if sc is not None:  # the scene the features come from: finite
         from gazemimic.data.scene import feature_matrix, scene_state
 
