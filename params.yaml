@@ -193,6 +193,8 @@ runtime:
   min_move_s: 0.3
   deadband_deg: 2.0
   top_k_min_ratio: 0.5
+  aim: entity
+  aim_margin_deg: 20
   silence_timeout_s: 1.0
   silence_hold_s: 1.0
   slot_hysteresis_deg: 8.0

@@ -89,6 +89,9 @@ def test_every_scenario_has_a_study_and_a_study_is_listed_once(raw):
         ("silence_timeout_s", ".nan"),
         ("hz", ".inf"),
         ("deadband_deg", "1.0e+308"),
+        ("aim", "sideways"),  # entity or class (#26 §2)
+        ("aim_margin_deg", ".nan"),
+        ("aim_margin_deg", "-5"),
     ],
 )
 def test_params_yaml_runtime_settings_keep_to_their_range(tmp_path, key, value):

@@ -397,6 +397,19 @@ class RuntimeParams(_Section):
     top_k_min_ratio: float = Field(
         0.5, gt=0, le=1, description="--top-k > 1: a candidate class needs >= this share of the best probability"
     )
+    aim: Literal["entity", "class"] = Field(
+        "entity",
+        description="where the head goes: `entity`, the live direction of the entity the model attends to (a "
+        "model with an attention output, the pointer; a model without one aims by class), or `class`, the centre "
+        "of the predicted class's bin (the paper's networks)",
+    )
+    aim_margin_deg: float = Field(
+        20.0,
+        ge=0,
+        le=180,
+        description="aim entity: an attended entity more than this outside the predicted class's bin is not "
+        "trusted, and the head goes to the bin's centre, deg",
+    )
     silence_timeout_s: float = Field(
         1.0, gt=0, le=60, description="perception silent longer than this: hold the head ..."
     )

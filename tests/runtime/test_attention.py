@@ -117,6 +117,7 @@ def test_both_outputs_come_from_one_session_run(pointer_model, tmp_path):
         "features",
         "proba",
         "class",
+        "aim",
         "target_deg",
         "yaw_deg",
         "head_yaw_rad",

@@ -177,6 +177,7 @@ class RobotOptions:
     hz: float | None = None
     duration_s: float | None = None
     top_k: int = 1
+    aim: str | None = None
     log_path: Path | None = None
     max_speed_deg_s: float | None = None
     bind: str | None = None
@@ -204,6 +205,8 @@ def run_robot(opts: RobotOptions) -> int:
         if opts.max_speed_deg_s <= 0:
             raise GazemimicError("--max-speed must be positive")
         params = params.model_copy(update={"max_speed_deg_s": float(opts.max_speed_deg_s)})
+    if opts.aim is not None:
+        params = RuntimeParams.model_validate({**params.model_dump(), "aim": opts.aim})
     loop = build_loop(
         opts.model,
         opts.perception,

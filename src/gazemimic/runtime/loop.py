@@ -18,8 +18,14 @@ Decisions:
 
 A model whose card names an `attention_output` (the pointer) also says what it attends to: both
 outputs come from the same session run, and the log records the attended entity (argmax, a name of
-`card.attention_names`, "unknown" when the attention is not finite) and its probability. The head
-follows `proba` only; the attention is never read for a decision. Entities whose attention is within
+`card.attention_names`, "unknown" when the attention is not finite) and its probability. With
+`runtime.aim: entity` (the default) the head then goes to that entity's live direction (a person's
+azimuth in this step's features, an object's from the card's room, 0 for "ahead"), not to the class's
+centre: people judge a robot's gaze by whether it looks at them, and a NAO has no eyes to make up the
+rest of a head turn (issue #26 §2). The class stays the guard: an attended entity more than
+`aim_margin_deg` outside the chosen class's bin, an absent person or an unknown attention gives the
+bin's centre, as `aim: class` (and every model without attention) always does. The log says which
+set each step's target (`aim`). Entities whose attention is within
 ATTENTION_TIE of the most attended one are a tie, and the tie goes to the entity nearest the head's
 target (then the leftmost, then by name): never to the one listed first, so that a room with its
 entities listed in another order logs the same entity (#27 case 14).
@@ -96,6 +102,7 @@ class Decider:
             )
         self.input_name, self.output_name = card.input_name, card.output_name
         self.centres = np.asarray(card.class_centres_deg, dtype=np.float64)
+        self.edges = np.asarray(card.class_edges_deg, dtype=np.float64)
         if top_k < 1:
             raise GazemimicError("--top-k must be at least 1")
         self.top_k = min(top_k, len(self.centres))
@@ -133,6 +140,21 @@ class Decider:
             directions = self._direction_of(np.asarray(features, dtype=np.float64))
         return attended_entity(attention, self.attention_names, directions, toward_deg)
 
+    def aim(
+        self, cls: int, attention: np.ndarray | None, features: np.ndarray | None, margin_deg: float
+    ) -> tuple[float, str | None, float | None, str]:
+        """(target deg, attended name, its probability, "entity" or "class") for class `cls`: the attended
+        entity's direction when it lies within `margin_deg` of the class's bin, else the bin's centre."""
+        centre = float(self.centres[cls])
+        name, p_att = self.attended(attention, features, centre)
+        if name is None or name == UNKNOWN or self._direction_of is None or features is None:
+            return centre, name, p_att, "class"
+        direction = float(self._direction_of(np.asarray(features, dtype=np.float64))[self.attention_names.index(name)])
+        lo, hi = float(self.edges[cls]) - margin_deg, float(self.edges[cls + 1]) + margin_deg
+        if math.isfinite(direction) and lo <= direction <= hi:
+            return direction, name, p_att, "entity"
+        return centre, name, p_att, "class"
+
     def choose(self, proba: np.ndarray, heading_deg: float) -> int:
         best = int(np.argmax(proba))
         if self.top_k <= 1:
@@ -150,11 +172,13 @@ ATTENTION_TIE = 1e-3
 
 def attention_directions(layout: dict, names: list[str]) -> Callable[[np.ndarray], np.ndarray] | None:
     """A function of one step's features -> the direction (deg) of each attention column (`names`: the
-    entities, then "ahead" at 0): a person's from its azimuth column (azimuth / 90, see data/scene.py),
-    an object's fixed one from the card's layout. None when the layout does not name every column."""
+    entities, then "ahead" at 0): a person's from its azimuth column (azimuth / 90, see data/scene.py;
+    NaN while its presence column, if it has one, says absent), an object's fixed one from the card's
+    layout. None when the layout does not name every column."""
     entities = {e.get("id"): e for e in layout.get("entities", []) if isinstance(e, dict)}
     columns = layout.get("columns", [])
     source = np.full(len(names), -1, dtype=np.intp)  # the feature column of a person's azimuth
+    here = np.full(len(names), -1, dtype=np.intp)  # ... and of its presence
     fixed = np.zeros(len(names), dtype=np.float64)
     for i, name in enumerate(names):
         ent = entities.get(name)
@@ -163,24 +187,27 @@ def attention_directions(layout: dict, names: list[str]) -> Callable[[np.ndarray
                 return None
             continue
         if ent.get("kind") == "person":
-            az = [
-                j
-                for j in ent.get("columns", [])
-                if type(j) is int and 0 <= j < len(columns) and columns[j].get("kind") == "azimuth"
-            ]
+            own = [j for j in ent.get("columns", []) if type(j) is int and 0 <= j < len(columns)]
+            az = [j for j in own if columns[j].get("kind") == "azimuth"]
+            present = [j for j in own if columns[j].get("kind") == "present"]
             if az:
                 source[i] = az[0]
+            if present:
+                here[i] = present[0]
         else:
             direction = ent.get("azimuth_deg") or 0.0
             if type(direction) not in (int, float) or not math.isfinite(direction):
                 return None  # a card's layout is data: an unusable one leaves ties to the names
             fixed[i] = float(direction)
-    read = source >= 0
+    read, known = source >= 0, here >= 0
 
     def directions(features: np.ndarray) -> np.ndarray:
         out = fixed.copy()
-        if features.size > int(source.max(initial=-1)):
+        if features.size > int(max(source.max(initial=-1), here.max(initial=-1))):
             out[read] = features[source[read]] * 90.0
+            absent = np.zeros(len(names), dtype=bool)
+            absent[known] = features[here[known]] < 0.5
+            out[absent] = np.nan
         return out
 
     return directions
@@ -205,15 +232,15 @@ def attended_entity(
     if not 0.0 <= best <= 1.0 + 1e-6 or float(a.min()) < -1e-6:
         return UNKNOWN, None
     tied = [int(i) for i in np.flatnonzero(a >= best - ATTENTION_TIE)]
-    usable = directions is not None and len(directions) == a.size and np.all(np.isfinite(directions))
-    if usable and toward_deg is not None and math.isfinite(toward_deg):
-        assert directions is not None
-        i = min(tied, key=lambda j: (abs(float(directions[j]) - toward_deg), float(directions[j]), names[j]))
-    elif usable:
-        assert directions is not None
-        i = min(tied, key=lambda j: (float(directions[j]), names[j]))
-    else:
+    if directions is None or len(directions) != a.size:
         i = min(tied, key=lambda j: names[j])
+        return names[i], min(float(a[i]), 1.0)
+    # an entity of unknown direction (an absent person) goes after every one whose direction is known
+    where = [float(d) if math.isfinite(d) else math.inf for d in directions]
+    if toward_deg is not None and math.isfinite(toward_deg):
+        i = min(tied, key=lambda j: (abs(where[j] - toward_deg), where[j], names[j]))
+    else:
+        i = min(tied, key=lambda j: (where[j], names[j]))
     return names[i], min(float(a[i]), 1.0)
 
 
@@ -341,6 +368,9 @@ class RobotLoop:
             deadband_deg=self.p.deadband_deg,
         )
         self.ring = RingBuffer(card.window, len(card.feature_names))
+        self.aim_entity = self.p.aim == "entity" and decider.has_attention
+        if self.p.aim == "entity" and not decider.has_attention:
+            log.info("aim entity: the model has no attention output; the head goes to class centres")
         self.log_path = Path(log_path) if log_path else None
         self.status = StatusWriter(status_path, self.clock)
         self.stop = stop or threading.Event()
@@ -368,6 +398,7 @@ class RobotLoop:
         proba = None
         attention = None
         cls = None
+        name = p_att = aimed = None
         if age > p.silence_timeout_s or feats is None:
             if not self._silent and last is not None:
                 log.warning("perception silent for %.1f s: holding the head, then easing back ahead", age)
@@ -386,7 +417,12 @@ class RobotLoop:
             if self.ring.full:
                 proba, attention = self.decider.infer(self.ring.batch())
                 cls = self.decider.choose(proba, self.smoother.goal)
-                self._target = float(self.decider.centres[cls])
+                if self.aim_entity:
+                    self._target, name, p_att, aimed = self.decider.aim(cls, attention, feats, p.aim_margin_deg)
+                else:
+                    self._target, aimed = float(self.decider.centres[cls]), "class"
+                    if self.decider.has_attention:
+                        name, p_att = self.decider.attended(attention, feats, self._target)
                 state = "model"
                 self.summary.decisions += 1
             else:
@@ -409,6 +445,7 @@ class RobotLoop:
                 "features": [round(float(v), 4) for v in feats] if feats is not None else None,
                 "proba": [round(float(v), 5) for v in proba] if proba is not None else None,
                 "class": cls,
+                "aim": aimed,
                 "target_deg": round(self._target, 3),
                 "yaw_deg": round(yaw, 4),
                 "head_yaw_rad": round(viewer_to_robot_rad(yaw), 6),
@@ -424,9 +461,6 @@ class RobotLoop:
                 },
             }
             if self.decider.has_attention:  # the pointer: what it attends to (null before a decision)
-                name, p_att = (
-                    self.decider.attended(attention, feats, self._target) if proba is not None else (None, None)
-                )
                 rec["attended"] = name
                 rec["attention_p"] = None if p_att is None else round(p_att, 5)
             out.write(json.dumps(rec) + "\n")

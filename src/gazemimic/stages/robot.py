@@ -59,6 +59,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="k > 1: of the k most probable classes, turn to the one "
         "nearest the head's heading (default: %(default)s, the most probable)",
     )
+    p.add_argument(
+        "--aim",
+        choices=("entity", "class"),
+        help="entity: the head goes to the attended entity's live direction (a model with attention, the pointer); "
+        "class: to the predicted class's centre (default: params runtime.aim, entity)",
+    )
     p.add_argument("--log", help="JSON lines, one per step: features, probabilities, class, yaw, latencies")
     p.add_argument(
         "--max-speed",
@@ -95,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
             hz=args.hz,
             duration_s=args.duration,
             top_k=args.top_k,
+            aim=args.aim,
             log_path=_path(args.log),
             max_speed_deg_s=args.max_speed,
             bind=args.bind,
