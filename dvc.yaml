@@ -324,14 +324,17 @@ stages:
       gazemimic responses --model models/${item.scenario}/${item.model}/model.onnx
       --scenario ${data.scenarios_dir}/${item.scenario}.yaml
       --frames ${data.processed_dir}/${item.scenario}/frames.parquet
+      --truth data/raw/sim/${item.scenario}/truth.parquet
       --out models/${item.scenario}/${item.model}/responses.json
     deps:
       - models/${item.scenario}/${item.model}/model.onnx
       - models/${item.scenario}/${item.model}/model.json
       - ${data.scenarios_dir}/${item.scenario}.yaml
       - ${data.processed_dir}/${item.scenario}/frames.parquet
+      - data/raw/sim/${item.scenario}/truth.parquet
       - src/gazemimic/__init__.py
       - src/gazemimic/analysis/__init__.py
+      - src/gazemimic/analysis/gaze.py
       - src/gazemimic/analysis/responses.py
       - src/gazemimic/artifacts.py
       - src/gazemimic/cli.py
@@ -386,6 +389,7 @@ stages:
         - ${data.processed_dir}/${item}/frames.parquet
         - src/gazemimic/__init__.py
         - src/gazemimic/analysis/__init__.py
+        - src/gazemimic/analysis/gaze.py
         - src/gazemimic/analysis/replay_video.py
         - src/gazemimic/analysis/responses.py
         - src/gazemimic/artifacts.py

@@ -173,3 +173,43 @@ def test_responses_of_a_pointer_replayed_offline(pointer_model, tmp_path, capsys
     for row in events["door_open"] + events["speech_onset"]:
         assert {"delay_s", "attention_delay_s", "attended"} <= set(row)
         assert row["attended"] is None or row["attended"] in names
+
+
+def test_aim_entity_points_the_head_at_whom_people_look_at(tmp_path):
+    """#26 §2 over a replay: everybody looks at the walking guest, whose head turns 70% of the way (as
+    people's do): the pointer's head aimed at her (aim entity) has a smaller gaze error than the class
+    centres; both runs, both metrics in the JSON."""
+    pd = pytest.importorskip("pandas")
+    import pointer_model
+
+    walker = Path(__file__).resolve().parents[1] / "fixtures/rooms/walker.yaml"
+    model = pointer_model.build(tmp_path / "m", walker, edges=[-90.0, -50.0, -10.0, 30.0, 70.0, 90.0], ahead_bias=-20.0)
+    state = scene_state(load_scenario(walker))
+    n, az = state.n_steps, state.azimuth_deg[0]
+    truth, frames = tmp_path / "truth.parquet", tmp_path / "frames.parquet"
+    pids = [f"P{i:02d}" for i in range(1, 6)]
+    pd.DataFrame({"participant": np.repeat(pids, n), "step": np.tile(np.arange(n), 5), "target": "guest"}).to_parquet(
+        truth
+    )
+    yaw = np.concatenate([0.7 * az + d for d in (-2.0, -1.0, 0.0, 1.0, 2.0)])
+    pd.DataFrame({"participant": np.repeat(pids, n), "step": np.tile(np.arange(n), 5), "yaw_deg": yaw}).to_parquet(
+        frames
+    )
+    out = tmp_path / "r.json"
+    run_responses(walker, model=model, frames=frames, truth=truth, out=out)
+    result = json.loads(out.read_text())
+    assert result["aim"] == "entity"
+    g, calm, y = result["gaze_error_deg"], result["gaze_error_settled_deg"], result["yaw_error_deg"]
+    assert g["steps"] == calm["steps"] == sum(1 for k in range(n) if k >= 29)  # she is the target from step 0
+    assert g["entity"] < 3.0 < 8.0 < g["class"]
+    # her 40-deg classes are further from the people's heads (0.7 of her azimuth) than she is
+    assert 0 < y["entity"] < y["class"] and y["human_spread"] == pytest.approx(1.2)
+    assert result["target_changes_per_min"]["humans"] == 0.0
+    assert result["target_changes_per_min"]["robot"] == 0.0  # she is the one target throughout
+
+
+def test_without_truth_the_gaze_error_is_null_not_made_up(pointer_model, tmp_path):
+    result = run_responses(SCENARIO2, model=pointer_model)
+    assert result["gaze_error_deg"] == {"class": None, "entity": None, "steps": 0}
+    assert result["target_changes_per_min"]["humans"] is None
+    assert result["yaw_error_deg"]["human_spread"] is None

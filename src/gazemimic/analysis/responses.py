@@ -103,10 +103,15 @@ def share(events: list[dict]) -> float:
 
 
 def _record(rec: dict) -> dict:
-    """The fields of a run-log record the scores read."""
+    """The fields of a run-log record the scores read (`state`, `class` and `aim` where the log has them)."""
     record: dict[str, Any] = {"step": int(rec["step"]), "yaw_deg": float(rec["yaw_deg"])}
     if "attended" in rec:  # a model with attention (the pointer)
         record["attended"] = None if rec["attended"] is None else str(rec["attended"])
+    for key in ("state", "aim"):
+        if rec.get(key) is not None:
+            record[key] = str(rec[key])
+    if rec.get("class") is not None:
+        record["class"] = int(rec["class"])
     return record
 
 
@@ -180,6 +185,97 @@ def robot_records(model: Path, scenario: Path, params_path: Path | None = None) 
     return [_record(r) for r in replay_log(model, scenario, load_runtime_params(params_path))]
 
 
+def robot_runs(model: Path, scenario: Path, params_path: Path | None = None) -> tuple[str, dict[str, list[dict]]]:
+    """(the configured `runtime.aim`, {aim: scored records}): the replay under both aims, `class` and
+    `entity`; a model without attention aims by class under both, so it is replayed once, as `class`."""
+    from gazemimic.runtime.app import load_runtime_params
+
+    params = load_runtime_params(params_path)
+    runs = {"class": [_record(r) for r in replay_log(model, scenario, params.model_copy(update={"aim": "class"}))]}
+    if any("attended" in r for r in runs["class"]):
+        runs["entity"] = [_record(r) for r in replay_log(model, scenario, params.model_copy(update={"aim": "entity"}))]
+    return params.aim, runs
+
+
+def read_truth(path: Path, n_steps: int) -> np.ndarray:
+    """(participants, n_steps) what each participant of a simulated study looked at (truth.parquet's
+    `target`), "" where a step is missing."""
+    import pandas as pd
+
+    try:
+        truth = pd.read_parquet(path, columns=["participant", "step", "target"])
+    except FileNotFoundError:
+        raise GazemimicError(f"{path}: no such truth file (the simulate stage writes it)") from None
+    except Exception as exc:  # noqa: BLE001 - pyarrow: missing columns or not a Parquet file
+        raise GazemimicError(f"{path}: not a truth table with columns participant, step, target ({exc})") from None
+    step = truth["step"].to_numpy().astype(np.int64)
+    inside = (step >= 0) & (step < n_steps)
+    if not inside.any():
+        raise GazemimicError(f"{path}: no step in 0..{n_steps - 1}: the truth belongs to another scenario")
+    pid, rows = np.unique(truth["participant"].astype(str).to_numpy()[inside], return_inverse=True)
+    out = np.full((len(pid), n_steps), "", dtype=object)
+    out[rows, step[inside]] = truth["target"].astype(str).to_numpy()[inside]
+    return out
+
+
+def _decided_yaw(records: list[dict], n_steps: int) -> np.ndarray:
+    """(n_steps,) the commanded yaw where the model decided (a log without `state`: every step), else NaN."""
+    yaw = np.full(n_steps, np.nan)
+    for r in records:
+        if 0 <= r["step"] < n_steps and r.get("state", "model") == "model":
+            yaw[r["step"]] = r["yaw_deg"]
+    return yaw
+
+
+def robot_targets(records: list[dict], n_steps: int) -> list[str | None]:
+    """The robot's target each step: the attended entity where it set the head's target (aim entity), else
+    its class; None before a decision."""
+    out: list[str | None] = [None] * n_steps
+    for r in records:
+        if 0 <= r["step"] < n_steps and r.get("state", "model") == "model":
+            out[r["step"]] = r["attended"] if r.get("aim") == "entity" else f"class {r.get('class')}"
+    return out
+
+
+def gaze_metrics(
+    runs: dict[str, list[dict]], aim: str, state: SceneState, truth: np.ndarray | None, humans: np.ndarray | None
+) -> dict:
+    """`gaze_error_deg`, `yaw_error_deg` and `target_changes_per_min` (gazemimic.analysis.gaze) of each run
+    (`runs`: aim -> records), the restlessness of the `aim` run's; None where the data is missing (no
+    truth: a study that was not simulated)."""
+    from gazemimic.analysis import gaze
+
+    n = state.n_steps
+    yaw = {name: _decided_yaw(recs, n) for name, recs in runs.items()}
+    out: dict[str, Any] = {}
+    modal = gaze.modal_entity(truth, state.entity_ids) if truth is not None else None
+    calm = gaze.settled(modal, int(round(gaze.SETTLED_S / state.scenario.step_s))) if modal is not None else None
+    for key, among in (("gaze_error_deg", None), ("gaze_error_settled_deg", calm)):
+        errors: dict[str, Any] = {"class": None, "entity": None, "steps": 0}
+        for name in ("class", "entity"):
+            if name in yaw and modal is not None:
+                value, errors["steps"] = gaze.gaze_error_deg(yaw[name], modal, state.azimuth_deg, among)
+                errors[name] = None if value is None else round(value, 3)
+        out[key] = errors
+    yaw_err: dict[str, Any] = {"class": None, "entity": None, "human_spread": None}
+    for name in ("class", "entity"):
+        if name in yaw and humans is not None:
+            value, spread = gaze.yaw_error_deg(yaw[name], humans)
+            yaw_err[name] = None if value is None else round(value, 3)
+            yaw_err["human_spread"] = None if spread is None else round(spread, 3)
+    out["yaw_error_deg"] = yaw_err
+    quiet = gaze.quiet_steps(state)
+    mine = runs.get(aim) or runs["class"]
+    robot = gaze.changes_per_min([robot_targets(mine, n)], quiet, state.scenario.step_s)
+    people = gaze.changes_per_min(list(truth), quiet, state.scenario.step_s) if truth is not None else None
+    out["target_changes_per_min"] = {
+        "robot": None if robot is None else round(robot, 3),
+        "humans": None if people is None else round(people, 3),
+        "quiet_share": round(float(quiet.mean()), 4),
+    }
+    return out
+
+
 def human_shares(frames: Path, state: SceneState, within_s: float, tol_deg: float) -> dict:
     """The same shares for every human participant of the frames table (their own yaw, not a class
     centre), then mean and SD over participants: the reference a robot's shares are read against."""
@@ -206,27 +302,39 @@ def run_responses(
     log_path: Path | None = None,
     model: Path | None = None,
     frames: Path | None = None,
+    truth: Path | None = None,
     out: Path | None = None,
     params_path: Path | None = None,
     within_s: float = WITHIN_S,
     tol_deg: float = TOLERANCE_DEG,
 ) -> dict:
-    """Score a run log (`log_path`) or a model replayed offline (`model`) against `scenario`'s door
-    openings and speech onsets; with `frames`, the human participants' shares beside them."""
+    """Score a run log (`log_path`) or a model replayed offline (`model`, under both aims) against
+    `scenario`'s door openings and speech onsets; with `frames`, the human participants' shares and head
+    yaw beside them; with `truth` (a simulated study's), the gaze error against what they looked at."""
     if (log_path is None) == (model is None):
         raise GazemimicError("responses: give either --log (a robot run log) or --model (replayed offline)")
     state = scene_state(load_scenario(scenario))
     if model is not None:
-        records, source = robot_records(model, scenario, params_path), str(model)
+        aim, runs = robot_runs(model, scenario, params_path)
+        records, source = runs.get(aim) or runs["class"], str(model)
     else:
         assert log_path is not None  # exactly one of log_path and model, checked above
         records, source = read_run_log(log_path), str(log_path)
+        aim = "entity" if any(r.get("aim") == "entity" for r in records) else "class"
+        runs = {aim: records}
     last = max(r["step"] for r in records)
     if last < state.n_steps - 1:
         log.warning("%s: the log covers steps 0-%d of %d; events after it count as missed", source, last, state.n_steps)
     events = response_events(records, state, within_s=within_s, tol_deg=tol_deg)
     summary = summarise(events, within_s)
     humans = human_shares(frames, state, within_s, tol_deg) if frames is not None else {}
+    metrics = gaze_metrics(
+        runs,
+        aim,
+        state,
+        read_truth(truth, state.n_steps) if truth is not None else None,
+        participant_yaw(frames, state.n_steps) if frames is not None else None,
+    )
     for kind, s in summary.items():
         if not s["events"]:
             print(f"{kind}: no such events in {state.scenario.name}")
@@ -245,18 +353,39 @@ def run_responses(
                 f"({s['attention_share']:.0%})"
             )
         print(line)
+    _print_gaze(metrics)
     result = {
         "source": source,
         "scenario": state.scenario.name,
         "tolerance_deg": tol_deg,
+        "aim": aim,
         "summary": summary,
         "humans": humans,
+        **metrics,
     }
     if out is not None:  # figures only (a DVC metrics file); every event with its delay beside it
         out.parent.mkdir(parents=True, exist_ok=True)
         write_json(out, result, indent=1)
         write_json(events_path(out), events, indent=1)
     return result
+
+
+def _print_gaze(metrics: dict) -> None:
+    fmt = lambda v: "-" if v is None else f"{v:.1f}"  # noqa: E731
+    g, y, c = metrics["gaze_error_deg"], metrics["yaw_error_deg"], metrics["target_changes_per_min"]
+    if g["class"] is not None or g["entity"] is not None:
+        calm = metrics["gaze_error_settled_deg"]
+        print(
+            f"gaze error (head to the entity most people looked at, {g['steps']} steps): "
+            f"aim class {fmt(g['class'])} deg, aim entity {fmt(g['entity'])} deg; settled ({calm['steps']} steps): "
+            f"class {fmt(calm['class'])} deg, entity {fmt(calm['entity'])} deg"
+        )
+    if y["human_spread"] is not None:
+        print(
+            f"yaw error (head to the people's median head yaw): aim class {fmt(y['class'])} deg, "
+            f"aim entity {fmt(y['entity'])} deg; the people's own spread {fmt(y['human_spread'])} deg"
+        )
+    print(f"target changes a minute on quiet stretches: robot {fmt(c['robot'])}, humans {fmt(c['humans'])}")
 
 
 def events_path(out: Path) -> Path:

@@ -16,6 +16,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     source.add_argument("--model", help="model.onnx: replay the scenario through the runtime loop offline (sim robot)")
     scenario_option(p, "the replayed scenario YAML")
     p.add_argument("--frames", help="frames.parquet: the human participants' shares beside the robot's")
+    p.add_argument(
+        "--truth",
+        help="truth.parquet of a simulated study (what each participant looked at): the gaze error beside the shares",
+    )
     p.add_argument("--out", help="write the events and shares as JSON here")
     p.add_argument(
         "--within",
@@ -43,6 +47,7 @@ def run(args: argparse.Namespace) -> None:
         log_path=_path(args.log),
         model=_path(args.model),
         frames=_path(args.frames),
+        truth=_path(args.truth),
         out=_path(args.out),
         params_path=_path(args.params),
         within_s=args.within,
