@@ -133,6 +133,8 @@ def scene(script, t):
         if i in script.get("missing_tf", []):
             continue
         pos[i] = None if i == script.get("nan_body") else tuple(p)
+    if t >= script.get("tf_stop_at", math.inf):  # the tracker lists its ids on, TF has stopped
+        pos = {}
     speaking = {who for t0, t1, who in script.get("speaking", []) if t0 <= t < t1}
     return ids, pos, speaking
 

@@ -91,6 +91,22 @@ def test_rest_then_decide_then_hold_then_ease_back_ahead(salience_model, tmp_pat
     assert loop.robot.trajectory[40][1] == pytest.approx(rec["head_yaw_rad"], abs=1e-6)
 
 
+@pytest.mark.parametrize("gap_s", [1.5, 2.5])
+def test_a_dropout_shorter_than_the_window_keeps_the_target_while_it_refills(salience_model, tmp_path, gap_s):
+    """#26 §1: after a 1.5 s (hold only) or 2.5 s (hold, then easing) dropout the head goes back to the model's
+    last target at once and stays there while the 3 s window refills: it does not rest ahead first."""
+    loop = paced_loop(salience_model, tmp_path, 12.0, perception=FakePerception(silent_from=5.0, back_at=5.0 + gap_s))
+    run_loop(loop)
+    recs = read_log(tmp_path / "run.jsonl")
+    back = [r for r in recs if r["t"] >= 5.0 + gap_s - 1e-9]
+    refill = [r for r in back if r["state"] == "refilling"]
+    assert [r["state"] for r in back[: len(refill)]] == ["refilling"] * 29 and back[29]["state"] == "model"
+    assert all(r["target_deg"] == 77.0 for r in refill)
+    assert refill[-1]["yaw_deg"] == pytest.approx(77.0), "back on its target before the window is full"
+    yaws = [r["yaw_deg"] for r in back]
+    assert all(b >= a - 1e-9 for a, b in zip(yaws, yaws[1:])), "no swing ahead and back"
+
+
 def test_top_k_turns_to_the_likely_class_nearest_the_heading(salience_model):
     card = verified_card(salience_model)
     d1 = Decider(salience_model, card, top_k=1)
@@ -271,7 +287,7 @@ def test_unpaced_replay_scores_the_same_as_real_time(salience_model, tmp_path):
     paced = [{"step": r["step"], "yaw_deg": r["yaw_deg"]} for r in read_log(log)]
     unpaced = robot_records(salience_model, SCENARIO2)
     assert len(unpaced) == 1200
-    assert unpaced == paced
+    assert [{"step": r["step"], "yaw_deg": r["yaw_deg"]} for r in unpaced] == paced
 
 
 def test_a_nao_that_is_never_reached_is_a_failure_with_its_reason(salience_model, caplog):

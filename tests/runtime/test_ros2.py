@@ -383,6 +383,30 @@ def test_rclpy_joint_state_and_a_vanishing_stack(salience_model, rclpy_python, t
     assert "perception silent" in r["robot_out"]
 
 
+def test_cyclone_ids_listed_without_positions_are_silence(salience_model, cyclone, tmp_path):
+    """#26 §1: /humans/bodies/tracked goes on, TF stops at 7 s. Perception that stops in part is silence:
+    the head holds its target, then eases back ahead, and the model never steers it on an empty room."""
+    script = {
+        "duration_s": 12,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": BODIES,
+        "speaking": [[2.0, 12.0, "ben"]],
+        "tf_stop_at": 7.0,
+    }
+    r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
+    log, stats = r["log"], r["status"]["perception"]
+    assert turns(log, 5.0, 7.0) == pytest.approx(RIGHT_BIN, abs=1.0)
+    after = [x for x in log if x["t"] >= 7.0]
+    states = [x["state"] for x in after]
+    assert "hold" in states and "ease" in states, states
+    assert not [x for x in after if x["t"] >= 8.0 and x["state"] in ("model", "filling")], "no decision on no one"
+    assert all(abs(x["target_deg"] - RIGHT_BIN) < 1e-6 for x in after if x["state"] == "hold")
+    assert abs(log[-1]["yaw_deg"]) < 1.0, "then eases back ahead"
+    assert stats["ids_without_positions"] > 0
+
+
 def test_cyclone_stack_faults_nan_missing_tf_1000_ids_and_a_flood(salience_model, cyclone, tmp_path):
     """Bodies with NaN TF and with no TF, 1,000 tracked ids, and a flood of tracked lists and TF
     (200 extra of each per 0.1 s for 4 s): every step runs, none skipped, and the head turns toward the one speaker;

@@ -14,7 +14,10 @@ Decisions:
   the k most probable classes that have at least `top_k_min_ratio` of the best class's probability,
   the one whose centre is nearest to where the head is heading is taken (fewer needless head turns);
 * perception silent for more than `silence_timeout_s`: the window is emptied (it would describe a
-  scene no longer seen), the head holds its target for `silence_hold_s`, then eases back ahead.
+  scene no longer seen), the head holds its target for `silence_hold_s`, then eases back ahead. When
+  perception comes back after a dropout shorter than the window, the head keeps the model's last
+  target while the window refills (`refilling`), so that a tracker's glitch does not make the robot
+  look away and back; after a longer one it rests ahead (`filling`), as at the start.
 
 A model whose card names an `attention_output` (the pointer) also says what it attends to: both
 outputs come from the same session run, and the log records the attended entity (argmax, a name of
@@ -377,6 +380,9 @@ class RobotLoop:
         self.summary = LoopSummary()
         self._target = 0.0
         self._silent = False
+        self._silence_last: float | None = None  # loop time of the last perception before a silence
+        self._model_target: float | None = None  # the last target the model set
+        self._refill_target: float | None = None  # kept while the window refills after a short dropout
         self.keep_timings = keep_timings
         self.timings: list[tuple] = []  # (lateness s, decision s, ONNX s) per step, when keep_timings
 
@@ -400,8 +406,10 @@ class RobotLoop:
         cls = None
         name = p_att = aimed = None
         if age > p.silence_timeout_s or feats is None:
-            if not self._silent and last is not None:
-                log.warning("perception silent for %.1f s: holding the head, then easing back ahead", age)
+            if not self._silent:
+                self._silence_last = last  # the last perception before the silence
+                if last is not None:
+                    log.warning("perception silent for %.1f s: holding the head, then easing back ahead", age)
             self._silent = True
             self.ring.clear()
             if last is not None and age <= p.silence_timeout_s + p.silence_hold_s:
@@ -410,8 +418,18 @@ class RobotLoop:
                 state = "ease" if last is not None else "waiting"
                 self._target = 0.0
         else:
-            if self._silent and last is not None:
-                log.info("perception back after silence; refilling the window")
+            if self._silent:
+                # a dropout shorter than the window: the head keeps its last target while the window refills,
+                # rather than swinging ahead and back (#26 §1)
+                gap = math.inf if self._silence_last is None else t - self._silence_last
+                short = self._model_target is not None and gap < self.ring.window * self.step_s
+                self._refill_target = self._model_target if short else None
+                if last is not None:
+                    log.info(
+                        "perception back after %.1f s of silence; refilling the window%s",
+                        gap,
+                        ", the head keeping its target" if short else "",
+                    )
             self._silent = False
             self.ring.push(feats)
             if self.ring.full:
@@ -425,6 +443,10 @@ class RobotLoop:
                         name, p_att = self.decider.attended(attention, feats, self._target)
                 state = "model"
                 self.summary.decisions += 1
+                self._model_target, self._refill_target = self._target, None
+            elif self._refill_target is not None:
+                state = "refilling"
+                self._target = self._refill_target
             else:
                 state = "filling"
                 self._target = 0.0

@@ -4,6 +4,8 @@ Each step (`poll`) reads what came in since the last one, without blocking:
 
 * `{bodies}/tracked` (hri_msgs/IdsList): the tracked body ids. A new list is what makes perception
   fresh; when its publisher goes, the loop's silence handling holds the head, then eases it ahead.
+  So it does when the list goes on but none of its bodies can be located (TF stopped: counted as
+  `ids_without_positions`), rather than the model steering the head on an empty room.
 * `/tf`, `/tf_static` (tf2_msgs/TFMessage): the frames `body_<id>` (and `head_<id>` where published)
   are located in the robot's frame (`frame=`, x ahead, y left, z up) -> azimuth and distance.
   A body with no path to that frame, a TF older than `tf_timeout`, or a non-finite one is not seen.
@@ -216,7 +218,11 @@ class Ros2Source(RulesFedSource):
         self._voice_body = self.persons.voice_bodies()
         if fresh:
             frame = self._frame(t, now)
-            if self.rules.update(frame):
+            if self.tracked and not frame.bodies:
+                # ids still listed, no position for any of them (TF stopped): perception that stops in part is
+                # silence, so the head holds and then eases, rather than the model steering on an empty room
+                self.counts["ids_without_positions"] += 1
+            elif self.rules.update(frame):
                 self.counts["frames"] += 1
                 self.last_update = t
                 self._dirty = True
