@@ -91,11 +91,12 @@ LABEL org.opencontainers.image.title="gazemimic-runtime" \
       io.gazemimic.extras="${EXTRAS}" \
       io.gazemimic.healthcheck="python -m gazemimic.runtime.health /tmp/gazemimic/status.json"
 # A fixed non-root user, written directly so that it needs no useradd in the base.
+# /var/log/gazemimic is its own, so that a named volume mounted there (docs/deploy/) is writable by it.
 RUN set -eu; \
     echo 'gazemimic:x:10001:10001:gazemimic runtime:/home/gazemimic:/usr/sbin/nologin' >> /etc/passwd; \
     echo 'gazemimic:x:10001:' >> /etc/group; \
-    mkdir -p /home/gazemimic /tmp/gazemimic; \
-    chown 10001:10001 /home/gazemimic /tmp/gazemimic
+    mkdir -p /home/gazemimic /tmp/gazemimic /var/log/gazemimic; \
+    chown 10001:10001 /home/gazemimic /tmp/gazemimic /var/log/gazemimic
 COPY --from=build /opt/venv /opt/venv
 COPY --from=build /opt/gazemimic /opt/gazemimic
 ENV PATH=/opt/venv/bin:$PATH \

@@ -285,6 +285,7 @@ def torch_one_thread():
 # marks: under pytest 9, pytest-xdist 3.8 no longer adds a mark's group to the test ids it schedules by.
 ONE_WORKER = {
     "image": (
+        "tests/packaging/test_deploy.py",
         "tests/packaging/test_image.py",
         "tests/packaging/test_image_ros2.py",
         "tests/test_dvc_params.py",

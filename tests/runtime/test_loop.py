@@ -259,6 +259,26 @@ def test_bare_replay_replays_the_scenario_the_card_carries(salience_model, tmp_p
     assert [r["yaw_deg"] for r in bare] == [r["yaw_deg"] for r in file]
 
 
+def test_a_size_capped_log_keeps_its_newest_steps_in_two_files(salience_model, tmp_path):
+    """--log-max-mb: a robot that runs for months keeps at most twice the cap; the steps of the two files
+    are the newest, in order; a log already there at start (a restarted container's) is kept as .1."""
+    log_path = tmp_path / "run.jsonl"
+    log_path.write_text('{"step": "of the run before"}\n', encoding="utf-8")
+    loop = paced_loop(salience_model, tmp_path, 3.0, log_max_mb=1.0)
+    run_loop(loop)
+    assert (tmp_path / "run.jsonl.1").read_text(encoding="utf-8") == '{"step": "of the run before"}\n'
+    assert len(read_log(log_path)) == 30
+    cap = 20_000
+    loop = paced_loop(salience_model, tmp_path, 12.0, log_max_mb=cap / 1e6)
+    run_loop(loop)
+    older, newer = read_log(tmp_path / "run.jsonl.1"), read_log(log_path)
+    assert loop.summary.log_lost == 0 and older and newer
+    steps = [r["step"] for r in older + newer]
+    assert steps == list(range(steps[0], 120)) and steps[0] > 0, "the newest steps, none lost between the files"
+    for f in (log_path, tmp_path / "run.jsonl.1"):
+        assert f.stat().st_size <= cap
+
+
 def test_unpaced_replay_scores_the_same_as_real_time(salience_model, tmp_path):
     """`gazemimic responses --model` replays without the clock; its records are those of a paced run."""
     from gazemimic.analysis.responses import robot_records

@@ -89,6 +89,7 @@ def build_loop(
     duration_s: float | None = None,
     top_k: int = 1,
     log_path: Path | None = None,
+    log_max_mb: float | None = None,
     max_speed_deg_s: float | None = None,
     bind: str | None = None,
     status_path: Path | None = None,
@@ -130,6 +131,7 @@ def build_loop(
         duration_s=duration_s,
         max_speed_deg_s=max_speed_deg_s,
         log_path=log_path,
+        log_max_bytes=None if log_max_mb is None else int(log_max_mb * 1e6),
         status_path=status_path,
         stop=stop,
         keep_timings=keep_timings,
@@ -179,6 +181,7 @@ class RobotOptions:
     top_k: int = 1
     aim: str | None = None
     log_path: Path | None = None
+    log_max_mb: float | None = None
     max_speed_deg_s: float | None = None
     bind: str | None = None
     status_path: Path | None = None
@@ -216,6 +219,7 @@ def run_robot(opts: RobotOptions) -> int:
         duration_s=opts.duration_s,
         top_k=opts.top_k,
         log_path=opts.log_path,
+        log_max_mb=opts.log_max_mb,
         max_speed_deg_s=opts.max_speed_deg_s,
         bind=opts.bind,
         status_path=opts.status_path,

@@ -284,20 +284,45 @@ class StatusWriter:
 
 class StepLog:
     """The --log file, one JSON line a step. A write that fails (a full disk) stops the log with one
-    warning and never stops the loop: the head is the robot's, the log only a record (#27 case 8)."""
+    warning and never stops the loop: the head is the robot's, the log only a record (#27 case 8).
 
-    def __init__(self, path: Path):
+    With `max_bytes`, a log that reaches it is renamed to `<name>.1` (replacing the one before) and a new
+    one begun, so that a robot that runs for months keeps at most twice that on disk; an existing log is
+    kept the same way at start, so that a restarted container (a unit that restarts on failure) keeps the
+    log of the run that failed."""
+
+    def __init__(self, path: Path, max_bytes: int | None = None):
         self.path = path
-        self._f: TextIO | None = path.open("w", encoding="utf-8", buffering=1)
+        self.max_bytes = max_bytes
         self.lines = 0
         self.lost = 0
+        self.rotations = 0
+        self._bytes = 0
+        self._f: TextIO | None = None
+        if max_bytes is not None and path.is_file() and path.stat().st_size > 0:
+            self._rotate()
+        else:
+            self._f = path.open("w", encoding="utf-8", buffering=1)
+
+    def _rotate(self) -> None:
+        if self._f is not None:
+            self._f.close()
+        self._f = None
+        os.replace(self.path, self.path.with_name(self.path.name + ".1"))
+        self._f = self.path.open("w", encoding="utf-8", buffering=1)
+        self._bytes = 0
+        self.rotations += 1
 
     def write(self, line: str) -> None:
         if self._f is None:
             self.lost += 1
             return
         try:
+            if self.max_bytes is not None and self._bytes and self._bytes + len(line) > self.max_bytes:
+                self._rotate()
+            assert self._f is not None  # _rotate reopens it or raises
             self._f.write(line)
+            self._bytes += len(line)
             self.lines += 1
         except OSError as exc:
             self.lost += 1
@@ -348,6 +373,7 @@ class RobotLoop:
         duration_s: float | None = None,
         max_speed_deg_s: float | None = None,
         log_path: Path | None = None,
+        log_max_bytes: int | None = None,
         status_path: Path | None = None,
         stop: threading.Event | None = None,
         keep_timings: bool = False,
@@ -375,6 +401,7 @@ class RobotLoop:
         if self.p.aim == "entity" and not decider.has_attention:
             log.info("aim entity: the model has no attention output; the head goes to class centres")
         self.log_path = Path(log_path) if log_path else None
+        self.log_max_bytes = log_max_bytes
         self.status = StatusWriter(status_path, self.clock)
         self.stop = stop or threading.Event()
         self.summary = LoopSummary()
@@ -508,7 +535,7 @@ class RobotLoop:
         }
 
     def _open_log(self) -> StepLog | None:
-        return StepLog(self.log_path) if self.log_path else None
+        return StepLog(self.log_path, self.log_max_bytes) if self.log_path else None
 
     # --- the clock ---
 

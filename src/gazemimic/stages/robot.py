@@ -18,14 +18,18 @@ ROBOT_ENV_DEFAULTS = {
     "--robot": "NAO_URL",
     "--bind": "BIND",
     "--status-file": "STATUS_FILE",
+    "--log": "LOG_FILE",
+    "--log-max-mb": "LOG_MAX_MB",
 }
 
 
-def _env_option(p: argparse.ArgumentParser, flag: str, *, help: str, required: bool = False) -> None:
-    """A flag whose default is its environment variable (ROBOT_ENV_DEFAULTS), required only when that is unset."""
+def _env_option(p: argparse.ArgumentParser, flag: str, *, help: str, required: bool = False, type=None) -> None:
+    """A flag whose default is its environment variable (ROBOT_ENV_DEFAULTS), required only when that is unset
+    (argparse checks a default from the environment with `type` as it checks the flag's own value)."""
     var = ROBOT_ENV_DEFAULTS[flag]
     value = os.environ.get(var) or None
-    p.add_argument(flag, default=value, required=required and value is None, help=f"{help} [env {var}]")
+    kw = {} if type is None else {"type": type}
+    p.add_argument(flag, default=value, required=required and value is None, help=f"{help} [env {var}]", **kw)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -65,7 +69,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="entity: the head goes to the attended entity's live direction (a model with attention, the pointer); "
         "class: to the predicted class's centre (default: params runtime.aim, entity)",
     )
-    p.add_argument("--log", help="JSON lines, one per step: features, probabilities, class, yaw, latencies")
+    _env_option(p, "--log", help="JSON lines, one per step: features, probabilities, class, yaw, latencies")
+    _env_option(
+        p,
+        "--log-max-mb",
+        type=number(float, low=0.001, high=1e6),
+        help="a --log that reaches this size (MB) is kept as <log>.1 and begun anew, and so is one already there at "
+        "start (default: no limit)",
+    )
     p.add_argument(
         "--max-speed",
         type=setting_number("runtime.max_speed_deg_s"),
@@ -103,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
             top_k=args.top_k,
             aim=args.aim,
             log_path=_path(args.log),
+            log_max_mb=args.log_max_mb,
             max_speed_deg_s=args.max_speed,
             bind=args.bind,
             status_path=_path(args.status_file),
