@@ -172,10 +172,19 @@ class RclpyPeer:
             self.person_ids.append(pub)
         self.stimuli = self.node.create_publisher(String, "/gazemimic/stimuli", 10)
         self.inbox: list = []
-        if script.get("robot", "joint_angles") == "joint_angles":
+        robot = script.get("robot", "joint_angles")
+        if robot == "joint_angles":
             self.node.create_subscription(
                 JointAnglesWithSpeed, script.get("topic", "/joint_angles"), self._on_angles, 10
             )
+        elif robot == "joint_trajectory":  # a stand-in joint_trajectory_controller's subscription
+            from trajectory_msgs.msg import JointTrajectory
+
+            self.node.create_subscription(JointTrajectory, script["topic"], self._on_trajectory, 10)
+        elif robot == "float64_array":  # a forward_command_controller's ~/commands
+            from std_msgs.msg import Float64MultiArray
+
+            self.node.create_subscription(Float64MultiArray, script["topic"], self._on_array, 10)
         else:
             self.node.create_subscription(JointState, script["topic"], self._on_state, 10)
         self.tf_static.publish(TFMessage(transforms=[self._ts(CAMERA[0], CAMERA[1], CAMERA[2])]))
@@ -190,6 +199,15 @@ class RclpyPeer:
                 int(msg.relative),
             ]
         )
+
+    def _on_trajectory(self, msg):
+        (point,) = msg.points
+        reach = point.time_from_start.sec + point.time_from_start.nanosec * 1e-9
+        stamp = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.inbox.append(["JointTrajectory", list(msg.joint_names), [float(a) for a in point.positions], reach, stamp])
+
+    def _on_array(self, msg):
+        self.inbox.append(["Float64MultiArray", [], [float(a) for a in msg.data], 0.0, 0])
 
     def _on_state(self, msg):
         self.inbox.append(

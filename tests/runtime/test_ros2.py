@@ -96,6 +96,8 @@ def test_ros2_specs():
     r = parse_robot("ros2:type=joint_state,topic=/head_controller/commands,joint=head_yaw_joint,state=none")
     assert (r.type, r.topic, r.joint, r.state) == ("joint_state", "/head_controller/commands", "head_yaw_joint", "")
     assert parse_robot("ros2:").topic == "/joint_angles"
+    assert parse_robot("ros2:type=joint_trajectory").topic == "/head_controller/joint_trajectory"
+    assert parse_robot("ros2:type=float64_array,topic=/head_controller/commands").type == "float64_array"
     for bad in (
         "ros2:domain=999",
         "ros2:frame=a b",
@@ -106,7 +108,7 @@ def test_ros2_specs():
     ):
         with pytest.raises(GazemimicError):
             parse_perception(bad)
-    for bad in ("ros2:type=joint_state", "ros2:type=twist", "ros2:topic=/a b"):
+    for bad in ("ros2:type=joint_state", "ros2:type=float64_array", "ros2:type=twist", "ros2:topic=/a b"):
         with pytest.raises(GazemimicError):
             parse_robot(bad)
 
@@ -271,21 +273,22 @@ def test_rclpy_person_voice_speaks_for_its_body(salience_model, rclpy_python, tm
     while v7 speaks, toward anna while v3 speaks; once p2 leaves /humans/persons/tracked, v3 speaks
     for nobody and the head goes back ahead."""
     script = {
-        "duration_s": 15,
+        "duration_s": 16.5,
         "rate_hz": 10,
         "robot": "joint_angles",
         "topic": "/joint_angles",
         "bodies": BODIES,
-        "persons": {"p1": {"body": "ben", "voice": "v7"}, "p2": {"body": "anna", "voice": "v3", "until": 12.0}},
-        "speaking": [[3.5, 7.5, "v7"], [8.0, 15.0, "v3"]],
+        "persons": {"p1": {"body": "ben", "voice": "v7"}, "p2": {"body": "anna", "voice": "v3", "until": 13.5}},
+        # the window fills from the first located body (/tf_static takes ~3 s to arrive): v7 from 5 s
+        "speaking": [[5.0, 9.0, "v7"], [9.5, 16.5, "v3"]],
     }
     r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
     log, stats = r["log"], r["status"]["perception"]
     print(f"\nperception stats: {json.dumps(stats)}")
     assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
-    assert turns(log, 5.5, 7.5) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben while v7 (p1's voice) speaks"
-    assert turns(log, 10.0, 12.0) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna while v3 (p2's voice) speaks"
-    late = [x["target_deg"] for x in log if x["t"] >= 13.0]
+    assert turns(log, 7.0, 9.0) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben while v7 (p1's voice) speaks"
+    assert turns(log, 11.5, 13.5) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna while v3 (p2's voice) speaks"
+    late = [x["target_deg"] for x in log if x["t"] >= 14.5]
     assert late and all(t == 0.0 for t in late), "p2 left: v3 speaks for no body"
     assert stats["persons"] == 1 and stats["voice_bodies"] == {"v7": "ben"}
     assert stats["speaking_unplaced"] > 0, "v3 after p2 left"
@@ -381,6 +384,65 @@ def test_rclpy_joint_state_and_a_vanishing_stack(salience_model, rclpy_python, t
     assert all(abs(x["target_deg"] - RIGHT_BIN) < 1e-6 for x in held), "the head holds its target"
     assert abs(log[-1]["yaw_deg"]) < 1.0, "then eases back ahead"
     assert "perception silent" in r["robot_out"]
+
+
+def test_rclpy_joint_trajectory_reaches_a_trajectory_controller(salience_model, rclpy_python, tmp_path):
+    """#26 §3: trajectory_msgs/JointTrajectory on /head_controller/joint_trajectory (the default topic of
+    type=joint_trajectory), as a ros2_control joint_trajectory_controller takes it: one point per command,
+    reached one loop period after it arrives (stamp 0: start now); the head turns toward the speaker."""
+    script = {
+        "duration_s": 11,
+        "rate_hz": 10,
+        "robot": "joint_trajectory",
+        "topic": "/head_controller/joint_trajectory",
+        "bodies": BODIES,
+        "speaking": [[1.0, 11.0, "ben"]],
+    }
+    r = round_trip(
+        tmp_path,
+        model=salience_model,
+        backend="rclpy",
+        peer_python=rclpy_python,
+        script=script,
+        robot="ros2:type=joint_trajectory",
+    )
+    log, received = r["log"], r["peer"]["received"]
+    assert received and all(m[1] == "JointTrajectory" for m in received)
+    # one loop period (0.1 s); the closing ramp to ahead runs at 20 Hz
+    assert {round(reach, 6) for *_, reach, _ in received} == {0.1, 0.05} and all(m[-1] == 0 for m in received)
+    assert_within_limits(commands(r["peer"], "JointTrajectory"), log)
+    assert turns(log, 7.0, 9.0) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben"
+
+
+@pytest.mark.parametrize("robot_type", ["float64_array", "joint_state"])
+def test_rclpy_forward_command_controller_and_a_type_that_does_not_match(
+    salience_model, rclpy_python, tmp_path, robot_type
+):
+    """std_msgs/Float64MultiArray for a forward_command_controller's /head_controller/commands; and the
+    collision of docs/ros2.md's old example (a JointState command on that topic): nothing is delivered,
+    which DDS never says, so the robot says it, in one warning naming both types."""
+    script = {
+        "duration_s": 6,
+        "rate_hz": 10,
+        "robot": "float64_array",
+        "topic": "/head_controller/commands",
+        "bodies": BODIES,
+        "speaking": [[1.0, 6.0, "ben"]],
+    }
+    robot = f"ros2:type={robot_type},topic=/head_controller/commands"
+    r = round_trip(
+        tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script, robot=robot
+    )
+    received, out = r["peer"]["received"], r["robot_out"]
+    warning = "has an endpoint of type std_msgs/msg/Float64MultiArray, this robot publishes sensor_msgs/msg/JointState"
+    if robot_type == "float64_array":
+        assert received and all(m[1] == "Float64MultiArray" and len(m[3]) == 1 for m in received)
+        assert received[-1][3] == [0.0], "the head is sent back ahead on exit"
+        assert "has an endpoint of type" not in out
+    else:
+        assert not received
+        assert out.count(warning) == 1, out[-3000:]
+        assert "type=float64_array publishes that type" in out
 
 
 def test_cyclone_ids_listed_without_positions_are_silence(salience_model, cyclone, tmp_path):

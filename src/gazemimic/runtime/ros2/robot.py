@@ -5,6 +5,15 @@
   joint's maximum speed (the NAO path's fractionMaxSpeed), relative 0.
 * `type=joint_state,topic=...`: sensor_msgs/JointState (name, position [rad], velocity [rad/s]) on a
   position controller's command topic.
+* `type=joint_trajectory` (default topic `/head_controller/joint_trajectory`): trajectory_msgs/
+  JointTrajectory for a ros2_control joint_trajectory_controller: one point, positions [rad], reached
+  `time_from_start` = one loop period after it arrives (a zero header stamp: start now), so that each
+  command replaces the one before.
+* `type=float64_array,topic=...`: std_msgs/Float64MultiArray (data [rad]) for a
+  forward_command_controller (its `~/commands`, e.g. `/head_controller/commands`).
+
+An endpoint of another type on the same topic (a Float64MultiArray controller under a JointState
+command) never receives a message, and DDS says nothing about it: one warning names both types.
 
 The same clamp as `nao://` (+-min(max_yaw_deg, 119.5 deg), NAO's HeadYaw sign: + = left); the loop's
 `HeadSmoother` rate limits and smooths every command before it gets here, for every robot. Writes
@@ -19,6 +28,7 @@ import logging
 import math
 import time
 
+from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
@@ -27,11 +37,28 @@ from gazemimic.config import RuntimeParams
 from gazemimic.runtime.robots import DEFAULT_HEAD_YAW_MAX_SPEED_RAD_S, HEAD_YAW_LIMIT_RAD
 from gazemimic.runtime.ros2 import dds
 from gazemimic.runtime.ros2.spec import RobotSpec
-from gazemimic.runtime.ros2.types import Header, JointAnglesWithSpeed, JointState, stamp
+from gazemimic.runtime.ros2.types import (
+    Duration,
+    Float64MultiArray,
+    Header,
+    JointAnglesWithSpeed,
+    JointState,
+    JointTrajectory,
+    JointTrajectoryPoint,
+    ros_type_name,
+    stamp,
+)
 from gazemimic.runtime.smoothing import clamp, robot_to_viewer_deg, viewer_to_robot_rad
 
 log = logging.getLogger("gazemimic.robot")
 
+MESSAGE = {
+    "joint_angles": JointAnglesWithSpeed,
+    "joint_state": JointState,
+    "joint_trajectory": JointTrajectory,
+    "float64_array": Float64MultiArray,
+}
+TYPE_OF = {kind.__idl_typename__: name for name, kind in MESSAGE.items()}  # DDS type name -> type=
 CLOSE_RATE_HZ = 20.0
 ACK_TIMEOUT_S = 1.0
 STATE_MAX_AGE_S = 1.0
@@ -46,7 +73,7 @@ class Ros2Robot:
         self.max_speed_rad = math.radians(max_speed_deg_s or self.p.max_speed_deg_s)
         self.limit_rad = min(math.radians(self.p.max_yaw_deg), HEAD_YAW_LIMIT_RAD)
         self.joint_speed_rad = DEFAULT_HEAD_YAW_MAX_SPEED_RAD_S
-        self.kind = JointAnglesWithSpeed if spec.type == "joint_angles" else JointState
+        self.kind = MESSAGE[spec.type]
         self.dp = dds.acquire(spec.domain, spec.config)
         self._closed = False
         self.topic = Topic(self.dp, dds.ros_topic(spec.topic), self.kind)
@@ -55,6 +82,10 @@ class Ros2Robot:
         if spec.state:
             self.state_topic = Topic(self.dp, dds.ros_topic(spec.state), JointState)
             self.state_reader = DataReader(self.dp, self.state_topic, qos=dds.reader_qos(5))
+        # the graph's endpoints (DDS discovery), for a subscriber or publisher of another type on our topic
+        builtins = (BuiltinTopicDcpsSubscription, BuiltinTopicDcpsPublication)
+        self._endpoints = [BuiltinDataReader(self.dp, builtin) for builtin in builtins]
+        self._warned_types: set[str] = set()
         self._last_sent: float | None = None
         self._matched = 0
         self._head: tuple[float, float] | None = None  # (received, rad) from state=
@@ -66,19 +97,46 @@ class Ros2Robot:
     def start(self) -> None:
         pass
 
-    def _message(self, rad: float, speed_rad_s: float):
+    def _message(self, rad: float, speed_rad_s: float, period_s: float):
+        if self.kind is Float64MultiArray:
+            return Float64MultiArray(data=[rad])
+        if self.kind is JointTrajectory:  # stamp 0: the controller starts it on arrival
+            reach = max(period_s, 0.01)
+            sec = int(reach)
+            point = JointTrajectoryPoint(positions=[rad], time_from_start=Duration(sec, int((reach - sec) * 1e9)))
+            return JointTrajectory(Header(), [self.spec.joint], [point])
         header = Header(stamp(time.time()), "")
         if self.kind is JointAnglesWithSpeed:
             fraction = max(0.01, min(1.0, speed_rad_s / self.joint_speed_rad))
             return JointAnglesWithSpeed(header, [self.spec.joint], [rad], fraction, 0)
         return JointState(header, [self.spec.joint], [rad], [speed_rad_s], [])
 
-    def _publish(self, rad: float, speed_rad_s: float) -> None:
-        self.writer.write(self._message(rad, speed_rad_s))
+    def _publish(self, rad: float, speed_rad_s: float, period_s: float = 1.0 / CLOSE_RATE_HZ) -> None:
+        self.writer.write(self._message(rad, speed_rad_s, period_s))
         self._last_sent = rad
         self.sent += 1
 
+    def _check_types(self) -> None:
+        """One warning per other type found on our topic: its endpoints and ours never match."""
+        ours, name = self.kind.__idl_typename__, dds.ros_topic(self.spec.topic)
+        for reader in self._endpoints:
+            for ep in reader.take(N=64):
+                theirs = getattr(ep, "type_name", None)
+                if getattr(ep, "topic_name", None) != name or not theirs or theirs == ours:
+                    continue
+                if theirs not in self._warned_types:
+                    self._warned_types.add(theirs)
+                    log.warning(
+                        "ros2: %s has an endpoint of type %s, this robot publishes %s there: none of its "
+                        "commands reach it (type=%s publishes that type)",
+                        self.spec.topic,
+                        ros_type_name(theirs),
+                        ros_type_name(ours),
+                        TYPE_OF.get(theirs, "?"),
+                    )
+
     def _poll_links(self) -> None:
+        self._check_types()
         matched = self.writer.get_publication_matched_status().current_count
         if matched and not self._matched:
             self.connections += 1
@@ -107,7 +165,7 @@ class Ros2Robot:
         prev = rad if self._last_sent is None else self._last_sent
         # fast enough to cover this step within one period, never faster than the speed limit
         speed = min(self.max_speed_rad, 1.2 * abs(rad - prev) / max(period_s, 1e-3))
-        self._publish(rad, max(speed, 0.01 * self.joint_speed_rad))
+        self._publish(rad, max(speed, 0.01 * self.joint_speed_rad), period_s)
 
     def take_resync(self) -> float | None:
         yaw, self._resync = self._resync, None
@@ -122,6 +180,7 @@ class Ros2Robot:
             "connections": self.connections,
             "topic": self.spec.topic,
             "type": self.kind.__name__,
+            "other_types_on_topic": sorted(ros_type_name(t) for t in self._warned_types),
         }
 
     def close(self) -> None:
@@ -145,6 +204,6 @@ class Ros2Robot:
         except Exception as exc:  # noqa: BLE001
             log.error("ros2: could not return the head ahead: %s", exc)
         finally:
-            for name in ("writer", "state_reader", "topic", "state_topic"):
+            for name in ("writer", "state_reader", "topic", "state_topic", "_endpoints"):
                 self.__dict__.pop(name, None)
             dds.release(self.spec.domain)

@@ -2,7 +2,8 @@
 
 Perception (`--perception ros2:...`): domain, frame (alias head_frame), bodies, voices, persons,
 stimuli, tf_timeout, skeleton_timeout, hfov, vfov, config. Robot (`--robot ros2:...`): domain, type
-(joint_angles | joint_state), topic, joint, state, config. docs/ros2.md explains each.
+(joint_angles | joint_state | joint_trajectory | float64_array), topic, joint, state, config.
+docs/ros2.md explains each.
 """
 
 from __future__ import annotations
@@ -116,13 +117,18 @@ def parse_perception(spec: str) -> PerceptionSpec:
     )
 
 
-ROBOT_TYPES = ("joint_angles", "joint_state")
+ROBOT_TYPES = ("joint_angles", "joint_state", "joint_trajectory", "float64_array")
+# where each type goes unless topic= says: naoqi_driver's, and a ros2_control joint_trajectory_controller's
+# named head_controller; a JointState or Float64MultiArray command topic is the controller's own to name
+DEFAULT_ROBOT_TOPIC = {"joint_angles": "/joint_angles", "joint_trajectory": "/head_controller/joint_trajectory"}
 
 
 @dataclass(frozen=True)
 class RobotSpec:
     domain: int = 0
-    type: str = "joint_angles"  # naoqi_bridge_msgs/JointAnglesWithSpeed (naoqi_driver) or sensor_msgs/JointState
+    # naoqi_bridge_msgs/JointAnglesWithSpeed (naoqi_driver), sensor_msgs/JointState, trajectory_msgs/JointTrajectory
+    # (joint_trajectory_controller) or std_msgs/Float64MultiArray (forward_command_controller)
+    type: str = "joint_angles"
     topic: str = "/joint_angles"
     joint: str = "HeadYaw"
     state: str = "/joint_states"  # where the head's actual position is read (resync); "" for none
@@ -135,10 +141,8 @@ def parse_robot(spec: str) -> RobotSpec:
     kind = kv.get("type", "joint_angles")
     if kind not in ROBOT_TYPES:
         raise GazemimicError(f"{flag}: type={kind!r}, expected one of {', '.join(ROBOT_TYPES)}")
-    if kind == "joint_state" and "topic" not in kv:
-        raise GazemimicError(
-            f"{flag}: type=joint_state needs topic=... (the head controller's JointState command topic)"
-        )
+    if kind not in DEFAULT_ROBOT_TOPIC and "topic" not in kv:
+        raise GazemimicError(f"{flag}: type={kind} needs topic=... (the head controller's command topic)")
     joint = kv.get("joint", "HeadYaw")
     if not re.match(r"^[A-Za-z0-9_./-]{1,64}$", joint):
         raise GazemimicError(f"{flag}: joint={joint!r} is not a joint name")
@@ -146,7 +150,7 @@ def parse_robot(spec: str) -> RobotSpec:
     return RobotSpec(
         domain=_domain(kv.get("domain"), flag),
         type=kind,
-        topic=_topic(kv.get("topic", "/joint_angles"), flag, "topic"),
+        topic=_topic(kv.get("topic") or DEFAULT_ROBOT_TOPIC[kind], flag, "topic"),
         joint=joint,
         state="" if state in ("", "none") else _topic(state, flag, "state"),
         config=kv.get("config", ""),
