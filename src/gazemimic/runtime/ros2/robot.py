@@ -29,6 +29,7 @@ import math
 import time
 
 from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
+from cyclonedds.idl import IdlStruct
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
@@ -52,7 +53,7 @@ from gazemimic.runtime.smoothing import clamp, robot_to_viewer_deg, viewer_to_ro
 
 log = logging.getLogger("gazemimic.robot")
 
-MESSAGE = {
+MESSAGE: dict[str, type[IdlStruct]] = {
     "joint_angles": JointAnglesWithSpeed,
     "joint_state": JointState,
     "joint_trajectory": JointTrajectory,
@@ -76,7 +77,7 @@ class Ros2Robot:
         self.kind = MESSAGE[spec.type]
         self.dp = dds.acquire(spec.domain, spec.config)
         self._closed = False
-        self.topic = Topic(self.dp, dds.ros_topic(spec.topic), self.kind)
+        self.topic: Topic = Topic(self.dp, dds.ros_topic(spec.topic), self.kind)
         self.writer = DataWriter(self.dp, self.topic, qos=dds.writer_qos())
         self.state_reader = None
         if spec.state:
