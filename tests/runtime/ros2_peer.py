@@ -133,6 +133,10 @@ def scene(script, t):
         if i in script.get("missing_tf", []):
             continue
         pos[i] = None if i == script.get("nan_body") else tuple(p)
+    for i, (t0, t1, end) in script.get("walks", {}).items():  # a straight walk from the body's place to `end`
+        if pos.get(i) is not None:
+            a = min(1.0, max(0.0, (t - t0) / (t1 - t0)))
+            pos[i] = tuple(s + a * (e - s) for s, e in zip(bodies[i], end))
     if t >= script.get("tf_stop_at", math.inf):  # the tracker lists its ids on, TF has stopped
         pos = {}
     speaking = {who for t0, t1, who in script.get("speaking", []) if t0 <= t < t1}
@@ -188,6 +192,16 @@ class RclpyPeer:
         else:
             self.node.create_subscription(JointState, script["topic"], self._on_state, 10)
         self.tf_static.publish(TFMessage(transforms=[self._ts(CAMERA[0], CAMERA[1], CAMERA[2])]))
+        self.gazes: list = []  # hri_msgs/Gaze from the robot: whom it looks at
+        try:
+            from hri_msgs.msg import Gaze
+        except ImportError:
+            pass
+        else:
+            self.node.create_subscription(Gaze, "/humans/interactions/gazing", self._on_gaze, 10)
+
+    def _on_gaze(self, msg):
+        self.gazes.append([msg.sender, msg.receiver])
 
     def _on_angles(self, msg):
         self.inbox.append(
@@ -257,7 +271,8 @@ class RclpyPeer:
         return {
             "rmw": self.rclpy.get_rmw_implementation_identifier()
             if hasattr(self.rclpy, "get_rmw_implementation_identifier")
-            else ""
+            else "",
+            "gazes": self.gazes,
         }
 
     def close(self):

@@ -16,6 +16,7 @@ import math
 import statistics
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 from ros2_helpers import missing, require_cyclonedds, round_trip
@@ -445,6 +446,44 @@ def test_rclpy_forward_command_controller_and_a_type_that_does_not_match(
         assert "type=float64_array publishes that type" in out
 
 
+@pytest.fixture(scope="module")
+def walker_pointer(tmp_path_factory):
+    """An untrained pointer of tests/fixtures/rooms/walker.yaml (one person, `guest`) attending to her."""
+    import pointer_model
+
+    walker = Path(__file__).resolve().parents[1] / "fixtures/rooms/walker.yaml"
+    edges = [-90.0, -50.0, -10.0, 30.0, 70.0, 90.0]
+    return pointer_model.build(tmp_path_factory.mktemp("walker"), walker, edges=edges, ahead_bias=-20.0)
+
+
+def test_rclpy_a_walking_person_is_followed_and_named_in_gaze(walker_pointer, rclpy_python, tmp_path):
+    """#26 §2-3 over real DDS: ben (person p1) walks from 30 deg right to 30 deg left; with the pointer
+    (aim entity) the head follows his live azimuth step by step, not in 40-deg class steps, and the robot
+    says whom it looks at: hri_msgs/Gaze, sender the robot (empty), receiver p1."""
+    script = {
+        "duration_s": 14,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": {"ben": BODIES["ben"]},
+        "walks": {"ben": [7.0, 12.0, BODIES["anna"]]},
+        "persons": {"p1": {"body": "ben", "voice": "v7"}},
+        "speaking": [[1.0, 14.0, "v7"]],
+    }
+    r = round_trip(tmp_path, model=walker_pointer, backend="rclpy", peer_python=rclpy_python, script=script)
+    log, gazes = r["log"], r["peer"]["gazes"]
+    assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
+    decided = [x for x in log if x["state"] == "model"]
+    assert decided and {x["attended"] for x in decided} == {"guest"} and {x["attended_id"] for x in decided} == {"p1"}
+    walking = [x for x in decided if 7.5 <= x["t"] < 11.5]
+    targets = [x["target_deg"] for x in walking]
+    assert len(walking) > 30 and len(set(targets)) > 20, "his azimuth, step by step"
+    assert all(x["aim"] == "entity" and abs(x["target_deg"] - x["features"][1] * 90.0) < 0.01 for x in walking)
+    assert targets[0] > 15.0 and targets[-1] < -10.0, "right to left"
+    assert gazes and all(g == ["", "p1"] for g in gazes), gazes[:5]
+    assert '"gazes": ' in r["robot_out"], "the robot's stats count them"
+
+
 def test_cyclone_ids_listed_without_positions_are_silence(salience_model, cyclone, tmp_path):
     """#26 §1: /humans/bodies/tracked goes on, TF stops at 7 s. Perception that stops in part is silence:
     the head holds its target, then eases back ahead, and the model never steers it on an empty room."""
@@ -463,7 +502,8 @@ def test_cyclone_ids_listed_without_positions_are_silence(salience_model, cyclon
     after = [x for x in log if x["t"] >= 7.0]
     states = [x["state"] for x in after]
     assert "hold" in states and "ease" in states, states
-    assert not [x for x in after if x["t"] >= 8.0 and x["state"] in ("model", "filling")], "no decision on no one"
+    silent = states.index("hold")
+    assert not {"model", "filling", "refilling"} & set(states[silent:]), "once silent, no decision on an empty room"
     assert all(abs(x["target_deg"] - RIGHT_BIN) < 1e-6 for x in after if x["state"] == "hold")
     assert abs(log[-1]["yaw_deg"]) < 1.0, "then eases back ahead"
     assert stats["ids_without_positions"] > 0

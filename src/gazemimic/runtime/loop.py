@@ -359,6 +359,10 @@ def _r(x: float | None, nd: int = 4):
     return None if x is None or not math.isfinite(x) else round(float(x), nd)
 
 
+def _no_identity(entity: str) -> str | None:
+    return None
+
+
 class RobotLoop:
     def __init__(
         self,
@@ -398,6 +402,8 @@ class RobotLoop:
         )
         self.ring = RingBuffer(card.window, len(card.feature_names))
         self.aim_entity = self.p.aim == "entity" and decider.has_attention
+        self._identity = getattr(perception, "identity", _no_identity)
+        self._look_at = getattr(robot, "look_at", None) if decider.has_attention else None
         if self.p.aim == "entity" and not decider.has_attention:
             log.info("aim entity: the model has no attention output; the head goes to class centres")
         self.log_path = Path(log_path) if log_path else None
@@ -477,6 +483,11 @@ class RobotLoop:
             else:
                 state = "filling"
                 self._target = 0.0
+        # the sensor's id of the attended person (a ROS4HRI body id), for the log and a robot that says whom
+        # it looks at (ROS 2: hri_msgs/Gaze); None for an object, "ahead", or a source without ids (replay)
+        who = self._identity(name) if name not in (None, UNKNOWN) else None
+        if self._look_at is not None and state == "model":
+            self._look_at(name, who)
         t3 = time.perf_counter()
         yaw = self.smoother.step(self._target, self.step_s)
         self.robot.command(yaw, t, self.step_s / self.speed)
@@ -511,6 +522,8 @@ class RobotLoop:
             }
             if self.decider.has_attention:  # the pointer: what it attends to (null before a decision)
                 rec["attended"] = name
+                if self._identity is not _no_identity:
+                    rec["attended_id"] = who
                 rec["attention_p"] = None if p_att is None else round(p_att, 5)
             out.write(json.dumps(rec) + "\n")
         if self.status.due():

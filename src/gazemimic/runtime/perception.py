@@ -111,6 +111,10 @@ class RulesFedSource:
     _dirty: bool = False
     _features: np.ndarray | None = None
 
+    def identity(self, entity: str) -> str | None:
+        """The sensor's id (a Kinect or ROS4HRI body id) of the person in `entity`'s slot now, or None."""
+        return self.rules.body_of(entity)
+
     def features(self) -> np.ndarray | None:
         if self._dirty:
             step = self.rules.step()

@@ -215,6 +215,13 @@ class RulesEngine:
         self._actions: dict = {}
         self.t: float | None = None
 
+    def body_of(self, entity: str) -> str | None:
+        """The sensor's body id in the person slot of `entity` now (None: nobody there, or not a person)."""
+        if entity not in self.person_slots:
+            return None
+        slot = self.person_slots.index(entity)
+        return next((str(body) for body, s in self._slots.items() if s == slot), None)
+
     # --- update ---
 
     def update(self, frame: KinectFrame) -> bool:

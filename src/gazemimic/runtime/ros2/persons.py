@@ -67,6 +67,10 @@ class Persons:
     def body_of(self, person: str) -> str | None:
         return self._ids.get(person, {}).get("body_id")
 
+    def person_of(self, body: str) -> str | None:
+        """The tracked person whose body this is (the one tracked longest, if two claim it), or None."""
+        return next((p for p in self.tracked if self._ids.get(p, {}).get("body_id") == body), None)
+
     def voice_bodies(self) -> dict[str, str]:
         """voice id -> body id, for the persons that have both; a voice two persons claim goes with
         the one tracked longest (the other is counted): a person manager's merge in flight."""

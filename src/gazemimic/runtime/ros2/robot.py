@@ -12,6 +12,10 @@
 * `type=float64_array,topic=...`: std_msgs/Float64MultiArray (data [rad]) for a
   forward_command_controller (its `~/commands`, e.g. `/head_controller/commands`).
 
+With a model that attends (the pointer), whom the head is turned to goes out as hri_msgs/Gaze on `gaze=`
+(`/humans/interactions/gazing`; `none` for none) each step it looks at a person: sender empty (REP-155:
+the robot), receiver the person's ROS4HRI id (the body's, where no person manager links one).
+
 An endpoint of another type on the same topic (a Float64MultiArray controller under a JointState
 command) never receives a message, and DDS says nothing about it: one warning names both types.
 
@@ -41,6 +45,7 @@ from gazemimic.runtime.ros2.spec import RobotSpec
 from gazemimic.runtime.ros2.types import (
     Duration,
     Float64MultiArray,
+    Gaze,
     Header,
     JointAnglesWithSpeed,
     JointState,
@@ -79,6 +84,11 @@ class Ros2Robot:
         self._closed = False
         self.topic: Topic = Topic(self.dp, dds.ros_topic(spec.topic), self.kind)
         self.writer = DataWriter(self.dp, self.topic, qos=dds.writer_qos())
+        self.gaze_writer: DataWriter | None = None
+        if spec.gaze:
+            self.gaze_topic: Topic = Topic(self.dp, dds.ros_topic(spec.gaze), Gaze)
+            self.gaze_writer = DataWriter(self.dp, self.gaze_topic, qos=dds.writer_qos())
+        self.gazes = 0
         self.state_reader = None
         if spec.state:
             self.state_topic = Topic(self.dp, dds.ros_topic(spec.state), JointState)
@@ -168,6 +178,13 @@ class Ros2Robot:
         speed = min(self.max_speed_rad, 1.2 * abs(rad - prev) / max(period_s, 1e-3))
         self._publish(rad, max(speed, 0.01 * self.joint_speed_rad), period_s)
 
+    def look_at(self, entity: str | None, who: str | None) -> None:
+        """The loop's attended entity this step and its sensor id: a person with an id is a Gaze message."""
+        if self.gaze_writer is None or not who:
+            return
+        self.gaze_writer.write(Gaze(Header(stamp(time.time()), ""), "", who))
+        self.gazes += 1
+
     def take_resync(self) -> float | None:
         yaw, self._resync = self._resync, None
         if yaw is not None:
@@ -182,6 +199,7 @@ class Ros2Robot:
             "topic": self.spec.topic,
             "type": self.kind.__name__,
             "other_types_on_topic": sorted(ros_type_name(t) for t in self._warned_types),
+            "gazes": self.gazes,
         }
 
     def close(self) -> None:
@@ -205,6 +223,6 @@ class Ros2Robot:
         except Exception as exc:  # noqa: BLE001
             log.error("ros2: could not return the head ahead: %s", exc)
         finally:
-            for name in ("writer", "state_reader", "topic", "state_topic", "_endpoints"):
+            for name in ("writer", "state_reader", "topic", "state_topic", "_endpoints", "gaze_writer", "gaze_topic"):
                 self.__dict__.pop(name, None)
             dds.release(self.spec.domain)

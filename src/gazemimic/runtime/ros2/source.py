@@ -227,6 +227,12 @@ class Ros2Source(RulesFedSource):
                 self.last_update = t
                 self._dirty = True
 
+    def identity(self, entity: str) -> str | None:
+        """The ROS4HRI id of the person in `entity`'s slot: the person's id where a person manager links one
+        to the body (REP-155), else the body id; None when nobody is there."""
+        body = self.rules.body_of(entity)
+        return None if body is None else self.persons.person_of(body) or body
+
     def _stimulus(self, data: str, now: float) -> None:
         try:
             raw = json.loads(data) if len(data) <= 4096 else None

@@ -2,7 +2,7 @@
 
 Perception (`--perception ros2:...`): domain, frame (alias head_frame), bodies, voices, persons,
 stimuli, tf_timeout, skeleton_timeout, hfov, vfov, config. Robot (`--robot ros2:...`): domain, type
-(joint_angles | joint_state | joint_trajectory | float64_array), topic, joint, state, config.
+(joint_angles | joint_state | joint_trajectory | float64_array), topic, joint, state, gaze, config.
 docs/ros2.md explains each.
 """
 
@@ -132,12 +132,13 @@ class RobotSpec:
     topic: str = "/joint_angles"
     joint: str = "HeadYaw"
     state: str = "/joint_states"  # where the head's actual position is read (resync); "" for none
+    gaze: str = "/humans/interactions/gazing"  # hri_msgs/Gaze: whom the robot looks at; "" for none
     config: str = ""
 
 
 def parse_robot(spec: str) -> RobotSpec:
     flag = "--robot " + spec
-    kv = _pairs(spec, "--robot", {"domain", "type", "topic", "joint", "state", "config"})
+    kv = _pairs(spec, "--robot", {"domain", "type", "topic", "joint", "state", "gaze", "config"})
     kind = kv.get("type", "joint_angles")
     if kind not in ROBOT_TYPES:
         raise GazemimicError(f"{flag}: type={kind!r}, expected one of {', '.join(ROBOT_TYPES)}")
@@ -147,11 +148,13 @@ def parse_robot(spec: str) -> RobotSpec:
     if not re.match(r"^[A-Za-z0-9_./-]{1,64}$", joint):
         raise GazemimicError(f"{flag}: joint={joint!r} is not a joint name")
     state = kv.get("state", "/joint_states")
+    gaze = kv.get("gaze", RobotSpec.gaze)
     return RobotSpec(
         domain=_domain(kv.get("domain"), flag),
         type=kind,
         topic=_topic(kv.get("topic") or DEFAULT_ROBOT_TOPIC[kind], flag, "topic"),
         joint=joint,
         state="" if state in ("", "none") else _topic(state, flag, "state"),
+        gaze="" if gaze in ("", "none") else _topic(gaze, flag, "gaze"),
         config=kv.get("config", ""),
     )

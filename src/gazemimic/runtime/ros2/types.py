@@ -42,6 +42,13 @@ class IdsList(IdlStruct, typename="hri_msgs::msg::dds_::IdsList_"):
 
 
 @dataclass
+class Gaze(IdlStruct, typename="hri_msgs::msg::dds_::Gaze_"):
+    header: Header = field(default_factory=Header)
+    sender: str = ""  # REP-155: empty = the robot
+    receiver: str = ""
+
+
+@dataclass
 class NormalizedPointOfInterest2D(IdlStruct, typename="hri_msgs::msg::dds_::NormalizedPointOfInterest2D_"):
     x: float32 = 0.0
     y: float32 = 0.0
