@@ -231,6 +231,10 @@ class RclpyPeer:
     def _ts(self, parent, child, p):
         ts = self.m["TransformStamped"]()
         ts.header.stamp = self.node.get_clock().now().to_msg()
+        offset = self.script.get("tf_stamp_offsets", {}).get(child)  # a sender whose stamps are off
+        if offset:
+            stamp = ts.header.stamp.sec + ts.header.stamp.nanosec * 1e-9 + offset
+            ts.header.stamp.sec, ts.header.stamp.nanosec = int(stamp), int((stamp - int(stamp)) * 1e9)
         ts.header.frame_id, ts.child_frame_id = parent, child
         ts.transform.translation.x, ts.transform.translation.y, ts.transform.translation.z = (float(v) for v in p)
         ts.transform.rotation.w = 1.0

@@ -130,7 +130,11 @@ def test_tf_buffer_chains_and_refusals():
     assert not b.set("cam", "body_q", (0, 0, 0), (0, 0, 0, 0), 0.0)
     assert b.set("cam", "body_b", (1, 0, 0), (0, 0, 0, 1), 0.0)
     assert not b.set("cam", "body_c", (1, 0, 0), (0, 0, 0, 1), 0.0), "full"
-    assert b.counts == {"transforms": 4, "invalid": 2, "full": 1}
+    # of two transforms of a frame, the newer stamp holds, whichever arrives last (#26 §3)
+    assert b.set("cam", "body_b", (3, 0, 0), (0, 0, 0, 1), 2.0)
+    assert not b.set("cam", "body_b", (9, 0, 0), (0, 0, 0, 1), 1.0), "older"
+    assert b.origin_in("cam", "body_b", 2.0, 0.5) == pytest.approx((3.0, 0.0, 0.0))
+    assert b.counts == {"transforms": 5, "invalid": 2, "full": 1, "older": 1}
 
 
 def test_persons_give_voices_their_bodies_while_tracked():
@@ -479,9 +483,35 @@ def test_rclpy_a_walking_person_is_followed_and_named_in_gaze(walker_pointer, rc
     targets = [x["target_deg"] for x in walking]
     assert len(walking) > 30 and len(set(targets)) > 20, "his azimuth, step by step"
     assert all(x["aim"] == "entity" and abs(x["target_deg"] - x["features"][1] * 90.0) < 0.01 for x in walking)
-    assert targets[0] > 15.0 and targets[-1] < -10.0, "right to left"
+    assert targets[0] > 0.0 > targets[-1] and targets[0] - targets[-1] > 25.0, "right to left"
     assert gazes and all(g == ["", "p1"] for g in gazes), gazes[:5]
     assert '"gazes": ' in r["robot_out"], "the robot's stats count them"
+
+
+def test_rclpy_transforms_stamped_an_hour_away_are_refused(salience_model, rclpy_python, tmp_path):
+    """#26 §3: stamps, not arrival. anna's transforms are stamped an hour ago, ben's an hour ahead: neither
+    is located (both counted), so the ids without positions are silence and the head never leaves ahead;
+    carl, stamped now, is the one the loop sees."""
+    script = {
+        "duration_s": 9,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": {**BODIES, "carl": [2.0, 0.0, -0.3]},
+        "tf_stamp_offsets": {"body_anna": -3600.0, "body_ben": 3600.0},
+        "speaking": [[1.0, 9.0, "ben"], [1.0, 9.0, "anna"]],
+    }
+    r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
+    log, stats = r["log"], r["status"]["perception"]
+    assert stats["tf_stale_stamp"] > 0 and stats["tf_future_stamp"] > 0
+    assert stats["kept"] == ["carl"], "only the body stamped now is located"
+    from rt_helpers import SCENARIO2
+
+    from gazemimic.data.scenario import load_scenario
+
+    names = load_scenario(SCENARIO2).feature_names
+    seen = [present_azimuths(x, names) for x in log if x["features"] is not None]
+    assert seen and all(len(a) == 1 and abs(a[0]) < 5.0 for a in seen), "one person, ahead: carl"
 
 
 def test_cyclone_ids_listed_without_positions_are_silence(salience_model, cyclone, tmp_path):

@@ -8,7 +8,9 @@ Each step (`poll`) reads what came in since the last one, without blocking:
   `ids_without_positions`), rather than the model steering the head on an empty room.
 * `/tf`, `/tf_static` (tf2_msgs/TFMessage): the frames `body_<id>` (and `head_<id>` where published)
   are located in the robot's frame (`frame=`, x ahead, y left, z up) -> azimuth and distance.
-  A body with no path to that frame, a TF older than `tf_timeout`, or a non-finite one is not seen.
+  A body with no path to that frame, a TF older than `tf_timeout` by its header stamp (not by when it
+  arrived), one stamped in the future, or a non-finite one is not seen; of two transforms of a frame,
+  the newer stamp holds, whichever arrives last.
 * `{bodies}/<id>/skeleton2d` (hri_msgs/Skeleton2D, where published): the arms, lifted from
   normalised image coordinates to metres at the body's distance (the camera's `hfov`/`vfov`), for the
   pointing, waving and arms-crossed rules; without one, the arms hang (no action from them).
@@ -65,6 +67,11 @@ MAX_TRACKED_IDS = 4096  # ids of one IdsList looked at (the rest are counted and
 MAX_TRANSFORMS_PER_MSG = 1024
 NEW_READERS_PER_STEP = 2
 STIMULUS_MAX_S = 30.0
+# /tf: the newest 32 messages a step (keep-last). A deeper history read oldest first fell behind a busy
+# tree (thousands a second) until every transform was stale by its stamp; reading all of a busy /tf needs
+# a reader thread of its own (not done: issue #26 §3)
+TF_DEPTH = 32
+FUTURE_STAMP_S = 0.5  # a transform stamped further ahead than this of our clock is refused
 SPEAKING_TIMEOUT_S = 2.0  # an is_speaking=true of a voice no longer in {voices}/tracked lasts this long
 LOG_INTERVAL_S = 5.0
 HEAD_ABOVE_BODY_M = 0.6  # head height over body_<id> (the waist) when no head_<id> frame is published
@@ -104,7 +111,7 @@ class Ros2Source(RulesFedSource):
         try:
             self._topics: dict = {}
             self.r_tracked = self._reader(f"{spec.bodies}/tracked", IdsList, 10)
-            self.r_tf = self._reader("/tf", TFMessage, 32)
+            self.r_tf = self._reader("/tf", TFMessage, TF_DEPTH)
             self.r_tf_static = self._reader("/tf_static", TFMessage, 100, latched=True)
             self.r_voices = self._reader(f"{spec.voices}/tracked", IdsList, 10)
             self.r_persons = self._reader(f"{spec.persons}/tracked", IdsList, 10)
@@ -181,16 +188,20 @@ class Ros2Source(RulesFedSource):
         if lists:
             fresh = True
             self.tracked = valid_ids(lists[-1].ids, MAX_TRACKED_IDS, self._count, "tracked")
+        wall = time.time()
         for reader, static in ((self.r_tf_static, True), (self.r_tf, False)):
-            for msg in self._take(reader, 100 if static else 32, deadline):
+            for msg in self._take(reader, 100 if static else TF_DEPTH, deadline):
                 transforms = msg.transforms
                 if len(transforms) > MAX_TRANSFORMS_PER_MSG:
                     self._count("transforms_over_limit")
                     transforms = transforms[:MAX_TRANSFORMS_PER_MSG]
                 for ts in transforms:
+                    held = now if static else self._held_at(ts.header.stamp, wall, now)
+                    if held is None:
+                        continue
                     tr, q = ts.transform.translation, ts.transform.rotation
                     if not self.tf.set(
-                        ts.header.frame_id, ts.child_frame_id, (tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w), now, static
+                        ts.header.frame_id, ts.child_frame_id, (tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w), held, static
                     ):
                         self._count("invalid_transform", f"{ts.header.frame_id} -> {ts.child_frame_id}")
         voice_lists = self._take(self.r_voices, 10)
@@ -226,6 +237,24 @@ class Ros2Source(RulesFedSource):
                 self.counts["frames"] += 1
                 self.last_update = t
                 self._dirty = True
+
+    def _held_at(self, header_stamp, wall: float, now: float) -> float | None:
+        """When a /tf transform holds, on our monotonic clock, by its header stamp (ROS time: the wall clock
+        of its sender, so both PCs' clocks must agree, e.g. by NTP); None for one stamped more than
+        tf_timeout in the past (stale) or more than FUTURE_STAMP_S ahead (refused), each counted. An
+        unstamped one (0) holds when it arrives (counted: tf2 would take it as the latest)."""
+        stamp = float(header_stamp.sec) + float(header_stamp.nanosec) * 1e-9
+        if stamp == 0.0:
+            self.counts["tf_unstamped"] += 1
+            return now
+        age = wall - stamp
+        if age > self.spec.tf_timeout_s:
+            self.counts["tf_stale_stamp"] += 1
+            return None
+        if age < -FUTURE_STAMP_S:
+            self.counts["tf_future_stamp"] += 1
+            return None
+        return now - max(age, 0.0)
 
     def identity(self, entity: str) -> str | None:
         """The ROS4HRI id of the person in `entity`'s slot: the person's id where a person manager links one

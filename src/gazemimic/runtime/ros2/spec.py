@@ -72,7 +72,7 @@ class PerceptionSpec:
     voices: str = "/humans/voices"
     persons: str = "/humans/persons"
     stimuli: str = "/gazemimic/stimuli"
-    tf_timeout_s: float = 0.5  # a body's TF older than this (as received) counts as missing
+    tf_timeout_s: float = 0.5  # a body's TF older than this by its header stamp counts as missing
     skeleton_timeout_s: float = 0.5
     hfov_deg: float = 60.0  # the camera's field of view, to lift 2D skeletons (normalised) to metres
     vfov_deg: float = 45.0

@@ -31,9 +31,12 @@ class TfBuffer:
         self.max_frames = max_frames
         # child -> (parent, translation, unit quaternion (x, y, z, w), received at, static)
         self.frames: dict[str, tuple] = {}
-        self.counts = {"transforms": 0, "invalid": 0, "full": 0}
+        self.counts = {"transforms": 0, "invalid": 0, "full": 0, "older": 0}
 
     def set(self, parent: str, child: str, translation, rotation, received: float, static: bool = False) -> bool:
+        """Keep a transform; `received` is when it holds (its header stamp on the caller's clock, or its
+        arrival): one older than the frame's transform held now is refused (`older`), so that a late
+        message never moves a frame back in time."""
         parent, child = _clean(parent), _clean(child)
         t = tuple(float(v) for v in translation)
         q = tuple(float(v) for v in rotation)
@@ -53,6 +56,10 @@ class TfBuffer:
             return False
         if child not in self.frames and len(self.frames) >= self.max_frames:
             self.counts["full"] += 1
+            return False
+        held = self.frames.get(child)
+        if held is not None and not static and not held[4] and received < held[3]:
+            self.counts["older"] += 1
             return False
         self.frames[child] = (parent, t, tuple(v / n for v in q), received, static)
         self.counts["transforms"] += 1
