@@ -192,6 +192,10 @@ class RclpyPeer:
         else:
             self.node.create_subscription(JointState, script["topic"], self._on_state, 10)
         self.tf_static.publish(TFMessage(transforms=[self._ts(CAMERA[0], CAMERA[1], CAMERA[2])]))
+        self.diagnostics: list = []  # diagnostic_msgs/DiagnosticArray from the robot: [t, level, message, values]
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
         self.gazes: list = []  # hri_msgs/Gaze from the robot: whom it looks at
         try:
             from hri_msgs.msg import Gaze
@@ -199,6 +203,12 @@ class RclpyPeer:
             pass
         else:
             self.node.create_subscription(Gaze, "/humans/interactions/gazing", self._on_gaze, 10)
+
+    def _on_diagnostics(self, msg):
+        for st in msg.status:
+            level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, "little")
+            values = {kv.key: kv.value for kv in st.values}
+            self.diagnostics.append([time.monotonic(), level, st.name, st.message, values])
 
     def _on_gaze(self, msg):
         self.gazes.append([msg.sender, msg.receiver])
@@ -277,6 +287,7 @@ class RclpyPeer:
             if hasattr(self.rclpy, "get_rmw_implementation_identifier")
             else "",
             "gazes": self.gazes,
+            "diagnostics": self.diagnostics,
         }
 
     def close(self):

@@ -389,6 +389,14 @@ def test_rclpy_joint_state_and_a_vanishing_stack(salience_model, rclpy_python, t
     assert all(abs(x["target_deg"] - RIGHT_BIN) < 1e-6 for x in held), "the head holds its target"
     assert abs(log[-1]["yaw_deg"]) < 1.0, "then eases back ahead"
     assert "perception silent" in r["robot_out"]
+    # /diagnostics (#26 §3): OK while it decides, WARN naming the stale perception once the stack stopped
+    diagnostics = r["peer"]["diagnostics"]
+    assert {name for _t, _level, name, _m, _v in diagnostics} == {"gazemimic: robot loop"}
+    levels = [(level, values["state"], message) for _t, level, _n, message, values in diagnostics]
+    assert (0, "model", "model") in levels
+    stale = [x for x in levels if x[1] in ("hold", "ease")]
+    assert stale and all(level == 1 and message.startswith("perception stale") for level, _s, message in stale)
+    assert levels.index(stale[0]) > levels.index((0, "model", "model")), "stale after deciding"
 
 
 def test_rclpy_joint_trajectory_reaches_a_trajectory_controller(salience_model, rclpy_python, tmp_path):

@@ -63,6 +63,7 @@ log = logging.getLogger("gazemimic.loop")
 
 MAX_CATCHUP_S = 0.5
 STATUS_INTERVAL_S = 0.25
+REPORT_INTERVAL_S = 1.0  # the robot's own status channel (ROS 2 /diagnostics)
 
 
 class Decider:
@@ -404,6 +405,8 @@ class RobotLoop:
         self.aim_entity = self.p.aim == "entity" and decider.has_attention
         self._identity = getattr(perception, "identity", _no_identity)
         self._look_at = getattr(robot, "look_at", None) if decider.has_attention else None
+        self._report = getattr(robot, "report", None)
+        self._reported = -math.inf
         if self.p.aim == "entity" and not decider.has_attention:
             log.info("aim entity: the model has no attention output; the head goes to class centres")
         self.log_path = Path(log_path) if log_path else None
@@ -528,6 +531,9 @@ class RobotLoop:
             out.write(json.dumps(rec) + "\n")
         if self.status.due():
             self.status.write(self._status(k, t, state, age))
+        if self._report is not None and self.clock.monotonic() - self._reported >= REPORT_INTERVAL_S:
+            self._reported = self.clock.monotonic()
+            self._report(self._status(k, t, state, age))  # a robot that reports to its own side (ROS 2)
 
     def _status(self, k: int, t: float, state: str, age: float, stopped: bool = False) -> dict:
         stats = {}

@@ -16,6 +16,11 @@ With a model that attends (the pointer), whom the head is turned to goes out as 
 (`/humans/interactions/gazing`; `none` for none) each step it looks at a person: sender empty (REP-155:
 the robot), receiver the person's ROS4HRI id (the body's, where no person manager links one).
 
+Once a second the loop's state goes out as diagnostic_msgs/DiagnosticArray on `diagnostics=`
+(`/diagnostics`; `none` for none), as `gazemimic: robot loop`: OK while it decides (or fills its
+window), WARN while perception is stale (hold, ease, waiting), with the state, perception age, steps
+skipped and whether a subscriber takes the head commands.
+
 An endpoint of another type on the same topic (a Float64MultiArray controller under a JointState
 command) never receives a message, and DDS says nothing about it: one warning names both types.
 
@@ -43,6 +48,8 @@ from gazemimic.runtime.robots import DEFAULT_HEAD_YAW_MAX_SPEED_RAD_S, HEAD_YAW_
 from gazemimic.runtime.ros2 import dds
 from gazemimic.runtime.ros2.spec import RobotSpec
 from gazemimic.runtime.ros2.types import (
+    DiagnosticArray,
+    DiagnosticStatus,
     Duration,
     Float64MultiArray,
     Gaze,
@@ -51,6 +58,7 @@ from gazemimic.runtime.ros2.types import (
     JointState,
     JointTrajectory,
     JointTrajectoryPoint,
+    KeyValue,
     ros_type_name,
     stamp,
 )
@@ -64,6 +72,8 @@ MESSAGE: dict[str, type[IdlStruct]] = {
     "joint_trajectory": JointTrajectory,
     "float64_array": Float64MultiArray,
 }
+OK, WARN = 0, 1  # diagnostic_msgs/DiagnosticStatus levels
+STALE_STATES = ("hold", "ease", "waiting")
 TYPE_OF = {kind.__idl_typename__: name for name, kind in MESSAGE.items()}  # DDS type name -> type=
 CLOSE_RATE_HZ = 20.0
 ACK_TIMEOUT_S = 1.0
@@ -89,6 +99,10 @@ class Ros2Robot:
             self.gaze_topic: Topic = Topic(self.dp, dds.ros_topic(spec.gaze), Gaze)
             self.gaze_writer = DataWriter(self.dp, self.gaze_topic, qos=dds.writer_qos())
         self.gazes = 0
+        self.diag_writer: DataWriter | None = None
+        if spec.diagnostics:
+            self.diag_topic: Topic = Topic(self.dp, dds.ros_topic(spec.diagnostics), DiagnosticArray)
+            self.diag_writer = DataWriter(self.dp, self.diag_topic, qos=dds.writer_qos())
         self.state_reader = None
         if spec.state:
             self.state_topic = Topic(self.dp, dds.ros_topic(spec.state), JointState)
@@ -185,6 +199,24 @@ class Ros2Robot:
         self.gaze_writer.write(Gaze(Header(stamp(time.time()), ""), "", who))
         self.gazes += 1
 
+    def report(self, status: dict) -> None:
+        """The loop's status (its status file's content) as one DiagnosticStatus."""
+        if self.diag_writer is None:
+            return
+        state, age = str(status.get("state", "")), status.get("perception_age_s")
+        stale = state in STALE_STATES
+        message = f"perception stale ({'never seen' if age is None else f'{age:.1f} s'}): {state}" if stale else state
+        values = [
+            KeyValue("state", state),
+            KeyValue("perception_age_s", "" if age is None else f"{age:.3f}"),
+            KeyValue("skipped_steps", str(status.get("skipped", 0))),
+            KeyValue("head_subscribed", str(bool(self.connected)).lower()),
+            KeyValue("commands_sent", str(self.sent)),
+        ]
+        level = WARN if stale else OK
+        item = DiagnosticStatus(level, "gazemimic: robot loop", message, "gazemimic", values)
+        self.diag_writer.write(DiagnosticArray(Header(stamp(time.time()), ""), [item]))
+
     def take_resync(self) -> float | None:
         yaw, self._resync = self._resync, None
         if yaw is not None:
@@ -223,6 +255,16 @@ class Ros2Robot:
         except Exception as exc:  # noqa: BLE001
             log.error("ros2: could not return the head ahead: %s", exc)
         finally:
-            for name in ("writer", "state_reader", "topic", "state_topic", "_endpoints", "gaze_writer", "gaze_topic"):
+            for name in (
+                "writer",
+                "state_reader",
+                "topic",
+                "state_topic",
+                "_endpoints",
+                "gaze_writer",
+                "gaze_topic",
+                "diag_writer",
+                "diag_topic",
+            ):
                 self.__dict__.pop(name, None)
             dds.release(self.spec.domain)

@@ -2,7 +2,8 @@
 
 Perception (`--perception ros2:...`): domain, frame (alias head_frame), bodies, voices, persons,
 stimuli, tf_timeout, skeleton_timeout, hfov, vfov, config. Robot (`--robot ros2:...`): domain, type
-(joint_angles | joint_state | joint_trajectory | float64_array), topic, joint, state, gaze, config.
+(joint_angles | joint_state | joint_trajectory | float64_array), topic, joint, state, gaze, diagnostics,
+config.
 docs/ros2.md explains each.
 """
 
@@ -133,12 +134,13 @@ class RobotSpec:
     joint: str = "HeadYaw"
     state: str = "/joint_states"  # where the head's actual position is read (resync); "" for none
     gaze: str = "/humans/interactions/gazing"  # hri_msgs/Gaze: whom the robot looks at; "" for none
+    diagnostics: str = "/diagnostics"  # diagnostic_msgs/DiagnosticArray, once a second; "" for none
     config: str = ""
 
 
 def parse_robot(spec: str) -> RobotSpec:
     flag = "--robot " + spec
-    kv = _pairs(spec, "--robot", {"domain", "type", "topic", "joint", "state", "gaze", "config"})
+    kv = _pairs(spec, "--robot", {"domain", "type", "topic", "joint", "state", "gaze", "diagnostics", "config"})
     kind = kv.get("type", "joint_angles")
     if kind not in ROBOT_TYPES:
         raise GazemimicError(f"{flag}: type={kind!r}, expected one of {', '.join(ROBOT_TYPES)}")
@@ -149,6 +151,7 @@ def parse_robot(spec: str) -> RobotSpec:
         raise GazemimicError(f"{flag}: joint={joint!r} is not a joint name")
     state = kv.get("state", "/joint_states")
     gaze = kv.get("gaze", RobotSpec.gaze)
+    diagnostics = kv.get("diagnostics", RobotSpec.diagnostics)
     return RobotSpec(
         domain=_domain(kv.get("domain"), flag),
         type=kind,
@@ -156,5 +159,6 @@ def parse_robot(spec: str) -> RobotSpec:
         joint=joint,
         state="" if state in ("", "none") else _topic(state, flag, "state"),
         gaze="" if gaze in ("", "none") else _topic(gaze, flag, "gaze"),
+        diagnostics="" if diagnostics in ("", "none") else _topic(diagnostics, flag, "diagnostics"),
         config=kv.get("config", ""),
     )
