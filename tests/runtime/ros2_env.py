@@ -26,7 +26,7 @@ MSGS = HERE / "ros2_msgs"
 PACKAGES = ("hri_msgs", "tf2_msgs", "naoqi_bridge_msgs")  # in dependency order
 SMOKE = (
     "import rclpy, std_msgs.msg, sensor_msgs.msg, trajectory_msgs.msg, hri_msgs.msg, tf2_msgs.msg; "
-    "import naoqi_bridge_msgs.msg, diagnostic_msgs.msg; "
+    "import naoqi_bridge_msgs.msg, diagnostic_msgs.msg, visualization_msgs.msg; "
     "rclpy.init(); n = rclpy.create_node('gazemimic_env_check'); n.destroy_node(); rclpy.shutdown(); print('ok')"
 )
 # where the manylinux wheels were built: their CMake exports name these include dirs

@@ -196,6 +196,10 @@ class RclpyPeer:
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+        self.markers: list = []  # visualization_msgs/MarkerArray from the robot: [[type, text, red, length], ...]
+        from visualization_msgs.msg import MarkerArray
+
+        self.node.create_subscription(MarkerArray, "/gazemimic/markers", self._on_markers, 10)
         self.gazes: list = []  # hri_msgs/Gaze from the robot: whom it looks at
         try:
             from hri_msgs.msg import Gaze
@@ -209,6 +213,11 @@ class RclpyPeer:
             level = st.level if isinstance(st.level, int) else int.from_bytes(st.level, "little")
             values = {kv.key: kv.value for kv in st.values}
             self.diagnostics.append([time.monotonic(), level, st.name, st.message, values])
+
+    def _on_markers(self, msg):
+        self.markers.append(
+            [[m.type, m.text, round(m.color.r, 2), round(m.scale.x, 3), m.header.frame_id] for m in msg.markers]
+        )
 
     def _on_gaze(self, msg):
         self.gazes.append([msg.sender, msg.receiver])
@@ -288,6 +297,7 @@ class RclpyPeer:
             else "",
             "gazes": self.gazes,
             "diagnostics": self.diagnostics,
+            "markers": self.markers,
         }
 
     def close(self):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import statistics
 import subprocess
 import sys
@@ -112,6 +113,27 @@ def test_ros2_specs():
     for bad in ("ros2:type=joint_state", "ros2:type=float64_array", "ros2:type=twist", "ros2:topic=/a b"):
         with pytest.raises(GazemimicError):
             parse_robot(bad)
+
+
+def test_candidate_markers_point_where_the_entities_are_in_rep_103():
+    """RViz's frame: x ahead, y left; our azimuths are + to the right. An arrow per candidate of known
+    direction, its length 0.3 m + attention, the attended one red and labelled with its ROS id."""
+    require_cyclonedds()
+    from gazemimic.runtime.ros2.robot import ATTENDED, OTHER, candidate_markers
+
+    markers = candidate_markers(
+        [("w1", 0.7, 30.0), ("door", 0.2, -75.0), ("w2", 0.1, math.nan), ("ahead", 0.0, 0.0)], "w1", "p4", "base_link"
+    )
+    arrows = [m for m in markers if m.type == 0]
+    texts = [m for m in markers if m.type == 9]
+    assert len(arrows) == len(texts) == 3, "w2 (absent: no direction) is not drawn"
+    w1, door, ahead = arrows
+    assert w1.color == ATTENDED and door.color == OTHER and w1.header.frame_id == "base_link"
+    assert w1.scale.x == pytest.approx(1.0) and ahead.scale.x == pytest.approx(0.3)
+    yaw = lambda m: 2 * math.atan2(m.pose.orientation.z, m.pose.orientation.w)  # noqa: E731
+    assert math.degrees(yaw(w1)) == pytest.approx(-30.0) and math.degrees(yaw(door)) == pytest.approx(75.0)
+    assert texts[0].text == "w1 (p4) 0.70" and texts[0].pose.position.y < 0 < texts[1].pose.position.y
+    assert len({m.id for m in markers}) == len(markers)
 
 
 def test_tf_buffer_chains_and_refusals():
@@ -493,6 +515,13 @@ def test_rclpy_a_walking_person_is_followed_and_named_in_gaze(walker_pointer, rc
     assert all(x["aim"] == "entity" and abs(x["target_deg"] - x["features"][1] * 90.0) < 0.01 for x in walking)
     assert targets[0] > 0.0 > targets[-1] and targets[0] - targets[-1] > 25.0, "right to left"
     assert gazes and all(g == ["", "p1"] for g in gazes), gazes[:5]
+    # visualization_msgs/MarkerArray for RViz: an arrow and a label per candidate, the attended one red
+    markers = r["peer"]["markers"]
+    assert markers and all(m[4] == "base_link" for array in markers for m in array)
+    last = markers[-1]
+    assert sorted(m[0] for m in last) == [0, 0, 9, 9], last  # guest and "ahead"
+    (red,) = [m for m in last if m[0] == 9 and m[2] == 0.9]
+    assert re.fullmatch(r"guest \(p1\) (0\.\d\d|1\.00)", red[1]) and red[1] != "guest (p1) 0.00", red
     assert '"gazes": ' in r["robot_out"], "the robot's stats count them"
 
 

@@ -159,6 +159,17 @@ class Decider:
             return direction, name, p_att, "entity"
         return centre, name, p_att, "class"
 
+    def candidates(self, attention: np.ndarray | None, features: np.ndarray | None) -> list[tuple[str, float, float]]:
+        """(name, attention, direction deg or NaN) of every attention column this step, for a robot that shows
+        them (ROS 2 markers); [] without a finite attention."""
+        if attention is None or features is None or not np.all(np.isfinite(attention)):
+            return []
+        if self._direction_of is None:
+            directions = np.full(len(self.attention_names), np.nan)
+        else:
+            directions = self._direction_of(np.asarray(features, dtype=np.float64))
+        return [(n, float(a), float(d)) for n, a, d in zip(self.attention_names, attention, directions)]
+
     def choose(self, proba: np.ndarray, heading_deg: float) -> int:
         best = int(np.argmax(proba))
         if self.top_k <= 1:
@@ -490,7 +501,7 @@ class RobotLoop:
         # it looks at (ROS 2: hri_msgs/Gaze); None for an object, "ahead", or a source without ids (replay)
         who = self._identity(name) if name not in (None, UNKNOWN) else None
         if self._look_at is not None and state == "model":
-            self._look_at(name, who)
+            self._look_at(name, who, self.decider.candidates(attention, feats))
         t3 = time.perf_counter()
         yaw = self.smoother.step(self._target, self.step_s)
         self.robot.command(yaw, t, self.step_s / self.speed)

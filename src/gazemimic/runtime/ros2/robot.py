@@ -16,6 +16,12 @@ With a model that attends (the pointer), whom the head is turned to goes out as 
 (`/humans/interactions/gazing`; `none` for none) each step it looks at a person: sender empty (REP-155:
 the robot), receiver the person's ROS4HRI id (the body's, where no person manager links one).
 
+The candidates go out for RViz as visualization_msgs/MarkerArray on `markers=` (`/gazemimic/markers`,
+in `marker_frame=`, `base_link`; `none` for none) each step the model decides: one arrow per entity of
+the room toward its direction, as long as 0.3 m + its attention, red for the attended one and grey for
+the others, each with a label (the entity, its sensor id, its attention); they last 0.5 s, so that
+one no longer sent goes.
+
 Once a second the loop's state goes out as diagnostic_msgs/DiagnosticArray on `diagnostics=`
 (`/diagnostics`; `none` for none), as `gazemimic: robot loop`: OK while it decides (or fills its
 window), WARN while perception is stale (hold, ease, waiting), with the state, perception age, steps
@@ -36,6 +42,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Sequence
 
 from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
 from cyclonedds.idl import IdlStruct
@@ -48,6 +55,7 @@ from gazemimic.runtime.robots import DEFAULT_HEAD_YAW_MAX_SPEED_RAD_S, HEAD_YAW_
 from gazemimic.runtime.ros2 import dds
 from gazemimic.runtime.ros2.spec import RobotSpec
 from gazemimic.runtime.ros2.types import (
+    ColorRGBA,
     DiagnosticArray,
     DiagnosticStatus,
     Duration,
@@ -59,6 +67,12 @@ from gazemimic.runtime.ros2.types import (
     JointTrajectory,
     JointTrajectoryPoint,
     KeyValue,
+    Marker,
+    MarkerArray,
+    Point,
+    Pose,
+    Quaternion,
+    Vector3,
     ros_type_name,
     stamp,
 )
@@ -80,6 +94,34 @@ ACK_TIMEOUT_S = 1.0
 STATE_MAX_AGE_S = 1.0
 
 
+MARKER_LIFETIME = Duration(0, 500_000_000)
+ATTENDED, OTHER = ColorRGBA(0.9, 0.1, 0.1, 1.0), ColorRGBA(0.6, 0.6, 0.6, 0.8)
+
+
+def candidate_markers(
+    candidates: Sequence[tuple[str, float, float]], attended: str | None, who: str | None, frame: str
+) -> list[Marker]:
+    """An arrow and a label per candidate with a known direction (REP-103 frame: x ahead, y left; our
+    azimuth is + to the right), ids stable by the candidate's place in the list."""
+    out = []
+    header = Header(stamp(time.time()), frame)
+    for i, (name, score, direction) in enumerate(candidates):
+        if not math.isfinite(direction) or not math.isfinite(score):
+            continue
+        yaw = -math.radians(direction)
+        length = 0.3 + max(0.0, min(score, 1.0))
+        colour = ATTENDED if name == attended else OTHER
+        turn = Quaternion(0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
+        arrow = Marker(header, "gazemimic", 2 * i, 0, 0, Pose(Point(), turn), Vector3(length, 0.04, 0.04), colour)
+        arrow.lifetime = MARKER_LIFETIME
+        tip = Point(length * math.cos(yaw), length * math.sin(yaw), 0.15)
+        label = f"{name}{f' ({who})' if name == attended and who else ''} {score:.2f}"
+        text = Marker(header, "gazemimic", 2 * i + 1, 9, 0, Pose(tip, Quaternion()), Vector3(0.0, 0.0, 0.1), colour)
+        text.lifetime, text.text = MARKER_LIFETIME, label
+        out += [arrow, text]
+    return out
+
+
 class Ros2Robot:
     name = "ros2"
 
@@ -99,6 +141,10 @@ class Ros2Robot:
             self.gaze_topic: Topic = Topic(self.dp, dds.ros_topic(spec.gaze), Gaze)
             self.gaze_writer = DataWriter(self.dp, self.gaze_topic, qos=dds.writer_qos())
         self.gazes = 0
+        self.marker_writer: DataWriter | None = None
+        if spec.markers:
+            self.marker_topic: Topic = Topic(self.dp, dds.ros_topic(spec.markers), MarkerArray)
+            self.marker_writer = DataWriter(self.dp, self.marker_topic, qos=dds.writer_qos())
         self.diag_writer: DataWriter | None = None
         if spec.diagnostics:
             self.diag_topic: Topic = Topic(self.dp, dds.ros_topic(spec.diagnostics), DiagnosticArray)
@@ -192,12 +238,15 @@ class Ros2Robot:
         speed = min(self.max_speed_rad, 1.2 * abs(rad - prev) / max(period_s, 1e-3))
         self._publish(rad, max(speed, 0.01 * self.joint_speed_rad), period_s)
 
-    def look_at(self, entity: str | None, who: str | None) -> None:
-        """The loop's attended entity this step and its sensor id: a person with an id is a Gaze message."""
-        if self.gaze_writer is None or not who:
-            return
-        self.gaze_writer.write(Gaze(Header(stamp(time.time()), ""), "", who))
-        self.gazes += 1
+    def look_at(self, entity: str | None, who: str | None, candidates: Sequence[tuple[str, float, float]] = ()) -> None:
+        """The loop's attended entity this step, its sensor id (a person with an id is a Gaze message) and
+        every candidate (name, attention, direction deg; the markers)."""
+        header = Header(stamp(time.time()), "")
+        if self.gaze_writer is not None and who:
+            self.gaze_writer.write(Gaze(header, "", who))
+            self.gazes += 1
+        if self.marker_writer is not None and candidates:
+            self.marker_writer.write(MarkerArray(candidate_markers(candidates, entity, who, self.spec.marker_frame)))
 
     def report(self, status: dict) -> None:
         """The loop's status (its status file's content) as one DiagnosticStatus."""
@@ -265,6 +314,8 @@ class Ros2Robot:
                 "gaze_topic",
                 "diag_writer",
                 "diag_topic",
+                "marker_writer",
+                "marker_topic",
             ):
                 self.__dict__.pop(name, None)
             dds.release(self.spec.domain)

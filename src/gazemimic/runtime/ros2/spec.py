@@ -3,7 +3,7 @@
 Perception (`--perception ros2:...`): domain, frame (alias head_frame), bodies, voices, persons,
 stimuli, tf_timeout, skeleton_timeout, hfov, vfov, config. Robot (`--robot ros2:...`): domain, type
 (joint_angles | joint_state | joint_trajectory | float64_array), topic, joint, state, gaze, diagnostics,
-config.
+markers, marker_frame, config.
 docs/ros2.md explains each.
 """
 
@@ -135,12 +135,29 @@ class RobotSpec:
     state: str = "/joint_states"  # where the head's actual position is read (resync); "" for none
     gaze: str = "/humans/interactions/gazing"  # hri_msgs/Gaze: whom the robot looks at; "" for none
     diagnostics: str = "/diagnostics"  # diagnostic_msgs/DiagnosticArray, once a second; "" for none
+    markers: str = "/gazemimic/markers"  # visualization_msgs/MarkerArray for RViz; "" for none
+    marker_frame: str = "base_link"  # the frame the markers are drawn in (the perception's frame=)
     config: str = ""
 
 
 def parse_robot(spec: str) -> RobotSpec:
     flag = "--robot " + spec
-    kv = _pairs(spec, "--robot", {"domain", "type", "topic", "joint", "state", "gaze", "diagnostics", "config"})
+    kv = _pairs(
+        spec,
+        "--robot",
+        {
+            "domain",
+            "type",
+            "topic",
+            "joint",
+            "state",
+            "gaze",
+            "diagnostics",
+            "markers",
+            "marker_frame",
+            "config",
+        },
+    )
     kind = kv.get("type", "joint_angles")
     if kind not in ROBOT_TYPES:
         raise GazemimicError(f"{flag}: type={kind!r}, expected one of {', '.join(ROBOT_TYPES)}")
@@ -152,6 +169,10 @@ def parse_robot(spec: str) -> RobotSpec:
     state = kv.get("state", "/joint_states")
     gaze = kv.get("gaze", RobotSpec.gaze)
     diagnostics = kv.get("diagnostics", RobotSpec.diagnostics)
+    markers = kv.get("markers", RobotSpec.markers)
+    marker_frame = kv.get("marker_frame", RobotSpec.marker_frame)
+    if not re.match(r"^[A-Za-z0-9_./-]{1,128}$", marker_frame):
+        raise GazemimicError(f"{flag}: marker_frame={marker_frame!r} is not a frame name")
     return RobotSpec(
         domain=_domain(kv.get("domain"), flag),
         type=kind,
@@ -160,5 +181,7 @@ def parse_robot(spec: str) -> RobotSpec:
         state="" if state in ("", "none") else _topic(state, flag, "state"),
         gaze="" if gaze in ("", "none") else _topic(gaze, flag, "gaze"),
         diagnostics="" if diagnostics in ("", "none") else _topic(diagnostics, flag, "diagnostics"),
+        markers="" if markers in ("", "none") else _topic(markers, flag, "markers"),
+        marker_frame=marker_frame,
         config=kv.get("config", ""),
     )
