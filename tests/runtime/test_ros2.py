@@ -551,6 +551,33 @@ def test_rclpy_transforms_stamped_an_hour_away_are_refused(salience_model, rclpy
     assert seen and all(len(a) == 1 and abs(a[0]) < 5.0 for a in seen), "one person, ahead: carl"
 
 
+def test_rclpy_two_people_speaking_at_once_are_both_speaking(salience_model, rclpy_python, tmp_path):
+    """#26 §1: is_speaking per voice. anna and ben speak at the same time from 2 s: from when both bodies
+    are located, both of their person slots are talking in every step, not one beam taking turns."""
+    script = {
+        "duration_s": 8,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": BODIES,
+        "speaking": [[2.0, 8.0, "anna"], [2.0, 8.0, "ben"]],
+    }
+    r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
+    from rt_helpers import SCENARIO2
+
+    from gazemimic.data.scenario import load_scenario
+
+    names = load_scenario(SCENARIO2).feature_names
+    both = []
+    for x in r["log"]:
+        if x["features"] is None or x["t"] < 5.0:
+            continue
+        f = dict(zip(names, x["features"]))
+        present = [n[: -len("_present")] for n in names if n.endswith("_present") and f[n] == 1]
+        both.append((len(present), sum(f[f"{who}_talking"] for who in present)))
+    assert both and all(b == (2, 2) for b in both), both[:10]
+
+
 def test_cyclone_ids_listed_without_positions_are_silence(salience_model, cyclone, tmp_path):
     """#26 §1: /humans/bodies/tracked goes on, TF stops at 7 s. Perception that stops in part is silence:
     the head holds its target, then eases back ahead, and the model never steers it on an empty room."""
