@@ -67,7 +67,8 @@ def test_the_class_guards_the_entity(walker_pointer):
     attention give the bin's centre."""
     decider = build_loop(walker_pointer, f"replay:{WALKER}", "sim", RuntimeParams(), duration_s=0.1).decider
     attention = np.array([0.9, 0.1])  # guest, ahead
-    at = lambda deg, present=1.0: np.array([present, deg / 90.0, 1.0, 0.0])  # noqa: E731 - walker's columns
+    # this step's directions, from a feature row of the walker's columns
+    at = lambda deg, present=1.0: decider.directions(np.array([present, deg / 90.0, 1.0, 0.0]))  # noqa: E731
     assert decider.aim(3, attention, at(60.0), 20.0) == (pytest.approx(60.0), "guest", pytest.approx(0.9), "entity")
     assert decider.aim(2, attention, at(45.0), 20.0)[::3] == (pytest.approx(45.0), "entity")  # 15 deg out: trusted
     assert decider.aim(1, attention, at(60.0), 20.0)[::3] == (-30.0, "class")  # 70 deg out of (-50, -10)

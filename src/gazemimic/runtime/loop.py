@@ -133,41 +133,45 @@ class Decider:
         outs = self.session.run(self._outputs, {self.input_name: batch})
         return outs[0][0], (outs[1][0] if len(outs) > 1 else None)
 
+    def directions(self, features: np.ndarray | None) -> np.ndarray | None:
+        """The direction (deg) of each attention column in this step's `features` (`attention_directions`;
+        NaN for an absent person), or None without a usable layout or features. Read once a decision: the
+        attended entity, the aim and the candidates all take it."""
+        if self._direction_of is None or features is None:
+            return None
+        return self._direction_of(np.asarray(features, dtype=np.float64))
+
     def attended(
-        self, attention: np.ndarray | None, features: np.ndarray | None = None, toward_deg: float | None = None
+        self, attention: np.ndarray | None, directions: np.ndarray | None = None, toward_deg: float | None = None
     ) -> tuple[str | None, float | None]:
         """(name, probability) of the most attended entity, a tie going to the entity nearest `toward_deg`
-        (its direction read from this step's `features`); ("unknown", None) for an attention that is not
+        (`directions`: this step's, from `directions`); ("unknown", None) for an attention that is not
         finite or not a probability; (None, None) without one."""
-        directions = None
-        if self._direction_of is not None and features is not None:
-            directions = self._direction_of(np.asarray(features, dtype=np.float64))
         return attended_entity(attention, self.attention_names, directions, toward_deg)
 
     def aim(
-        self, cls: int, attention: np.ndarray | None, features: np.ndarray | None, margin_deg: float
+        self, cls: int, attention: np.ndarray | None, directions: np.ndarray | None, margin_deg: float
     ) -> tuple[float, str | None, float | None, str]:
         """(target deg, attended name, its probability, "entity" or "class") for class `cls`: the attended
-        entity's direction when it lies within `margin_deg` of the class's bin, else the bin's centre."""
+        entity's direction (of this step's `directions`) when it lies within `margin_deg` of the class's
+        bin, else the bin's centre."""
         centre = float(self.centres[cls])
-        name, p_att = self.attended(attention, features, centre)
-        if name is None or name == UNKNOWN or self._direction_of is None or features is None:
+        name, p_att = self.attended(attention, directions, centre)
+        if name is None or name == UNKNOWN or directions is None:
             return centre, name, p_att, "class"
-        direction = float(self._direction_of(np.asarray(features, dtype=np.float64))[self.attention_names.index(name)])
+        direction = float(directions[self.attention_names.index(name)])
         lo, hi = float(self.edges[cls]) - margin_deg, float(self.edges[cls + 1]) + margin_deg
         if math.isfinite(direction) and lo <= direction <= hi:
             return direction, name, p_att, "entity"
         return centre, name, p_att, "class"
 
-    def candidates(self, attention: np.ndarray | None, features: np.ndarray | None) -> list[tuple[str, float, float]]:
+    def candidates(self, attention: np.ndarray | None, directions: np.ndarray | None) -> list[tuple[str, float, float]]:
         """(name, attention, direction deg or NaN) of every attention column this step, for a robot that shows
         them (ROS 2 markers); [] without a finite attention."""
-        if attention is None or features is None or not np.all(np.isfinite(attention)):
+        if attention is None or not np.all(np.isfinite(attention)):
             return []
-        if self._direction_of is None:
+        if directions is None:
             directions = np.full(len(self.attention_names), np.nan)
-        else:
-            directions = self._direction_of(np.asarray(features, dtype=np.float64))
         return [(n, float(a), float(d)) for n, a, d in zip(self.attention_names, attention, directions)]
 
     def choose(self, proba: np.ndarray, heading_deg: float) -> int:
@@ -371,10 +375,6 @@ def _r(x: float | None, nd: int = 4):
     return None if x is None or not math.isfinite(x) else round(float(x), nd)
 
 
-def _no_identity(entity: str) -> str | None:
-    return None
-
-
 class RobotLoop:
     def __init__(
         self,
@@ -414,7 +414,7 @@ class RobotLoop:
         )
         self.ring = RingBuffer(card.window, len(card.feature_names))
         self.aim_entity = self.p.aim == "entity" and decider.has_attention
-        self._identity = getattr(perception, "identity", _no_identity)
+        self._identity = getattr(perception, "identity", None)  # a live source's sensor ids
         self._look_at = getattr(robot, "look_at", None) if decider.has_attention else None
         self._report = getattr(robot, "report", None)
         self._reported = -math.inf
@@ -451,7 +451,7 @@ class RobotLoop:
         proba = None
         attention = None
         cls = None
-        name = p_att = aimed = None
+        name = p_att = aimed = directions = None
         if age > p.silence_timeout_s or feats is None:
             if not self._silent:
                 self._silence_last = last  # the last perception before the silence
@@ -482,12 +482,14 @@ class RobotLoop:
             if self.ring.full:
                 proba, attention = self.decider.infer(self.ring.batch())
                 cls = self.decider.choose(proba, self.smoother.goal)
+                if self.decider.has_attention:
+                    directions = self.decider.directions(feats)
                 if self.aim_entity:
-                    self._target, name, p_att, aimed = self.decider.aim(cls, attention, feats, p.aim_margin_deg)
+                    self._target, name, p_att, aimed = self.decider.aim(cls, attention, directions, p.aim_margin_deg)
                 else:
                     self._target, aimed = float(self.decider.centres[cls]), "class"
                     if self.decider.has_attention:
-                        name, p_att = self.decider.attended(attention, feats, self._target)
+                        name, p_att = self.decider.attended(attention, directions, self._target)
                 state = "model"
                 self.summary.decisions += 1
                 self._model_target, self._refill_target = self._target, None
@@ -499,9 +501,9 @@ class RobotLoop:
                 self._target = 0.0
         # the sensor's id of the attended person (a ROS4HRI body id), for the log and a robot that says whom
         # it looks at (ROS 2: hri_msgs/Gaze); None for an object, "ahead", or a source without ids (replay)
-        who = self._identity(name) if name not in (None, UNKNOWN) else None
+        who = self._identity(name) if self._identity is not None and name not in (None, UNKNOWN) else None
         if self._look_at is not None and state == "model":
-            self._look_at(name, who, self.decider.candidates(attention, feats))
+            self._look_at(name, who, self.decider.candidates(attention, directions))
         t3 = time.perf_counter()
         yaw = self.smoother.step(self._target, self.step_s)
         self.robot.command(yaw, t, self.step_s / self.speed)
@@ -536,7 +538,7 @@ class RobotLoop:
             }
             if self.decider.has_attention:  # the pointer: what it attends to (null before a decision)
                 rec["attended"] = name
-                if self._identity is not _no_identity:
+                if self._identity is not None:
                     rec["attended_id"] = who
                 rec["attention_p"] = None if p_att is None else round(p_att, 5)
             out.write(json.dumps(rec) + "\n")
