@@ -10,6 +10,7 @@ Bounded: it runs for the script's `duration_s` and stops. The script (JSON):
 
     {"duration_s": 14, "rate_hz": 10, "robot": "joint_angles" | "joint_state", "topic": "/joint_angles",
      "bodies": {"anna": [x, y, z], ...}          # positions in the camera frame (REP-103)
+     "appears": {"cleo": s, ...},                 # a body tracked only from then on (walks in)
      "speaking": [[t0, t1, "ben"], ...],          # voice "ben" speaks from t0 to t1 (s)
      "persons": {"p1": {"body": "ben", "voice": "v7", "until": s}, ...},   # REP-155 persons: body_id and
                                                   # voice_id latched (published once, before the runtime
@@ -126,7 +127,8 @@ def frames(script, pos) -> list:
 
 def scene(script, t):
     """(tracked ids, {id: (x, y, z) or None for NaN}, speaking ids)"""
-    bodies = dict(script["bodies"])
+    appears = script.get("appears", {})
+    bodies = {i: p for i, p in script["bodies"].items() if t >= appears.get(i, 0.0)}
     ids = list(bodies) + [f"x{i:04d}" for i in range(script.get("extra_ids", 0))]
     pos = {}
     for i, p in bodies.items():

@@ -578,6 +578,36 @@ def test_rclpy_two_people_speaking_at_once_are_both_speaking(salience_model, rcl
     assert both and all(b == (2, 2) for b in both), both[:10]
 
 
+def at(az_deg: float, dist_m: float = 2.0) -> list[float]:
+    """A body's place in the camera frame (REP-103: x ahead, y left) at `az_deg` (viewer's frame, + = right)."""
+    a = math.radians(az_deg)
+    return [round(dist_m * math.cos(a), 4), round(-dist_m * math.sin(a), 4), -0.3]
+
+
+def test_rclpy_a_seventh_person_who_walks_in_and_speaks_is_looked_at(salience_model, rclpy_python, tmp_path):
+    """#26 done-when: six people stand silent (more than scenario 2's four person slots, as many as one
+    frame keeps); cleo walks in at 30 deg right and speaks. Her voice puts her among the bodies kept and
+    in a person slot (a silent one gives way), and the head turns to her: nobody else is near that bin."""
+    crowd = {f"p{k}": at(az) for k, az in enumerate((-70.0, -50.0, -8.0, 52.0, 62.0, 80.0))}
+    script = {
+        "duration_s": 13,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": {**crowd, "cleo": at(30.0)},
+        "appears": {"cleo": 6.0},
+        "speaking": [[7.0, 13.0, "cleo"]],
+    }
+    r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
+    log, stats = r["log"], r["status"]["perception"]
+    print(f"\nperception stats: {json.dumps(stats)}")
+    assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
+    assert turns(log, 4.0, 6.0) == pytest.approx(0.0, abs=1.0), "six silent people: the head stays ahead"
+    assert turns(log, 9.5, 12.5) == pytest.approx(RIGHT_BIN, abs=1.0), "toward cleo while she speaks"
+    assert stats["tracked"] == 7 and "cleo" in stats["kept"] and len(stats["kept"]) == 6
+    assert stats["bodies_over_limit"] > 0, "one of the seven was not kept in every step"
+
+
 def test_cyclone_ids_listed_without_positions_are_silence(salience_model, cyclone, tmp_path):
     """#26 §1: /humans/bodies/tracked goes on, TF stops at 7 s. Perception that stops in part is silence:
     the head holds its target, then eases back ahead, and the model never steers it on an empty room."""

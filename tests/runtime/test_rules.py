@@ -82,6 +82,42 @@ def test_slots_survive_a_person_leaving_and_new_ones_fit_in_order():
     assert slots == {"e": 0, "a": 1, "d": 2, "c": 3}
 
 
+def test_with_more_people_than_slots_a_speaker_takes_a_silent_person_s_slot():
+    full = {"a": -40.0, "b": -10.0, "c": 10.0, "d": 60.0}
+    slots = assign_slots({}, full, 4, 8.0)
+    # e stands nearest ahead but is silent: the slotted ones keep their slots
+    assert assign_slots(slots, {**full, "e": 2.0}, 4, 8.0) == slots
+    # e speaks: it takes the slot of the silent person furthest from ahead (d); within the hysteresis of c
+    # (8 deg), no one else moves
+    spoke = assign_slots(slots, {**full, "e": 2.0}, 4, 8.0, speaking={"e"})
+    assert spoke == {"a": slots["a"], "b": slots["b"], "c": slots["c"], "e": slots["d"]}
+    # a slotted speaker is never the one to give way, however far it stands
+    assert "d" in assign_slots(slots, {**full, "e": 2.0}, 4, 8.0, speaking={"d", "e"})
+    # once e is silent again it keeps the slot: the slotted come before the newcomers, no swapping back
+    assert assign_slots(spoke, {**full, "e": 2.0}, 4, 8.0) == spoke
+
+
+def test_a_fifth_person_who_speaks_is_in_the_model_s_view(sc):
+    """Scenario 2 has four person slots: four people stand silent, a fifth walks in and speaks. The speaker
+    gets a slot (and its talking column) from the next frame on; the silent one furthest ahead gives way."""
+    p = RuntimeParams()
+    eng = RulesEngine(sc, p)
+    crowd = [body(1, -50.0), body(2, -15.0), body(3, 15.0), body(4, 70.0)]
+    step = feed(eng, [frame(i / FPS, *crowd) for i in range(5)])
+    assert set(eng.slots()) == {1, 2, 3, 4} and not step.talking.any()
+    newcomer = body(5, 30.0)
+    step = feed(eng, [frame((5 + i) / FPS, *crowd, newcomer) for i in range(3)])
+    assert 5 not in eng.slots(), "a silent newcomer waits: the room's slots are taken"
+    beam = Audio(math.radians(30.0), 0.9)
+    step = feed(eng, [frame((8 + i) / FPS, *crowd, newcomer, audio=beam) for i in range(2)])
+    slots = eng.slots()
+    assert 5 in slots and 4 not in slots, slots
+    assert entity(step, sc, slots[5], "talking") and entity(step, sc, slots[5], "azimuth_deg") == pytest.approx(
+        30.0, abs=0.01
+    )
+    assert int(step.talking.sum()) == 1
+
+
 def test_engine_maps_slots_to_person_entities_in_feature_order(sc):
     eng = RulesEngine(sc)
     assert eng.person_slots == ["w1", "w2", "m1", "m2"]

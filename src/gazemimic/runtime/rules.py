@@ -12,7 +12,10 @@ The rules (thresholds in params.yaml `runtime:`):
 * azimuth of a body = atan2(x, z) of its head, degrees, + = right; distance = |(x, z)| of its hip.
 * person slots = the scenario's person entities in the order `features` names them; tracked bodies
   take them left to right by azimuth, with hysteresis: two people swap slots only once they are more
-  than `slot_hysteresis_deg` out of order, so people crossing do not swap every frame.
+  than `slot_hysteresis_deg` out of order, so people crossing do not swap every frame. With more
+  people than slots, whoever is speaking comes first: a newcomer who speaks takes the slot of a silent
+  person (the one furthest from ahead), so that a speaker is never outside the model's view; then
+  those already slotted, then the ones nearest ahead.
 * moving: hip (spine_base) ground speed over `moving_window_s` above `moving_speed_m_s`.
 * waving: a hand above its shoulder with lateral oscillation (travel >= `waving_min_amplitude_m` and
   >= `waving_min_reversals` changes of direction within `waving_window_s`).
@@ -134,9 +137,13 @@ def count_reversals(values, threshold: float) -> int:
     return n
 
 
-def assign_slots(previous: dict, azimuths: dict, n_slots: int, hysteresis_deg: float) -> dict:
+def assign_slots(
+    previous: dict, azimuths: dict, n_slots: int, hysteresis_deg: float, speaking: frozenset | set = frozenset()
+) -> dict:
     """Body id -> person slot (0 = leftmost). Bodies keep their slots unless two of them are more than
-    `hysteresis_deg` out of left-to-right order; new bodies take free slots, in order where they can."""
+    `hysteresis_deg` out of left-to-right order; new bodies take free slots, in order where they can.
+    With more bodies than slots the `speaking` ones are slotted first (a silent body gives its slot up
+    to a newcomer who speaks), then the slotted ones, then those nearest ahead."""
 
     def out_of_order(slots: dict) -> bool:
         by_slot = sorted(slots, key=slots.__getitem__)
@@ -145,8 +152,8 @@ def assign_slots(previous: dict, azimuths: dict, n_slots: int, hysteresis_deg: f
     def resort(slots: dict) -> dict:
         return dict(zip(sorted(slots, key=azimuths.__getitem__), sorted(slots.values())))
 
-    # at most n_slots bodies: those already slotted first, then the ones nearest ahead
-    ids = sorted(azimuths, key=lambda i: (i not in previous, abs(azimuths[i]), str(i)))[:n_slots]
+    # at most n_slots bodies: the speakers, those already slotted, then the ones nearest ahead
+    ids = sorted(azimuths, key=lambda i: (i not in speaking, i not in previous, abs(azimuths[i]), str(i)))[:n_slots]
     slots = {i: previous[i] for i in ids if i in previous and 0 <= previous[i] < n_slots}
     if out_of_order(slots):
         slots = resort(slots)
@@ -263,8 +270,16 @@ class RulesEngine:
                 while dq and dq[0][0] < t - horizon:
                     dq.popleft()
 
+        # speaking as of the frames before this one: the beam of this frame is placed on the bodies below
+        speaking = {
+            i for i, tr in self._tracks.items() if tr.last_spoke is not None and t - tr.last_spoke <= p.speaking_hold_s
+        }
         self._slots = assign_slots(
-            self._slots, {i: tr.az for i, tr in self._tracks.items()}, len(self.person_slots), p.slot_hysteresis_deg
+            self._slots,
+            {i: tr.az for i, tr in self._tracks.items()},
+            len(self.person_slots),
+            p.slot_hysteresis_deg,
+            speaking,
         )
 
         if frame.audio is not None and frame.audio.confidence >= p.speaking_confidence:

@@ -27,10 +27,10 @@ Each step (`poll`) reads what came in since the last one, without blocking:
 
 All of it becomes one `KinectFrame` per step and goes through `RulesEngine` + `FeatureBuilder`, so
 the UDP path's rules, limits and silence handling apply unchanged. Bounded: at most `MAX_BODIES`
-bodies per frame (those already seen, then the ones nearest ahead), `MAX_CANDIDATES` located per
-step, per-id readers for at most `MAX_BODIES` skeletons, `MAX_VOICES` voices and `MAX_PERSONS` persons
-(created at most `NEW_READERS_PER_STEP` a step, all kinds together), keep-last histories, and a
-wall-time budget per step for decoding.
+bodies per frame (those whose voice speaks, those already seen, then the ones nearest ahead),
+`MAX_CANDIDATES` located per step, per-id readers for at most `MAX_BODIES` skeletons, `MAX_VOICES`
+voices and `MAX_PERSONS` persons (created at most `NEW_READERS_PER_STEP` a step, all kinds together),
+keep-last histories, and a wall-time budget per step for decoding.
 """
 
 from __future__ import annotations
@@ -325,7 +325,13 @@ class Ros2Source(RulesFedSource):
 
     def _frame(self, t: float, now: float) -> KinectFrame:
         kept = set(self._kept)
-        order = sorted((i for i in self.tracked if self.tf.has(f"body_{i}")), key=lambda i: i not in kept)
+        speaking = self._speaking_voices(now)
+        # whose voice speaks comes first (a seventh person who speaks is not cut off by the six already
+        # kept), then those already kept, then the nearest ahead
+        voiced = {self._voice_body.get(v, v) for v in speaking}
+        order = sorted(
+            (i for i in self.tracked if self.tf.has(f"body_{i}")), key=lambda i: (i not in voiced, i not in kept)
+        )
         if len(order) < len(self.tracked):
             self.counts["bodies_without_tf"] += len(self.tracked) - len(order)
         located = {}
@@ -335,9 +341,9 @@ class Ros2Source(RulesFedSource):
                 self.counts["bodies_without_tf"] += 1
                 continue
             located[i] = hip
-        chosen = sorted(located, key=lambda i: (i not in kept, abs(math.atan2(located[i][0], located[i][2]))))[
-            :MAX_BODIES
-        ]
+        chosen = sorted(
+            located, key=lambda i: (i not in voiced, i not in kept, abs(math.atan2(located[i][0], located[i][2])))
+        )[:MAX_BODIES]
         if len(located) > MAX_BODIES:
             self.counts["bodies_over_limit"] += len(located) - MAX_BODIES
         self._kept = chosen
@@ -351,10 +357,7 @@ class Ros2Source(RulesFedSource):
             bodies.append(Body(i, True, joints))
             azimuth[i] = math.atan2(head[0], head[2])
         beams = []
-        for voice, (received, speaking) in sorted(self._speaking.items()):
-            in_list = voice in self.voices and now - self._voices_at <= self.spec.tf_timeout_s * 4 + 1.0
-            if not speaking or not (in_list or now - received <= SPEAKING_TIMEOUT_S):
-                continue
+        for voice in speaking:
             beam = self._beam(voice, azimuth, now)
             if beam is None:
                 self.counts["speaking_unplaced"] += 1
@@ -369,6 +372,16 @@ class Ros2Source(RulesFedSource):
                 del self._stimuli[key]
                 self._count("stimulus_expired", f"{key}")
         return KinectFrame(t, tuple(bodies), audio, tuple(list(self._stimuli)[:32]))
+
+    def _speaking_voices(self, now: float) -> list[str]:
+        """The voices speaking now: `is_speaking` true, and the voice still tracked (or its last true
+        within `SPEAKING_TIMEOUT_S`)."""
+        out = []
+        for voice, (received, speaking) in sorted(self._speaking.items()):
+            in_list = voice in self.voices and now - self._voices_at <= self.spec.tf_timeout_s * 4 + 1.0
+            if speaking and (in_list or now - received <= SPEAKING_TIMEOUT_S):
+                out.append(voice)
+        return out
 
     def _beam(self, voice: str, azimuth: dict, now: float) -> float | None:
         """Where a speaking voice is heard: at its person's body, else at the body of its own id (for
