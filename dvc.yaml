@@ -1245,3 +1245,58 @@ stages:
       - models/image/${package.scenario}.oci.tar
     metrics:
       - models/image/image.json
+
+  # the same image with more extras (params.yaml package.variants: [ros2] = the ROS 2 image too), built
+  # beside the default one into its own folder; no stage while `variants` is []
+  package-variant:
+    foreach: ${package.variants}
+    do:
+      cmd: gazemimic package --extras runtime,${item} --out models/image-${item}
+      deps:
+        - Dockerfile
+        - .dockerignore
+        - pyproject.toml
+        - constraints.txt
+        - src/gazemimic/__init__.py
+        - src/gazemimic/artifacts.py
+        - src/gazemimic/cli.py
+        - src/gazemimic/config.py
+        - src/gazemimic/data/__init__.py
+        - src/gazemimic/data/scenario.py
+        - src/gazemimic/data/scene.py
+        - src/gazemimic/data/timeline.py
+        - src/gazemimic/errors.py
+        - src/gazemimic/export/__init__.py
+        - src/gazemimic/export/pull.py
+        - src/gazemimic/export/registry.py
+        - src/gazemimic/imports.py
+        - src/gazemimic/packaging
+        - src/gazemimic/py.typed
+        - src/gazemimic/runtime/__init__.py
+        - src/gazemimic/runtime/app.py
+        - src/gazemimic/runtime/card.py
+        - src/gazemimic/runtime/clock.py
+        - src/gazemimic/runtime/endpoints.py
+        - src/gazemimic/runtime/features.py
+        - src/gazemimic/runtime/health.py
+        - src/gazemimic/runtime/loop.py
+        - src/gazemimic/runtime/messages.py
+        - src/gazemimic/runtime/onnx_session.py
+        - src/gazemimic/runtime/perception.py
+        - src/gazemimic/runtime/robots.py
+        - src/gazemimic/runtime/ros2
+        - src/gazemimic/runtime/rules.py
+        - src/gazemimic/runtime/smoothing.py
+        - src/gazemimic/runtime/sources.py
+        - src/gazemimic/stages/__init__.py
+        - src/gazemimic/stages/options.py
+        - src/gazemimic/stages/package.py
+        - src/gazemimic/stages/robot.py
+        - src/gazemimic/tracking.py
+        - models/registry.json
+      params:
+        - package
+      outs:
+        - models/image-${item}/${package.scenario}-${item}.oci.tar
+      metrics:
+        - models/image-${item}/image.json

@@ -233,3 +233,7 @@ package:
   # the room the pooled pointer is laid out for (stage pooled-export): any room file, with a study or not
   room: data/rooms/lab.yaml
   tag_prefix: gazemimic-runtime
+  # image variants built beside the default image, each by the stage package-variant@<variant> into
+  # models/image-<variant>/: [ros2] = also the ROS 2 image (Cyclone DDS, `--perception ros2: --robot ros2:`,
+  # tagged <prefix>:<version>-<scenario>-ros2); [] = the default image only
+  variants: []

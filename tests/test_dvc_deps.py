@@ -17,9 +17,10 @@ import sys
 from pathlib import Path
 
 import pytest
+import yaml
 
 from gazemimic.cli import COMMANDS
-from gazemimic.imports import files_under, image_sources, shortest_listing, stage_code
+from gazemimic.imports import builds_image, files_under, image_sources, shortest_listing, stage_code
 from tests.test_dvc_graph import _load, _paths, _pipeline_copy, _stand_in_env
 
 REPO = Path(__file__).resolve().parents[1]
@@ -31,7 +32,7 @@ def _rel(paths) -> set[str]:
 
 
 def expected_code(command: str, stage_name: str) -> set[str]:
-    return _rel(stage_code(command, image=stage_name == "package"))
+    return _rel(stage_code(command, image=builds_image(stage_name)))
 
 
 def _declared(stage) -> list[str]:
@@ -41,7 +42,11 @@ def _declared(stage) -> list[str]:
 @pytest.fixture(scope="module")
 def stages(tmp_path_factory):
     root = _pipeline_copy(tmp_path_factory.mktemp("deps") / "repo", ["scenario1", "scenario2"], None)
+    raw = yaml.safe_load((root / "params.yaml").read_text())
+    raw["package"]["variants"] = ["ros2"]  # the image variant's stage too (none while `variants` is [])
+    (root / "params.yaml").write_text(yaml.safe_dump(raw, sort_keys=False))
     found, _ = _load(root)
+    assert "package-variant@ros2" in found
     return found
 
 

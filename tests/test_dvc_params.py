@@ -19,6 +19,7 @@ from collections import defaultdict
 import pytest
 import yaml
 
+from gazemimic.imports import builds_image
 from tests.conftest import REPO, builder_or_none
 from tests.test_dvc_graph import _load
 from tests.test_dvc_pipeline import _run
@@ -72,6 +73,9 @@ def traced_pipeline(tmp_path_factory, venv_env):
     raw["machine"].update(progress_bar=False, processes=1)
     raw["package"].update(
         scenario="pooled",  # the image ships the pointer fit on both studies, laid out for a room with none
+        # the image of this run is the ROS 2 variant's (package-variant@ros2, #26 §4): it runs the package
+        # command as the default image's stage does, and test_dvc_pipeline builds that one through dvc
+        variants=["ros2"],
         tag_prefix=f"localhost/gazemimic-params-test-{os.getpid()}",
         base_image=os.environ.get("GAZEMIMIC_TEST_BASE_IMAGE") or LOCAL_BASE,
     )
@@ -83,12 +87,12 @@ def traced_pipeline(tmp_path_factory, venv_env):
     _run(["dvc", "init", "-q"], root, env)
     stages, _ = _load(root)
     builder = builder_or_none()
-    targets = [n for n in stages if builder is not None or n != "package"]
+    targets = [n for n in stages if n != "package" and (builder is not None or not builds_image(n))]
     _run(["dvc", "repro", *targets], root, env)
     if builder is not None:
         from gazemimic.packaging.builders import run
 
-        tag = json.loads((root / "models/image/image.json").read_text())["tag"]
+        tag = json.loads((root / "models/image-ros2/image.json").read_text())["tag"]
         run(builder.remove_cmd(tag), 120)
     reads: dict[str, set[str]] = defaultdict(set)
     for line in trace.read_text().splitlines():
@@ -179,7 +183,11 @@ def test_the_pooled_pointer_is_registered_and_shipped_for_a_room_with_no_study(t
     assert registry["registered_model"] == "gazemimic-pooled" and registry["aliases"]["champion"] == "1"
     assert registry["versions"][0]["value"] == metrics["test_top1"]
     if builder_or_none() is not None:
-        image = json.loads((root / "models/image/image.json").read_text())
+        # params package.variants: [ros2] made dvc repro build the ROS 2 image, in its own folder
+        image = json.loads((root / "models/image-ros2/image.json").read_text())
+        assert image["extras"] == "runtime,ros2" and image["tag"].endswith("-pooled-ros2"), image["tag"]
+        assert (root / "models/image-ros2/pooled-ros2.oci.tar").stat().st_size == image["archive_bytes"]
+        assert not (root / "models/image").exists(), "the default image's stage was not asked for"
         assert (image["scenario"], image["trained_on"], image["targeted_to"]) == ("pooled", [ROOM, STUDY], "lab")
         assert image["model_sha256"] == card.onnx_sha256 and image["lineage"]["registered_model"] == "gazemimic-pooled"
     log_path = root.parent / "lab.jsonl"

@@ -386,7 +386,7 @@ class RuntimeParams(_Section):
         119.5, gt=0, le=119.5, description="|HeadYaw| limit in degrees (NAO's own range is +-119.5)"
     )
     # the one range of each setting: params.yaml is checked against it, and the CLI options that override a
-    # setting take their bounds from here (stages.options.field_number)
+    # setting take their bounds from here (stages.options.setting_number)
     max_speed_deg_s: float = Field(
         120.0, gt=0, le=MAX_HEAD_SPEED_DEG_S, description="rate limit of the commanded head yaw, deg/s"
     )
@@ -511,6 +511,9 @@ class PackageParams(_Section):
     tag_prefix: str = Field(
         "gazemimic-runtime", pattern=r"^[a-z0-9]+([._/:-][a-z0-9]+)*$"
     )  # <prefix>:<version>-<scenario>
+    # image variants built beside the default one, each by its own stage package-variant@<variant>
+    # (models/image-<variant>/): [ros2] = the ROS 2 image too (extras runtime,ros2; docs/ros2.md); [] = none
+    variants: list[Literal["ros2"]] = Field([], max_length=1)
 
 
 ModelChoice = Literal["lstm", "transformer", "pointer"]

@@ -26,6 +26,13 @@ IMAGE_MODULES = (
     "gazemimic.runtime.card",
 )
 IMAGE_DATA = ("gazemimic/py.typed",)
+# the dvc.yaml stages that build the runtime image: their code deps are also what the image ships
+IMAGE_STAGES = ("package", "package-variant")
+
+
+def builds_image(stage: str) -> bool:
+    """Whether dvc.yaml's stage `stage` (or a foreach instance of it, `package-variant@ros2`) builds the image."""
+    return stage.split("@", 1)[0] in IMAGE_STAGES
 
 
 def module_file(module: str, src: Path = SRC) -> Path | None:

@@ -24,7 +24,7 @@ import numpy as np
 
 from gazemimic.artifacts import write_json
 from gazemimic.config import RuntimeParams
-from gazemimic.data.frames import participant_yaw
+from gazemimic.data.frames import participant_steps, participant_yaw
 from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import SceneState, scene_state
 from gazemimic.errors import GazemimicError
@@ -200,22 +200,7 @@ def robot_runs(model: Path, scenario: Path, params_path: Path | None = None) -> 
 def read_truth(path: Path, n_steps: int) -> np.ndarray:
     """(participants, n_steps) what each participant of a simulated study looked at (truth.parquet's
     `target`), "" where a step is missing."""
-    import pandas as pd
-
-    try:
-        truth = pd.read_parquet(path, columns=["participant", "step", "target"])
-    except FileNotFoundError:
-        raise GazemimicError(f"{path}: no such truth file (the simulate stage writes it)") from None
-    except Exception as exc:  # noqa: BLE001 - pyarrow: missing columns or not a Parquet file
-        raise GazemimicError(f"{path}: not a truth table with columns participant, step, target ({exc})") from None
-    step = truth["step"].to_numpy().astype(np.int64)
-    inside = (step >= 0) & (step < n_steps)
-    if not inside.any():
-        raise GazemimicError(f"{path}: no step in 0..{n_steps - 1}: the truth belongs to another scenario")
-    pid, rows = np.unique(truth["participant"].astype(str).to_numpy()[inside], return_inverse=True)
-    out = np.full((len(pid), n_steps), "", dtype=object)
-    out[rows, step[inside]] = truth["target"].astype(str).to_numpy()[inside]
-    return out
+    return participant_steps(path, n_steps, "target", fill="", kind="truth", written_by="simulate", dtype=object)
 
 
 def _decided_yaw(records: list[dict], n_steps: int) -> np.ndarray:

@@ -169,32 +169,43 @@ def frames_scene(frames_path: Path, scenario: Scenario) -> np.ndarray:
     return table[names].to_numpy()
 
 
-def participant_yaw(frames_path: Path, n_steps: int) -> np.ndarray:
-    """Yaw in deg of a frames.parquet as participants (sorted by id) x steps, NaN where a step is missing."""
+def participant_steps(
+    path: Path, n_steps: int, column: str, *, fill, kind: str, written_by: str, dtype=np.float64
+) -> np.ndarray:
+    """One column of a participant/step table (frames.parquet's `yaw_deg`, the simulated study's
+    truth.parquet's `target`) as participants (sorted by id) x steps, `fill` where a step is missing. Rows
+    beyond the scenario's `n_steps` are ignored with a warning; none inside it is one clear error (the
+    table belongs to another scenario). `kind` names the table in errors, `written_by` its stage."""
     import pandas as pd
 
-    if not frames_path.exists():
-        raise GazemimicError(f"{frames_path}: frames file not found (run the frames stage first)")
+    if not Path(path).exists():
+        raise GazemimicError(f"{path}: {kind} file not found (the {written_by} stage writes it)")
     try:
-        frames = pd.read_parquet(frames_path, columns=["participant", "step", "yaw_deg"])
+        table = pd.read_parquet(path, columns=["participant", "step", column])
     except Exception as exc:  # noqa: BLE001 - pyarrow: missing columns or not a Parquet file
         raise GazemimicError(
-            f"{frames_path}: not a frames table with columns participant, step, yaw_deg "
+            f"{path}: not a {kind} table with columns participant, step, {column} "
             f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
         ) from None
-    step = frames["step"].to_numpy()
+    step = table["step"].to_numpy()
     inside = (step >= 0) & (step < n_steps)
     if not inside.any():
-        raise GazemimicError(f"{frames_path}: no step in 0..{n_steps - 1}: the frames belong to another scenario")
+        raise GazemimicError(f"{path}: no step in 0..{n_steps - 1}: the {kind} table belongs to another scenario")
     if not inside.all():
-        log.warning(
-            "%s: %d rows with steps beyond the scenario's %d are ignored", frames_path, int((~inside).sum()), n_steps
-        )
-    frames = frames[inside]
-    pid, rows = np.unique(frames["participant"].astype(str).to_numpy(), return_inverse=True)
-    yaw = np.full((len(pid), n_steps), np.nan)
-    yaw[rows, frames["step"].to_numpy().astype(np.int64)] = frames["yaw_deg"].to_numpy(dtype=np.float64)
-    return yaw
+        log.warning("%s: %d rows with steps beyond the scenario's %d are ignored", path, int((~inside).sum()), n_steps)
+    table = table[inside]
+    pid, rows = np.unique(table["participant"].astype(str).to_numpy(), return_inverse=True)
+    out = np.full((len(pid), n_steps), fill, dtype=dtype)
+    values = table[column]
+    out[rows, table["step"].to_numpy().astype(np.int64)] = (
+        values.astype(str).to_numpy() if dtype is object else values.to_numpy(dtype=dtype)
+    )
+    return out
+
+
+def participant_yaw(frames_path: Path, n_steps: int) -> np.ndarray:
+    """Yaw in deg of a frames.parquet as participants (sorted by id) x steps, NaN where a step is missing."""
+    return participant_steps(frames_path, n_steps, "yaw_deg", fill=np.nan, kind="frames", written_by="frames")
 
 
 # --- the stage ---------------------------------------------------------------------------------------------------
