@@ -156,6 +156,7 @@ def test_a_six_column_room_went_through_every_stage(traced_pipeline):
         out = root / "models" / ROOM / model
         card = ModelCard.load(out / "model.json")
         assert card.feature_names == names and card.n_classes == 3
+        assert card.class_edges_deg == yaml.safe_load(ROOM_FILE.read_text())["class_edges_deg"]  # its file's
         shape = open_session(out / "model.onnx", batch=True).get_inputs()[0].shape
         assert shape[1:] == [30, 6]
         scores = json.loads((root / "reports/scores" / f"{ROOM}-{model}.json").read_text())

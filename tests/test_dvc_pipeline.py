@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 import subprocess
 
 import pytest
@@ -316,22 +315,18 @@ def _third_room() -> str:
 THIRD_ROOM_EDGES = [-90, -45, -15, 15, 45, 90]
 
 
-@pytest.mark.slow
-def test_a_new_room_runs_through_dvc_repro_with_its_scenario_file_and_two_params_lines(repo_copy, venv_env):
+def test_a_new_room_goes_into_dvc_repro_with_its_scenario_file_and_two_params_lines(repo_copy, venv_env):
     """A new room (another room: other directions, another timeline, its own classes) added as a file in
-    data/scenarios plus its name in `studies` and `scenarios`, the two lines of params a lab changes: `dvc
-    repro` simulates, trains, scores and exports it, with the class edges of its file, and runs nothing of
-    the other rooms."""
+    data/scenarios plus its name in `studies` and `scenarios`, the two lines of params a lab changes: in
+    DVC's own graph, `dvc repro` of its scores and exports simulates, trains, scores and exports it, and
+    nothing of the other rooms is upstream. (That a room of its own size and classes goes through those
+    stages for real, its card carrying its file's class edges, is test_dvc_params' whole-graph run, on a
+    6-column room.)"""
     from tests.conftest import with_models
+    from tests.test_dvc_graph import _load
 
     (repo_copy / "data/scenarios/scenario3.yaml").write_text(_third_room())
     tiny = with_models(yaml.safe_load((repo_copy / "params.yaml").read_text()), ["lstm", "pointer"])
-    tiny["simulate"]["participants"] = 9
-    tiny["windows"]["stride"] = 30
-    tiny["cv"].update(k=2, protocols=[tiny["cv"]["default"]], seeds=1)
-    tiny["train"].update(max_epochs=1, patience=1, batch_size=64)
-    tiny["train"]["pointer"].update(max_epochs=4, patience=2)
-    tiny["machine"]["progress_bar"] = False
     # the lines a lab adds
     raw = {**tiny, "scenarios": [*tiny["scenarios"], "scenario3"], "studies": [*tiny["studies"], "scenario3"]}
     assert [k for k in raw if raw[k] != tiny[k]] == ["scenarios", "studies"]
@@ -342,12 +337,15 @@ def test_a_new_room_runs_through_dvc_repro_with_its_scenario_file_and_two_params
     stages = _run(["dvc", "stage", "list"], repo_copy, env)
     assert "train@scenario3-pointer" in stages and "export@scenario3-lstm" in stages
     targets = [f"{kind}@scenario3-{m}" for kind in ("evaluate", "export") for m in ("lstm", "pointer")]
-    ran = re.findall(r"Running stage '([^']+)'", _run(["dvc", "repro", *targets], repo_copy, env))
-    assert "train@scenario3-lstm" in ran and all("scenario3" in name for name in ran), ran
-
-    for model in ("lstm", "pointer"):
-        scores = json.loads((repo_copy / f"reports/scores/scenario3-{model}.json").read_text())
-        assert scores["scenario"] == "scenario3" and scores["model"] == model
-        card = json.loads((repo_copy / f"models/scenario3/{model}/model.json").read_text())
-        assert card["scenario"] == "scenario3" and card["class_edges_deg"] == THIRD_ROOM_EDGES
-    assert "Running stage" not in _run(["dvc", "repro", *targets], repo_copy, env)
+    found, upstream = _load(repo_copy)
+    would, todo = set(), list(targets)
+    while todo:  # the targets and everything upstream of them: what `dvc repro` of the targets runs
+        name = todo.pop()
+        if name not in would:
+            would.add(name)
+            todo += upstream[name]
+    for stage in ("simulate@scenario3", "ingest@scenario3", "frames@scenario3", "augment@scenario3"):
+        assert stage in would, (stage, sorted(would))
+    assert {"train@scenario3-lstm", "train@scenario3-pointer"} <= would
+    assert all("scenario3" in name for name in would), sorted(would)
+    assert "--scenario data/scenarios/scenario3.yaml" in found["train@scenario3-pointer"].cmd
