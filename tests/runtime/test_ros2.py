@@ -260,9 +260,19 @@ def test_ros2_modules_import_no_training_stack():
 # --- round trips -----------------------------------------------------------------------------------
 
 
+SETTLE_S = 1.0  # the head's turn after the model's first decision (smoothing and the speed limit)
+
+
 def turns(log: list[dict], t0: float, t1: float) -> float:
-    """The median yaw (viewer's frame, deg) over loop time [t0, t1)."""
-    return statistics.median(r["yaw_deg"] for r in log if t0 <= r["t"] < t1)
+    """The median yaw (viewer's frame, deg) over loop time [t0, t1), from SETTLE_S after the model's first
+    decision on: when the stack's first transforms arrive (DDS discovery, /tf_static) depends on the
+    machine's load, and the head cannot turn before the model decides."""
+    decided = [r["t"] for r in log if r.get("state") == "model"]
+    assert decided, "the model never decided: no body was located"
+    start = max(t0, decided[0] + SETTLE_S)
+    yaws = [r["yaw_deg"] for r in log if start <= r["t"] < t1]
+    assert len(yaws) >= 5, f"the model decided first at {decided[0]:.1f} s: too late for [{t0}, {t1})"
+    return statistics.median(yaws)
 
 
 def test_rclpy_stack_to_joint_angles_turns_toward_the_speaker(salience_model, rclpy_python, tmp_path):
@@ -270,12 +280,12 @@ def test_rclpy_stack_to_joint_angles_turns_toward_the_speaker(salience_model, rc
     the model and an rclpy subscriber on /joint_angles gets HeadYaw within the limits, toward ben
     (right, HeadYaw < 0) while he speaks, then toward anna (left, HeadYaw > 0), then ahead."""
     script = {
-        "duration_s": 14,
+        "duration_s": 16,
         "rate_hz": 10,
         "robot": "joint_angles",
         "topic": "/joint_angles",
         "bodies": BODIES,
-        "speaking": [[4.0, 8.0, "ben"], [8.5, 14.0, "anna"]],
+        "speaking": [[4.0, 10.0, "ben"], [10.5, 16.0, "anna"]],
     }
     r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
     log, peer = r["log"], r["peer"]
@@ -288,8 +298,8 @@ def test_rclpy_stack_to_joint_angles_turns_toward_the_speaker(salience_model, rc
     n = assert_within_limits(sent, log)
     assert n >= 0.8 * len(log), f"{n} of {len(log)} commands arrived"
     assert all(0.0 < m[4] <= 1.0 and m[5] == 0 for m in peer["received"]), "speed is a fraction, relative 0"
-    assert turns(log, 6.0, 8.0) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben while he speaks"
-    assert turns(log, 11.0, 13.0) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna while she speaks"
+    assert turns(log, 6.0, 10.0) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben while he speaks"
+    assert turns(log, 13.0, 15.5) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna while she speaks"
     assert max(sent) > 0.4 and min(sent) < -0.4, "the robot got both turns (HeadYaw + = left)"
     assert r["status"]["perception"]["tracked"] == 2
 
@@ -602,7 +612,14 @@ def test_rclpy_a_seventh_person_who_walks_in_and_speaks_is_looked_at(salience_mo
     log, stats = r["log"], r["status"]["perception"]
     print(f"\nperception stats: {json.dumps(stats)}")
     assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
-    assert turns(log, 4.0, 6.0) == pytest.approx(0.0, abs=1.0), "six silent people: the head stays ahead"
+    from rt_helpers import SCENARIO2
+
+    from gazemimic.data.scenario import load_scenario
+
+    talking = [i for i, n in enumerate(load_scenario(SCENARIO2).feature_names) if n.endswith("_talking")]
+    silent = [r for r in log if r["state"] == "model" and not any(r["features"][i] for i in talking)]
+    # (the one at 80 deg, first seen at the edge of the view, is `entering` for a while: not every step)
+    assert silent and statistics.median(r["target_deg"] for r in silent) == 0.0, "six silent people: ahead"
     assert turns(log, 9.5, 12.5) == pytest.approx(RIGHT_BIN, abs=1.0), "toward cleo while she speaks"
     assert stats["tracked"] == 7 and "cleo" in stats["kept"] and len(stats["kept"]) == 6
     assert stats["bodies_over_limit"] > 0, "one of the seven was not kept in every step"
