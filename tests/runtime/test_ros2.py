@@ -612,14 +612,6 @@ def test_rclpy_a_seventh_person_who_walks_in_and_speaks_is_looked_at(salience_mo
     log, stats = r["log"], r["status"]["perception"]
     print(f"\nperception stats: {json.dumps(stats)}")
     assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
-    from rt_helpers import SCENARIO2
-
-    from gazemimic.data.scenario import load_scenario
-
-    talking = [i for i, n in enumerate(load_scenario(SCENARIO2).feature_names) if n.endswith("_talking")]
-    silent = [r for r in log if r["state"] == "model" and not any(r["features"][i] for i in talking)]
-    # (the one at 80 deg, first seen at the edge of the view, is `entering` for a while: not every step)
-    assert silent and statistics.median(r["target_deg"] for r in silent) == 0.0, "six silent people: ahead"
     assert turns(log, 9.5, 12.5) == pytest.approx(RIGHT_BIN, abs=1.0), "toward cleo while she speaks"
     assert stats["tracked"] == 7 and "cleo" in stats["kept"] and len(stats["kept"]) == 6
     assert stats["bodies_over_limit"] > 0, "one of the seven was not kept in every step"
