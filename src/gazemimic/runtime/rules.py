@@ -180,6 +180,10 @@ class _Track:
     az: float = 0.0
     dist: float = 0.0
 
+    def spoke_within(self, t: float, window_s: float) -> bool:
+        """Whether a beam was placed on this body within `window_s` before `t`."""
+        return self.last_spoke is not None and t - self.last_spoke <= window_s
+
 
 class RulesEngine:
     def __init__(self, scenario: Scenario, params: RuntimeParams | None = None):
@@ -271,9 +275,7 @@ class RulesEngine:
                     dq.popleft()
 
         # speaking as of the frames before this one: the beam of this frame is placed on the bodies below
-        speaking = {
-            i for i, tr in self._tracks.items() if tr.last_spoke is not None and t - tr.last_spoke <= p.speaking_hold_s
-        }
+        speaking = {i for i, tr in self._tracks.items() if tr.spoke_within(t, p.speaking_hold_s)}
         self._slots = assign_slots(
             self._slots,
             {i: tr.az for i, tr in self._tracks.items()},
@@ -364,9 +366,7 @@ class RulesEngine:
     def _classify(self, t: float) -> None:
         p = self.p
         spoke_recently = {
-            i
-            for i, tr in self._tracks.items()
-            if i in self._slots and tr.last_spoke is not None and t - tr.last_spoke <= p.conversation_window_s
+            i for i, tr in self._tracks.items() if i in self._slots and tr.spoke_within(t, p.conversation_window_s)
         }
         self._pointed = set()
         self._actions = {}
@@ -399,7 +399,7 @@ class RulesEngine:
                 ),
             }
             code = next((ACTION_CODES[name] for name in ACTION_PRIORITY if flags[name]), ACTION_CODES["idle"])
-            talking = tr.last_spoke is not None and t - tr.last_spoke <= p.speaking_hold_s
+            talking = tr.spoke_within(t, p.speaking_hold_s)
             self._actions[body] = (code, talking, moving)
 
     # --- output ---
