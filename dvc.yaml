@@ -355,7 +355,9 @@ stages:
       - src/gazemimic/runtime/loop.py
       - src/gazemimic/runtime/messages.py
       - src/gazemimic/runtime/onnx_session.py
+      - src/gazemimic/runtime/people.py
       - src/gazemimic/runtime/perception.py
+      - src/gazemimic/runtime/perception_frame.py
       - src/gazemimic/runtime/robots.py
       - src/gazemimic/runtime/ros2
       - src/gazemimic/runtime/rules.py
@@ -411,7 +413,9 @@ stages:
         - src/gazemimic/runtime/loop.py
         - src/gazemimic/runtime/messages.py
         - src/gazemimic/runtime/onnx_session.py
+        - src/gazemimic/runtime/people.py
         - src/gazemimic/runtime/perception.py
+        - src/gazemimic/runtime/perception_frame.py
         - src/gazemimic/runtime/robots.py
         - src/gazemimic/runtime/ros2
         - src/gazemimic/runtime/rules.py
@@ -1227,7 +1231,9 @@ stages:
       - src/gazemimic/runtime/loop.py
       - src/gazemimic/runtime/messages.py
       - src/gazemimic/runtime/onnx_session.py
+      - src/gazemimic/runtime/people.py
       - src/gazemimic/runtime/perception.py
+      - src/gazemimic/runtime/perception_frame.py
       - src/gazemimic/runtime/robots.py
       - src/gazemimic/runtime/ros2
       - src/gazemimic/runtime/rules.py
@@ -1282,7 +1288,9 @@ stages:
         - src/gazemimic/runtime/loop.py
         - src/gazemimic/runtime/messages.py
         - src/gazemimic/runtime/onnx_session.py
+        - src/gazemimic/runtime/people.py
         - src/gazemimic/runtime/perception.py
+        - src/gazemimic/runtime/perception_frame.py
         - src/gazemimic/runtime/robots.py
         - src/gazemimic/runtime/ros2
         - src/gazemimic/runtime/rules.py

@@ -10,8 +10,8 @@ from gazemimic.data.scenario import load_scenario
 from gazemimic.data.scene import feature_matrix, scene_state
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.features import FeatureBuilder, RingBuffer
+from gazemimic.runtime.people import EntityStep
 from gazemimic.runtime.perception import ReplaySource
-from gazemimic.runtime.rules import EntityStep
 
 
 def entity_step(state, k: int) -> EntityStep:

@@ -192,16 +192,18 @@ def test_persons_give_voices_their_bodies_while_tracked():
 
 
 def test_skeleton2d_arms_lifted_for_the_rules():
-    """A Skeleton2D with the right arm raised and waved drives the Kinect path's waving rule; a
-    hanging one gives no action; a missing point falls back to hanging arms."""
+    """A Skeleton2D with the right arm raised and waved drives the skeleton's waving rule (the Kinect
+    path's own); hanging arms give no gesture; a missing point gives no arms at all, and a body without
+    a skeleton has unknown gestures, no action (#26 §1: no invented arms)."""
     require_cyclonedds()
     from rt_helpers import SCENARIO2
 
     from gazemimic.data.scenario import ACTION_CODES, load_scenario
-    from gazemimic.runtime.messages import Body, KinectFrame
-    from gazemimic.runtime.ros2.source import lift_arms, neutral_arms
+    from gazemimic.runtime.people import SceneTracker
+    from gazemimic.runtime.perception_frame import PerceptionFrame, Person, camera_to_base
+    from gazemimic.runtime.ros2.source import lift_arms
     from gazemimic.runtime.ros2.types import NormalizedPointOfInterest2D as P
-    from gazemimic.runtime.rules import RulesEngine
+    from gazemimic.runtime.rules import SkeletonGestures, room_objects_xz
 
     def skeleton(wrist_r):
         pts = [P(0.0, 0.0, 0.0) for _ in range(18)]
@@ -217,7 +219,8 @@ def test_skeleton2d_arms_lifted_for_the_rules():
             11: (0.53, 0.6),
         }.items():
             pts[k] = P(*xy, 0.9)
-        pts[3], pts[4] = P(0.40, 0.2, 0.9), P(*wrist_r, 0.9)  # the right arm up (the person's right)
+        if wrist_r is not None:  # the right arm up (the person's right); else both hang
+            pts[3], pts[4] = P(0.40, 0.2, 0.9), P(*wrist_r, 0.9)
         return pts
 
     hip = (0.0, -0.2, 2.0)  # 2 m ahead
@@ -229,21 +232,25 @@ def test_skeleton2d_arms_lifted_for_the_rules():
     broken[6] = P(math.nan, 0.5, 0.9)
     assert lift_arms(broken, hip, 60, 45) is None
     sc = load_scenario(SCENARIO2)
-    rules = RulesEngine(sc, DEFAULTS)
+    head, floor = (0.0, 0.4, 2.0), (hip[0], hip[2])
+    gestures, scene = SkeletonGestures(DEFAULTS, room_objects_xz(sc)), SceneTracker(sc, DEFAULTS)
     for k in range(30):  # 1.5 s of waving at 20 Hz: the wrist left and right above the shoulder
         arms = lift_arms(skeleton((0.36 if k % 6 < 3 else 0.44, 0.1)), hip, 60, 45)
-        rules.update(KinectFrame(k / 20, (Body("anna", True, {"head": (0.0, 0.4, 2.0), "spine_base": hip, **arms}),)))
-    step = rules.step()
-    slot = rules.slots()["anna"]
-    assert step.action[[e.id for e in sc.entities].index(slot)] == ACTION_CODES["waving"]
-    rules = RulesEngine(sc, DEFAULTS)
+        cues = gestures.observe(k / 20, {"anna": {"head": head, "spine_base": hip, **arms}}, {"anna": floor})
+        scene.update(PerceptionFrame(k / 20, (Person("anna", camera_to_base(head), **cues["anna"]),)))
+    step = scene.step()
+    slot = scene.slots()["anna"]
+    assert cues["anna"]["waving"] and step.action[[e.id for e in sc.entities].index(slot)] == ACTION_CODES["waving"]
+    hanging = {"head": head, "spine_base": hip, **lift_arms(skeleton(None), hip, 60, 45)}
+    still = SkeletonGestures(DEFAULTS, room_objects_xz(sc))
     for k in range(30):
-        rules.update(
-            KinectFrame(
-                k / 20, (Body("anna", True, {"head": (0.0, 0.4, 2.0), "spine_base": hip, **neutral_arms(hip)}),)
-            )
-        )
-    assert rules.step().action.max() == ACTION_CODES["idle"]
+        cues = still.observe(k / 20, {"anna": hanging}, {"anna": floor})
+    assert not any(cues["anna"].values()), cues
+    # a body without a skeleton: its gestures are unknown (None), not those of invented arms, and give no action
+    scene = SceneTracker(sc, DEFAULTS)
+    for k in range(30):
+        scene.update(PerceptionFrame(k / 20, (Person("anna", camera_to_base(head)),)))
+    assert Person("anna", (2.0, 0.0, 0.4)).waving is None and scene.step().action.max() == ACTION_CODES["idle"]
 
 
 def test_ros2_modules_import_no_training_stack():
@@ -595,26 +602,34 @@ def at(az_deg: float, dist_m: float = 2.0) -> list[float]:
 
 
 def test_rclpy_a_seventh_person_who_walks_in_and_speaks_is_looked_at(salience_model, rclpy_python, tmp_path):
-    """#26 done-when: six people stand silent (more than scenario 2's four person slots, as many as one
-    frame keeps); cleo walks in at 30 deg right and speaks. Her voice puts her among the bodies kept and
-    in a person slot (a silent one gives way), and the head turns to her: nobody else is near that bin."""
-    crowd = {f"p{k}": at(az) for k, az in enumerate((-70.0, -50.0, -8.0, 52.0, 62.0, 80.0))}
+    """#26 done-when: sixteen people stand silent (more than scenario 2's four person slots, as many as
+    one frame keeps, MAX_PEOPLE); cleo walks in at 30 deg right and speaks. Her voice puts her among the
+    people kept and in a person slot (a silent one gives way), and the head turns to her: nobody else is
+    near that bin."""
+    from gazemimic.runtime.ros2.source import MAX_PEOPLE
+
+    azimuths = [-80.0 + 8.0 * k for k in range(12)] + [52.0, 62.0, 71.0, 80.0]  # -80..8, then past her bin
+    assert len(azimuths) == MAX_PEOPLE
+    crowd = {f"p{k}": at(az) for k, az in enumerate(azimuths)}
     script = {
-        "duration_s": 13,
+        # the peer outlives the robot by 2 s, not 1: seventeen bodies' discovery and TF take longer to start
+        "duration_s": 14,
         "rate_hz": 10,
         "robot": "joint_angles",
         "topic": "/joint_angles",
         "bodies": {**crowd, "cleo": at(30.0)},
         "appears": {"cleo": 6.0},
-        "speaking": [[7.0, 13.0, "cleo"]],
+        "speaking": [[7.0, 14.0, "cleo"]],
     }
-    r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
+    r = round_trip(
+        tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script, robot_duration_s=12
+    )
     log, stats = r["log"], r["status"]["perception"]
     print(f"\nperception stats: {json.dumps(stats)}")
     assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
     assert turns(log, 9.5, 12.5) == pytest.approx(RIGHT_BIN, abs=1.0), "toward cleo while she speaks"
-    assert stats["tracked"] == 7 and "cleo" in stats["kept"] and len(stats["kept"]) == 6
-    assert stats["bodies_over_limit"] > 0, "one of the seven was not kept in every step"
+    assert stats["tracked"] == MAX_PEOPLE + 1 and "cleo" in stats["kept"] and len(stats["kept"]) == MAX_PEOPLE
+    assert stats["bodies_over_limit"] > 0, "one of the seventeen was not kept in every step"
 
 
 def test_cyclone_ids_listed_without_positions_are_silence(salience_model, cyclone, tmp_path):

@@ -14,7 +14,8 @@ from gazemimic.data.scenario import ACTION_CODES, load_scenario
 from gazemimic.data.scene import feature_matrix, scene_state
 from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import Audio, Body, KinectFrame
-from gazemimic.runtime.rules import RulesEngine, assign_slots, azimuth_deg, count_reversals, elbow_angle_deg
+from gazemimic.runtime.people import assign_slots
+from gazemimic.runtime.rules import RulesEngine, azimuth_deg, count_reversals, elbow_angle_deg
 
 FPS = 30
 

@@ -19,9 +19,8 @@ from rt_helpers import SCENARIO2
 from test_udp_flood import message, person
 
 from gazemimic.config import RuntimeParams
-from gazemimic.data.scenario import load_scenario
+from gazemimic.data.scenario import ACTION_CODES, load_scenario
 from gazemimic.runtime.perception import UdpSource
-from gazemimic.runtime.rules import ACTION_CODES
 
 
 def sender(host: str = "127.0.0.1") -> socket.socket:

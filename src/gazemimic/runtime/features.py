@@ -1,8 +1,9 @@
 """One step of scene features from live entity state, and the model's ring buffer of steps.
 
-Live features are computed by the training data's own code: the rules' per-entity state becomes a
-one-step `SceneState` and goes through `gazemimic.data.scene.feature_matrix`, so a column means on
-the robot exactly what it meant in the scene matrix the model learned from.
+Live features are computed by the training data's own code: the room's entity state that
+`people.SceneTracker` makes of perception (`EntityStep`) becomes a one-step `SceneState` and goes
+through `gazemimic.data.scene.feature_matrix`, so a column means on the robot exactly what it meant in
+the scene matrix the model learned from.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import numpy as np
 
 from gazemimic.data.scenario import Scenario
 from gazemimic.data.scene import SceneState, feature_matrix
-from gazemimic.runtime.rules import EntityStep
+from gazemimic.runtime.people import EntityStep
 
 
 class FeatureBuilder:

@@ -4,11 +4,13 @@
   features are exactly the rows of the scene matrix (`gazemimic.data.scene`). A bare `replay:` (or
   `replay`) replays the scenario the model card carries, so the container needs no scenario file.
 * `udp://HOST:PORT` (`UdpSource`): Kinect bridge messages (schema v1, docs/kinect_messages.md), one
-  datagram per sensor frame, turned into features by `rules` + `features`. Of one sender only: the
+  datagram per sensor frame, turned into a `PerceptionFrame` by the Kinect adapter (`rules`), into the
+  room's entity state by `people.SceneTracker` and into features by `features`. Of one sender only: the
   first whose frame is valid (or one of `runtime.udp_allow_from`), until it has been silent for
   `silence_timeout_s`; any other sender's datagrams are counted per sender and dropped unread.
 * `ros2:[KEY=VALUE,...]` (`gazemimic.runtime.ros2.source.Ros2Source`, the `ros2` extra): ROS4HRI
-  bodies, TF and voices over DDS, turned into the same frames for the same rules (docs/ros2.md).
+  bodies, TF and voices over DDS, turned into a `PerceptionFrame` of their own for the same tracker
+  (docs/ros2.md).
 
 `gazemimic.runtime.sources.open_perception` picks one by its `--perception` spec.
 
@@ -32,6 +34,7 @@ from gazemimic.data.scene import feature_matrix, scene_state
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import MAX_MESSAGE_BYTES, MessageError, parse_message
+from gazemimic.runtime.people import SceneTracker
 from gazemimic.runtime.rules import RulesEngine
 
 log = logging.getLogger("gazemimic.perception")
@@ -103,21 +106,22 @@ class ReplaySource:
 
 
 class RulesFedSource:
-    """A source whose frames go to a RulesEngine (`self.rules`) and whose features a FeatureBuilder
-    (`self.builder`) makes from the rules' step, only when a frame came in since (`self._dirty`)."""
+    """A source whose perception frames go to a SceneTracker (`self.scene`) and whose features a
+    FeatureBuilder (`self.builder`) makes from the tracker's step, only when a frame came in since
+    (`self._dirty`)."""
 
-    rules: RulesEngine
+    scene: SceneTracker
     builder: FeatureBuilder
     _dirty: bool = False
     _features: np.ndarray | None = None
 
     def identity(self, entity: str) -> str | None:
         """The sensor's id (a Kinect or ROS4HRI body id) of the person in `entity`'s slot now, or None."""
-        return self.rules.body_of(entity)
+        return self.scene.body_of(entity)
 
     def features(self) -> np.ndarray | None:
         if self._dirty:
-            step = self.rules.step()
+            step = self.scene.step()
             self._features = None if step is None else self.builder.build(step)
             self._dirty = False
         return self._features
@@ -137,7 +141,8 @@ class UdpSource(RulesFedSource):
         max_bytes: int = MAX_MESSAGE_BYTES,
     ):
         self.p = params or RuntimeParams()
-        self.rules = RulesEngine(scenario, self.p)
+        self.rules = RulesEngine(scenario, self.p)  # the Kinect adapter and the tracker
+        self.scene = self.rules.scene
         self.builder = FeatureBuilder(scenario)
         self.max_bytes = max_bytes
         family = socket.AF_INET6 if ":" in host else socket.AF_INET

@@ -1,74 +1,41 @@
-"""Perception rules: Kinect bodies and the audio beam -> the scenario entities' state at one instant.
+"""The Kinect adapter: Kinect bodies and the audio beam -> `PerceptionFrame`, and the Kinect path whole.
 
 Pure (no I/O, no clock: time is the frames' own `t`), so the rules can be tested on recorded and
-synthetic frames. `RulesEngine.update` takes each sensor frame (about 30 Hz); `RulesEngine.step` says,
-for the card scenario's entities in their order, what `gazemimic.data.scene.SceneState` holds for one
-step: present, azimuth_deg, distance_m, action code, talking, pointed_at, moving and the objects'
-stimuli. `features.FeatureBuilder` turns that into the room's model inputs with the training code's own
-`feature_matrix`.
+synthetic frames. `KinectAdapter.frame` turns each sensor frame (about 30 Hz) into the runtime's
+sensor-neutral `perception_frame.PerceptionFrame`; `RulesEngine` is the Kinect path whole, the adapter
+followed by `people.SceneTracker` (person slots, talking, entering, walking, conversation, object
+stimuli: what needs no skeleton), whose step `features.FeatureBuilder` turns into the room's model inputs
+with the training code's own `feature_matrix`.
 
-The rules (thresholds in params.yaml `runtime:`):
+What only a skeleton shows (thresholds in params.yaml `runtime:`; `SkeletonGestures`, which the ROS 2
+source runs on a Skeleton2D's arms too):
 
-* azimuth of a body = atan2(x, z) of its head, degrees, + = right; distance = |(x, z)| of its hip.
-* person slots = the scenario's person entities in the order `features` names them; tracked bodies
-  take them left to right by azimuth, with hysteresis: two people swap slots only once they are more
-  than `slot_hysteresis_deg` out of order, so people crossing do not swap every frame. With more
-  people than slots, whoever is speaking comes first: a newcomer who speaks takes the slot of a silent
-  person (the one furthest from ahead), so that a speaker is never outside the model's view; then
-  those already slotted, then the ones nearest ahead.
-* moving: hip (spine_base) ground speed over `moving_window_s` above `moving_speed_m_s`.
+* where a body is = its head (azimuth = atan2(x, z), degrees, + = right); its place on the floor = its
+  hip (spine_base).
 * waving: a hand above its shoulder with lateral oscillation (travel >= `waving_min_amplitude_m` and
   >= `waving_min_reversals` changes of direction within `waving_window_s`).
 * pointing: an arm extended (elbow angle >= `pointing_elbow_deg`) and away from the body (raised
-  >= `pointing_min_raise_deg` from hanging down); the entity nearest the arm's direction, within
-  `pointing_target_max_deg`, is pointed at.
+  >= `pointing_min_raise_deg` from hanging down); the room's object or other body nearest the arm's
+  direction, within `pointing_target_max_deg`, is pointed at.
 * arms crossed: each hand at the other arm's elbow.
-* speaking: an audio beam with confidence >= `speaking_confidence` within `speaking_max_deg` of a
-  body; talking lasts `speaking_hold_s` past the last such beam.
-* a confident beam at least `sound_min_separation_deg` from every body is a non-human sound at that
-  azimuth: the scenario object nearest in azimuth (within `sound_object_max_deg`) among those with a
-  'sound' stimulus switches on its first sound stimulus for `object_event_hold_s`.
-* object events of other sensors (`objects` in the message) switch that stimulus on for
-  `object_event_hold_s` past the last report.
-* entering: a body first tracked at |azimuth| >= `entering_edge_deg` (the edge of the sensor's view)
-  is entering for `entering_s`.
-* conversation: a present person who spoke within `conversation_window_s` while another did too.
 
-When several actions hold, the action code is the most conspicuous one, in the scene matrix's own
-priority (pointing > waving > entering > walking > conversation > arms crossed).
+The audio beam with confidence >= `speaking_confidence` is a sound at its angle: the tracker puts it on
+the body within `speaking_max_deg` (speaking), or on the room's nearest sounding object when nobody is
+near it. Object events of other sensors (`objects` in the message) pass on as events.
 """
 
 from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass, field
-from itertools import combinations
-
-import numpy as np
 
 from gazemimic.config import RuntimeParams
-from gazemimic.data.scenario import ACTION_CODES, Scenario
-from gazemimic.data.scene import ACTION_PRIORITY  # one priority for training and runtime
-from gazemimic.runtime.messages import Body, KinectFrame
+from gazemimic.data.scenario import Scenario
+from gazemimic.runtime.messages import KinectFrame
+from gazemimic.runtime.people import EntityStep, SceneTracker
+from gazemimic.runtime.perception_frame import PerceptionFrame, Person, camera_to_base
 
 ARMS_CROSSED_REACH_M = 0.2  # a hand this close to the other arm's elbow
-OUT_OF_ORDER_S = 2.0  # a frame older than the last by less than this is dropped; by more, the bridge restarted
-
-
-@dataclass
-class EntityStep:
-    """One instant of every scenario entity, arrays (E,) in the scenario's entity order."""
-
-    t: float
-    present: np.ndarray
-    azimuth_deg: np.ndarray
-    distance_m: np.ndarray
-    action: np.ndarray
-    talking: np.ndarray
-    pointed_at: np.ndarray
-    moving: np.ndarray
-    stimuli: dict[tuple[str, str], bool]
 
 
 # --- geometry -------------------------------------------------------------------------------------
@@ -137,131 +104,31 @@ def count_reversals(values, threshold: float) -> int:
     return n
 
 
-def assign_slots(
-    previous: dict, azimuths: dict, n_slots: int, hysteresis_deg: float, speaking: frozenset | set = frozenset()
-) -> dict:
-    """Body id -> person slot (0 = leftmost). Bodies keep their slots unless two of them are more than
-    `hysteresis_deg` out of left-to-right order; new bodies take free slots, in order where they can.
-    With more bodies than slots the `speaking` ones are slotted first (a silent body gives its slot up
-    to a newcomer who speaks), then the slotted ones, then those nearest ahead."""
-
-    def out_of_order(slots: dict) -> bool:
-        by_slot = sorted(slots, key=slots.__getitem__)
-        return any(azimuths[a] > azimuths[b] + hysteresis_deg for a, b in combinations(by_slot, 2))
-
-    def resort(slots: dict) -> dict:
-        return dict(zip(sorted(slots, key=azimuths.__getitem__), sorted(slots.values())))
-
-    # at most n_slots bodies: the speakers, those already slotted, then the ones nearest ahead
-    ids = sorted(azimuths, key=lambda i: (i not in speaking, i not in previous, abs(azimuths[i]), str(i)))[:n_slots]
-    slots = {i: previous[i] for i in ids if i in previous and 0 <= previous[i] < n_slots}
-    if out_of_order(slots):
-        slots = resort(slots)
-    for body in sorted((i for i in ids if i not in slots), key=azimuths.__getitem__):
-        free = [s for s in range(n_slots) if s not in slots.values()]
-        fits = [s for s in free if not out_of_order({**slots, body: s})]
-        slots[body] = fits[0] if fits else free[0]
-    if out_of_order(slots):
-        slots = resort(slots)
-    return slots
+# --- gestures from a skeleton (Kinect camera space: x right, y up, z ahead) -------------------------
 
 
-# --- per-body tracks ------------------------------------------------------------------------------
+class SkeletonGestures:
+    """Waving, pointing (and at what) and arms crossed of the bodies that have a skeleton, frame by frame.
+    Waving is judged over each hand's recent history; a body absent from a frame loses its history."""
 
-
-@dataclass
-class _Track:
-    first_t: float
-    first_az: float
-    hips: deque = field(default_factory=deque)  # (t, x, z)
-    hands: dict = field(default_factory=lambda: {"left": deque(), "right": deque()})  # (t, above, lateral)
-    last_spoke: float | None = None
-    body: Body | None = None
-    az: float = 0.0
-    dist: float = 0.0
-
-    def spoke_within(self, t: float, window_s: float) -> bool:
-        """Whether a beam was placed on this body within `window_s` before `t`."""
-        return self.last_spoke is not None and t - self.last_spoke <= window_s
-
-
-class RulesEngine:
-    def __init__(self, scenario: Scenario, params: RuntimeParams | None = None):
-        self.sc = scenario
-        self.p = params or RuntimeParams()
-        self.entity_ids = [e.id for e in scenario.entities]
-        kinds = {e.id: e.kind for e in scenario.entities}
-        # person slots: the person entities in the order the features name them
-        self.person_slots: list[str] = []
-        for feat in scenario.features:
-            if kinds[feat.entity] == "person" and feat.entity not in self.person_slots:
-                self.person_slots.append(feat.entity)
-        for e in scenario.entities:  # persons without a feature still get a slot, after the others
-            if e.kind == "person" and e.id not in self.person_slots:
-                self.person_slots.append(e.id)
-        self.objects = [e for e in scenario.entities if e.kind == "object"]
-        self.object_xz = {
-            e.id: (
-                e.distance_m * math.sin(math.radians(e.azimuth_deg)),
-                e.distance_m * math.cos(math.radians(e.azimuth_deg)),
-            )
-            for e in self.objects
-        }
-        # the first stimulus with a sound of each object that has one
-        self.sound_stimulus = {
-            e.id: next(s for s, mods in e.stimuli.items() if "sound" in mods)
-            for e in self.objects
-            if any("sound" in m for m in e.stimuli.values())
-        }
-        self.stimulus_keys = [(e.id, s) for e in self.objects for s in e.stimuli]
-        self._stimulus_set = set(self.stimulus_keys)
-        self.counts = {"frames": 0, "out_of_order": 0, "resets": 0, "unknown_object_events": 0}
+    def __init__(self, params: RuntimeParams, objects_xz: dict[str, tuple[float, float]]):
+        self.p = params
+        self.objects_xz = objects_xz  # the room's objects on the floor (camera x, z)
         self.reset()
 
     def reset(self) -> None:
-        self._tracks: dict = {}
-        self._slots: dict = {}
-        self._until: dict[tuple[str, str], float] = {}
-        self._pointed: set[str] = set()
-        self._actions: dict = {}
-        self.t: float | None = None
+        self._hands: dict = {}  # id -> {"left": deque, "right": deque} of (t, above, lateral)
 
-    def body_of(self, entity: str) -> str | None:
-        """The sensor's body id in the person slot of `entity` now (None: nobody there, or not a person)."""
-        if entity not in self.person_slots:
-            return None
-        slot = self.person_slots.index(entity)
-        return next((str(body) for body, s in self._slots.items() if s == slot), None)
-
-    # --- update ---
-
-    def update(self, frame: KinectFrame) -> bool:
-        """Take one sensor frame; False if it was dropped as out of order."""
-        if self.t is not None and frame.t < self.t:
-            if frame.t > self.t - OUT_OF_ORDER_S:
-                self.counts["out_of_order"] += 1
-                return False
-            self.counts["resets"] += 1
-            self.reset()
-        self.t = t = frame.t
-        self.counts["frames"] += 1
+    def observe(self, t: float, skeletons: dict, floors: dict) -> dict:
+        """id -> {waving, pointing, pointing_at, arms_crossed} for each body of `skeletons` (id -> joints);
+        `floors` (id -> camera (x, z)) are every body's places, the skeleton-less too: what can be pointed at."""
         p = self.p
-        horizon = max(p.moving_window_s, p.waving_window_s) + 0.5
-
-        tracked = [b for b in frame.bodies if b.tracked]
-        seen = {b.id for b in tracked}
-        for gone in [i for i in self._tracks if i not in seen]:
-            del self._tracks[gone]
-        for b in tracked:
-            j = b.joints
-            az = azimuth_deg(j["head"])
-            tr = self._tracks.get(b.id)
-            if tr is None:
-                tr = self._tracks[b.id] = _Track(first_t=t, first_az=az)
-            tr.body, tr.az = b, az
-            hip = j["spine_base"]
-            tr.dist = math.hypot(hip[0], hip[2])
-            tr.hips.append((t, hip[0], hip[2]))
+        horizon = p.waving_window_s + 0.5
+        for gone in [i for i in self._hands if i not in skeletons]:
+            del self._hands[gone]
+        out = {}
+        for body, j in skeletons.items():
+            hands = self._hands.setdefault(body, {"left": deque(), "right": deque()})
             sl, sr = j["shoulder_left"], j["shoulder_right"]
             axis = (sr[0] - sl[0], sr[2] - sl[2])
             axis_n = math.hypot(*axis)
@@ -269,64 +136,32 @@ class RulesEngine:
             for side, shoulder in (("left", sl), ("right", sr)):
                 hand = j[f"hand_{side}"]
                 lateral = (hand[0] - shoulder[0]) * axis[0] + (hand[2] - shoulder[2]) * axis[1]
-                tr.hands[side].append((t, hand[1] > shoulder[1], lateral))
-            for dq in (tr.hips, tr.hands["left"], tr.hands["right"]):
-                while dq and dq[0][0] < t - horizon:
-                    dq.popleft()
+                hands[side].append((t, hand[1] > shoulder[1], lateral))
+                while hands[side] and hands[side][0][0] < t - horizon:
+                    hands[side].popleft()
+            waving = {side: self._waving(hands[side], t) for side in ("left", "right")}
+            pointing, target = False, None
+            for side in ("left", "right"):
+                if waving[side]:
+                    continue
+                arm = self._pointing(j, side)
+                if arm is not None:
+                    pointing = True
+                    target = self._target(arm[0], arm[1], body, floors) or target
+            out[body] = {
+                "waving": any(waving.values()),
+                "pointing": pointing,
+                "pointing_at": target,
+                "arms_crossed": (
+                    _norm(_sub(j["hand_left"], j["elbow_right"])) < ARMS_CROSSED_REACH_M
+                    and _norm(_sub(j["hand_right"], j["elbow_left"])) < ARMS_CROSSED_REACH_M
+                ),
+            }
+        return out
 
-        # speaking as of the frames before this one: the beam of this frame is placed on the bodies below
-        speaking = {i for i, tr in self._tracks.items() if tr.spoke_within(t, p.speaking_hold_s)}
-        self._slots = assign_slots(
-            self._slots,
-            {i: tr.az for i, tr in self._tracks.items()},
-            len(self.person_slots),
-            p.slot_hysteresis_deg,
-            speaking,
-        )
-
-        if frame.audio is not None and frame.audio.confidence >= p.speaking_confidence:
-            self._hear(math.degrees(frame.audio.beam_angle_rad), t)
-        for obj, event in frame.objects:
-            if (obj, event) in self._stimulus_set:
-                self._until[(obj, event)] = t + p.object_event_hold_s
-            else:
-                self.counts["unknown_object_events"] += 1
-        self._classify(t)
-        return True
-
-    def _hear(self, beam_deg: float, t: float) -> None:
+    def _waving(self, history: deque, t: float) -> bool:
         p = self.p
-        nearest, gap = None, math.inf
-        for i, tr in self._tracks.items():
-            d = abs(tr.az - beam_deg)
-            if d < gap:
-                nearest, gap = i, d
-        if nearest is not None and gap <= p.speaking_max_deg:
-            self._tracks[nearest].last_spoke = t
-        elif gap >= p.sound_min_separation_deg:
-            best, best_gap = None, math.inf
-            for e in self.objects:
-                if e.id in self.sound_stimulus:
-                    d = abs(e.azimuth_deg - beam_deg)
-                    if d < best_gap:
-                        best, best_gap = e.id, d
-            if best is not None and best_gap <= p.sound_object_max_deg:
-                self._until[(best, self.sound_stimulus[best])] = t + p.object_event_hold_s
-
-    def _moving(self, tr: _Track, t: float) -> bool:
-        window = self.p.moving_window_s
-        for ts, x, z in tr.hips:
-            if ts >= t - window - 1e-6:
-                dt = t - ts
-                if dt < window / 2:
-                    return False
-                _, x1, z1 = tr.hips[-1]
-                return math.hypot(x1 - x, z1 - z) / dt > self.p.moving_speed_m_s
-        return False
-
-    def _waving(self, tr: _Track, side: str, t: float) -> bool:
-        p = self.p
-        samples = [s for s in tr.hands[side] if s[0] >= t - p.waving_window_s - 1e-6]
+        samples = [s for s in history if s[0] >= t - p.waving_window_s - 1e-6]
         if len(samples) < 3 or not samples[-1][1] or t - samples[0][0] < p.waving_window_s / 2:
             return False
         above = [s[2] for s in samples if s[1]]
@@ -334,9 +169,8 @@ class RulesEngine:
             return False
         return count_reversals(above, p.waving_min_amplitude_m / 3) >= p.waving_min_reversals
 
-    def _pointing(self, b: Body, side: str) -> tuple | None:
+    def _pointing(self, j: dict, side: str) -> tuple | None:
         """The arm's (origin xz, direction xz) if it points, else None."""
-        j = b.joints
         shoulder, elbow, hand = j[f"shoulder_{side}"], j[f"elbow_{side}"], j[f"hand_{side}"]
         if elbow_angle_deg(shoulder, elbow, hand) < self.p.pointing_elbow_deg:
             return None
@@ -344,15 +178,10 @@ class RulesEngine:
             return None
         return (hand[0], hand[2]), (hand[0] - shoulder[0], hand[2] - shoulder[2])
 
-    def _target(self, origin, direction, own_id) -> str | None:
+    def _target(self, origin, direction, own_id, floors: dict):
         if math.hypot(*direction) < 0.05:  # pointing straight up or down: no direction on the floor
             return None
-        candidates = dict(self.object_xz)
-        slot_of = {body: self.person_slots[s] for body, s in self._slots.items()}
-        for body, ent in slot_of.items():
-            if body != own_id:
-                hip = self._tracks[body].body.joints["spine_base"]
-                candidates[ent] = (hip[0], hip[2])
+        candidates = {**self.objects_xz, **{body: xz for body, xz in floors.items() if body != own_id}}
         best, best_angle = None, self.p.pointing_target_max_deg
         for ent, xz in candidates.items():
             to = (xz[0] - origin[0], xz[1] - origin[1])
@@ -363,74 +192,87 @@ class RulesEngine:
                 best, best_angle = ent, angle
         return best
 
-    def _classify(self, t: float) -> None:
-        p = self.p
-        spoke_recently = {
-            i for i, tr in self._tracks.items() if i in self._slots and tr.spoke_within(t, p.conversation_window_s)
-        }
-        self._pointed = set()
-        self._actions = {}
-        for body, tr in self._tracks.items():
-            if body not in self._slots:
-                continue
-            b = tr.body
-            j = b.joints
-            waving = {side: self._waving(tr, side, t) for side in ("left", "right")}
-            pointing = False
-            for side in ("left", "right"):
-                if waving[side]:
-                    continue
-                arm = self._pointing(b, side)
-                if arm is not None:
-                    pointing = True
-                    target = self._target(arm[0], arm[1], body)
-                    if target is not None:
-                        self._pointed.add(target)
-            moving = self._moving(tr, t)
-            flags = {
-                "pointing": pointing,
-                "waving": any(waving.values()),
-                "entering": abs(tr.first_az) >= p.entering_edge_deg and t - tr.first_t <= p.entering_s,
-                "walking": moving,
-                "conversation": body in spoke_recently and len(spoke_recently) >= 2,
-                "arms_crossed": (
-                    _norm(_sub(j["hand_left"], j["elbow_right"])) < ARMS_CROSSED_REACH_M
-                    and _norm(_sub(j["hand_right"], j["elbow_left"])) < ARMS_CROSSED_REACH_M
-                ),
-            }
-            code = next((ACTION_CODES[name] for name in ACTION_PRIORITY if flags[name]), ACTION_CODES["idle"])
-            talking = tr.spoke_within(t, p.speaking_hold_s)
-            self._actions[body] = (code, talking, moving)
 
-    # --- output ---
+def room_objects_xz(scenario: Scenario) -> dict[str, tuple[float, float]]:
+    """The room file's objects on the floor, camera (x, z)."""
+    return {
+        e.id: (
+            e.distance_m * math.sin(math.radians(e.azimuth_deg)),
+            e.distance_m * math.cos(math.radians(e.azimuth_deg)),
+        )
+        for e in scenario.entities
+        if e.kind == "object"
+    }
+
+
+# --- the Kinect adapter and the Kinect path ----------------------------------------------------------
+
+
+class KinectAdapter:
+    """KinectFrame -> PerceptionFrame: bodies with their gestures, the beam as a sound, the objects' events."""
+
+    def __init__(self, scenario: Scenario, params: RuntimeParams | None = None):
+        self.p = params or RuntimeParams()
+        self.gestures = SkeletonGestures(self.p, room_objects_xz(scenario))
+
+    def reset(self) -> None:
+        self.gestures.reset()
+
+    def frame(self, frame: KinectFrame) -> PerceptionFrame:
+        tracked = [b for b in frame.bodies if b.tracked]
+        floors = {b.id: (b.joints["spine_base"][0], b.joints["spine_base"][2]) for b in tracked}
+        cues = self.gestures.observe(frame.t, {b.id: b.joints for b in tracked}, floors)
+        people = tuple(
+            Person(
+                b.id,
+                camera_to_base(b.joints["head"]),
+                ground=(floors[b.id][1], -floors[b.id][0]),
+                **cues[b.id],
+            )
+            for b in tracked
+        )
+        audio = frame.audio
+        sounds = (
+            ()
+            if audio is None or audio.confidence < self.p.speaking_confidence
+            else (math.degrees(audio.beam_angle_rad),)
+        )
+        return PerceptionFrame(frame.t, people, tuple(frame.objects), sounds)
+
+
+class RulesEngine:
+    """The Kinect path whole: `KinectAdapter` then `people.SceneTracker` (slots, talking, the stimuli)."""
+
+    def __init__(self, scenario: Scenario, params: RuntimeParams | None = None):
+        self.adapter = KinectAdapter(scenario, params)
+        self.scene = SceneTracker(scenario, params)
+
+    def update(self, frame: KinectFrame) -> bool:
+        """Take one sensor frame; False if it was dropped as out of order."""
+        admitted = self.scene.admit(frame.t)
+        if admitted == "drop":
+            return False
+        if admitted == "reset":  # a restarted bridge: the gestures' histories go too
+            self.adapter.reset()
+        return self.scene.update(self.adapter.frame(frame), admitted=True)
+
+    @property
+    def t(self) -> float | None:
+        return self.scene.t
+
+    @property
+    def counts(self) -> dict:
+        return self.scene.counts
+
+    @property
+    def person_slots(self) -> list[str]:
+        return self.scene.person_slots
+
+    def body_of(self, entity: str) -> str | None:
+        return self.scene.body_of(entity)
 
     def slots(self) -> dict:
-        """Body id -> the person entity id it stands for now."""
-        return {body: self.person_slots[s] for body, s in self._slots.items()}
+        return self.scene.slots()
 
     def step(self) -> EntityStep | None:
-        """The entities' state at the last frame's time (None before the first frame)."""
-        if self.t is None:
-            return None
-        n = len(self.entity_ids)
-        index = {e: i for i, e in enumerate(self.entity_ids)}
-        present = np.zeros(n, dtype=bool)
-        azimuth = np.zeros(n)
-        distance = np.zeros(n)
-        action = np.zeros(n, dtype=np.int8)
-        talking = np.zeros(n, dtype=bool)
-        pointed = np.zeros(n, dtype=bool)
-        moving = np.zeros(n, dtype=bool)
-        for e in self.objects:
-            i = index[e.id]
-            present[i], azimuth[i], distance[i] = True, e.azimuth_deg, e.distance_m
-        for body, slot in self._slots.items():
-            i = index[self.person_slots[slot]]
-            tr = self._tracks[body]
-            code, talk, move = self._actions.get(body, (0, False, False))
-            present[i], azimuth[i], distance[i] = True, tr.az, tr.dist
-            action[i], talking[i], moving[i] = code, talk, move
-        for ent in self._pointed:
-            pointed[index[ent]] = True
-        stimuli = {key: self._until.get(key, -math.inf) >= self.t for key in self.stimulus_keys}
-        return EntityStep(self.t, present, azimuth, distance, action, talking, pointed, moving, stimuli)
+        return self.scene.step()

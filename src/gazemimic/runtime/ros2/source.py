@@ -1,4 +1,4 @@
-"""`--perception ros2:`: people from ROS4HRI (REP-155) over DDS -> the rules engine of the Kinect path.
+"""`--perception ros2:`: people from ROS4HRI (REP-155) over DDS -> the runtime's `PerceptionFrame`.
 
 Each step (`poll`) reads what came in since the last one, without blocking:
 
@@ -7,17 +7,19 @@ Each step (`poll`) reads what came in since the last one, without blocking:
   So it does when the list goes on but none of its bodies can be located (TF stopped: counted as
   `ids_without_positions`), rather than the model steering the head on an empty room.
 * `/tf`, `/tf_static` (tf2_msgs/TFMessage): the frames `body_<id>` (and `head_<id>` where published)
-  are located in the robot's frame (`frame=`, x ahead, y left, z up) -> azimuth and distance.
+  are located in the robot's frame (`frame=`, x ahead, y left, z up): a person's position (the head
+  where `head_<id>` is published, else the body) and place on the floor (the body).
   A body with no path to that frame, a TF older than `tf_timeout` by its header stamp (not by when it
   arrived), one stamped in the future, or a non-finite one is not seen; of two transforms of a frame,
   the newer stamp holds, whichever arrives last.
 * `{bodies}/<id>/skeleton2d` (hri_msgs/Skeleton2D, where published): the arms, lifted from
   normalised image coordinates to metres at the body's distance (the camera's `hfov`/`vfov`), for the
-  pointing, waving and arms-crossed rules; without one, the arms hang (no action from them).
+  skeleton's gestures (`rules.SkeletonGestures`: pointing, waving, arms crossed); without one, the
+  gestures are unknown (None), not guessed from invented arms.
 * `{voices}/tracked` + `{voices}/<id>/is_speaking` (std_msgs/Bool): a voice speaks for the body of its
-  person (below), else for the body of the same id; a speaking voice with neither but a TF frame
-  `voice_<id>` is a sound at that azimuth (a non-human sound when no body is near it, as for the
-  Kinect's audio beam).
+  person (below), else for the body of the same id, each voice on its own (two at once are both
+  speaking); a speaking voice with neither but a TF frame `voice_<id>` is a sound at that azimuth
+  (`people.SceneTracker` puts it on the person near it, or on the room's nearest sounding object).
 * `{persons}/tracked` (hri_msgs/IdsList) + `{persons}/<id>/body_id`, `voice_id` (std_msgs/String,
   latched: read reliable + transient local, so a late joiner gets them): the person-level association
   of REP-155, kept while the person is tracked (`persons.Persons`).
@@ -25,12 +27,13 @@ Each step (`poll`) reads what came in since the last one, without blocking:
   scenario's objects' stimuli (door opens, phone rings); an `on` holds until its `off`, at most
   `STIMULUS_MAX_S`. The objects' positions come from the model card's scenario, as for UDP.
 
-All of it becomes one `KinectFrame` per step and goes through `RulesEngine` + `FeatureBuilder`, so
-the UDP path's rules, limits and silence handling apply unchanged. Bounded: at most `MAX_BODIES`
-bodies per frame (those whose voice speaks, those already seen, then the ones nearest ahead),
-`MAX_CANDIDATES` located per step, per-id readers for at most `MAX_BODIES` skeletons, `MAX_VOICES`
-voices and `MAX_PERSONS` persons (created at most `NEW_READERS_PER_STEP` a step, all kinds together),
-keep-last histories, and a wall-time budget per step for decoding.
+All of it becomes one `PerceptionFrame` per step and goes through `people.SceneTracker` +
+`FeatureBuilder`, the sensor-neutral half that the Kinect path shares, with the same silence
+handling. Bounded: at most `MAX_PEOPLE` people per frame (those whose voice speaks, those already
+seen, then the ones nearest ahead), `MAX_CANDIDATES` located per step, per-id readers for at most
+`MAX_PEOPLE` skeletons, `MAX_VOICES` voices and `MAX_PERSONS` persons (created at most
+`NEW_READERS_PER_STEP` a step, all kinds together), keep-last histories, and a wall-time budget per
+step for decoding.
 """
 
 from __future__ import annotations
@@ -49,20 +52,23 @@ from cyclonedds.topic import Topic
 from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import Scenario
 from gazemimic.runtime.features import FeatureBuilder
-from gazemimic.runtime.messages import MAX_BODIES, MAX_NAME_CHARS, Audio, Body, KinectFrame
+from gazemimic.runtime.messages import MAX_NAME_CHARS
+from gazemimic.runtime.people import SceneTracker
 from gazemimic.runtime.perception import RulesFedSource
+from gazemimic.runtime.perception_frame import PerceptionFrame, Person, base_to_camera
 from gazemimic.runtime.ros2 import dds
 from gazemimic.runtime.ros2.persons import FIELDS, MAX_PERSONS, Persons, valid_ids
 from gazemimic.runtime.ros2.spec import PerceptionSpec
 from gazemimic.runtime.ros2.tf import TfBuffer
 from gazemimic.runtime.ros2.types import SKELETON_POINTS, Bool, IdsList, Skeleton2D, String, TFMessage
-from gazemimic.runtime.rules import RulesEngine
+from gazemimic.runtime.rules import SkeletonGestures, room_objects_xz
 
 log = logging.getLogger("gazemimic.perception")
 
 DRAIN_BUDGET_S = 0.02
+MAX_PEOPLE = 16  # people a frame: the speakers among them come first (#26 §1's default for max_people)
 MAX_CANDIDATES = 64
-MAX_VOICES = 8
+MAX_VOICES = MAX_PEOPLE + 8  # is_speaking readers: one for each person kept, and newcomers'
 MAX_TRACKED_IDS = 4096  # ids of one IdsList looked at (the rest are counted and ignored)
 MAX_TRANSFORMS_PER_MSG = 1024
 NEW_READERS_PER_STEP = 2
@@ -74,9 +80,8 @@ TF_DEPTH = 32
 FUTURE_STAMP_S = 0.5  # a transform stamped further ahead than this of our clock is refused
 SPEAKING_TIMEOUT_S = 2.0  # an is_speaking=true of a voice no longer in {voices}/tracked lasts this long
 LOG_INTERVAL_S = 5.0
-HEAD_ABOVE_BODY_M = 0.6  # head height over body_<id> (the waist) when no head_<id> frame is published
-# neutral arms (Kinect camera space: x right, y up, z forward), relative to body_<id>
-SHOULDER_UP_M, SHOULDER_HALF_M, ELBOW_DROP_M, HAND_DROP_M = 0.5, 0.2, 0.3, 0.55
+# where a Skeleton2D's arms are lifted to when it has no hips: the neck, this far above body_<id>
+SHOULDER_UP_M = 0.5
 SK = {
     "neck": 1,
     "shoulder_right": 2,
@@ -91,11 +96,6 @@ SK = {
 ARMS = ("shoulder_left", "shoulder_right", "elbow_left", "elbow_right", "hand_left", "hand_right")
 
 
-def ros_to_kinect(p) -> tuple[float, float, float]:
-    """REP-103 (x ahead, y left, z up) -> the Kinect camera space the rules read (x right, y up, z ahead)."""
-    return (-p[1], p[2], p[0])
-
-
 class Ros2Source(RulesFedSource):
     name = "ros2"
     finished = False
@@ -103,9 +103,10 @@ class Ros2Source(RulesFedSource):
     def __init__(self, spec: PerceptionSpec, scenario: Scenario, params: RuntimeParams | None = None):
         self.spec = spec
         self.p = params or RuntimeParams()
-        self.rules = RulesEngine(scenario, self.p)
+        self.scene = SceneTracker(scenario, self.p)
+        self.gestures = SkeletonGestures(self.p, room_objects_xz(scenario))
         self.builder = FeatureBuilder(scenario)
-        self.stimulus_keys = set(self.rules.stimulus_keys)
+        self.stimulus_keys = set(self.scene.stimulus_keys)
         self.dp = dds.acquire(spec.domain, spec.config)
         self._closed = False
         try:
@@ -132,7 +133,6 @@ class Ros2Source(RulesFedSource):
         self._speaking: dict[str, tuple] = {}  # voice id -> (received, bool)
         self._stimuli: dict[tuple[str, str], float] = {}  # (entity, stimulus) -> on since
         self._kept: list[str] = []
-        self._rr = 0
         self._features: np.ndarray | None = None
         self._dirty = False
         self.counts: Counter = Counter()
@@ -229,11 +229,11 @@ class Ros2Source(RulesFedSource):
         self._voice_body = self.persons.voice_bodies()
         if fresh:
             frame = self._frame(t, now)
-            if self.tracked and not frame.bodies:
+            if self.tracked and not frame.people:
                 # ids still listed, no position for any of them (TF stopped): perception that stops in part is
                 # silence, so the head holds and then eases, rather than the model steering on an empty room
                 self.counts["ids_without_positions"] += 1
-            elif self.rules.update(frame):
+            elif self.scene.update(frame):
                 self.counts["frames"] += 1
                 self.last_update = t
                 self._dirty = True
@@ -259,7 +259,7 @@ class Ros2Source(RulesFedSource):
     def identity(self, entity: str) -> str | None:
         """The ROS4HRI id of the person in `entity`'s slot: the person's id where a person manager links one
         to the body (REP-155), else the body id; None when nobody is there."""
-        body = self.rules.body_of(entity)
+        body = self.scene.body_of(entity)
         return None if body is None else self.persons.person_of(body) or body
 
     def _stimulus(self, data: str, now: float) -> None:
@@ -292,7 +292,12 @@ class Ros2Source(RulesFedSource):
         the persons' ids (what makes a voice reach a body), then the skeletons."""
         spec, kept = self.spec, set(self._kept)
         theirs = [v for v, b in self._voice_body.items() if b in kept]
-        want_voice = list(dict.fromkeys([*self._kept, *theirs, *sorted(self.voices)]))[:MAX_VOICES]
+        listed = sorted(self.voices)
+        # the voices of kept bodies, then every listed voice (a newcomer who speaks is heard), then the kept
+        # bodies' own ids (stacks that list no voices)
+        want_voice = list(dict.fromkeys([*theirs, *(v for v in listed if v in kept), *listed, *self._kept]))[
+            :MAX_VOICES
+        ]
         want_person = [(p, f) for p in self.persons.tracked[:MAX_PERSONS] for f in FIELDS]
         budget = NEW_READERS_PER_STEP
         budget -= _sync(
@@ -317,13 +322,13 @@ class Ros2Source(RulesFedSource):
             budget,
         )
 
-    # --- ROS4HRI -> one Kinect-style frame ---
+    # --- ROS4HRI -> one PerceptionFrame ---
 
     def _locate(self, frame: str, now: float):
-        p = self.tf.origin_in(self.spec.frame, frame, now, self.spec.tf_timeout_s)
-        return None if p is None else ros_to_kinect(p)
+        """`frame`'s origin in the robot's frame (REP-103), or None."""
+        return self.tf.origin_in(self.spec.frame, frame, now, self.spec.tf_timeout_s)
 
-    def _frame(self, t: float, now: float) -> KinectFrame:
+    def _frame(self, t: float, now: float) -> PerceptionFrame:
         kept = set(self._kept)
         speaking = self._speaking_voices(now)
         # whose voice speaks comes first (a seventh person who speaks is not cut off by the six already
@@ -337,41 +342,47 @@ class Ros2Source(RulesFedSource):
         located = {}
         for i in order[:MAX_CANDIDATES]:
             hip = self._locate(f"body_{i}", now)
-            if hip is None or math.hypot(hip[0], hip[2]) < 1e-3:
+            if hip is None or math.hypot(hip[0], hip[1]) < 1e-3:
                 self.counts["bodies_without_tf"] += 1
                 continue
             located[i] = hip
         chosen = sorted(
-            located, key=lambda i: (i not in voiced, i not in kept, abs(math.atan2(located[i][0], located[i][2])))
-        )[:MAX_BODIES]
-        if len(located) > MAX_BODIES:
-            self.counts["bodies_over_limit"] += len(located) - MAX_BODIES
+            located, key=lambda i: (i not in voiced, i not in kept, abs(math.atan2(located[i][1], located[i][0])))
+        )[:MAX_PEOPLE]
+        if len(located) > MAX_PEOPLE:
+            self.counts["bodies_over_limit"] += len(located) - MAX_PEOPLE
         self._kept = chosen
-        bodies, azimuth = [], {}
+        heads = {}
         for i in chosen:
-            hip = located[i]
             head = self._locate(f"head_{i}", now) if self.tf.has(f"head_{i}") else None
-            if head is None:
-                head = (hip[0], hip[1] + HEAD_ABOVE_BODY_M, hip[2])
-            joints = {"head": head, "spine_base": hip, **self._arms(i, hip, now)}
-            bodies.append(Body(i, True, joints))
-            azimuth[i] = math.atan2(head[0], head[2])
-        beams = []
+            heads[i] = located[i] if head is None else head
+        talking, sounds = set(), []
         for voice in speaking:
-            beam = self._beam(voice, azimuth, now)
-            if beam is None:
+            body = next((b for b in (self._voice_body.get(voice), voice) if b in heads), None)
+            if body is not None:
+                talking.add(body)
+                continue
+            sound = self._voice_sound(voice, now)
+            if sound is None:
                 self.counts["speaking_unplaced"] += 1
             else:
-                beams.append(beam)
-        audio = None
-        if beams:  # one beam a frame, as the Kinect has: several speakers take turns, frame by frame
-            audio = Audio(beams[self._rr % len(beams)], 1.0)
-            self._rr += 1
+                sounds.append(sound)
+        cues = self._gestures(t, chosen, located, heads, now)
+        people = tuple(
+            Person(
+                i,
+                heads[i],
+                ground=(located[i][0], located[i][1]),
+                speaking=i in talking,
+                **cues.get(i, {}),
+            )
+            for i in chosen
+        )
         for key, since in list(self._stimuli.items()):
             if now - since > STIMULUS_MAX_S:
                 del self._stimuli[key]
                 self._count("stimulus_expired", f"{key}")
-        return KinectFrame(t, tuple(bodies), audio, tuple(list(self._stimuli)[:32]))
+        return PerceptionFrame(t, people, tuple(self._stimuli), tuple(sounds))
 
     def _speaking_voices(self, now: float) -> list[str]:
         """The voices speaking now: `is_speaking` true, and the voice still tracked (or its last true
@@ -383,25 +394,30 @@ class Ros2Source(RulesFedSource):
                 out.append(voice)
         return out
 
-    def _beam(self, voice: str, azimuth: dict, now: float) -> float | None:
-        """Where a speaking voice is heard: at its person's body, else at the body of its own id (for
-        stacks without persons), else at its `voice_<id>` frame; None when none of them is seen."""
-        for body in (self._voice_body.get(voice), voice):
-            if body in azimuth:
-                return azimuth[body]
+    def _voice_sound(self, voice: str, now: float) -> float | None:
+        """The azimuth (deg, + = right) a speaking voice with no kept body is heard at: its `voice_<id>`
+        frame; None when there is none."""
         if not self.tf.has(f"voice_{voice}"):
             return None
         p = self._locate(f"voice_{voice}", now)
-        return math.atan2(p[0], p[2]) if p is not None and math.hypot(p[0], p[2]) > 1e-3 else None
+        return math.degrees(math.atan2(-p[1], p[0])) if p is not None and math.hypot(p[0], p[1]) > 1e-3 else None
 
-    def _arms(self, body: str, hip, now: float) -> dict:
-        sk = self._skeletons.get(body)
-        if sk is not None and now - sk[0] <= self.spec.skeleton_timeout_s:
+    def _gestures(self, t: float, chosen: list, located: dict, heads: dict, now: float) -> dict:
+        """body -> its skeleton's gestures (rules.SkeletonGestures) for the bodies with a fresh, whole
+        Skeleton2D; the others get none (unknown)."""
+        floors = {i: (-located[i][1], located[i][0]) for i in chosen}  # camera x, z: what can be pointed at
+        skeletons = {}
+        for i in chosen:
+            sk = self._skeletons.get(i)
+            if sk is None or now - sk[0] > self.spec.skeleton_timeout_s:
+                continue
+            hip = base_to_camera(located[i])
             arms = lift_arms(sk[1], hip, self.spec.hfov_deg, self.spec.vfov_deg)
-            if arms is not None:
-                return arms
-            self.counts["skeleton_incomplete"] += 1
-        return neutral_arms(hip)
+            if arms is None:
+                self.counts["skeleton_incomplete"] += 1
+                continue
+            skeletons[i] = {"head": base_to_camera(heads[i]), "spine_base": hip, **arms}
+        return self.gestures.observe(t, skeletons, floors)
 
     # --- the loop's side ---
 
@@ -413,7 +429,7 @@ class Ros2Source(RulesFedSource):
             "persons": len(self.persons.tracked),
             "voice_bodies": dict(self._voice_body),
             **{f"tf_{k}": v for k, v in self.tf.counts.items()},
-            **{f"rules_{k}": v for k, v in self.rules.counts.items()},
+            **{f"scene_{k}": v for k, v in self.scene.counts.items()},
         }
 
     def close(self) -> None:
@@ -459,20 +475,6 @@ def _across(hip):
         return (base[0] + right[0] * lateral, base[1] + up, base[2] + right[2] * lateral)
 
     return d, at
-
-
-def neutral_arms(hip) -> dict:
-    """Arms hanging at the sides of a body at `hip` (Kinect camera space): no action from them."""
-    _d, at = _across(hip)
-    shoulder_l, shoulder_r = at(hip, -SHOULDER_HALF_M, SHOULDER_UP_M), at(hip, SHOULDER_HALF_M, SHOULDER_UP_M)
-    return {
-        "shoulder_left": shoulder_l,
-        "shoulder_right": shoulder_r,
-        "elbow_left": at(shoulder_l, 0.0, -ELBOW_DROP_M),
-        "elbow_right": at(shoulder_r, 0.0, -ELBOW_DROP_M),
-        "hand_left": at(shoulder_l, 0.0, -HAND_DROP_M),
-        "hand_right": at(shoulder_r, 0.0, -HAND_DROP_M),
-    }
 
 
 def lift_arms(points, hip, hfov_deg: float, vfov_deg: float) -> dict | None:

@@ -1,0 +1,63 @@
+"""The runtime's perception vocabulary: who and what the robot perceives at one instant, sensor-neutral.
+
+Every live source adapts to it (the Kinect UDP path through `rules.KinectAdapter`, ROS 2 in
+`ros2.source`), and `people.SceneTracker` turns it into the room's entity state for the features, so
+no sensor's private format (Kinect joints, audio beams, TF trees) travels past its adapter.
+
+Positions are in the robot's base frame (REP-103: metres, x ahead, y left, z up). A cue a sensor cannot
+observe is None (unknown), never guessed: a body tracked without a skeleton neither waves nor points.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+Point = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Person:
+    id: str | int  # the source's own (a Kinect body index, a ROS4HRI body id)
+    # where the person is seen (their head where the sensor has one), base frame
+    position: Point
+    # their place on the floor (x, y), for distance and walking; None: under `position`
+    ground: tuple[float, float] | None = None
+    speaking: bool | None = None
+    waving: bool | None = None
+    pointing: bool | None = None
+    # what they point at: a room entity's id or another person's id (None: nothing the sensor could name)
+    pointing_at: str | None = None
+    arms_crossed: bool | None = None
+    # None: the tracker judges walking from `ground` over time
+    moving: bool | None = None
+
+    @property
+    def azimuth_deg(self) -> float:
+        """Degrees, 0 = ahead, + = right (the scene matrix's convention)."""
+        return math.degrees(math.atan2(-self.position[1], self.position[0]))
+
+    @property
+    def floor(self) -> tuple[float, float]:
+        return self.ground if self.ground is not None else (self.position[0], self.position[1])
+
+
+@dataclass(frozen=True)
+class PerceptionFrame:
+    t: float
+    people: tuple[Person, ...] = ()
+    # (object id, stimulus) reported on at this instant (a door sensor, a smart plug, a ROS topic)
+    events: tuple[tuple[str, str], ...] = ()
+    # azimuths (deg, + = right) of confident sounds no source has put on a person: the tracker gives each
+    # to the person it comes from, or to the room's nearest sounding object when nobody is near it
+    sounds: tuple[float, ...] = ()
+
+
+def camera_to_base(p) -> Point:
+    """Kinect camera space (x right, y up, z ahead) -> REP-103 (x ahead, y left, z up)."""
+    return (p[2], -p[0], p[1])
+
+
+def base_to_camera(p) -> Point:
+    """REP-103 (x ahead, y left, z up) -> Kinect camera space (x right, y up, z ahead)."""
+    return (-p[1], p[2], p[0])
