@@ -16,6 +16,7 @@ Bounded: it runs for the script's `duration_s` and stops. The script (JSON):
                                                   # voice_id latched (published once, before the runtime
                                                   # joins), in /humans/persons/tracked until `until`
      "heads": {"ben": [x, y, z]}, "voice_frames": {"v9": [x, y, z]},   # head_<id>, voice_<id> TF frames
+     "object_frames": {"door": [x, y, z]},       # object_<id> TF frames (--perception ros2:objects=tf)
      "stimuli": [[t0, t1, "door", "open"], ...],   # /gazemimic/stimuli on (each step) from t0, off at t1
      "stop_at": null | s,                         # everything stops publishing then (a vanishing stack)
      "nan_body": null | "id", "missing_tf": [...], "extra_ids": 0,   # faults
@@ -122,6 +123,7 @@ def frames(script, pos) -> list:
     out = [(f"body_{i}", p) for i, p in pos.items()]
     out += [(f"head_{i}", tuple(p)) for i, p in script.get("heads", {}).items() if i in pos]
     out += [(f"voice_{i}", tuple(p)) for i, p in script.get("voice_frames", {}).items()]
+    out += [(f"object_{i}", tuple(p)) for i, p in script.get("object_frames", {}).items()]
     return out
 
 

@@ -165,6 +165,28 @@ def test_attended_entity():
     assert attended_entity(np.array([0.1, 0.3, 0.6]), names) == ("ahead", pytest.approx(0.6))
 
 
+def test_an_object_perception_does_not_see_is_never_attended(pointer_model):
+    """#26 §1: with a source that sees objects (ROS 2 `objects=tf`), a room object it does not see has no
+    direction and is never the attended entity, however much attention it gets; the seen ones take
+    their live direction. Without object perception the card's places hold."""
+    decider = Decider(pointer_model, verified_card(pointer_model))
+    names = decider.attention_names
+    feats = np.zeros(len(verified_card(pointer_model).feature_names), dtype=np.float32)
+    card_dirs = decider.directions(feats)
+    assert card_dirs[names.index("shelf")] == -80.0 and card_dirs[names.index("door")] == 72.0
+    live = decider.directions(feats, {"door": 35.0})
+    assert live[names.index("door")] == 35.0
+    assert all(math.isnan(live[names.index(o)]) for o in ("shelf", "phone", "screen", "mobile"))
+    attention = np.full(len(names), 0.01)
+    attention[names.index("shelf")], attention[names.index("door")] = 0.6, 0.3
+    assert decider.attended(attention, card_dirs)[0] == "shelf"
+    name, p = decider.attended(attention, live)
+    assert (name, p) == ("door", pytest.approx(0.3)), "the unseen shelf is never attended"
+    target, name, _p, aimed = decider.aim(5, attention, live, 20.0)  # class 5: 38..64 deg
+    assert (name, aimed, target) == ("door", "entity", 35.0)
+    assert attended_entity(attention, names, live, never=np.array([n != "ahead" for n in names]))[0] == "ahead"
+
+
 def test_a_tie_goes_to_the_entity_nearest_the_head_whatever_the_list_order():
     """#27 case 14: the attended entity of a tie was the one listed first."""
     names = ["p0", "p1", "p2", "ahead"]

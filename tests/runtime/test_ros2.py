@@ -95,6 +95,7 @@ def test_ros2_specs():
     assert parse_perception("ros2:").frame == "base_link"
     assert parse_perception("ros2:").persons == "/humans/persons"
     assert parse_perception("ros2:persons=hri/persons").persons == "/hri/persons"
+    assert (parse_perception("ros2:").objects, parse_perception("ros2:objects=tf").objects) == ("room", "tf")
     r = parse_robot("ros2:type=joint_state,topic=/head_controller/commands,joint=head_yaw_joint,state=none")
     assert (r.type, r.topic, r.joint, r.state) == ("joint_state", "/head_controller/commands", "head_yaw_joint", "")
     assert parse_robot("ros2:").topic == "/joint_angles"
@@ -107,6 +108,7 @@ def test_ros2_specs():
         "ros2:bodies=//x",
         "ros2:hfov=0",
         "ros2:persons=/a b",
+        "ros2:objects=camera",
     ):
         with pytest.raises(GazemimicError):
             parse_perception(bad)
@@ -540,6 +542,70 @@ def test_rclpy_a_walking_person_is_followed_and_named_in_gaze(walker_pointer, rc
     (red,) = [m for m in last if m[0] == 9 and m[2] == 0.9]
     assert re.fullmatch(r"guest \(p1\) (0\.\d\d|1\.00)", red[1]) and red[1] != "guest (p1) 0.00", red
     assert '"gazes": ' in r["robot_out"], "the robot's stats count them"
+
+
+@pytest.fixture(scope="module")
+def object_pointer(tmp_path_factory):
+    """An untrained pointer of scenario 2 whose attention goes to the room's entities, its objects among
+    them (seed 1: on the replay it attends the screen, the mobile, the door, the phone and the shelf)."""
+    import pointer_model
+
+    return pointer_model.build(tmp_path_factory.mktemp("objects"), seed=1, ahead_bias=-20.0)
+
+
+def test_rclpy_objects_from_tf_and_one_not_seen_is_never_attended(object_pointer, rclpy_python, tmp_path):
+    """#26 §1 over real DDS: `objects=tf` takes the room's objects from their `object_<id>` frames. Only the
+    door is published, at 40 deg right (the room file has it at 72): the head aims at it where it is, and
+    the screen, the phones and the shelf, which are not in this scene, are never attended. The same
+    perception read through the room file's places attends them (checked on the logged windows)."""
+    from collections import Counter
+
+    import numpy as np
+
+    from gazemimic.runtime.card import verified_card
+    from gazemimic.runtime.loop import Decider
+
+    door_cam = at(40.0, 3.0)
+    script = {
+        "duration_s": 12,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": BODIES,
+        "speaking": [[1.0, 12.0, "ben"]],
+        "object_frames": {"door": door_cam},
+        "stimuli": [[8.5, 12.0, "door", "open"]],
+    }
+    # the untrained model's classes are arbitrary: no class guard (runtime.aim_margin_deg 180), so that an
+    # attended entity is aimed at, wherever the class is: the params.yaml of the robot's working folder
+    (tmp_path / "rt").mkdir()
+    (tmp_path / "rt" / "params.yaml").write_text("runtime: {aim_margin_deg: 180}\n")
+    r = round_trip(
+        tmp_path,
+        model=object_pointer,
+        backend="rclpy",
+        peer_python=rclpy_python,
+        script=script,
+        perception="ros2:objects=tf",
+    )
+    log, stats = r["log"], r["status"]["perception"]
+    unseen = {"screen", "phone", "mobile", "shelf"}
+    decided = [x for x in log if x["state"] == "model"]
+    assert len(decided) >= 20 and not unseen & {x["attended"] for x in decided}, {x["attended"] for x in decided}
+    assert stats["objects_unseen"] > 0
+    print(f"\nattended: {Counter(x['attended'] for x in decided)}")
+    door_deg = math.degrees(math.atan2(-door_cam[1], door_cam[0] + 0.05))  # base_link: the camera 5 cm ahead
+    at_door = [x for x in decided if x["attended"] == "door" and x["aim"] == "entity"]
+    assert at_door, "the door is attended once it opens (8.5 s)"
+    assert all(x["target_deg"] == pytest.approx(door_deg, abs=0.01) for x in at_door), "where it is, not at 72 deg"
+    # the same windows through the card's places: the unseen objects would have been attended
+    decider = Decider(object_pointer, verified_card(object_pointer))
+    rows = [x["features"] for x in log if x["features"] is not None]
+    card_attended = set()
+    for k in range(30, len(rows) + 1):
+        _, attention = decider.infer(np.asarray([rows[k - 30 : k]], dtype=np.float32))
+        card_attended.add(decider.attended(attention, decider.directions(np.asarray(rows[k - 1])))[0])
+    assert unseen & card_attended, card_attended
 
 
 def test_rclpy_transforms_stamped_an_hour_away_are_refused(salience_model, rclpy_python, tmp_path):

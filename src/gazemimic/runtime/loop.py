@@ -93,6 +93,9 @@ class Decider:
                 raise GazemimicError(f"{onnx_path}: its card names an attention output but no attention_names")
         self._outputs = [card.output_name] + ([self.attention_name] if self.attention_name else [])
         self._direction_of = None
+        kinds = {e.get("id"): e.get("kind") for e in card.layout.get("entities", []) if isinstance(e, dict)}
+        # the attention columns that are the room's objects: a source that sees objects places them
+        self._objects = {n: i for i, n in enumerate(self.attention_names) if kinds.get(n) == "object"}
         if self.attention_name:
             try:
                 self._direction_of = attention_directions(card.layout, self.attention_names)
@@ -133,13 +136,29 @@ class Decider:
         outs = self.session.run(self._outputs, {self.input_name: batch})
         return outs[0][0], (outs[1][0] if len(outs) > 1 else None)
 
-    def directions(self, features: np.ndarray | None) -> np.ndarray | None:
+    def directions(self, features: np.ndarray | None, objects: dict[str, float] | None = None) -> np.ndarray | None:
         """The direction (deg) of each attention column in this step's `features` (`attention_directions`;
-        NaN for an absent person), or None without a usable layout or features. Read once a decision: the
-        attended entity, the aim and the candidates all take it."""
+        NaN for an absent person), or None without a usable layout or features. `objects`: the room's
+        objects a source sees now (azimuth deg), which replace the card's places; an object it does not
+        see is NaN, absent (None: the card's places). Read once a decision: the attended entity, the aim
+        and the candidates all take it."""
         if self._direction_of is None or features is None:
             return None
-        return self._direction_of(np.asarray(features, dtype=np.float64))
+        out = self._direction_of(np.asarray(features, dtype=np.float64))
+        if objects is not None:
+            for name, i in self._objects.items():
+                az = objects.get(name)
+                out[i] = float(az) if az is not None and math.isfinite(az) else math.nan
+        return out
+
+    def _unseen(self, directions: np.ndarray | None) -> np.ndarray | None:
+        """The room objects of no direction this step (not seen by a source that sees objects)."""
+        if directions is None or not self._objects:
+            return None
+        mask = np.zeros(len(self.attention_names), dtype=bool)
+        idx = list(self._objects.values())
+        mask[idx] = ~np.isfinite(directions[idx])
+        return mask if mask.any() else None
 
     def attended(
         self, attention: np.ndarray | None, directions: np.ndarray | None = None, toward_deg: float | None = None
@@ -147,7 +166,7 @@ class Decider:
         """(name, probability) of the most attended entity, a tie going to the entity nearest `toward_deg`
         (`directions`: this step's, from `directions`); ("unknown", None) for an attention that is not
         finite or not a probability; (None, None) without one."""
-        return attended_entity(attention, self.attention_names, directions, toward_deg)
+        return attended_entity(attention, self.attention_names, directions, toward_deg, never=self._unseen(directions))
 
     def aim(
         self, cls: int, attention: np.ndarray | None, directions: np.ndarray | None, margin_deg: float
@@ -237,11 +256,14 @@ def attended_entity(
     names: list[str],
     directions: np.ndarray | None = None,
     toward_deg: float | None = None,
+    never: np.ndarray | None = None,
 ) -> tuple[str | None, float | None]:
     """The most attended entity of an attention vector as (its name in `names`, its probability);
     ("unknown", None) when the vector is not finite, not in [0, 1] or not as long as `names`; (None,
     None) for None. Entities within ATTENTION_TIE of the most attended one are a tie, which goes to
-    the one whose `directions` entry is nearest `toward_deg`, then to the leftmost, then by name."""
+    the one whose `directions` entry is nearest `toward_deg`, then to the leftmost, then by name.
+    `never` (a mask over `names`): entities that are not there (an object the room has but perception
+    does not see), never the answer."""
     if attention is None:
         return None, None
     a = np.asarray(attention, dtype=np.float64).ravel()
@@ -250,6 +272,9 @@ def attended_entity(
     best = float(a.max())
     if not 0.0 <= best <= 1.0 + 1e-6 or float(a.min()) < -1e-6:
         return UNKNOWN, None
+    if never is not None and len(never) == a.size and not bool(np.all(never)):
+        a = np.where(never, -1.0, a)
+        best = float(a.max())
     tied = [int(i) for i in np.flatnonzero(a >= best - ATTENTION_TIE)]
     if directions is None or len(directions) != a.size:
         i = min(tied, key=lambda j: names[j])
@@ -415,6 +440,7 @@ class RobotLoop:
         self.ring = RingBuffer(card.window, len(card.feature_names))
         self.aim_entity = self.p.aim == "entity" and decider.has_attention
         self._identity = getattr(perception, "identity", None)  # a live source's sensor ids
+        self._seen_objects = getattr(perception, "object_directions", None)  # a source that sees objects
         self._look_at = getattr(robot, "look_at", None) if decider.has_attention else None
         self._report = getattr(robot, "report", None)
         self._reported = -math.inf
@@ -483,7 +509,8 @@ class RobotLoop:
                 proba, attention = self.decider.infer(self.ring.batch())
                 cls = self.decider.choose(proba, self.smoother.goal)
                 if self.decider.has_attention:
-                    directions = self.decider.directions(feats)
+                    seen = None if self._seen_objects is None else self._seen_objects()
+                    directions = self.decider.directions(feats, seen)
                 if self.aim_entity:
                     self._target, name, p_att, aimed = self.decider.aim(cls, attention, directions, p.aim_margin_deg)
                 else:

@@ -24,6 +24,8 @@ talking, pointed_at, moving and the objects' stimuli. What it judges (thresholds
   entering for `entering_s`.
 * conversation: a present person who spoke within `conversation_window_s` while another did too.
 * pointing, waving, arms crossed: as the source says (unknown counts as no).
+* objects: where the source sees them, when it reports objects (the others are absent); else present
+  where the room file puts them.
 
 When several actions hold, the action code is the most conspicuous one, in the scene matrix's own
 priority (pointing > waving > entering > walking > conversation > arms crossed).
@@ -129,7 +131,7 @@ class SceneTracker:
         }
         self.stimulus_keys = [(e.id, s) for e in self.objects for s in e.stimuli]
         self._stimulus_set = set(self.stimulus_keys)
-        self.counts = {"frames": 0, "out_of_order": 0, "resets": 0, "unknown_object_events": 0}
+        self.counts = {"frames": 0, "out_of_order": 0, "resets": 0, "unknown_object_events": 0, "unknown_objects": 0}
         self.reset()
 
     def reset(self) -> None:
@@ -138,6 +140,7 @@ class SceneTracker:
         self._until: dict[tuple[str, str], float] = {}
         self._pointed: set[str] = set()
         self._actions: dict = {}
+        self._seen: dict[str, tuple[float, float]] | None = None  # object -> (azimuth, distance) perceived
         self.t: float | None = None
 
     def body_of(self, entity: str) -> str | None:
@@ -197,6 +200,15 @@ class SceneTracker:
                 self._tracks[person.id].last_spoke = t
         for azimuth in frame.sounds:
             self._hear(azimuth, t)
+        if frame.objects is None:
+            self._seen = None
+        else:
+            self._seen = {}
+            for o in frame.objects:
+                if o.id in self._object_ids:
+                    self._seen[o.id] = (o.azimuth_deg, math.hypot(o.position[0], o.position[1]))
+                else:
+                    self.counts["unknown_objects"] += 1
         for obj, event in frame.events:
             if (obj, event) in self._stimulus_set:
                 self._until[(obj, event)] = t + p.object_event_hold_s
@@ -269,6 +281,11 @@ class SceneTracker:
 
     # --- output ---
 
+    def object_directions(self) -> dict[str, float] | None:
+        """The azimuth (deg) of each room object the source sees now (the others are absent); None where
+        the source reports no objects (the room file's places hold)."""
+        return None if self._seen is None else {k: az for k, (az, _d) in self._seen.items()}
+
     def slots(self) -> dict:
         """Person id -> the person entity id they stand for now."""
         return {pid: self.person_slots[s] for pid, s in self._slots.items()}
@@ -288,7 +305,10 @@ class SceneTracker:
         moving = np.zeros(n, dtype=bool)
         for e in self.objects:
             i = index[e.id]
-            present[i], azimuth[i], distance[i] = True, e.azimuth_deg, e.distance_m
+            if self._seen is None:
+                present[i], azimuth[i], distance[i] = True, e.azimuth_deg, e.distance_m
+            elif e.id in self._seen:
+                present[i], (azimuth[i], distance[i]) = True, self._seen[e.id]
         for pid, slot in self._slots.items():
             i = index[self.person_slots[slot]]
             tr = self._tracks[pid]

@@ -119,6 +119,10 @@ class RulesFedSource:
         """The sensor's id (a Kinect or ROS4HRI body id) of the person in `entity`'s slot now, or None."""
         return self.scene.body_of(entity)
 
+    def object_directions(self) -> dict[str, float] | None:
+        """The room objects this source sees now and their azimuths; None: the room file's places."""
+        return self.scene.object_directions()
+
     def features(self) -> np.ndarray | None:
         if self._dirty:
             step = self.scene.step()

@@ -11,7 +11,7 @@ observe is None (unknown), never guessed: a body tracked without a skeleton neit
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import KW_ONLY, dataclass
 
 Point = tuple[float, float, float]
 
@@ -43,9 +43,23 @@ class Person:
 
 
 @dataclass(frozen=True)
+class SeenObject:
+    id: str  # the room's object it is
+    position: Point
+
+    @property
+    def azimuth_deg(self) -> float:
+        return math.degrees(math.atan2(-self.position[1], self.position[0]))
+
+
+@dataclass(frozen=True)
 class PerceptionFrame:
     t: float
     people: tuple[Person, ...] = ()
+    _: KW_ONLY
+    # the room's objects the source sees now, where they are; None: a source that does not see objects
+    # (the room file's places hold). An object of the room that is not here is absent, and never attended.
+    objects: tuple[SeenObject, ...] | None = None
     # (object id, stimulus) reported on at this instant (a door sensor, a smart plug, a ROS topic)
     events: tuple[tuple[str, str], ...] = ()
     # azimuths (deg, + = right) of confident sounds no source has put on a person: the tracker gives each

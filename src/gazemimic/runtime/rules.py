@@ -237,7 +237,7 @@ class KinectAdapter:
             if audio is None or audio.confidence < self.p.speaking_confidence
             else (math.degrees(audio.beam_angle_rad),)
         )
-        return PerceptionFrame(frame.t, people, tuple(frame.objects), sounds)
+        return PerceptionFrame(frame.t, people, events=tuple(frame.objects), sounds=sounds)
 
 
 class RulesEngine:

@@ -25,7 +25,10 @@ Each step (`poll`) reads what came in since the last one, without blocking:
   of REP-155, kept while the person is tracked (`persons.Persons`).
 * `{stimuli}` (std_msgs/String, JSON `{"entity": ID, "stimulus": NAME, "on": true|false}`): the
   scenario's objects' stimuli (door opens, phone rings); an `on` holds until its `off`, at most
-  `STIMULUS_MAX_S`. The objects' positions come from the model card's scenario, as for UDP.
+  `STIMULUS_MAX_S`.
+* the objects' places: the model card's room file's (`objects=room`, as for UDP), or with `objects=tf`
+  the TF frame `object_<id>` of each of the room's objects: one whose frame is not seen (none, stale,
+  not finite) is absent, and the model's attention never goes to it.
 
 All of it becomes one `PerceptionFrame` per step and goes through `people.SceneTracker` +
 `FeatureBuilder`, the sensor-neutral half that the Kinect path shares, with the same silence
@@ -55,7 +58,7 @@ from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import MAX_NAME_CHARS
 from gazemimic.runtime.people import SceneTracker
 from gazemimic.runtime.perception import RulesFedSource
-from gazemimic.runtime.perception_frame import PerceptionFrame, Person, base_to_camera
+from gazemimic.runtime.perception_frame import PerceptionFrame, Person, SeenObject, base_to_camera
 from gazemimic.runtime.ros2 import dds
 from gazemimic.runtime.ros2.persons import FIELDS, MAX_PERSONS, Persons, valid_ids
 from gazemimic.runtime.ros2.spec import PerceptionSpec
@@ -131,6 +134,7 @@ class Ros2Source(RulesFedSource):
         self._voice_body: dict[str, str] = {}  # from the persons, refreshed each step
         self._skeletons: dict[str, tuple] = {}  # id -> (received, points)
         self._speaking: dict[str, tuple] = {}  # voice id -> (received, bool)
+        self._object_ids = [e.id for e in scenario.entities if e.kind == "object"]
         self._stimuli: dict[tuple[str, str], float] = {}  # (entity, stimulus) -> on since
         self._kept: list[str] = []
         self._features: np.ndarray | None = None
@@ -382,7 +386,8 @@ class Ros2Source(RulesFedSource):
             if now - since > STIMULUS_MAX_S:
                 del self._stimuli[key]
                 self._count("stimulus_expired", f"{key}")
-        return PerceptionFrame(t, people, tuple(self._stimuli), tuple(sounds))
+        objects = self._objects(now) if self.spec.objects == "tf" else None
+        return PerceptionFrame(t, people, objects=objects, events=tuple(self._stimuli), sounds=tuple(sounds))
 
     def _speaking_voices(self, now: float) -> list[str]:
         """The voices speaking now: `is_speaking` true, and the voice still tracked (or its last true
@@ -393,6 +398,17 @@ class Ros2Source(RulesFedSource):
             if speaking and (in_list or now - received <= SPEAKING_TIMEOUT_S):
                 out.append(voice)
         return out
+
+    def _objects(self, now: float) -> tuple[SeenObject, ...]:
+        """The room's objects whose `object_<id>` frame is located now."""
+        seen = []
+        for obj in self._object_ids:
+            p = self._locate(f"object_{obj}", now) if self.tf.has(f"object_{obj}") else None
+            if p is None or math.hypot(p[0], p[1]) < 1e-3:
+                self.counts["objects_unseen"] += 1
+            else:
+                seen.append(SeenObject(obj, p))
+        return tuple(seen)
 
     def _voice_sound(self, voice: str, now: float) -> float | None:
         """The azimuth (deg, + = right) a speaking voice with no kept body is heard at: its `voice_<id>`

@@ -1,7 +1,7 @@
 """`ros2:` specs: `ros2:` or `ros2:KEY=VALUE,KEY=VALUE` (pure, no cyclonedds).
 
 Perception (`--perception ros2:...`): domain, frame (alias head_frame), bodies, voices, persons,
-stimuli, tf_timeout, skeleton_timeout, hfov, vfov, config. Robot (`--robot ros2:...`): domain, type
+stimuli, objects (room | tf), tf_timeout, skeleton_timeout, hfov, vfov, config. Robot (`--robot ros2:...`): domain, type
 (joint_angles | joint_state | joint_trajectory | float64_array), topic, joint, state, gaze, diagnostics,
 markers, marker_frame, config.
 docs/ros2.md explains each.
@@ -78,6 +78,9 @@ class PerceptionSpec:
     hfov_deg: float = 60.0  # the camera's field of view, to lift 2D skeletons (normalised) to metres
     vfov_deg: float = 45.0
     config: str = ""  # a Cyclone DDS config (file or XML), after CYCLONEDDS_URI
+    # where the room's objects are: "room" (the model card's room file) or "tf" (the TF frame object_<id> of
+    # each; an object whose frame is not seen is absent, and never attended)
+    objects: str = "room"
 
 
 def parse_perception(spec: str) -> PerceptionSpec:
@@ -93,6 +96,7 @@ def parse_perception(spec: str) -> PerceptionSpec:
             "voices",
             "persons",
             "stimuli",
+            "objects",
             "tf_timeout",
             "skeleton_timeout",
             "hfov",
@@ -103,7 +107,11 @@ def parse_perception(spec: str) -> PerceptionSpec:
     frame = kv.get("frame", kv.get("head_frame", PerceptionSpec.frame)).lstrip("/")
     if not FRAME_RE.match(frame):
         raise GazemimicError(f"{flag}: frame={frame!r} is not a TF frame id")
+    objects = kv.get("objects", PerceptionSpec.objects)
+    if objects not in ("room", "tf"):
+        raise GazemimicError(f"{flag}: objects={objects!r}: expected room (the room file's places) or tf (object_<id>)")
     return PerceptionSpec(
+        objects=objects,
         domain=_domain(kv.get("domain"), flag),
         frame=frame,
         bodies=_topic(kv.get("bodies", PerceptionSpec.bodies), flag, "bodies"),
