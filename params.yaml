@@ -197,6 +197,7 @@ runtime:
   aim_margin_deg: 20
   silence_timeout_s: 1.0
   silence_hold_s: 1.0
+  max_people: 16
   slot_hysteresis_deg: 8.0
   moving_speed_m_s: 0.2
   moving_window_s: 0.4

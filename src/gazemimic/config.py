@@ -383,7 +383,11 @@ class RuntimeParams(_Section):
 
     hz: float = Field(10.0, gt=0, le=100, description="decisions per second (the model card's 0.1 s step: 10)")
     max_yaw_deg: float = Field(
-        119.5, gt=0, le=119.5, description="|HeadYaw| limit in degrees (NAO's own range is +-119.5)"
+        119.5,
+        gt=0,
+        le=180,
+        description="|head pan| limit in degrees; each robot caps it at its own joint's range (NAO's HeadYaw, "
+        "nao:// and ros2:type=joint_angles: +-119.5; other ros2: robots: their limit=)",
     )
     # the one range of each setting: params.yaml is checked against it, and the CLI options that override a
     # setting take their bounds from here (stages.options.setting_number)
@@ -414,7 +418,14 @@ class RuntimeParams(_Section):
         1.0, gt=0, le=60, description="perception silent longer than this: hold the head ..."
     )
     silence_hold_s: float = Field(1.0, ge=0, le=60, description="... this long, then ease back ahead")
-    # perception rules (gazemimic.runtime.rules): Kinect bodies and audio beam -> scene features
+    max_people: int = Field(
+        16,
+        ge=1,
+        le=64,
+        description="people one perception frame keeps (a source that tracks more keeps the speakers first, then "
+        "those already kept, then the nearest ahead); the room's person slots are filled from them",
+    )
+    # perception (gazemimic.runtime.people, .rules): who is where, doing what -> the room's entity state
     slot_hysteresis_deg: float = Field(
         8.0, ge=0, le=180, description="two people swap person slots only once this far out of left-to-right order, deg"
     )

@@ -214,8 +214,11 @@ def test_runtime_params(tmp_path):
     f.write_text("runtime:\n  max_sped_deg_s: 60\n")
     with pytest.raises(GazemimicError, match="runtime: max_sped_deg_s"):
         load_runtime_params(f)
-    f.write_text("runtime:\n  max_yaw_deg: 150\n")
+    f.write_text("runtime:\n  max_yaw_deg: 200\n")  # past any pan joint (150 is allowed: a robot's own limit caps it)
     with pytest.raises(GazemimicError, match="max_yaw_deg"):
+        load_runtime_params(f)
+    f.write_text("runtime:\n  max_people: 0\n")
+    with pytest.raises(GazemimicError, match="max_people"):
         load_runtime_params(f)
 
 

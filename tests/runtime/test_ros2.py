@@ -101,6 +101,8 @@ def test_ros2_specs():
     assert parse_robot("ros2:").topic == "/joint_angles"
     assert parse_robot("ros2:type=joint_trajectory").topic == "/head_controller/joint_trajectory"
     assert parse_robot("ros2:type=float64_array,topic=/head_controller/commands").type == "float64_array"
+    assert parse_robot("ros2:").limit_deg == 119.5, "NAO's HeadYaw"
+    assert parse_robot("ros2:type=joint_trajectory,joint=pan,limit=170").limit_deg == 170.0
     for bad in (
         "ros2:domain=999",
         "ros2:frame=a b",
@@ -112,7 +114,16 @@ def test_ros2_specs():
     ):
         with pytest.raises(GazemimicError):
             parse_perception(bad)
-    for bad in ("ros2:type=joint_state", "ros2:type=float64_array", "ros2:type=twist", "ros2:topic=/a b"):
+    for bad in (
+        "ros2:type=joint_state",
+        "ros2:type=float64_array",
+        "ros2:type=twist",
+        "ros2:topic=/a b",
+        "ros2:limit=150",  # past NAO's HeadYaw
+        "ros2:type=joint_trajectory,limit=181",
+        "ros2:type=joint_trajectory,limit=nan",
+        "ros2:type=joint_trajectory,limit=0",
+    ):
         with pytest.raises(GazemimicError):
             parse_robot(bad)
 
@@ -669,13 +680,13 @@ def at(az_deg: float, dist_m: float = 2.0) -> list[float]:
 
 def test_rclpy_a_seventh_person_who_walks_in_and_speaks_is_looked_at(salience_model, rclpy_python, tmp_path):
     """#26 done-when: sixteen people stand silent (more than scenario 2's four person slots, as many as
-    one frame keeps, MAX_PEOPLE); cleo walks in at 30 deg right and speaks. Her voice puts her among the
+    one frame keeps, runtime.max_people); cleo walks in at 30 deg right and speaks. Her voice puts her among the
     people kept and in a person slot (a silent one gives way), and the head turns to her: nobody else is
     near that bin."""
-    from gazemimic.runtime.ros2.source import MAX_PEOPLE
+    max_people = RuntimeParams().max_people
 
     azimuths = [-80.0 + 8.0 * k for k in range(12)] + [52.0, 62.0, 71.0, 80.0]  # -80..8, then past her bin
-    assert len(azimuths) == MAX_PEOPLE
+    assert len(azimuths) == max_people
     crowd = {f"p{k}": at(az) for k, az in enumerate(azimuths)}
     script = {
         # the peer outlives the robot by 2 s, not 1: seventeen bodies' discovery and TF take longer to start
@@ -694,7 +705,7 @@ def test_rclpy_a_seventh_person_who_walks_in_and_speaks_is_looked_at(salience_mo
     print(f"\nperception stats: {json.dumps(stats)}")
     assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
     assert turns(log, 9.5, 12.5) == pytest.approx(RIGHT_BIN, abs=1.0), "toward cleo while she speaks"
-    assert stats["tracked"] == MAX_PEOPLE + 1 and "cleo" in stats["kept"] and len(stats["kept"]) == MAX_PEOPLE
+    assert stats["tracked"] == max_people + 1 and "cleo" in stats["kept"] and len(stats["kept"]) == max_people
     assert stats["bodies_over_limit"] > 0, "one of the seventeen was not kept in every step"
 
 

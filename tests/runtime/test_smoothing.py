@@ -33,7 +33,7 @@ def test_sim_robot_records_clamped_head_yaw():
     targets=st.lists(st.floats(-200, 200), min_size=1, max_size=60),
     hold=st.integers(1, 8),
     max_speed=st.floats(20, 400),
-    limit=st.floats(10, 119.5),
+    limit=st.floats(10, 180),
 )
 def test_speed_and_yaw_limits_hold_for_any_targets(targets, hold, max_speed, limit):
     s = HeadSmoother(max_speed, limit)
@@ -42,8 +42,23 @@ def test_speed_and_yaw_limits_hold_for_any_targets(targets, hold, max_speed, lim
         for _ in range(hold):
             yaw = s.step(target, DT)
             assert abs(yaw - prev) <= max_speed * DT + 1e-9
-            assert abs(yaw) <= min(limit, 119.5) + 1e-9
+            assert abs(yaw) <= limit + 1e-9
             prev = yaw
+
+
+def test_the_loop_keeps_the_head_within_its_robot_s_own_pan_range(salience_model, tmp_path):
+    """#26 §3: max_yaw_deg may exceed NAO's 119.5 for a robot whose pan joint turns further (ros2: limit=);
+    a NAO (and the sim robot that stands in for one) still stops at 119.5."""
+    from gazemimic.config import RuntimeParams
+    from gazemimic.runtime.app import build_loop
+
+    wide = RuntimeParams(max_yaw_deg=170.0)
+    loop = build_loop(salience_model, "replay:", "sim", wide, duration_s=1.0, speed=100)
+    assert loop.smoother.limit == 119.5
+    s = HeadSmoother(600.0, 170.0, min_move_s=0.0, deadband_deg=0.0)
+    for _ in range(30):
+        yaw = s.step(150.0, DT)
+    assert yaw == pytest.approx(150.0), "no NAO cap on a wider joint"
 
 
 def test_minimum_jerk_reaches_the_target_smoothly_and_in_time():

@@ -57,7 +57,7 @@ from gazemimic.runtime.card import ModelCard
 from gazemimic.runtime.clock import Clock, SystemClock
 from gazemimic.runtime.features import RingBuffer
 from gazemimic.runtime.onnx_session import open_session
-from gazemimic.runtime.smoothing import HeadSmoother, viewer_to_robot_rad
+from gazemimic.runtime.smoothing import NAO_HEAD_YAW_LIMIT_DEG, HeadSmoother, viewer_to_robot_rad
 
 log = logging.getLogger("gazemimic.loop")
 
@@ -433,7 +433,7 @@ class RobotLoop:
         self.duration_s = duration_s
         self.smoother = HeadSmoother(
             max_speed_deg_s or self.p.max_speed_deg_s,
-            self.p.max_yaw_deg,
+            min(self.p.max_yaw_deg, float(getattr(robot, "yaw_limit_deg", NAO_HEAD_YAW_LIMIT_DEG))),
             min_move_s=self.p.min_move_s,
             deadband_deg=self.p.deadband_deg,
         )

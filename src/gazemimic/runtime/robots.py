@@ -40,6 +40,7 @@ class SimRobot:
     loop's log instead, which also carries the target and the attention."""
 
     name = "sim"
+    yaw_limit_deg = NAO_HEAD_YAW_LIMIT_DEG  # it stands in for a NAO
 
     def __init__(self, max_yaw_deg: float = NAO_HEAD_YAW_LIMIT_DEG):
         self.limit_rad = math.radians(min(max_yaw_deg, NAO_HEAD_YAW_LIMIT_DEG))
@@ -74,6 +75,7 @@ class SimRobot:
 
 class NaoRobot:
     name = "nao"
+    yaw_limit_deg = NAO_HEAD_YAW_LIMIT_DEG
 
     def __init__(
         self, host: str, port: int, params: RuntimeParams | None = None, *, max_speed_deg_s: float | None = None

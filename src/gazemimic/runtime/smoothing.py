@@ -43,7 +43,7 @@ class HeadSmoother:
         if max_speed_deg_s <= 0:
             raise ValueError("max_speed_deg_s must be positive")
         self.max_speed = float(max_speed_deg_s)
-        self.limit = min(float(max_yaw_deg), NAO_HEAD_YAW_LIMIT_DEG)
+        self.limit = float(max_yaw_deg)  # the robot's own range, already applied by the caller (RobotLoop)
         self.min_move_s = float(min_move_s)
         self.deadband = float(deadband_deg)
         self.reset(yaw_deg)

@@ -30,7 +30,8 @@ skipped and whether a subscriber takes the head commands.
 An endpoint of another type on the same topic (a Float64MultiArray controller under a JointState
 command) never receives a message, and DDS says nothing about it: one warning names both types.
 
-The same clamp as `nao://` (+-min(max_yaw_deg, 119.5 deg), NAO's HeadYaw sign: + = left); the loop's
+The clamp +-min(max_yaw_deg, limit=): NAO's 119.5 deg for its HeadYaw (type=joint_angles, as `nao://`),
+the joint's own range for another robot (NAO's HeadYaw sign: + = left); the loop's
 `HeadSmoother` rate limits and smooths every command before it gets here, for every robot. Writes
 never block (reliable, keep last 10). `connected` is whether a subscriber matches; when one appears
 and `state=` (/joint_states) reports the joint, the loop continues from where the head is. On close:
@@ -51,7 +52,7 @@ from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 
 from gazemimic.config import RuntimeParams
-from gazemimic.runtime.robots import DEFAULT_HEAD_YAW_MAX_SPEED_RAD_S, HEAD_YAW_LIMIT_RAD
+from gazemimic.runtime.robots import DEFAULT_HEAD_YAW_MAX_SPEED_RAD_S
 from gazemimic.runtime.ros2 import dds
 from gazemimic.runtime.ros2.spec import RobotSpec
 from gazemimic.runtime.ros2.types import (
@@ -129,7 +130,8 @@ class Ros2Robot:
         self.spec = spec
         self.p = params or RuntimeParams()
         self.max_speed_rad = math.radians(max_speed_deg_s or self.p.max_speed_deg_s)
-        self.limit_rad = min(math.radians(self.p.max_yaw_deg), HEAD_YAW_LIMIT_RAD)
+        self.yaw_limit_deg = spec.limit_deg  # the loop's smoother keeps within it too
+        self.limit_rad = math.radians(min(self.p.max_yaw_deg, spec.limit_deg))
         self.joint_speed_rad = DEFAULT_HEAD_YAW_MAX_SPEED_RAD_S
         self.kind = MESSAGE[spec.type]
         self.dp = dds.acquire(spec.domain, spec.config)

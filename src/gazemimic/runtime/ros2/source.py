@@ -32,9 +32,9 @@ Each step (`poll`) reads what came in since the last one, without blocking:
 
 All of it becomes one `PerceptionFrame` per step and goes through `people.SceneTracker` +
 `FeatureBuilder`, the sensor-neutral half that the Kinect path shares, with the same silence
-handling. Bounded: at most `MAX_PEOPLE` people per frame (those whose voice speaks, those already
-seen, then the ones nearest ahead), `MAX_CANDIDATES` located per step, per-id readers for at most
-`MAX_PEOPLE` skeletons, `MAX_VOICES` voices and `MAX_PERSONS` persons (created at most
+handling. Bounded: at most `runtime.max_people` people per frame (those whose voice speaks, those
+already seen, then the ones nearest ahead), `MAX_CANDIDATES` located per step, per-id readers for at
+most `max_people` skeletons, `max_people` + `MORE_VOICES` voices and `MAX_PERSONS` persons (created at most
 `NEW_READERS_PER_STEP` a step, all kinds together), keep-last histories, and a wall-time budget per
 step for decoding.
 """
@@ -69,9 +69,8 @@ from gazemimic.runtime.rules import SkeletonGestures, room_objects_xz
 log = logging.getLogger("gazemimic.perception")
 
 DRAIN_BUDGET_S = 0.02
-MAX_PEOPLE = 16  # people a frame: the speakers among them come first (#26 §1's default for max_people)
 MAX_CANDIDATES = 64
-MAX_VOICES = MAX_PEOPLE + 8  # is_speaking readers: one for each person kept, and newcomers'
+MORE_VOICES = 8  # is_speaking readers beyond one for each person kept: newcomers'
 MAX_TRACKED_IDS = 4096  # ids of one IdsList looked at (the rest are counted and ignored)
 MAX_TRANSFORMS_PER_MSG = 1024
 NEW_READERS_PER_STEP = 2
@@ -300,7 +299,7 @@ class Ros2Source(RulesFedSource):
         # the voices of kept bodies, then every listed voice (a newcomer who speaks is heard), then the kept
         # bodies' own ids (stacks that list no voices)
         want_voice = list(dict.fromkeys([*theirs, *(v for v in listed if v in kept), *listed, *self._kept]))[
-            :MAX_VOICES
+            : self.p.max_people + MORE_VOICES
         ]
         want_person = [(p, f) for p in self.persons.tracked[:MAX_PERSONS] for f in FIELDS]
         budget = NEW_READERS_PER_STEP
@@ -352,9 +351,9 @@ class Ros2Source(RulesFedSource):
             located[i] = hip
         chosen = sorted(
             located, key=lambda i: (i not in voiced, i not in kept, abs(math.atan2(located[i][1], located[i][0])))
-        )[:MAX_PEOPLE]
-        if len(located) > MAX_PEOPLE:
-            self.counts["bodies_over_limit"] += len(located) - MAX_PEOPLE
+        )[: self.p.max_people]
+        if len(located) > self.p.max_people:
+            self.counts["bodies_over_limit"] += len(located) - self.p.max_people
         self._kept = chosen
         heads = {}
         for i in chosen:

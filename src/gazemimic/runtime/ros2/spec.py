@@ -3,7 +3,7 @@
 Perception (`--perception ros2:...`): domain, frame (alias head_frame), bodies, voices, persons,
 stimuli, objects (room | tf), tf_timeout, skeleton_timeout, hfov, vfov, config. Robot (`--robot ros2:...`): domain, type
 (joint_angles | joint_state | joint_trajectory | float64_array), topic, joint, state, gaze, diagnostics,
-markers, marker_frame, config.
+markers, marker_frame, limit, config.
 docs/ros2.md explains each.
 """
 
@@ -15,6 +15,7 @@ import re
 from dataclasses import dataclass
 
 from gazemimic.errors import GazemimicError
+from gazemimic.runtime.smoothing import NAO_HEAD_YAW_LIMIT_DEG
 
 TOPIC_RE = re.compile(r"^/?[A-Za-z_~][A-Za-z0-9_/]*$")
 FRAME_RE = re.compile(r"^[A-Za-z0-9_./-]{1,128}$")
@@ -146,6 +147,9 @@ class RobotSpec:
     markers: str = "/gazemimic/markers"  # visualization_msgs/MarkerArray for RViz; "" for none
     marker_frame: str = "base_link"  # the frame the markers are drawn in (the perception's frame=)
     config: str = ""
+    # the pan joint's range, +-deg: NAO's HeadYaw (type=joint_angles, naoqi_driver) has 119.5 and no more; another
+    # robot's joint takes its own (its URDF's), up to 180, 119.5 unless said
+    limit_deg: float = 119.5
 
 
 def parse_robot(spec: str) -> RobotSpec:
@@ -163,10 +167,13 @@ def parse_robot(spec: str) -> RobotSpec:
             "diagnostics",
             "markers",
             "marker_frame",
+            "limit",
             "config",
         },
     )
     kind = kv.get("type", "joint_angles")
+    top = NAO_HEAD_YAW_LIMIT_DEG if kind == "joint_angles" else 180.0
+    limit = _positive(kv.get("limit", str(NAO_HEAD_YAW_LIMIT_DEG)), flag, "limit", top)
     if kind not in ROBOT_TYPES:
         raise GazemimicError(f"{flag}: type={kind!r}, expected one of {', '.join(ROBOT_TYPES)}")
     if kind not in DEFAULT_ROBOT_TOPIC and "topic" not in kv:
@@ -192,4 +199,5 @@ def parse_robot(spec: str) -> RobotSpec:
         markers="" if markers in ("", "none") else _topic(markers, flag, "markers"),
         marker_frame=marker_frame,
         config=kv.get("config", ""),
+        limit_deg=limit,
     )
