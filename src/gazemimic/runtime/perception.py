@@ -105,7 +105,7 @@ class ReplaySource:
         pass
 
 
-class RulesFedSource:
+class TrackedSource:
     """A source whose perception frames go to a SceneTracker (`self.scene`) and whose features a
     FeatureBuilder (`self.builder`) makes from the tracker's step, only when a frame came in since
     (`self._dirty`)."""
@@ -131,7 +131,7 @@ class RulesFedSource:
         return self._features
 
 
-class UdpSource(RulesFedSource):
+class UdpSource(TrackedSource):
     name = "udp"
     finished = False
 

@@ -57,7 +57,7 @@ from gazemimic.data.scenario import Scenario
 from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import MAX_NAME_CHARS
 from gazemimic.runtime.people import SceneTracker
-from gazemimic.runtime.perception import RulesFedSource
+from gazemimic.runtime.perception import TrackedSource
 from gazemimic.runtime.perception_frame import PerceptionFrame, Person, SeenObject, base_to_camera
 from gazemimic.runtime.ros2 import dds
 from gazemimic.runtime.ros2.persons import FIELDS, MAX_PERSONS, Persons, valid_ids
@@ -98,7 +98,7 @@ SK = {
 ARMS = ("shoulder_left", "shoulder_right", "elbow_left", "elbow_right", "hand_left", "hand_right")
 
 
-class Ros2Source(RulesFedSource):
+class Ros2Source(TrackedSource):
     name = "ros2"
     finished = False
 
@@ -334,7 +334,7 @@ class Ros2Source(RulesFedSource):
     def _frame(self, t: float, now: float) -> PerceptionFrame:
         kept = set(self._kept)
         speaking = self._speaking_voices(now)
-        # whose voice speaks comes first (a seventh person who speaks is not cut off by the six already
+        # whose voice speaks comes first (a newcomer who speaks is not cut off by the max_people already
         # kept), then those already kept, then the nearest ahead
         voiced = {self._voice_body.get(v, v) for v in speaking}
         order = sorted(
