@@ -57,7 +57,8 @@ def round_trip(
     robot_args: tuple = (),
     timeout_s: float = 120,
 ) -> dict:
-    """Run ros2_run.py in a fresh network namespace; return its outputs."""
+    """Run ros2_run.py in a fresh network namespace; return its outputs. The log's `t` is the peer script's
+    clock (when the script's events happen; the loop's own time is `loop_t`)."""
     out = tmp_path / "rt"
     out.mkdir(exist_ok=True)
     cfg = {
@@ -86,9 +87,13 @@ def round_trip(
     assert rcs == {"robot": 0, "peer": 0}, f"{rcs}\nrobot:\n{robot_out[-3000:]}\npeer:\n{peer_err[-3000:]}"
     from rt_helpers import read_log
 
+    peer = json.loads((out / "peer.json").read_text())
+    log = read_log(out / "run.jsonl")
+    for rec in log:  # each step on the script's clock: the robot starts after the peer, later under load
+        rec["loop_t"], rec["t"] = rec["t"], round(rec["wall"] - peer["start_wall"], 3)
     return {
-        "log": read_log(out / "run.jsonl"),
-        "peer": json.loads((out / "peer.json").read_text()),
+        "log": log,
+        "peer": peer,
         "robot_out": robot_out,
         "peer_err": peer_err,
         "status": json.loads((out / "status.json").read_text()),

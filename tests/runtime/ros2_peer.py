@@ -20,7 +20,8 @@ Bounded: it runs for the script's `duration_s` and stops. The script (JSON):
      "stimuli": [[t0, t1, "door", "open"], ...],   # /gazemimic/stimuli on (each step) from t0, off at t1
      "stop_at": null | s,                         # everything stops publishing then (a vanishing stack)
      "nan_body": null | "id", "missing_tf": [...], "extra_ids": 0,   # faults
-     "flood": null | {"from": s, "to": s, "burst": n}}
+     "flood": null | {"from": s, "to": s, "burst": n},
+     "tf_after": 0}                               # /tf messages of other frames after each scene's (a busy tree)
 """
 
 from __future__ import annotations
@@ -40,9 +41,10 @@ def main() -> int:
     received: list = []
     rate = script.get("rate_hz", 10)
     start = time.monotonic()
+    start_wall = time.time()  # the script's 0 on the wall clock, which the robot's log also carries
     k = 0
     matched_at = None
-    published = flooded = 0
+    published = flooded = tf_noise = 0
     print("ready", flush=True)
     try:
         while True:
@@ -53,6 +55,9 @@ def main() -> int:
             if stop_at is None or t < stop_at:
                 peer.publish_scene(t, k)
                 published += 1
+                for j in range(script.get("tf_after", 0)):
+                    peer.publish_noise_tf(j)
+                    tf_noise += 1
                 flood = script.get("flood")
                 if flood and flood["from"] <= t < flood["to"]:
                     for _ in range(flood["burst"]):
@@ -72,7 +77,15 @@ def main() -> int:
     finally:
         open(out_path, "w").write(
             json.dumps(
-                {"received": received, "backend": backend, "published": published, "flooded": flooded, **peer.info()}
+                {
+                    "received": received,
+                    "backend": backend,
+                    "published": published,
+                    "flooded": flooded,
+                    "tf_noise": tf_noise,
+                    "start_wall": start_wall,
+                    **peer.info(),
+                }
             )
         )
         peer.close()
@@ -282,6 +295,9 @@ class RclpyPeer:
             for data in stimuli(self.script, t, self.off):
                 self.stimuli.publish(m["String"](data=data))
 
+    def publish_noise_tf(self, j):
+        self.tf.publish(self.m["TFMessage"](transforms=[self._ts(CAMERA[1], f"noise_{j}", (1.0, 0.0, 0.0))]))
+
     def received(self):
         self.rclpy.spin_once(self.node, timeout_sec=0)
         for _ in range(50):
@@ -378,6 +394,9 @@ class CyclonePeer:
                 wr.write(T.Bool(i in speaking))
             for data in stimuli(self.script, t, self.off):
                 self.stimuli.write(T.String(data))
+
+    def publish_noise_tf(self, j):
+        self.tf.write(self.T.TFMessage([self._ts(CAMERA[1], f"noise_{j}", (1.0, 0.0, 0.0))]))
 
     def received(self):
         out = []

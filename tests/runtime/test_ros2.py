@@ -330,22 +330,22 @@ def test_rclpy_person_voice_speaks_for_its_body(salience_model, rclpy_python, tm
     while v7 speaks, toward anna while v3 speaks; once p2 leaves /humans/persons/tracked, v3 speaks
     for nobody and the head goes back ahead."""
     script = {
-        "duration_s": 16.5,
+        "duration_s": 18.5,
         "rate_hz": 10,
         "robot": "joint_angles",
         "topic": "/joint_angles",
         "bodies": BODIES,
-        "persons": {"p1": {"body": "ben", "voice": "v7"}, "p2": {"body": "anna", "voice": "v3", "until": 13.5}},
+        "persons": {"p1": {"body": "ben", "voice": "v7"}, "p2": {"body": "anna", "voice": "v3", "until": 15.5}},
         # the window fills from the first located body (/tf_static takes ~3 s to arrive): v7 from 5 s
-        "speaking": [[5.0, 9.0, "v7"], [9.5, 16.5, "v3"]],
+        "speaking": [[5.0, 11.0, "v7"], [11.5, 18.5, "v3"]],
     }
     r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
     log, stats = r["log"], r["status"]["perception"]
     print(f"\nperception stats: {json.dumps(stats)}")
     assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
-    assert turns(log, 7.0, 9.0) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben while v7 (p1's voice) speaks"
-    assert turns(log, 11.5, 13.5) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna while v3 (p2's voice) speaks"
-    late = [x["target_deg"] for x in log if x["t"] >= 14.5]
+    assert turns(log, 7.0, 11.0) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben while v7 (p1's voice) speaks"
+    assert turns(log, 13.5, 15.5) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna while v3 (p2's voice) speaks"
+    late = [x["target_deg"] for x in log if x["t"] >= 16.5]
     assert late and all(t == 0.0 for t in late), "p2 left: v3 speaks for no body"
     assert stats["persons"] == 1 and stats["voice_bodies"] == {"v7": "ben"}
     assert stats["speaking_unplaced"] > 0, "v3 after p2 left"
@@ -366,20 +366,20 @@ def test_cyclone_head_frame_gives_the_azimuth(salience_model, cyclone, tmp_path)
 
     bodies = {"anna": BODIES["anna"], "ben": [2.0, 0.0, -0.3]}
     script = {
-        "duration_s": 10,
+        "duration_s": 12,
         "rate_hz": 10,
         "robot": "joint_angles",
         "topic": "/joint_angles",
         "bodies": bodies,
         "heads": {"ben": [1.73, -1.0, 0.3]},
-        "speaking": [[3.0, 10.0, "ben"]],
+        "speaking": [[3.0, 12.0, "ben"]],
     }
     r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
     log, names = r["log"], load_scenario(SCENARIO2).feature_names
     assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
     seen = [present_azimuths(x, names) for x in log if x["t"] >= 2.0 and x["features"] is not None]
     assert seen and all(a == pytest.approx([-29.3, 29.3], abs=1.0) for a in seen), seen[-1:]
-    assert turns(log, 5.0, 8.5) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben's head while he speaks"
+    assert turns(log, 5.0, 10.5) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben's head while he speaks"
 
 
 def test_cyclone_voice_frame_without_a_body_is_a_sound(salience_model, cyclone, tmp_path):
@@ -390,35 +390,36 @@ def test_cyclone_voice_frame_without_a_body_is_a_sound(salience_model, cyclone, 
     from gazemimic.data.scenario import load_scenario
 
     script = {
-        "duration_s": 10,
+        "duration_s": 12,
         "rate_hz": 10,
         "robot": "joint_angles",
         "topic": "/joint_angles",
         "bodies": BODIES,
         "voice_frames": {"v9": [1.34, -4.28, 0.0]},
-        "speaking": [[3.0, 10.0, "v9"], [3.0, 10.0, "v8"]],
+        "speaking": [[3.0, 12.0, "v9"], [3.0, 12.0, "v8"]],
     }
     r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
     log, stats, names = r["log"], r["status"]["perception"], load_scenario(SCENARIO2).feature_names
     assert_within_limits(commands(r["peer"], "JointAnglesWithSpeed"), log)
-    during = [dict(zip(names, x["features"])) for x in log if 5.0 <= x["t"] < 8.5]
+    during = [dict(zip(names, x["features"])) for x in log if 5.0 <= x["t"] < 10.5]
     assert during and all(f["door_open"] == 1 for f in during), "the door's first sound stimulus"
     assert all(f[n] == 0 for f in during for n in names if n.endswith("_talking")), "no person speaks"
-    assert turns(log, 5.0, 8.5) == pytest.approx(DOOR_BIN, abs=1.0), "toward the sound"
+    assert turns(log, 5.0, 10.5) == pytest.approx(DOOR_BIN, abs=1.0), "toward the sound"
     assert stats["speaking_unplaced"] > 0, "v8: no body, no frame"
 
 
 def test_rclpy_joint_state_and_a_vanishing_stack(salience_model, rclpy_python, tmp_path):
-    """sensor_msgs/JointState on a controller topic; the whole ROS4HRI stack stops at 8 s: the head
+    """sensor_msgs/JointState on a controller topic; the whole ROS4HRI stack stops at 10 s: the head
     holds for silence_timeout_s + silence_hold_s, then eases back ahead, as for UDP."""
     script = {
-        "duration_s": 14,
+        "duration_s": 16,
         "rate_hz": 10,
         "robot": "joint_state",
         "topic": "/head_controller/commands",
         "bodies": BODIES,
-        "speaking": [[2.0, 14.0, "ben"]],
-        "stop_at": 8.0,
+        "speaking": [[2.0, 16.0, "ben"]],
+        # late enough for a loaded machine: the robot starts after the peer, /tf_static and the window follow
+        "stop_at": 10.0,
     }
     r = round_trip(
         tmp_path,
@@ -434,8 +435,8 @@ def test_rclpy_joint_state_and_a_vanishing_stack(salience_model, rclpy_python, t
     assert all(m[4] and 0 <= m[4][0] <= math.radians(DEFAULTS.max_speed_deg_s) + 1e-6 for m in peer["received"]), (
         "velocity: what the step needs, at most the speed limit"
     )
-    assert turns(log, 6.0, 8.0) == pytest.approx(RIGHT_BIN, abs=1.0)
-    states = [x["state"] for x in log if x["t"] >= 8.0]
+    assert turns(log, 8.0, 10.0) == pytest.approx(RIGHT_BIN, abs=1.0)
+    states = [x["state"] for x in log if x["t"] >= 10.0]
     assert "hold" in states and "ease" in states, states
     held = [x for x in log if x["state"] == "hold"]
     assert all(abs(x["target_deg"] - RIGHT_BIN) < 1e-6 for x in held), "the head holds its target"
@@ -710,21 +711,21 @@ def test_rclpy_a_seventh_person_who_walks_in_and_speaks_is_looked_at(salience_mo
 
 
 def test_cyclone_ids_listed_without_positions_are_silence(salience_model, cyclone, tmp_path):
-    """#26 §1: /humans/bodies/tracked goes on, TF stops at 7 s. Perception that stops in part is silence:
+    """#26 §1: /humans/bodies/tracked goes on, TF stops at 9 s. Perception that stops in part is silence:
     the head holds its target, then eases back ahead, and the model never steers it on an empty room."""
     script = {
-        "duration_s": 12,
+        "duration_s": 14,
         "rate_hz": 10,
         "robot": "joint_angles",
         "topic": "/joint_angles",
         "bodies": BODIES,
-        "speaking": [[2.0, 12.0, "ben"]],
-        "tf_stop_at": 7.0,
+        "speaking": [[2.0, 14.0, "ben"]],
+        "tf_stop_at": 9.0,
     }
     r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
     log, stats = r["log"], r["status"]["perception"]
-    assert turns(log, 5.0, 7.0) == pytest.approx(RIGHT_BIN, abs=1.0)
-    after = [x for x in log if x["t"] >= 7.0]
+    assert turns(log, 5.0, 9.0) == pytest.approx(RIGHT_BIN, abs=1.0)
+    after = [x for x in log if x["t"] >= 9.0]
     states = [x["state"] for x in after]
     assert "hold" in states and "ease" in states, states
     silent = states.index("hold")
@@ -732,6 +733,29 @@ def test_cyclone_ids_listed_without_positions_are_silence(salience_model, cyclon
     assert all(abs(x["target_deg"] - RIGHT_BIN) < 1e-6 for x in after if x["state"] == "hold")
     assert abs(log[-1]["yaw_deg"]) < 1.0, "then eases back ahead"
     assert stats["ids_without_positions"] > 0
+
+
+def test_cyclone_a_busy_tf_is_read_whole(salience_model, cyclone, tmp_path):
+    """#26 §3: a busy /tf is not dropped. After each scene's transforms the peer sends 100 /tf messages of
+    other frames (1,010 a second): every message is read, the oldest of each step too, so the bodies
+    are located and the head turns to the speaker. (A reader of the newest 32 a step lost each step's
+    body transforms, the oldest, and saw nobody.)"""
+    script = {
+        "duration_s": 10,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": BODIES,
+        "speaking": [[1.0, 10.0, "ben"]],
+        "tf_after": 100,
+    }
+    r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
+    log, peer, stats = r["log"], r["peer"], r["status"]["perception"]
+    print(f"\nperception stats: {json.dumps(stats)}; peer sent {peer['published']} scenes + {peer['tf_noise']} /tf")
+    assert turns(log, 7.0, 9.0) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben"
+    # the peer sends 101 /tf messages for each of the loop's steps (it starts before the robot, ends after it)
+    assert stats["tf_messages"] >= 0.8 * 101 * len(log), "the tree read whole (32 a step was 0.32 of it)"
+    assert [x["step"] for x in log] == list(range(len(log))) and log[-1]["skipped"] == 0, "every step ran"
 
 
 def test_cyclone_stack_faults_nan_missing_tf_1000_ids_and_a_flood(salience_model, cyclone, tmp_path):
@@ -750,7 +774,7 @@ def test_cyclone_stack_faults_nan_missing_tf_1000_ids_and_a_flood(salience_model
         "missing_tf": ["dora"],
         "extra_ids": 1000,
         "flood": {"from": 5.0, "to": 9.0, "burst": 200},
-        "stimuli": [[10.0, 11.5, "door", "open"], [1.0, 2.0, "door", "nonsense"]],
+        "stimuli": [[10.0, 11.5, "door", "open"], [12.0, 13.0, "door", "nonsense"]],  # the robot is up by then
     }
     r = round_trip(tmp_path, model=salience_model, backend="cyclone", peer_python=cyclone, script=script)
     log, peer, stats = r["log"], r["peer"], r["status"]["perception"]

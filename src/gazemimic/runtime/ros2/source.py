@@ -44,6 +44,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import threading
 import time
 from collections import Counter
 
@@ -75,10 +76,12 @@ MAX_TRACKED_IDS = 4096  # ids of one IdsList looked at (the rest are counted and
 MAX_TRANSFORMS_PER_MSG = 1024
 NEW_READERS_PER_STEP = 2
 STIMULUS_MAX_S = 30.0
-# /tf: the newest 32 messages a step (keep-last). A deeper history read oldest first fell behind a busy
-# tree (thousands a second) until every transform was stale by its stamp; reading all of a busy /tf needs
-# a reader thread of its own (not done: issue #26 §3)
-TF_DEPTH = 32
+# /tf is taken by a thread of its own every TF_POLL_S, oldest first, so that a busy tree (thousands of
+# messages a second) is read whole; the keep-last history holds what comes in between two takes, and a
+# take is at most TF_TAKE messages (the rest wait for the next)
+TF_DEPTH = 4096
+TF_POLL_S = 0.02
+TF_TAKE = 1024
 FUTURE_STAMP_S = 0.5  # a transform stamped further ahead than this of our clock is refused
 SPEAKING_TIMEOUT_S = 2.0  # an is_speaking=true of a voice no longer in {voices}/tracked lasts this long
 LOG_INTERVAL_S = 5.0
@@ -109,6 +112,10 @@ class Ros2Source(TrackedSource):
         self.gestures = SkeletonGestures(self.p, room_objects_xz(scenario))
         self.builder = FeatureBuilder(scenario)
         self.stimulus_keys = set(self.scene.stimulus_keys)
+        # the /tf thread and the loop's step share the buffer and the counts
+        self._lock = threading.Lock()
+        self._tf_stop = threading.Event()
+        self._tf_thread: threading.Thread | None = None
         self.dp = dds.acquire(spec.domain, spec.config)
         self._closed = False
         try:
@@ -142,6 +149,8 @@ class Ros2Source(TrackedSource):
         self._last_log = -math.inf
         self._logged: Counter = Counter()
         self.persons = Persons(self._count)
+        self._tf_thread = threading.Thread(target=self._read_tf, name="gazemimic-ros2-tf", daemon=True)
+        self._tf_thread.start()
 
     # --- DDS ---
 
@@ -182,7 +191,42 @@ class Ros2Source(TrackedSource):
 
     # --- one step ---
 
+    def _read_tf(self) -> None:
+        """The /tf thread: every TF_POLL_S, what came in since, oldest first, into the buffer."""
+        while not self._tf_stop.wait(TF_POLL_S):
+            try:
+                msgs = self._take(self.r_tf, TF_TAKE)
+            except AttributeError:  # closed under us
+                return
+            if msgs:
+                with self._lock:
+                    try:
+                        self._transforms(msgs, False, time.time(), time.monotonic())
+                    except Exception as exc:  # noqa: BLE001 - a bug here must not end the thread silently
+                        self._count("tf_error", repr(exc))
+
+    def _transforms(self, msgs: list, static: bool, wall: float, now: float) -> None:
+        for msg in msgs:
+            self.counts["tf_messages"] += 1
+            transforms = msg.transforms
+            if len(transforms) > MAX_TRANSFORMS_PER_MSG:
+                self._count("transforms_over_limit")
+                transforms = transforms[:MAX_TRANSFORMS_PER_MSG]
+            for ts in transforms:
+                held = now if static else self._held_at(ts.header.stamp, wall, now)
+                if held is None:
+                    continue
+                tr, q = ts.transform.translation, ts.transform.rotation
+                if not self.tf.set(
+                    ts.header.frame_id, ts.child_frame_id, (tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w), held, static
+                ):
+                    self._count("invalid_transform", f"{ts.header.frame_id} -> {ts.child_frame_id}")
+
     def poll(self, t: float) -> None:
+        with self._lock:
+            self._poll(t)
+
+    def _poll(self, t: float) -> None:
         start = time.perf_counter()
         now = time.monotonic()
         deadline = start + DRAIN_BUDGET_S
@@ -191,22 +235,7 @@ class Ros2Source(TrackedSource):
         if lists:
             fresh = True
             self.tracked = valid_ids(lists[-1].ids, MAX_TRACKED_IDS, self._count, "tracked")
-        wall = time.time()
-        for reader, static in ((self.r_tf_static, True), (self.r_tf, False)):
-            for msg in self._take(reader, 100 if static else TF_DEPTH, deadline):
-                transforms = msg.transforms
-                if len(transforms) > MAX_TRANSFORMS_PER_MSG:
-                    self._count("transforms_over_limit")
-                    transforms = transforms[:MAX_TRANSFORMS_PER_MSG]
-                for ts in transforms:
-                    held = now if static else self._held_at(ts.header.stamp, wall, now)
-                    if held is None:
-                        continue
-                    tr, q = ts.transform.translation, ts.transform.rotation
-                    if not self.tf.set(
-                        ts.header.frame_id, ts.child_frame_id, (tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w), held, static
-                    ):
-                        self._count("invalid_transform", f"{ts.header.frame_id} -> {ts.child_frame_id}")
+        self._transforms(self._take(self.r_tf_static, 100, deadline), True, time.time(), now)
         voice_lists = self._take(self.r_voices, 10)
         if voice_lists:
             self.voices = set(valid_ids(voice_lists[-1].ids, MAX_TRACKED_IDS, self._count, "voice"))
@@ -451,6 +480,9 @@ class Ros2Source(TrackedSource):
         if self._closed:
             return
         self._closed = True
+        self._tf_stop.set()
+        if self._tf_thread is not None and self._tf_thread is not threading.current_thread():
+            self._tf_thread.join(timeout=2.0)
         for name in (
             "r_tracked",
             "r_tf",
