@@ -27,7 +27,7 @@ class Person:
     waving: bool | None = None
     pointing: bool | None = None
     # what they point at: a room entity's id or another person's id (None: nothing the sensor could name)
-    pointing_at: str | None = None
+    pointing_at: str | int | None = None
     arms_crossed: bool | None = None
     # None: the tracker judges walking from `ground` over time
     moving: bool | None = None
