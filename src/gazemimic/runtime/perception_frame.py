@@ -16,6 +16,11 @@ from dataclasses import KW_ONLY, dataclass
 Point = tuple[float, float, float]
 
 
+def azimuth_deg(p) -> float:
+    """The azimuth of a base-frame point: degrees, 0 = ahead, + = right (the scene matrix's convention)."""
+    return math.degrees(math.atan2(-p[1], p[0]))
+
+
 @dataclass(frozen=True)
 class Person:
     id: str | int  # the source's own (a Kinect body index, a ROS4HRI body id)
@@ -34,8 +39,7 @@ class Person:
 
     @property
     def azimuth_deg(self) -> float:
-        """Degrees, 0 = ahead, + = right (the scene matrix's convention)."""
-        return math.degrees(math.atan2(-self.position[1], self.position[0]))
+        return azimuth_deg(self.position)
 
     @property
     def floor(self) -> tuple[float, float]:
@@ -49,7 +53,7 @@ class SeenObject:
 
     @property
     def azimuth_deg(self) -> float:
-        return math.degrees(math.atan2(-self.position[1], self.position[0]))
+        return azimuth_deg(self.position)
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,7 @@ from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import MAX_NAME_CHARS
 from gazemimic.runtime.people import SceneTracker
 from gazemimic.runtime.perception import TrackedSource
-from gazemimic.runtime.perception_frame import PerceptionFrame, Person, SeenObject, base_to_camera
+from gazemimic.runtime.perception_frame import PerceptionFrame, Person, SeenObject, azimuth_deg, base_to_camera
 from gazemimic.runtime.ros2 import dds
 from gazemimic.runtime.ros2.persons import FIELDS, MAX_PERSONS, Persons, valid_ids
 from gazemimic.runtime.ros2.spec import PerceptionSpec
@@ -140,7 +140,6 @@ class Ros2Source(TrackedSource):
         self._voice_body: dict[str, str] = {}  # from the persons, refreshed each step
         self._skeletons: dict[str, tuple] = {}  # id -> (received, points)
         self._speaking: dict[str, tuple] = {}  # voice id -> (received, bool)
-        self._object_ids = [e.id for e in scenario.entities if e.kind == "object"]
         self._stimuli: dict[tuple[str, str], float] = {}  # (entity, stimulus) -> on since
         self._kept: list[str] = []
         self._features: np.ndarray | None = None
@@ -360,6 +359,12 @@ class Ros2Source(TrackedSource):
         """`frame`'s origin in the robot's frame (REP-103), or None."""
         return self.tf.origin_in(self.spec.frame, frame, now, self.spec.tf_timeout_s)
 
+    def _place(self, frame: str, now: float):
+        """Where `frame` stands in the robot's frame: its origin where TF has a fresh path to it and it is not
+        on the robot's own vertical axis (no direction there); else None."""
+        p = self._locate(frame, now) if self.tf.has(frame) else None
+        return None if p is None or math.hypot(p[0], p[1]) < 1e-3 else p
+
     def _frame(self, t: float, now: float) -> PerceptionFrame:
         kept = set(self._kept)
         speaking = self._speaking_voices(now)
@@ -373,14 +378,14 @@ class Ros2Source(TrackedSource):
             self.counts["bodies_without_tf"] += len(self.tracked) - len(order)
         located = {}
         for i in order[:MAX_CANDIDATES]:
-            hip = self._locate(f"body_{i}", now)
-            if hip is None or math.hypot(hip[0], hip[1]) < 1e-3:
+            hip = self._place(f"body_{i}", now)
+            if hip is None:
                 self.counts["bodies_without_tf"] += 1
                 continue
             located[i] = hip
-        chosen = sorted(
-            located, key=lambda i: (i not in voiced, i not in kept, abs(math.atan2(located[i][1], located[i][0])))
-        )[: self.p.max_people]
+        chosen = sorted(located, key=lambda i: (i not in voiced, i not in kept, abs(azimuth_deg(located[i]))))[
+            : self.p.max_people
+        ]
         if len(located) > self.p.max_people:
             self.counts["bodies_over_limit"] += len(located) - self.p.max_people
         self._kept = chosen
@@ -430,26 +435,24 @@ class Ros2Source(TrackedSource):
     def _objects(self, now: float) -> tuple[SeenObject, ...]:
         """The room's objects whose `object_<id>` frame is located now."""
         seen = []
-        for obj in self._object_ids:
-            p = self._locate(f"object_{obj}", now) if self.tf.has(f"object_{obj}") else None
-            if p is None or math.hypot(p[0], p[1]) < 1e-3:
+        for obj in self.scene.objects:
+            p = self._place(f"object_{obj.id}", now)
+            if p is None:
                 self.counts["objects_unseen"] += 1
             else:
-                seen.append(SeenObject(obj, p))
+                seen.append(SeenObject(obj.id, p))
         return tuple(seen)
 
     def _voice_sound(self, voice: str, now: float) -> float | None:
         """The azimuth (deg, + = right) a speaking voice with no kept body is heard at: its `voice_<id>`
         frame; None when there is none."""
-        if not self.tf.has(f"voice_{voice}"):
-            return None
-        p = self._locate(f"voice_{voice}", now)
-        return math.degrees(math.atan2(-p[1], p[0])) if p is not None and math.hypot(p[0], p[1]) > 1e-3 else None
+        p = self._place(f"voice_{voice}", now)
+        return None if p is None else azimuth_deg(p)
 
     def _gestures(self, t: float, chosen: list, located: dict, heads: dict, now: float) -> dict:
         """body -> its skeleton's gestures (rules.SkeletonGestures) for the bodies with a fresh, whole
         Skeleton2D; the others get none (unknown)."""
-        floors = {i: (-located[i][1], located[i][0]) for i in chosen}  # camera x, z: what can be pointed at
+        floors = {i: base_to_camera(located[i])[::2] for i in chosen}  # camera (x, z): what can be pointed at
         skeletons = {}
         for i in chosen:
             sk = self._skeletons.get(i)
