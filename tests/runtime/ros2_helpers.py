@@ -56,6 +56,7 @@ def round_trip(
     robot_duration_s: float | None = None,
     robot_args: tuple = (),
     timeout_s: float = 120,
+    robot_rclpy: bool = False,
 ) -> dict:
     """Run ros2_run.py in a fresh network namespace; return its outputs. The log's `t` is the peer script's
     clock (when the script's events happen; the loop's own time is `loop_t`)."""
@@ -72,6 +73,7 @@ def round_trip(
         "robot_duration_s": robot_duration_s or script["duration_s"] - 1,
         "robot_args": list(robot_args),
         "domain": 17,
+        "robot_rclpy": robot_rclpy,  # the runtime as an rclpy node (transport=rclpy), not bare Cyclone DDS
     }
     (out / "cfg.json").write_text(json.dumps(cfg))
     proc = subprocess.run(

@@ -21,7 +21,11 @@ Bounded: it runs for the script's `duration_s` and stops. The script (JSON):
      "stop_at": null | s,                         # everything stops publishing then (a vanishing stack)
      "nan_body": null | "id", "missing_tf": [...], "extra_ids": 0,   # faults
      "flood": null | {"from": s, "to": s, "burst": n},
-     "tf_after": 0}                               # /tf messages of other frames after each scene's (a busy tree)
+     "tf_after": 0,                               # /tf messages of other frames after each scene's (a busy tree)
+     "calls": [[t, "nodes"], [t, "get", [NAME, ...]], [t, "set", {NAME: VALUE}],   # rclpy only: what a user
+               [t, "lifecycle", "deactivate" | "activate" | "shutdown"], [t, "state"]]}   # does with ros2 CLI
+                                                  # to the runtime's node (/gazemimic); each call's answer
+                                                  # lands in the output's "calls"
 """
 
 from __future__ import annotations
@@ -42,6 +46,7 @@ def main() -> int:
     rate = script.get("rate_hz", 10)
     start = time.monotonic()
     start_wall = time.time()  # the script's 0 on the wall clock, which the robot's log also carries
+    peer.start = start
     k = 0
     matched_at = None
     published = flooded = tf_noise = 0
@@ -63,6 +68,8 @@ def main() -> int:
                     for _ in range(flood["burst"]):
                         peer.publish_scene(t, k, flood=True)
                         flooded += 1
+            if script.get("calls"):
+                peer.call(t)
             for msg in peer.received():
                 received.append([time.monotonic() - start, *msg])
             if matched_at is None and received:
@@ -217,6 +224,11 @@ class RclpyPeer:
         from visualization_msgs.msg import MarkerArray
 
         self.node.create_subscription(MarkerArray, "/gazemimic/markers", self._on_markers, 10)
+        self.start = time.monotonic()
+        self.pending = list(enumerate(script.get("calls", [])))  # (index, call) not yet sent
+        self.futures: list = []  # (index, sent at, kind, future)
+        self.answers: list = []  # [index, sent at, answered at, kind, answer]
+        self.clients: dict = {}
         self.gazes: list = []  # hri_msgs/Gaze from the robot: whom it looks at
         try:
             from hri_msgs.msg import Gaze
@@ -224,6 +236,74 @@ class RclpyPeer:
             pass
         else:
             self.node.create_subscription(Gaze, "/humans/interactions/gazing", self._on_gaze, 10)
+
+    def _client(self, kind, name):
+        if name not in self.clients:
+            self.clients[name] = self.node.create_client(kind, name)
+        return self.clients[name]
+
+    def call(self, t):
+        """Send the script's calls that are due (each once its service is discovered), as `ros2 node list`,
+        `ros2 param get/set` and `ros2 lifecycle set/get` do."""
+        from lifecycle_msgs.msg import Transition
+        from lifecycle_msgs.srv import ChangeState, GetState
+        from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+        from rcl_interfaces.srv import GetParameters, SetParameters
+
+        node = "/gazemimic"
+        for item in list(self.pending):
+            index, (t0, kind, *arg) = item
+            if t < t0:
+                continue
+            if kind == "nodes":  # asked again each step until the runtime's node is discovered, for 15 s
+                names = [ns.rstrip("/") + "/" + n for n, ns in self.node.get_node_names_and_namespaces()]
+                if "/gazemimic" not in names and t < t0 + 15.0:
+                    continue
+                self.answers.append([index, t, t, kind, sorted(names)])
+                self.pending.remove(item)
+                continue
+            if kind == "get":
+                client, req = self._client(GetParameters, f"{node}/get_parameters"), GetParameters.Request(names=arg[0])
+            elif kind == "set":
+                params = []
+                for name, value in arg[0].items():
+                    v = ParameterValue()
+                    if isinstance(value, float):
+                        v.type, v.double_value = ParameterType.PARAMETER_DOUBLE, value
+                    else:
+                        v.type, v.string_value = ParameterType.PARAMETER_STRING, str(value)
+                    params.append(Parameter(name=name, value=v))
+                req = SetParameters.Request(parameters=params)
+                client = self._client(SetParameters, f"{node}/set_parameters")
+            elif kind == "lifecycle":
+                ids = {"activate": Transition.TRANSITION_ACTIVATE, "deactivate": Transition.TRANSITION_DEACTIVATE,
+                       "shutdown": Transition.TRANSITION_ACTIVE_SHUTDOWN}  # fmt: skip
+                client, req = self._client(ChangeState, f"{node}/change_state"), ChangeState.Request()
+                req.transition.id = ids[arg[0]]
+            else:  # state
+                client, req = self._client(GetState, f"{node}/get_state"), GetState.Request()
+            if not client.service_is_ready():
+                continue
+            self.futures.append((index, t, kind, client.call_async(req)))
+            self.pending.remove(item)
+
+    def _answers(self):
+        for entry in list(self.futures):
+            index, sent, kind, future = entry
+            if not future.done():
+                continue
+            self.futures.remove(entry)
+            res = future.result()
+            if kind == "get":
+                answer = [v.double_value if v.type == 3 else v.integer_value if v.type == 2 else v.string_value
+                          for v in res.values]  # fmt: skip
+            elif kind == "set":
+                answer = [[r.successful, r.reason] for r in res.results]
+            elif kind == "lifecycle":
+                answer = bool(res.success)
+            else:
+                answer = res.current_state.label
+            self.answers.append([index, sent, time.monotonic() - self.start, kind, answer])
 
     def _on_diagnostics(self, msg):
         for st in msg.status:
@@ -300,15 +380,19 @@ class RclpyPeer:
 
     def received(self):
         self.rclpy.spin_once(self.node, timeout_sec=0)
-        for _ in range(50):
+        for _ in range(200):  # until a spin takes nothing: every subscription's backlog, not only the head's
             if not self.rclpy.ok():
                 break
-            before = len(self.inbox)
+            before = self._events()
             self.rclpy.spin_once(self.node, timeout_sec=0)
-            if len(self.inbox) == before:
+            if self._events() == before and all(f.done() for *_, f in self.futures):
                 break
+        self._answers()
         out, self.inbox = self.inbox, []
         return out
+
+    def _events(self):
+        return len(self.inbox) + len(self.diagnostics) + len(self.markers) + len(self.gazes)
 
     def info(self):
         return {
@@ -318,6 +402,7 @@ class RclpyPeer:
             "gazes": self.gazes,
             "diagnostics": self.diagnostics,
             "markers": self.markers,
+            "calls": sorted(self.answers),
         }
 
     def close(self):
@@ -326,6 +411,11 @@ class RclpyPeer:
 
 
 class CyclonePeer:
+    start = 0.0
+
+    def call(self, t):
+        raise NotImplementedError("the script's calls are ROS services and graph queries: backend rclpy")
+
     def __init__(self, script):
         from cyclonedds.domain import DomainParticipant
         from cyclonedds.pub import DataWriter

@@ -17,6 +17,14 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 
 
+def rclpy_paths(python: Path) -> tuple[Path, list[str]]:
+    """(site-packages, library folders) of the ros-* wheels' venv: what a sourced ROS installation puts on
+    PYTHONPATH and LD_LIBRARY_PATH (the wheels' bootstrapper would re-exec its own python with them)."""
+    venv = python.parent.parent
+    site = next((venv / "lib").glob("python3*/site-packages"))
+    return site, [str(venv / "lib"), *(str(p) for p in sorted(site.glob("ros_*.libs")))]
+
+
 def main() -> int:
     cfg = json.loads(Path(sys.argv[1]).read_text())
     out = Path(cfg["out_dir"])
@@ -39,11 +47,16 @@ def main() -> int:
         peer.kill()
         print("peer did not start", file=sys.stderr)
         return 3
+    robot_env, launcher = dict(env), ["-m", "gazemimic.cli"]
+    if cfg.get("robot_rclpy"):  # the runtime as a ROS 2 node: rclpy from the peer's venv, as a sourced ROS install
+        site, libs = rclpy_paths(Path(cfg["peer_python"]))
+        robot_env.update(LD_LIBRARY_PATH=os.pathsep.join(libs), _ROS_WHEELS_BOOTSTRAP_COMPLETE="1")
+        launcher = ["-c", f"import site, sys; site.addsitedir({str(site)!r}); from gazemimic.cli import main; "
+                    "sys.exit(main(sys.argv[1:]))"]  # fmt: skip
     robot = subprocess.Popen(
         [
             sys.executable,
-            "-m",
-            "gazemimic.cli",
+            *launcher,
             "robot",
             "--model",
             cfg["model"],
@@ -61,7 +74,7 @@ def main() -> int:
         ],
         stdout=(out / "robot.out").open("w"),
         stderr=subprocess.STDOUT,
-        env=env,
+        env=robot_env,
         cwd=out,
     )
     deadline = time.monotonic() + cfg["script"]["duration_s"] + 40

@@ -132,16 +132,23 @@ def test_candidate_markers_point_where_the_entities_are_in_rep_103():
     """RViz's frame: x ahead, y left; our azimuths are + to the right. An arrow per candidate of known
     direction, its length 0.3 m + attention, the attended one red and labelled with its ROS id."""
     require_cyclonedds()
-    from gazemimic.runtime.ros2.robot import ATTENDED, OTHER, candidate_markers
+    from gazemimic.runtime.ros2 import types
+    from gazemimic.runtime.ros2.robot import candidate_markers
 
     markers = candidate_markers(
-        [("w1", 0.7, 30.0), ("door", 0.2, -75.0), ("w2", 0.1, math.nan), ("ahead", 0.0, 0.0)], "w1", "p4", "base_link"
+        types,
+        [("w1", 0.7, 30.0), ("door", 0.2, -75.0), ("w2", 0.1, math.nan), ("ahead", 0.0, 0.0)],
+        "w1",
+        "p4",
+        "base_link",
     )
     arrows = [m for m in markers if m.type == 0]
     texts = [m for m in markers if m.type == 9]
     assert len(arrows) == len(texts) == 3, "w2 (absent: no direction) is not drawn"
     w1, door, ahead = arrows
-    assert w1.color == ATTENDED and door.color == OTHER and w1.header.frame_id == "base_link"
+    assert w1.color.r > 0.8 > w1.color.g, "the attended one red"
+    assert door.color.r == door.color.g == door.color.b, "the others grey"
+    assert w1.header.frame_id == "base_link"
     assert w1.scale.x == pytest.approx(1.0) and ahead.scale.x == pytest.approx(0.3)
     yaw = lambda m: 2 * math.atan2(m.pose.orientation.z, m.pose.orientation.w)  # noqa: E731
     assert math.degrees(yaw(w1)) == pytest.approx(-30.0) and math.degrees(yaw(door)) == pytest.approx(75.0)
@@ -322,6 +329,76 @@ def test_rclpy_stack_to_joint_angles_turns_toward_the_speaker(salience_model, rc
     assert turns(log, 13.0, 15.5) == pytest.approx(LEFT_BIN, abs=1.0), "toward anna while she speaks"
     assert max(sent) > 0.4 and min(sent) < -0.4, "the robot got both turns (HeadYaw + = left)"
     assert r["status"]["perception"]["tracked"] == 2
+
+
+def test_rclpy_runtime_is_a_lifecycle_node_with_parameters(salience_model, rclpy_python, tmp_path):
+    """#26 §3, the runtime as a ROS 2 node (transport=rclpy, rclpy from the ros-* wheels as a sourced ROS
+    install gives it): the peer sees it as /gazemimic in the graph, reads its parameters (a --params-file
+    and a -p override in force), sets them as `ros2 param set` does (a value out of range and a read-only
+    topic refused with the reason, a live one taken), and drives its lifecycle: deactivated, no head
+    command arrives; activated, they resume toward the speaker; shut down, the run ends with the head
+    brought back ahead."""
+    params_file = tmp_path / "gazemimic.yaml"
+    params_file.write_text(
+        "gazemimic:\n  ros__parameters:\n    robot:\n      limit: 90.0\n    perception:\n      hfov: 70.0\n"
+    )
+    script = {
+        "duration_s": 20,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": BODIES,
+        "speaking": [[3.0, 20.0, "ben"]],
+        "calls": [
+            [1.0, "nodes"],
+            [1.5, "state"],
+            [2.0, "get", ["robot.limit", "perception.hfov", "perception.vfov", "robot.topic"]],
+            [2.5, "set", {"robot.limit": 500.0}],
+            [2.6, "set", {"robot.topic": "/elsewhere"}],
+            [2.7, "set", {"perception.tf_timeout": 1.0}],
+            [10.0, "lifecycle", "deactivate"],
+            [10.2, "state"],
+            [13.0, "lifecycle", "activate"],
+            [17.0, "lifecycle", "shutdown"],
+        ],
+    }
+    r = round_trip(
+        tmp_path,
+        model=salience_model,
+        backend="rclpy",
+        peer_python=rclpy_python,
+        script=script,
+        perception="ros2:transport=rclpy",
+        robot="ros2:transport=rclpy",
+        robot_args=("--ros-args", "--params-file", str(params_file), "-p", "perception.vfov:=50.0"),
+        robot_rclpy=True,
+    )
+    peer = r["peer"]
+    calls = {(kind, i): (sent, done, answer) for i, sent, done, kind, answer in peer["calls"]}
+    assert len(calls) == len(script["calls"]), f"unanswered: {peer['calls']}\n{r['robot_out'][-3000:]}"
+    assert "/gazemimic" in calls["nodes", 0][2], "ros2 node list names it"
+    assert calls["state", 1][2] == "active", "it configures and activates itself (autostart)"
+    assert calls["get", 2][2] == [90.0, 70.0, 50.0, "/joint_angles"], "the params file, -p and the spec"
+    ((ok, why),) = calls["set", 3][2]
+    assert not ok and "robot.limit" in why and "119.5" in why, why
+    ((ok, why),) = calls["set", 4][2]
+    assert not ok and "read-only" in why, why
+    assert calls["set", 5][2] == [[True, ""]]
+    assert calls["lifecycle", 6][2] and calls["lifecycle", 8][2] and calls["lifecycle", 9][2]
+    assert calls["state", 7][2] == "inactive"
+    off, on = calls["lifecycle", 6][1], calls["lifecycle", 8][1]  # when the peer got each answer
+    heads = [(t, angles[0]) for t, _k, _n, angles, *_ in peer["received"]]
+    assert all(abs(a) <= math.radians(90.0) + 1e-6 for _t, a in heads), "robot.limit from the params file"
+    assert not [t for t, _a in heads if off + 0.3 < t < on - 0.05], "inactive: no head command"
+    before = [a for t, a in heads if 7.0 <= t < off]
+    after = [a for t, a in heads if on + 1.0 <= t < 16.5]
+    assert before and after, "commands before the deactivation and after the activation"
+    assert math.degrees(statistics.median(before)) == pytest.approx(-RIGHT_BIN, abs=1.0), "toward ben (HeadYaw -)"
+    assert math.degrees(statistics.median(after)) == pytest.approx(-RIGHT_BIN, abs=1.0), "and again, active"
+    assert heads[-1][1] == 0.0 and heads[-1][0] < 19.5, "shut down: the head ahead, the run over before its end"
+    assert "stopped by stop" in r["robot_out"]
+    stats = json.loads(r["robot_out"].split("; robot ", 1)[1].splitlines()[0])  # the run's last line
+    assert stats["transport"] == "rclpy" and stats["inactive_steps"] >= 20, stats
 
 
 def test_rclpy_person_voice_speaks_for_its_body(salience_model, rclpy_python, tmp_path):
@@ -799,7 +876,8 @@ def test_cyclone_stack_faults_nan_missing_tf_1000_ids_and_a_flood(salience_model
 
 
 def test_ros2_spec_errors_name_the_extra(monkeypatch):
-    """Without cyclonedds, a ros2: spec says what to install (the plain runtime never imports it)."""
+    """Without a middleware (rclpy or cyclonedds), a ros2: spec says what to install (the plain runtime
+    never imports one; the source module itself imports none, so only the middlewares are hidden)."""
     import builtins
 
     from rt_helpers import SCENARIO2
@@ -810,7 +888,7 @@ def test_ros2_spec_errors_name_the_extra(monkeypatch):
     real = builtins.__import__
 
     def no_dds(name, *a, **k):
-        if name.startswith("cyclonedds") or name.startswith("gazemimic.runtime.ros2.source"):
+        if name.split(".")[0] in ("cyclonedds", "rclpy"):
             raise ImportError(f"No module named {name!r}")
         return real(name, *a, **k)
 

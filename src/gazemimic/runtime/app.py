@@ -1,6 +1,6 @@
 """`gazemimic robot`: wire a verified model, a perception source and a robot target into the loop.
 
-Imports numpy, onnxruntime, qi (for nao:// only), cyclonedds (for ros2: only), pydantic/pyyaml and the
+Imports numpy, onnxruntime, qi (for nao:// only), rclpy or cyclonedds (for ros2: only), pydantic/pyyaml and the
 standard library — never torch, Lightning, MLflow or pandas (tests/runtime/test_imports.py checks it).
 """
 
@@ -56,7 +56,7 @@ def card_scenario(card: ModelCard) -> Scenario:
     return sc
 
 
-def open_robot(spec: str, params: RuntimeParams, max_speed_deg_s: float | None = None):
+def open_robot(spec: str, params: RuntimeParams, max_speed_deg_s: float | None = None, ros_args: tuple[str, ...] = ()):
     if spec == "sim":
         return SimRobot(params.max_yaw_deg)
     if spec.startswith("nao://"):
@@ -68,14 +68,10 @@ def open_robot(spec: str, params: RuntimeParams, max_speed_deg_s: float | None =
         except ImportError:
             raise GazemimicError("nao:// needs libqi's Python bindings: pip install 'gazemimic[runtime]'") from None
     if spec == "ros2" or spec.startswith("ros2:"):
+        from gazemimic.runtime.ros2.robot import Ros2Robot  # its middleware is imported when it starts
         from gazemimic.runtime.ros2.spec import parse_robot
 
-        options = parse_robot(spec)
-        try:  # the ros2 extra (cyclonedds): imported for a ros2: spec only
-            from gazemimic.runtime.ros2.robot import Ros2Robot
-        except ImportError as exc:
-            raise GazemimicError(f"--robot ros2: needs Cyclone DDS ({exc}): pip install 'gazemimic[ros2]'") from None
-        return Ros2Robot(options, params, max_speed_deg_s=max_speed_deg_s)
+        return Ros2Robot(parse_robot(spec), params, max_speed_deg_s=max_speed_deg_s, ros_args=ros_args)
     raise GazemimicError(f"--robot {spec}: expected sim, nao://HOST:PORT or ros2:[KEY=VALUE,...]")
 
 
@@ -97,6 +93,7 @@ def build_loop(
     stop: threading.Event | None = None,
     keep_timings: bool = False,
     clock: Clock | None = None,
+    ros_args: tuple[str, ...] = (),
 ) -> RobotLoop:
     card = verified_card(Path(model))  # sha256 checked before onnxruntime sees the file
     sc = card_scenario(card)
@@ -111,16 +108,16 @@ def build_loop(
             card.window * card.step_s,
         )
     decider = Decider(Path(model), card, top_k=top_k, top_k_min_ratio=params.top_k_min_ratio)
-    source = open_perception(perception, sc, card.feature_names, params, bind)
+    source = open_perception(perception, sc, card.feature_names, params, bind, ros_args)
     if speed != 1.0 and source.name != "replay":
         source.close()
         raise GazemimicError("--speed applies to replay: perception only (live perception runs in real time)")
     try:
-        target = open_robot(robot, params, max_speed_deg_s)
+        target = open_robot(robot, params, max_speed_deg_s, ros_args)
     except GazemimicError:
         source.close()
         raise
-    return RobotLoop(
+    loop = RobotLoop(
         card,
         decider,
         source,
@@ -137,6 +134,9 @@ def build_loop(
         keep_timings=keep_timings,
         clock=clock,
     )
+    if hasattr(target, "bind_stop"):  # a ROS 2 node's lifecycle shutdown ends the run as SIGTERM does
+        target.bind_stop(loop.stop)
+    return loop
 
 
 def run_loop(loop: RobotLoop, paced: bool = True) -> LoopSummary:
@@ -186,6 +186,7 @@ class RobotOptions:
     bind: str | None = None
     status_path: Path | None = None
     speed: float = 1.0
+    ros_args: tuple[str, ...] = ()  # what follows --ros-args (a ros2: node's remappings and parameters)
 
 
 def check_output_file(path: Path | None, option: str) -> None:
@@ -224,6 +225,7 @@ def run_robot(opts: RobotOptions) -> int:
         bind=opts.bind,
         status_path=opts.status_path,
         speed=opts.speed,
+        ros_args=opts.ros_args,
     )
     log.info(
         "robot loop: %s -> %s at %g Hz (x%g), model %s",

@@ -1,7 +1,7 @@
 """The perception sources by their `--perception` spec: the one place that lists them.
 
 `replay:` and `udp://` are `gazemimic.runtime.perception`'s; `ros2:` is `gazemimic.runtime.ros2.source`'s,
-imported only for a ros2: spec (it needs the ros2 extra, Cyclone DDS).
+imported only for a ros2: spec (it needs rclpy, or the ros2 extra's Cyclone DDS: ros2/transport.py).
 """
 
 from __future__ import annotations
@@ -29,7 +29,12 @@ def listen_address(spec: str, bind: str | None) -> tuple[str, int]:
 
 
 def open_perception(
-    spec: str, scenario: Scenario, feature_names: list[str], params: RuntimeParams, bind: str | None = None
+    spec: str,
+    scenario: Scenario,
+    feature_names: list[str],
+    params: RuntimeParams,
+    bind: str | None = None,
+    ros_args: tuple[str, ...] = (),
 ):
     if spec in ("replay", "replay:"):
         return ReplaySource(scenario, feature_names)
@@ -39,16 +44,10 @@ def open_perception(
         host, port = listen_address(spec, bind)
         return UdpSource(host, port, scenario, params)
     if spec == "ros2" or spec.startswith("ros2:"):
+        from gazemimic.runtime.ros2.source import Ros2Source  # its middleware is imported when it starts
         from gazemimic.runtime.ros2.spec import parse_perception
 
-        options = parse_perception(spec)
-        try:  # the ros2 extra (cyclonedds): imported for a ros2: spec only
-            from gazemimic.runtime.ros2.source import Ros2Source
-        except ImportError as exc:
-            raise GazemimicError(
-                f"--perception ros2: needs Cyclone DDS ({exc}): pip install 'gazemimic[ros2]'"
-            ) from None
-        return Ros2Source(options, scenario, params)
+        return Ros2Source(parse_perception(spec), scenario, params, ros_args)
     raise GazemimicError(
         f"--perception {spec}: expected replay:, replay:SCENARIO.yaml, udp://HOST:PORT or ros2:[KEY=VALUE,...]"
     )

@@ -39,14 +39,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--perception",
         required=True,
         help="replay: (the model card's scenario), replay:SCENARIO.yaml (that scenario's timeline), "
-        "udp://127.0.0.1:5005 (Kinect bridge, schema v1) or ros2:[KEY=VALUE,...] (ROS4HRI over DDS)",
+        "udp://127.0.0.1:5005 (Kinect bridge, schema v1) or ros2:[KEY=VALUE,...] (ROS4HRI: a ROS 2 node; docs/ros2.md)",
     )
     _env_option(
         p,
         "--robot",
         required=True,
         help="sim (in process), nao://HOST[:PORT] (a NAO over libqi, port 9559) "
-        "or ros2:[KEY=VALUE,...] (HeadYaw on /joint_angles or a JointState topic over DDS; docs/ros2.md)",
+        "or ros2:[KEY=VALUE,...] (the head joint to naoqi_driver or a ros2_control controller; docs/ros2.md)",
     )
     p.add_argument(
         "--hz", type=setting_number("runtime.hz"), help="decisions per second (default: params runtime.hz, 10)"
@@ -94,6 +94,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=1.0,
         help="replay only: run this many times faster than real time",
     )
+    p.add_argument(
+        "--ros-args",
+        nargs=argparse.REMAINDER,
+        default=[],
+        metavar="ARG",
+        help="last: the ROS 2 node's own arguments (ros2: with transport=rclpy), e.g. --ros-args --params-file "
+        "gazemimic.yaml -p robot.limit:=90.0 -r __node:=head_gaze",
+    )
 
 
 def _path(value: str | None) -> Path | None:
@@ -119,5 +127,6 @@ def run(args: argparse.Namespace) -> int:
             bind=args.bind,
             status_path=_path(args.status_file),
             speed=args.speed,
+            ros_args=tuple(a for a in args.ros_args if a != "--"),
         )
     )

@@ -1,14 +1,22 @@
-"""One Cyclone DDS participant per (process, ROS domain), shared by the ros2: source and sink, and
-the QoS that ROS 2 uses (rmw's mapping: topic "rt" + the ROS name, XCDR1)."""
+"""`transport=cyclonedds`: one Cyclone DDS participant per (process, ROS domain), shared by the ros2:
+source and sink, the QoS that ROS 2 uses (rmw's mapping: topic "rt" + the ROS name, XCDR1), and the
+`transport.Transport` over it (`CycloneTransport`)."""
 
 from __future__ import annotations
 
 import logging
 import os
 import threading
+from collections.abc import Callable
+from typing import Any
 
+from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import Domain, DomainParticipant
+from cyclonedds.idl import IdlStruct
+from cyclonedds.pub import DataWriter
+from cyclonedds.sub import DataReader
+from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 
 from gazemimic.errors import GazemimicError
@@ -89,3 +97,110 @@ def writer_qos(depth: int = 10) -> Qos:
         Policy.History.KeepLast(depth),
         XCDR1,
     )
+
+
+class _Reader:
+    def __init__(self, reader: DataReader):
+        self._reader: DataReader | None = reader
+
+    def take(self, n: int) -> list:
+        if self._reader is None:
+            raise AttributeError("reader closed")
+        return [s for s in self._reader.take(N=n) if isinstance(s, IdlStruct)]  # not a disposal's InvalidSample
+
+    def close(self) -> None:
+        self._reader = None  # the reader's entity goes with the last reference
+
+
+class _Writer:
+    def __init__(self, writer: DataWriter):
+        self._writer: DataWriter | None = writer
+
+    def write(self, msg: Any) -> None:
+        if self._writer is not None:
+            self._writer.write(msg)
+
+    def subscribers(self) -> int:
+        return 0 if self._writer is None else self._writer.get_publication_matched_status().current_count
+
+    def flush(self, timeout_s: float) -> None:
+        if self._writer is not None:
+            try:
+                self._writer.wait_for_acks(duration(seconds=timeout_s))
+            except Exception:  # noqa: BLE001 - no reliable subscriber: nothing to wait for
+                pass
+
+    def close(self) -> None:
+        self._writer = None
+
+
+class CycloneTransport:
+    """`transport.Transport` over Cyclone DDS: no ROS node, no parameters, always active."""
+
+    name = "cyclonedds"
+
+    def __init__(self, domain: int, config: str):
+        from gazemimic.runtime.ros2 import types
+
+        self.messages = types
+        self.domain = domain
+        self.dp = acquire(domain, config)
+        self._topics: dict[tuple[str, str], Topic] = {}
+        self._builtins: list[BuiltinDataReader] | None = None
+        self._seen: dict[str, set[str]] = {}
+        self._released = False
+
+    def _topic(self, name: str, kind: type, cached: bool) -> Topic:
+        if not cached:  # ids come and go for ever, and the reader keeps its own topic alive
+            return Topic(self.dp, ros_topic(name), kind)
+        key = (name, kind.__name__)
+        if key not in self._topics:
+            self._topics[key] = Topic(self.dp, ros_topic(name), kind)
+        return self._topics[key]
+
+    def reader(self, topic: str, kind: type, depth: int, *, latched: bool = False, cached: bool = True) -> _Reader:
+        return _Reader(DataReader(self.dp, self._topic(topic, kind, cached), qos=reader_qos(depth, latched=latched)))
+
+    def writer(self, topic: str, kind: type, depth: int = 10) -> _Writer:
+        return _Writer(DataWriter(self.dp, self._topic(topic, kind, True), qos=writer_qos(depth)))
+
+    def type_name(self, kind: type) -> str:
+        return self.messages.ros_type_name(kind.__idl_typename__)  # type: ignore[attr-defined]
+
+    def endpoint_types(self, topic: str) -> set[str]:
+        """The ROS types of every endpoint seen on `topic` so far (DDS discovery's built-in topics)."""
+        if self._builtins is None:
+            self._builtins = [
+                BuiltinDataReader(self.dp, b) for b in (BuiltinTopicDcpsSubscription, BuiltinTopicDcpsPublication)
+            ]
+        for reader in self._builtins:
+            for ep in reader.take(N=64):
+                name, kind = getattr(ep, "topic_name", None), getattr(ep, "type_name", None)
+                if name and kind:
+                    self._seen.setdefault(name, set()).add(self.messages.ros_type_name(kind))
+        return set(self._seen.get(ros_topic(topic), ()))
+
+    def parameters(
+        self, prefix: str, values: dict[str, Any], live: set[str], on_change: Callable[[dict[str, str]], str | None]
+    ) -> dict[str, str]:
+        return {k: str(v) for k, v in values.items()}  # no node: the spec string is the only setting
+
+    def active(self) -> bool:
+        return True
+
+    def on_activate(self, callback: Callable[[], None]) -> None:
+        pass
+
+    def on_shutdown(self, callback: Callable[[], None]) -> None:
+        pass
+
+    def release(self) -> None:
+        if self._released:
+            return
+        self._released = True
+        self._topics, self._builtins = {}, None
+        release(self.domain)
+
+
+def acquire_transport(domain: int, config: str = "") -> CycloneTransport:
+    return CycloneTransport(domain, config)

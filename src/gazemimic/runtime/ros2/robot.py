@@ -44,81 +44,91 @@ import logging
 import math
 import time
 from collections.abc import Sequence
-
-from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
-from cyclonedds.idl import IdlStruct
-from cyclonedds.pub import DataWriter
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic
+from typing import Any
 
 from gazemimic.config import RuntimeParams
+from gazemimic.errors import GazemimicError
 from gazemimic.runtime.robots import DEFAULT_HEAD_YAW_MAX_SPEED_RAD_S
-from gazemimic.runtime.ros2 import dds
-from gazemimic.runtime.ros2.spec import RobotSpec
-from gazemimic.runtime.ros2.types import (
-    ColorRGBA,
-    DiagnosticArray,
-    DiagnosticStatus,
-    Duration,
-    Float64MultiArray,
-    Gaze,
-    Header,
-    JointAnglesWithSpeed,
-    JointState,
-    JointTrajectory,
-    JointTrajectoryPoint,
-    KeyValue,
-    Marker,
-    MarkerArray,
-    Point,
-    Pose,
-    Quaternion,
-    Vector3,
-    ros_type_name,
-    stamp,
-)
+from gazemimic.runtime.ros2 import transport
+from gazemimic.runtime.ros2.spec import ROBOT_LIVE, RobotSpec, robot_items, with_items
 from gazemimic.runtime.smoothing import clamp, robot_to_viewer_deg, viewer_to_robot_rad
 
 log = logging.getLogger("gazemimic.robot")
 
-MESSAGE: dict[str, type[IdlStruct]] = {
-    "joint_angles": JointAnglesWithSpeed,
-    "joint_state": JointState,
-    "joint_trajectory": JointTrajectory,
-    "float64_array": Float64MultiArray,
+MESSAGE = {  # type= -> the message's ROS name
+    "joint_angles": "JointAnglesWithSpeed",
+    "joint_state": "JointState",
+    "joint_trajectory": "JointTrajectory",
+    "float64_array": "Float64MultiArray",
+}
+TYPE_OF = {  # a ROS type on the graph -> the type= that publishes it
+    "naoqi_bridge_msgs/msg/JointAnglesWithSpeed": "joint_angles",
+    "sensor_msgs/msg/JointState": "joint_state",
+    "trajectory_msgs/msg/JointTrajectory": "joint_trajectory",
+    "std_msgs/msg/Float64MultiArray": "float64_array",
 }
 OK, WARN = 0, 1  # diagnostic_msgs/DiagnosticStatus levels
 STALE_STATES = ("hold", "ease", "waiting")
-TYPE_OF = {kind.__idl_typename__: name for name, kind in MESSAGE.items()}  # DDS type name -> type=
 CLOSE_RATE_HZ = 20.0
 ACK_TIMEOUT_S = 1.0
 STATE_MAX_AGE_S = 1.0
+MARKER_LIFETIME_S = 0.5
 
 
-MARKER_LIFETIME = Duration(0, 500_000_000)
-ATTENDED, OTHER = ColorRGBA(0.9, 0.1, 0.1, 1.0), ColorRGBA(0.6, 0.6, 0.6, 0.8)
+def stamp(m: Any, wall_s: float):
+    """A builtin_interfaces/Time of the wall clock (ROS time)."""
+    sec = int(wall_s)
+    return m.Time(sec=sec, nanosec=int((wall_s - sec) * 1e9))
+
+
+def duration(m: Any, s: float):
+    sec = int(s)
+    return m.Duration(sec=sec, nanosec=int((s - sec) * 1e9))
 
 
 def candidate_markers(
-    candidates: Sequence[tuple[str, float, float]], attended: str | None, who: str | None, frame: str
-) -> list[Marker]:
+    m: Any, candidates: Sequence[tuple[str, float, float]], attended: str | None, who: str | None, frame: str
+) -> list:
     """An arrow and a label per candidate with a known direction (REP-103 frame: x ahead, y left; our
-    azimuth is + to the right), ids stable by the candidate's place in the list."""
+    azimuth is + to the right), ids stable by the candidate's place in the list; `m` the transport's
+    message classes."""
     out = []
-    header = Header(stamp(time.time()), frame)
+    header = m.Header(stamp=stamp(m, time.time()), frame_id=frame)
+    lifetime = duration(m, MARKER_LIFETIME_S)
+    attended_colour = m.ColorRGBA(r=0.9, g=0.1, b=0.1, a=1.0)
+    other_colour = m.ColorRGBA(r=0.6, g=0.6, b=0.6, a=0.8)
     for i, (name, score, direction) in enumerate(candidates):
         if not math.isfinite(direction) or not math.isfinite(score):
             continue
         yaw = -math.radians(direction)
-        length = 0.3 + max(0.0, min(score, 1.0))
-        colour = ATTENDED if name == attended else OTHER
-        turn = Quaternion(0.0, 0.0, math.sin(yaw / 2), math.cos(yaw / 2))
-        arrow = Marker(header, "gazemimic", 2 * i, 0, 0, Pose(Point(), turn), Vector3(length, 0.04, 0.04), colour)
-        arrow.lifetime = MARKER_LIFETIME
-        tip = Point(length * math.cos(yaw), length * math.sin(yaw), 0.15)
+        length = 0.3 + max(0.0, min(float(score), 1.0))
+        colour = attended_colour if name == attended else other_colour
+        turn = m.Quaternion(x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2))
+        arrow = m.Marker(
+            header=header,
+            ns="gazemimic",
+            id=2 * i,
+            type=0,  # ARROW
+            action=0,  # ADD
+            pose=m.Pose(position=m.Point(), orientation=turn),
+            scale=m.Vector3(x=length, y=0.04, z=0.04),
+            color=colour,
+            lifetime=lifetime,
+        )
+        tip = m.Point(x=length * math.cos(yaw), y=length * math.sin(yaw), z=0.15)
         label = f"{name}{f' ({who})' if name == attended and who else ''} {score:.2f}"
-        text = Marker(header, "gazemimic", 2 * i + 1, 9, 0, Pose(tip, Quaternion()), Vector3(0.0, 0.0, 0.1), colour)
-        text.lifetime, text.text = MARKER_LIFETIME, label
+        text = m.Marker(
+            header=header,
+            ns="gazemimic",
+            id=2 * i + 1,
+            type=9,  # TEXT_VIEW_FACING
+            action=0,
+            pose=m.Pose(position=tip, orientation=m.Quaternion()),
+            scale=m.Vector3(x=0.0, y=0.0, z=0.1),
+            color=colour,
+            lifetime=lifetime,
+            text=label,
+        )
         out += [arrow, text]
     return out
 
@@ -126,63 +136,97 @@ def candidate_markers(
 class Ros2Robot:
     name = "ros2"
 
-    def __init__(self, spec: RobotSpec, params: RuntimeParams | None = None, *, max_speed_deg_s: float | None = None):
-        self.spec = spec
+    def __init__(
+        self,
+        spec: RobotSpec,
+        params: RuntimeParams | None = None,
+        *,
+        max_speed_deg_s: float | None = None,
+        ros_args: tuple[str, ...] = (),
+    ):
         self.p = params or RuntimeParams()
         self.max_speed_rad = math.radians(max_speed_deg_s or self.p.max_speed_deg_s)
-        self.yaw_limit_deg = spec.limit_deg  # the loop's smoother keeps within it too
-        self.limit_rad = math.radians(min(self.p.max_yaw_deg, spec.limit_deg))
         self.joint_speed_rad = DEFAULT_HEAD_YAW_MAX_SPEED_RAD_S
-        self.kind = MESSAGE[spec.type]
-        self.dp = dds.acquire(spec.domain, spec.config)
+        self.t = transport.acquire(spec.transport, spec.domain, spec.config, ros_args)
+        self.m = m = self.t.messages
         self._closed = False
-        self.topic: Topic = Topic(self.dp, dds.ros_topic(spec.topic), self.kind)
-        self.writer = DataWriter(self.dp, self.topic, qos=dds.writer_qos())
-        self.gaze_writer: DataWriter | None = None
-        if spec.gaze:
-            self.gaze_topic: Topic = Topic(self.dp, dds.ros_topic(spec.gaze), Gaze)
-            self.gaze_writer = DataWriter(self.dp, self.gaze_topic, qos=dds.writer_qos())
-        self.gazes = 0
-        self.marker_writer: DataWriter | None = None
-        if spec.markers:
-            self.marker_topic: Topic = Topic(self.dp, dds.ros_topic(spec.markers), MarkerArray)
-            self.marker_writer = DataWriter(self.dp, self.marker_topic, qos=dds.writer_qos())
-        self.diag_writer: DataWriter | None = None
-        if spec.diagnostics:
-            self.diag_topic: Topic = Topic(self.dp, dds.ros_topic(spec.diagnostics), DiagnosticArray)
-            self.diag_writer = DataWriter(self.dp, self.diag_topic, qos=dds.writer_qos())
-        self.state_reader = None
-        if spec.state:
-            self.state_topic = Topic(self.dp, dds.ros_topic(spec.state), JointState)
-            self.state_reader = DataReader(self.dp, self.state_topic, qos=dds.reader_qos(5))
-        # the graph's endpoints (DDS discovery), for a subscriber or publisher of another type on our topic
-        builtins = (BuiltinTopicDcpsSubscription, BuiltinTopicDcpsPublication)
-        self._endpoints = [BuiltinDataReader(self.dp, builtin) for builtin in builtins]
+        self._writers: list = []
+        try:
+            # the node's robot.* parameters (their start-up values may differ from the spec's)
+            values = self.t.parameters("robot", robot_items(spec), set(ROBOT_LIVE), self._reconfigure)
+            self._set_spec(with_items(spec, values))
+            spec = self.spec
+            self.kind = getattr(m, MESSAGE[spec.type])
+            if self.kind is None:
+                raise GazemimicError(
+                    f"--robot ros2:type={spec.type} needs naoqi_bridge_msgs, which this ROS installation lacks"
+                )
+            self.writer = self._writer(spec.topic, self.kind)
+            self.gaze_writer = self._writer(spec.gaze, m.Gaze) if spec.gaze else None
+            self.marker_writer = self._writer(spec.markers, m.MarkerArray) if spec.markers else None
+            self.diag_writer = self._writer(spec.diagnostics, m.DiagnosticArray) if spec.diagnostics else None
+            self.state_reader = self.t.reader(spec.state, m.JointState, 5) if spec.state else None
+        except Exception:
+            self.close()
+            raise
+        self.type_name = self.t.type_name(self.kind)
         self._warned_types: set[str] = set()
         self._last_sent: float | None = None
         self._matched = 0
         self._head: tuple[float, float] | None = None  # (received, rad) from state=
         self._resync: float | None = None
+        self.gazes = 0
         self.sent = 0
+        self.inactive_steps = 0
         self.connected = False
         self.connections = 0
+        self.t.on_activate(self._activated)
+
+    def _writer(self, topic: str, kind):
+        w = self.t.writer(topic, kind)
+        self._writers.append(w)
+        return w
+
+    def _set_spec(self, spec: RobotSpec) -> None:
+        self.spec = spec
+        self.yaw_limit_deg = spec.limit_deg  # the loop's smoother keeps within it too
+        self.limit_rad = math.radians(min(self.p.max_yaw_deg, spec.limit_deg))
+
+    def _reconfigure(self, values: dict[str, str]) -> str | None:
+        """A `ros2 param set` of robot.*: taken from the next command, or refused with the reason."""
+        try:
+            self._set_spec(with_items(self.spec, values))
+        except GazemimicError as exc:
+            return str(exc)
+        return None
+
+    def _activated(self) -> None:
+        """Activated again (lifecycle): continue from where the head is now, when state= reports it."""
+        head = getattr(self, "_head", None)
+        if head is not None and time.monotonic() - head[0] <= STATE_MAX_AGE_S:
+            self._resync = robot_to_viewer_deg(head[1])
+
+    def bind_stop(self, stop) -> None:
+        """The loop's stop event: set by the node's lifecycle shutdown."""
+        self.t.on_shutdown(stop.set)
 
     def start(self) -> None:
         pass
 
     def _message(self, rad: float, speed_rad_s: float, period_s: float):
-        if self.kind is Float64MultiArray:
-            return Float64MultiArray(data=[rad])
-        if self.kind is JointTrajectory:  # stamp 0: the controller starts it on arrival
-            reach = max(period_s, 0.01)
-            sec = int(reach)
-            point = JointTrajectoryPoint(positions=[rad], time_from_start=Duration(sec, int((reach - sec) * 1e9)))
-            return JointTrajectory(Header(), [self.spec.joint], [point])
-        header = Header(stamp(time.time()), "")
-        if self.kind is JointAnglesWithSpeed:
+        m, joint = self.m, [self.spec.joint]
+        if self.spec.type == "float64_array":
+            return m.Float64MultiArray(data=[rad])
+        if self.spec.type == "joint_trajectory":  # stamp 0: the controller starts it on arrival
+            point = m.JointTrajectoryPoint(positions=[rad], time_from_start=duration(m, max(period_s, 0.01)))
+            return m.JointTrajectory(header=m.Header(), joint_names=joint, points=[point])
+        header = m.Header(stamp=stamp(m, time.time()), frame_id="")
+        if self.spec.type == "joint_angles":
             fraction = max(0.01, min(1.0, speed_rad_s / self.joint_speed_rad))
-            return JointAnglesWithSpeed(header, [self.spec.joint], [rad], fraction, 0)
-        return JointState(header, [self.spec.joint], [rad], [speed_rad_s], [])
+            return m.JointAnglesWithSpeed(
+                header=header, joint_names=joint, joint_angles=[rad], speed=fraction, relative=0
+            )
+        return m.JointState(header=header, name=joint, position=[rad], velocity=[speed_rad_s], effort=[])
 
     def _publish(self, rad: float, speed_rad_s: float, period_s: float = 1.0 / CLOSE_RATE_HZ) -> None:
         self.writer.write(self._message(rad, speed_rad_s, period_s))
@@ -191,29 +235,24 @@ class Ros2Robot:
 
     def _check_types(self) -> None:
         """One warning per other type found on our topic: its endpoints and ours never match."""
-        ours, name = self.kind.__idl_typename__, dds.ros_topic(self.spec.topic)
-        for reader in self._endpoints:
-            for ep in reader.take(N=64):
-                theirs = getattr(ep, "type_name", None)
-                if getattr(ep, "topic_name", None) != name or not theirs or theirs == ours:
-                    continue
-                if theirs not in self._warned_types:
-                    self._warned_types.add(theirs)
-                    log.warning(
-                        "ros2: %s has an endpoint of type %s, this robot publishes %s there: none of its "
-                        "commands reach it (type=%s publishes that type)",
-                        self.spec.topic,
-                        ros_type_name(theirs),
-                        ros_type_name(ours),
-                        TYPE_OF.get(theirs, "?"),
-                    )
+        for theirs in sorted(self.t.endpoint_types(self.spec.topic) - {self.type_name}):
+            if theirs not in self._warned_types:
+                self._warned_types.add(theirs)
+                log.warning(
+                    "ros2: %s has an endpoint of type %s, this robot publishes %s there: none of its "
+                    "commands reach it (type=%s publishes that type)",
+                    self.spec.topic,
+                    theirs,
+                    self.type_name,
+                    TYPE_OF.get(theirs, "?"),
+                )
 
     def _poll_links(self) -> None:
         self._check_types()
-        matched = self.writer.get_publication_matched_status().current_count
+        matched = self.writer.subscribers()
         if matched and not self._matched:
             self.connections += 1
-            log.info("ros2: %s on %s has a subscriber", self.kind.__name__, self.spec.topic)
+            log.info("ros2: %s on %s has a subscriber", self.type_name, self.spec.topic)
             if self._head is not None and time.monotonic() - self._head[0] <= STATE_MAX_AGE_S:
                 self._resync = robot_to_viewer_deg(self._head[1])
         elif self._matched and not matched:
@@ -221,13 +260,11 @@ class Ros2Robot:
         self._matched = matched
         self.connected = matched > 0
         if self.state_reader is not None:
-            for msg in self.state_reader.take(N=5):
-                if not isinstance(msg, JointState):
-                    continue
+            for msg in self.state_reader.take(5):
                 try:
                     k = list(msg.name).index(self.spec.joint)
                     rad = float(msg.position[k])
-                except (ValueError, IndexError):
+                except (ValueError, IndexError, AttributeError):
                     continue
                 if math.isfinite(rad):
                     self._head = (time.monotonic(), rad)
@@ -235,6 +272,9 @@ class Ros2Robot:
     def command(self, yaw_deg: float, t: float, period_s: float) -> None:
         rad = clamp(viewer_to_robot_rad(yaw_deg), self.limit_rad)
         self._poll_links()
+        if not self.t.active():  # lifecycle inactive: no head command (the head stays where it is)
+            self.inactive_steps += 1
+            return
         prev = rad if self._last_sent is None else self._last_sent
         # fast enough to cover this step within one period, never faster than the speed limit
         speed = min(self.max_speed_rad, 1.2 * abs(rad - prev) / max(period_s, 1e-3))
@@ -243,30 +283,44 @@ class Ros2Robot:
     def look_at(self, entity: str | None, who: str | None, candidates: Sequence[tuple[str, float, float]] = ()) -> None:
         """The loop's attended entity this step, its sensor id (a person with an id is a Gaze message) and
         every candidate (name, attention, direction deg; the markers)."""
-        header = Header(stamp(time.time()), "")
+        if not self.t.active():
+            return
+        m = self.m
         if self.gaze_writer is not None and who:
-            self.gaze_writer.write(Gaze(header, "", who))
+            self.gaze_writer.write(m.Gaze(header=m.Header(stamp=stamp(m, time.time())), sender="", receiver=who))
             self.gazes += 1
         if self.marker_writer is not None and candidates:
-            self.marker_writer.write(MarkerArray(candidate_markers(candidates, entity, who, self.spec.marker_frame)))
+            markers = candidate_markers(m, candidates, entity, who, self.spec.marker_frame)
+            self.marker_writer.write(m.MarkerArray(markers=markers))
 
     def report(self, status: dict) -> None:
-        """The loop's status (its status file's content) as one DiagnosticStatus."""
+        """The loop's status (its status file's content) as one DiagnosticStatus (inactive too: it is
+        how a lab sees that the node is inactive)."""
         if self.diag_writer is None:
             return
+        m = self.m
         state, age = str(status.get("state", "")), status.get("perception_age_s")
         stale = state in STALE_STATES
         message = f"perception stale ({'never seen' if age is None else f'{age:.1f} s'}): {state}" if stale else state
+        active = self.t.active()
+        if not active:
+            message = f"inactive (lifecycle): no head commands; {message}"
         values = [
-            KeyValue("state", state),
-            KeyValue("perception_age_s", "" if age is None else f"{age:.3f}"),
-            KeyValue("skipped_steps", str(status.get("skipped", 0))),
-            KeyValue("head_subscribed", str(bool(self.connected)).lower()),
-            KeyValue("commands_sent", str(self.sent)),
+            m.KeyValue(key="state", value=state),
+            m.KeyValue(key="perception_age_s", value="" if age is None else f"{age:.3f}"),
+            m.KeyValue(key="skipped_steps", value=str(status.get("skipped", 0))),
+            m.KeyValue(key="head_subscribed", value=str(bool(self.connected)).lower()),
+            m.KeyValue(key="commands_sent", value=str(self.sent)),
+            m.KeyValue(key="active", value=str(active).lower()),
         ]
-        level = WARN if stale else OK
-        item = DiagnosticStatus(level, "gazemimic: robot loop", message, "gazemimic", values)
-        self.diag_writer.write(DiagnosticArray(Header(stamp(time.time()), ""), [item]))
+        item = m.DiagnosticStatus(
+            level=m.level(WARN if stale or not active else OK),
+            name="gazemimic: robot loop",
+            message=message,
+            hardware_id="gazemimic",
+            values=values,
+        )
+        self.diag_writer.write(m.DiagnosticArray(header=m.Header(stamp=stamp(m, time.time())), status=[item]))
 
     def take_resync(self) -> float | None:
         yaw, self._resync = self._resync, None
@@ -280,9 +334,11 @@ class Ros2Robot:
             "connected": self.connected,
             "connections": self.connections,
             "topic": self.spec.topic,
-            "type": self.kind.__name__,
-            "other_types_on_topic": sorted(ros_type_name(t) for t in self._warned_types),
+            "type": self.type_name.rsplit("/", 1)[-1],
+            "other_types_on_topic": sorted(self._warned_types),
             "gazes": self.gazes,
+            "transport": self.t.name,
+            "inactive_steps": self.inactive_steps,
         }
 
     def close(self) -> None:
@@ -291,33 +347,22 @@ class Ros2Robot:
             return
         self._closed = True
         try:
-            rad = self._last_sent or 0.0
-            step = self.max_speed_rad / CLOSE_RATE_HZ
-            while abs(rad) > step:
-                rad -= math.copysign(step, rad)
-                self._publish(rad, self.max_speed_rad)
-                time.sleep(1.0 / CLOSE_RATE_HZ)
-            self._publish(0.0, self.max_speed_rad)
-            try:
-                self.writer.wait_for_acks(dds.duration(seconds=ACK_TIMEOUT_S))
-            except Exception:  # noqa: BLE001 - no reliable subscriber: nothing to wait for
-                pass
-            log.info("ros2: head ahead (%s on %s)", self.kind.__name__, self.spec.topic)
+            if getattr(self, "writer", None) is not None:
+                rad = self._last_sent or 0.0
+                step = self.max_speed_rad / CLOSE_RATE_HZ
+                while abs(rad) > step:
+                    rad -= math.copysign(step, rad)
+                    self._publish(rad, self.max_speed_rad)
+                    time.sleep(1.0 / CLOSE_RATE_HZ)
+                self._publish(0.0, self.max_speed_rad)
+                self.writer.flush(ACK_TIMEOUT_S)
+                log.info("ros2: head ahead (%s on %s)", self.type_name, self.spec.topic)
         except Exception as exc:  # noqa: BLE001
             log.error("ros2: could not return the head ahead: %s", exc)
         finally:
-            for name in (
-                "writer",
-                "state_reader",
-                "topic",
-                "state_topic",
-                "_endpoints",
-                "gaze_writer",
-                "gaze_topic",
-                "diag_writer",
-                "diag_topic",
-                "marker_writer",
-                "marker_topic",
-            ):
-                self.__dict__.pop(name, None)
-            dds.release(self.spec.domain)
+            for w in self._writers:
+                w.close()
+            state_reader = getattr(self, "state_reader", None)
+            if state_reader is not None:
+                state_reader.close()
+            self.t.release()

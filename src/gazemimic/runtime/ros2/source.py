@@ -49,22 +49,19 @@ import time
 from collections import Counter
 
 import numpy as np
-from cyclonedds.idl import IdlStruct
-from cyclonedds.sub import DataReader
-from cyclonedds.topic import Topic
 
 from gazemimic.config import RuntimeParams
 from gazemimic.data.scenario import Scenario
+from gazemimic.errors import GazemimicError
 from gazemimic.runtime.features import FeatureBuilder
 from gazemimic.runtime.messages import MAX_NAME_CHARS
 from gazemimic.runtime.people import SceneTracker
 from gazemimic.runtime.perception import TrackedSource
 from gazemimic.runtime.perception_frame import PerceptionFrame, Person, SeenObject, azimuth_deg, base_to_camera
-from gazemimic.runtime.ros2 import dds
+from gazemimic.runtime.ros2 import transport
 from gazemimic.runtime.ros2.persons import FIELDS, MAX_PERSONS, Persons, valid_ids
-from gazemimic.runtime.ros2.spec import PerceptionSpec
+from gazemimic.runtime.ros2.spec import PERCEPTION_LIVE, PerceptionSpec, perception_items, with_items
 from gazemimic.runtime.ros2.tf import TfBuffer
-from gazemimic.runtime.ros2.types import SKELETON_POINTS, Bool, IdsList, Skeleton2D, String, TFMessage
 from gazemimic.runtime.rules import SkeletonGestures, room_objects_xz
 
 log = logging.getLogger("gazemimic.perception")
@@ -87,6 +84,7 @@ SPEAKING_TIMEOUT_S = 2.0  # an is_speaking=true of a voice no longer in {voices}
 LOG_INTERVAL_S = 5.0
 # where a Skeleton2D's arms are lifted to when it has no hips: the neck, this far above body_<id>
 SHOULDER_UP_M = 0.5
+SKELETON_POINTS = 18  # hri_msgs/Skeleton2D: OpenPose COCO order
 SK = {
     "neck": 1,
     "shoulder_right": 2,
@@ -105,8 +103,13 @@ class Ros2Source(TrackedSource):
     name = "ros2"
     finished = False
 
-    def __init__(self, spec: PerceptionSpec, scenario: Scenario, params: RuntimeParams | None = None):
-        self.spec = spec
+    def __init__(
+        self,
+        spec: PerceptionSpec,
+        scenario: Scenario,
+        params: RuntimeParams | None = None,
+        ros_args: tuple[str, ...] = (),
+    ):
         self.p = params or RuntimeParams()
         self.scene = SceneTracker(scenario, self.p)
         self.gestures = SkeletonGestures(self.p, room_objects_xz(scenario))
@@ -116,16 +119,19 @@ class Ros2Source(TrackedSource):
         self._lock = threading.Lock()
         self._tf_stop = threading.Event()
         self._tf_thread: threading.Thread | None = None
-        self.dp = dds.acquire(spec.domain, spec.config)
+        self.t = transport.acquire(spec.transport, spec.domain, spec.config, ros_args)
+        self.m = m = self.t.messages
         self._closed = False
         try:
-            self._topics: dict = {}
-            self.r_tracked = self._reader(f"{spec.bodies}/tracked", IdsList, 10)
-            self.r_tf = self._reader("/tf", TFMessage, TF_DEPTH)
-            self.r_tf_static = self._reader("/tf_static", TFMessage, 100, latched=True)
-            self.r_voices = self._reader(f"{spec.voices}/tracked", IdsList, 10)
-            self.r_persons = self._reader(f"{spec.persons}/tracked", IdsList, 10)
-            self.r_stimuli = self._reader(spec.stimuli, String, 64)
+            # the node's perception.* parameters (their start-up values may differ from the spec's)
+            values = self.t.parameters("perception", perception_items(spec), set(PERCEPTION_LIVE), self._reconfigure)
+            self.spec = spec = with_items(spec, values)
+            self.r_tracked = self.t.reader(f"{spec.bodies}/tracked", m.IdsList, 10)
+            self.r_tf = self.t.reader("/tf", m.TFMessage, TF_DEPTH)
+            self.r_tf_static = self.t.reader("/tf_static", m.TFMessage, 100, latched=True)
+            self.r_voices = self.t.reader(f"{spec.voices}/tracked", m.IdsList, 10)
+            self.r_persons = self.t.reader(f"{spec.persons}/tracked", m.IdsList, 10)
+            self.r_stimuli = self.t.reader(spec.stimuli, m.String, 64)
         except Exception:
             self.close()
             raise
@@ -134,9 +140,9 @@ class Ros2Source(TrackedSource):
         self.tracked: list[str] = []
         self.voices: set[str] = set()
         self._voices_at = -math.inf
-        self._skeleton_readers: dict[str, DataReader] = {}
-        self._voice_readers: dict[str, DataReader] = {}
-        self._person_readers: dict[tuple[str, str], DataReader] = {}  # (person, "body_id" | "voice_id")
+        self._skeleton_readers: dict[str, transport.Reader] = {}
+        self._voice_readers: dict[str, transport.Reader] = {}
+        self._person_readers: dict[tuple[str, str], transport.Reader] = {}  # (person, "body_id" | "voice_id")
         self._voice_body: dict[str, str] = {}  # from the persons, refreshed each step
         self._skeletons: dict[str, tuple] = {}  # id -> (received, points)
         self._speaking: dict[str, tuple] = {}  # voice id -> (received, bool)
@@ -151,27 +157,32 @@ class Ros2Source(TrackedSource):
         self._tf_thread = threading.Thread(target=self._read_tf, name="gazemimic-ros2-tf", daemon=True)
         self._tf_thread.start()
 
-    # --- DDS ---
+    # --- the middleware ---
 
-    def _reader(self, name: str, kind, depth: int, latched: bool = False, per_id: bool = False) -> DataReader:
-        qos = dds.reader_qos(depth, latched=latched)
-        if per_id:  # not cached: ids come and go for ever, and the reader keeps its own topic alive
-            return DataReader(self.dp, Topic(self.dp, dds.ros_topic(name), kind), qos=qos)
-        key = (name, kind.__name__)
-        topic = self._topics.get(key)
-        if topic is None:
-            topic = self._topics[key] = Topic(self.dp, dds.ros_topic(name), kind)
-        return DataReader(self.dp, topic, qos=qos)
+    def _reconfigure(self, values: dict[str, str]) -> str | None:
+        """A `ros2 param set` of perception.*: taken from the next step, or refused with the reason."""
+        try:
+            spec = with_items(self.spec, values)
+        except GazemimicError as exc:
+            return str(exc)
+        with self._lock:
+            self.spec = spec
+        return None
 
-    def _take(self, reader: DataReader, n: int, deadline: float | None = None) -> list:
+    def _per_id(self, name: str, kind, depth: int, latched: bool = False) -> transport.Reader:
+        return self.t.reader(name, kind, depth, latched=latched, cached=False)
+
+    def _take(self, reader: transport.Reader, n: int, deadline: float | None = None) -> list:
         out: list = []
         while True:
             try:
-                got = reader.take(N=min(n, 8) if deadline is not None else n)
+                got = reader.take(min(n, 8) if deadline is not None else n)
+            except AttributeError:  # closed under us (the /tf thread at close)
+                raise
             except Exception as exc:  # noqa: BLE001 - a sample that does not decode
                 self._count("undecodable", str(exc))
                 return out
-            out.extend(s for s in got if isinstance(s, IdlStruct))  # not the InvalidSample of a disposal
+            out.extend(got)
             if not got or deadline is None or len(out) >= n or time.perf_counter() > deadline:
                 return out
 
@@ -335,21 +346,21 @@ class Ros2Source(TrackedSource):
             self._voice_readers,
             want_voice,
             self._speaking.pop,
-            lambda i: self._reader(f"{spec.voices}/{i}/is_speaking", Bool, 5, per_id=True),
+            lambda i: self._per_id(f"{spec.voices}/{i}/is_speaking", self.m.Bool, 5),
             budget,
         )
         budget -= _sync(
             self._person_readers,
             want_person,
             lambda _k, _d: None,
-            lambda k: self._reader(f"{spec.persons}/{k[0]}/{k[1]}", String, 1, latched=True, per_id=True),
+            lambda k: self._per_id(f"{spec.persons}/{k[0]}/{k[1]}", self.m.String, 1, latched=True),
             budget,
         )
         _sync(
             self._skeleton_readers,
             self._kept,
             self._skeletons.pop,
-            lambda i: self._reader(f"{spec.bodies}/{i}/skeleton2d", Skeleton2D, 5, per_id=True),
+            lambda i: self._per_id(f"{spec.bodies}/{i}/skeleton2d", self.m.Skeleton2D, 5),
             budget,
         )
 
@@ -486,20 +497,14 @@ class Ros2Source(TrackedSource):
         self._tf_stop.set()
         if self._tf_thread is not None and self._tf_thread is not threading.current_thread():
             self._tf_thread.join(timeout=2.0)
-        for name in (
-            "r_tracked",
-            "r_tf",
-            "r_tf_static",
-            "r_voices",
-            "r_persons",
-            "r_stimuli",
-            "_skeleton_readers",
-            "_voice_readers",
-            "_person_readers",
-        ):
-            self.__dict__.pop(name, None)
-        self._topics = {}
-        dds.release(self.spec.domain)
+        for name in ("r_tracked", "r_tf", "r_tf_static", "r_voices", "r_persons", "r_stimuli"):
+            reader = self.__dict__.pop(name, None)
+            if reader is not None:
+                reader.close()
+        for name in ("_skeleton_readers", "_voice_readers", "_person_readers"):
+            for reader in self.__dict__.pop(name, {}).values():
+                reader.close()
+        self.t.release()
 
 
 def _sync(readers: dict, wanted: list, drop, open_reader, budget: int) -> int:
@@ -507,7 +512,7 @@ def _sync(readers: dict, wanted: list, drop, open_reader, budget: int) -> int:
     missing ones; returns how many were opened."""
     want = set(wanted)
     for gone in [k for k in readers if k not in want]:
-        del readers[gone]  # the reader's entity goes with the last reference
+        readers.pop(gone).close()
         drop(gone, None)
     new = 0
     for k in wanted:

@@ -1,10 +1,11 @@
-"""`ros2:` specs: `ros2:` or `ros2:KEY=VALUE,KEY=VALUE` (pure, no cyclonedds).
+"""`ros2:` specs: `ros2:` or `ros2:KEY=VALUE,KEY=VALUE` (pure, no cyclonedds, no rclpy).
 
-Perception (`--perception ros2:...`): domain, frame (alias head_frame), bodies, voices, persons,
-stimuli, objects (room | tf), tf_timeout, skeleton_timeout, hfov, vfov, config. Robot (`--robot ros2:...`): domain, type
-(joint_angles | joint_state | joint_trajectory | float64_array), topic, joint, state, gaze, diagnostics,
-markers, marker_frame, limit, config.
-docs/ros2.md explains each.
+Perception (`--perception ros2:...`): transport, domain, frame (alias head_frame), bodies, voices,
+persons, stimuli, objects (room | tf), tf_timeout, skeleton_timeout, hfov, vfov, config. Robot
+(`--robot ros2:...`): transport, domain, type (joint_angles | joint_state | joint_trajectory |
+float64_array), topic, joint, state, gaze, diagnostics, markers, marker_frame, limit, config.
+docs/ros2.md explains each. With transport=rclpy the same keys are the node's ROS parameters
+(`perception.<key>`, `robot.<key>`; `*_items` and `with_items` convert), checked by the same parsers.
 """
 
 from __future__ import annotations
@@ -12,11 +13,13 @@ from __future__ import annotations
 import math
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 from gazemimic.errors import GazemimicError
 from gazemimic.runtime.smoothing import NAO_HEAD_YAW_LIMIT_DEG
 
+TRANSPORTS = ("auto", "rclpy", "cyclonedds")
 TOPIC_RE = re.compile(r"^/?[A-Za-z_~][A-Za-z0-9_/]*$")
 FRAME_RE = re.compile(r"^[A-Za-z0-9_./-]{1,128}$")
 
@@ -82,6 +85,7 @@ class PerceptionSpec:
     # where the room's objects are: "room" (the model card's room file) or "tf" (the TF frame object_<id> of
     # each; an object whose frame is not seen is absent, and never attended)
     objects: str = "room"
+    transport: str = "auto"  # rclpy (a ROS 2 node), cyclonedds (bare DDS), auto: rclpy where it imports
 
 
 def parse_perception(spec: str) -> PerceptionSpec:
@@ -90,6 +94,7 @@ def parse_perception(spec: str) -> PerceptionSpec:
         spec,
         "--perception",
         {
+            "transport",
             "domain",
             "frame",
             "head_frame",
@@ -111,7 +116,11 @@ def parse_perception(spec: str) -> PerceptionSpec:
     objects = kv.get("objects", PerceptionSpec.objects)
     if objects not in ("room", "tf"):
         raise GazemimicError(f"{flag}: objects={objects!r}: expected room (the room file's places) or tf (object_<id>)")
+    transport = kv.get("transport", PerceptionSpec.transport)
+    if transport not in TRANSPORTS:
+        raise GazemimicError(f"{flag}: transport={transport!r}, expected one of {', '.join(TRANSPORTS)}")
     return PerceptionSpec(
+        transport=transport,
         objects=objects,
         domain=_domain(kv.get("domain"), flag),
         frame=frame,
@@ -150,6 +159,7 @@ class RobotSpec:
     # the pan joint's range, +-deg: NAO's HeadYaw (type=joint_angles, naoqi_driver) has 119.5 and no more; another
     # robot's joint takes its own (its URDF's), up to 180, 119.5 unless said
     limit_deg: float = 119.5
+    transport: str = "auto"
 
 
 def parse_robot(spec: str) -> RobotSpec:
@@ -158,6 +168,7 @@ def parse_robot(spec: str) -> RobotSpec:
         spec,
         "--robot",
         {
+            "transport",
             "domain",
             "type",
             "topic",
@@ -188,7 +199,11 @@ def parse_robot(spec: str) -> RobotSpec:
     marker_frame = kv.get("marker_frame", RobotSpec.marker_frame)
     if not re.match(r"^[A-Za-z0-9_./-]{1,128}$", marker_frame):
         raise GazemimicError(f"{flag}: marker_frame={marker_frame!r} is not a frame name")
+    transport = kv.get("transport", RobotSpec.transport)
+    if transport not in TRANSPORTS:
+        raise GazemimicError(f"{flag}: transport={transport!r}, expected one of {', '.join(TRANSPORTS)}")
     return RobotSpec(
+        transport=transport,
         domain=_domain(kv.get("domain"), flag),
         type=kind,
         topic=_topic(kv.get("topic") or DEFAULT_ROBOT_TOPIC[kind], flag, "topic"),
@@ -201,3 +216,57 @@ def parse_robot(spec: str) -> RobotSpec:
         config=kv.get("config", ""),
         limit_deg=limit,
     )
+
+
+# the settings a running node takes from `ros2 param set` (read each step); the others (topics, types) make
+# its endpoints, once: read-only parameters, set at start-up (--ros-args -p / --params-file)
+PERCEPTION_LIVE = frozenset({"frame", "objects", "tf_timeout", "skeleton_timeout", "hfov", "vfov"})
+ROBOT_LIVE = frozenset({"joint", "limit", "marker_frame"})
+
+
+def perception_items(spec: PerceptionSpec) -> dict[str, Any]:
+    """The spec as the node's `perception.*` parameters (domain, config and transport are not: the node
+    is made with them)."""
+    return {
+        "frame": spec.frame,
+        "bodies": spec.bodies,
+        "voices": spec.voices,
+        "persons": spec.persons,
+        "stimuli": spec.stimuli,
+        "objects": spec.objects,
+        "tf_timeout": spec.tf_timeout_s,
+        "skeleton_timeout": spec.skeleton_timeout_s,
+        "hfov": spec.hfov_deg,
+        "vfov": spec.vfov_deg,
+    }
+
+
+def robot_items(spec: RobotSpec) -> dict[str, Any]:
+    """The spec as the node's `robot.*` parameters ("" for an output that is off)."""
+    return {
+        "type": spec.type,
+        "topic": spec.topic,
+        "joint": spec.joint,
+        "state": spec.state,
+        "gaze": spec.gaze,
+        "diagnostics": spec.diagnostics,
+        "markers": spec.markers,
+        "marker_frame": spec.marker_frame,
+        "limit": spec.limit_deg,
+    }
+
+
+def with_items(spec, items: dict[str, str]):
+    """`spec` with the parameters' values, each checked by the spec's own parser (GazemimicError names
+    the parameter and why)."""
+    robot = isinstance(spec, RobotSpec)
+    parse, prefix = (parse_robot, "robot") if robot else (parse_perception, "perception")
+    for key, value in items.items():
+        if "," in value:
+            raise GazemimicError(f"{prefix}.{key}={value!r}: no commas in a ros2: setting")
+    text = "ros2:" + ",".join(f"{k}={v}" for k, v in items.items())
+    try:
+        parsed = parse(text)
+    except GazemimicError as exc:
+        raise GazemimicError(f"parameter {prefix}.{str(exc).split(': ', 1)[-1]}") from None
+    return replace(parsed, domain=spec.domain, config=spec.config, transport=spec.transport)

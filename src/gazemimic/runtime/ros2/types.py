@@ -55,7 +55,7 @@ class NormalizedPointOfInterest2D(IdlStruct, typename="hri_msgs::msg::dds_::Norm
     c: float32 = 0.0
 
 
-SKELETON_POINTS = 18  # OpenPose COCO order (hri_msgs/Skeleton2D constants)
+from gazemimic.runtime.ros2.source import SKELETON_POINTS  # noqa: E402 - after the types it needs none of
 
 
 @dataclass
@@ -253,6 +253,11 @@ def ros_type_name(dds_name: str) -> str:
     if parts and parts[-1].endswith("_"):
         parts[-1] = parts[-1][:-1]
     return "/".join(parts)
+
+
+def level(value: int) -> int:
+    """A `byte` field's value (rclpy's are bytes; Cyclone's an int)."""
+    return value
 
 
 def stamp(wall_s: float) -> Time:
