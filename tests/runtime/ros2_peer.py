@@ -22,6 +22,7 @@ Bounded: it runs for the script's `duration_s` and stops. The script (JSON):
      "nan_body": null | "id", "missing_tf": [...], "extra_ids": 0,   # faults
      "flood": null | {"from": s, "to": s, "burst": n},
      "tf_after": 0,                               # /tf messages of other frames after each scene's (a busy tree)
+     "skeletons": {"ben": [t0, "arms_crossed"]},  # rclpy: hri_msgs/Skeleton2D of that pose from t0 on
      "calls": [[t, "nodes"], [t, "get", [NAME, ...]], [t, "set", {NAME: VALUE}],   # rclpy only: what a user
                [t, "lifecycle", "deactivate" | "activate" | "shutdown"], [t, "state"]]}   # does with ros2 CLI
                                                   # to the runtime's node (/gazemimic); each call's answer
@@ -199,6 +200,13 @@ class RclpyPeer:
             pub.publish(String(data=value))
             self.person_ids.append(pub)
         self.stimuli = self.node.create_publisher(String, "/gazemimic/stimuli", 10)
+        self.skeletons = {}
+        if script.get("skeletons"):
+            from hri_msgs.msg import Skeleton2D
+
+            self.m["Skeleton2D"] = Skeleton2D
+            for i in script["skeletons"]:
+                self.skeletons[i] = self.node.create_publisher(Skeleton2D, f"/humans/bodies/{i}/skeleton2d", 10)
         self.inbox: list = []
         robot = script.get("robot", "joint_angles")
         if robot == "joint_angles":
@@ -374,6 +382,26 @@ class RclpyPeer:
                 pub.publish(m["Bool"](data=i in speaking))
             for data in stimuli(self.script, t, self.off):
                 self.stimuli.publish(m["String"](data=data))
+            for i, pub in self.skeletons.items():
+                t0, pose = self.script["skeletons"][i]
+                if t >= t0 and i in ids:
+                    pub.publish(self._skeleton(pose))
+
+    def _skeleton(self, pose):
+        """A Skeleton2D (normalised image coordinates, x right, y down; OpenPose COCO order) in `pose`."""
+        from hri_msgs.msg import NormalizedPointOfInterest2D as P
+
+        points = {1: (0.5, 0.4), 8: (0.47, 0.7), 11: (0.53, 0.7)}  # neck, hips
+        points.update({2: (0.45, 0.42), 5: (0.55, 0.42)})  # shoulders (right, left)
+        if pose == "arms_crossed":  # each hand at the other arm's elbow, in front of the chest
+            points.update({3: (0.43, 0.55), 6: (0.57, 0.55), 4: (0.57, 0.55), 7: (0.43, 0.55)})
+        else:  # hanging arms
+            points.update({3: (0.44, 0.55), 6: (0.56, 0.55), 4: (0.44, 0.68), 7: (0.56, 0.68)})
+        msg = self.m["Skeleton2D"]()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.skeleton = [P(x=float(points[k][0]), y=float(points[k][1]), c=1.0) if k in points else P()
+                        for k in range(18)]  # fmt: skip
+        return msg
 
     def publish_noise_tf(self, j):
         self.tf.publish(self.m["TFMessage"](transforms=[self._ts(CAMERA[1], f"noise_{j}", (1.0, 0.0, 0.0))]))

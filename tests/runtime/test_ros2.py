@@ -723,6 +723,36 @@ def test_rclpy_transforms_stamped_an_hour_away_are_refused(salience_model, rclpy
     assert seen and all(len(a) == 1 and abs(a[0]) < 5.0 for a in seen), "one person, ahead: carl"
 
 
+def test_rclpy_a_body_with_no_skeleton_yields_no_gesture(salience_model, rclpy_python, tmp_path):
+    """#26 done-when: ben publishes a Skeleton2D with his arms crossed, anna none. Ben's person slot gets
+    the arms-crossed action (code 3) from his skeleton, and the salience model turns the head to him;
+    anna's gestures are unknown (counted), never guessed from invented arms, so her slot stays idle."""
+    script = {
+        "duration_s": 11,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": BODIES,
+        "skeletons": {"ben": [1.0, "arms_crossed"]},
+    }
+    script["duration_s"] = 13
+    r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
+    log, stats = r["log"], r["status"]["perception"]
+    names = json.loads(salience_model.with_name("model.json").read_text())["feature_names"]
+    actions = [k for k, name in enumerate(names) if name.endswith("_action")]
+    feats = [rec["features"] for rec in log if rec.get("features")]
+    # both are "entering" (code 5) for a while after they are first seen, which is later on a loaded machine
+    entering = [j for j, f in enumerate(feats) if any(f[k] == pytest.approx(5 / 6, abs=1e-3) for k in actions)]
+    late = feats[(entering[-1] + 1 if entering else 0) :]
+    assert len(late) >= 20, f"{len(late)} steps after the entering phase"
+    crossed = {k for feats in late for k in actions if feats[k] == pytest.approx(3 / 6, abs=1e-3)}
+    assert len(crossed) == 1, f"one person slot (ben's) has arms crossed: {crossed}"
+    idle = [[f[k] for k in actions if k not in crossed] for f in late]
+    assert all(v == 0.0 for row in idle for v in row), f"anna's slot stays idle: {idle}"
+    assert stats["gestures_unknown"] > 0 and stats["gestures_from_skeleton"] > 0, stats
+    assert turns(log, 10.0, 12.5) == pytest.approx(RIGHT_BIN, abs=1.0), "the head goes to the one who gestures"
+
+
 def test_rclpy_two_people_speaking_at_once_are_both_speaking(salience_model, rclpy_python, tmp_path):
     """#26 §1: is_speaking per voice. anna and ben speak at the same time from 2 s: from when both bodies
     are located, both of their person slots are talking in every step, not one beam taking turns."""

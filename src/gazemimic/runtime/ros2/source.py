@@ -468,6 +468,7 @@ class Ros2Source(TrackedSource):
         for i in chosen:
             sk = self._skeletons.get(i)
             if sk is None or now - sk[0] > self.spec.skeleton_timeout_s:
+                self.counts["gestures_unknown"] += 1  # a body without a (fresh) skeleton: no arms are invented
                 continue
             hip = base_to_camera(located[i])
             arms = lift_arms(sk[1], hip, self.spec.hfov_deg, self.spec.vfov_deg)
@@ -475,6 +476,7 @@ class Ros2Source(TrackedSource):
                 self.counts["skeleton_incomplete"] += 1
                 continue
             skeletons[i] = {"head": base_to_camera(heads[i]), "spine_base": hip, **arms}
+            self.counts["gestures_from_skeleton"] += 1
         return self.gestures.observe(t, skeletons, floors)
 
     # --- the loop's side ---
