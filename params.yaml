@@ -189,6 +189,8 @@ runtime:
   # its range: RuntimeParams in src/gazemimic/config.py (one `description` per field).
   hz: 10
   max_yaw_deg: 119.5
+  max_pitch_deg: 25
+  head_height_m: 0.0
   max_speed_deg_s: 120
   min_move_s: 0.3
   deadband_deg: 2.0

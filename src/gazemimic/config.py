@@ -389,6 +389,21 @@ class RuntimeParams(_Section):
         description="|head pan| limit in degrees; each robot caps it at its own joint's range (NAO's HeadYaw, "
         "nao:// and ros2:type=joint_angles: +-119.5; other ros2: robots: their limit=)",
     )
+    max_pitch_deg: float = Field(
+        25.0,
+        ge=0,
+        le=90,
+        description="|head tilt| limit in degrees (aim entity: the head tilts to the attended person's head or a seen "
+        "object's height); each robot caps it at its own tilt joint's range (NAO's HeadPitch: 29.5 down, ros2: "
+        "pitch_limit=); 0: the head never tilts",
+    )
+    head_height_m: float = Field(
+        0.0,
+        ge=-5,
+        le=5,
+        description="the robot's head (its tilt axis) above the origin of the perception's frame, m: what a "
+        "person's or an object's height is seen from (the Kinect's frame: the sensor; ros2: frame=)",
+    )
     # the one range of each setting: params.yaml is checked against it, and the CLI options that override a
     # setting take their bounds from here (stages.options.setting_number)
     max_speed_deg_s: float = Field(

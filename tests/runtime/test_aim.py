@@ -84,3 +84,46 @@ def test_the_robot_command_takes_aim_class(walker_pointer, tmp_path):
     assert run_robot(options) == 0
     decided = [r for r in map(json.loads, log_path.read_text(encoding="utf-8").splitlines()) if r["state"] == "model"]
     assert decided and all(r["aim"] == "class" and r["target_deg"] in CENTRES for r in decided)
+
+
+def test_the_head_tilts_to_the_attended_person_s_height_where_perception_knows_it(
+    walker_pointer, tmp_path, monkeypatch
+):
+    """#26 §2 pitch: a source that knows heights (here the replay given one: the guest's head 10 deg up,
+    then 40 deg down), a robot with a tilt joint (the sim NAO): the head tilts to her, within max_pitch_deg,
+    + = up in the log and HeadPitch + = down on the robot; `aim: class`, or a source without heights (the
+    plain replay), never tilts."""
+    from gazemimic.runtime.perception import ReplaySource
+
+    def elevation(self, entity):
+        return (10.0 if self.t < 8.0 else -40.0) if entity == "guest" else None
+
+    real_poll = ReplaySource.poll
+
+    def poll(self, t):
+        self.t = t
+        real_poll(self, t)
+
+    monkeypatch.setattr(ReplaySource, "poll", poll)
+    monkeypatch.setattr(ReplaySource, "elevation_deg", elevation, raising=False)
+    log_path = tmp_path / "tilt.jsonl"
+    loop = build_loop(walker_pointer, f"replay:{WALKER}", "sim", RuntimeParams(max_pitch_deg=25.0), log_path=log_path)
+    run_loop(loop, paced=False)
+    recs = [json.loads(line) for line in log_path.read_text(encoding="utf-8").splitlines()]
+    decided = [r for r in recs if r["state"] == "model" and r["attended"] == "guest"]
+    assert decided and all("pitch_deg" in r for r in recs)
+    up = [r for r in decided if 5.0 < r["t"] < 8.0]
+    down = [r for r in decided if r["t"] > 11.0]
+    assert up and all(r["pitch_target_deg"] == 10.0 for r in up) and up[-1]["pitch_deg"] == pytest.approx(10.0, abs=2.5)
+    assert down and all(r["pitch_target_deg"] == -40.0 for r in down)
+    assert min(r["pitch_deg"] for r in recs) == pytest.approx(-25.0), "within max_pitch_deg"
+    speeds = [abs(b["pitch_deg"] - a["pitch_deg"]) / 0.1 for a, b in zip(recs, recs[1:])]
+    assert max(speeds) <= RuntimeParams().max_speed_deg_s + 1e-6, "the tilt is rate limited as the pan is"
+    pitches = dict(loop.robot.pitches)
+    assert pitches[up[-1]["t"]] == pytest.approx(-np.radians(up[-1]["pitch_deg"]), abs=1e-6), "HeadPitch + = down"
+    for aim, spec in (("class", f"replay:{WALKER}"),):
+        log_path = tmp_path / f"{aim}.jsonl"
+        run_loop(build_loop(walker_pointer, spec, "sim", RuntimeParams(aim=aim), log_path=log_path), paced=False)
+        assert not any("pitch_deg" in json.loads(line) for line in log_path.read_text().splitlines())
+    monkeypatch.delattr(ReplaySource, "elevation_deg")
+    assert not any("pitch_deg" in r for r in _replay(walker_pointer, tmp_path, "entity")), "no heights: level"

@@ -196,3 +196,31 @@ def test_sigterm_leaves_the_head_ahead_and_released(salience_model, standin, tmp
     final = json.loads(status.read_text())
     assert final["stopped"] is True
     assert "SIGTERM" in out
+
+
+def test_a_tilt_goes_to_headpitch_with_the_pan_and_the_head_is_levelled_at_the_end(standin):
+    """#26 §2 pitch on a NAO: a command with a pitch (+ = up) is one setAngles of HeadYaw and HeadPitch
+    (+ = down), within NAO's 29.5 deg down and max_pitch_deg; at the end the head comes back ahead and
+    level. A command without one stays a HeadYaw-only setAngles."""
+    from gazemimic.runtime.robots import NaoRobot
+
+    robot = NaoRobot("127.0.0.1", standin.port, RuntimeParams(max_pitch_deg=25.0))
+    robot.start()
+    try:
+        assert wait_for(lambda: robot.connected, 20.0), robot.stats()
+        robot.take_resync()
+        robot.command(10.0, 0.0, 0.1)
+        assert wait_for(lambda: robot.sent >= 1, 10.0)
+        robot.command(10.0, 0.1, 0.1, pitch_deg=12.0)
+        assert wait_for(lambda: robot.sent >= 2, 10.0)
+        robot.command(10.0, 0.2, 0.1, pitch_deg=-60.0)
+        assert wait_for(lambda: robot.sent >= 3, 10.0)
+    finally:
+        robot.close()
+    moves = [c[3] for c in standin.calls() if c[2] == "setAngles"]
+    assert moves[0][0] == "HeadYaw" and moves[0][1] == pytest.approx(math.radians(-10.0))
+    names, angles, fraction = moves[1]
+    assert list(names) == ["HeadYaw", "HeadPitch"] and 0 < fraction <= 1
+    assert angles == pytest.approx([math.radians(-10.0), math.radians(-12.0)]), "up is a negative HeadPitch"
+    assert moves[2][1] == pytest.approx([math.radians(-10.0), math.radians(25.0)]), "down within max_pitch_deg"
+    assert list(moves[-1][0]) == ["HeadYaw", "HeadPitch"] and list(moves[-1][1]) == [0.0, 0.0], "ahead and level"

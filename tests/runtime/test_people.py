@@ -90,3 +90,21 @@ def test_objects_a_source_sees_replace_the_room_file_s_and_the_unseen_are_absent
     ) == pytest.approx(3.0)
     assert not col(step, sc, "shelf", "present") and not col(step, sc, "phone", "present")
     assert tr.counts["unknown_objects"] == 1
+
+
+def test_elevation_of_a_slotted_person_and_of_a_seen_object_from_the_head(sc):
+    """How far up the robot must tilt to look at an entity (#26 §2 pitch): a person's position (the head
+    where the source has one) or a seen object's, from a head `eye_height_m` above the frame's origin;
+    unknown (None) for an empty slot and for an object at the room file's place, which has no height."""
+    tr = SceneTracker(sc)
+    tr.update(PerceptionFrame(0.0, (Person("anna", at(-20.0, 2.0, 1.5)),)))
+    slot = next(e for e in tr.person_slots if tr.body_of(e) == "anna")
+    assert tr.elevation_deg(slot, 0.5) == pytest.approx(math.degrees(math.atan2(1.0, 2.0)))
+    assert tr.elevation_deg(slot, 2.0) == pytest.approx(-math.degrees(math.atan2(0.5, 2.0))), "below the head"
+    empty = next(e for e in tr.person_slots if tr.body_of(e) is None)
+    assert tr.elevation_deg(empty, 0.5) is None
+    assert tr.elevation_deg("door", 0.5) is None, "the room file's door: no height"
+    door = SeenObject("door", at(30.0, 3.0, 0.5))
+    tr.update(PerceptionFrame(0.1, (Person("anna", at(-20.0, 2.0, 1.5)),), objects=(door,)))
+    assert tr.elevation_deg("door", 0.5) == pytest.approx(0.0)
+    assert tr.elevation_deg("door", 3.5) == pytest.approx(-45.0)

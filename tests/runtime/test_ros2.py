@@ -633,6 +633,35 @@ def test_rclpy_a_walking_person_is_followed_and_named_in_gaze(walker_pointer, rc
     assert '"gazes": ' in r["robot_out"], "the robot's stats count them"
 
 
+def test_rclpy_the_head_tilts_to_the_attended_person_s_head(walker_pointer, rclpy_python, tmp_path):
+    """#26 §2 pitch over real DDS: ben's head_<id> frame stands 0.55 m above base_link at 2.04 m, 15.1 deg
+    up from a head at the frame's height (runtime.head_height_m 0). With pitch_joint= each
+    JointTrajectory names the pan and the tilt joint, the tilt going to -15.1 deg (+ = down, as NAO's
+    HeadPitch) while the pointer attends to him; at the end both come back to 0."""
+    script = {
+        "duration_s": 11,
+        "rate_hz": 10,
+        "robot": "joint_trajectory",
+        "topic": "/head_controller/joint_trajectory",
+        "bodies": {"ben": BODIES["ben"]},
+        "heads": {"ben": [1.73, -1.0, 0.1]},  # the camera frame sits 0.45 m above base_link
+        "persons": {"p1": {"body": "ben", "voice": "v7"}},
+        "speaking": [[1.0, 11.0, "v7"]],
+    }
+    robot = "ros2:type=joint_trajectory,joint=head_pan_joint,pitch_joint=head_tilt_joint,pitch_limit=40"
+    r = round_trip(
+        tmp_path, model=walker_pointer, backend="rclpy", peer_python=rclpy_python, script=script, robot=robot
+    )
+    log, received = r["log"], r["peer"]["received"]
+    up = math.degrees(math.atan2(0.55, math.hypot(1.78, 1.0)))
+    assert received and all(m[2] == ["head_pan_joint", "head_tilt_joint"] and len(m[3]) == 2 for m in received)
+    decided = [x for x in log if x["state"] == "model" and x["attended"] == "guest"]
+    assert len(decided) > 20 and all(x["pitch_target_deg"] == pytest.approx(up, abs=0.01) for x in decided)
+    tilts = [m[3][1] for m in received if m[0] >= decided[0]["t"] + 2.0 and m[0] < script["duration_s"] - 1.5]
+    assert tilts and statistics.median(tilts) == pytest.approx(-math.radians(up), abs=math.radians(0.5))
+    assert received[-1][3] == [0.0, 0.0], "ahead and level at the end"
+
+
 @pytest.fixture(scope="module")
 def object_pointer(tmp_path_factory):
     """An untrained pointer of scenario 2 whose attention goes to the room's entities, its objects among

@@ -28,7 +28,11 @@ centre: people judge a robot's gaze by whether it looks at them, and a NAO has n
 rest of a head turn (issue #26 §2). The class stays the guard: an attended entity more than
 `aim_margin_deg` outside the chosen class's bin, an absent person or an unknown attention gives the
 bin's centre, as `aim: class` (and every model without attention) always does. The log says which
-set each step's target (`aim`). Entities whose attention is within
+set each step's target (`aim`). With aim entity, a robot with a tilt joint (`pitch_limit_deg`: NAO's
+HeadPitch, ros2: `pitch_joint=`) and a source that knows heights (Kinect UDP, ROS 2: `elevation_deg`), the
+head also tilts to the attended entity's height (a person's head, a seen object), seen from
+`runtime.head_height_m`, within `max_pitch_deg`; level for "ahead", a class aim, or an entity of unknown
+height (the replay's scenario has none). The same smoothing and speed limit apply. Entities whose attention is within
 ATTENTION_TIE of the most attended one are a tie, and the tie goes to the entity nearest the head's
 target (then the leftmost, then by name): never to the one listed first, so that a room with its
 entities listed in another order logs the same entity (#27 case 14).
@@ -439,6 +443,18 @@ class RobotLoop:
         )
         self.ring = RingBuffer(card.window, len(card.feature_names))
         self.aim_entity = self.p.aim == "entity" and decider.has_attention
+        # tilt (#26 §2): with aim entity, a robot with a tilt joint and a source that knows heights
+        self._elevation_of = getattr(perception, "elevation_deg", None)
+        pitch_limit = min(self.p.max_pitch_deg, float(getattr(robot, "pitch_limit_deg", 0.0) or 0.0))
+        self.tilt: HeadSmoother | None = None
+        if self.aim_entity and self._elevation_of is not None and pitch_limit > 0:
+            self.tilt = HeadSmoother(
+                max_speed_deg_s or self.p.max_speed_deg_s,
+                pitch_limit,
+                min_move_s=self.p.min_move_s,
+                deadband_deg=self.p.deadband_deg,
+            )
+        self._pitch_target = 0.0
         self._identity = getattr(perception, "identity", None)  # a live source's sensor ids
         self._seen_objects = getattr(perception, "object_directions", None)  # a source that sees objects
         self._look_at = getattr(robot, "look_at", None) if decider.has_attention else None
@@ -489,7 +505,7 @@ class RobotLoop:
                 state = "hold"
             else:
                 state = "ease" if last is not None else "waiting"
-                self._target = 0.0
+                self._target = self._pitch_target = 0.0
         else:
             if self._silent:
                 # a dropout shorter than the window: the head keeps its last target while the window refills,
@@ -520,12 +536,15 @@ class RobotLoop:
                 state = "model"
                 self.summary.decisions += 1
                 self._model_target, self._refill_target = self._target, None
+                if self.tilt is not None and self._elevation_of is not None:  # the attended entity's height, or level
+                    up = self._elevation_of(name) if aimed == "entity" and name not in (None, UNKNOWN) else None
+                    self._pitch_target = 0.0 if up is None else float(up)
             elif self._refill_target is not None:
                 state = "refilling"
                 self._target = self._refill_target
             else:
                 state = "filling"
-                self._target = 0.0
+                self._target = self._pitch_target = 0.0
         # the sensor's id of the attended person (a ROS4HRI body id), for the log and a robot that says whom
         # it looks at (ROS 2: hri_msgs/Gaze); None for an object, "ahead", or a source without ids (replay)
         who = self._identity(name) if self._identity is not None and name not in (None, UNKNOWN) else None
@@ -533,7 +552,12 @@ class RobotLoop:
             self._look_at(name, who, self.decider.candidates(attention, directions))
         t3 = time.perf_counter()
         yaw = self.smoother.step(self._target, self.step_s)
-        self.robot.command(yaw, t, self.step_s / self.speed)
+        pitch = None
+        if self.tilt is None:
+            self.robot.command(yaw, t, self.step_s / self.speed)
+        else:
+            pitch = self.tilt.step(self._pitch_target, self.step_s)
+            self.robot.command(yaw, t, self.step_s / self.speed, pitch_deg=pitch)
         t4 = time.perf_counter()
         decision_s = t4 - t1
         if self.keep_timings:
@@ -563,6 +587,8 @@ class RobotLoop:
                     "decision": round(decision_s * 1e3, 4),
                 },
             }
+            if pitch is not None:  # the head's tilt (deg, + = up) toward the attended entity's height
+                rec["pitch_target_deg"], rec["pitch_deg"] = round(self._pitch_target, 3), round(pitch, 4)
             if self.decider.has_attention:  # the pointer: what it attends to (null before a decision)
                 rec["attended"] = name
                 if self._identity is not None:

@@ -140,7 +140,7 @@ class SceneTracker:
         self._until: dict[tuple[str, str], float] = {}
         self._pointed: set[str] = set()
         self._actions: dict = {}
-        self._seen: dict[str, tuple[float, float]] | None = None  # object -> (azimuth, distance) perceived
+        self._seen: dict[str, tuple[float, float, float]] | None = None  # object -> (azimuth, distance, height)
         self.t: float | None = None
 
     def body_of(self, entity: str) -> str | None:
@@ -206,7 +206,7 @@ class SceneTracker:
             self._seen = {}
             for o in frame.objects:
                 if o.id in self._object_ids:
-                    self._seen[o.id] = (o.azimuth_deg, math.hypot(o.position[0], o.position[1]))
+                    self._seen[o.id] = (o.azimuth_deg, math.hypot(o.position[0], o.position[1]), o.position[2])
                 else:
                     self.counts["unknown_objects"] += 1
         for obj, event in frame.events:
@@ -284,7 +284,25 @@ class SceneTracker:
     def object_directions(self) -> dict[str, float] | None:
         """The azimuth (deg) of each room object the source sees now (the others are absent); None where
         the source reports no objects (the room file's places hold)."""
-        return None if self._seen is None else {k: az for k, (az, _d) in self._seen.items()}
+        return None if self._seen is None else {k: az for k, (az, _d, _z) in self._seen.items()}
+
+    def elevation_deg(self, entity: str, eye_height_m: float = 0.0) -> float | None:
+        """How far above the horizontal (deg, + = up) `entity` is seen from a head `eye_height_m` above the
+        frame's origin: a person's position (the head where the source has one), a seen object's; None for
+        nobody there or an object at the room file's place (no height)."""
+        if entity in self.person_slots:
+            body = self.body_of(entity)
+            track = None if body is None else next((tr for i, tr in self._tracks.items() if str(i) == body), None)
+            if track is None:
+                return None
+            x, y, z = track.person.position
+        elif self._seen is not None and entity in self._seen:
+            _az, dist, z = self._seen[entity]
+            x, y = dist, 0.0
+        else:
+            return None
+        ground = math.hypot(x, y)
+        return math.degrees(math.atan2(z - eye_height_m, ground)) if ground > 1e-3 else None
 
     def slots(self) -> dict:
         """Person id -> the person entity id they stand for now."""
@@ -308,7 +326,7 @@ class SceneTracker:
             if self._seen is None:
                 present[i], azimuth[i], distance[i] = True, e.azimuth_deg, e.distance_m
             elif e.id in self._seen:
-                present[i], (azimuth[i], distance[i]) = True, self._seen[e.id]
+                present[i], (azimuth[i], distance[i], _z) = True, self._seen[e.id]
         for pid, slot in self._slots.items():
             i = index[self.person_slots[slot]]
             tr = self._tracks[pid]

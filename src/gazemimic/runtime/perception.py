@@ -123,6 +123,11 @@ class TrackedSource:
         """The room objects this source sees now and their azimuths; None: the room file's places."""
         return self.scene.object_directions()
 
+    def elevation_deg(self, entity: str) -> float | None:
+        """How far above the head's horizontal `entity` is now (deg, + = up; runtime.head_height_m is where the
+        head is), or None where the source does not know (nobody there, an object at the room file's place)."""
+        return self.scene.elevation_deg(entity, self.scene.p.head_height_m)
+
     def features(self) -> np.ndarray | None:
         if self._dirty:
             step = self.scene.step()

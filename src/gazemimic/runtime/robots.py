@@ -1,7 +1,9 @@
 """Robot targets: `sim` (in process, records every command) and `nao://host:port` (a NAO over libqi).
 
-The loop hands each robot one yaw per step in the viewer's frame (degrees, + = right); the robot maps
-it to NAO's HeadYaw (radians, + = left) and clamps it to the joint's range, whatever it is given.
+The loop hands each robot one yaw per step in the viewer's frame (degrees, + = right), and to a robot
+that tilts (`pitch_limit_deg`) a pitch (degrees, + = up) when the model aims at an entity whose height
+perception knows; the robot maps them to NAO's HeadYaw (radians, + = left) and HeadPitch (radians, + =
+down) and clamps each to its joint's range, whatever it is given.
 
 `NaoRobot` owns its qi session in a worker thread, so the loop never waits on the network: the loop
 drops the latest command in a one-slot mailbox and goes on; the worker sends it, notices a lost
@@ -24,11 +26,18 @@ import time
 from typing import Any
 
 from gazemimic.config import RuntimeParams
-from gazemimic.runtime.smoothing import NAO_HEAD_YAW_LIMIT_DEG, clamp, robot_to_viewer_deg, viewer_to_robot_rad
+from gazemimic.runtime.smoothing import (
+    NAO_HEAD_PITCH_LIMIT_DEG,
+    NAO_HEAD_YAW_LIMIT_DEG,
+    clamp,
+    robot_to_viewer_deg,
+    viewer_to_robot_rad,
+)
 
 log = logging.getLogger("gazemimic.robot")
 
 HEAD_YAW = "HeadYaw"
+HEAD_PITCH = "HeadPitch"
 HEAD_YAW_LIMIT_RAD = math.radians(NAO_HEAD_YAW_LIMIT_DEG)
 DEFAULT_HEAD_YAW_MAX_SPEED_RAD_S = 8.27  # used when ALMotion.getLimits does not answer
 CONNECT_TIMEOUT_S = 3.0
@@ -41,18 +50,22 @@ class SimRobot:
 
     name = "sim"
     yaw_limit_deg = NAO_HEAD_YAW_LIMIT_DEG  # it stands in for a NAO
+    pitch_limit_deg = NAO_HEAD_PITCH_LIMIT_DEG
 
     def __init__(self, max_yaw_deg: float = NAO_HEAD_YAW_LIMIT_DEG):
         self.limit_rad = math.radians(min(max_yaw_deg, NAO_HEAD_YAW_LIMIT_DEG))
         self.commands: list[tuple[float, float]] = []
+        self.pitches: list[tuple[float, float]] = []  # (t, HeadPitch rad) where the loop tilted the head
         self.connected = True
         self.closed = False
 
     def start(self) -> None:
         pass
 
-    def command(self, yaw_deg: float, t: float, period_s: float) -> None:
+    def command(self, yaw_deg: float, t: float, period_s: float, pitch_deg: float | None = None) -> None:
         self.commands.append((t, clamp(viewer_to_robot_rad(yaw_deg), self.limit_rad)))
+        if pitch_deg is not None:
+            self.pitches.append((t, clamp(viewer_to_robot_rad(pitch_deg), math.radians(self.pitch_limit_deg))))
 
     def take_resync(self) -> float | None:
         return None
@@ -76,6 +89,7 @@ class SimRobot:
 class NaoRobot:
     name = "nao"
     yaw_limit_deg = NAO_HEAD_YAW_LIMIT_DEG
+    pitch_limit_deg = NAO_HEAD_PITCH_LIMIT_DEG
 
     def __init__(
         self, host: str, port: int, params: RuntimeParams | None = None, *, max_speed_deg_s: float | None = None
@@ -109,6 +123,8 @@ class NaoRobot:
         self.superseded = 0
         self.stale = 0
         self.failed = 0
+        self._last_pitch = 0.0  # HeadPitch rad, as read at connection and last sent
+        self.tilted = False  # whether a HeadPitch was ever sent (then the close levels the head too)
         self.last_error = ""
         self._thread = threading.Thread(target=self._run, name="nao-robot", daemon=True)
 
@@ -117,12 +133,15 @@ class NaoRobot:
     def start(self) -> None:
         self._thread.start()
 
-    def command(self, yaw_deg: float, t: float, period_s: float) -> None:
+    def command(self, yaw_deg: float, t: float, period_s: float, pitch_deg: float | None = None) -> None:
         rad = clamp(viewer_to_robot_rad(yaw_deg), self.limit_rad)
+        pitch = None
+        if pitch_deg is not None:
+            pitch = clamp(viewer_to_robot_rad(pitch_deg), math.radians(min(self.p.max_pitch_deg, self.pitch_limit_deg)))
         with self._lock:
             if self._mail is not None:
                 self.superseded += 1
-            self._mail = (rad, t, period_s, self._loop_gen)
+            self._mail = (rad, t, period_s, self._loop_gen, pitch)
             self.commands += 1
         self._wake.set()
 
@@ -210,6 +229,10 @@ class NaoRobot:
         yaw = float(motion.getAngles(HEAD_YAW, True)[0])
         self._motion, self._life, self._awareness = motion, life, awareness
         self._last_sent = yaw
+        try:
+            self._last_pitch = float(motion.getAngles(HEAD_PITCH, True)[0])
+        except Exception:  # noqa: BLE001 - a robot without the joint's sensor: assume level
+            self._last_pitch = 0.0
         with self._lock:
             self._gen += 1
             self._resync = robot_to_viewer_deg(yaw)
@@ -270,12 +293,16 @@ class NaoRobot:
                     if not self._session.isConnected():
                         self._drop("session disconnected")
                     continue
-                rad, _t, period_s, cmd_gen = mail
+                rad, _t, period_s, cmd_gen, pitch = mail
                 if cmd_gen != gen:  # computed before the loop knew where the head really is
                     self.stale += 1
                     continue
-                fraction = self._fraction(rad - self._last_sent, period_s)
-                self._motion.setAngles(HEAD_YAW, rad, fraction)
+                if pitch is None:
+                    self._motion.setAngles(HEAD_YAW, rad, self._fraction(rad - self._last_sent, period_s))
+                else:  # one call for both joints, at the speed the larger move needs
+                    delta = max(abs(rad - self._last_sent), abs(pitch - self._last_pitch))
+                    self._motion.setAngles([HEAD_YAW, HEAD_PITCH], [rad, pitch], self._fraction(delta, period_s))
+                    self._last_pitch, self.tilted = pitch, True
                 self._last_sent = rad
                 self.sent += 1
             except Exception as exc:  # noqa: BLE001
@@ -305,7 +332,10 @@ class NaoRobot:
         released = restored = False
         try:
             yaw = float(motion.getAngles(HEAD_YAW, True)[0])
-            motion.setAngles(HEAD_YAW, 0.0, self._fraction(HEAD_YAW_LIMIT_RAD, 1.0))
+            if self.tilted:  # level again with the turn ahead
+                motion.setAngles([HEAD_YAW, HEAD_PITCH], [0.0, 0.0], self._fraction(HEAD_YAW_LIMIT_RAD, 1.0))
+            else:
+                motion.setAngles(HEAD_YAW, 0.0, self._fraction(HEAD_YAW_LIMIT_RAD, 1.0))
             deadline = time.monotonic() + min(timeout_s, abs(yaw) / self.max_speed_rad + 1.0)
             while time.monotonic() < deadline:
                 if abs(float(motion.getAngles(HEAD_YAW, True)[0])) < 0.02:

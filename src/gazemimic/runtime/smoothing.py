@@ -14,6 +14,8 @@ from __future__ import annotations
 import math
 
 NAO_HEAD_YAW_LIMIT_DEG = 119.5  # NAO's HeadYaw range: +-119.5 deg (+-2.0857 rad)
+# NAO's HeadPitch runs from 38.5 deg up to 29.5 deg down: the symmetric range the loop keeps within
+NAO_HEAD_PITCH_LIMIT_DEG = 29.5
 MIN_JERK_PEAK = 1.875  # peak speed of a rest-to-rest minimum-jerk move = 1.875 * distance / duration
 
 

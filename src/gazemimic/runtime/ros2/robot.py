@@ -1,4 +1,5 @@
-"""`--robot ros2:`: the head yaw out to a ROS 2 robot over DDS.
+"""`--robot ros2:`: the head (pan, and tilt with pitch_joint=) out to a ROS 2 robot, over an rclpy node or
+bare Cyclone DDS (`transport.py`). Inactive (the node's lifecycle), it sends nothing.
 
 * `type=joint_angles` (default): naoqi_bridge_msgs/JointAnglesWithSpeed on `/joint_angles`, what
   naoqi_driver (ROS 2) takes: joint_names [HeadYaw], joint_angles [rad], speed = fraction of the
@@ -29,6 +30,11 @@ skipped and whether a subscriber takes the head commands.
 
 An endpoint of another type on the same topic (a Float64MultiArray controller under a JointState
 command) never receives a message, and DDS says nothing about it: one warning names both types.
+
+With `pitch_joint=` (NAO: HeadPitch) each command names both joints, pan first (joint_names and
+positions [pan, tilt]; Float64MultiArray data [pan, tilt], the controller's joints in that order), and
+the head tilts to the attended entity's height (+ = down, as NAO's HeadPitch), within +-min(max_pitch_deg,
+pitch_limit=).
 
 The clamp +-min(max_yaw_deg, limit=): NAO's 119.5 deg for its HeadYaw (type=joint_angles, as `nao://`),
 the joint's own range for another robot (NAO's HeadYaw sign: + = left); the loop's
@@ -172,6 +178,7 @@ class Ros2Robot:
         self.type_name = self.t.type_name(self.kind)
         self._warned_types: set[str] = set()
         self._last_sent: float | None = None
+        self._last_pitch: float | None = None  # None until the head is tilted
         self._matched = 0
         self._head: tuple[float, float] | None = None  # (received, rad) from state=
         self._resync: float | None = None
@@ -189,8 +196,10 @@ class Ros2Robot:
 
     def _set_spec(self, spec: RobotSpec) -> None:
         self.spec = spec
-        self.yaw_limit_deg = spec.limit_deg  # the loop's smoother keeps within it too
+        self.yaw_limit_deg = spec.limit_deg  # the loop's smoothers keep within these too
         self.limit_rad = math.radians(min(self.p.max_yaw_deg, spec.limit_deg))
+        self.pitch_limit_deg = spec.pitch_limit_deg if spec.pitch_joint else 0.0  # 0: the head does not tilt
+        self.pitch_limit_rad = math.radians(min(self.p.max_pitch_deg, self.pitch_limit_deg))
 
     def _reconfigure(self, values: dict[str, str]) -> str | None:
         """A `ros2 param set` of robot.*: taken from the next command, or refused with the reason."""
@@ -213,24 +222,36 @@ class Ros2Robot:
     def start(self) -> None:
         pass
 
-    def _message(self, rad: float, speed_rad_s: float, period_s: float):
-        m, joint = self.m, [self.spec.joint]
+    def _message(self, rad: float, speed_rad_s: float, period_s: float, pitch: tuple[float, float] | None = None):
+        """The command of `type=`: the pan joint, and the tilt joint after it when `pitch` ((rad, speed)) is
+        given."""
+        m, joint, positions, speeds = self.m, [self.spec.joint], [rad], [speed_rad_s]
+        if pitch is not None:
+            joint, positions, speeds = [*joint, self.spec.pitch_joint], [rad, pitch[0]], [speed_rad_s, pitch[1]]
         if self.spec.type == "float64_array":
-            return m.Float64MultiArray(data=[rad])
+            return m.Float64MultiArray(data=positions)
         if self.spec.type == "joint_trajectory":  # stamp 0: the controller starts it on arrival
-            point = m.JointTrajectoryPoint(positions=[rad], time_from_start=duration(m, max(period_s, 0.01)))
+            point = m.JointTrajectoryPoint(positions=positions, time_from_start=duration(m, max(period_s, 0.01)))
             return m.JointTrajectory(header=m.Header(), joint_names=joint, points=[point])
         header = m.Header(stamp=stamp(m, time.time()), frame_id="")
         if self.spec.type == "joint_angles":
-            fraction = max(0.01, min(1.0, speed_rad_s / self.joint_speed_rad))
+            fraction = max(0.01, min(1.0, max(speeds) / self.joint_speed_rad))
             return m.JointAnglesWithSpeed(
-                header=header, joint_names=joint, joint_angles=[rad], speed=fraction, relative=0
+                header=header, joint_names=joint, joint_angles=positions, speed=fraction, relative=0
             )
-        return m.JointState(header=header, name=joint, position=[rad], velocity=[speed_rad_s], effort=[])
+        return m.JointState(header=header, name=joint, position=positions, velocity=speeds, effort=[])
 
-    def _publish(self, rad: float, speed_rad_s: float, period_s: float = 1.0 / CLOSE_RATE_HZ) -> None:
-        self.writer.write(self._message(rad, speed_rad_s, period_s))
+    def _publish(
+        self,
+        rad: float,
+        speed_rad_s: float,
+        period_s: float = 1.0 / CLOSE_RATE_HZ,
+        pitch: tuple[float, float] | None = None,
+    ) -> None:
+        self.writer.write(self._message(rad, speed_rad_s, period_s, pitch))
         self._last_sent = rad
+        if pitch is not None:
+            self._last_pitch = pitch[0]
         self.sent += 1
 
     def _check_types(self) -> None:
@@ -269,16 +290,22 @@ class Ros2Robot:
                 if math.isfinite(rad):
                     self._head = (time.monotonic(), rad)
 
-    def command(self, yaw_deg: float, t: float, period_s: float) -> None:
+    def _speed(self, rad: float, prev: float | None, period_s: float) -> float:
+        """Fast enough to cover this step within one period, never faster than the speed limit."""
+        speed = min(self.max_speed_rad, 1.2 * abs(rad - (rad if prev is None else prev)) / max(period_s, 1e-3))
+        return max(speed, 0.01 * self.joint_speed_rad)
+
+    def command(self, yaw_deg: float, t: float, period_s: float, pitch_deg: float | None = None) -> None:
         rad = clamp(viewer_to_robot_rad(yaw_deg), self.limit_rad)
         self._poll_links()
         if not self.t.active():  # lifecycle inactive: no head command (the head stays where it is)
             self.inactive_steps += 1
             return
-        prev = rad if self._last_sent is None else self._last_sent
-        # fast enough to cover this step within one period, never faster than the speed limit
-        speed = min(self.max_speed_rad, 1.2 * abs(rad - prev) / max(period_s, 1e-3))
-        self._publish(rad, max(speed, 0.01 * self.joint_speed_rad), period_s)
+        pitch = None
+        if pitch_deg is not None and self.spec.pitch_joint:
+            prad = clamp(viewer_to_robot_rad(pitch_deg), self.pitch_limit_rad)  # + = down, as NAO's HeadPitch
+            pitch = (prad, self._speed(prad, self._last_pitch, period_s))
+        self._publish(rad, self._speed(rad, self._last_sent, period_s), period_s, pitch)
 
     def look_at(self, entity: str | None, who: str | None, candidates: Sequence[tuple[str, float, float]] = ()) -> None:
         """The loop's attended entity this step, its sensor id (a person with an id is a Gaze message) and
@@ -348,13 +375,16 @@ class Ros2Robot:
         self._closed = True
         try:
             if getattr(self, "writer", None) is not None:
-                rad = self._last_sent or 0.0
+                rad, prad = self._last_sent or 0.0, self._last_pitch
                 step = self.max_speed_rad / CLOSE_RATE_HZ
-                while abs(rad) > step:
-                    rad -= math.copysign(step, rad)
-                    self._publish(rad, self.max_speed_rad)
+                tilt = lambda p: None if p is None else (p, self.max_speed_rad)  # noqa: E731
+                while abs(rad) > step or (prad is not None and abs(prad) > step):
+                    rad -= math.copysign(min(step, abs(rad)), rad)
+                    if prad is not None:
+                        prad -= math.copysign(min(step, abs(prad)), prad)
+                    self._publish(rad, self.max_speed_rad, pitch=tilt(prad))
                     time.sleep(1.0 / CLOSE_RATE_HZ)
-                self._publish(0.0, self.max_speed_rad)
+                self._publish(0.0, self.max_speed_rad, pitch=tilt(None if prad is None else 0.0))
                 self.writer.flush(ACK_TIMEOUT_S)
                 log.info("ros2: head ahead (%s on %s)", self.type_name, self.spec.topic)
         except Exception as exc:  # noqa: BLE001

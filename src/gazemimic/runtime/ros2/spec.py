@@ -3,7 +3,8 @@
 Perception (`--perception ros2:...`): transport, domain, frame (alias head_frame), bodies, voices,
 persons, stimuli, objects (room | tf), tf_timeout, skeleton_timeout, hfov, vfov, config. Robot
 (`--robot ros2:...`): transport, domain, type (joint_angles | joint_state | joint_trajectory |
-float64_array), topic, joint, state, gaze, diagnostics, markers, marker_frame, limit, config.
+float64_array), topic, joint, state, gaze, diagnostics, markers, marker_frame, limit, pitch_joint,
+pitch_limit, config.
 docs/ros2.md explains each. With transport=rclpy the same keys are the node's ROS parameters
 (`perception.<key>`, `robot.<key>`; `*_items` and `with_items` convert), checked by the same parsers.
 """
@@ -17,7 +18,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from gazemimic.errors import GazemimicError
-from gazemimic.runtime.smoothing import NAO_HEAD_YAW_LIMIT_DEG
+from gazemimic.runtime.smoothing import NAO_HEAD_PITCH_LIMIT_DEG, NAO_HEAD_YAW_LIMIT_DEG
 
 TRANSPORTS = ("auto", "rclpy", "cyclonedds")
 TOPIC_RE = re.compile(r"^/?[A-Za-z_~][A-Za-z0-9_/]*$")
@@ -160,6 +161,10 @@ class RobotSpec:
     # robot's joint takes its own (its URDF's), up to 180, 119.5 unless said
     limit_deg: float = 119.5
     transport: str = "auto"
+    # the tilt joint (NAO's HeadPitch; a pan-tilt unit's tilt joint), "" for none: then the head only pans;
+    # with one, each command names both joints (pan first) and the head tilts to the attended entity's height
+    pitch_joint: str = ""
+    pitch_limit_deg: float = 29.5  # +-deg: NAO's HeadPitch has 29.5 down (38.5 up); another robot's its own
 
 
 def parse_robot(spec: str) -> RobotSpec:
@@ -179,6 +184,8 @@ def parse_robot(spec: str) -> RobotSpec:
             "markers",
             "marker_frame",
             "limit",
+            "pitch_joint",
+            "pitch_limit",
             "config",
         },
     )
@@ -192,6 +199,12 @@ def parse_robot(spec: str) -> RobotSpec:
     joint = kv.get("joint", "HeadYaw")
     if not re.match(r"^[A-Za-z0-9_./-]{1,64}$", joint):
         raise GazemimicError(f"{flag}: joint={joint!r} is not a joint name")
+    pitch_joint = kv.get("pitch_joint", "")
+    pitch_joint = "" if pitch_joint == "none" else pitch_joint
+    if pitch_joint and (not re.match(r"^[A-Za-z0-9_./-]{1,64}$", pitch_joint) or pitch_joint == joint):
+        raise GazemimicError(f"{flag}: pitch_joint={pitch_joint!r} is not a joint name other than joint=")
+    pitch_top = NAO_HEAD_PITCH_LIMIT_DEG if kind == "joint_angles" else 90.0
+    pitch_limit = _positive(kv.get("pitch_limit", str(NAO_HEAD_PITCH_LIMIT_DEG)), flag, "pitch_limit", pitch_top)
     state = kv.get("state", "/joint_states")
     gaze = kv.get("gaze", RobotSpec.gaze)
     diagnostics = kv.get("diagnostics", RobotSpec.diagnostics)
@@ -215,13 +228,15 @@ def parse_robot(spec: str) -> RobotSpec:
         marker_frame=marker_frame,
         config=kv.get("config", ""),
         limit_deg=limit,
+        pitch_joint=pitch_joint,
+        pitch_limit_deg=pitch_limit,
     )
 
 
 # the settings a running node takes from `ros2 param set` (read each step); the others (topics, types) make
 # its endpoints, once: read-only parameters, set at start-up (--ros-args -p / --params-file)
 PERCEPTION_LIVE = frozenset({"frame", "objects", "tf_timeout", "skeleton_timeout", "hfov", "vfov"})
-ROBOT_LIVE = frozenset({"joint", "limit", "marker_frame"})
+ROBOT_LIVE = frozenset({"joint", "limit", "marker_frame", "pitch_limit"})
 
 
 def perception_items(spec: PerceptionSpec) -> dict[str, Any]:
@@ -253,6 +268,8 @@ def robot_items(spec: RobotSpec) -> dict[str, Any]:
         "markers": spec.markers,
         "marker_frame": spec.marker_frame,
         "limit": spec.limit_deg,
+        "pitch_joint": spec.pitch_joint,
+        "pitch_limit": spec.pitch_limit_deg,
     }
 
 
