@@ -370,7 +370,8 @@ def test_rclpy_runtime_is_a_lifecycle_node_with_parameters(salience_model, rclpy
         script=script,
         perception="ros2:transport=rclpy",
         robot="ros2:transport=rclpy",
-        robot_args=("--ros-args", "--params-file", str(params_file), "-p", "perception.vfov:=50.0"),
+        robot_args=("--ros-args", "--params-file", str(params_file), "-p", "perception.vfov:=50.0")
+        + ("-p", "robot.limt:=9.0"),  # a typo
         robot_rclpy=True,
     )
     peer = r["peer"]
@@ -397,6 +398,7 @@ def test_rclpy_runtime_is_a_lifecycle_node_with_parameters(salience_model, rclpy
     assert math.degrees(statistics.median(after)) == pytest.approx(-RIGHT_BIN, abs=1.0), "and again, active"
     assert heads[-1][1] == 0.0 and heads[-1][0] < 19.5, "shut down: the head ahead, the run over before its end"
     assert "stopped by stop" in r["robot_out"]
+    assert "robot.limt is not a parameter of this node (ignored)" in r["robot_out"], "a typo is said"
     stats = json.loads(r["robot_out"].split("; robot ", 1)[1].splitlines()[0])  # the run's last line
     assert stats["transport"] == "rclpy" and stats["inactive_steps"] >= 20, stats
 

@@ -257,6 +257,10 @@ class RclpyTransport:
                 ),
             )
         current = {key: _text(node.get_parameter(f"{prefix}.{key}").value) for key in values}
+        overrides = getattr(node, "_parameter_overrides", {})  # what --ros-args -p / --params-file gave
+        for name in sorted(n for n in overrides if n.startswith(prefix + ".") and n[len(prefix) + 1 :] not in values):
+            known = ", ".join(values)
+            log.warning("ros2: %s is not a parameter of this node (ignored); %s.* are: %s", name, prefix, known)
 
         def check(params) -> SetParametersResult:
             mine = {p.name[len(prefix) + 1 :]: p.value for p in params if p.name.startswith(prefix + ".")}
