@@ -315,3 +315,15 @@ def test_rendered_scenario2_reproduces_its_scene_matrix(sc):
     assert same_count == len(truth)
     assert az_ok / n >= 0.99 and talk_ok / n >= 0.99
     assert action_ok / n >= 0.85, f"action codes agree on {action_ok / n:.1%} of person-steps"
+
+
+def test_a_kinect_body_s_head_gives_its_elevation_from_the_head_height(sc):
+    """#26 §2 pitch through the Kinect path: the head joint is the person's position (camera y up), so the
+    tracker knows how far up the robot must look at that person, from runtime.head_height_m above the
+    sensor."""
+    eng = RulesEngine(sc)
+    feed(eng, [frame(0.0, body(7, 40.0, dist=2.5))])
+    (slot,) = eng.slots().values()
+    # the synthetic head is 0.4 m above the sensor (kinect_synth.HEAD_Y), 2.5 m away
+    assert eng.scene.elevation_deg(slot, 0.0) == pytest.approx(math.degrees(math.atan2(0.4, 2.5)), abs=0.5)
+    assert eng.scene.elevation_deg(slot, 0.4) == pytest.approx(0.0, abs=0.5)
