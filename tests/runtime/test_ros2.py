@@ -759,14 +759,13 @@ def test_rclpy_a_body_with_no_skeleton_yields_no_gesture(salience_model, rclpy_p
     the arms-crossed action (code 3) from his skeleton, and the salience model turns the head to him;
     anna's gestures are unknown (counted), never guessed from invented arms, so her slot stays idle."""
     script = {
-        "duration_s": 11,
+        "duration_s": 13,
         "rate_hz": 10,
         "robot": "joint_angles",
         "topic": "/joint_angles",
         "bodies": BODIES,
         "skeletons": {"ben": [1.0, "arms_crossed"]},
     }
-    script["duration_s"] = 13
     r = round_trip(tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script)
     log, stats = r["log"], r["status"]["perception"]
     names = json.loads(salience_model.with_name("model.json").read_text())["feature_names"]

@@ -22,6 +22,8 @@ gazemimic:
       topic: /joint_angles           # joint_trajectory: /head_controller/joint_trajectory
       joint: HeadYaw                 # the pan joint's name (a ros2_control robot: its URDF's)
       limit: 119.5                   # deg, +-: the joint's range (at most 119.5 for NAO, 180 for others)
+      pitch_joint: ""                # the tilt joint (NAO: HeadPitch); "" for none: the head only pans
+      pitch_limit: 29.5              # deg, +-: the tilt joint's range (NAO: 29.5 down; up to 90 for others)
       state: /joint_states           # where the head's position is read (resync); "" for none
       gaze: /humans/interactions/gazing   # hri_msgs/Gaze of whom it looks at; "" for none
       diagnostics: /diagnostics      # diagnostic_msgs/DiagnosticArray, once a second; "" for none

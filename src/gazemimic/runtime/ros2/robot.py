@@ -157,25 +157,7 @@ class Ros2Robot:
         self.m = m = self.t.messages
         self._closed = False
         self._writers: list = []
-        try:
-            # the node's robot.* parameters (their start-up values may differ from the spec's)
-            values = self.t.parameters("robot", robot_items(spec), set(ROBOT_LIVE), self._reconfigure)
-            self._set_spec(with_items(spec, values))
-            spec = self.spec
-            self.kind = getattr(m, MESSAGE[spec.type])
-            if self.kind is None:
-                raise GazemimicError(
-                    f"--robot ros2:type={spec.type} needs naoqi_bridge_msgs, which this ROS installation lacks"
-                )
-            self.writer = self._writer(spec.topic, self.kind)
-            self.gaze_writer = self._writer(spec.gaze, m.Gaze) if spec.gaze else None
-            self.marker_writer = self._writer(spec.markers, m.MarkerArray) if spec.markers else None
-            self.diag_writer = self._writer(spec.diagnostics, m.DiagnosticArray) if spec.diagnostics else None
-            self.state_reader = self.t.reader(spec.state, m.JointState, 5) if spec.state else None
-        except Exception:
-            self.close()
-            raise
-        self.type_name = self.t.type_name(self.kind)
+        self.writer: Any = None  # until made: a close before it sends nothing
         self._warned_types: set[str] = set()
         self._last_sent: float | None = None
         self._last_pitch: float | None = None  # None until the head is tilted
@@ -187,6 +169,25 @@ class Ros2Robot:
         self.inactive_steps = 0
         self.connected = False
         self.connections = 0
+        try:
+            # the node's robot.* parameters (their start-up values may differ from the spec's)
+            values = self.t.parameters("robot", robot_items(spec), set(ROBOT_LIVE), self._reconfigure)
+            self._set_spec(with_items(spec, values))
+            spec = self.spec
+            self.kind = getattr(m, MESSAGE[spec.type])
+            if self.kind is None:
+                raise GazemimicError(
+                    f"--robot ros2:type={spec.type} needs naoqi_bridge_msgs, which this ROS installation lacks"
+                )
+            self.type_name = self.t.type_name(self.kind)
+            self.writer = self._writer(spec.topic, self.kind)
+            self.gaze_writer = self._writer(spec.gaze, m.Gaze) if spec.gaze else None
+            self.marker_writer = self._writer(spec.markers, m.MarkerArray) if spec.markers else None
+            self.diag_writer = self._writer(spec.diagnostics, m.DiagnosticArray) if spec.diagnostics else None
+            self.state_reader = self.t.reader(spec.state, m.JointState, 5) if spec.state else None
+        except Exception:
+            self.close()
+            raise
         self.t.on_activate(self._activated)
 
     def _writer(self, topic: str, kind):
@@ -374,17 +375,16 @@ class Ros2Robot:
             return
         self._closed = True
         try:
-            if getattr(self, "writer", None) is not None:
+            if self.writer is not None:
                 rad, prad = self._last_sent or 0.0, self._last_pitch
                 step = self.max_speed_rad / CLOSE_RATE_HZ
-                tilt = lambda p: None if p is None else (p, self.max_speed_rad)  # noqa: E731
                 while abs(rad) > step or (prad is not None and abs(prad) > step):
                     rad -= math.copysign(min(step, abs(rad)), rad)
                     if prad is not None:
                         prad -= math.copysign(min(step, abs(prad)), prad)
-                    self._publish(rad, self.max_speed_rad, pitch=tilt(prad))
+                    self._publish(rad, self.max_speed_rad, pitch=None if prad is None else (prad, self.max_speed_rad))
                     time.sleep(1.0 / CLOSE_RATE_HZ)
-                self._publish(0.0, self.max_speed_rad, pitch=tilt(None if prad is None else 0.0))
+                self._publish(0.0, self.max_speed_rad, pitch=None if prad is None else (0.0, self.max_speed_rad))
                 self.writer.flush(ACK_TIMEOUT_S)
                 log.info("ros2: head ahead (%s on %s)", self.type_name, self.spec.topic)
         except Exception as exc:  # noqa: BLE001
