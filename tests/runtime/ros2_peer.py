@@ -23,6 +23,7 @@ Bounded: it runs for the script's `duration_s` and stops. The script (JSON):
      "flood": null | {"from": s, "to": s, "burst": n},
      "tf_after": 0,                               # /tf messages of other frames after each scene's (a busy tree)
      "skeletons": {"ben": [t0, "arms_crossed"]},  # rclpy: hri_msgs/Skeleton2D of that pose from t0 on
+     "sim_clock": null | s,                       # rclpy: /clock from s on (a rosbag replay), the stamps on it
      "calls": [[t, "nodes"], [t, "get", [NAME, ...]], [t, "set", {NAME: VALUE}],   # rclpy only: what a user
                [t, "lifecycle", "deactivate" | "activate" | "shutdown"], [t, "state"]]}   # does with ros2 CLI
                                                   # to the runtime's node (/gazemimic); each call's answer
@@ -200,6 +201,12 @@ class RclpyPeer:
             pub.publish(String(data=value))
             self.person_ids.append(pub)
         self.stimuli = self.node.create_publisher(String, "/gazemimic/stimuli", 10)
+        self.sim_now = None
+        self.clock = None
+        if script.get("sim_clock") is not None:
+            from rosgraph_msgs.msg import Clock
+
+            self.clock = self.node.create_publisher(Clock, "/clock", 10)  # as ros2 bag play --clock
         self.skeletons = {}
         if script.get("skeletons"):
             from hri_msgs.msg import Skeleton2D
@@ -352,9 +359,16 @@ class RclpyPeer:
             ["JointState", list(msg.name), [float(a) for a in msg.position], [float(v) for v in msg.velocity], 0]
         )
 
+    def _stamp(self):
+        if self.sim_now is None:
+            return self.node.get_clock().now().to_msg()
+        from builtin_interfaces.msg import Time
+
+        return Time(sec=int(self.sim_now), nanosec=int((self.sim_now % 1.0) * 1e9))
+
     def _ts(self, parent, child, p):
         ts = self.m["TransformStamped"]()
-        ts.header.stamp = self.node.get_clock().now().to_msg()
+        ts.header.stamp = self._stamp()
         offset = self.script.get("tf_stamp_offsets", {}).get(child)  # a sender whose stamps are off
         if offset:
             stamp = ts.header.stamp.sec + ts.header.stamp.nanosec * 1e-9 + offset
@@ -367,6 +381,11 @@ class RclpyPeer:
     def publish_scene(self, t, k, flood=False):
         ids, pos, speaking = scene(self.script, t)
         m = self.m
+        if self.clock is not None and not flood:  # simulated time: /clock first, then what is stamped on it
+            from rosgraph_msgs.msg import Clock
+
+            self.sim_now = self.script["sim_clock"] + t
+            self.clock.publish(Clock(clock=self._stamp()))
         self.tracked.publish(m["IdsList"](ids=ids))
         self.tf.publish(
             m["TFMessage"](

@@ -403,6 +403,36 @@ def test_rclpy_runtime_is_a_lifecycle_node_with_parameters(salience_model, rclpy
     assert stats["transport"] == "rclpy" and stats["inactive_steps"] >= 20, stats
 
 
+def test_rclpy_node_with_use_sim_time_takes_a_rosbag_s_stamps(salience_model, rclpy_python, tmp_path):
+    """A rosbag replay (`ros2 bag play --clock`): /clock runs from 5000 s and every transform is stamped on
+    it, an hour and more from the wall clock. The node with `-p use_sim_time:=true` judges the stamps by
+    that clock, as tf2 would: none is stale, and the head turns to the speaker."""
+    script = {
+        "duration_s": 11,
+        "rate_hz": 10,
+        "robot": "joint_angles",
+        "topic": "/joint_angles",
+        "bodies": BODIES,
+        "speaking": [[1.0, 11.0, "ben"]],
+        "sim_clock": 5000.0,
+    }
+    r = round_trip(
+        tmp_path,
+        model=salience_model,
+        backend="rclpy",
+        peer_python=rclpy_python,
+        script=script,
+        perception="ros2:transport=rclpy",
+        robot="ros2:transport=rclpy",
+        robot_args=("--ros-args", "-p", "use_sim_time:=true"),
+        robot_rclpy=True,
+    )
+    stats = r["status"]["perception"]
+    assert not stats.get("tf_stale_stamp") and not stats.get("tf_future_stamp"), stats
+    assert stats["frames"] > 50, stats
+    assert turns(r["log"], 7.0, 10.5) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben"
+
+
 def test_rclpy_person_voice_speaks_for_its_body(salience_model, rclpy_python, tmp_path):
     """REP-155 persons from a real rclpy node: p1 = body ben + voice v7, p2 = body anna + voice v3, their
     body_id/voice_id latched (published once, before the runtime joins). The head turns toward ben

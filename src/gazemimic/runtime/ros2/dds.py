@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import os
 import threading
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -166,6 +167,9 @@ class CycloneTransport:
 
     def type_name(self, kind: type) -> str:
         return self.messages.ros_type_name(kind.__idl_typename__)  # type: ignore[attr-defined]
+
+    def now(self) -> float:
+        return time.time()  # no /clock without a node: ROS time is the wall clock
 
     def endpoint_types(self, topic: str) -> set[str]:
         """The ROS types of every endpoint seen on `topic` so far (DDS discovery's built-in topics)."""

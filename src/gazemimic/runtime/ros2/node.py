@@ -235,6 +235,11 @@ class RclpyTransport:
     def type_name(self, kind: type) -> str:
         return f"{kind.__module__.split('.')[0]}/msg/{kind.__name__}"
 
+    def now(self) -> float:
+        """The node's ROS time: the wall clock, or /clock with `-p use_sim_time:=true` (a rosbag replay);
+        0 until a simulated clock has ticked."""
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
     def endpoint_types(self, topic: str) -> set[str]:
         infos = [*self.node.get_publishers_info_by_topic(topic), *self.node.get_subscriptions_info_by_topic(topic)]
         return {info.topic_type for info in infos}

@@ -93,13 +93,18 @@ def duration(m: Any, s: float):
 
 
 def candidate_markers(
-    m: Any, candidates: Sequence[tuple[str, float, float]], attended: str | None, who: str | None, frame: str
+    m: Any,
+    candidates: Sequence[tuple[str, float, float]],
+    attended: str | None,
+    who: str | None,
+    frame: str,
+    now: float | None = None,
 ) -> list:
     """An arrow and a label per candidate with a known direction (REP-103 frame: x ahead, y left; our
     azimuth is + to the right), ids stable by the candidate's place in the list; `m` the transport's
     message classes."""
     out = []
-    header = m.Header(stamp=stamp(m, time.time()), frame_id=frame)
+    header = m.Header(stamp=stamp(m, time.time() if now is None else now), frame_id=frame)
     lifetime = duration(m, MARKER_LIFETIME_S)
     attended_colour = m.ColorRGBA(r=0.9, g=0.1, b=0.1, a=1.0)
     other_colour = m.ColorRGBA(r=0.6, g=0.6, b=0.6, a=0.8)
@@ -234,7 +239,7 @@ class Ros2Robot:
         if self.spec.type == "joint_trajectory":  # stamp 0: the controller starts it on arrival
             point = m.JointTrajectoryPoint(positions=positions, time_from_start=duration(m, max(period_s, 0.01)))
             return m.JointTrajectory(header=m.Header(), joint_names=joint, points=[point])
-        header = m.Header(stamp=stamp(m, time.time()), frame_id="")
+        header = m.Header(stamp=stamp(m, self.t.now()), frame_id="")
         if self.spec.type == "joint_angles":
             fraction = max(0.01, min(1.0, max(speeds) / self.joint_speed_rad))
             return m.JointAnglesWithSpeed(
@@ -315,10 +320,10 @@ class Ros2Robot:
             return
         m = self.m
         if self.gaze_writer is not None and who:
-            self.gaze_writer.write(m.Gaze(header=m.Header(stamp=stamp(m, time.time())), sender="", receiver=who))
+            self.gaze_writer.write(m.Gaze(header=m.Header(stamp=stamp(m, self.t.now())), sender="", receiver=who))
             self.gazes += 1
         if self.marker_writer is not None and candidates:
-            markers = candidate_markers(m, candidates, entity, who, self.spec.marker_frame)
+            markers = candidate_markers(m, candidates, entity, who, self.spec.marker_frame, self.t.now())
             self.marker_writer.write(m.MarkerArray(markers=markers))
 
     def report(self, status: dict) -> None:
@@ -348,7 +353,7 @@ class Ros2Robot:
             hardware_id="gazemimic",
             values=values,
         )
-        self.diag_writer.write(m.DiagnosticArray(header=m.Header(stamp=stamp(m, time.time())), status=[item]))
+        self.diag_writer.write(m.DiagnosticArray(header=m.Header(stamp=stamp(m, self.t.now())), status=[item]))
 
     def take_resync(self) -> float | None:
         yaw, self._resync = self._resync, None

@@ -211,7 +211,7 @@ class Ros2Source(TrackedSource):
             if msgs:
                 with self._lock:
                     try:
-                        self._transforms(msgs, False, time.time(), time.monotonic())
+                        self._transforms(msgs, False, self.t.now(), time.monotonic())
                     except Exception as exc:  # noqa: BLE001 - a bug here must not end the thread silently
                         self._count("tf_error", repr(exc))
 
@@ -245,7 +245,7 @@ class Ros2Source(TrackedSource):
         if lists:
             fresh = True
             self.tracked = valid_ids(lists[-1].ids, MAX_TRACKED_IDS, self._count, "tracked")
-        self._transforms(self._take(self.r_tf_static, 100, deadline), True, time.time(), now)
+        self._transforms(self._take(self.r_tf_static, 100, deadline), True, self.t.now(), now)
         voice_lists = self._take(self.r_voices, 10)
         if voice_lists:
             self.voices = set(valid_ids(voice_lists[-1].ids, MAX_TRACKED_IDS, self._count, "voice"))
@@ -281,8 +281,9 @@ class Ros2Source(TrackedSource):
                 self._dirty = True
 
     def _held_at(self, header_stamp, wall: float, now: float) -> float | None:
-        """When a /tf transform holds, on our monotonic clock, by its header stamp (ROS time: the wall clock
-        of its sender, so both PCs' clocks must agree, e.g. by NTP); None for one stamped more than
+        """When a /tf transform holds, on our monotonic clock, by its header stamp against the transport's ROS
+        time (`wall`: the wall clock, so both PCs' clocks must agree, e.g. by NTP; or the node's /clock with
+        use_sim_time, a rosbag replay's); None for one stamped more than
         tf_timeout in the past (stale) or more than FUTURE_STAMP_S ahead (refused), each counted. An
         unstamped one (0) holds when it arrives (counted: tf2 would take it as the latest)."""
         stamp = float(header_stamp.sec) + float(header_stamp.nanosec) * 1e-9

@@ -52,6 +52,8 @@ class Transport(Protocol):
 
     def type_name(self, kind: type) -> str: ...
 
+    def now(self) -> float: ...  # ROS time, s: what header stamps are compared with and written in
+
     def endpoint_types(self, topic: str) -> set[str]: ...
 
     def parameters(
