@@ -353,7 +353,7 @@ def test_rclpy_runtime_is_a_lifecycle_node_with_parameters(salience_model, rclpy
             [1.0, "nodes"],
             [1.5, "state"],
             [2.0, "get", ["robot.limit", "perception.hfov", "perception.vfov", "robot.topic"]],
-            [2.5, "set", {"robot.limit": 500.0}],
+            [2.5, "set", {"perception.hfov": 500.0}],
             [2.6, "set", {"robot.topic": "/elsewhere"}],
             [2.7, "set", {"perception.tf_timeout": 1.0}],
             [10.0, "lifecycle", "deactivate"],
@@ -381,7 +381,7 @@ def test_rclpy_runtime_is_a_lifecycle_node_with_parameters(salience_model, rclpy
     assert calls["state", 1][2] == "active", "it configures and activates itself (autostart)"
     assert calls["get", 2][2] == [90.0, 70.0, 50.0, "/joint_angles"], "the params file, -p and the spec"
     ((ok, why),) = calls["set", 3][2]
-    assert not ok and "robot.limit" in why and "119.5" in why, why
+    assert not ok and "perception.hfov" in why and "179" in why, why
     ((ok, why),) = calls["set", 4][2]
     assert not ok and "read-only" in why, why
     assert calls["set", 5][2] == [[True, ""]]

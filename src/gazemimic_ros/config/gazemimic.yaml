@@ -1,7 +1,8 @@
 # The gazemimic node's parameters (docs/ros2.md): `ros2 launch gazemimic_ros gazemimic.launch.py
 # model:=... params_file:=this.yaml`, or `gazemimic robot ... --ros-args --params-file this.yaml`.
-# Read-only while it runs (they make its endpoints): the topics and robot.type. The others take
-# `ros2 param set /gazemimic NAME VALUE` from the next step. Every value is range-checked as the
+# `ros2 param set /gazemimic NAME VALUE` takes perception.frame, objects, tf_timeout, skeleton_timeout,
+# hfov, vfov and robot.marker_frame from the next step; the others are read-only while it runs (the
+# topics and types make its endpoints, the joints' limits bound its smoothing). Every value is range-checked as the
 # --perception / --robot ros2: spec is; a bad one is refused with the reason.
 gazemimic:
   ros__parameters:

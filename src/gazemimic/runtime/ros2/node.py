@@ -7,9 +7,9 @@
   `--perception ros2:` and `--robot ros2:` specs (docs/ros2.md). The spec gives the defaults; `--ros-args
   -p robot.limit:=90.0` or `--ros-args --params-file gazemimic.yaml` overrides them. Each value goes
   through the spec's own checks (the one range table), at start-up and on every `ros2 param set`: a
-  bad value is refused with the reason, and nothing changes. Topics, types and the domain are
-  read-only once the node runs (a node's endpoints are made once); frames, timeouts, fields of view,
-  the joint and its limit apply from the next step.
+  bad value is refused with the reason, and nothing changes. What `spec.PERCEPTION_LIVE` and
+  `ROBOT_LIVE` name (frames, timeouts, fields of view) applies from the next step; the rest is read-only
+  once the node runs (topics, types: its endpoints are made once; the joints' limits).
 * The lifecycle (`ros2 lifecycle set /gazemimic ...`): it configures and activates itself at start-up
   (`autostart`, a read-only parameter, true unless `-p autostart:=false`). Inactive, it sends no head
   command, Gaze or markers (the head stays where it is; perception and the model go on, so that the

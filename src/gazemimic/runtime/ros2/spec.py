@@ -233,10 +233,12 @@ def parse_robot(spec: str) -> RobotSpec:
     )
 
 
-# the settings a running node takes from `ros2 param set` (read each step); the others (topics, types) make
-# its endpoints, once: read-only parameters, set at start-up (--ros-args -p / --params-file)
+# the settings a running node takes from `ros2 param set` (read each step); the others are read-only
+# parameters, set at start-up (--ros-args -p / --params-file): the topics and types make its endpoints,
+# once, and the joints' limits bound the loop's smoothing, which a limit changed under a turned head would
+# turn into a jump
 PERCEPTION_LIVE = frozenset({"frame", "objects", "tf_timeout", "skeleton_timeout", "hfov", "vfov"})
-ROBOT_LIVE = frozenset({"joint", "limit", "marker_frame", "pitch_limit"})
+ROBOT_LIVE = frozenset({"marker_frame"})
 
 
 def perception_items(spec: PerceptionSpec) -> dict[str, Any]:
