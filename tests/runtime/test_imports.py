@@ -1,7 +1,7 @@
 """The runtime stays free of the training stack: every gazemimic.runtime module and the
 `gazemimic robot` path (sim and nao://) run in a fresh interpreter without torch, Lightning, MLflow
-or pandas ever being imported, nor Cyclone DDS, which only a ros2: spec imports (the ros2 extra;
-tests/runtime/test_ros2.py checks that path for the training stack)."""
+or pandas ever being imported, nor Cyclone DDS or rclpy, which only a ros2: spec imports (the ros2
+extra or a ROS installation; tests/runtime/test_ros2.py checks that path for the training stack)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import sys
 from rt_helpers import SCENARIO2
 
 HEAVY = ("torch", "lightning", "pytorch_lightning", "mlflow", "pandas", "sklearn", "matplotlib")
-ROS2_ONLY = ("cyclonedds",)
+ROS2_ONLY = ("cyclonedds", "rclpy")
 
 CODE = r"""
 import importlib, json, pkgutil, sys
