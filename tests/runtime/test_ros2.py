@@ -589,13 +589,16 @@ def test_rclpy_joint_trajectory_reaches_a_trajectory_controller(salience_model, 
     assert turns(log, 7.0, 9.0) == pytest.approx(RIGHT_BIN, abs=1.0), "toward ben"
 
 
-@pytest.mark.parametrize("robot_type", ["float64_array", "joint_state"])
+@pytest.mark.parametrize(
+    "robot_type, transport", [("float64_array", "cyclonedds"), ("joint_state", "cyclonedds"), ("joint_state", "rclpy")]
+)
 def test_rclpy_forward_command_controller_and_a_type_that_does_not_match(
-    salience_model, rclpy_python, tmp_path, robot_type
+    salience_model, rclpy_python, tmp_path, robot_type, transport
 ):
     """std_msgs/Float64MultiArray for a forward_command_controller's /head_controller/commands; and the
     collision of docs/ros2.md's old example (a JointState command on that topic): nothing is delivered,
-    which DDS never says, so the robot says it, in one warning naming both types."""
+    which DDS never says, so the robot says it, in one warning naming both types; the node (transport
+    rclpy) finds it in the ROS graph."""
     script = {
         "duration_s": 6,
         "rate_hz": 10,
@@ -604,9 +607,15 @@ def test_rclpy_forward_command_controller_and_a_type_that_does_not_match(
         "bodies": BODIES,
         "speaking": [[1.0, 6.0, "ben"]],
     }
-    robot = f"ros2:type={robot_type},topic=/head_controller/commands"
+    robot = f"ros2:type={robot_type},topic=/head_controller/commands,transport={transport}"
     r = round_trip(
-        tmp_path, model=salience_model, backend="rclpy", peer_python=rclpy_python, script=script, robot=robot
+        tmp_path,
+        model=salience_model,
+        backend="rclpy",
+        peer_python=rclpy_python,
+        script=script,
+        robot=robot,
+        robot_rclpy=transport == "rclpy",
     )
     received, out = r["peer"]["received"], r["robot_out"]
     warning = "has an endpoint of type std_msgs/msg/Float64MultiArray, this robot publishes sensor_msgs/msg/JointState"
