@@ -128,6 +128,19 @@ def test_ros2_specs():
             parse_robot(bad)
 
 
+def test_ros_args_need_a_ros2_node(salience_model):
+    """--ros-args are the ROS 2 node's: refused, with the reason, for a run without ros2: and for bare DDS
+    (which has no node to take them), before anything starts."""
+    from gazemimic.runtime.app import RobotOptions, run_robot
+    from gazemimic.runtime.ros2 import transport
+
+    with pytest.raises(GazemimicError, match="only a ros2: perception or robot takes them"):
+        run_robot(RobotOptions(salience_model, "replay:", "sim", ros_args=("-p", "robot.limit:=90.0")))
+    require_cyclonedds()
+    with pytest.raises(GazemimicError, match="only a ROS 2 node takes them"):
+        transport.acquire("cyclonedds", 0, "", ("-p", "robot.limit:=90.0"))
+
+
 def test_candidate_markers_point_where_the_entities_are_in_rep_103():
     """RViz's frame: x ahead, y left; our azimuths are + to the right. An arrow per candidate of known
     direction, its length 0.3 m + attention, the attended one red and labelled with its ROS id."""

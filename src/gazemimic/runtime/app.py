@@ -202,6 +202,8 @@ def check_output_file(path: Path | None, option: str) -> None:
 
 
 def run_robot(opts: RobotOptions) -> int:
+    if opts.ros_args and not any(s == "ros2" or s.startswith("ros2:") for s in (opts.perception, opts.robot)):
+        raise GazemimicError("--ros-args: only a ros2: perception or robot takes them (the ROS 2 node's arguments)")
     check_output_file(opts.log_path, "--log")
     check_output_file(opts.status_path, "--status-file")
     params = load_runtime_params(opts.params_path)
