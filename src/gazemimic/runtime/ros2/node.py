@@ -194,7 +194,14 @@ class RclpyTransport:
             )
         except Exception as exc:  # noqa: BLE001 - rclpy's own errors (a bad --ros-args)
             raise GazemimicError(f"ros2: rclpy could not start: {exc}") from None
-        self.messages = _messages()
+        try:
+            self.messages = _messages()
+        except ImportError as exc:
+            self.context.try_shutdown()
+            raise GazemimicError(
+                f"ros2: transport=rclpy needs the ROS message packages hri_msgs, tf2_msgs, ... ({exc}): "
+                "install them in the ROS installation (e.g. ros-<distro>-hri-msgs), or use transport=cyclonedds"
+            ) from None
         self.node = GazemimicNode(self.context)
         autostart = self.node.declare_parameter(
             "autostart",
