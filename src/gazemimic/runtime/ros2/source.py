@@ -1,4 +1,5 @@
-"""`--perception ros2:`: people from ROS4HRI (REP-155) over DDS -> the runtime's `PerceptionFrame`.
+"""`--perception ros2:`: people from ROS4HRI (REP-155) -> the runtime's `PerceptionFrame`, over an rclpy
+node or bare DDS (`transport.py`).
 
 Each step (`poll`) reads what came in since the last one, without blocking:
 
