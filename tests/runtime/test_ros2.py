@@ -1004,6 +1004,12 @@ def test_ros2_spec_errors_name_the_extra(monkeypatch):
             raise ImportError(f"No module named {name!r}")
         return real(name, *a, **k)
 
+    for name in [m for m in sys.modules if m.split(".")[0] in ("cyclonedds", "rclpy")] + [
+        "gazemimic.runtime.ros2.dds",
+        "gazemimic.runtime.ros2.types",
+        "gazemimic.runtime.ros2.node",
+    ]:  # as if never installed: an earlier test in this process may have imported them
+        monkeypatch.delitem(sys.modules, name, raising=False)
     monkeypatch.setattr(builtins, "__import__", no_dds)
     sc = load_scenario(SCENARIO2)
     with pytest.raises(GazemimicError, match=r"gazemimic\[ros2\]"):

@@ -60,6 +60,13 @@ def _topic(value: str, flag: str, key: str) -> str:
     return value if value.startswith("/") else "/" + value
 
 
+def _transport(kv: dict[str, str], flag: str) -> str:
+    transport = kv.get("transport", "auto")
+    if transport not in TRANSPORTS:
+        raise GazemimicError(f"{flag}: transport={transport!r}, expected one of {', '.join(TRANSPORTS)}")
+    return transport
+
+
 def _positive(value: str, flag: str, key: str, hi: float = math.inf) -> float:
     try:
         x = float(value)
@@ -117,11 +124,8 @@ def parse_perception(spec: str) -> PerceptionSpec:
     objects = kv.get("objects", PerceptionSpec.objects)
     if objects not in ("room", "tf"):
         raise GazemimicError(f"{flag}: objects={objects!r}: expected room (the room file's places) or tf (object_<id>)")
-    transport = kv.get("transport", PerceptionSpec.transport)
-    if transport not in TRANSPORTS:
-        raise GazemimicError(f"{flag}: transport={transport!r}, expected one of {', '.join(TRANSPORTS)}")
     return PerceptionSpec(
-        transport=transport,
+        transport=_transport(kv, flag),
         objects=objects,
         domain=_domain(kv.get("domain"), flag),
         frame=frame,
@@ -212,11 +216,8 @@ def parse_robot(spec: str) -> RobotSpec:
     marker_frame = kv.get("marker_frame", RobotSpec.marker_frame)
     if not re.match(r"^[A-Za-z0-9_./-]{1,128}$", marker_frame):
         raise GazemimicError(f"{flag}: marker_frame={marker_frame!r} is not a frame name")
-    transport = kv.get("transport", RobotSpec.transport)
-    if transport not in TRANSPORTS:
-        raise GazemimicError(f"{flag}: transport={transport!r}, expected one of {', '.join(TRANSPORTS)}")
     return RobotSpec(
-        transport=transport,
+        transport=_transport(kv, flag),
         domain=_domain(kv.get("domain"), flag),
         type=kind,
         topic=_topic(kv.get("topic") or DEFAULT_ROBOT_TOPIC[kind], flag, "topic"),

@@ -87,10 +87,10 @@ def acquire(kind: str, domain: int, config: str, ros_args: tuple[str, ...] = ())
         except ImportError as exc:
             raise GazemimicError(f"ros2: transport={kind} needs rclpy and hri_msgs ({exc}): {either}") from None
         return node.acquire(domain, ros_args)
-    try:
-        from gazemimic.runtime.ros2 import dds
-    except ImportError as exc:
-        raise GazemimicError(f"ros2: transport={kind} needs Cyclone DDS ({exc}): {either}") from None
     if ros_args:
         raise GazemimicError("--ros-args: only a ROS 2 node takes them (transport=rclpy), not bare Cyclone DDS")
+    try:
+        from gazemimic.runtime.ros2 import dds, types  # noqa: F401 - types: the IDL structs, cyclonedds's too
+    except ImportError as exc:
+        raise GazemimicError(f"ros2: transport={kind} needs Cyclone DDS ({exc}): {either}") from None
     return dds.acquire_transport(domain, config)
