@@ -158,7 +158,7 @@ class Ros2Robot:
         self.p = params or RuntimeParams()
         self.max_speed_rad = math.radians(max_speed_deg_s or self.p.max_speed_deg_s)
         self.joint_speed_rad = DEFAULT_HEAD_YAW_MAX_SPEED_RAD_S
-        self.t = transport.acquire(spec.transport, spec.domain, spec.config, ros_args)
+        self.t = transport.acquire(spec.transport, spec.domain, spec.config, ros_args, flag="--robot")
         self.m = m = self.t.messages
         self._closed = False
         self._writers: list = []

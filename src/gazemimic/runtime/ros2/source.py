@@ -60,6 +60,7 @@ from gazemimic.runtime.people import SceneTracker
 from gazemimic.runtime.perception import TrackedSource
 from gazemimic.runtime.perception_frame import PerceptionFrame, Person, SeenObject, azimuth_deg, base_to_camera
 from gazemimic.runtime.ros2 import transport
+from gazemimic.runtime.ros2.hri import SK, SKELETON_POINTS
 from gazemimic.runtime.ros2.persons import FIELDS, MAX_PERSONS, Persons, valid_ids
 from gazemimic.runtime.ros2.spec import PERCEPTION_LIVE, PerceptionSpec, perception_items, with_items
 from gazemimic.runtime.ros2.tf import TfBuffer
@@ -85,18 +86,6 @@ SPEAKING_TIMEOUT_S = 2.0  # an is_speaking=true of a voice no longer in {voices}
 LOG_INTERVAL_S = 5.0
 # where a Skeleton2D's arms are lifted to when it has no hips: the neck, this far above body_<id>
 SHOULDER_UP_M = 0.5
-SKELETON_POINTS = 18  # hri_msgs/Skeleton2D: OpenPose COCO order
-SK = {
-    "neck": 1,
-    "shoulder_right": 2,
-    "elbow_right": 3,
-    "hand_right": 4,
-    "shoulder_left": 5,
-    "elbow_left": 6,
-    "hand_left": 7,
-    "hip_right": 8,
-    "hip_left": 11,
-}
 ARMS = ("shoulder_left", "shoulder_right", "elbow_left", "elbow_right", "hand_left", "hand_right")
 
 

@@ -77,20 +77,22 @@ def resolve(kind: str) -> str:
     return "rclpy" if importlib.util.find_spec("rclpy") is not None else "cyclonedds"
 
 
-def acquire(kind: str, domain: int, config: str, ros_args: tuple[str, ...] = ()) -> Transport:
+def acquire(
+    kind: str, domain: int, config: str, ros_args: tuple[str, ...] = (), flag: str = "--perception"
+) -> Transport:
     """The process's transport of `kind` (auto resolved) on `domain`, shared by the source and the robot
-    (each `release`s its own)."""
+    (each `release`s its own); `flag`: whose spec asks, for the error line."""
     either = "a ROS 2 installation's rclpy (source its setup.bash) or Cyclone DDS (pip install 'gazemimic[ros2]')"
     if resolve(kind) == "rclpy":
         try:
             from gazemimic.runtime.ros2 import node
         except ImportError as exc:
-            raise GazemimicError(f"ros2: transport={kind} needs rclpy and hri_msgs ({exc}): {either}") from None
+            raise GazemimicError(f"{flag} ros2: needs rclpy and hri_msgs ({exc}; transport={kind}): {either}") from None
         return node.acquire(domain, ros_args)
     if ros_args:
         raise GazemimicError("--ros-args: only a ROS 2 node takes them (transport=rclpy), not bare Cyclone DDS")
     try:
         from gazemimic.runtime.ros2 import dds, types  # noqa: F401 - types: the IDL structs, cyclonedds's too
     except ImportError as exc:
-        raise GazemimicError(f"ros2: transport={kind} needs Cyclone DDS ({exc}): {either}") from None
+        raise GazemimicError(f"{flag} ros2: needs Cyclone DDS ({exc}; transport={kind}): {either}") from None
     return dds.acquire_transport(domain, config)

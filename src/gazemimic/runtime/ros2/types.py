@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from cyclonedds.idl import IdlStruct
 from cyclonedds.idl.types import array, byte, float32, float64, int32, sequence, uint8, uint32
 
+from gazemimic.runtime.ros2.hri import SKELETON_POINTS
+
 
 @dataclass
 class Time(IdlStruct, typename="builtin_interfaces::msg::dds_::Time_"):
@@ -53,9 +55,6 @@ class NormalizedPointOfInterest2D(IdlStruct, typename="hri_msgs::msg::dds_::Norm
     x: float32 = 0.0
     y: float32 = 0.0
     c: float32 = 0.0
-
-
-from gazemimic.runtime.ros2.source import SKELETON_POINTS  # noqa: E402 - after the types it needs none of
 
 
 @dataclass
