@@ -471,8 +471,9 @@ class CyclonePeer:
 
         from gazemimic.runtime.ros2 import dds
         from gazemimic.runtime.ros2 import types as T
+        from gazemimic.runtime.ros2.robot import stamp
 
-        self.script, self.T = script, T
+        self.script, self.T, self.stamp = script, T, stamp
         self.dp = DomainParticipant(int(__import__("os").environ.get("ROS_DOMAIN_ID", "0")))
 
         def w(name, kind, qos=None):
@@ -510,7 +511,7 @@ class CyclonePeer:
     def _ts(self, parent, child, p):
         T = self.T
         return T.TransformStamped(
-            T.Header(T.stamp(time.time()), parent),
+            T.Header(self.stamp(T, time.time()), parent),
             child,
             T.Transform(T.Vector3(*(float(v) for v in p)), T.Quaternion(0.0, 0.0, 0.0, 1.0)),
         )
@@ -518,15 +519,15 @@ class CyclonePeer:
     def publish_scene(self, t, k, flood=False):
         T = self.T
         ids, pos, speaking = scene(self.script, t)
-        self.tracked.write(T.IdsList(T.Header(T.stamp(time.time()), ""), ids))
+        self.tracked.write(T.IdsList(T.Header(self.stamp(T, time.time()), ""), ids))
         self.tf.write(
             T.TFMessage(
                 [self._ts(CAMERA[1], child, p if p else (math.nan,) * 3) for child, p in frames(self.script, pos)]
             )
         )
         if not flood:
-            self.voices.write(T.IdsList(T.Header(T.stamp(time.time()), ""), voice_ids(self.script)))
-            self.persons.write(T.IdsList(T.Header(T.stamp(time.time()), ""), persons_tracked(self.script, t)))
+            self.voices.write(T.IdsList(T.Header(self.stamp(T, time.time()), ""), voice_ids(self.script)))
+            self.persons.write(T.IdsList(T.Header(self.stamp(T, time.time()), ""), persons_tracked(self.script, t)))
             for i, wr in self.speaking.items():
                 wr.write(T.Bool(i in speaking))
             for data in stimuli(self.script, t, self.off):

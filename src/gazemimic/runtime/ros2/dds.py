@@ -204,7 +204,3 @@ class CycloneTransport:
         self._released = True
         self._topics, self._builtins = {}, None
         release(self.domain)
-
-
-def acquire_transport(domain: int, config: str = "") -> CycloneTransport:
-    return CycloneTransport(domain, config)

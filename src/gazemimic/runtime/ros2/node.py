@@ -121,8 +121,8 @@ class _Reader:
 
 
 class _Writer:
-    def __init__(self, transport: RclpyTransport, node: LifecycleNode, topic: str, kind: type, depth: int):
-        self._node, self._transport = node, transport
+    def __init__(self, node: LifecycleNode, topic: str, kind: type, depth: int):
+        self._node = node
         self._pub: Any = node.create_publisher(kind, topic, _qos(depth, reliable=True))
 
     def write(self, msg: Any) -> None:
@@ -237,7 +237,7 @@ class RclpyTransport:
         return _Reader(self.node, topic, kind, depth, latched)
 
     def writer(self, topic: str, kind: type, depth: int = 10) -> _Writer:
-        return _Writer(self, self.node, topic, kind, depth)
+        return _Writer(self.node, topic, kind, depth)
 
     def type_name(self, kind: type) -> str:
         return f"{kind.__module__.split('.')[0]}/msg/{kind.__name__}"

@@ -78,6 +78,7 @@ STALE_STATES = ("hold", "ease", "waiting")
 CLOSE_RATE_HZ = 20.0
 ACK_TIMEOUT_S = 1.0
 STATE_MAX_AGE_S = 1.0
+TYPES_CHECK_S = 1.0  # how often the graph is asked for other types on the command topic
 MARKER_LIFETIME_S = 0.5
 
 
@@ -164,6 +165,7 @@ class Ros2Robot:
         self._writers: list = []
         self.writer: Any = None  # until made: a close before it sends nothing
         self._warned_types: set[str] = set()
+        self._types_checked = -math.inf
         self._last_sent: float | None = None
         self._last_pitch: float | None = None  # None until the head is tilted
         self._matched = 0
@@ -216,8 +218,9 @@ class Ros2Robot:
         return None
 
     def _activated(self) -> None:
-        """Activated again (lifecycle): continue from where the head is now, when state= reports it."""
-        head = getattr(self, "_head", None)
+        """Continue from where the head is now, when state= reports it: on activation (lifecycle) and when a
+        subscriber appears."""
+        head = self._head
         if head is not None and time.monotonic() - head[0] <= STATE_MAX_AGE_S:
             self._resync = robot_to_viewer_deg(head[1])
 
@@ -275,13 +278,15 @@ class Ros2Robot:
                 )
 
     def _poll_links(self) -> None:
-        self._check_types()
+        now = time.monotonic()
+        if now - self._types_checked >= TYPES_CHECK_S:  # a graph query: not every step
+            self._types_checked = now
+            self._check_types()
         matched = self.writer.subscribers()
         if matched and not self._matched:
             self.connections += 1
             log.info("ros2: %s on %s has a subscriber", self.type_name, self.spec.topic)
-            if self._head is not None and time.monotonic() - self._head[0] <= STATE_MAX_AGE_S:
-                self._resync = robot_to_viewer_deg(self._head[1])
+            self._activated()
         elif self._matched and not matched:
             log.warning("ros2: no subscriber on %s any more", self.spec.topic)
         self._matched = matched

@@ -95,4 +95,4 @@ def acquire(
         from gazemimic.runtime.ros2 import dds, types  # noqa: F401 - types: the IDL structs, cyclonedds's too
     except ImportError as exc:
         raise GazemimicError(f"{flag} ros2: needs Cyclone DDS ({exc}; transport={kind}): {either}") from None
-    return dds.acquire_transport(domain, config)
+    return dds.CycloneTransport(domain, config)

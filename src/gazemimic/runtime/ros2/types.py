@@ -257,8 +257,3 @@ def ros_type_name(dds_name: str) -> str:
 def level(value: int) -> int:
     """A `byte` field's value (rclpy's are bytes; Cyclone's an int)."""
     return value
-
-
-def stamp(wall_s: float) -> Time:
-    sec = int(wall_s)
-    return Time(sec, int((wall_s - sec) * 1e9))
