@@ -34,9 +34,10 @@ repro: $(STAMP) builder
 	@test -d .dvc || $(BIN)/dvc init
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/dvc repro
 
-# Two pytest-xdist workers (TEST_WORKERS=1 runs one): each test module, and the modules that build images,
-# stay on one worker, the slow ones first (tests/conftest.py); the 25 slowest tests are listed at the end.
-TEST_WORKERS ?= 2
+# Three pytest-xdist workers on two cores: part of the suite waits on the clock (README). TEST_WORKERS=1 runs
+# one. Each test module, and the modules that build images, stay on one worker, the slow ones first
+# (tests/conftest.py); the 25 slowest tests are listed at the end.
+TEST_WORKERS ?= 3
 test: $(STAMP) lint
 	PATH="$(CURDIR)/$(BIN):$$PATH" $(BIN)/python -m pytest -n $(TEST_WORKERS) --dist loadgroup $(PYTEST_ARGS)
 
