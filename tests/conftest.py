@@ -278,7 +278,7 @@ def torch_one_thread():
     torch.set_num_threads(before)
 
 
-# --- how pytest-xdist's workers share the tests (`make test`: -n 2 --dist loadgroup) ---------------------
+# --- how pytest-xdist's workers share the tests (`make test`: -n 3 --dist loadgroup) ---------------------
 
 # Modules that run on one worker, one after the other: every real image build of the run (a build prunes
 # the dangling images of our builds, another worker's half-built one too). Named here, not by xdist_group

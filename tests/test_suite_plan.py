@@ -1,4 +1,4 @@
-"""How `make test` shares the suite between its two workers (tests/conftest.py): every module that builds
+"""How `make test` shares the suite between its workers (tests/conftest.py): every module that builds
 a real image is on the one worker of the image builds, and a module goes to a worker whole."""
 
 from __future__ import annotations
