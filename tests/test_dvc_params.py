@@ -88,7 +88,9 @@ def traced_pipeline(tmp_path_factory, venv_env):
     stages, _ = _load(root)
     builder = builder_or_none()
     targets = [n for n in stages if n != "package" and (builder is not None or not builds_image(n))]
-    _run(["dvc", "repro", *targets], root, env)
+    # every stage of the graph: 342 s on a quiet 2-core machine, over 900 s beside two CPU burners and two
+    # other workers (scripts/test-under-load), so its hang guard is an hour
+    _run(["dvc", "repro", *targets], root, env, timeout=3600)
     if builder is not None:
         from gazemimic.packaging.builders import run
 

@@ -9,8 +9,9 @@ import pytest
 import yaml
 
 
-def _run(cmd: list[str], cwd, env) -> str:
-    out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
+def _run(cmd: list[str], cwd, env, timeout: float = 900) -> str:
+    """`cmd`'s output; `timeout` only guards against a hang (a machine under load takes several times longer)."""
+    out = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout)
     assert out.returncode == 0, f"{' '.join(cmd)} failed:\n{out.stdout[-3000:]}\n{out.stderr[-3000:]}"
     return out.stdout + out.stderr
 

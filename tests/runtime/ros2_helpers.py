@@ -70,7 +70,7 @@ def round_trip(
         "script": script,
         "perception": perception,
         "robot": robot,
-        "robot_duration_s": robot_duration_s or script["duration_s"] - 1,
+        "robot_duration_s": robot_duration_s or script["duration_s"] - 0.5,  # both start at the script's 0
         "robot_args": list(robot_args),
         "domain": 17,
         "robot_rclpy": robot_rclpy,  # the runtime as an rclpy node (transport=rclpy), not bare Cyclone DDS

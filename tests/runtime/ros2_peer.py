@@ -46,13 +46,17 @@ def main() -> int:
     peer = (RclpyPeer if backend == "rclpy" else CyclonePeer)(script)
     received: list = []
     rate = script.get("rate_hz", 10)
-    start = time.monotonic()
-    start_wall = time.time()  # the script's 0 on the wall clock, which the robot's log also carries
-    peer.start = start
     k = 0
     matched_at = None
     published = flooded = tf_noise = 0
     print("ready", flush=True)
+    # The script's clock starts when the runtime is up: ros2_run.py writes a line once the robot's first
+    # step is logged (EOF starts it at once). A robot that starts late under load then still meets the
+    # whole script, instead of its first seconds passing before it looks (#28 §2).
+    sys.stdin.readline()
+    start = time.monotonic()
+    start_wall = time.time()  # the script's 0 on the wall clock, which the robot's log also carries
+    peer.start = start
     try:
         while True:
             t = time.monotonic() - start

@@ -25,6 +25,23 @@ def rclpy_paths(python: Path) -> tuple[Path, list[str]]:
     return site, [str(venv / "lib"), *(str(p) for p in sorted(site.glob("ros_*.libs")))]
 
 
+def _start_script_when_up(peer: subprocess.Popen, robot: subprocess.Popen, log: Path, guard_s: float = 60.0) -> None:
+    """Tell the peer to start its script once the robot has logged its first step (or has exited): the
+    scene's 0 is then the runtime's start, however long the machine took to get it there. `guard_s` only
+    guards against a hang."""
+    deadline = time.monotonic() + guard_s
+    while robot.poll() is None and time.monotonic() < deadline:
+        if log.exists() and log.stat().st_size > 0:
+            break
+        time.sleep(0.02)
+    assert peer.stdin is not None  # stdin=PIPE
+    try:
+        peer.stdin.write("go\n")
+        peer.stdin.close()
+    except BrokenPipeError:  # the peer is gone already: its exit code tells
+        pass
+
+
 def main() -> int:
     cfg = json.loads(Path(sys.argv[1]).read_text())
     out = Path(cfg["out_dir"])
@@ -35,6 +52,7 @@ def main() -> int:
     script.write_text(json.dumps(cfg["script"]))
     peer = subprocess.Popen(
         [cfg["peer_python"], str(HERE / "ros2_peer.py"), cfg["backend"], str(script), str(out / "peer.json")],
+        stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         stderr=(out / "peer.err").open("w"),
         text=True,
@@ -77,6 +95,7 @@ def main() -> int:
         env=robot_env,
         cwd=out,
     )
+    _start_script_when_up(peer, robot, out / "run.jsonl")
     deadline = time.monotonic() + cfg["script"]["duration_s"] + 40
     rcs: dict[str, int | str] = {}
     for name, proc in (("robot", robot), ("peer", peer)):
