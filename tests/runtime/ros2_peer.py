@@ -2,7 +2,8 @@
 /tf + /tf_static, voices and their is_speaking flags, persons and their latched body/voice ids) that
 publishes a scripted scene, and a head controller that records every head command it receives.
 
-    python ros2_peer.py rclpy|cyclone SCRIPT.json OUT.json
+    python ros2_peer.py rclpy|cyclone SCRIPT.json OUT.json    # prints "ready", then waits for a line on
+                                                              # stdin (or EOF) to start the script's clock
 
 `rclpy`: a real rclpy node (ROS 2 Kilted from the ros-* wheels, Fast DDS), run in the cached venv of
 ros2_env.py. `cyclone`: the same over Cyclone DDS with gazemimic's own IDL types (the project venv).
