@@ -65,6 +65,7 @@ def main() -> int:
         peer.kill()
         print("peer did not start", file=sys.stderr)
         return 3
+    log = out / "run.jsonl"  # the robot's log: its first step starts the peer's script
     robot_env, launcher = dict(env), ["-m", "gazemimic.cli"]
     if cfg.get("robot_rclpy"):  # the runtime as a ROS 2 node: rclpy from the peer's venv, as a sourced ROS install
         site, libs = rclpy_paths(Path(cfg["peer_python"]))
@@ -85,7 +86,7 @@ def main() -> int:
             "--duration",
             str(cfg["robot_duration_s"]),
             "--log",
-            str(out / "run.jsonl"),
+            str(log),
             "--status-file",
             str(out / "status.json"),
             *cfg.get("robot_args", []),
@@ -95,7 +96,7 @@ def main() -> int:
         env=robot_env,
         cwd=out,
     )
-    _start_script_when_up(peer, robot, out / "run.jsonl")
+    _start_script_when_up(peer, robot, log)
     deadline = time.monotonic() + cfg["script"]["duration_s"] + 40
     rcs: dict[str, int | str] = {}
     for name, proc in (("robot", robot), ("peer", peer)):
