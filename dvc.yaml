@@ -153,6 +153,7 @@ stages:
       - src/gazemimic/models/__init__.py
       - src/gazemimic/models/checkpoint.py
       - src/gazemimic/models/lstm.py
+      - src/gazemimic/models/memory.py
       - src/gazemimic/models/pointer.py
       - src/gazemimic/models/transformer.py
       - src/gazemimic/stages/__init__.py
@@ -293,6 +294,7 @@ stages:
       - src/gazemimic/errors.py
       - src/gazemimic/export/__init__.py
       - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/pointer_graph.py
       - src/gazemimic/export/stage.py
       - src/gazemimic/models
       - src/gazemimic/runtime/__init__.py
@@ -463,6 +465,7 @@ stages:
       - src/gazemimic/evaluation/transfer.py
       - src/gazemimic/export/__init__.py
       - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/pointer_graph.py
       - src/gazemimic/export/retarget.py
       - src/gazemimic/export/stage.py
       - src/gazemimic/models
@@ -520,6 +523,7 @@ stages:
       - src/gazemimic/evaluation/transfer.py
       - src/gazemimic/export/__init__.py
       - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/pointer_graph.py
       - src/gazemimic/export/retarget.py
       - src/gazemimic/export/stage.py
       - src/gazemimic/models
@@ -569,6 +573,7 @@ stages:
       - src/gazemimic/evaluation/transfer.py
       - src/gazemimic/export/__init__.py
       - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/pointer_graph.py
       - src/gazemimic/export/retarget.py
       - src/gazemimic/export/stage.py
       - src/gazemimic/models
@@ -620,6 +625,7 @@ stages:
         - src/gazemimic/evaluation/transfer.py
         - src/gazemimic/export/__init__.py
         - src/gazemimic/export/onnx_model.py
+        - src/gazemimic/export/pointer_graph.py
         - src/gazemimic/export/retarget.py
         - src/gazemimic/export/stage.py
         - src/gazemimic/models
@@ -673,6 +679,7 @@ stages:
         - src/gazemimic/errors.py
         - src/gazemimic/export/__init__.py
         - src/gazemimic/export/onnx_model.py
+        - src/gazemimic/export/pointer_graph.py
         - src/gazemimic/export/pooled.py
         - src/gazemimic/export/retarget.py
         - src/gazemimic/export/stage.py
@@ -721,6 +728,7 @@ stages:
         - src/gazemimic/evaluation/transfer.py
         - src/gazemimic/export/__init__.py
         - src/gazemimic/export/onnx_model.py
+        - src/gazemimic/export/pointer_graph.py
         - src/gazemimic/export/retarget.py
         - src/gazemimic/export/stage.py
         - src/gazemimic/models
@@ -917,6 +925,7 @@ stages:
       - src/gazemimic/models/__init__.py
       - src/gazemimic/models/checkpoint.py
       - src/gazemimic/models/lstm.py
+      - src/gazemimic/models/memory.py
       - src/gazemimic/models/pointer.py
       - src/gazemimic/models/transformer.py
       - src/gazemimic/stages/__init__.py
@@ -976,6 +985,7 @@ stages:
       - src/gazemimic/evaluation/transfer.py
       - src/gazemimic/export/__init__.py
       - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/pointer_graph.py
       - src/gazemimic/export/retarget.py
       - src/gazemimic/export/stage.py
       - src/gazemimic/models
@@ -1031,6 +1041,7 @@ stages:
       - src/gazemimic/evaluation/transfer.py
       - src/gazemimic/export/__init__.py
       - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/pointer_graph.py
       - src/gazemimic/export/retarget.py
       - src/gazemimic/export/stage.py
       - src/gazemimic/models
@@ -1078,6 +1089,7 @@ stages:
       - src/gazemimic/evaluation/transfer.py
       - src/gazemimic/export/__init__.py
       - src/gazemimic/export/onnx_model.py
+      - src/gazemimic/export/pointer_graph.py
       - src/gazemimic/export/retarget.py
       - src/gazemimic/export/stage.py
       - src/gazemimic/models
@@ -1136,6 +1148,7 @@ stages:
         - src/gazemimic/models/__init__.py
         - src/gazemimic/models/checkpoint.py
         - src/gazemimic/models/lstm.py
+        - src/gazemimic/models/memory.py
         - src/gazemimic/models/pointer.py
         - src/gazemimic/models/transformer.py
         - src/gazemimic/stages/__init__.py

@@ -82,7 +82,7 @@ def test_leave_one_room_out_trains_on_the_others_and_scores_the_one_left_out(stu
     ckpt = Checkpoint.load(out / "model.ckpt")
     assert ckpt.trained_on == ["scenario2"]
     assert not ckpt.state_dict["entity_bias"].any(), "a pooled pointer carries no room's identity"
-    assert ckpt.state_dict["memory_x"].shape[0] == 0
+    assert ckpt.state_dict["memory_delta"].shape[0] == 0, "nor any room's memory"
     card = ModelCard.load(out / "model.json")
     assert card.trained_on == ["scenario2"] and card.targeted_to == "scenario1"
     with pytest.raises(GazemimicError, match="--leave-out kitchen: not one of"):

@@ -1,7 +1,8 @@
 """The deployable graph: raw scene features in, class probabilities out, and its parity with torch.
 
 `ProbaModel` folds the training scaler and the softmax around a logits network, so the runtime feeds
-the scene matrix's columns as they are. `parity` compares onnxruntime with the training-time path
+the scene matrix's columns as they are; the pointer is exported as `PointerGraph`, the same function
+in fewer nodes. `parity` compares onnxruntime with the training-time path
 (numpy scaling, then the torch network, then softmax) at batch 1 and at a large batch, so the check
 covers the scaler folding and the dynamic batch axis as well as the exporter.
 """
@@ -20,6 +21,7 @@ import torch
 from torch import nn
 
 from gazemimic.artifacts import write_bytes
+from gazemimic.export.pointer_graph import PointerGraph
 from gazemimic.models.onnx_export import DEFAULT_OPSET, INPUT_NAME, Exporter, export_onnx
 from gazemimic.runtime.onnx_session import open_session
 
@@ -81,8 +83,12 @@ def _quiet_exporters():
 
 
 def export_proba_model(net: nn.Module, scaler, path: Path, *, exporter: Exporter, window: int, n_features: int) -> Path:
-    """Write the scaler-folded softmax graph of `net` (eval mode) to `path`: input `x`, output `proba`."""
-    model = ProbaModel(net, scaler.mean, scaler.std).eval()
+    """Write the scaler-folded softmax graph of `net` (eval mode) to `path`: input `x`, output `proba`
+    (and the pointer's `attention`, from its deployable form `PointerGraph`: the same function)."""
+    if has_attention(net):
+        model: nn.Module = PointerGraph(net, scaler.mean, scaler.std).eval()  # type: ignore[arg-type]  # the pointer
+    else:
+        model = ProbaModel(net, scaler.mean, scaler.std).eval()
     extra = (ATTENTION_NAME,) if has_attention(net) else ()
     with _quiet_exporters():
         return export_onnx(

@@ -31,6 +31,7 @@ by a narrow kernel on the raw features, so on a moment seen in training the mode
 did there (as the paper's networks, which memorise the timeline), while on an unseen moment every
 kernel weight is ~0 and the pointer alone decides. It is built from the training part only, and it
 is dropped when the model is re-targeted to another room (its windows belong to the old columns).
+The windows are kept as the stretches of scene they cover (`gazemimic.models.memory`).
 
 Outputs: ``forward`` gives log-probabilities (so softmax(forward(x)) = p, the "logits" contract of
 the other models); ``attention`` gives (batch, E + 1) over the layout's entities and "ahead".
@@ -45,6 +46,7 @@ import torch
 from torch import nn
 
 from gazemimic.data.scenario import ACTION_CODES, MAX_ACTION_CODE, Scenario
+from gazemimic.models import memory
 
 AHEAD = "ahead"
 # action codes decoded into their own cue channels (idle = 0 is no cue)
@@ -60,8 +62,6 @@ N_SCORER_IN = len(CHANNELS) * N_TEMPORAL + N_STATIC
 # the learned state that holds no room: what a re-targeted model keeps
 SHARED_STATE = ("scorer.", "ahead.", "log_gain", "log_spread", "spread_slope", "lag_logits")
 AZIMUTH_LAGS = (0, 5, 10)  # steps back: a person's direction is a learned mix of now, 0.5 s and 1 s ago
-MEMORY_BANDWIDTH = 0.25  # squared raw-feature distance; one 0/1 cue one step off weighs exp(-4)
-MEMORY_FLOOR = 0.01  # kernel mass below which a window counts as unseen
 MEMORY_SMOOTHING = 0.02  # share of the stored distribution spread evenly (no class gets log 0)
 
 
@@ -181,7 +181,8 @@ class EntityPointer(nn.Module):
     step_decay: torch.Tensor
     lag_steps: torch.Tensor
     inner_edges: torch.Tensor
-    memory_x: torch.Tensor
+    memory_steps: torch.Tensor
+    memory_starts: torch.Tensor
     memory_delta: torch.Tensor
 
     def __init__(
@@ -237,13 +238,15 @@ class EntityPointer(nn.Module):
         self.log_spread = nn.Parameter(torch.tensor(math.log(12.0)))  # degrees
         self.spread_slope = nn.Parameter(torch.tensor(0.0))  # extra spread per 90 deg of eccentricity
         self.lag_logits = nn.Parameter(torch.tensor([2.0] + [0.0] * (len(AZIMUTH_LAGS) - 1)))
-        # the memory (see the module docstring): empty until `build_memory`
-        self.register_buffer("memory_x", torch.zeros(0, window * n_features))
+        # the memory (see the module docstring): empty until `build_memory`; the stretches' steps, the
+        # stored window that starts at each step (-1 where none), and each window's correction
+        self.register_buffer("memory_steps", torch.zeros(0, n_features))
+        self.register_buffer("memory_starts", torch.zeros(0, dtype=torch.long))
         self.register_buffer("memory_delta", torch.zeros(0, layout.n_classes))
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         # the memory's size is the training part's, known only from the state being loaded
-        for name in ("memory_x", "memory_delta"):
+        for name in ("memory_steps", "memory_starts", "memory_delta"):
             if prefix + name in state_dict:
                 setattr(self, name, torch.zeros_like(state_dict[prefix + name]))
         super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
@@ -256,24 +259,28 @@ class EntityPointer(nn.Module):
         self.eval()
         C = self.layout.n_classes
         log_q = torch.log(target * (1.0 - MEMORY_SMOOTHING) + MEMORY_SMOOTHING / C)
-        self.memory_delta = log_q - self.forward(X)
-        self.memory_x = X.reshape(len(X), -1).clone()
+        delta = log_q - self.forward(X)
+        steps, starts = memory.stretches(X.reshape(len(X), self.window, -1).cpu().numpy())
+        self.memory_steps = torch.from_numpy(steps).to(X)
+        self.memory_starts = torch.from_numpy(starts).to(X.device)
+        self.memory_delta = delta
         self.train(was_training)
 
     def clear_memory(self) -> None:
-        self.memory_x = self.memory_x.new_zeros(0, self.memory_x.shape[1])
+        self.memory_steps = self.memory_steps.new_zeros(0, self.memory_steps.shape[1])
+        self.memory_starts = self.memory_starts.new_zeros(0)
         self.memory_delta = self.memory_delta.new_zeros(0, self.memory_delta.shape[1])
+
+    @property
+    def memory_windows(self) -> int:
+        return len(self.memory_delta)
+
+    def memory_tables(self) -> memory.Tables:
+        return memory.tables(self.memory_steps, self.memory_starts, self.memory_delta, self.window)
 
     def recall(self, x: torch.Tensor) -> torch.Tensor:
         """(B, C) the memory's log-probability correction for raw windows x (zero for unseen ones)."""
-        flat = x.reshape(-1, self.window * len(self.layout.columns))
-        d2 = (
-            flat.square().sum(1, keepdim=True)
-            + self.memory_x.square().sum(1).unsqueeze(0)
-            - 2.0 * flat @ self.memory_x.T
-        ).clamp_min(0.0)
-        k = torch.exp(-d2 / MEMORY_BANDWIDTH)
-        return (k / (MEMORY_FLOOR + k.sum(1, keepdim=True))) @ self.memory_delta
+        return memory.recall_blocks(x, self.memory_tables(), self.window)
 
     # --- pieces ---------------------------------------------------------------------------------------
 
@@ -358,7 +365,7 @@ class EntityPointer(nn.Module):
 
     def _with_memory(self, x: torch.Tensor, proba: torch.Tensor) -> torch.Tensor:
         log_p = torch.log(proba.clamp_min(1e-7))
-        if self.memory_x.shape[0] == 0:
+        if self.memory_windows == 0:
             return log_p
         return torch.log_softmax(log_p + self.recall(x), dim=-1)
 

@@ -107,5 +107,5 @@ def fit_one(
         "world_size": int(trainer.world_size),
     }
     if pointer:
-        info["memory_windows"] = int(module.net.memory_x.shape[0])  # type: ignore[index]  # the pointer's buffer
+        info["memory_windows"] = int(module.net.memory_windows)  # type: ignore[arg-type]  # the pointer's property
     return module.cpu(), dm.scaler, info
