@@ -2,7 +2,9 @@
 
 The three models in one run, each on one thread (onnxruntime `intra_op_num_threads = 1`, torch
 `set_num_threads(1)` + `no_grad`), each call timed on its own over >= 2,000 calls after a warm-up,
-cycling through the scenario's real scene windows. Both sides do the same work: a raw float32 numpy
+cycling through the scenario's real scene windows. The models take turns call by call (all ONNX
+decisions in one round, all eager ones in another), so that the ratios between them hold while this
+machine's speed wanders during the run. Both sides do the same work: a raw float32 numpy
 window in, the scaler-folded softmax graph, a numpy probability row out. Prints p50/p99 per side and
 the eager/ONNX ratio; targets: ONNX p99 < 1 ms and ONNX >= 5x faster than eager at p50.
 
@@ -120,15 +122,35 @@ def _time(fn, windows: np.ndarray, calls: int, warmup: int) -> np.ndarray:
     return out / 1e3  # microseconds
 
 
+def _time_side_by_side(fns: list, windows: np.ndarray, calls: int, warmup: int) -> list[np.ndarray]:
+    """Per function, `calls` timings in microseconds, the functions taking turns call by call (the first
+    of each turn rotating), so that a change in the machine's speed during the run reaches all alike."""
+    n, k = len(windows), len(fns)
+    for i in range(warmup):
+        for fn in fns:
+            fn(windows[i % n : i % n + 1])
+    out = np.empty((k, calls))
+    clock = time.perf_counter_ns
+    for i in range(calls):
+        x = windows[i % n : i % n + 1]
+        for j in range(k):
+            m = (i + j) % k
+            t0 = clock()
+            fns[m](x)
+            out[m, i] = clock() - t0
+    return list(out / 1e3)
+
+
 def run(calls: int, warmup: int, scenario: str, models_dir: Path) -> list[dict]:
     import onnxruntime as ort
     import torch
 
     torch.set_num_threads(1)
     windows = np.ascontiguousarray(_windows(scenario), dtype=np.float32)
-    rows = []
+    names = ("lstm", "transformer", "pointer", NO_MEMORY)
+    rows, onnx_fns, eager_fns = [], [], []
     with tempfile.TemporaryDirectory(prefix="gazemimic-bench-") as tmp:
-        for name in ("lstm", "transformer", "pointer", NO_MEMORY):
+        for name in names:
             model, path, exporter, source = _model(name, scenario, models_dir, Path(tmp))
             options = ort.SessionOptions()
             options.intra_op_num_threads = 1
@@ -154,24 +176,27 @@ def run(calls: int, warmup: int, scenario: str, models_dir: Path) -> list[dict]:
             probe = windows[:64]
             with torch.no_grad():
                 diff = float(np.max(np.abs(sess.run(["proba"], {"x": probe})[0] - eager(probe))))
-            onnx_us = _time(onnx_decide, windows, calls, warmup)
-            eager_us = _time(eager_decide, windows, calls, warmup)
-            row = {
-                "model": name,
-                "exporter": exporter,
-                "source": source,
-                "calls": calls,
-                "max_abs_diff": diff,
-                "onnx_p50_us": float(np.percentile(onnx_us, 50)),
-                "onnx_p99_us": float(np.percentile(onnx_us, 99)),
-                "eager_p50_us": float(np.percentile(eager_us, 50)),
-                "eager_p99_us": float(np.percentile(eager_us, 99)),
-            }
+            rows.append({"model": name, "exporter": exporter, "source": source, "calls": calls, "max_abs_diff": diff})
+            onnx_fns.append(onnx_decide)
+            eager_fns.append(eager_decide)
+        # every ONNX decision in one round, then every eager one: each round's models side by side
+        for row, onnx_us, eager_us in zip(
+            rows,
+            _time_side_by_side(onnx_fns, windows, calls, warmup),
+            _time_side_by_side(eager_fns, windows, calls, warmup),
+        ):
+            row.update(
+                {
+                    "onnx_p50_us": float(np.percentile(onnx_us, 50)),
+                    "onnx_p99_us": float(np.percentile(onnx_us, 99)),
+                    "eager_p50_us": float(np.percentile(eager_us, 50)),
+                    "eager_p99_us": float(np.percentile(eager_us, 99)),
+                }
+            )
             row["ratio_p50"] = row["eager_p50_us"] / row["onnx_p50_us"]
             row["ratio_p99"] = row["eager_p99_us"] / row["onnx_p99_us"]
             row["onnx_p99_under_1ms"] = row["onnx_p99_us"] < 1000
             row["ratio_p50_at_least_5x"] = row["ratio_p50"] >= 5
-            rows.append(row)
     return rows
 
 

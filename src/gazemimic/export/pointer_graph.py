@@ -10,7 +10,7 @@ exports as ~120 nodes of a few dozen numbers each. This form computes the same n
 - the temporal features (now, share, onsets, offsets) are one matrix over [cues, rises] in time; the
   scorer's and the "ahead" net's first layers read them in one MatMul, with the static inputs (person,
   object, eccentricity), the per-entity bias and the mask folded into its per-entity bias and weights;
-- the class integral's cdf differences are one matrix on the erf values;
+- the class integral's cdf differences are one matrix on 1 + erf, in the training form's arithmetic;
 - the memory is `gazemimic.models.memory.recall`, the very function the training form calls.
 
 The export stage's parity check compares this graph in onnxruntime with the training form in torch;
@@ -182,12 +182,13 @@ class PointerGraph(nn.Module):
         slope = float(torch.nn.functional.softplus(net.spread_slope.detach()))
         self.spread_at0, self.spread_per_deg = math.sqrt(2.0) * spread, math.sqrt(2.0) * spread * slope / 90.0
         self.register_buffer("edges", net.inner_edges.reshape(1, 1, -1).clone())
+        # cdf = (1 + erf) / 2 and the classes' differences of it, in the training form's arithmetic: a far
+        # class's probability is a difference of two numbers near 1, and the memory may lift it
         diff = torch.zeros(C - 1, C)
         for k in range(C - 1):
             diff[k, k], diff[k, k + 1] = 0.5, -0.5
         ends = torch.zeros(C)
-        ends[0] += 0.5
-        ends[-1] += 0.5
+        ends[-1] = 1.0  # the last class is 1 - cdf
         self.register_buffer("cdf_diff", diff)
         self.register_buffer("cdf_ends", ends)
 
@@ -214,7 +215,7 @@ class PointerGraph(nn.Module):
         ahead = self.ahead_out(silu(a.mean(dim=1)))  # (B, 1)
         attention = torch.softmax(torch.cat([score, ahead], dim=-1), dim=-1)
         z_edge = (self.edges - direction) / (self.spread_at0 + self.spread_per_deg * size)  # (B, E + 1, C - 1)
-        per_entity = torch.matmul(torch.erf(z_edge), self.cdf_diff) + self.cdf_ends  # (B, E + 1, C)
+        per_entity = torch.matmul(1.0 + torch.erf(z_edge), self.cdf_diff) + self.cdf_ends  # (B, E + 1, C)
         log_p = torch.log(torch.matmul(attention.unsqueeze(1), per_entity).clamp_min(1e-7))  # (B, 1, C)
         if self.memory:
             tables = memory.Tables(self.memory_centre, self.memory_steps, self.memory_bias, self.memory_delta)
