@@ -27,8 +27,8 @@ import torch
 from torch import nn
 
 from gazemimic.data.scenario import ACTION_CODES, MAX_ACTION_CODE
-from gazemimic.models import memory
-from gazemimic.models.pointer import _ACTIONS, _READ, CHANNELS, N_TEMPORAL, TAUS_S, EntityPointer
+from gazemimic.models.memory import Tables, recall
+from gazemimic.models.pointer import ACTION_CHANNELS, CHANNELS, N_TEMPORAL, READ_CHANNELS, TAUS_S, EntityPointer
 
 _MASK = 1e4  # the training form's attention mask: score - 1e4 * (1 - present)
 D = torch.float64  # the folding's precision; the graph keeps float32
@@ -63,7 +63,7 @@ class PointerGraph(nn.Module):
     def __init__(self, net: EntityPointer, mean, std) -> None:
         super().__init__()
         lay, T, F = net.layout, net.window, len(net.layout.columns)
-        E, C, S, R, A = lay.n_entities, lay.n_classes, len(TAUS_S), len(_READ), len(_ACTIONS)
+        E, C, S, R, A = lay.n_entities, lay.n_classes, len(TAUS_S), len(READ_CHANNELS), len(ACTION_CHANNELS)
         self.window, self.n_entities, self.n_classes = T, E, C
 
         def param(t: torch.Tensor) -> torch.Tensor:
@@ -83,7 +83,7 @@ class PointerGraph(nn.Module):
         # k + 1, 0, 1), k = 1 .. max + 1; then cues = comb @ units: the read channels, 1 - present (the
         # mask's, exact where it decides, as 1 - p is for p >= 0.5) and each action's triangle
         # relu(1 - |code - c|) = h_c - h_(c + 1)
-        codes = [int(ACTION_CODES[a]) for a in _ACTIONS]
+        codes = [int(ACTION_CODES[a]) for a in ACTION_CHANNELS]
         thresholds = sorted({k for c in codes for k in (c, c + 1)})
         U, groups = R + 1 + len(thresholds), R + 1 + A
         self.units, self.groups = U, groups
@@ -101,7 +101,7 @@ class PointerGraph(nn.Module):
         W, b = W.reshape(E * U, F), b.reshape(-1)
         comb = torch.zeros(groups, U, dtype=D)
         comb[:R, :R] = torch.eye(R, dtype=D)
-        comb[R, R], comb[R, _READ.index("present")] = 1.0, -1.0
+        comb[R, R], comb[R, READ_CHANNELS.index("present")] = 1.0, -1.0
         for a, c in enumerate(codes):
             comb[R + 1 + a, R + 1 + thresholds.index(c)] = 1.0
             comb[R + 1 + a, R + 1 + thresholds.index(c + 1)] = -1.0
@@ -141,7 +141,7 @@ class PointerGraph(nn.Module):
         Wa, ba = param(ahead[0].weight), param(ahead[0].bias)
         H, Ha, Q = W1.shape[0], Wa.shape[0], len(CHANNELS)
         first = torch.zeros(groups * N_TEMPORAL, H + Ha + 1, dtype=D)
-        for g, name in [*enumerate(_READ), *((R + 1 + a, n) for a, n in enumerate(_ACTIONS))]:
+        for g, name in [*enumerate(READ_CHANNELS), *((R + 1 + a, n) for a, n in enumerate(ACTION_CHANNELS))]:
             q = CHANNELS.index(name)
             for j in range(N_TEMPORAL):  # the training form's order: now and share by channel, then per scale
                 if j < 2:
@@ -218,6 +218,6 @@ class PointerGraph(nn.Module):
         per_entity = torch.matmul(1.0 + torch.erf(z_edge), self.cdf_diff) + self.cdf_ends  # (B, E + 1, C)
         log_p = torch.log(torch.matmul(attention.unsqueeze(1), per_entity).clamp_min(1e-7))  # (B, 1, C)
         if self.memory:
-            tables = memory.Tables(self.memory_centre, self.memory_steps, self.memory_bias, self.memory_delta)
-            log_p = log_p + memory.recall(x, tables, self.window)
+            tables = Tables(self.memory_centre, self.memory_steps, self.memory_bias, self.memory_delta)
+            log_p = log_p + recall(x, tables, self.window)
         return torch.softmax(log_p, dim=-1).reshape(-1, self.n_classes), attention

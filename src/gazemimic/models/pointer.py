@@ -46,14 +46,14 @@ import torch
 from torch import nn
 
 from gazemimic.data.scenario import ACTION_CODES, MAX_ACTION_CODE, Scenario
-from gazemimic.models import memory
+from gazemimic.models.memory import Tables, recall_blocks, stretches, tables
 
 AHEAD = "ahead"
 # action codes decoded into their own cue channels (idle = 0 is no cue)
-_ACTIONS = ("walking", "waving", "arms_crossed", "conversation", "entering", "pointing")
+ACTION_CHANNELS = ("walking", "waving", "arms_crossed", "conversation", "entering", "pointing")
 # per-entity on/off channels, in this order
-CHANNELS = ("talking", *_ACTIONS, "moving", "near", "pointed_at", "visual", "sound", "present")
-_READ = tuple(c for c in CHANNELS if c not in _ACTIONS)  # the channels read straight from columns
+CHANNELS = ("talking", *ACTION_CHANNELS, "moving", "near", "pointed_at", "visual", "sound", "present")
+READ_CHANNELS = tuple(c for c in CHANNELS if c not in ACTION_CHANNELS)  # the channels read straight from columns
 _DIRECT = {"talking": "talking", "moving": "moving", "near": "near", "pointed_at": "pointed_at", "present": "present"}
 TAUS_S = (0.3, 1.0, 3.0)  # onset/offset recency time scales
 N_TEMPORAL = 2 + 2 * len(TAUS_S)  # now, share, onset x taus, offset x taus
@@ -146,11 +146,11 @@ class PointerLayout:
 
 
 def _selection(layout: PointerLayout, n_features: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """(F, Q', E) weights from columns to the on/off channels read straight from them (`_READ`), (F, E)
+    """(F, Q', E) weights from columns to the on/off channels read straight from them (`READ_CHANNELS`), (F, E)
     from columns to each person's action code, (F, E) from columns to each person's azimuth (zero where
     a scenario has no such column)."""
-    q_index = {c: i for i, c in enumerate(_READ)}
-    sel = torch.zeros(n_features, len(_READ), layout.n_entities)
+    q_index = {c: i for i, c in enumerate(READ_CHANNELS)}
+    sel = torch.zeros(n_features, len(READ_CHANNELS), layout.n_entities)
     action_col = torch.zeros(n_features, layout.n_entities)
     azimuth = torch.zeros(n_features, layout.n_entities)
     for j, (e, kind) in enumerate(layout.columns):
@@ -203,14 +203,14 @@ class EntityPointer(nn.Module):
         self.register_buffer("sel", sel.reshape(n_features, -1))
         self.register_buffer("action_col", action_col)
         self.register_buffer("azimuth_col", azimuth)
-        self.register_buffer("action_codes", torch.tensor([float(ACTION_CODES[a]) for a in _ACTIONS]))
+        self.register_buffer("action_codes", torch.tensor([float(ACTION_CODES[a]) for a in ACTION_CHANNELS]))
         has_present = torch.zeros(layout.n_entities)
         for e, kind in layout.columns:
             if kind == "present":
                 has_present[e] = 1.0
         # objects are always there; a person with no presence column counts as present
-        bias = torch.zeros(len(_READ), layout.n_entities)
-        bias[_READ.index("present")] = 1.0 - has_present
+        bias = torch.zeros(len(READ_CHANNELS), layout.n_entities)
+        bias[READ_CHANNELS.index("present")] = 1.0 - has_present
         self.register_buffer("read_bias", bias.reshape(-1), persistent=False)
         self.register_buffer("is_person", torch.tensor([float(p) for p in layout.is_person]))
         self.register_buffer("object_az", torch.tensor(layout.object_azimuth_deg))
@@ -260,7 +260,7 @@ class EntityPointer(nn.Module):
         C = self.layout.n_classes
         log_q = torch.log(target * (1.0 - MEMORY_SMOOTHING) + MEMORY_SMOOTHING / C)
         delta = log_q - self.forward(X)
-        steps, starts = memory.stretches(X.reshape(len(X), self.window, -1).cpu().numpy())
+        steps, starts = stretches(X.reshape(len(X), self.window, -1).cpu().numpy())
         self.memory_steps = torch.from_numpy(steps).to(X)
         self.memory_starts = torch.from_numpy(starts).to(X.device)
         self.memory_delta = delta
@@ -275,12 +275,12 @@ class EntityPointer(nn.Module):
     def memory_windows(self) -> int:
         return len(self.memory_delta)
 
-    def memory_tables(self) -> memory.Tables:
-        return memory.tables(self.memory_steps, self.memory_starts, self.memory_delta, self.window)
+    def memory_tables(self) -> Tables:
+        return tables(self.memory_steps, self.memory_starts, self.memory_delta, self.window)
 
     def recall(self, x: torch.Tensor) -> torch.Tensor:
         """(B, C) the memory's log-probability correction for raw windows x (zero for unseen ones)."""
-        return memory.recall_blocks(x, self.memory_tables(), self.window)
+        return recall_blocks(x, self.memory_tables(), self.window)
 
     # --- pieces ---------------------------------------------------------------------------------------
 
@@ -295,7 +295,11 @@ class EntityPointer(nn.Module):
         T, F, E = self.window, len(self.layout.columns), self.layout.n_entities
         xt = x.transpose(0, 1).contiguous()  # (T, B, F)
         # objects and a person with no presence column count as present: a bias on the presence channel
-        read = torch.addmm(self.read_bias, xt.reshape(-1, F), self.sel).clamp(0.0, 1.0).reshape(T, -1, len(_READ), E)
+        read = (
+            torch.addmm(self.read_bias, xt.reshape(-1, F), self.sel)
+            .clamp(0.0, 1.0)
+            .reshape(T, -1, len(READ_CHANNELS), E)
+        )
         code = (xt @ self.action_col) * MAX_ACTION_CODE  # (T, B, E)
         # triangular one-hot: exact on the integer codes, continuous in between
         actions = torch.relu(1.0 - (code.unsqueeze(2) - self.action_codes.unsqueeze(-1)).abs())  # (T, B, A, E)
@@ -316,7 +320,7 @@ class EntityPointer(nn.Module):
     def temporal(self, read: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         """(B, E, Q * N_TEMPORAL): now, share on, onset/offset recencies of every channel (CHANNELS
         order; per channel q its onsets at q * S + s, as the scorer reads them)."""
-        r, a = self._over_time(read, len(_READ)), self._over_time(actions, len(_ACTIONS))
+        r, a = self._over_time(read, len(READ_CHANNELS)), self._over_time(actions, len(ACTION_CHANNELS))
         full = torch.cat([r[:, :, :1], a, r[:, :, 1:]], dim=2)  # (N_TEMPORAL, B, Q, E): small
         Q, E, S = len(CHANNELS), self.layout.n_entities, len(TAUS_S)
         now_share = full[:2].permute(1, 3, 0, 2).reshape(-1, E, 2 * Q)
