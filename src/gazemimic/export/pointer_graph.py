@@ -2,7 +2,8 @@
 folded into a few matrices (#28 §4).
 
 At batch 1 onnxruntime spends about 0.45 µs on each node whatever its size, and the training form
-exports as ~120 nodes of a few dozen numbers each. This form computes the same numbers in ~65:
+exports as 120 nodes (onnxruntime's optimised graph, scenario 2) of a few dozen numbers each. This
+form computes the same numbers in 59:
 
 - every cue is made of clamps of one affine map of the raw columns: one MatMul, one Clip, then one
   small matrix per entity (a read channel is its clamp; an action code's triangle is the difference of

@@ -3,8 +3,9 @@
 A window weighs exp(-d2 / bandwidth) by its squared distance d2 to the input, and the correction is
 sum_m w_m delta_m with w = k / (floor + sum k) (see `gazemimic.models.pointer`). Training stores every
 window of the scene it learns from, so the stored windows overlap: window m + 1 is window m one step
-later. Keeping the steps once (scenario 2: 1,005 steps x 24 instead of 976 windows x 720) makes a
-robot's decision read 0.1 MB instead of 2.8 MB, which is what the memory cost at batch 1 (#28 §4):
+later. Keeping the steps once (scenario 2: 1,005 steps x 24 instead of 976 windows x 720) makes the
+memory 0.1 MB in the checkpoint, and a robot's decision reads 0.5 MB of tables instead of 2.8 MB, which
+is what the memory cost at batch 1 (#28 §4):
 
 - the input's steps tb .. tb + b - 1 against stored steps q .. q + b - 1 is one MatMul, g[t, q]
   (`block`: b = 5 for 30-step windows);
@@ -15,7 +16,8 @@ robot's decision read 0.1 MB instead of 2.8 MB, which is what the memory cost at
 
 Both the training form and the exported graph call `recall`, so torch and onnxruntime do the same
 arithmetic on the same float32 tables: the export's parity check stays at the kernels' rounding.
-Steps are centred on their mean first: d2 is the same, and its float32 cancellation is a quarter.
+Steps are centred on their mean first: d2 is the same, and the terms that cancel in it are a quarter
+to a half as large (|window|^2 170 -> 45 in scenario 1, 128 -> 54 in scenario 2).
 """
 
 from __future__ import annotations

@@ -273,6 +273,7 @@ class EntityPointer(nn.Module):
 
     @property
     def memory_windows(self) -> int:
+        """How many training windows the memory holds."""
         return len(self.memory_delta)
 
     def memory_tables(self) -> Tables:
