@@ -10,6 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+import yaml
 
 from gazemimic.config import Params, load_params
 
@@ -99,6 +100,15 @@ def default_study(tmp_path_factory, params) -> Path:
 def small_study(tmp_path_factory, params) -> Path:
     """A 10-participant study (damaged files included) for fast end-to-end checks."""
     return made_once(tmp_path_factory, "small_study", lambda d: _run_study(d, 10, params))
+
+
+def first_seconds(name: str, seconds: float = 30.0, **changes) -> dict:
+    """data/scenarios/<name>.yaml cut to its first `seconds` (the events that end by then), with `changes`:
+    a tiny profile's room for the DVC runs, where each stage's start, not its data, is most of the time."""
+    room = yaml.safe_load((REPO / "data" / "scenarios" / f"{name}.yaml").read_text())
+    room.update(duration_s=seconds, **changes)
+    room["events"] = [ev for ev in room["events"] if ev["t"] + ev.get("duration_s", 0.0) <= seconds]
+    return room
 
 
 @pytest.fixture
@@ -280,16 +290,16 @@ def torch_one_thread():
 
 # --- how pytest-xdist's workers share the tests (`make test`: -n 3 --dist loadgroup) ---------------------
 
-# Modules that run on one worker, one after the other: every real image build of the run (a build prunes
-# the dangling images of our builds, another worker's half-built one too). Named here, not by xdist_group
+# Modules that run on one worker, one after the other: those that read the packaging fixtures' images
+# (`packaged`, `packaged_ros2`, session-scoped: built once for the group, not once per worker). Other image
+# builds (the DVC runs of test_dvc_params and test_dvc_pipeline) run on any worker beside them: `package`
+# takes its turn in the builder's store (packaging.builders.store_lock). Named here, not by xdist_group
 # marks: under pytest 9, pytest-xdist 3.8 no longer adds a mark's group to the test ids it schedules by.
 ONE_WORKER = {
-    "image": (
+    "packaged": (
         "tests/packaging/test_deploy.py",
         "tests/packaging/test_image.py",
         "tests/packaging/test_image_ros2.py",
-        "tests/test_dvc_params.py",
-        "tests/test_dvc_pipeline.py",
     ),
 }
 _GROUP_OF = {module: group for group, modules in ONE_WORKER.items() for module in modules}
@@ -317,8 +327,31 @@ def pytest_xdist_make_scheduler(config, log):
     return ByUnit(config, log)
 
 
+# The longest units, longest first: worker-seconds of one `make test` on three workers (2026-12-25, a
+# 2-core machine; its --durations list). A worker is handed its next unit when it starts one, so the
+# longest must go out first, or one of them starts late and leaves a worker running alone at the end.
+LONGEST_FIRST = (
+    "tests/test_dvc_params.py",  # 640 s: the whole graph
+    "packaged",  # 270 s: three image builds (the local base image the first time)
+    "tests/test_workflows.py",  # 300 s with scenario 2 whole
+    "tests/test_dvc_pipeline.py",  # 210 s with scenario 2 whole
+    "tests/runtime/test_ros2.py",  # 170 s: ROS 2 round trips in real time
+    "tests/evaluation/test_evaluate.py",  # 145 s
+    "tests/export/test_register_stage.py",  # 125 s
+    "tests/training/test_ddp.py",  # 105 s
+    "tests/test_hostile_numbers.py",  # 90 s
+)
+
+
 def pytest_collection_modifyitems(config, items):
-    """The units that hold a `slow` test first: started early, the longest do not leave one worker running
-    alone at the end."""
-    slow = {_unit(item.nodeid) for item in items if item.get_closest_marker("slow")} | set(ONE_WORKER)
-    items.sort(key=lambda item: _unit(item.nodeid) not in slow)
+    """LONGEST_FIRST in its order, then the other units that hold a `slow` test, then the rest (the
+    sort is stable: within a unit, the collection's order)."""
+    slow = {_unit(item.nodeid) for item in items if item.get_closest_marker("slow")}
+
+    def rank(item) -> int:
+        unit = _unit(item.nodeid)
+        if unit in LONGEST_FIRST:
+            return LONGEST_FIRST.index(unit)
+        return len(LONGEST_FIRST) + (unit not in slow)
+
+    items.sort(key=rank)

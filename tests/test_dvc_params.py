@@ -20,7 +20,7 @@ import pytest
 import yaml
 
 from gazemimic.imports import builds_image
-from tests.conftest import REPO, builder_or_none
+from tests.conftest import REPO, builder_or_none, first_seconds
 from tests.test_dvc_graph import _load
 from tests.test_dvc_pipeline import _run
 
@@ -34,13 +34,12 @@ STUDY = "tinyroom"
 
 
 def _tiny_room() -> str:
-    room = yaml.safe_load((REPO / "data/scenarios/scenario2.yaml").read_text())
-    room.update(name=STUDY, description="scenario 2's first 30 s", duration_s=30.0)
-    room["events"] = [ev for ev in room["events"] if ev["t"] + ev.get("duration_s", 0.0) <= 30.0]
-    return yaml.safe_dump(room, sort_keys=False)
+    return yaml.safe_dump(
+        first_seconds("scenario2", name=STUDY, description="scenario 2's first 30 s"), sort_keys=False
+    )
 
 
-# its whole-graph run builds an image: on the worker of the other image builds (tests/conftest.py ONE_WORKER)
+# its whole-graph run builds an image, beside the other image builds: package takes its turn in the store
 pytestmark = pytest.mark.slow
 
 

@@ -17,6 +17,11 @@ def _run(cmd: list[str], cwd, env, timeout: float = 900) -> str:
 
 
 def test_data_stages_reproduce_and_a_second_run_does_nothing(repo_copy, venv_env):
+    from tests.conftest import SCENARIOS, first_seconds
+
+    for name in SCENARIOS:  # their first 30 s: the same stages and files at a fraction of the simulation
+        room = first_seconds(name, description=f"{name}'s first 30 s")
+        (repo_copy / f"data/scenarios/{name}.yaml").write_text(yaml.safe_dump(room, sort_keys=False))
     params = yaml.safe_load((repo_copy / "params.yaml").read_text())
     params["simulate"]["participants"] = 9
     (repo_copy / "params.yaml").write_text(yaml.safe_dump(params, sort_keys=False))
@@ -118,7 +123,7 @@ def tiny_project(tmp_path_factory, venv_env):
     import shutil
     from pathlib import Path
 
-    from tests.conftest import REPO, with_models
+    from tests.conftest import REPO, first_seconds, with_models
 
     root = tmp_path_factory.mktemp("tiny_project") / "repo"
     root.mkdir()
@@ -127,6 +132,9 @@ def tiny_project(tmp_path_factory, venv_env):
     for item in ("data/scenarios", "data/rooms", "data/formats", "src"):
         shutil.copytree(REPO / item, root / item, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc"))
     shutil.copytree(REPO / ".dvc", root / ".dvc", ignore=shutil.ignore_patterns("cache", "tmp", "config.local"))
+    # scenario 2's first 30 s: what the lineage and the queued experiment read is there at a quarter of the fits
+    room = first_seconds("scenario2", description="scenario 2's first 30 s")
+    (root / "data/scenarios/scenario2.yaml").write_text(yaml.safe_dump(room, sort_keys=False))
     raw = with_models(yaml.safe_load((root / "params.yaml").read_text()), ["lstm"])
     raw["scenarios"] = raw["studies"] = ["scenario2"]
     raw["simulate"]["participants"] = 9
@@ -298,14 +306,12 @@ def test_lineage_from_the_image_back_to_the_training_run_commit_and_dvc_lock(tin
 def _third_room() -> str:
     """scenario2's people and objects in a mirrored room (every azimuth negated), its first 30 s only, with
     its own gaze classes."""
-    from tests.conftest import REPO
+    from tests.conftest import first_seconds
 
-    room = yaml.safe_load((REPO / "data/scenarios/scenario2.yaml").read_text())
-    room.update(name="scenario3", description="a lab's own room: scenario 2 mirrored, 30 s", duration_s=30.0)
+    room = first_seconds("scenario2", name="scenario3", description="a lab's own room: scenario 2 mirrored, 30 s")
     room["class_edges_deg"] = THIRD_ROOM_EDGES
     for ent in room["entities"]:
         ent["azimuth_deg"] = -ent["azimuth_deg"]
-    room["events"] = [ev for ev in room["events"] if ev["t"] + ev.get("duration_s", 0.0) <= 30.0]
     for ev in room["events"]:
         for key in ("from_deg", "to_deg"):
             if key in ev:

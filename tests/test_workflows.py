@@ -142,11 +142,13 @@ def test_test_workflow_runs_make_test():
 
 
 def _tiny_profile(path: Path) -> None:
-    """One room (scenario2), the LSTM only, one protocol, one seed: what the retrain steps need to move
-    (a lock, outputs on a remote, a registered model, a metrics diff) at the least training. Every stage
-    and every room of the graph runs in tests/test_dvc_params.py."""
-    from tests.conftest import with_models
+    """One room (scenario2's first 30 s), the LSTM only, one protocol, one seed: what the retrain steps need
+    to move (a lock, outputs on a remote, a registered model, a metrics diff) at the least training. Every
+    stage and every room of the graph runs in tests/test_dvc_params.py."""
+    from tests.conftest import first_seconds, with_models
 
+    room = first_seconds("scenario2", description="scenario 2's first 30 s")
+    (path.parent / "data/scenarios/scenario2.yaml").write_text(yaml.safe_dump(room, sort_keys=False))
     params = with_models(yaml.safe_load(path.read_text()), ["lstm"])
     params["scenarios"] = params["studies"] = ["scenario2"]
     params["simulate"]["participants"] = 9

@@ -306,3 +306,46 @@ def test_pruning_touches_only_our_dangling_images():
         }
     )
     assert prune_dangling(p, runner) == 2, "a failed prune only warns"
+
+
+_WAITER = """
+import sys
+from pathlib import Path
+from gazemimic.packaging.builders import Builder, store_lock
+log = Path(sys.argv[1])
+with store_lock(Builder("podman"), echo=lambda line: print(line, flush=True)):
+    with log.open("a") as f:
+        f.write("second entered\\n")
+"""
+
+
+def test_a_second_package_waits_for_the_image_store_and_says_whom_it_waits_for(tmp_path, monkeypatch):
+    """Two `package` runs on one store take turns (builders.store_lock): the second enters only after the
+    first has left, and says it is waiting, naming the first one's pid."""
+    import os
+    import subprocess
+    import sys
+
+    monkeypatch.setenv("GAZEMIMIC_CACHE", str(tmp_path / "cache"))
+    from gazemimic.packaging.builders import store_lock
+
+    log = tmp_path / "order.log"
+    with store_lock(Builder("podman"), echo=print) as path:
+        assert path == tmp_path / "cache" / "image-store-podman.lock"
+        assert path.read_text().strip() == str(os.getpid())
+        child = subprocess.Popen(
+            [sys.executable, "-c", _WAITER, str(log)], stdout=subprocess.PIPE, text=True, env=dict(os.environ)
+        )
+        assert child.stdout is not None
+        said = child.stdout.readline()  # the child's first line: it says so before it blocks, or it ends ("")
+        assert "waiting for another image build in the podman store" in said and f"pid {os.getpid()}" in said
+        assert not log.exists(), "the second run entered while the first held the store"
+        log.write_text("first left\n")
+    out, _ = child.communicate(timeout=60)
+    assert child.returncode == 0, out
+    assert log.read_text().splitlines() == ["first left", "second entered"]
+    # the store is free again: a third run enters at once, and says nothing
+    lines: list[str] = []
+    with store_lock(Builder("podman"), echo=lines.append):
+        pass
+    assert lines == []

@@ -17,7 +17,7 @@ import pytest
 
 from gazemimic.packaging.builders import oci_archive_info
 
-pytestmark = pytest.mark.image  # on the worker of every image build (tests/conftest.py ONE_WORKER)
+pytestmark = pytest.mark.image  # on the worker of the packaged images (tests/conftest.py ONE_WORKER)
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 

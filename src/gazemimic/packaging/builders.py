@@ -19,13 +19,14 @@ podman and buildah run daemonless. Where the host needs it they get:
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import subprocess
 import sys
 import tarfile
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -379,6 +380,41 @@ def check(argv: Sequence[str], what: str, *, timeout: float | None = None, runne
 
 def image_exists(builder: Builder, ref: str, runner: Runner = run) -> bool:
     return runner(builder.exists_cmd(ref), 60)[0] == 0
+
+
+def cache_dir() -> Path:
+    """This user's gazemimic cache (`GAZEMIMIC_CACHE`, else ~/.cache/gazemimic)."""
+    return Path(os.environ.get("GAZEMIMIC_CACHE") or Path.home() / ".cache" / "gazemimic")
+
+
+@contextlib.contextmanager
+def store_lock(builder: Builder, echo: Callable[[str], None] = print) -> Iterator[Path]:
+    """`with store_lock(builder):` one `package` at a time builds into this user's image store; a second
+    one (another `dvc exp run` worker, a second terminal) waits its turn and says so. A build's stage
+    images are dangling until it ends, and the prune after a build (`prune_cmds`) removes dangling
+    images with our labels: run side by side, one package's prune broke the other's build. The
+    kernel's lock (flock): a killed run releases it."""
+    import fcntl
+
+    path = cache_dir() / f"image-store-{builder.name}.lock"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise GazemimicError(f"{path}: cannot lock the image store: {exc.strerror or exc}") from None
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
+            echo(f"package: waiting for another image build in the {builder.name} store (pid {holder}, {path})")
+            fcntl.flock(fd, fcntl.LOCK_EX)
+        with contextlib.suppress(OSError):  # a full disk: the lock holds all the same, unnamed
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield path
+    finally:
+        os.close(fd)
 
 
 def stream(

@@ -36,6 +36,7 @@ model named by folder when registry.json has its sha256) and `io.gazemimic.train
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -64,6 +65,7 @@ from gazemimic.packaging.builders import (
     last_line,
     oci_archive_info,
     run,
+    store_lock,
     stream,
 )
 from gazemimic.packaging.extras import DEFAULT_EXTRAS, extras_arg, parse_extras, variant_suffix
@@ -426,69 +428,74 @@ def run_package(
     out_dir.mkdir(parents=True, exist_ok=True)
     root = source_root(source)
     t0 = time.monotonic()
-    with tempfile.TemporaryDirectory(prefix="gazemimic-package-") as tmp_name:
-        tmp = Path(tmp_name)
-        choice = select_model(models_dir, scenario, model, tmp)
-        card = choice.card
-        echo(
-            f"package: {scenario}/{card.model} from {choice.source}, sha256 {card.onnx_sha256[:12]}, extras "
-            f"{extras_arg(extras)}"
-        )
-        echo(
-            "package: lineage labels "
-            + (", ".join(f"{k}={v}" for k, v in image_labels(choice).items()) or "none known")
-        )
-        builder = builder or find_builder(runner=runner)
-        echo(f"package: builder {builder.name}")
-        base, how = resolve_base_image(base_image or pkg.base_image, builder, Path(base_dir), runner=runner, echo=echo)
-        echo(f"package: base image {base} ({how})")
-
-        context = stage_context(root, choice.onnx, tmp / "context")
-        settings = pip_build_settings(runner=runner)
-        conf_text, pip_keys = pip_conf_for_build(settings)
-        ca = host_ca_bundle(settings)
-        secrets_dir = tmp / "secrets"
-        secrets_dir.mkdir(mode=0o700)
-        pip_conf = secrets_dir / "pip.conf"
-        pip_conf.write_text(conf_text)
-        empty = secrets_dir / "empty"
-        empty.write_text("")
-        commit = tracking.commit_sha(tracking.git_commit(root))  # the image's revision label: a commit, not a state
-        tag = image_tag(tag_prefix or pkg.tag_prefix, __version__, scenario, extras)
-        labels = image_labels(choice)
-        spec = BuildSpec(
-            context=context,
-            tag=tag,
-            build_args=build_args(
-                base_image=base, card=card, version=__version__, commit=commit, builder=builder, extras=extras
-            ),
-            secrets={SECRET_CA: ca or empty, SECRET_PIP: pip_conf},
-            network=os.environ.get("GAZEMIMIC_BUILD_NETWORK") or None,
-            labels=labels,
-        )
-        echo(
-            f"package: building {tag} (CA bundle {'secret from ' + str(ca) if ca else 'none extra'}; pip settings "
-            f"{', '.join(pip_keys) if pip_keys else 'pip defaults'}); output in {out_dir / 'build.log'}"
-        )
-        t_build = time.monotonic()
-        rc = stream(builder.build_cmd(spec), out_dir / "build.log", builder.build_env())
-        if rc != 0:
-            tail = last_line((out_dir / "build.log").read_text(errors="replace"))
-            raise GazemimicError(
-                f"{builder.name} build of {tag} failed (rc {rc}: {tail}); full log: {out_dir / 'build.log'}"
+    # the builder's store takes one build at a time, from the base image to the prune (builders.store_lock)
+    with contextlib.ExitStack() as turn:
+        with tempfile.TemporaryDirectory(prefix="gazemimic-package-") as tmp_name:
+            tmp = Path(tmp_name)
+            choice = select_model(models_dir, scenario, model, tmp)
+            card = choice.card
+            echo(
+                f"package: {scenario}/{card.model} from {choice.source}, sha256 {card.onnx_sha256[:12]}, extras "
+                f"{extras_arg(extras)}"
             )
-        build_s = time.monotonic() - t_build
+            echo(
+                "package: lineage labels "
+                + (", ".join(f"{k}={v}" for k, v in image_labels(choice).items()) or "none known")
+            )
+            builder = builder or find_builder(runner=runner)
+            echo(f"package: builder {builder.name}")
+            turn.enter_context(store_lock(builder, echo))
+            base, how = resolve_base_image(
+                base_image or pkg.base_image, builder, Path(base_dir), runner=runner, echo=echo
+            )
+            echo(f"package: base image {base} ({how})")
 
-    archive = out_dir / archive_name(scenario, extras)
-    part = archive.with_name(archive.name + ".part")
-    part.unlink(missing_ok=True)
-    check(builder.save_cmd(tag, part), f"{builder.name} save of {tag}", timeout=900, runner=runner)
-    os.replace(part, archive)
-    inspected = builder.parse_inspect(
-        check(builder.inspect_cmd(tag), f"{builder.name} inspect of {tag}", timeout=120, runner=runner)
-    )
-    layout = oci_archive_info(archive)
-    pruned = prune_dangling(builder, runner)
+            context = stage_context(root, choice.onnx, tmp / "context")
+            settings = pip_build_settings(runner=runner)
+            conf_text, pip_keys = pip_conf_for_build(settings)
+            ca = host_ca_bundle(settings)
+            secrets_dir = tmp / "secrets"
+            secrets_dir.mkdir(mode=0o700)
+            pip_conf = secrets_dir / "pip.conf"
+            pip_conf.write_text(conf_text)
+            empty = secrets_dir / "empty"
+            empty.write_text("")
+            commit = tracking.commit_sha(tracking.git_commit(root))  # the image's revision label: a commit, not a state
+            tag = image_tag(tag_prefix or pkg.tag_prefix, __version__, scenario, extras)
+            labels = image_labels(choice)
+            spec = BuildSpec(
+                context=context,
+                tag=tag,
+                build_args=build_args(
+                    base_image=base, card=card, version=__version__, commit=commit, builder=builder, extras=extras
+                ),
+                secrets={SECRET_CA: ca or empty, SECRET_PIP: pip_conf},
+                network=os.environ.get("GAZEMIMIC_BUILD_NETWORK") or None,
+                labels=labels,
+            )
+            echo(
+                f"package: building {tag} (CA bundle {'secret from ' + str(ca) if ca else 'none extra'}; pip settings "
+                f"{', '.join(pip_keys) if pip_keys else 'pip defaults'}); output in {out_dir / 'build.log'}"
+            )
+            t_build = time.monotonic()
+            rc = stream(builder.build_cmd(spec), out_dir / "build.log", builder.build_env())
+            if rc != 0:
+                tail = last_line((out_dir / "build.log").read_text(errors="replace"))
+                raise GazemimicError(
+                    f"{builder.name} build of {tag} failed (rc {rc}: {tail}); full log: {out_dir / 'build.log'}"
+                )
+            build_s = time.monotonic() - t_build
+
+        archive = out_dir / archive_name(scenario, extras)
+        part = archive.with_name(archive.name + ".part")
+        part.unlink(missing_ok=True)
+        check(builder.save_cmd(tag, part), f"{builder.name} save of {tag}", timeout=900, runner=runner)
+        os.replace(part, archive)
+        inspected = builder.parse_inspect(
+            check(builder.inspect_cmd(tag), f"{builder.name} inspect of {tag}", timeout=120, runner=runner)
+        )
+        layout = oci_archive_info(archive)
+        pruned = prune_dangling(builder, runner)
     size = inspected.get("size")
     if size is None:
         size = layout.get("layer_bytes")
