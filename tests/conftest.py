@@ -102,10 +102,11 @@ def small_study(tmp_path_factory, params) -> Path:
     return made_once(tmp_path_factory, "small_study", lambda d: _run_study(d, 10, params))
 
 
-def first_seconds(name: str, seconds: float = 30.0, **changes) -> dict:
-    """data/scenarios/<name>.yaml cut to its first `seconds` (the events that end by then), with `changes`:
-    a tiny profile's room for the DVC runs, where each stage's start, not its data, is most of the time."""
-    room = yaml.safe_load((REPO / "data" / "scenarios" / f"{name}.yaml").read_text())
+def first_seconds(scenario: str, seconds: float = 30.0, **changes) -> dict:
+    """data/scenarios/<scenario>.yaml cut to its first `seconds` (the events that end by then), with
+    `changes` (a new name, say): a tiny profile's room for the DVC runs, where each stage's start, not its
+    data, is most of the time."""
+    room = yaml.safe_load((REPO / "data" / "scenarios" / f"{scenario}.yaml").read_text())
     room.update(duration_s=seconds, **changes)
     room["events"] = [ev for ev in room["events"] if ev["t"] + ev.get("duration_s", 0.0) <= seconds]
     return room
