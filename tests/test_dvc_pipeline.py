@@ -212,7 +212,7 @@ def test_a_queued_experiment_logs_to_the_project_store_and_leaves_the_champion(t
     # the champion did not move; the challenger moved only if the experiment beat it
     after = _aliases(client)
     assert after["champion"] == before["champion"]
-    assert after["challenger"] in (before["challenger"], new.version)
+    assert after["challenger"] in (before["challenger"], str(new.version))  # the version, as the aliases give it
     assert "registers as challenger at most" in logs
     # the main line's registry.json is untouched by the experiment
     assert json.loads((root / "models/registry.json").read_text())["mode"] == "main"
