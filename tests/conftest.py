@@ -328,19 +328,19 @@ def pytest_xdist_make_scheduler(config, log):
     return ByUnit(config, log)
 
 
-# The longest units, longest first: worker-seconds of one `make test` on three workers (2026-12-25, a
-# 2-core machine; its --durations list). A worker is handed its next unit when it starts one, so the
+# The longest units, longest first: their worker-seconds in `make test` on three workers at bdd7116 and
+# 6bdfff7 (2026-12-25, one 2-core machine). A worker is handed its next unit when it starts one, so the
 # longest must go out first, or one of them starts late and leaves a worker running alone at the end.
 LONGEST_FIRST = (
-    "tests/test_dvc_params.py",  # 640 s: the whole graph
-    "packaged",  # 270 s: three image builds (the local base image the first time)
-    "tests/test_workflows.py",  # 300 s with scenario 2 whole
-    "tests/test_dvc_pipeline.py",  # 210 s with scenario 2 whole
-    "tests/runtime/test_ros2.py",  # 170 s: ROS 2 round trips in real time
-    "tests/evaluation/test_evaluate.py",  # 145 s
-    "tests/export/test_register_stage.py",  # 125 s
-    "tests/training/test_ddp.py",  # 105 s
-    "tests/test_hostile_numbers.py",  # 90 s
+    "tests/test_dvc_params.py",  # 640 s, 590 s: the whole graph
+    "packaged",  # 270 s (the local base image made), 190 s: three image builds
+    "tests/test_workflows.py",  # 300 s (scenario 2 whole), 250 s (its first 30 s)
+    "tests/test_dvc_pipeline.py",  # 210 s, 260 s
+    "tests/runtime/test_ros2.py",  # 170 s, 380 s (beside the DVC runs): ROS 2 round trips in real time
+    "tests/evaluation/test_evaluate.py",  # 145 s, 125 s
+    "tests/export/test_register_stage.py",  # 125 s, 100 s
+    "tests/training/test_ddp.py",  # 105 s, 80 s
+    "tests/test_hostile_numbers.py",  # 90 s, 75 s
 )
 
 

@@ -392,8 +392,8 @@ def store_lock(builder: Builder, echo: Callable[[str], None] = print) -> Iterato
     """`with store_lock(builder):` one `package` at a time builds into this user's image store; a second
     one (another `dvc exp run` worker, a second terminal) waits its turn and says so. A build's stage
     images are dangling until it ends, and the prune after a build (`prune_cmds`) removes dangling
-    images with our labels: run side by side, one package's prune broke the other's build. The
-    kernel's lock (flock): a killed run releases it."""
+    images with our labels: side by side, one package's prune could remove the other's half-built
+    stage images. The kernel's lock (flock): a killed run releases it."""
     import fcntl
 
     path = cache_dir() / f"image-store-{builder.name}.lock"
