@@ -132,7 +132,7 @@ def tiny_project(tmp_path_factory, venv_env):
     for item in ("data/scenarios", "data/rooms", "data/formats", "src"):
         shutil.copytree(REPO / item, root / item, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info", "*.pyc"))
     shutil.copytree(REPO / ".dvc", root / ".dvc", ignore=shutil.ignore_patterns("cache", "tmp", "config.local"))
-    # scenario 2's first 30 s: what the lineage and the queued experiment read is there at a quarter of the fits
+    # scenario 2's first 30 s: what the lineage and the queued experiment read is there, on a quarter of the data
     room = first_seconds("scenario2", description="scenario 2's first 30 s")
     (root / "data/scenarios/scenario2.yaml").write_text(yaml.safe_dump(room, sort_keys=False))
     raw = with_models(yaml.safe_load((root / "params.yaml").read_text()), ["lstm"])
