@@ -20,6 +20,8 @@ import sys
 import sysconfig
 from pathlib import Path
 
+from gazemimic.packaging.builders import cache_dir
+
 HERE = Path(__file__).resolve().parent
 REQUIREMENTS = HERE / "ros2_requirements.txt"
 MSGS = HERE / "ros2_msgs"
@@ -45,10 +47,6 @@ def key() -> str:
             h.update(str(p.relative_to(MSGS)).encode() + b"\0" + p.read_bytes())
     h.update(sys.version.split()[0].encode())
     return h.hexdigest()[:16]
-
-
-def cache_dir() -> Path:
-    return Path(os.environ.get("GAZEMIMIC_CACHE") or Path.home() / ".cache" / "gazemimic")
 
 
 def _run(cmd: list[str], log: Path, env: dict | None = None, cwd: Path | None = None, timeout: float = 1200) -> None:
