@@ -22,8 +22,17 @@ def test_two_worker_processes_give_the_one_process_run_bit_for_bit(
 ):
     from mlflow.tracking import MlflowClient
 
+    from gazemimic.training import fits
     from gazemimic.training.train import run_train
 
+    submitted: list[str] = []
+    submit = fits.FitPool.submit
+
+    def recording(self, job):
+        submitted.append(job.label)
+        return submit(self, job)
+
+    monkeypatch.setattr(fits.FitPool, "submit", recording)
     uri = f"sqlite:///{tmp_path / 'workers.db'}"
     monkeypatch.setenv("MLFLOW_TRACKING_URI", uri)
     params = trained_tiny["params"]
@@ -36,6 +45,10 @@ def test_two_worker_processes_give_the_one_process_run_bit_for_bit(
     out = tmp_path / model
     run_train(scenario, frames, aug, out, two, model)
 
+    # the final fit, the longest, goes to a worker first (no worker idles while it runs alone at the end),
+    # and every fold follows in the order it is recorded
+    assert submitted[0] == f"scenario2 {model} final fit" and len(submitted) == len(set(submitted))
+    assert not any(label.endswith("final fit") for label in submitted[1:])
     before = trained_tiny["models"] / "scenario2" / model
     pd.testing.assert_frame_equal(
         pd.read_parquet(before / "predictions.parquet"), pd.read_parquet(out / "predictions.parquet")
@@ -73,6 +86,25 @@ def test_distributed_or_accelerated_fits_stay_in_the_stage_process(params):
     assert processes_for(many, jobs=3) == 3  # never more workers than fits
     for update in ({"strategy": "ddp"}, {"accelerator": "gpu"}, {"devices": 2}, {"num_nodes": 2}):
         assert processes_for(with_train(**update), jobs=13) == 1, update
+
+
+def test_a_fit_started_ahead_in_the_stage_process_is_cut_only_when_taken(params):
+    """In one process a fit started ahead of the folds (the final fit) runs last anyway, so its training
+    part is not cut (and held beside every fold's) until its result is taken."""
+    from gazemimic.training.fits import FitPool
+
+    made: list[str] = []
+
+    def make():
+        made.append("final")
+        raise RuntimeError("cut")
+
+    with FitPool(params, 1) as pool:
+        handle = pool.start(make)
+        assert made == []
+        with pytest.raises(RuntimeError, match="cut"):
+            handle.result()
+    assert made == ["final"]
 
 
 def test_workers_share_the_cores_when_torch_would_take_them_all(params, monkeypatch):

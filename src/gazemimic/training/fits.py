@@ -8,9 +8,10 @@ whole machine.
 
 Nothing a fit computes depends on where it runs: it is seeded on its own (`fit.fit_one`), its data are
 its fold's, and every process runs the same torch thread count, so a fit in a worker gives the same
-bits as the same fit in the stage's process (tests/training/test_fits.py compares the two). The
-results are handed back in submission order, so train.json, predictions.parquet and the MLflow runs
-come out in the order of a one-process run.
+bits as the same fit in the stage's process (tests/training/test_fits.py compares the two). So the
+workers may take the fits in any order: the train stage starts its longest, the final fit, first (alone
+at the end it left the other workers idle), and the stage takes the results in the order a one-process
+run records them, so train.json, predictions.parquet and the MLflow runs come out the same.
 
 Lightning logs each fit's epoch curves into a recorder, not into MLflow: the stage's process replays
 them (same keys, values, steps and timestamps) into the fit's MLflow run when it takes the result, so
@@ -189,14 +190,14 @@ def _start_worker(threads: int) -> None:
 
 @dataclass
 class _Deferred:
-    """A fit of the in-process pool: run when its result is first taken."""
+    """A fit of the in-process pool: its job made and run when its result is first taken."""
 
-    job: FitJob
+    make: Callable[[], FitJob]
     _result: FitResult | None = field(default=None, init=False)
 
     def result(self) -> FitResult:
         if self._result is None:
-            self._result = run_fit(self.job)
+            self._result = run_fit(self.make())
         return self._result
 
 
@@ -229,11 +230,16 @@ class FitPool:
 
     def submit(self, job: FitJob) -> _Deferred | Future:
         if self._executor is None:
-            return _Deferred(job)
+            return _Deferred(lambda: job)
         # a worker shows no progress bars: two processes' bars would overwrite each other's lines
         machine = job.params.machine.model_copy(update={"progress_bar": False, "threads": self.threads})
         quiet = job.params.model_copy(update={"machine": machine})
         return self._executor.submit(run_fit, FitJob(**{**job.__dict__, "params": quiet}))
+
+    def start(self, make: Callable[[], FitJob]) -> _Deferred | Future:
+        """A fit started ahead of the others (the longest, so that no worker idles at the end): submitted
+        to a worker now; in this process, made and run only when its result is taken, as before."""
+        return _Deferred(make) if self._executor is None else self.submit(make())
 
     def stream(self, jobs: Iterable[Callable[[], FitJob]]) -> Iterator[_Deferred | Future]:
         """Each job's handle, in order. A job is built (its arrays cut) and submitted only when it comes

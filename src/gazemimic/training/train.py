@@ -464,15 +464,18 @@ def run_train(
             label=f"{sc.name} {model_name} final fit",
         )
 
-    # every fit in the order it is recorded: the protocols' folds, then the final fit
+    # the protocols' folds, in the order they are recorded (the final fit is recorded after them)
     jobs: list[Callable[[], FitJob]] = [
         partial(fold_job, run, part, scaler, protocol, fold_protocol, s, f)
         for protocol, fold_protocol, part, scaler in plan
         for s, f in fits[protocol]
     ]
-    jobs.append(final_job)
     rows: list[dict] = []
-    with FitPool(params, processes_for(params, len(jobs))) as pool:
+    with FitPool(params, processes_for(params, len(jobs) + 1)) as pool:
+        # The final fit, on every window, is the stage's longest: started first, it runs beside the folds
+        # instead of alone at the end with the other workers idle. Each fit is seeded on its own, so the
+        # order changes no bit; its result is still taken (and tracked) last.
+        final_handle = pool.start(final_job)
         handles = pool.stream(jobs)
         runs: dict[str, dict] = {
             protocol: cross_validate(run, protocol, fits[protocol], handles, rows) for protocol, _, _, _ in plan
@@ -485,7 +488,7 @@ def run_train(
             {"model": model_name, "protocol": cv.default, "scenario": sc.name, "kind": "final", **run.source},
             {**run.run_params, "protocol": cv.default},
         ) as final:
-            result = take(next(handles))
+            result = take(final_handle)
             replay(client, final, result)
     module, scaler, info = result.module, result.scaler, result.info
     info.update(run_id=final, augmented=result.augmented)
