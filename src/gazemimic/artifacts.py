@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -101,11 +101,22 @@ class FolderLock:
     """`with FolderLock(folder, "ingest"):` one run at a time writes `folder` (#27 case 6: two ingests into
     one folder blended their samples). A second run is refused at once, in one line naming the first
     one's PID; the lock is the kernel's (flock), so a run that is killed releases it, and the lock file is
-    removed when the run ends. Where flock does not exist (Windows), the folder is not locked."""
+    removed when the run ends. Where flock does not exist (Windows), the folder is not locked.
 
-    def __init__(self, folder: Path | str, what: str):
-        self.path = Path(folder) / LOCK_FILE
+    `waiting`: a second run waits its turn instead, after calling `waiting(the first one's PID)` once (the
+    image store's turns: packaging.builders.store_lock). `name`: the lock file's name in `folder`."""
+
+    def __init__(
+        self,
+        folder: Path | str,
+        what: str,
+        *,
+        name: str = LOCK_FILE,
+        waiting: Callable[[str], None] | None = None,
+    ):
+        self.path = Path(folder) / name
         self.what = what
+        self.waiting = waiting
         self._fd: int | None = None
 
     def __enter__(self) -> FolderLock:
@@ -113,6 +124,7 @@ class FolderLock:
             import fcntl
         except ImportError:  # pragma: no cover - not POSIX
             return self
+        said = False
         while True:
             try:
                 fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
@@ -122,11 +134,16 @@ class FolderLock:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
                 holder = os.read(fd, 32).decode("ascii", "replace").strip() or "unknown"
-                os.close(fd)
-                raise GazemimicError(
-                    f"{self.path.parent}: another {self.what} is writing this folder (pid {holder}); "
-                    "wait for it to end, or write elsewhere"
-                ) from None
+                if self.waiting is None:
+                    os.close(fd)
+                    raise GazemimicError(
+                        f"{self.path.parent}: another {self.what} is writing this folder (pid {holder}); "
+                        "wait for it to end, or write elsewhere"
+                    ) from None
+                if not said:
+                    self.waiting(holder)
+                    said = True
+                fcntl.flock(fd, fcntl.LOCK_EX)
             # the file may have been removed by the run that held it between our open and our lock: then
             # this lock is on a file nobody else sees, and the newest file is tried instead
             try:
@@ -139,7 +156,7 @@ class FolderLock:
         self._fd = fd
         try:
             os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
         except OSError:  # a full disk: the lock holds all the same; a second run just cannot name this one
             pass
         return self

@@ -11,7 +11,6 @@ tests/runtime/ros2_msgs/), built with cmake and the C/C++ compiler against the r
 
 from __future__ import annotations
 
-import fcntl
 import hashlib
 import os
 import shutil
@@ -20,6 +19,7 @@ import sys
 import sysconfig
 from pathlib import Path
 
+from gazemimic.artifacts import FolderLock
 from gazemimic.packaging.builders import cache_dir
 
 HERE = Path(__file__).resolve().parent
@@ -122,8 +122,7 @@ def ensure() -> Path:
     root.mkdir(parents=True, exist_ok=True)
     venv = root / f"ros2-venv-{key()}"
     stamp = venv / ".gazemimic-ok"
-    with (root / "ros2-venv.lock").open("w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
+    with FolderLock(root, "ROS 2 venv build", name="ros2-venv.lock", waiting=lambda pid: None):
         if not stamp.exists():
             shutil.rmtree(venv, ignore_errors=True)
             try:

@@ -393,28 +393,20 @@ def store_lock(builder: Builder, echo: Callable[[str], None] = print) -> Iterato
     one (another `dvc exp run` worker, a second terminal) waits its turn and says so. A build's stage
     images are dangling until it ends, and the prune after a build (`prune_cmds`) removes dangling
     images with our labels: side by side, one package's prune could remove the other's half-built
-    stage images. The kernel's lock (flock): a killed run releases it."""
-    import fcntl
+    stage images. The kernel's lock (flock, artifacts.FolderLock): a killed run releases it."""
+    from gazemimic.artifacts import FolderLock
 
     path = cache_dir() / f"image-store-{builder.name}.lock"
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
     except OSError as exc:
         raise GazemimicError(f"{path}: cannot lock the image store: {exc.strerror or exc}") from None
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.pread(fd, 32, 0).decode("ascii", "replace").strip() or "unknown"
-            echo(f"package: waiting for another image build in the {builder.name} store (pid {holder}, {path})")
-            fcntl.flock(fd, fcntl.LOCK_EX)
-        with contextlib.suppress(OSError):  # a full disk: the lock holds all the same, unnamed
-            os.ftruncate(fd, 0)
-            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+
+    def waiting(holder: str) -> None:
+        echo(f"package: waiting for another image build in the {builder.name} store (pid {holder}, {path})")
+
+    with FolderLock(path.parent, "package", name=path.name, waiting=waiting):
         yield path
-    finally:
-        os.close(fd)
 
 
 def stream(
