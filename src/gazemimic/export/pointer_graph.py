@@ -29,9 +29,16 @@ from torch import nn
 
 from gazemimic.data.scenario import ACTION_CODES, MAX_ACTION_CODE
 from gazemimic.models.memory import Tables, recall
-from gazemimic.models.pointer import ACTION_CHANNELS, CHANNELS, N_TEMPORAL, READ_CHANNELS, TAUS_S, EntityPointer
+from gazemimic.models.pointer import (
+    ABSENT_MASK,
+    ACTION_CHANNELS,
+    CHANNELS,
+    N_TEMPORAL,
+    READ_CHANNELS,
+    TAUS_S,
+    EntityPointer,
+)
 
-_MASK = 1e4  # the training form's attention mask: score - 1e4 * (1 - present)
 D = torch.float64  # the folding's precision; the graph keeps float32
 
 
@@ -154,7 +161,7 @@ class PointerGraph(nn.Module):
                 first[g * N_TEMPORAL + j, :H] = W1[:, i]
                 first[g * N_TEMPORAL + j, H : H + Ha] = Wa[:, i]
         # group R is 1 - present: its "now" times -1e4 is the mask
-        first[R * N_TEMPORAL, H + Ha] = -_MASK
+        first[R * N_TEMPORAL, H + Ha] = -ABSENT_MASK
         static = Q * N_TEMPORAL  # person, object, |azimuth| / 90
         first_b = torch.zeros(E, H + Ha + 1, dtype=D)
 

@@ -63,6 +63,7 @@ N_SCORER_IN = len(CHANNELS) * N_TEMPORAL + N_STATIC
 SHARED_STATE = ("scorer.", "ahead.", "log_gain", "log_spread", "spread_slope", "lag_logits")
 AZIMUTH_LAGS = (0, 5, 10)  # steps back: a person's direction is a learned mix of now, 0.5 s and 1 s ago
 MEMORY_SMOOTHING = 0.02  # share of the stored distribution spread evenly (no class gets log 0)
+ABSENT_MASK = 1e4  # taken off an absent entity's score: it gets no attention (the ONNX graph folds the same)
 
 
 @dataclass(frozen=True)
@@ -337,7 +338,7 @@ class EntityPointer(nn.Module):
         static = torch.stack([person, 1.0 - person, az.abs() / 90.0], dim=-1)
         inp = torch.cat([feats, static], dim=-1)
         s = self.scorer(inp).squeeze(-1) + self.entity_bias
-        s = s - 1e4 * (1.0 - present)  # an absent person gets no attention
+        s = s - ABSENT_MASK * (1.0 - present)  # an absent person gets no attention
         ahead = self.ahead(inp.mean(dim=1))  # (B, 1): from the scene as a whole
         return torch.cat([s, ahead], dim=-1), az
 
