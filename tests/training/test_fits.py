@@ -45,8 +45,8 @@ def test_two_worker_processes_give_the_one_process_run_bit_for_bit(
     out = tmp_path / model
     run_train(scenario, frames, aug, out, two, model)
 
-    # the final fit, the longest, goes to a worker first (no worker idles while it runs alone at the end),
-    # and every fold follows in the order it is recorded
+    # the final fit, the longest, goes to a worker first rather than alone at the end (bench/train_order.py
+    # times both orders), and every fold follows in the order it is recorded
     assert submitted[0] == f"scenario2 {model} final fit" and len(submitted) == len(set(submitted))
     assert not any(label.endswith("final fit") for label in submitted[1:])
     before = trained_tiny["models"] / "scenario2" / model
