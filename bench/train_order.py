@@ -66,6 +66,9 @@ def main() -> int:
     ap.add_argument("--rounds", type=int, default=1)
     ap.add_argument("--params", type=Path, default=ROOT / "params.yaml")
     args = ap.parse_args()
+    if not 1 <= args.rounds <= 20:
+        print("train_order: --rounds from 1 to 20", file=sys.stderr)
+        return 2
     params = load_params(args.params)
     params = params.model_copy(update={"machine": params.machine.model_copy(update={"progress_bar": False})})
     seconds: dict[str, list[float]] = {"first": [], "last": []}
@@ -80,4 +83,10 @@ def main() -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from gazemimic.errors import GazemimicError
+
+    try:
+        sys.exit(main())
+    except GazemimicError as exc:  # missing frames or augment outputs, a bad params.yaml: one line
+        print(f"train_order: {exc}", file=sys.stderr)
+        sys.exit(1)
